@@ -1,0 +1,95 @@
+//! Command-line interface: one subcommand per job. Each subcommand's
+//! arguments and entry point live beside the code they drive; this module
+//! only parses, dispatches and turns errors into exit codes.
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+/// An error that means "the configuration or the request is wrong" (exit 1)
+/// rather than "something failed while running" (exit 2).
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct UsageError(pub String);
+
+/// Image-based virtual fitting mirror for store kiosks.
+#[derive(Debug, Parser)]
+#[command(name = "fitmirror", version, about, long_about = None, propagate_version = true)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Print a skeleton track's summary (frames, clips, tracked joints) and
+    /// optionally convert it to the project's CSV format.
+    Track(TrackArgs),
+}
+
+/// Arguments of `fitmirror track`.
+#[derive(Debug, clap::Args)]
+pub struct TrackArgs {
+    /// Track file (the project's CSV or a PRECOG recording).
+    pub input: std::path::PathBuf,
+    /// Write the track in the project's CSV format here.
+    #[arg(long)]
+    pub to_csv: Option<std::path::PathBuf>,
+}
+
+fn run_track(a: &TrackArgs) -> anyhow::Result<()> {
+    let t = crate::skeleton::Track::read(&a.input).map_err(|e| UsageError(e.to_string()))?;
+    let clips = t.clips.windows(2).filter(|w| w[0] != w[1]).count() + usize::from(!t.is_empty());
+    let tracked: usize = t
+        .frames
+        .iter()
+        .map(|s| s.states.iter().filter(|s| s.is_usable()).count())
+        .sum();
+    let dur = match (t.frames.first(), t.frames.last()) {
+        (Some(a), Some(b)) => (b.t_ms - a.t_ms) / 1000.0,
+        _ => 0.0,
+    };
+    println!(
+        "{}: {} frames, {} clips, {:.1} s",
+        a.input.display(),
+        t.len(),
+        clips,
+        dur
+    );
+    if !t.is_empty() {
+        println!(
+            "usable joints: {:.1}% of {}",
+            100.0 * tracked as f64 / (t.len() * crate::skeleton::JOINT_COUNT) as f64,
+            t.len() * crate::skeleton::JOINT_COUNT
+        );
+    }
+    if let Some(out) = &a.to_csv {
+        t.write_csv(out)?;
+        println!("wrote {}", out.display());
+    }
+    Ok(())
+}
+
+/// Runs a parsed command line.
+pub fn run(cli: Cli) -> anyhow::Result<()> {
+    match cli.command {
+        Command::Track(a) => run_track(&a),
+    }
+}
+
+/// Parses `std::env::args`, runs, prints errors with their whole chain and
+/// returns the exit code.
+pub fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match run(cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("fitmirror: error: {e:#}");
+            if e.downcast_ref::<UsageError>().is_some() {
+                ExitCode::from(1)
+            } else {
+                ExitCode::from(2)
+            }
+        }
+    }
+}
