@@ -14,6 +14,7 @@
 
 pub mod cli;
 pub mod garment;
+pub mod hw;
 pub mod imaging;
 pub mod skeleton;
 pub mod transfer;

@@ -6,5 +6,6 @@
 //! the same layout with alpha 255.
 
 pub mod buffer;
+pub mod pixfmt;
 
 pub use buffer::{RgbaImage, RgbaView, RgbaViewMut};
