@@ -3,6 +3,7 @@
 //! one database frame per shopper frame.
 
 pub mod features;
+pub mod pca;
 
 pub use features::{POSE_DIM, pose_vector};
 
