@@ -13,6 +13,7 @@
 //! [`kiosk`] (the daemon) -> [`cli`].
 
 pub mod cli;
+pub mod config;
 pub mod garment;
 pub mod hw;
 pub mod imaging;

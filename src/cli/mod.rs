@@ -25,6 +25,53 @@ pub enum Command {
     /// Print a skeleton track's summary (frames, clips, tracked joints) and
     /// optionally convert it to the project's CSV format.
     Track(TrackArgs),
+    /// Validate a configuration file without touching any hardware; prints
+    /// `FILE:LINE:COL: message` for each problem and exits 1 if there is one.
+    CheckConfig(CheckConfigArgs),
+}
+
+/// Arguments of `fitmirror check-config`.
+#[derive(Debug, clap::Args)]
+pub struct CheckConfigArgs {
+    /// Configuration file(s).
+    #[arg(required = true)]
+    pub files: Vec<std::path::PathBuf>,
+}
+
+fn run_check_config(a: &CheckConfigArgs) -> anyhow::Result<()> {
+    let mut bad = 0;
+    for f in &a.files {
+        let text = match std::fs::read_to_string(f) {
+            Ok(t) => t,
+            Err(e) => {
+                eprintln!("{}:0:0: cannot read: {e}", f.display());
+                bad += 1;
+                continue;
+            }
+        };
+        match crate::config::Config::check_all(&text, f) {
+            Ok(warnings) => {
+                for w in warnings {
+                    eprintln!("{}: warning: {w}", f.display());
+                }
+                println!("{}: ok", f.display());
+            }
+            Err(errs) => {
+                for e in errs {
+                    eprintln!("{e}");
+                }
+                bad += 1;
+            }
+        }
+    }
+    if bad > 0 {
+        return Err(UsageError(format!(
+            "{bad} of {} configuration files are invalid",
+            a.files.len()
+        ))
+        .into());
+    }
+    Ok(())
 }
 
 /// Arguments of `fitmirror track`.
@@ -74,6 +121,7 @@ fn run_track(a: &TrackArgs) -> anyhow::Result<()> {
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Track(a) => run_track(&a),
+        Command::CheckConfig(a) => run_check_config(&a),
     }
 }
 

@@ -1,0 +1,503 @@
+//! The configuration file as serde sees it: one struct per TOML table,
+//! unknown keys refused, every key optional with the default documented in
+//! `config/fitmirror.toml`.
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use super::{Invalid, Warning};
+use crate::skeleton::Intrinsics;
+use crate::skeleton::filter::HoltParams;
+
+/// The whole file.
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RawConfig {
+    pub kiosk: KioskSection,
+    pub garments: GarmentsSection,
+    pub engagement: EngagementSection,
+    pub camera: CameraSection,
+    pub skeleton: SkeletonSection,
+    pub filter: HoltParams,
+    pub display: DisplaySection,
+    pub logging: LoggingSection,
+}
+
+/// `[kiosk]`: the frame loop and the screens.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct KioskSection {
+    /// Frame rate of the loop when the camera does not pace it.
+    pub fps: f32,
+    /// Highest SIMD level to use: "auto", "avx2", "sse4.1" or "scalar".
+    pub simd: String,
+    /// How long the garment stays after the shopper is lost.
+    pub lost_hold_ms: u32,
+    /// Fade-out after the hold.
+    pub lost_fade_ms: u32,
+    /// Cross-fade when the garment changes.
+    pub switch_fade_ms: u32,
+    /// Invitation shown in the attract state.
+    pub attract_text: String,
+    /// Shown on the fault screen.
+    pub fault_text: String,
+    /// Stats line period in the log.
+    pub stats_interval_s: u32,
+    /// Snapshots (a selector action): off unless enabled; PNGs go to `snapshot_dir`.
+    pub snapshots: bool,
+    pub snapshot_dir: PathBuf,
+}
+
+impl Default for KioskSection {
+    fn default() -> Self {
+        KioskSection {
+            fps: 30.0,
+            simd: "auto".into(),
+            lost_hold_ms: 1500,
+            lost_fade_ms: 600,
+            switch_fade_ms: 400,
+            attract_text: "Step in front of the mirror to try it on".into(),
+            fault_text: "Out of order - please call staff".into(),
+            stats_interval_s: 60,
+            snapshots: false,
+            snapshot_dir: PathBuf::from("/var/lib/fitmirror/snapshots"),
+        }
+    }
+}
+
+/// `[garments]`: which databases to offer, in order.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct GarmentsSection {
+    /// Folder of `.garment` files (taken in name order) when `files` is empty.
+    pub dir: PathBuf,
+    /// Explicit list, in display order; overrides `dir`.
+    pub files: Vec<PathBuf>,
+    /// Position of the garment shown first.
+    pub start: u32,
+    /// What to fault into memory at start: "none", "features" or "all".
+    pub preload: String,
+}
+
+impl Default for GarmentsSection {
+    fn default() -> Self {
+        GarmentsSection {
+            dir: PathBuf::from("/var/lib/fitmirror/garments"),
+            files: Vec::new(),
+            start: 0,
+            preload: "features".into(),
+        }
+    }
+}
+
+/// `[engagement]`: who counts as the shopper.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EngagementSection {
+    /// Distance range from the sensor (HipCenter z).
+    pub min_distance_m: f32,
+    pub max_distance_m: f32,
+    /// Lateral window: |HipCenter x| at most this.
+    pub half_width_m: f32,
+    /// Margin a tracked shopper may drift beyond the zone before being dropped,
+    /// and by which a newcomer must be closer to take over.
+    pub hysteresis_m: f32,
+    /// A shopper missing for this long counts as lost.
+    pub lost_after_ms: u32,
+}
+
+impl Default for EngagementSection {
+    fn default() -> Self {
+        EngagementSection {
+            min_distance_m: 0.8,
+            max_distance_m: 3.5,
+            half_width_m: 0.8,
+            hysteresis_m: 0.15,
+            lost_after_ms: 400,
+        }
+    }
+}
+
+/// Kind of colour source.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum CameraKind {
+    /// A V4L2 device (needs the `v4l2` build feature).
+    V4l2,
+    /// A folder of frames.
+    Replay,
+    /// A plain backdrop (dressing a skeleton without video).
+    Neutral,
+}
+
+/// `[camera]`: the colour camera the mirror shows.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CameraSection {
+    pub source: CameraKind,
+    /// V4L2 device path (or a /dev/v4l/by-id link).
+    pub device: PathBuf,
+    /// Pixel format to ask for: "auto", "yuyv", "mjpeg", "rgb24", "bgr24", "grbg".
+    pub format: String,
+    pub width: u32,
+    pub height: u32,
+    pub fps: f32,
+    /// Replay: folder of frames (a recording's `frames/`).
+    pub replay_dir: PathBuf,
+    pub replay_loop: bool,
+    /// Colour camera intrinsics at `width` x `height`.
+    pub intrinsics: Intrinsics,
+}
+
+impl Default for CameraSection {
+    fn default() -> Self {
+        CameraSection {
+            source: CameraKind::V4l2,
+            device: PathBuf::from("/dev/video0"),
+            format: "auto".into(),
+            width: 640,
+            height: 480,
+            fps: 30.0,
+            replay_dir: PathBuf::new(),
+            replay_loop: true,
+            intrinsics: Intrinsics::default(),
+        }
+    }
+}
+
+/// Kind of skeleton source.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum SkeletonKind {
+    /// Datagrams from a tracker process (docs/skeleton-datagram.md).
+    Udp,
+    /// A track file.
+    Replay,
+}
+
+/// `[skeleton]`: where the skeletons come from.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SkeletonSection {
+    pub source: SkeletonKind,
+    /// UDP listen address; anything but loopback is an explicit choice.
+    pub udp_listen: String,
+    /// Replay: a track file (the project's CSV or PRECOG).
+    pub replay_track: PathBuf,
+    pub replay_loop: bool,
+}
+
+impl Default for SkeletonSection {
+    fn default() -> Self {
+        SkeletonSection {
+            source: SkeletonKind::Udp,
+            udp_listen: "127.0.0.1:7001".into(),
+            replay_track: PathBuf::new(),
+            replay_loop: true,
+        }
+    }
+}
+
+/// Kind of display.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum DisplayKind {
+    /// A Linux framebuffer device.
+    Fbdev,
+    /// The framebuffer layout in a memory-mapped file.
+    File,
+    /// Every Nth frame as PNG into a folder.
+    Png,
+    /// Nothing (benchmarks).
+    None,
+}
+
+/// How the camera image fills a screen of another aspect ratio.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ScaleKind {
+    /// Fill the screen, cropping the overflow.
+    Cover,
+    /// Show everything, with bars.
+    Contain,
+}
+
+/// `[display]`: where frames go.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DisplaySection {
+    pub kind: DisplayKind,
+    /// fbdev device.
+    pub device: PathBuf,
+    /// file: the mapped file; png: the folder.
+    pub path: PathBuf,
+    /// png: write every Nth frame.
+    pub every_n: u32,
+    /// file and png: screen size (0 = the camera size).
+    pub width: u32,
+    pub height: u32,
+    /// Clockwise rotation for portrait screens: 0, 90, 180 or 270.
+    pub rotation: u32,
+    /// Show the shopper mirrored, as a mirror does.
+    pub mirror: bool,
+    pub scale: ScaleKind,
+    /// Wait for vertical sync when the device supports it.
+    pub vsync: bool,
+}
+
+impl Default for DisplaySection {
+    fn default() -> Self {
+        DisplaySection {
+            kind: DisplayKind::Fbdev,
+            device: PathBuf::from("/dev/fb0"),
+            path: PathBuf::new(),
+            every_n: 1,
+            width: 0,
+            height: 0,
+            rotation: 0,
+            mirror: true,
+            scale: ScaleKind::Cover,
+            vsync: true,
+        }
+    }
+}
+
+/// `[logging]`.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LoggingSection {
+    /// "error", "warn", "info", "debug" or "trace" (RUST_LOG overrides).
+    pub level: String,
+}
+
+impl Default for LoggingSection {
+    fn default() -> Self {
+        LoggingSection {
+            level: "info".into(),
+        }
+    }
+}
+
+fn resolve(base: &Path, p: &mut PathBuf) {
+    if !p.as_os_str().is_empty() && p.is_relative() {
+        *p = base.join(&*p);
+    }
+}
+
+fn range<T: PartialOrd + Copy + std::fmt::Display>(
+    out: &mut Vec<Invalid>,
+    key: &str,
+    v: T,
+    lo: T,
+    hi: T,
+) {
+    if !(v >= lo && v <= hi) {
+        out.push(Invalid::new(
+            key,
+            format!("{v} is out of range {lo}..={hi}"),
+        ));
+    }
+}
+
+impl RawConfig {
+    /// Makes relative paths relative to `base` (the config file's folder).
+    pub fn resolve_paths(&mut self, base: &Path) {
+        resolve(base, &mut self.kiosk.snapshot_dir);
+        resolve(base, &mut self.garments.dir);
+        for f in &mut self.garments.files {
+            resolve(base, f);
+        }
+        resolve(base, &mut self.camera.replay_dir);
+        resolve(base, &mut self.skeleton.replay_track);
+        resolve(base, &mut self.display.path);
+    }
+
+    /// Range and consistency checks; devices that are absent are warnings.
+    pub fn validate(&self, out: &mut Vec<Invalid>, warn: &mut Vec<Warning>) {
+        let k = &self.kiosk;
+        range(out, "kiosk.fps", k.fps, 1.0, 240.0);
+        if !["auto", "avx2", "sse4.1", "scalar"].contains(&k.simd.as_str()) {
+            out.push(Invalid::new(
+                "kiosk.simd",
+                format!("`{}`: expected auto, avx2, sse4.1 or scalar", k.simd),
+            ));
+        }
+        range(out, "kiosk.lost_hold_ms", k.lost_hold_ms, 0, 60_000);
+        range(out, "kiosk.lost_fade_ms", k.lost_fade_ms, 0, 10_000);
+        range(out, "kiosk.switch_fade_ms", k.switch_fade_ms, 0, 10_000);
+        range(out, "kiosk.stats_interval_s", k.stats_interval_s, 1, 86_400);
+        if self.garments.files.is_empty() && !self.garments.dir.is_dir() {
+            warn.push(Warning(format!(
+                "garments.dir: {} does not exist: no garments to show",
+                self.garments.dir.display()
+            )));
+        }
+        if !["none", "features", "all"].contains(&self.garments.preload.as_str()) {
+            out.push(Invalid::new(
+                "garments.preload",
+                format!(
+                    "`{}`: expected none, features or all",
+                    self.garments.preload
+                ),
+            ));
+        }
+        let e = &self.engagement;
+        range(out, "engagement.min_distance_m", e.min_distance_m, 0.3, 8.0);
+        range(out, "engagement.max_distance_m", e.max_distance_m, 0.3, 8.0);
+        if e.max_distance_m <= e.min_distance_m {
+            out.push(Invalid::new(
+                "engagement.max_distance_m",
+                "must be larger than min_distance_m",
+            ));
+        }
+        range(out, "engagement.half_width_m", e.half_width_m, 0.1, 5.0);
+        range(out, "engagement.hysteresis_m", e.hysteresis_m, 0.0, 1.0);
+        range(out, "engagement.lost_after_ms", e.lost_after_ms, 0, 10_000);
+        let c = &self.camera;
+        range(out, "camera.width", c.width, 16, 4096);
+        range(out, "camera.height", c.height, 16, 4096);
+        range(out, "camera.fps", c.fps, 1.0, 240.0);
+        if !["auto", "yuyv", "mjpeg", "rgb24", "bgr24", "grbg"].contains(&c.format.as_str()) {
+            out.push(Invalid::new(
+                "camera.format",
+                format!(
+                    "`{}`: expected auto, yuyv, mjpeg, rgb24, bgr24 or grbg",
+                    c.format
+                ),
+            ));
+        }
+        let ki = &c.intrinsics;
+        if ki.width != c.width || ki.height != c.height {
+            out.push(Invalid::new(
+                "camera.intrinsics.width",
+                format!(
+                    "intrinsics are for {}x{} but the camera is {}x{}",
+                    ki.width, ki.height, c.width, c.height
+                ),
+            ));
+        }
+        if !(ki.fx > 0.0 && ki.fy > 0.0 && ki.fx.is_finite() && ki.fy.is_finite()) {
+            out.push(Invalid::new(
+                "camera.intrinsics.fx",
+                "focal lengths must be positive",
+            ));
+        }
+        match c.source {
+            CameraKind::V4l2 => {
+                if !c.device.exists() {
+                    warn.push(Warning(format!(
+                        "camera.device: {} does not exist (yet)",
+                        c.device.display()
+                    )));
+                }
+            }
+            CameraKind::Replay => {
+                if c.replay_dir.as_os_str().is_empty() {
+                    out.push(Invalid::new(
+                        "camera.replay_dir",
+                        "required when camera.source = \"replay\"",
+                    ));
+                } else if !c.replay_dir.is_dir() {
+                    out.push(Invalid::new(
+                        "camera.replay_dir",
+                        format!("{} is not a folder", c.replay_dir.display()),
+                    ));
+                }
+            }
+            CameraKind::Neutral => {}
+        }
+        let s = &self.skeleton;
+        match s.source {
+            SkeletonKind::Udp => match s.udp_listen.parse::<std::net::SocketAddr>() {
+                Ok(a) if !a.ip().is_loopback() => warn.push(Warning(format!(
+                    "skeleton.udp_listen: {a} accepts skeletons from the network, not only this machine"
+                ))),
+                Ok(_) => {}
+                Err(_) => out.push(Invalid::new(
+                    "skeleton.udp_listen",
+                    format!("`{}` is not an address:port", s.udp_listen),
+                )),
+            },
+            SkeletonKind::Replay => {
+                if s.replay_track.as_os_str().is_empty() {
+                    out.push(Invalid::new("skeleton.replay_track", "required when skeleton.source = \"replay\""));
+                } else if !s.replay_track.is_file() {
+                    out.push(Invalid::new(
+                        "skeleton.replay_track",
+                        format!("{} does not exist", s.replay_track.display()),
+                    ));
+                }
+            }
+        }
+        if let Err(m) = self.filter.validate() {
+            let field = m.split_whitespace().next().unwrap_or("");
+            out.push(Invalid::new(format!("filter.{field}"), m));
+        }
+        let d = &self.display;
+        range(out, "display.every_n", d.every_n, 1, 100_000);
+        range(out, "display.width", d.width, 0, 8192);
+        range(out, "display.height", d.height, 0, 8192);
+        if ![0, 90, 180, 270].contains(&d.rotation) {
+            out.push(Invalid::new(
+                "display.rotation",
+                format!("{}: expected 0, 90, 180 or 270", d.rotation),
+            ));
+        }
+        match d.kind {
+            DisplayKind::Fbdev => {
+                if !d.device.exists() {
+                    warn.push(Warning(format!(
+                        "display.device: {} does not exist (yet)",
+                        d.device.display()
+                    )));
+                }
+            }
+            DisplayKind::File | DisplayKind::Png => {
+                if d.path.as_os_str().is_empty() {
+                    out.push(Invalid::new(
+                        "display.path",
+                        "required for the file and png displays",
+                    ));
+                }
+            }
+            DisplayKind::None => {}
+        }
+        if !["error", "warn", "info", "debug", "trace"].contains(&self.logging.level.as_str()) {
+            out.push(Invalid::new(
+                "logging.level",
+                format!(
+                    "`{}`: expected error, warn, info, debug or trace",
+                    self.logging.level
+                ),
+            ));
+        }
+    }
+
+    /// The garment files in display order: `garments.files` (each must
+    /// exist), else the `*.garment` files of `garments.dir` in name order.
+    /// A missing folder yields no garments (the daemon shows its fault screen).
+    pub fn garment_files(&self) -> Result<Vec<PathBuf>, Invalid> {
+        let g = &self.garments;
+        if !g.files.is_empty() {
+            for (i, f) in g.files.iter().enumerate() {
+                if !f.is_file() {
+                    return Err(Invalid::new(
+                        format!("garments.files.{i}"),
+                        format!("{} does not exist", f.display()),
+                    ));
+                }
+            }
+            return Ok(g.files.clone());
+        }
+        let Ok(rd) = std::fs::read_dir(&g.dir) else {
+            return Ok(Vec::new());
+        };
+        let mut v: Vec<PathBuf> = rd
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter(|p| p.extension().is_some_and(|e| e == "garment"))
+            .collect();
+        v.sort();
+        Ok(v)
+    }
+}
