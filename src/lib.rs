@@ -17,5 +17,6 @@ pub mod config;
 pub mod garment;
 pub mod hw;
 pub mod imaging;
+pub mod kiosk;
 pub mod skeleton;
 pub mod transfer;

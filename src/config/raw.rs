@@ -105,6 +105,9 @@ pub struct EngagementSection {
     pub hysteresis_m: f32,
     /// A shopper missing for this long counts as lost.
     pub lost_after_ms: u32,
+    /// A newcomer must stay in the zone this long before the mirror engages
+    /// (people walking past are ignored).
+    pub engage_after_ms: u32,
 }
 
 impl Default for EngagementSection {
@@ -115,6 +118,7 @@ impl Default for EngagementSection {
             half_width_m: 0.8,
             hysteresis_m: 0.15,
             lost_after_ms: 400,
+            engage_after_ms: 300,
         }
     }
 }
@@ -354,6 +358,13 @@ impl RawConfig {
         range(out, "engagement.half_width_m", e.half_width_m, 0.1, 5.0);
         range(out, "engagement.hysteresis_m", e.hysteresis_m, 0.0, 1.0);
         range(out, "engagement.lost_after_ms", e.lost_after_ms, 0, 10_000);
+        range(
+            out,
+            "engagement.engage_after_ms",
+            e.engage_after_ms,
+            0,
+            10_000,
+        );
         let c = &self.camera;
         range(out, "camera.width", c.width, 16, 4096);
         range(out, "camera.height", c.height, 16, 4096);

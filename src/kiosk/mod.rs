@@ -1,0 +1,5 @@
+//! The kiosk daemon: pipeline, frame loop, states, selector, supervision.
+
+pub mod delay;
+pub mod engagement;
+pub mod stats;
