@@ -2,4 +2,5 @@
 
 pub mod delay;
 pub mod engagement;
+pub mod state;
 pub mod stats;
