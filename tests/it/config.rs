@@ -77,7 +77,7 @@ fn broken_files_report_their_line() {
         ),
         ("[filter]\ncorrection = -1\n", "F:2:1: filter.correction"),
         ("[logging]\nlevel = \"loud\"\n", "F:2:1: logging.level"),
-        ("kiosk = [\n", "F:1:"),
+        ("kiosk = [\n", "F:2:1: invalid array; expected `]`"),
     ];
     for (text, want) in cases {
         let (code, err) = check(text);
