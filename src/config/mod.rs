@@ -94,7 +94,7 @@ impl Config {
         let mut raw: RawConfig = toml::from_str(text).map_err(|e: toml::de::Error| {
             at(
                 e.span().map_or(0, |s| s.start),
-                e.message().trim().to_string(),
+                e.message().trim().replace('\n', "; "),
             )
         })?;
         let base = path.parent().map(Path::to_path_buf).unwrap_or_default();
@@ -139,7 +139,7 @@ impl Config {
         let mut raw: RawConfig = toml::from_str(text).map_err(|e: toml::de::Error| {
             vec![at(
                 e.span().map_or(0, |s| s.start),
-                e.message().trim().to_string(),
+                e.message().trim().replace('\n', "; "),
             )]
         })?;
         let base = path.parent().map(Path::to_path_buf).unwrap_or_default();
