@@ -14,6 +14,7 @@
 
 pub mod cli;
 pub mod config;
+pub mod eval;
 pub mod garment;
 pub mod hw;
 pub mod imaging;
