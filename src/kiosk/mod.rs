@@ -2,5 +2,6 @@
 
 pub mod delay;
 pub mod engagement;
+pub mod mailbox;
 pub mod state;
 pub mod stats;
