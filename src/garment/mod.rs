@@ -1,6 +1,21 @@
-//! Garment databases: one memory-mapped file per garment, its builder
-//! (chroma-key ingest) and its tools.
+//! Garment databases: one memory-mapped `.garment` file per garment
+//! ([`GarmentDb`], read zero-copy; [`GarmentWriter`], written atomically),
+//! its builder (chroma-key ingest of a capture folder) and its tools
+//! (`fitmirror db build|inspect|verify`).
+//!
+//! The byte layout is specified in `docs/garment-format.md` and encoded in
+//! [`format`]; all unsafe code (mapping, slice casts, mincore) is in `sys`.
+//! Reading never panics and never trusts the file: see [`reader`].
 
+pub mod error;
+pub mod format;
 pub mod frame;
+pub mod reader;
+mod sys;
+pub mod writer;
 
+pub use error::DbError;
+pub use format::Matte;
 pub use frame::GarmentFrame;
+pub use reader::{GarmentDb, OpenOptions, Preload};
+pub use writer::{FrameMeta, GarmentMeta, GarmentWriter, WriteOptions, WriteSummary};

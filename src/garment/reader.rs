@@ -1,0 +1,835 @@
+//! Reading `.garment` files: [`GarmentDb`] maps the file read-only and
+//! serves the transfer engine's [`DbView`] and rendering's
+//! [`GarmentFrame`]s straight from the mapping.
+//!
+//! Trust nothing: [`GarmentDb::open`] checks the magic, the version, the
+//! header and section-table checksums, every section's bounds, alignment
+//! and overlap, the counts against the section sizes, the checksums of all
+//! metadata sections (frame records, features, clips, indices, PCA) and the
+//! consistency of every frame record. It reads no pixel pages. A frame's
+//! pixel checksum is checked at its first use ([`GarmentDb::frame`]) and
+//! remembered in a per-frame atomic flag allocated at open;
+//! [`GarmentDb::verify`] checks them all.
+//!
+//! # A file that shrinks while mapped
+//! Reading a mapped page past the end of a truncated file raises SIGBUS.
+//! We do not install a process-wide SIGBUS handler (it would have to be
+//! shared with every other mapping in the daemon). Instead:
+//! 1. files are published by rename (temp, fsync, rename) and never
+//!    modified in place, so replacing a garment never touches the inode a
+//!    kiosk has mapped;
+//! 2. the kiosk installs garment files read-only, owned by another user
+//!    than the daemon (deployment notes), so only an administrator could
+//!    truncate one;
+//! 3. the metadata and features sit at the front of the file and the
+//!    pixels at the tail, so a truncation loses pixel pages first;
+//! 4. the length is checked against the header at open, and the file is
+//!    re-stat'ed (`fstat` on the descriptor kept open, about a microsecond)
+//!    in every [`GarmentDb::frame`] call, before [`GarmentDb::verify`] and
+//!    before [`GarmentDb::preload`]; a shorter file gives
+//!    [`DbError::Shrunk`] instead of a fault.
+//!
+//! The remaining window (an administrator truncating the file in place
+//! between that check and the renderer's read of the frame, or cutting
+//! into the features) ends the process with SIGBUS; systemd restarts the
+//! daemon, which then refuses the file at open.
+//!
+//! Per-frame calls ([`GarmentDb::frame`], [`GarmentDb::advise`],
+//! [`GarmentDb::view`]) allocate nothing.
+
+use std::fs::File;
+use std::ops::Range;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU8, Ordering};
+
+use memmap2::Mmap;
+use xxhash_rust::xxh3::xxh3_64;
+
+use super::format::{
+    ALIGN, FEATURE_POSE_MM, FRAME_RECORD_LEN, FrameRecord, HEADER_CHECKSUM_AT, HEADER_LEN, Header,
+    MAGIC, MAX_SECTIONS, Matte, PIXEL_RGBA8_PREMUL, SECTION_ENTRY_LEN, SectionEntry, SectionKind,
+    VERSION, is_valid_name, unpad_str,
+};
+use super::{DbError, GarmentFrame, sys};
+use crate::imaging::RgbaView;
+use crate::skeleton::{Intrinsics, JOINT_COUNT, JointState, Skeleton};
+use crate::transfer::pca::Pca;
+use crate::transfer::{DbView, POSE_DIM};
+
+/// Pages to fault in when a database is opened or on request.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Preload {
+    /// Nothing beyond what open reads (the metadata sections).
+    #[default]
+    None,
+    /// The metadata and feature sections (what the search touches).
+    Features,
+    /// The whole file, pixels included.
+    All,
+}
+
+/// How to open a database.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct OpenOptions {
+    /// Pages to fault in at open (default: none).
+    pub preload: Preload,
+    /// Check each frame's pixel checksum at its first use (default: true).
+    pub check_pixels: bool,
+}
+
+impl Default for OpenOptions {
+    fn default() -> Self {
+        OpenOptions {
+            preload: Preload::None,
+            check_pixels: true,
+        }
+    }
+}
+
+impl OpenOptions {
+    /// Every combination of values is valid; kept for the configuration
+    /// layer's uniform `validate()` step.
+    pub fn validate(&self) -> Result<(), String> {
+        Ok(())
+    }
+}
+
+const UNCHECKED: u8 = 0;
+const GOOD: u8 = 1;
+const BAD: u8 = 2;
+
+/// An open garment database. See the module doc.
+pub struct GarmentDb {
+    path: PathBuf,
+    file: File,
+    map: Mmap,
+    len_at_open: u64,
+    header: Header,
+    name: String,
+    display_name: String,
+    frames: Range<usize>,
+    pose: Range<usize>,
+    clip: Range<usize>,
+    index: Range<usize>,
+    pixels: Range<usize>,
+    pca_range: Option<Range<usize>>,
+    pca: Option<Pca>,
+    checked: Vec<AtomicU8>,
+    check_pixels: bool,
+}
+
+impl std::fmt::Debug for GarmentDb {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("GarmentDb")
+            .field("path", &self.path)
+            .field("name", &self.name)
+            .field("frames", &self.header.frame_count)
+            .finish_non_exhaustive()
+    }
+}
+
+fn header_field(path: &Path, field: &'static str, value: u64) -> DbError {
+    DbError::BadHeader {
+        path: path.to_path_buf(),
+        field,
+        value,
+    }
+}
+
+/// Checks the header against the file length; everything that needs only
+/// the first page.
+fn check_header(path: &Path, bytes: &[u8]) -> Result<Header, DbError> {
+    let p = || path.to_path_buf();
+    let actual = bytes.len() as u64;
+    if bytes.len() < 8 {
+        return Err(DbError::TooSmall {
+            path: p(),
+            len: actual,
+            min: ALIGN,
+        });
+    }
+    if bytes[..8] != MAGIC {
+        let mut found = [0u8; 8];
+        found.copy_from_slice(&bytes[..8]);
+        return Err(DbError::BadMagic { path: p(), found });
+    }
+    if bytes.len() < ALIGN as usize {
+        return Err(DbError::TooSmall {
+            path: p(),
+            len: actual,
+            min: ALIGN,
+        });
+    }
+    let mut hb = [0u8; HEADER_LEN];
+    hb.copy_from_slice(&bytes[..HEADER_LEN]);
+    let h = Header::decode(&hb);
+    // Version before checksum: a future version may lay the header out
+    // differently, and "too new" is the useful message then.
+    if h.version > VERSION {
+        return Err(DbError::FutureVersion {
+            path: p(),
+            version: h.version,
+            supported: VERSION,
+        });
+    }
+    if xxh3_64(&hb[..HEADER_CHECKSUM_AT]) != h.header_checksum {
+        return Err(DbError::HeaderChecksum { path: p() });
+    }
+    if h.version == 0 {
+        return Err(header_field(path, "version", 0));
+    }
+    if h.file_len > actual {
+        return Err(DbError::Truncated {
+            path: p(),
+            expected: h.file_len,
+            actual,
+        });
+    }
+    if h.file_len < actual {
+        return Err(DbError::TrailingBytes {
+            path: p(),
+            expected: h.file_len,
+            actual,
+        });
+    }
+    let checks: [(&'static str, u64, bool); 9] = [
+        (
+            "header_len",
+            h.header_len as u64,
+            h.header_len as usize == HEADER_LEN,
+        ),
+        (
+            "joint_count",
+            h.joint_count as u64,
+            h.joint_count as usize == JOINT_COUNT,
+        ),
+        (
+            "pose_dim",
+            h.pose_dim as u64,
+            h.pose_dim as usize == POSE_DIM,
+        ),
+        (
+            "feature_kind",
+            h.feature_kind as u64,
+            h.feature_kind == FEATURE_POSE_MM,
+        ),
+        (
+            "pixel_format",
+            h.pixel_format as u64,
+            h.pixel_format == PIXEL_RGBA8_PREMUL,
+        ),
+        (
+            "section_table_offset",
+            h.section_table_offset as u64,
+            h.section_table_offset as usize == HEADER_LEN,
+        ),
+        (
+            "section_count",
+            h.section_count as u64,
+            (1..=MAX_SECTIONS as u32).contains(&h.section_count),
+        ),
+        (
+            "frame_count",
+            h.frame_count as u64,
+            h.frame_count > 0 && h.frame_count <= u32::MAX / 2,
+        ),
+        (
+            "clip_count",
+            h.clip_count as u64,
+            h.clip_count > 0 && h.clip_count <= h.frame_count,
+        ),
+    ];
+    for (field, value, ok) in checks {
+        if !ok {
+            return Err(header_field(path, field, value));
+        }
+    }
+    if h.image_width == 0 || h.image_width > 16384 {
+        return Err(header_field(path, "image_width", h.image_width as u64));
+    }
+    if h.image_height == 0 || h.image_height > 16384 {
+        return Err(header_field(path, "image_height", h.image_height as u64));
+    }
+    let [fx, fy, cx, cy] = h.intrinsics;
+    if !(fx.is_finite()
+        && fy.is_finite()
+        && cx.is_finite()
+        && cy.is_finite()
+        && fx > 0.0
+        && fy > 0.0)
+    {
+        return Err(header_field(path, "intrinsics", fx.to_bits() as u64));
+    }
+    if Matte::from_u32(h.matte).is_none() {
+        return Err(header_field(path, "matte", h.matte as u64));
+    }
+    if h.flags != 0 {
+        return Err(header_field(path, "flags", h.flags as u64));
+    }
+    match unpad_str(&h.name) {
+        Some(s) if is_valid_name(s) => {}
+        _ => return Err(header_field(path, "name", 0)),
+    }
+    if unpad_str(&h.display_name).is_none() {
+        return Err(header_field(path, "display_name", 0));
+    }
+    Ok(h)
+}
+
+impl GarmentDb {
+    /// Opens and checks a database (see the module doc for what is checked).
+    pub fn open(path: &Path, opts: &OpenOptions) -> Result<GarmentDb, DbError> {
+        let p = || path.to_path_buf();
+        if cfg!(target_endian = "big") {
+            return Err(DbError::BigEndianHost { path: p() });
+        }
+        let file = File::open(path).map_err(|source| DbError::Io {
+            path: p(),
+            op: "open",
+            source,
+        })?;
+        let len_at_open = file
+            .metadata()
+            .map_err(|source| DbError::Io {
+                path: p(),
+                op: "stat",
+                source,
+            })?
+            .len();
+        if len_at_open < ALIGN {
+            // Read the magic the plain way so that "not a garment file" wins
+            // over "too small" for short files of another kind.
+            let bytes = std::fs::read(path).map_err(|source| DbError::Io {
+                path: p(),
+                op: "read",
+                source,
+            })?;
+            check_header(path, &bytes)?;
+            return Err(DbError::TooSmall {
+                path: p(),
+                len: len_at_open,
+                min: ALIGN,
+            });
+        }
+        let map = sys::map_readonly(&file).map_err(|source| DbError::Io {
+            path: p(),
+            op: "mmap",
+            source,
+        })?;
+        let header = check_header(path, &map)?;
+        let table_end = HEADER_LEN + header.section_count as usize * SECTION_ENTRY_LEN;
+        let table_bytes = &map[HEADER_LEN..table_end];
+        if xxh3_64(table_bytes) != header.section_table_checksum {
+            return Err(DbError::SectionTableChecksum { path: p() });
+        }
+        let n = header.frame_count as u64;
+        let file_len = header.file_len;
+        let mut found: [Option<SectionEntry>; 6] = [None; 6];
+        for (i, e) in table_bytes.chunks_exact(SECTION_ENTRY_LEN).enumerate() {
+            let e = SectionEntry::decode(e);
+            let Some(kind) = SectionKind::from_u32(e.kind) else {
+                return Err(DbError::UnknownSection {
+                    path: p(),
+                    entry: i as u32,
+                    kind: e.kind,
+                });
+            };
+            let section = kind.name();
+            let slot = &mut found[kind as usize - 1];
+            if slot.is_some() {
+                return Err(DbError::DuplicateSection { path: p(), section });
+            }
+            if !e.offset.is_multiple_of(ALIGN) {
+                return Err(DbError::SectionMisaligned {
+                    path: p(),
+                    section,
+                    offset: e.offset,
+                    align: ALIGN,
+                });
+            }
+            if e.offset < ALIGN || e.offset.checked_add(e.len).is_none_or(|end| end > file_len) {
+                return Err(DbError::SectionOutOfBounds {
+                    path: p(),
+                    section,
+                    offset: e.offset,
+                    len: e.len,
+                    file_len,
+                });
+            }
+            *slot = Some(e);
+        }
+        let mut present: Vec<SectionEntry> = found.iter().flatten().copied().collect();
+        present.sort_by_key(|e| e.offset);
+        for w in present.windows(2) {
+            if w[0].offset + w[0].len > w[1].offset {
+                let name =
+                    |e: &SectionEntry| SectionKind::from_u32(e.kind).map_or("?", SectionKind::name);
+                return Err(DbError::SectionOverlap {
+                    path: p(),
+                    a: name(&w[0]),
+                    b: name(&w[1]),
+                });
+            }
+        }
+        let need = |k: SectionKind| {
+            found[k as usize - 1].ok_or(DbError::MissingSection {
+                path: path.to_path_buf(),
+                section: k.name(),
+            })
+        };
+        let sized = |k: SectionKind, expected: u64| -> Result<Range<usize>, DbError> {
+            let e = need(k)?;
+            if e.len != expected {
+                return Err(DbError::SectionSize {
+                    path: path.to_path_buf(),
+                    section: k.name(),
+                    expected,
+                    actual: e.len,
+                });
+            }
+            Ok(e.offset as usize..(e.offset + e.len) as usize)
+        };
+        let frames = sized(SectionKind::Frames, n * FRAME_RECORD_LEN as u64)?;
+        let pose = sized(SectionKind::Pose, n * POSE_DIM as u64 * 4)?;
+        let clip = sized(SectionKind::Clip, n * 4)?;
+        let index = sized(SectionKind::IndexInClip, n * 4)?;
+        let px = need(SectionKind::Pixels)?;
+        let pixels = px.offset as usize..(px.offset + px.len) as usize;
+        let pca_range = found[SectionKind::Pca as usize - 1]
+            .map(|e| e.offset as usize..(e.offset + e.len) as usize);
+        for k in SectionKind::ALL {
+            if let Some(e) = found[k as usize - 1].filter(|_| k.has_section_checksum()) {
+                let b = &map[e.offset as usize..(e.offset + e.len) as usize];
+                if xxh3_64(b) != e.checksum {
+                    return Err(DbError::SectionChecksum {
+                        path: p(),
+                        section: k.name(),
+                    });
+                }
+            }
+        }
+        let pca = match &pca_range {
+            Some(r) => {
+                let v = sys::as_f32s(&map[r.clone()]).ok_or(DbError::SectionSize {
+                    path: p(),
+                    section: "pca",
+                    expected: (r.len() as u64).div_ceil(4) * 4,
+                    actual: r.len() as u64,
+                })?;
+                let pca =
+                    Pca::from_f32s(v).map_err(|source| DbError::BadPca { path: p(), source })?;
+                if pca.dim_in != POSE_DIM
+                    || v.len() != 2 + pca.dim_in + pca.dim_out * (1 + pca.dim_in)
+                {
+                    return Err(DbError::SectionSize {
+                        path: p(),
+                        section: "pca",
+                        expected: 4 * (2 + POSE_DIM + pca.dim_out * (1 + POSE_DIM)) as u64,
+                        actual: r.len() as u64,
+                    });
+                }
+                Some(pca)
+            }
+            None => None,
+        };
+        let name = unpad_str(&header.name).unwrap_or_default().to_string();
+        let display_name = unpad_str(&header.display_name)
+            .unwrap_or_default()
+            .to_string();
+        let checked = (0..n).map(|_| AtomicU8::new(UNCHECKED)).collect();
+        let db = GarmentDb {
+            path: p(),
+            file,
+            map,
+            len_at_open,
+            header,
+            name,
+            display_name,
+            frames,
+            pose,
+            clip,
+            index,
+            pixels,
+            pca_range,
+            pca,
+            checked,
+            check_pixels: opts.check_pixels,
+        };
+        db.check_records()?;
+        if opts.preload != Preload::None {
+            db.preload(opts.preload)?;
+        }
+        Ok(db)
+    }
+
+    /// Checks every frame record against the header, the pixel section and
+    /// the clip and index arrays.
+    fn check_records(&self) -> Result<(), DbError> {
+        let view = self.view();
+        if view.clip.len() != self.len() || view.pose.len() != self.len() * POSE_DIM {
+            // Only reachable on a host whose mapping is not 4-byte aligned.
+            return Err(DbError::SectionMisaligned {
+                path: self.path.clone(),
+                section: "pose",
+                offset: self.pose.start as u64,
+                align: 4,
+            });
+        }
+        if !view.pose.iter().all(|v| v.is_finite()) {
+            let bad = view.pose.iter().position(|v| !v.is_finite()).unwrap_or(0) / POSE_DIM;
+            return Err(self.bad_frame(bad as u32, "non-finite pose feature"));
+        }
+        let (w, h) = (
+            self.header.image_width as i64,
+            self.header.image_height as i64,
+        );
+        let px_len = self.pixels.len() as u64;
+        let mut clips = 0u32;
+        for i in 0..self.len() {
+            let r = self.record(i);
+            let f = i as u32;
+            if r.clip != view.clip[i] || r.index_in_clip != view.index_in_clip[i] {
+                return Err(self.bad_frame(f, "record disagrees with the clip/index arrays"));
+            }
+            if i == 0 || r.clip != view.clip[i - 1] {
+                clips += 1;
+            } else if r.index_in_clip <= view.index_in_clip[i - 1] {
+                return Err(self.bad_frame(f, "index_in_clip does not increase within its clip"));
+            }
+            let [x, y] = [r.origin[0] as i64, r.origin[1] as i64];
+            let [cw, ch] = [r.size[0] as i64, r.size[1] as i64];
+            if x < 0 || y < 0 || x + cw > w || y + ch > h {
+                return Err(self.bad_frame(f, "crop rectangle outside the image"));
+            }
+            if r.pixel_len != (cw * ch * 4) as u64 {
+                return Err(self.bad_frame(f, "pixel length does not match the crop size"));
+            }
+            if !r.pixel_offset.is_multiple_of(4)
+                || r.pixel_offset
+                    .checked_add(r.pixel_len)
+                    .is_none_or(|e| e > px_len)
+            {
+                return Err(self.bad_frame(f, "pixels outside the pixel section"));
+            }
+            if !r.t_ms.is_finite()
+                || !r.joints_3d.iter().flatten().all(|v| v.is_finite())
+                || !r.joints_2d.iter().flatten().all(|v| v.is_finite())
+            {
+                return Err(self.bad_frame(f, "non-finite joint or time"));
+            }
+            if r.states.iter().any(|&s| JointState::from_u8(s).is_none()) {
+                return Err(self.bad_frame(f, "joint state is not 0, 1 or 2"));
+            }
+            if r.flags != 0 {
+                return Err(self.bad_frame(f, "unknown record flags"));
+            }
+        }
+        if clips != self.header.clip_count {
+            return Err(header_field(
+                &self.path,
+                "clip_count",
+                self.header.clip_count as u64,
+            ));
+        }
+        Ok(())
+    }
+
+    fn bad_frame(&self, frame: u32, what: &'static str) -> DbError {
+        DbError::BadFrame {
+            path: self.path.clone(),
+            frame,
+            what,
+        }
+    }
+
+    /// Decodes record `i` (`i < len`, checked by callers).
+    fn record(&self, i: usize) -> FrameRecord {
+        let s = self.frames.start + i * FRAME_RECORD_LEN;
+        let mut b = [0u8; FRAME_RECORD_LEN];
+        b.copy_from_slice(&self.map[s..s + FRAME_RECORD_LEN]);
+        FrameRecord::decode(&b)
+    }
+
+    fn pixel_range(&self, r: &FrameRecord) -> Range<usize> {
+        let s = self.pixels.start + r.pixel_offset as usize;
+        s..s + r.pixel_len as usize
+    }
+
+    /// The file path this database was opened from.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Number of frames.
+    pub fn len(&self) -> usize {
+        self.header.frame_count as usize
+    }
+
+    /// Never true for a file that opened (empty databases are refused).
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// The garment's short name (`[a-z0-9._-]`).
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+
+    /// The name shown to shoppers.
+    pub fn display_name(&self) -> &str {
+        &self.display_name
+    }
+
+    /// A 64-bit identifier of this build of the garment (name, creation
+    /// time and content).
+    pub fn id(&self) -> u64 {
+        self.header.garment_id
+    }
+
+    /// Number of contiguous clips.
+    pub fn clip_count(&self) -> u32 {
+        self.header.clip_count
+    }
+
+    /// Creation time, seconds since the Unix epoch.
+    pub fn created_unix_s(&self) -> i64 {
+        self.header.created_unix_s
+    }
+
+    /// How the garment was matted.
+    pub fn matte(&self) -> Matte {
+        Matte::from_u32(self.header.matte).unwrap_or(Matte::Masks)
+    }
+
+    /// The capture camera.
+    pub fn intrinsics(&self) -> Intrinsics {
+        let [fx, fy, cx, cy] = self.header.intrinsics;
+        Intrinsics {
+            width: self.header.image_width,
+            height: self.header.image_height,
+            fx,
+            fy,
+            cx,
+            cy,
+        }
+    }
+
+    /// Size of the file in bytes.
+    pub fn file_len(&self) -> u64 {
+        self.header.file_len
+    }
+
+    /// Bytes of the pixel section.
+    pub fn pixel_bytes(&self) -> u64 {
+        self.pixels.len() as u64
+    }
+
+    /// Bytes of the metadata and feature sections (what `Preload::Features`
+    /// faults in), header page included.
+    pub fn feature_bytes(&self) -> u64 {
+        (ALIGN as usize
+            + self.frames.len()
+            + self.pose.len()
+            + self.clip.len()
+            + self.index.len()
+            + self.pca_range.as_ref().map_or(0, |r| r.len())) as u64
+    }
+
+    /// The PCA payload, when the file has one.
+    pub fn pca(&self) -> Option<Pca> {
+        self.pca.clone()
+    }
+
+    /// The transfer engine's view, borrowed from the mapping.
+    pub fn view(&self) -> DbView<'_> {
+        DbView {
+            pose: sys::as_f32s(&self.map[self.pose.clone()]).unwrap_or(&[]),
+            clip: sys::as_u32s(&self.map[self.clip.clone()]).unwrap_or(&[]),
+            index_in_clip: sys::as_u32s(&self.map[self.index.clone()]).unwrap_or(&[]),
+        }
+    }
+
+    fn check_length(&self) -> Result<(), DbError> {
+        let now = self
+            .file
+            .metadata()
+            .map_err(|source| DbError::Io {
+                path: self.path.clone(),
+                op: "stat",
+                source,
+            })?
+            .len();
+        if now < self.len_at_open {
+            return Err(DbError::Shrunk {
+                path: self.path.clone(),
+                at_open: self.len_at_open,
+                now,
+            });
+        }
+        Ok(())
+    }
+
+    /// Checks frame `i`'s pixels once; later calls reuse the verdict.
+    fn check_frame(&self, i: usize, r: &FrameRecord) -> Result<(), DbError> {
+        match self.checked[i].load(Ordering::Acquire) {
+            GOOD => Ok(()),
+            BAD => Err(DbError::PixelChecksum {
+                path: self.path.clone(),
+                frame: i as u32,
+            }),
+            _ => {
+                let ok = xxh3_64(&self.map[self.pixel_range(r)]) == r.pixel_checksum;
+                self.checked[i].store(if ok { GOOD } else { BAD }, Ordering::Release);
+                if ok {
+                    Ok(())
+                } else {
+                    Err(DbError::PixelChecksum {
+                        path: self.path.clone(),
+                        frame: i as u32,
+                    })
+                }
+            }
+        }
+    }
+
+    /// Frame `i`, zero-copy. The file length is re-checked on every call and
+    /// the pixel checksum at the first call (unless `check_pixels` was
+    /// turned off). Allocates nothing.
+    pub fn frame(&self, i: u32) -> Result<GarmentFrame<'_>, DbError> {
+        let idx = i as usize;
+        if idx >= self.len() {
+            return Err(DbError::FrameOutOfRange {
+                path: self.path.clone(),
+                frame: i,
+                len: self.len() as u32,
+            });
+        }
+        self.check_length()?;
+        let r = self.record(idx);
+        if self.check_pixels {
+            self.check_frame(idx, &r)?;
+        }
+        let mut states = [JointState::NotTracked; JOINT_COUNT];
+        for (s, &v) in states.iter_mut().zip(&r.states) {
+            *s = JointState::from_u8(v).unwrap_or_default();
+        }
+        Ok(GarmentFrame {
+            pixels: RgbaView {
+                width: r.size[0],
+                height: r.size[1],
+                stride: r.size[0] as usize * 4,
+                data: &self.map[self.pixel_range(&r)],
+            },
+            origin: r.origin,
+            joints_2d: r.joints_2d,
+            skeleton: Skeleton {
+                t_ms: r.t_ms,
+                joints: r.joints_3d,
+                states,
+            },
+            clip: r.clip,
+            index_in_clip: r.index_in_clip,
+        })
+    }
+
+    /// Position of frame `i` in the capture it was built from.
+    pub fn source_frame(&self, i: u32) -> Option<u32> {
+        ((i as usize) < self.len()).then(|| self.record(i as usize).source_frame)
+    }
+
+    /// Hints the kernel to read the pixels of `frames` ahead (MADV_WILLNEED).
+    /// Out-of-range indices are ignored; a hint that fails is dropped.
+    /// Allocates nothing.
+    pub fn advise(&self, frames: &[u32]) {
+        for &i in frames {
+            if (i as usize) < self.len() {
+                let r = self.record(i as usize);
+                let range = self.pixel_range(&r);
+                let _ = sys::will_need(&self.map, range.start, range.len());
+            }
+        }
+    }
+
+    /// Faults pages in now: the metadata and features, or the whole file.
+    pub fn preload(&self, what: Preload) -> Result<(), DbError> {
+        let ranges: [Range<usize>; 6] = match what {
+            Preload::None => return Ok(()),
+            Preload::Features => [
+                0..ALIGN as usize,
+                self.frames.clone(),
+                self.pose.clone(),
+                self.clip.clone(),
+                self.index.clone(),
+                self.pca_range.clone().unwrap_or(0..0),
+            ],
+            Preload::All => [0..self.map.len(), 0..0, 0..0, 0..0, 0..0, 0..0],
+        };
+        self.check_length()?;
+        let page = sys::page_size();
+        for r in ranges {
+            let _ = sys::will_need(&self.map, r.start, r.len());
+            let mut acc = 0u8;
+            for off in r.clone().step_by(page) {
+                acc ^= self.map[off];
+            }
+            std::hint::black_box(acc);
+        }
+        Ok(())
+    }
+
+    /// Bytes of the file resident in memory now (mincore).
+    pub fn resident_bytes(&self) -> Result<u64, DbError> {
+        sys::resident_bytes(&self.map).map_err(|source| DbError::Io {
+            path: self.path.clone(),
+            op: "mincore",
+            source,
+        })
+    }
+
+    /// Number of frames whose pixels have been checked and found good.
+    pub fn verified_frames(&self) -> usize {
+        self.checked
+            .iter()
+            .filter(|c| c.load(Ordering::Relaxed) == GOOD)
+            .count()
+    }
+
+    /// Checks everything: the file length, the header, table and metadata
+    /// checksums again, and every frame's pixels. Returns the first problem.
+    pub fn verify(&self) -> Result<(), DbError> {
+        self.check_length()?;
+        let h = check_header(&self.path, &self.map)?;
+        if h != self.header {
+            return Err(DbError::HeaderChecksum {
+                path: self.path.clone(),
+            });
+        }
+        let table_end = HEADER_LEN + h.section_count as usize * SECTION_ENTRY_LEN;
+        if xxh3_64(&self.map[HEADER_LEN..table_end]) != h.section_table_checksum {
+            return Err(DbError::SectionTableChecksum {
+                path: self.path.clone(),
+            });
+        }
+        for e in self.map[HEADER_LEN..table_end].chunks_exact(SECTION_ENTRY_LEN) {
+            let e = SectionEntry::decode(e);
+            if let Some(k) = SectionKind::from_u32(e.kind).filter(|k| k.has_section_checksum()) {
+                let b = &self.map[e.offset as usize..(e.offset + e.len) as usize];
+                if xxh3_64(b) != e.checksum {
+                    return Err(DbError::SectionChecksum {
+                        path: self.path.clone(),
+                        section: k.name(),
+                    });
+                }
+            }
+        }
+        for i in 0..self.len() {
+            let r = self.record(i);
+            // Re-check even frames already marked good: verify means all.
+            self.checked[i].store(UNCHECKED, Ordering::Release);
+            self.check_frame(i, &r)?;
+        }
+        Ok(())
+    }
+}
