@@ -73,3 +73,103 @@ fn holt_filter_allocates_nothing() {
     });
     assert_eq!(n, 0);
 }
+
+#[test]
+fn udp_receive_path_allocates_nothing() {
+    use fitmirror::hw::udp::{self, MAX_BINARY_LEN, UdpOptions, UdpSkeletonSource};
+    use fitmirror::hw::{Body, SkeletonFrame, SkeletonSource};
+    use fitmirror::skeleton::Skeleton;
+    use std::time::Duration;
+    let mut src = UdpSkeletonSource::bind(UdpOptions {
+        bind: "127.0.0.1:0".parse().unwrap(),
+        ..UdpOptions::default()
+    })
+    .unwrap();
+    let to = src.local_addr();
+    let tx = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+    let mut frame = SkeletonFrame::default();
+    frame.push(Body {
+        id: 1,
+        skeleton: Skeleton::tracked(0.0, [[0.1, 0.2, 2.0]; 20]),
+    });
+    let mut buf = [0u8; MAX_BINARY_LEN];
+    let mut json = String::new();
+    for seq in 0..40u64 {
+        if seq % 2 == 0 {
+            let n = udp::encode_binary(&frame, seq, seq, &mut buf).unwrap();
+            tx.send_to(&buf[..n], to).unwrap();
+        } else {
+            json.clear();
+            udp::encode_json(&frame, seq, seq, &mut json);
+            tx.send_to(json.as_bytes(), to).unwrap();
+        }
+    }
+    let mut out = SkeletonFrame::default();
+    // Warm-up: the first poll sets the socket timeout mode.
+    assert!(src.poll(&mut out, Duration::from_millis(500)).unwrap());
+    let (got, n) = count_allocs(|| {
+        let mut got = 0;
+        while got < 39 && src.poll(&mut out, Duration::from_millis(500)).unwrap() {
+            got += 1;
+        }
+        got
+    });
+    assert_eq!(got, 39);
+    assert_eq!(n, 0);
+}
+
+#[test]
+fn replay_sources_allocate_nothing_per_frame() {
+    use fitmirror::hw::replay::{
+        NeutralColour, ReplayColour, ReplayOptions, ReplaySkeleton, TrackReplayOptions,
+    };
+    use fitmirror::hw::{ColourSource, SkeletonFrame, SkeletonSource};
+    use fitmirror::imaging::RgbaImage;
+    use fitmirror::skeleton::{Skeleton, Track};
+    use std::time::Duration;
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::create_dir(dir.path().join("frames")).unwrap();
+    for i in 0..3u8 {
+        image::RgbImage::from_pixel(8, 6, image::Rgb([i, 2, 3]))
+            .save(dir.path().join(format!("frames/{i:06}.png")))
+            .unwrap();
+    }
+    let opts = ReplayOptions {
+        paced: false,
+        looping: true,
+        ..ReplayOptions::default()
+    };
+    let mut colour = ReplayColour::open(dir.path(), opts.clone()).unwrap();
+    let mut neutral = NeutralColour::grey(8, 6, opts).unwrap();
+    let mut track = Track::default();
+    for i in 0..5 {
+        track.push(0, Skeleton::tracked(i as f64 * 33.3, [[0.1, 0.2, 2.0]; 20]));
+    }
+    let mut skel = ReplaySkeleton::from_track(
+        track,
+        std::path::Path::new("mem"),
+        TrackReplayOptions {
+            paced: false,
+            looping: true,
+            ..TrackReplayOptions::default()
+        },
+    )
+    .unwrap();
+    let mut img = RgbaImage::new(8, 6);
+    let mut f = SkeletonFrame::default();
+    colour.next_frame(&mut img, Duration::ZERO).unwrap();
+    let (_, n) = count_allocs(|| {
+        for _ in 0..10 {
+            colour
+                .next_frame(&mut img, Duration::ZERO)
+                .unwrap()
+                .unwrap();
+            neutral
+                .next_frame(&mut img, Duration::ZERO)
+                .unwrap()
+                .unwrap();
+            assert!(skel.poll(&mut f, Duration::ZERO).unwrap());
+        }
+    });
+    assert_eq!(n, 0);
+}

@@ -10,6 +10,10 @@
 
 use std::time::Duration;
 
+pub mod convert;
+pub mod replay;
+pub mod udp;
+
 use crate::imaging::RgbaImage;
 use crate::imaging::pixfmt::FrameLayout;
 use crate::skeleton::Skeleton;
@@ -39,6 +43,14 @@ pub enum DeviceError {
     NotBuilt {
         device: String,
         reason: &'static str,
+    },
+    /// The device (or recording) delivered data that could not be used.
+    #[error("{device}: {what}")]
+    Data {
+        device: String,
+        what: &'static str,
+        #[source]
+        source: Box<dyn std::error::Error + Send + Sync>,
     },
 }
 

@@ -1,0 +1,852 @@
+//! Network skeleton feed: a UDP listener that takes skeletons from another
+//! process (a body tracker on the same box, or a tracking PC on the store
+//! network) and implements [`SkeletonSource`] (rig B of the design).
+//!
+//! Owns: the wire formats (the little-endian binary datagram and the JSON
+//! lines alternative, both specified in `docs/skeleton-datagram.md`), their
+//! strict validation, per-sender sequence tracking and the counters of
+//! dropped datagrams by reason.
+//!
+//! Invariants: the listener binds 127.0.0.1 unless the options name another
+//! address; every datagram is fully validated before any of it reaches the
+//! caller (length, magic, version, flags, body count, finite and plausible
+//! coordinates, joint states, unique body ids, a sequence number above the
+//! sender's last); a rejected datagram is counted under its
+//! [`RejectReason`] and dropped, and a warning is logged at most once per
+//! [`LOG_INTERVAL`]. After [`UdpSkeletonSource::bind`] the receive path
+//! allocates nothing for valid binary or JSON datagrams (the receive buffer,
+//! the sender table and the counters are fixed-size); rejected JSON
+//! allocates serde_json's error value, and the rate-limited log line may
+//! allocate in the subscriber.
+//!
+//! Must never: panic on any datagram, block longer than the caller's
+//! timeout (plus scheduling), or let a NaN or an out-of-range joint through.
+
+use std::net::{Ipv4Addr, SocketAddr, SocketAddrV4, UdpSocket};
+use std::time::{Duration, Instant};
+
+use super::{Body, DeviceError, MAX_BODIES, SkeletonFrame, SkeletonSource};
+use crate::skeleton::{JOINT_COUNT, JointState, Skeleton};
+
+/// First four bytes of a binary skeleton datagram.
+pub const MAGIC: [u8; 4] = *b"FMSK";
+/// The binary (and JSON) format version this build reads and writes.
+pub const VERSION: u16 = 1;
+/// Bytes before the first body: magic, version, count, flags, sequence, timestamp.
+pub const HEADER_LEN: usize = 24;
+/// Bytes of one joint: x, y, z as f32 and the state as u8.
+pub const JOINT_LEN: usize = 13;
+/// Bytes of one body: the u32 id and 20 joints.
+pub const BODY_LEN: usize = 4 + JOINT_COUNT * JOINT_LEN;
+/// Largest valid binary datagram (6 bodies).
+pub const MAX_BINARY_LEN: usize = HEADER_LEN + MAX_BODIES * BODY_LEN;
+/// Largest accepted JSON datagram.
+pub const MAX_JSON_LEN: usize = 32 * 1024;
+/// Largest UDP payload: the receive buffer's size, so no datagram is cut
+/// silently and oversized ones are recognised.
+const RECV_BUF_LEN: usize = 65_536;
+/// Plausible |x| and |y| of a joint, metres (the Kinect sees at most about
+/// 4 m sideways at its 4 m range; 10 m leaves room for other trackers).
+pub const MAX_ABS_XY_M: f32 = 10.0;
+/// Plausible depth of a joint, metres (0 = not measured).
+pub const MAX_Z_M: f32 = 12.0;
+/// Senders whose sequence numbers are tracked at once; the longest silent
+/// one is forgotten when a new one arrives.
+pub const MAX_SENDERS: usize = 8;
+/// A sender silent this long may restart its sequence from any value
+/// (a restarted tracker counts from 0 again).
+pub const SENDER_RESET_AFTER: Duration = Duration::from_secs(5);
+/// At most one warning about dropped datagrams per this interval.
+pub const LOG_INTERVAL: Duration = Duration::from_secs(60);
+/// Default listening address: loopback only.
+pub const DEFAULT_BIND: SocketAddr = SocketAddr::V4(SocketAddrV4::new(Ipv4Addr::LOCALHOST, 7150));
+
+/// Why a datagram was dropped.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum RejectReason {
+    /// Shorter than the binary header (and not JSON).
+    TooShort,
+    /// Longer than [`MAX_BINARY_LEN`] (binary) or [`MAX_JSON_LEN`] (JSON).
+    Oversized,
+    /// Length does not match the body count.
+    BadLength,
+    /// Neither the binary magic nor a JSON object.
+    BadMagic,
+    /// A version this build does not read.
+    BadVersion,
+    /// Reserved flag bits set.
+    BadFlags,
+    /// More than [`MAX_BODIES`] bodies.
+    TooManyBodies,
+    /// A NaN or infinite coordinate.
+    NonFinite,
+    /// A coordinate outside the plausible range.
+    OutOfRange,
+    /// A joint state other than 0, 1, 2.
+    BadJointState,
+    /// Two bodies with the same id.
+    DuplicateId,
+    /// A sequence number not above the sender's last (replayed or old).
+    StaleSequence,
+    /// Malformed JSON or JSON of the wrong shape.
+    BadJson,
+}
+
+impl RejectReason {
+    /// Every reason, in counter order.
+    pub const ALL: [RejectReason; 13] = [
+        RejectReason::TooShort,
+        RejectReason::Oversized,
+        RejectReason::BadLength,
+        RejectReason::BadMagic,
+        RejectReason::BadVersion,
+        RejectReason::BadFlags,
+        RejectReason::TooManyBodies,
+        RejectReason::NonFinite,
+        RejectReason::OutOfRange,
+        RejectReason::BadJointState,
+        RejectReason::DuplicateId,
+        RejectReason::StaleSequence,
+        RejectReason::BadJson,
+    ];
+
+    /// A short snake_case name for logs and stats.
+    pub const fn name(self) -> &'static str {
+        match self {
+            RejectReason::TooShort => "too_short",
+            RejectReason::Oversized => "oversized",
+            RejectReason::BadLength => "bad_length",
+            RejectReason::BadMagic => "bad_magic",
+            RejectReason::BadVersion => "bad_version",
+            RejectReason::BadFlags => "bad_flags",
+            RejectReason::TooManyBodies => "too_many_bodies",
+            RejectReason::NonFinite => "non_finite",
+            RejectReason::OutOfRange => "out_of_range",
+            RejectReason::BadJointState => "bad_joint_state",
+            RejectReason::DuplicateId => "duplicate_id",
+            RejectReason::StaleSequence => "stale_sequence",
+            RejectReason::BadJson => "bad_json",
+        }
+    }
+
+    const fn index(self) -> usize {
+        self as usize
+    }
+}
+
+/// Counters of a listener since it was bound.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct UdpStats {
+    /// Datagrams received (a JSON datagram with several lines counts once).
+    pub datagrams: u64,
+    /// Frames accepted and handed to the caller.
+    pub accepted: u64,
+    rejected: [u64; RejectReason::ALL.len()],
+}
+
+impl UdpStats {
+    /// Frames dropped for `reason`.
+    pub fn rejected(&self, reason: RejectReason) -> u64 {
+        self.rejected[reason.index()]
+    }
+
+    /// Frames dropped for any reason.
+    pub fn total_rejected(&self) -> u64 {
+        self.rejected.iter().sum()
+    }
+}
+
+/// Options of the UDP listener.
+#[derive(Clone, Debug, PartialEq, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct UdpOptions {
+    /// Address to listen on; anything but loopback is an explicit choice.
+    pub bind: SocketAddr,
+    /// Accept JSON lines as well as binary datagrams.
+    pub accept_json: bool,
+}
+
+impl Default for UdpOptions {
+    fn default() -> Self {
+        UdpOptions {
+            bind: DEFAULT_BIND,
+            accept_json: true,
+        }
+    }
+}
+
+impl UdpOptions {
+    /// Checks the values; the message names the bad field.
+    pub fn validate(&self) -> Result<(), String> {
+        if self.bind.ip().is_multicast() {
+            return Err(format!(
+                "bind = {}: multicast addresses are not supported",
+                self.bind
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// A frame as decoded from the wire, before the sequence check.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct WireFrame {
+    pub seq: u64,
+    pub t_us: u64,
+    pub frame: SkeletonFrame,
+}
+
+#[derive(Clone, Copy, Debug)]
+struct Sender {
+    addr: SocketAddr,
+    last_seq: u64,
+    last_seen: Instant,
+}
+
+/// Listens for skeleton datagrams on a UDP socket.
+pub struct UdpSkeletonSource {
+    socket: UdpSocket,
+    local: SocketAddr,
+    opts: UdpOptions,
+    buf: Box<[u8]>,
+    /// Unprocessed JSON lines of the last datagram: byte range and sender.
+    pending: Option<(usize, usize, SocketAddr)>,
+    senders: [Option<Sender>; MAX_SENDERS],
+    stats: UdpStats,
+    nonblocking: bool,
+    last_log: Option<Instant>,
+    rejected_since_log: u64,
+}
+
+impl UdpSkeletonSource {
+    /// Binds the socket.
+    pub fn bind(opts: UdpOptions) -> Result<Self, DeviceError> {
+        let device = || format!("udp {}", opts.bind);
+        opts.validate().map_err(|reason| DeviceError::Unsupported {
+            device: device(),
+            reason,
+        })?;
+        let socket = UdpSocket::bind(opts.bind).map_err(|source| DeviceError::Io {
+            device: device(),
+            call: "bind",
+            source,
+        })?;
+        let local = socket.local_addr().map_err(|source| DeviceError::Io {
+            device: device(),
+            call: "getsockname",
+            source,
+        })?;
+        if !local.ip().is_loopback() {
+            tracing::info!(%local, "skeleton feed listening beyond loopback");
+        }
+        Ok(UdpSkeletonSource {
+            socket,
+            local,
+            opts,
+            buf: vec![0u8; RECV_BUF_LEN].into_boxed_slice(),
+            pending: None,
+            senders: [None; MAX_SENDERS],
+            stats: UdpStats::default(),
+            nonblocking: false,
+            last_log: None,
+            rejected_since_log: 0,
+        })
+    }
+
+    /// The address actually bound (port 0 in the options picks a free one).
+    pub fn local_addr(&self) -> SocketAddr {
+        self.local
+    }
+
+    /// Counters since `bind`.
+    pub fn stats(&self) -> UdpStats {
+        self.stats
+    }
+
+    fn io_err(&self, call: &'static str, source: std::io::Error) -> DeviceError {
+        DeviceError::Io {
+            device: format!("udp {}", self.local),
+            call,
+            source,
+        }
+    }
+
+    fn set_wait(&mut self, wait: Duration) -> Result<(), DeviceError> {
+        if wait.is_zero() {
+            if !self.nonblocking {
+                self.socket
+                    .set_nonblocking(true)
+                    .map_err(|e| self.io_err("fcntl(O_NONBLOCK)", e))?;
+                self.nonblocking = true;
+            }
+        } else {
+            if self.nonblocking {
+                self.socket
+                    .set_nonblocking(false)
+                    .map_err(|e| self.io_err("fcntl(O_NONBLOCK)", e))?;
+                self.nonblocking = false;
+            }
+            self.socket
+                .set_read_timeout(Some(wait))
+                .map_err(|e| self.io_err("setsockopt(SO_RCVTIMEO)", e))?;
+        }
+        Ok(())
+    }
+
+    fn reject(&mut self, reason: RejectReason, from: SocketAddr) {
+        self.stats.rejected[reason.index()] += 1;
+        self.rejected_since_log += 1;
+        let now = Instant::now();
+        if self
+            .last_log
+            .is_none_or(|t| now.duration_since(t) >= LOG_INTERVAL)
+        {
+            tracing::warn!(
+                reason = reason.name(),
+                %from,
+                dropped = self.rejected_since_log,
+                total_dropped = self.stats.total_rejected(),
+                "dropping invalid skeleton datagrams (logged at most once a minute)"
+            );
+            self.last_log = Some(now);
+            self.rejected_since_log = 0;
+        }
+    }
+
+    /// Checks the sequence of `from` and records it when it is new.
+    fn accept_sequence(&mut self, from: SocketAddr, seq: u64) -> bool {
+        let now = Instant::now();
+        if let Some(s) = self.senders.iter_mut().flatten().find(|s| s.addr == from) {
+            let restarted = now.duration_since(s.last_seen) >= SENDER_RESET_AFTER;
+            if seq <= s.last_seq && !restarted {
+                return false;
+            }
+            s.last_seq = seq;
+            s.last_seen = now;
+            return true;
+        }
+        let slot = match self.senders.iter().position(Option::is_none) {
+            Some(i) => i,
+            None => self
+                .senders
+                .iter()
+                .enumerate()
+                .min_by_key(|(_, s)| s.map(|s| s.last_seen))
+                .map(|(i, _)| i)
+                .unwrap_or(0),
+        };
+        self.senders[slot] = Some(Sender {
+            addr: from,
+            last_seq: seq,
+            last_seen: now,
+        });
+        true
+    }
+
+    /// Validates one frame's sequence and copies it out; false when stale.
+    fn deliver(&mut self, from: SocketAddr, w: &WireFrame, out: &mut SkeletonFrame) -> bool {
+        if !self.accept_sequence(from, w.seq) {
+            self.reject(RejectReason::StaleSequence, from);
+            return false;
+        }
+        *out = w.frame;
+        self.stats.accepted += 1;
+        true
+    }
+
+    /// Processes the next pending JSON line; `Some(true)` when it produced a frame.
+    fn next_pending_line(&mut self, out: &mut SkeletonFrame) -> Option<bool> {
+        let (start, end, from) = self.pending?;
+        let rest = &self.buf[start..end];
+        let (line_end, next) = match rest.iter().position(|&b| b == b'\n') {
+            Some(i) => (start + i, start + i + 1),
+            None => (end, end),
+        };
+        self.pending = (next < end).then_some((next, end, from));
+        let line = &self.buf[start..line_end];
+        if line.iter().all(u8::is_ascii_whitespace) {
+            return Some(false);
+        }
+        match decode_json(line) {
+            Ok(w) => Some(self.deliver(from, &w, out)),
+            Err(r) => {
+                self.reject(r, from);
+                Some(false)
+            }
+        }
+    }
+}
+
+impl SkeletonSource for UdpSkeletonSource {
+    fn poll(&mut self, out: &mut SkeletonFrame, timeout: Duration) -> Result<bool, DeviceError> {
+        let deadline = Instant::now() + timeout;
+        loop {
+            while self.pending.is_some() {
+                if self.next_pending_line(out) == Some(true) {
+                    return Ok(true);
+                }
+            }
+            let wait = deadline.saturating_duration_since(Instant::now());
+            self.set_wait(wait)?;
+            let (n, from) = match self.socket.recv_from(&mut self.buf) {
+                Ok(r) => r,
+                Err(e)
+                    if matches!(
+                        e.kind(),
+                        std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+                    ) =>
+                {
+                    return Ok(false);
+                }
+                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
+                // A previous send to an unreachable port can surface here on
+                // some systems; it says nothing about incoming data.
+                Err(e) if e.kind() == std::io::ErrorKind::ConnectionRefused => continue,
+                Err(e) => return Err(self.io_err("recvfrom", e)),
+            };
+            self.stats.datagrams += 1;
+            let data = &self.buf[..n];
+            if self.opts.accept_json && is_json(data) {
+                if n > MAX_JSON_LEN {
+                    self.reject(RejectReason::Oversized, from);
+                } else {
+                    self.pending = Some((0, n, from));
+                }
+            } else {
+                match decode_binary(data) {
+                    Ok(w) => {
+                        if self.deliver(from, &w, out) {
+                            return Ok(true);
+                        }
+                    }
+                    Err(r) => self.reject(r, from),
+                }
+            }
+            if self.pending.is_none() && Instant::now() >= deadline {
+                return Ok(false);
+            }
+        }
+    }
+
+    fn describe(&self) -> String {
+        format!(
+            "udp skeleton feed on {}{}",
+            self.local,
+            if self.opts.accept_json {
+                " (binary + JSON)"
+            } else {
+                " (binary)"
+            }
+        )
+    }
+}
+
+fn is_json(data: &[u8]) -> bool {
+    data.iter()
+        .find(|b| !b.is_ascii_whitespace())
+        .is_some_and(|&b| b == b'{')
+}
+
+fn check_joint(p: [f32; 3]) -> Result<(), RejectReason> {
+    if !p.iter().all(|v| v.is_finite()) {
+        return Err(RejectReason::NonFinite);
+    }
+    if p[0].abs() > MAX_ABS_XY_M || p[1].abs() > MAX_ABS_XY_M || !(0.0..=MAX_Z_M).contains(&p[2]) {
+        return Err(RejectReason::OutOfRange);
+    }
+    Ok(())
+}
+
+fn check_unique_ids(frame: &SkeletonFrame) -> Result<(), RejectReason> {
+    let b = frame.bodies();
+    for i in 0..b.len() {
+        if b[..i].iter().any(|o| o.id == b[i].id) {
+            return Err(RejectReason::DuplicateId);
+        }
+    }
+    Ok(())
+}
+
+fn rd_u32(d: &[u8], at: usize) -> u32 {
+    u32::from_le_bytes([d[at], d[at + 1], d[at + 2], d[at + 3]])
+}
+
+fn rd_u64(d: &[u8], at: usize) -> u64 {
+    let mut b = [0u8; 8];
+    b.copy_from_slice(&d[at..at + 8]);
+    u64::from_le_bytes(b)
+}
+
+/// Decodes and validates one binary datagram (everything but the sequence check).
+pub fn decode_binary(d: &[u8]) -> Result<WireFrame, RejectReason> {
+    if d.len() > MAX_BINARY_LEN {
+        return Err(RejectReason::Oversized);
+    }
+    if d.len() < HEADER_LEN {
+        return Err(RejectReason::TooShort);
+    }
+    if d[..4] != MAGIC {
+        return Err(RejectReason::BadMagic);
+    }
+    if u16::from_le_bytes([d[4], d[5]]) != VERSION {
+        return Err(RejectReason::BadVersion);
+    }
+    let count = d[6] as usize;
+    if d[7] != 0 {
+        return Err(RejectReason::BadFlags);
+    }
+    if count > MAX_BODIES {
+        return Err(RejectReason::TooManyBodies);
+    }
+    if d.len() != HEADER_LEN + count * BODY_LEN {
+        return Err(RejectReason::BadLength);
+    }
+    let seq = rd_u64(d, 8);
+    let t_us = rd_u64(d, 16);
+    let t_ms = t_us as f64 / 1000.0;
+    let mut frame = SkeletonFrame {
+        t_ms,
+        seq,
+        ..SkeletonFrame::default()
+    };
+    for b in 0..count {
+        let at = HEADER_LEN + b * BODY_LEN;
+        let id = rd_u32(d, at);
+        let mut s = Skeleton {
+            t_ms,
+            ..Skeleton::default()
+        };
+        for j in 0..JOINT_COUNT {
+            let o = at + 4 + j * JOINT_LEN;
+            let p = [
+                f32::from_bits(rd_u32(d, o)),
+                f32::from_bits(rd_u32(d, o + 4)),
+                f32::from_bits(rd_u32(d, o + 8)),
+            ];
+            check_joint(p)?;
+            s.joints[j] = p;
+            s.states[j] = JointState::from_u8(d[o + 12]).ok_or(RejectReason::BadJointState)?;
+        }
+        frame.push(Body { id, skeleton: s });
+    }
+    check_unique_ids(&frame)?;
+    Ok(WireFrame { seq, t_us, frame })
+}
+
+/// Encoding a frame failed.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum EncodeError {
+    #[error("output buffer holds {got} bytes, the datagram needs {needed}")]
+    BufferTooSmall { needed: usize, got: usize },
+}
+
+/// Writes the binary datagram of `frame` (its bodies, `seq`, `t_us`) into
+/// `out` and returns its length. Allocates nothing.
+pub fn encode_binary(
+    frame: &SkeletonFrame,
+    seq: u64,
+    t_us: u64,
+    out: &mut [u8],
+) -> Result<usize, EncodeError> {
+    let bodies = frame.bodies();
+    let needed = HEADER_LEN + bodies.len() * BODY_LEN;
+    if out.len() < needed {
+        return Err(EncodeError::BufferTooSmall {
+            needed,
+            got: out.len(),
+        });
+    }
+    out[..4].copy_from_slice(&MAGIC);
+    out[4..6].copy_from_slice(&VERSION.to_le_bytes());
+    out[6] = bodies.len() as u8;
+    out[7] = 0;
+    out[8..16].copy_from_slice(&seq.to_le_bytes());
+    out[16..24].copy_from_slice(&t_us.to_le_bytes());
+    for (b, body) in bodies.iter().enumerate() {
+        let at = HEADER_LEN + b * BODY_LEN;
+        out[at..at + 4].copy_from_slice(&body.id.to_le_bytes());
+        for j in 0..JOINT_COUNT {
+            let o = at + 4 + j * JOINT_LEN;
+            let p = body.skeleton.joints[j];
+            out[o..o + 4].copy_from_slice(&p[0].to_le_bytes());
+            out[o + 4..o + 8].copy_from_slice(&p[1].to_le_bytes());
+            out[o + 8..o + 12].copy_from_slice(&p[2].to_le_bytes());
+            out[o + 12] = body.skeleton.states[j] as u8;
+        }
+    }
+    Ok(needed)
+}
+
+/// Appends the JSON line of `frame` (with the trailing newline) to `out`.
+pub fn encode_json(frame: &SkeletonFrame, seq: u64, t_us: u64, out: &mut String) {
+    use std::fmt::Write as _;
+    let _ = write!(
+        out,
+        "{{\"v\":{VERSION},\"seq\":{seq},\"t_us\":{t_us},\"bodies\":["
+    );
+    for (b, body) in frame.bodies().iter().enumerate() {
+        if b > 0 {
+            out.push(',');
+        }
+        let _ = write!(out, "{{\"id\":{},\"joints\":[", body.id);
+        for j in 0..JOINT_COUNT {
+            if j > 0 {
+                out.push(',');
+            }
+            let p = body.skeleton.joints[j];
+            let _ = write!(
+                out,
+                "[{},{},{},{}]",
+                p[0], p[1], p[2], body.skeleton.states[j] as u8
+            );
+        }
+        out.push_str("]}");
+    }
+    out.push_str("]}\n");
+}
+
+#[derive(serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct JsonFrame {
+    v: u16,
+    seq: u64,
+    t_us: u64,
+    bodies: JsonBodies,
+}
+
+#[derive(serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct JsonBody {
+    id: u32,
+    joints: [[f64; 4]; JOINT_COUNT],
+}
+
+/// Up to [`MAX_BODIES`] bodies, deserialised without allocating.
+struct JsonBodies {
+    count: usize,
+    bodies: [Option<JsonBody>; MAX_BODIES],
+}
+
+impl<'de> serde::Deserialize<'de> for JsonBodies {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct V;
+        impl<'de> serde::de::Visitor<'de> for V {
+            type Value = JsonBodies;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                write!(f, "an array of at most {MAX_BODIES} bodies")
+            }
+            fn visit_seq<A: serde::de::SeqAccess<'de>>(
+                self,
+                mut a: A,
+            ) -> Result<JsonBodies, A::Error> {
+                let mut out = JsonBodies {
+                    count: 0,
+                    bodies: Default::default(),
+                };
+                while let Some(b) = a.next_element::<JsonBody>()? {
+                    if out.count == MAX_BODIES {
+                        return Err(serde::de::Error::invalid_length(out.count + 1, &self));
+                    }
+                    out.bodies[out.count] = Some(b);
+                    out.count += 1;
+                }
+                Ok(out)
+            }
+        }
+        d.deserialize_seq(V)
+    }
+}
+
+/// Decodes and validates one JSON line (everything but the sequence check).
+pub fn decode_json(line: &[u8]) -> Result<WireFrame, RejectReason> {
+    if line.len() > MAX_JSON_LEN {
+        return Err(RejectReason::Oversized);
+    }
+    let j: JsonFrame = serde_json::from_slice(line).map_err(|_| RejectReason::BadJson)?;
+    if j.v != VERSION {
+        return Err(RejectReason::BadVersion);
+    }
+    let t_ms = j.t_us as f64 / 1000.0;
+    let mut frame = SkeletonFrame {
+        t_ms,
+        seq: j.seq,
+        ..SkeletonFrame::default()
+    };
+    for b in j.bodies.bodies.iter().take(j.bodies.count).flatten() {
+        let mut s = Skeleton {
+            t_ms,
+            ..Skeleton::default()
+        };
+        for (k, jt) in b.joints.iter().enumerate() {
+            let p = [jt[0] as f32, jt[1] as f32, jt[2] as f32];
+            check_joint(p)?;
+            s.joints[k] = p;
+            let st = jt[3];
+            if st.fract() != 0.0 || !(0.0..=2.0).contains(&st) {
+                return Err(RejectReason::BadJointState);
+            }
+            s.states[k] = JointState::from_u8(st as u8).ok_or(RejectReason::BadJointState)?;
+        }
+        frame.push(Body {
+            id: b.id,
+            skeleton: s,
+        });
+    }
+    check_unique_ids(&frame)?;
+    Ok(WireFrame {
+        seq: j.seq,
+        t_us: j.t_us,
+        frame,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn frame(bodies: &[u32]) -> SkeletonFrame {
+        let mut f = SkeletonFrame::default();
+        for &id in bodies {
+            let mut joints = [[0.0f32; 3]; JOINT_COUNT];
+            for (j, p) in joints.iter_mut().enumerate() {
+                *p = [
+                    j as f32 * 0.01 - 0.1,
+                    0.5 - j as f32 * 0.05,
+                    2.0 + id as f32 * 0.1,
+                ];
+            }
+            let mut s = Skeleton::tracked(0.0, joints);
+            s.states[3] = JointState::Inferred;
+            f.push(Body { id, skeleton: s });
+        }
+        f
+    }
+
+    #[test]
+    fn binary_layout_is_as_documented() {
+        assert_eq!(BODY_LEN, 264);
+        assert_eq!(MAX_BINARY_LEN, 1608);
+        let f = frame(&[7]);
+        let mut buf = [0u8; MAX_BINARY_LEN];
+        let n = encode_binary(&f, 0x0102, 0x0A0B, &mut buf).unwrap();
+        assert_eq!(n, 24 + 264);
+        assert_eq!(&buf[..8], b"FMSK\x01\x00\x01\x00");
+        assert_eq!(buf[8..16], [0x02, 0x01, 0, 0, 0, 0, 0, 0]);
+        assert_eq!(buf[16..24], [0x0B, 0x0A, 0, 0, 0, 0, 0, 0]);
+        assert_eq!(buf[24..28], [7, 0, 0, 0]);
+        // Joint 0 x = -0.1 as f32 LE, then its state 2 at offset 24+4+12.
+        assert_eq!(buf[28..32], (-0.1f32).to_le_bytes());
+        assert_eq!(buf[40], 2);
+        // Joint 3 (Head) is inferred.
+        assert_eq!(buf[28 + 3 * 13 + 12], 1);
+        let w = decode_binary(&buf[..n]).unwrap();
+        assert_eq!((w.seq, w.t_us), (0x0102, 0x0A0B));
+        assert_eq!(
+            w.frame.bodies()[0].skeleton.joints,
+            f.bodies()[0].skeleton.joints
+        );
+        assert_eq!(
+            w.frame.bodies()[0].skeleton.states,
+            f.bodies()[0].skeleton.states
+        );
+    }
+
+    #[test]
+    fn binary_validation_names_each_fault() {
+        let mut buf = [0u8; MAX_BINARY_LEN];
+        let n = encode_binary(&frame(&[1, 2]), 5, 0, &mut buf).unwrap();
+        let good = buf[..n].to_vec();
+        let with = |f: &dyn Fn(&mut Vec<u8>)| {
+            let mut d = good.clone();
+            f(&mut d);
+            decode_binary(&d).unwrap_err()
+        };
+        assert_eq!(with(&|d| d.truncate(10)), RejectReason::TooShort);
+        assert_eq!(with(&|d| d.truncate(n - 1)), RejectReason::BadLength);
+        assert_eq!(
+            with(&|d| d.resize(MAX_BINARY_LEN + 1, 0)),
+            RejectReason::Oversized
+        );
+        assert_eq!(with(&|d| d[0] = b'X'), RejectReason::BadMagic);
+        assert_eq!(with(&|d| d[4] = 2), RejectReason::BadVersion);
+        assert_eq!(with(&|d| d[7] = 1), RejectReason::BadFlags);
+        assert_eq!(with(&|d| d[6] = 7), RejectReason::TooManyBodies);
+        assert_eq!(with(&|d| d[6] = 3), RejectReason::BadLength);
+        let x = HEADER_LEN + 4;
+        assert_eq!(
+            with(&|d| d[x..x + 4].copy_from_slice(&f32::NAN.to_le_bytes())),
+            RejectReason::NonFinite
+        );
+        assert_eq!(
+            with(&|d| d[x..x + 4].copy_from_slice(&11.0f32.to_le_bytes())),
+            RejectReason::OutOfRange
+        );
+        assert_eq!(
+            with(&|d| d[x + 8..x + 12].copy_from_slice(&(-0.5f32).to_le_bytes())),
+            RejectReason::OutOfRange
+        );
+        assert_eq!(with(&|d| d[x + 12] = 3), RejectReason::BadJointState);
+        let second = HEADER_LEN + BODY_LEN;
+        assert_eq!(with(&|d| d[second] = 1), RejectReason::DuplicateId);
+    }
+
+    #[test]
+    fn json_round_trips_and_is_strict() {
+        let f = frame(&[3, 4]);
+        let mut s = String::new();
+        encode_json(&f, 9, 1500, &mut s);
+        assert!(s.ends_with('\n'));
+        let w = decode_json(s.trim_end().as_bytes()).unwrap();
+        assert_eq!((w.seq, w.t_us, w.frame.count), (9, 1500, 2));
+        assert_eq!(w.frame.t_ms, 1.5);
+        assert_eq!(w.frame.bodies()[1].id, 4);
+        assert_eq!(
+            w.frame.bodies()[1].skeleton.joints,
+            f.bodies()[1].skeleton.joints
+        );
+        let bad_v = s.replacen("\"v\":1", "\"v\":2", 1);
+        assert_eq!(
+            decode_json(bad_v.as_bytes()).unwrap_err(),
+            RejectReason::BadVersion
+        );
+        let extra = s.replacen("\"seq\"", "\"x\":1,\"seq\"", 1);
+        assert_eq!(
+            decode_json(extra.as_bytes()).unwrap_err(),
+            RejectReason::BadJson
+        );
+        let state = s.replacen(",2]", ",2.5]", 1);
+        assert_eq!(
+            decode_json(state.as_bytes()).unwrap_err(),
+            RejectReason::BadJointState
+        );
+        let far = s.replacen("[-0.1,", "[-20,", 1);
+        assert_eq!(
+            decode_json(far.as_bytes()).unwrap_err(),
+            RejectReason::OutOfRange
+        );
+        let six = frame(&[1, 2, 3, 4, 5, 6]);
+        let mut s6 = String::new();
+        encode_json(&six, 1, 1, &mut s6);
+        assert_eq!(decode_json(s6.as_bytes()).unwrap().frame.count, 6);
+        let body6 = &s6[s6.find("{\"id\":6").unwrap()..s6.len() - "]}\n".len()];
+        let body7 = body6.replacen("\"id\":6", "\"id\":7", 1);
+        let s7 = format!("{},{}]}}\n", &s6[..s6.len() - "]}\n".len()], body7);
+        assert!(serde_json::from_str::<serde_json::Value>(&s7).is_ok());
+        assert_eq!(
+            decode_json(s7.as_bytes()).unwrap_err(),
+            RejectReason::BadJson
+        );
+    }
+
+    #[test]
+    fn stats_count_by_reason() {
+        let mut st = UdpStats::default();
+        st.rejected[RejectReason::BadJson.index()] += 2;
+        st.rejected[RejectReason::TooShort.index()] += 1;
+        assert_eq!(st.rejected(RejectReason::BadJson), 2);
+        assert_eq!(st.total_rejected(), 3);
+        for (i, r) in RejectReason::ALL.iter().enumerate() {
+            assert_eq!(r.index(), i);
+        }
+    }
+}

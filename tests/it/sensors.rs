@@ -1,0 +1,129 @@
+//! Sensor layer: UDP skeleton feed over a real loopback socket, replay
+//! sources, recording, the device doctor and the Kinect control encoding.
+
+use std::net::UdpSocket;
+use std::time::Duration;
+
+use fitmirror::hw::udp::{self, MAX_BINARY_LEN, RejectReason, UdpOptions, UdpSkeletonSource};
+use fitmirror::hw::{Body, SkeletonFrame, SkeletonSource};
+use fitmirror::skeleton::{JOINT_COUNT, Skeleton};
+
+fn body_frame(id: u32, x: f32) -> SkeletonFrame {
+    let mut joints = [[0.0f32; 3]; JOINT_COUNT];
+    for (j, p) in joints.iter_mut().enumerate() {
+        *p = [x + j as f32 * 0.01, 1.0 - j as f32 * 0.05, 2.5];
+    }
+    let mut f = SkeletonFrame::default();
+    f.push(Body {
+        id,
+        skeleton: Skeleton::tracked(0.0, joints),
+    });
+    f
+}
+
+fn binary(f: &SkeletonFrame, seq: u64) -> Vec<u8> {
+    let mut buf = [0u8; MAX_BINARY_LEN];
+    let n = udp::encode_binary(f, seq, seq * 33_333, &mut buf).unwrap();
+    buf[..n].to_vec()
+}
+
+fn loopback_listener() -> UdpSkeletonSource {
+    UdpSkeletonSource::bind(UdpOptions {
+        bind: "127.0.0.1:0".parse().unwrap(),
+        ..UdpOptions::default()
+    })
+    .unwrap()
+}
+
+/// Polls until `want` frames arrived or a poll times out; returns their sequences.
+fn drain(src: &mut UdpSkeletonSource, want: usize) -> Vec<(u64, f32)> {
+    let mut got = Vec::new();
+    let mut f = SkeletonFrame::default();
+    while got.len() < want && src.poll(&mut f, Duration::from_millis(500)).unwrap() {
+        got.push((f.seq, f.bodies()[0].skeleton.joints[0][0]));
+    }
+    got
+}
+
+#[test]
+fn udp_feed_survives_garbage_and_keeps_valid_data_flowing() {
+    let mut src = loopback_listener();
+    assert!(src.local_addr().ip().is_loopback());
+    let to = src.local_addr();
+    let tx = UdpSocket::bind("127.0.0.1:0").unwrap();
+    let send = |d: &[u8]| {
+        tx.send_to(d, to).unwrap();
+    };
+
+    let good1 = binary(&body_frame(1, 0.1), 1);
+    send(&good1);
+    send(b"\x00\x01garbage that is long enough to pass the header length");
+    send(&good1[..good1.len() - 5]); // truncated
+    let mut oversized = good1.clone();
+    oversized.resize(MAX_BINARY_LEN + 100, 0);
+    send(&oversized);
+    let mut nan = binary(&body_frame(1, 0.1), 2);
+    nan[udp::HEADER_LEN + 4..udp::HEADER_LEN + 8].copy_from_slice(&f32::NAN.to_le_bytes());
+    send(&nan);
+    let mut wrong_version = binary(&body_frame(1, 0.1), 2);
+    wrong_version[4] = 9;
+    send(&wrong_version);
+    send(&binary(&body_frame(1, 0.2), 2));
+    send(&good1); // replayed: sequence 1 again
+    send(&binary(&body_frame(1, 0.3), 3));
+    let mut line = String::new();
+    udp::encode_json(&body_frame(1, 0.4), 4, 0, &mut line);
+    send(line.as_bytes());
+    send(b"{\"v\":1,\"seq\":"); // truncated JSON
+    line.clear();
+    udp::encode_json(&body_frame(1, 0.5), 5, 0, &mut line);
+    udp::encode_json(&body_frame(1, 0.6), 6, 0, &mut line);
+    send(line.as_bytes()); // two JSON lines in one datagram
+    send(&[]);
+
+    let got = drain(&mut src, 6);
+    let seqs: Vec<u64> = got.iter().map(|g| g.0).collect();
+    assert_eq!(seqs, [1, 2, 3, 4, 5, 6]);
+    let xs: Vec<f32> = got.iter().map(|g| g.1).collect();
+    assert_eq!(xs, [0.1, 0.2, 0.3, 0.4, 0.5, 0.6]);
+    // Nothing else is waiting: the empty datagram is dropped, then a timeout.
+    let mut f = SkeletonFrame::default();
+    assert!(!src.poll(&mut f, Duration::from_millis(50)).unwrap());
+
+    let st = src.stats();
+    assert_eq!(st.accepted, 6);
+    assert_eq!(st.datagrams, 13);
+    assert_eq!(st.rejected(RejectReason::BadMagic), 1);
+    assert_eq!(st.rejected(RejectReason::BadLength), 1);
+    assert_eq!(st.rejected(RejectReason::Oversized), 1);
+    assert_eq!(st.rejected(RejectReason::NonFinite), 1);
+    assert_eq!(st.rejected(RejectReason::BadVersion), 1);
+    assert_eq!(st.rejected(RejectReason::StaleSequence), 1);
+    assert_eq!(st.rejected(RejectReason::BadJson), 1);
+    assert_eq!(st.rejected(RejectReason::TooShort), 1);
+    assert_eq!(st.total_rejected(), 8);
+}
+
+#[test]
+fn udp_sequences_are_tracked_per_sender() {
+    let mut src = loopback_listener();
+    let to = src.local_addr();
+    let a = UdpSocket::bind("127.0.0.1:0").unwrap();
+    let b = UdpSocket::bind("127.0.0.1:0").unwrap();
+    a.send_to(&binary(&body_frame(1, 0.1), 10), to).unwrap();
+    b.send_to(&binary(&body_frame(2, 0.2), 1), to).unwrap();
+    a.send_to(&binary(&body_frame(1, 0.3), 10), to).unwrap(); // duplicate
+    a.send_to(&binary(&body_frame(1, 0.4), 11), to).unwrap();
+    let got = drain(&mut src, 3);
+    assert_eq!(got.iter().map(|g| g.0).collect::<Vec<_>>(), [10, 1, 11]);
+    assert_eq!(src.stats().rejected(RejectReason::StaleSequence), 1);
+}
+
+#[test]
+fn udp_poll_times_out_without_data() {
+    let mut src = loopback_listener();
+    let mut f = SkeletonFrame::default();
+    assert!(!src.poll(&mut f, Duration::ZERO).unwrap());
+    assert!(!src.poll(&mut f, Duration::from_millis(20)).unwrap());
+    assert_eq!(src.stats().datagrams, 0);
+}
