@@ -2,4 +2,5 @@
 
 mod config;
 mod garment;
+mod sensors;
 mod tracks;
