@@ -12,6 +12,7 @@
 //! files) -> [`studio`] (synthetic captures) and [`hw`] (devices) ->
 //! [`kiosk`] (the daemon) -> [`cli`].
 
+pub mod alloc_count;
 pub mod cli;
 pub mod config;
 pub mod eval;

@@ -3,6 +3,10 @@
 
 use std::process::ExitCode;
 
+#[global_allocator]
+static GLOBAL: fitmirror::alloc_count::CountingAlloc = fitmirror::alloc_count::CountingAlloc;
+
 fn main() -> ExitCode {
+    fitmirror::alloc_count::mark_installed();
     fitmirror::cli::main()
 }
