@@ -73,3 +73,42 @@ fn holt_filter_allocates_nothing() {
     });
     assert_eq!(n, 0);
 }
+
+#[test]
+fn render_composite_convert_allocate_nothing() {
+    use fitmirror::imaging::convert::{ConvertParams, Converter};
+    use fitmirror::imaging::pixfmt::FrameLayout;
+    use fitmirror::imaging::placement::project_joints;
+    use fitmirror::imaging::synth::{posed_joints, synth_garment};
+    use fitmirror::imaging::{GarmentLayer, GarmentRenderer, RenderParams, RgbaImage, blend};
+    use fitmirror::skeleton::{Extrinsics, Intrinsics, JointState, Skeleton};
+
+    let g = synth_garment(300, 400, [170, 40]);
+    let mut r = GarmentRenderer::new(640, 480, &RenderParams::default());
+    let mut layer = GarmentLayer::new(640, 480);
+    let mut cam = RgbaImage::filled(640, 480, [90, 100, 110, 255]);
+    let layout = FrameLayout::xrgb8888(640, 480);
+    let conv = Converter::new(640, 480, &layout, &ConvertParams::default(), r.level()).unwrap();
+    let mut fb = vec![0u8; layout.frame_bytes()];
+    let skel = Skeleton::tracked(0.0, [[0.05, 0.1, 2.0]; 20]);
+    let states = [JointState::Tracked; 20];
+    let (k, e) = (Intrinsics::default(), Extrinsics::default());
+    let frame = g.frame();
+    let (_, n) = count_allocs(|| {
+        for i in 0..20 {
+            let (uv, st) = project_joints(&skel, &k, &e);
+            std::hint::black_box((uv, st));
+            let shopper = posed_joints(&g.joints_2d, 1.0, [i as f32, 0.0], 0.02 * i as f32);
+            let info = r.render(&frame, &shopper, &states, &mut layer);
+            assert!(info.placed);
+            blend::over(
+                r.level(),
+                &mut cam.view_mut(),
+                &layer.image.view(),
+                layer.bbox,
+            );
+            conv.convert(&cam.view(), &mut fb).unwrap();
+        }
+    });
+    assert_eq!(n, 0);
+}

@@ -5,7 +5,17 @@
 //! alpha, rows tightly packed unless a view says otherwise. Camera frames are
 //! the same layout with alpha 255.
 
+pub mod blend;
 pub mod buffer;
+pub mod convert;
+pub mod mls;
 pub mod pixfmt;
+pub mod placement;
+pub mod render;
+pub mod simd;
+pub mod synth;
+pub mod warp;
 
 pub use buffer::{RgbaImage, RgbaView, RgbaViewMut};
+pub use render::{GarmentLayer, GarmentRenderer, RenderInfo, RenderParams};
+pub use simd::SimdLevel;

@@ -10,7 +10,7 @@ pub mod filter;
 pub mod projection;
 pub mod track;
 
-pub use projection::Intrinsics;
+pub use projection::{Extrinsics, Intrinsics};
 pub use track::{Track, TrackError};
 
 /// Number of joints of a Kinect v1 skeleton.

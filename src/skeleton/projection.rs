@@ -73,6 +73,70 @@ impl Intrinsics {
     }
 }
 
+/// Rigid transform from skeleton-sensor space to colour-camera space:
+/// `p_colour = rotation * p_skeleton + translation_m`. Both spaces use the
+/// skeleton's axis convention (+x towards the sensor's left, +y up, +z away),
+/// so that [`Intrinsics::project`] applies unchanged afterwards. Identity by
+/// default (a colour camera co-located with the skeleton sensor, as the
+/// Kinect's own colour camera to within its factory registration).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Extrinsics {
+    /// Row-major 3x3 rotation matrix.
+    pub rotation: [[f32; 3]; 3],
+    /// Translation in metres, in colour-camera space.
+    pub translation_m: [f32; 3],
+}
+
+impl Default for Extrinsics {
+    fn default() -> Self {
+        Extrinsics {
+            rotation: [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
+            translation_m: [0.0; 3],
+        }
+    }
+}
+
+impl Extrinsics {
+    /// Maps a point from skeleton-sensor space into colour-camera space.
+    #[inline]
+    pub fn apply(&self, p: Vec3) -> Vec3 {
+        let r = &self.rotation;
+        let t = &self.translation_m;
+        [
+            r[0][0] * p[0] + r[0][1] * p[1] + r[0][2] * p[2] + t[0],
+            r[1][0] * p[0] + r[1][1] * p[1] + r[1][2] * p[2] + t[1],
+            r[2][0] * p[0] + r[2][1] * p[1] + r[2][2] * p[2] + t[2],
+        ]
+    }
+
+    /// Checks that the values are finite and the rotation is orthonormal
+    /// (to 1e-3); the message names the bad field.
+    pub fn validate(&self) -> Result<(), String> {
+        let r = &self.rotation;
+        if !r
+            .iter()
+            .flatten()
+            .chain(self.translation_m.iter())
+            .all(|v| v.is_finite())
+        {
+            return Err("extrinsics: rotation and translation_m must be finite".into());
+        }
+        for i in 0..3 {
+            for j in 0..3 {
+                let d: f32 = (0..3).map(|k| r[i][k] * r[j][k]).sum();
+                let want = if i == j { 1.0 } else { 0.0 };
+                if (d - want).abs() > 1e-3 {
+                    return Err(format!(
+                        "extrinsics.rotation: rows {i} and {j} are not orthonormal (dot {d:.4})"
+                    ));
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -89,5 +153,24 @@ mod tests {
         // +x (sensor's left) lands left of centre; +y (up) lands above centre.
         assert!(uv[0] < k.cx && uv[1] > k.cy);
         assert!(k.project([0.0, 0.0, 0.0]).is_none());
+    }
+
+    #[test]
+    fn extrinsics_apply_and_validate() {
+        let e = Extrinsics::default();
+        assert_eq!(e.apply([1.0, 2.0, 3.0]), [1.0, 2.0, 3.0]);
+        assert!(e.validate().is_ok());
+        let t = Extrinsics {
+            rotation: [[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]],
+            translation_m: [0.025, 0.0, 0.0],
+        };
+        assert!(t.validate().is_ok());
+        let q = t.apply([1.0, 0.0, 2.0]);
+        assert!((q[0] - 0.025).abs() < 1e-6 && (q[1] - 1.0).abs() < 1e-6 && q[2] == 2.0);
+        let bad = Extrinsics {
+            rotation: [[2.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
+            ..Extrinsics::default()
+        };
+        assert!(bad.validate().unwrap_err().contains("rotation"));
     }
 }

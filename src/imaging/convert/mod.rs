@@ -1,0 +1,598 @@
+//! Conversion of the composited RGBA frame into the display's framebuffer
+//! layout: any [`FrameLayout`] (byte-aligned 32-bit orders such as XRGB8888,
+//! ARGB8888 and the vfb's R,G,B,A; RGB565 with optional 4x4 ordered dither;
+//! BGR24; any other bitfields at 8/16/24/32 bpp), any stride, rotation by
+//! 0/90/180/270 degrees, horizontal mirroring and scaling from camera size
+//! to screen size (cover, contain or stretch; nearest neighbour).
+//!
+//! Where the mirror flip happens: everything upstream (camera frame,
+//! skeleton projection, placement, warp, composite) works in the camera's
+//! own unmirrored view; the one horizontal flip is applied here, in camera
+//! space before rotation, so that a shopper raising their right hand sees
+//! the hand on the right of the screen whichever way the screen is mounted.
+//! Text drawn on the RGBA frame before conversion must therefore be drawn
+//! pre-mirrored (`super::text` does this when told the converter mirrors).
+//!
+//! Rotation `r` shows the camera image turned clockwise by `r` degrees (a
+//! portrait screen mounted a quarter turn counter-clockwise uses 90).
+//!
+//! Invariant: [`Converter::new`] precomputes the per-row and per-column
+//! source offset tables and the per-channel lookup tables;
+//! [`Converter::convert`] allocates nothing. The scaled/rotated path is a
+//! scalar table gather (the same at every level); the unscaled 0/180 degree
+//! 32-bit path runs a SIMD byte shuffle, bit-identical to scalar.
+
+#[cfg(target_arch = "x86_64")]
+pub mod avx2;
+pub mod scalar;
+#[cfg(target_arch = "x86_64")]
+pub mod sse41;
+
+use serde::Deserialize;
+
+use super::RgbaView;
+use super::pixfmt::{Bitfield, FrameLayout};
+use super::simd::SimdLevel;
+
+/// How camera size maps to screen size.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Fit {
+    /// Fill the screen, cropping the camera image (keeps aspect ratio).
+    #[default]
+    Cover,
+    /// Show the whole camera image, bars of `background` (keeps aspect).
+    Contain,
+    /// Fill the screen exactly, distorting the aspect ratio.
+    Stretch,
+}
+
+/// Conversion settings.
+#[derive(Clone, Copy, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ConvertParams {
+    /// Clockwise rotation of the image on screen, degrees: 0, 90, 180, 270.
+    pub rotation_deg: u16,
+    /// Flip horizontally (a mirror). Default true.
+    pub mirror: bool,
+    /// Camera-to-screen scaling. Default cover.
+    pub fit: Fit,
+    /// Ordered (4x4 Bayer) dither for channels under 8 bits. Default true.
+    pub dither: bool,
+    /// RGB of the bars in contain mode. Default black.
+    pub background: [u8; 3],
+}
+
+impl Default for ConvertParams {
+    fn default() -> Self {
+        ConvertParams {
+            rotation_deg: 0,
+            mirror: true,
+            fit: Fit::Cover,
+            dither: true,
+            background: [0, 0, 0],
+        }
+    }
+}
+
+impl ConvertParams {
+    /// Checks ranges; the message names the bad field.
+    pub fn validate(&self) -> Result<(), String> {
+        if ![0, 90, 180, 270].contains(&self.rotation_deg) {
+            return Err(format!(
+                "display.rotation_deg = {}: must be 0, 90, 180 or 270",
+                self.rotation_deg
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// Why a conversion cannot be set up or run.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum ConvertError {
+    #[error("unsupported framebuffer depth {bits_per_pixel} bpp (need 8, 16, 24 or 32)")]
+    Depth { bits_per_pixel: u32 },
+    #[error(
+        "framebuffer {channel} bitfield offset {offset} length {length} exceeds {bits_per_pixel} bpp"
+    )]
+    Bitfield {
+        channel: &'static str,
+        offset: u32,
+        length: u32,
+        bits_per_pixel: u32,
+    },
+    #[error("framebuffer stride {stride} is smaller than a row ({row} bytes)")]
+    Stride { stride: usize, row: usize },
+    #[error("rotation {0} degrees: must be 0, 90, 180 or 270")]
+    Rotation(u16),
+    #[error("empty size: source {src_w}x{src_h}, screen {dst_w}x{dst_h}")]
+    Empty {
+        src_w: u32,
+        src_h: u32,
+        dst_w: u32,
+        dst_h: u32,
+    },
+    #[error(
+        "source frame is {got_w}x{got_h} (stride {got_stride}), converter built for {want_w}x{want_h}"
+    )]
+    Source {
+        got_w: u32,
+        got_h: u32,
+        got_stride: usize,
+        want_w: u32,
+        want_h: u32,
+    },
+    #[error("destination buffer has {got} bytes, the layout needs {need}")]
+    Destination { got: usize, need: usize },
+}
+
+/// How pixels are packed.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Packing {
+    /// 32 bpp, 8-bit channels at byte offsets: a byte shuffle. `map[j]` is
+    /// the source byte for destination byte `j` (0..=2 for R, G, B) or
+    /// `FILL_*`.
+    Bytes32 { map: [u8; 4] },
+    /// Anything else: per-channel lookup tables.
+    Lut,
+}
+
+/// `Bytes32` destination byte that is 0xFF (the transparency channel: the
+/// screen is opaque).
+const FILL_OPAQUE: u8 = 0xFE;
+/// `Bytes32` destination byte that is 0 (padding, the X of XRGB).
+const FILL_ZERO: u8 = 0xFF;
+
+/// A converter for one source size and one framebuffer layout.
+#[derive(Clone, Debug)]
+pub struct Converter {
+    layout: FrameLayout,
+    params: ConvertParams,
+    level: SimdLevel,
+    src_w: u32,
+    src_h: u32,
+    bytes_pp: usize,
+    packing: Packing,
+    /// Source byte offset contributed by the destination row / column (only
+    /// inside the image area `[dx0, dx1) x [dy0, dy1)`).
+    row_off: Vec<u32>,
+    col_off: Vec<u32>,
+    dx0: u32,
+    dx1: u32,
+    dy0: u32,
+    dy1: u32,
+    /// `Some(reverse)` when every row is a straight (or reversed) unscaled
+    /// copy of one source row.
+    straight: Option<bool>,
+    /// Per channel (R, G, B) 16 dither phases x 256 entries, already shifted
+    /// into place; phase 0 only when not dithering.
+    lut: Vec<u32>,
+    phases: usize,
+    /// Constant bits (transparency = opaque).
+    fixed: u32,
+    /// Packed background value.
+    background: u32,
+    visible: [u32; 4],
+}
+
+/// 4x4 Bayer matrix, values 0..16.
+const BAYER4: [[u32; 4]; 4] = [[0, 8, 2, 10], [12, 4, 14, 6], [3, 11, 1, 9], [15, 7, 13, 5]];
+
+fn quantize(c: u32, len: u32, phase: Option<u32>) -> u32 {
+    let max = (1u32 << len) - 1;
+    match phase {
+        // floor(c * max / 255 + (2b + 1) / 32), b the Bayer value.
+        Some(b) if len < 8 => ((c * max * 32 + (2 * b + 1) * 255) / (255 * 32)).min(max),
+        _ => (c * max + 127) / 255,
+    }
+}
+
+impl Converter {
+    /// Builds a converter from `src_w x src_h` packed RGBA frames into
+    /// `layout`, at `level` (lowered to what the CPU has).
+    pub fn new(
+        src_w: u32,
+        src_h: u32,
+        layout: &FrameLayout,
+        params: &ConvertParams,
+        level: SimdLevel,
+    ) -> Result<Converter, ConvertError> {
+        let bpp = layout.bits_per_pixel;
+        if ![8, 16, 24, 32].contains(&bpp) {
+            return Err(ConvertError::Depth {
+                bits_per_pixel: bpp,
+            });
+        }
+        let fields = [
+            ("red", layout.red),
+            ("green", layout.green),
+            ("blue", layout.blue),
+            ("transp", layout.transp),
+        ];
+        for (name, f) in fields {
+            if f.length > 16 || (f.length > 0 && f.offset + f.length > bpp) {
+                return Err(ConvertError::Bitfield {
+                    channel: name,
+                    offset: f.offset,
+                    length: f.length,
+                    bits_per_pixel: bpp,
+                });
+            }
+        }
+        let bytes_pp = bpp as usize / 8;
+        let row = layout.width as usize * bytes_pp;
+        if layout.stride < row {
+            return Err(ConvertError::Stride {
+                stride: layout.stride,
+                row,
+            });
+        }
+        let rot = params.rotation_deg;
+        if ![0, 90, 180, 270].contains(&rot) {
+            return Err(ConvertError::Rotation(rot));
+        }
+        if src_w == 0 || src_h == 0 || layout.width == 0 || layout.height == 0 {
+            return Err(ConvertError::Empty {
+                src_w,
+                src_h,
+                dst_w: layout.width,
+                dst_h: layout.height,
+            });
+        }
+        let (dw, dh) = (layout.width, layout.height);
+        // Size of the rotated source.
+        let (rw, rh) = if rot.is_multiple_of(180) {
+            (src_w, src_h)
+        } else {
+            (src_h, src_w)
+        };
+        let (sx, sy) = {
+            let (ax, ay) = (dw as f64 / rw as f64, dh as f64 / rh as f64);
+            match params.fit {
+                Fit::Cover => (ax.max(ay), ax.max(ay)),
+                Fit::Contain => (ax.min(ay), ax.min(ay)),
+                Fit::Stretch => (ax, ay),
+            }
+        };
+        let off_x = (dw as f64 - rw as f64 * sx) / 2.0;
+        let off_y = (dh as f64 - rh as f64 * sy) / 2.0;
+        // Destination column/row -> rotated-source column/row (nearest).
+        let map = |d: u32, off: f64, s: f64, n: u32| -> Option<u32> {
+            let r = ((d as f64 + 0.5 - off) / s).floor();
+            (r >= 0.0 && r < n as f64).then_some(r as u32)
+        };
+        let stride = src_w as usize * 4;
+        // Rotated (rx, ry) -> camera pixel (x, y), mirror applied last
+        // (the flip is in camera space, before rotation).
+        let cam_x = |x: u32| if params.mirror { src_w - 1 - x } else { x };
+        let mut col_off = vec![0u32; dw as usize];
+        let mut row_off = vec![0u32; dh as usize];
+        let (mut dx0, mut dx1, mut dy0, mut dy1) = (dw, 0, dh, 0);
+        // Camera pixels reached, per axis: [min, max + 1).
+        let (mut xr, mut yr) = ([u32::MAX, 0u32], [u32::MAX, 0u32]);
+        let note = |r: &mut [u32; 2], v: u32| {
+            r[0] = r[0].min(v);
+            r[1] = r[1].max(v + 1);
+        };
+        for dx in 0..dw {
+            if let Some(rx) = map(dx, off_x, sx, rw) {
+                dx0 = dx0.min(dx);
+                dx1 = dx1.max(dx + 1);
+                let (off, axis_x, v) = match rot {
+                    0 => (cam_x(rx) * 4, true, cam_x(rx)),
+                    90 => ((src_h - 1 - rx) * stride as u32, false, src_h - 1 - rx),
+                    180 => (cam_x(src_w - 1 - rx) * 4, true, cam_x(src_w - 1 - rx)),
+                    _ => (rx * stride as u32, false, rx),
+                };
+                col_off[dx as usize] = off;
+                note(if axis_x { &mut xr } else { &mut yr }, v);
+            }
+        }
+        for dy in 0..dh {
+            if let Some(ry) = map(dy, off_y, sy, rh) {
+                dy0 = dy0.min(dy);
+                dy1 = dy1.max(dy + 1);
+                let (off, axis_x, v) = match rot {
+                    0 => (ry * stride as u32, false, ry),
+                    90 => (cam_x(ry) * 4, true, cam_x(ry)),
+                    180 => ((src_h - 1 - ry) * stride as u32, false, src_h - 1 - ry),
+                    _ => (cam_x(src_w - 1 - ry) * 4, true, cam_x(src_w - 1 - ry)),
+                };
+                row_off[dy as usize] = off;
+                note(if axis_x { &mut xr } else { &mut yr }, v);
+            }
+        }
+        let visible = [xr[0], yr[0], xr[1], yr[1]];
+        let straight = if rot.is_multiple_of(180) && dx1 > dx0 {
+            let n = (dx1 - dx0) as usize;
+            let c = &col_off[dx0 as usize..dx1 as usize];
+            let fwd = c.windows(2).all(|w| w[1] == w[0] + 4);
+            let rev = c.windows(2).all(|w| w[0] == w[1] + 4);
+            if n == 1 || fwd {
+                Some(false)
+            } else if rev {
+                Some(true)
+            } else {
+                None
+            }
+        } else {
+            None
+        };
+        let packing = bytes32_map(layout).map_or(Packing::Lut, |map| Packing::Bytes32 { map });
+        let phases = if params.dither
+            && [layout.red, layout.green, layout.blue]
+                .iter()
+                .any(|f| f.length > 0 && f.length < 8)
+        {
+            16
+        } else {
+            1
+        };
+        let mut lut = vec![0u32; 3 * phases * 256];
+        for (ch, f) in [layout.red, layout.green, layout.blue].iter().enumerate() {
+            for ph in 0..phases {
+                let b = (phases == 16).then(|| BAYER4[ph / 4][ph % 4]);
+                for c in 0..256u32 {
+                    let v = if f.length == 0 {
+                        0
+                    } else {
+                        quantize(c, f.length, b) << f.offset
+                    };
+                    lut[(ch * phases + ph) * 256 + c as usize] = v;
+                }
+            }
+        }
+        let fixed = field_max(layout.transp);
+        let bg = params.background;
+        let background = [layout.red, layout.green, layout.blue]
+            .iter()
+            .zip(bg)
+            .map(|(f, c)| {
+                if f.length == 0 {
+                    0
+                } else {
+                    quantize(c as u32, f.length, None) << f.offset
+                }
+            })
+            .fold(fixed, |a, b| a | b);
+        Ok(Converter {
+            layout: *layout,
+            params: *params,
+            level: level.min(SimdLevel::detect()),
+            src_w,
+            src_h,
+            bytes_pp,
+            packing,
+            row_off,
+            col_off,
+            dx0,
+            dx1,
+            dy0,
+            dy1,
+            straight,
+            lut,
+            phases,
+            fixed,
+            background,
+            visible: if visible[0] == u32::MAX || visible[1] == u32::MAX {
+                [0, 0, 0, 0]
+            } else {
+                visible
+            },
+        })
+    }
+
+    /// The layout this converter writes.
+    pub fn layout(&self) -> &FrameLayout {
+        &self.layout
+    }
+
+    /// The parameters it was built with.
+    pub fn params(&self) -> &ConvertParams {
+        &self.params
+    }
+
+    /// The SIMD level it runs at.
+    pub fn level(&self) -> SimdLevel {
+        self.level
+    }
+
+    /// The part of the camera frame that reaches the screen,
+    /// `[x0, y0, x1, y1)` in camera pixels (cover mode crops the rest):
+    /// lay out text inside it.
+    pub fn visible_rect(&self) -> [u32; 4] {
+        self.visible
+    }
+
+    /// True when the screen shows the camera image mirrored.
+    pub fn is_mirrored(&self) -> bool {
+        self.params.mirror
+    }
+
+    /// Converts one packed RGBA frame of the size given to `new` into `dst`
+    /// (at least `layout.frame_bytes()` bytes). Allocates nothing.
+    pub fn convert(&self, src: &RgbaView<'_>, dst: &mut [u8]) -> Result<(), ConvertError> {
+        if src.width != self.src_w
+            || src.height != self.src_h
+            || src.stride != self.src_w as usize * 4
+            || src.data.len() < src.stride * src.height as usize
+        {
+            return Err(ConvertError::Source {
+                got_w: src.width,
+                got_h: src.height,
+                got_stride: src.stride,
+                want_w: self.src_w,
+                want_h: self.src_h,
+            });
+        }
+        let need = self.layout.stride * (self.layout.height as usize - 1)
+            + self.layout.width as usize * self.bytes_pp;
+        if dst.len() < need {
+            return Err(ConvertError::Destination {
+                got: dst.len(),
+                need,
+            });
+        }
+        let bpp = self.bytes_pp;
+        let (dw, dstride) = (self.layout.width as usize, self.layout.stride);
+        for dy in 0..self.layout.height {
+            let row = &mut dst[dy as usize * dstride..dy as usize * dstride + dw * bpp];
+            if dy < self.dy0 || dy >= self.dy1 {
+                scalar::fill(row, self.background, bpp);
+                continue;
+            }
+            let (a, b) = (self.dx0 as usize * bpp, self.dx1 as usize * bpp);
+            scalar::fill(&mut row[..a], self.background, bpp);
+            scalar::fill(&mut row[b..], self.background, bpp);
+            let inner = &mut row[a..b];
+            let base = self.row_off[dy as usize] as usize;
+            let cols = &self.col_off[self.dx0 as usize..self.dx1 as usize];
+            match (self.packing, self.straight) {
+                (Packing::Bytes32 { map }, Some(reverse)) => {
+                    let n = cols.len();
+                    let first = base + cols[0].min(cols[n - 1]) as usize;
+                    let s = &src.data[first..first + n * 4];
+                    shuffle_row(self.level, s, inner, map, reverse);
+                }
+                (Packing::Bytes32 { map }, None) => {
+                    scalar::gather_bytes32(src.data, base, cols, inner, map)
+                }
+                (Packing::Lut, _) => {
+                    let ph = if self.phases == 16 {
+                        Some((dy as usize & 3) * 4)
+                    } else {
+                        None
+                    };
+                    scalar::gather_lut(
+                        src.data,
+                        base,
+                        cols,
+                        inner,
+                        &self.lut,
+                        ph.map(|p| (p, self.dx0 as usize)),
+                        self.fixed,
+                        bpp,
+                    )
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+fn field_max(f: Bitfield) -> u32 {
+    if f.length == 0 {
+        0
+    } else {
+        (((1u64 << f.length) - 1) as u32) << f.offset
+    }
+}
+
+/// The byte shuffle for 32-bit layouts with 8-bit byte-aligned channels.
+fn bytes32_map(l: &FrameLayout) -> Option<[u8; 4]> {
+    if l.bits_per_pixel != 32 {
+        return None;
+    }
+    let mut map = [FILL_ZERO; 4];
+    for (src, f) in [(0u8, l.red), (1, l.green), (2, l.blue)] {
+        if f.length != 8 || f.offset % 8 != 0 {
+            return None;
+        }
+        map[f.offset as usize / 8] = src;
+    }
+    match l.transp.length {
+        0 => {}
+        8 if l.transp.offset.is_multiple_of(8) => {
+            let j = l.transp.offset as usize / 8;
+            if map[j] != FILL_ZERO {
+                return None;
+            }
+            map[j] = FILL_OPAQUE;
+        }
+        _ => return None,
+    }
+    // Overlapping channels are not a byte shuffle.
+    let mut seen = [false; 3];
+    for &m in &map {
+        if m < 3 {
+            if seen[m as usize] {
+                return None;
+            }
+            seen[m as usize] = true;
+        }
+    }
+    (seen == [true; 3]).then_some(map)
+}
+
+/// One unscaled row of 32-bit pixels: `dst[j] = shuffle(src[j])` or of
+/// `src[n - 1 - j]` when `reverse`.
+pub fn shuffle_row(level: SimdLevel, src: &[u8], dst: &mut [u8], map: [u8; 4], reverse: bool) {
+    assert_eq!(src.len(), dst.len(), "rows of equal length");
+    match level {
+        #[cfg(target_arch = "x86_64")]
+        SimdLevel::Avx2 if is_x86_feature_detected!("avx2") => {
+            // SAFETY: AVX2 present; equal lengths asserted.
+            unsafe { avx2::shuffle_row(src, dst, map, reverse) }
+        }
+        #[cfg(target_arch = "x86_64")]
+        SimdLevel::Sse41 | SimdLevel::Avx2 if is_x86_feature_detected!("sse4.1") => {
+            // SAFETY: SSE4.1/SSSE3 present; equal lengths asserted.
+            unsafe { sse41::shuffle_row(src, dst, map, reverse) }
+        }
+        _ => scalar::shuffle_row(src, dst, map, reverse),
+    }
+}
+
+/// The pshufb mask and OR constant that implement `map` on four pixels.
+pub(crate) fn shuffle_mask(map: [u8; 4], reverse: bool) -> ([i8; 16], [u8; 16]) {
+    let mut m = [0i8; 16];
+    let mut or = [0u8; 16];
+    for p in 0..4 {
+        let sp = if reverse { 3 - p } else { p };
+        for (j, &s) in map.iter().enumerate() {
+            let (idx, o) = match s {
+                FILL_OPAQUE => (-128i8, 0xFF),
+                FILL_ZERO => (-128i8, 0),
+                s => ((sp * 4 + s as usize) as i8, 0),
+            };
+            m[p * 4 + j] = idx;
+            or[p * 4 + j] = o;
+        }
+    }
+    (m, or)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn byte_maps_of_common_layouts() {
+        assert_eq!(
+            bytes32_map(&FrameLayout::xrgb8888(4, 4)),
+            Some([2, 1, 0, FILL_ZERO])
+        );
+        assert_eq!(
+            bytes32_map(&FrameLayout::rgba8888(4, 4)),
+            Some([0, 1, 2, FILL_OPAQUE])
+        );
+        let mut l = FrameLayout::xrgb8888(4, 4);
+        l.bits_per_pixel = 16;
+        assert_eq!(bytes32_map(&l), None);
+    }
+
+    #[test]
+    fn quantize_known_values() {
+        assert_eq!(quantize(255, 5, None), 31);
+        assert_eq!(quantize(0, 5, None), 0);
+        assert_eq!(quantize(128, 5, None), 16);
+        assert_eq!(quantize(255, 6, Some(15)), 63);
+        assert_eq!(quantize(0, 6, Some(15)), 0);
+        assert_eq!(quantize(200, 8, Some(3)), 200);
+        // Dithering preserves the mean: average over the 16 phases.
+        let c = 100u32;
+        let mean: f64 = (0..16).map(|b| quantize(c, 5, Some(b)) as f64).sum::<f64>() / 16.0;
+        assert!((mean - c as f64 * 31.0 / 255.0).abs() < 1.0 / 16.0 + 1e-9);
+    }
+}

@@ -1,0 +1,348 @@
+//! The garment renderer the pipeline calls once per frame: placement, MLS
+//! grid and one resampling pass from a database frame into an output-size
+//! garment layer.
+//!
+//! ```text
+//! frame.joints_2d --Placement::fit--> scale, translate
+//!        + shopper_2d --ControlPoints--> MLS backward grid (output -> crop)
+//!        --Resampler--> GarmentLayer (output size, transparent outside bbox)
+//! ```
+//!
+//! Invariants: [`GarmentRenderer::new`] allocates the grid and the row
+//! scratch for the output size; [`GarmentRenderer::render`] allocates
+//! nothing (unless handed a layer of another size, which it resizes once).
+//! A layer is transparent everywhere outside its `bbox`; `render` clears
+//! the layer's previous box before drawing the new one, so a layer can be
+//! reused frame after frame. Bad joints (NaN, not tracked, no shoulders)
+//! never panic: the layer comes back empty and [`RenderInfo::placed`] is
+//! false.
+
+use serde::Deserialize;
+
+use super::mls::{ControlPoints, GridMap, MlsParams, deform};
+use super::placement::Placement;
+use super::simd::SimdLevel;
+use super::warp::Resampler;
+use super::{RgbaImage, RgbaView};
+use crate::garment::GarmentFrame;
+use crate::skeleton::{JOINT_COUNT, JointState};
+
+/// Renderer settings.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RenderParams {
+    pub mls: MlsParams,
+    /// Highest SIMD level to use (`None`: what the CPU has). Can only lower.
+    pub max_simd: Option<SimdLevel>,
+}
+
+impl RenderParams {
+    /// Checks ranges; the message names the bad field.
+    pub fn validate(&self) -> Result<(), String> {
+        self.mls.validate()
+    }
+}
+
+/// An output-size premultiplied garment layer and the box it occupies;
+/// every pixel outside `bbox` is transparent.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct GarmentLayer {
+    pub image: RgbaImage,
+    /// `[x0, y0, x1, y1)` in output pixels; empty when `x0 >= x1`.
+    pub bbox: [u32; 4],
+}
+
+impl GarmentLayer {
+    /// A transparent layer.
+    pub fn new(width: u32, height: u32) -> GarmentLayer {
+        GarmentLayer {
+            image: RgbaImage::new(width, height),
+            bbox: [0; 4],
+        }
+    }
+
+    /// True when nothing is drawn.
+    pub fn is_empty(&self) -> bool {
+        self.bbox[0] >= self.bbox[2] || self.bbox[1] >= self.bbox[3]
+    }
+
+    /// Makes the layer transparent (clears only its box).
+    pub fn clear(&mut self) {
+        clear_box(&mut self.image, self.bbox);
+        self.bbox = [0; 4];
+    }
+}
+
+/// Union of two boxes (an empty box is ignored).
+pub fn union_box(a: [u32; 4], b: [u32; 4]) -> [u32; 4] {
+    let empty = |r: [u32; 4]| r[0] >= r[2] || r[1] >= r[3];
+    match (empty(a), empty(b)) {
+        (true, _) => b,
+        (_, true) => a,
+        _ => [
+            a[0].min(b[0]),
+            a[1].min(b[1]),
+            a[2].max(b[2]),
+            a[3].max(b[3]),
+        ],
+    }
+}
+
+fn clear_box(img: &mut RgbaImage, b: [u32; 4]) {
+    let x1 = b[2].min(img.width);
+    let y1 = b[3].min(img.height);
+    if b[0] >= x1 || b[1] >= y1 {
+        return;
+    }
+    let stride = img.stride();
+    for y in b[1]..y1 {
+        let s = y as usize * stride;
+        img.data[s + b[0] as usize * 4..s + x1 as usize * 4].fill(0);
+    }
+}
+
+/// What one `render` did.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct RenderInfo {
+    /// False when the placement failed (no usable shoulders, implausible
+    /// scale): the layer is empty.
+    pub placed: bool,
+    /// Placement: output = scale * capture + translate.
+    pub translate: [f32; 2],
+    pub scale: f32,
+    /// The layer's box `[x0, y0, x1, y1)`.
+    pub bbox: [u32; 4],
+    /// Control points the MLS used.
+    pub control_points: u32,
+}
+
+/// Places and warps garment frames onto the shopper.
+#[derive(Clone, Debug)]
+pub struct GarmentRenderer {
+    width: u32,
+    height: u32,
+    params: RenderParams,
+    grid: GridMap,
+    resampler: Resampler,
+}
+
+/// Samples per side of the crop outline for the forward box estimate.
+const OUTLINE_SAMPLES: u32 = 8;
+
+impl GarmentRenderer {
+    /// A renderer for `out_w x out_h` layers. Allocates all scratch.
+    pub fn new(out_w: u32, out_h: u32, params: &RenderParams) -> GarmentRenderer {
+        let grid = GridMap::new(out_w, out_h, params.mls.grid_px);
+        let cols = out_w.div_ceil(params.mls.grid_px.max(1)) + 2;
+        GarmentRenderer {
+            width: out_w,
+            height: out_h,
+            params: *params,
+            grid,
+            resampler: Resampler::new(out_w, cols, SimdLevel::capped(params.max_simd)),
+        }
+    }
+
+    /// Output size.
+    pub fn size(&self) -> (u32, u32) {
+        (self.width, self.height)
+    }
+
+    /// The SIMD level of the resampling pass.
+    pub fn level(&self) -> SimdLevel {
+        self.resampler.level()
+    }
+
+    /// Forces a SIMD level (tests and benches); lowered to what the CPU has.
+    pub fn set_level(&mut self, level: SimdLevel) {
+        let cols = self.width.div_ceil(self.params.mls.grid_px.max(1)) + 2;
+        self.resampler = Resampler::new(self.width, cols, level);
+    }
+
+    /// The grid of the last render (output pixel -> crop pixel).
+    pub fn grid(&self) -> &GridMap {
+        &self.grid
+    }
+
+    /// Renders `frame` onto the shopper whose joints, projected into the
+    /// output image, are `shopper_2d` (see `placement::project_joints`).
+    pub fn render(
+        &mut self,
+        frame: &GarmentFrame<'_>,
+        shopper_2d: &[[f32; 2]; JOINT_COUNT],
+        shopper_states: &[JointState; JOINT_COUNT],
+        layer: &mut GarmentLayer,
+    ) -> RenderInfo {
+        if layer.image.width != self.width || layer.image.height != self.height {
+            layer.image.resize(self.width, self.height);
+            layer.image.data.fill(0);
+            layer.bbox = [0; 4];
+        } else {
+            layer.clear();
+        }
+        let src = &frame.pixels;
+        if src.width == 0 || src.height == 0 {
+            return RenderInfo::default();
+        }
+        let model_states = &frame.skeleton.states;
+        let Some(pl) = Placement::fit(&frame.joints_2d, model_states, shopper_2d, shopper_states)
+        else {
+            return RenderInfo::default();
+        };
+        let mls = &self.params.mls;
+        let cp = ControlPoints::from_joints(
+            shopper_2d,
+            shopper_states,
+            &frame.joints_2d,
+            model_states,
+            &pl,
+            mls,
+        );
+        let mut est = self.forward_box(&cp, &pl, frame);
+        let mut bbox = [0; 4];
+        for _ in 0..3 {
+            self.grid.build(est, &cp, mls, &pl, frame.origin);
+            bbox = self.tight_box(src, est);
+            // Grow the estimate where the garment touches an edge that is
+            // not the output's own border, and try again.
+            let (w, h) = (est[2] - est[0], est[3] - est[1]);
+            let grow = [
+                bbox[0] == est[0] && est[0] > 0,
+                bbox[1] == est[1] && est[1] > 0,
+                bbox[2] == est[2] && est[2] < self.width,
+                bbox[3] == est[3] && est[3] < self.height,
+            ];
+            if bbox[0] >= bbox[2] || !grow.iter().any(|&g| g) {
+                break;
+            }
+            let (gw, gh) = (w / 4 + self.grid.cell, h / 4 + self.grid.cell);
+            est = [
+                if grow[0] {
+                    est[0].saturating_sub(gw)
+                } else {
+                    est[0]
+                },
+                if grow[1] {
+                    est[1].saturating_sub(gh)
+                } else {
+                    est[1]
+                },
+                if grow[2] {
+                    (est[2] + gw).min(self.width)
+                } else {
+                    est[2]
+                },
+                if grow[3] {
+                    (est[3] + gh).min(self.height)
+                } else {
+                    est[3]
+                },
+            ];
+        }
+        if bbox[0] < bbox[2] && bbox[1] < bbox[3] {
+            let mut dst = layer.image.view_mut();
+            self.resampler.resample(src, &self.grid, bbox, &mut dst);
+            layer.bbox = bbox;
+        } else {
+            bbox = [0; 4];
+        }
+        RenderInfo {
+            placed: true,
+            translate: pl.translate,
+            scale: pl.scale,
+            bbox,
+            control_points: cp.n as u32,
+        }
+    }
+
+    /// Box estimate: the crop outline pushed through the placement and the
+    /// forward MLS, plus two grid cells, clipped to the output.
+    fn forward_box(
+        &self,
+        cp: &ControlPoints,
+        pl: &Placement,
+        frame: &GarmentFrame<'_>,
+    ) -> [u32; 4] {
+        let fwd = cp.swapped();
+        let (w, h) = (frame.pixels.width as f32, frame.pixels.height as f32);
+        let o = [frame.origin[0] as f32 - 0.5, frame.origin[1] as f32 - 0.5];
+        let (mut lo, mut hi) = ([f32::MAX; 2], [f32::MIN; 2]);
+        let n = OUTLINE_SAMPLES;
+        for k in 0..=n {
+            let t = k as f32 / n as f32;
+            for p in [
+                [o[0] + t * w, o[1]],
+                [o[0] + t * w, o[1] + h],
+                [o[0], o[1] + t * h],
+                [o[0] + w, o[1] + t * h],
+            ] {
+                let q = deform(
+                    &fwd,
+                    pl.apply(p),
+                    self.params.mls.mode,
+                    self.params.mls.alpha,
+                );
+                if q[0].is_finite() && q[1].is_finite() {
+                    for a in 0..2 {
+                        lo[a] = lo[a].min(q[a]);
+                        hi[a] = hi[a].max(q[a]);
+                    }
+                }
+            }
+        }
+        if lo[0] > hi[0] {
+            return [0; 4];
+        }
+        let m = 2.0 * self.grid.cell as f32;
+        let clip = |v: f32, max: u32| v.clamp(0.0, max as f32) as u32;
+        [
+            clip((lo[0] - m).floor(), self.width),
+            clip((lo[1] - m).floor(), self.height),
+            clip((hi[0] + m).ceil() + 1.0, self.width),
+            clip((hi[1] + m).ceil() + 1.0, self.height),
+        ]
+    }
+
+    /// The smallest union of grid cells inside `est` that can sample the
+    /// crop: a cell whose four corners all lie beyond one edge of the crop
+    /// cannot (bilinear interpolation stays inside their convex hull).
+    fn tight_box(&self, src: &RgbaView<'_>, est: [u32; 4]) -> [u32; 4] {
+        let g = &self.grid;
+        let (w, h) = (src.width as f32, src.height as f32);
+        let (mut b, mut any) = ([u32::MAX, u32::MAX, 0, 0], false);
+        for j in 0..g.rows.saturating_sub(1) {
+            for i in 0..g.cols.saturating_sub(1) {
+                let c = [
+                    g.node(i, j),
+                    g.node(i + 1, j),
+                    g.node(i, j + 1),
+                    g.node(i + 1, j + 1),
+                ];
+                let out = c.iter().all(|p| p[0] <= -1.0)
+                    || c.iter().all(|p| p[1] <= -1.0)
+                    || c.iter().all(|p| p[0] >= w)
+                    || c.iter().all(|p| p[1] >= h)
+                    || c.iter().any(|p| !p[0].is_finite() || !p[1].is_finite());
+                if out {
+                    continue;
+                }
+                any = true;
+                let x0 = g.x0 as u32 + i * g.cell;
+                let y0 = g.y0 as u32 + j * g.cell;
+                b[0] = b[0].min(x0);
+                b[1] = b[1].min(y0);
+                b[2] = b[2].max(x0 + g.cell + 1);
+                b[3] = b[3].max(y0 + g.cell + 1);
+            }
+        }
+        if !any {
+            return [0; 4];
+        }
+        [
+            b[0].max(est[0]),
+            b[1].max(est[1]),
+            b[2].min(est[2]),
+            b[3].min(est[3]),
+        ]
+    }
+}
