@@ -3,4 +3,5 @@
 mod config;
 mod garment;
 mod sensors;
+mod imaging;
 mod tracks;
