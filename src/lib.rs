@@ -16,5 +16,6 @@ pub mod cli;
 pub mod garment;
 pub mod hw;
 pub mod imaging;
+pub mod kiosk;
 pub mod skeleton;
 pub mod transfer;

@@ -73,3 +73,6 @@ fn holt_filter_allocates_nothing() {
     });
     assert_eq!(n, 0);
 }
+
+#[path = "alloc/kiosk.rs"]
+mod kiosk;

@@ -130,3 +130,6 @@ pub enum SelectorAction {
     Select(u32),
     Snapshot,
 }
+
+pub mod display_file;
+pub mod fbdev;

@@ -1,0 +1,6 @@
+//! The kiosk daemon: the frame loop and its operations side (selector
+//! inputs and their queue, gestures, systemd notification, signals, logs).
+
+pub mod notify;
+pub mod signals;
+mod sys;

@@ -1,0 +1,54 @@
+//! Allocation tests of the kiosk's operations side: notifications, the
+//! selector queue, gestures and the displays' per-frame calls.
+
+use std::os::unix::net::UnixDatagram;
+use std::time::{Duration, Instant};
+
+use fitmirror::hw::Display;
+use fitmirror::kiosk::notify::Notifier;
+
+use super::count_allocs;
+
+#[test]
+fn watchdog_and_status_allocate_nothing() {
+    let tmp = tempfile::tempdir().unwrap();
+    let path = tmp.path().join("n.sock");
+    let server = UnixDatagram::bind(&path).unwrap();
+    let mut n = Notifier::connect(path.to_str().unwrap(), Some(Duration::from_millis(1))).unwrap();
+    let mut buf = [0u8; 1024];
+    let t0 = Instant::now();
+    let (_, allocs) = count_allocs(|| {
+        for i in 0..200u32 {
+            n.watchdog_tick(t0 + Duration::from_millis(u64::from(i) * 2))
+                .unwrap();
+            server.recv(&mut buf).unwrap();
+            n.status_fmt(format_args!(
+                "fitting, {:.1} fps, garment {}, frame {i}",
+                29.9, "Blue dress"
+            ))
+            .unwrap();
+            server.recv(&mut buf).unwrap();
+            n.status("attract").unwrap();
+            server.recv(&mut buf).unwrap();
+        }
+    });
+    assert_eq!(allocs, 0);
+}
+
+#[test]
+fn file_display_present_allocates_nothing() {
+    use fitmirror::hw::display_file::{FileDisplay, NullDisplay};
+    use fitmirror::imaging::pixfmt::FrameLayout;
+    let tmp = tempfile::tempdir().unwrap();
+    let mut d = FileDisplay::create(&tmp.path().join("f"), FrameLayout::xrgb8888(64, 32)).unwrap();
+    let mut z = NullDisplay::new(FrameLayout::rgba8888(64, 32));
+    let (_, allocs) = count_allocs(|| {
+        for i in 0..50u8 {
+            d.back_buffer().fill(i);
+            d.present().unwrap();
+            z.back_buffer().fill(i);
+            z.present().unwrap();
+        }
+    });
+    assert_eq!(allocs, 0);
+}
