@@ -212,3 +212,5 @@ fn render_composite_convert_allocate_nothing() {
     });
     assert_eq!(n, 0);
 }
+#[path = "alloc/kiosk.rs"]
+mod kiosk;

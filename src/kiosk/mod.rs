@@ -5,3 +5,9 @@ pub mod engagement;
 pub mod mailbox;
 pub mod state;
 pub mod stats;
+//! The kiosk daemon: the frame loop and its operations side (selector
+//! inputs and their queue, gestures, systemd notification, signals, logs).
+
+pub mod notify;
+pub mod signals;
+mod sys;

@@ -4,4 +4,5 @@ mod config;
 mod garment;
 mod sensors;
 mod imaging;
+mod kiosk_devices;
 mod tracks;
