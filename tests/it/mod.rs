@@ -2,7 +2,7 @@
 
 mod config;
 mod garment;
-mod sensors;
 mod imaging;
 mod kiosk_devices;
+mod sensors;
 mod tracks;
