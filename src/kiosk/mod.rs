@@ -6,6 +6,7 @@ pub mod delay;
 pub mod engagement;
 pub mod mailbox;
 pub mod notify;
+pub mod output;
 pub mod signals;
 pub mod state;
 pub mod stats;
