@@ -11,6 +11,8 @@
 use std::time::Duration;
 
 pub mod convert;
+pub mod kinect_usb;
+pub mod reopen;
 pub mod replay;
 pub mod udp;
 

@@ -127,3 +127,139 @@ fn udp_poll_times_out_without_data() {
     assert!(!src.poll(&mut f, Duration::from_millis(20)).unwrap());
     assert_eq!(src.stats().datagrams, 0);
 }
+
+mod kinect {
+    use std::sync::{Arc, Mutex};
+    use std::time::Duration;
+
+    use fitmirror::hw::kinect_usb::{
+        ControlRequest, ControlTransport, KinectDevice, KinectError, KinectMotor,
+        KinectMotorOptions, KioskLight, MotorStatus,
+    };
+
+    #[derive(Default)]
+    struct Bus {
+        sent: Vec<ControlRequest>,
+        unplugged: bool,
+        opens: u32,
+    }
+
+    struct Fake(Arc<Mutex<Bus>>);
+
+    impl ControlTransport for Fake {
+        fn control_out(&mut self, req: ControlRequest, data: &[u8]) -> Result<usize, rusb::Error> {
+            let mut b = self.0.lock().unwrap();
+            if b.unplugged {
+                return Err(rusb::Error::NoDevice);
+            }
+            assert!(data.is_empty());
+            b.sent.push(req);
+            Ok(0)
+        }
+        fn control_in(
+            &mut self,
+            req: ControlRequest,
+            buf: &mut [u8],
+        ) -> Result<usize, rusb::Error> {
+            let mut b = self.0.lock().unwrap();
+            if b.unplugged {
+                return Err(rusb::Error::NoDevice);
+            }
+            b.sent.push(req);
+            let reply = [0, 0, 0, 0, 0x03, 0x33, 0, 0, 30, 0];
+            buf[..10].copy_from_slice(&reply);
+            Ok(10)
+        }
+    }
+
+    fn opener(
+        bus: &Arc<Mutex<Bus>>,
+    ) -> Box<dyn FnMut() -> Result<Box<dyn ControlTransport>, KinectError> + Send> {
+        let bus = bus.clone();
+        Box::new(move || {
+            let mut b = bus.lock().unwrap();
+            if b.unplugged {
+                return Err(KinectError::NotFound);
+            }
+            b.opens += 1;
+            Ok(Box::new(Fake(bus.clone())) as Box<dyn ControlTransport>)
+        })
+    }
+
+    #[test]
+    fn control_encoding_through_the_transport() {
+        let bus = Arc::new(Mutex::new(Bus::default()));
+        let mut dev = KinectDevice::new(Fake(bus.clone()));
+        assert_eq!(dev.set_tilt_deg(12.3).unwrap(), 12.5);
+        dev.set_led(fitmirror::hw::kinect_usb::Led::Red).unwrap();
+        let s = dev.read_state().unwrap();
+        assert_eq!(s.accel_g[1], 1.0);
+        assert_eq!(s.tilt_deg, Some(15.0));
+        assert_eq!(s.status, MotorStatus::Stopped);
+        let sent = &bus.lock().unwrap().sent;
+        let triples: Vec<(u8, u8, u16)> = sent
+            .iter()
+            .map(|r| (r.request_type, r.request, r.value))
+            .collect();
+        assert_eq!(
+            triples,
+            [(0x40, 0x31, 25), (0x40, 0x06, 2), (0xC0, 0x32, 0)]
+        );
+    }
+
+    #[test]
+    fn motor_follows_the_kiosk_and_survives_unplugging() {
+        let bus = Arc::new(Mutex::new(Bus::default()));
+        let opts = KinectMotorOptions {
+            tilt_deg: Some(-4.0),
+            ..KinectMotorOptions::default()
+        };
+        let mut m = KinectMotor::with_opener(opts, opener(&bus));
+        assert!(m.is_present());
+        m.set_light(KioskLight::Attract);
+        m.set_light(KioskLight::Attract);
+        m.set_light(KioskLight::Fitting);
+        let values = |bus: &Arc<Mutex<Bus>>| -> Vec<(u8, u16)> {
+            bus.lock()
+                .unwrap()
+                .sent
+                .iter()
+                .map(|r| (r.request, r.value))
+                .collect()
+        };
+        // Tilt at open (-8 half degrees), blink green once, then green.
+        assert_eq!(values(&bus), [(0x31, (-8i16) as u16), (0x06, 4), (0x06, 1)]);
+
+        bus.lock().unwrap().unplugged = true;
+        m.set_light(KioskLight::Fault);
+        assert!(!m.is_present());
+        assert!(m.state().is_none());
+        bus.lock().unwrap().unplugged = false;
+        // Not due yet: the first back-off step is 250 ms.
+        m.set_light(KioskLight::Fault);
+        assert!(!m.is_present());
+        std::thread::sleep(Duration::from_millis(300));
+        m.set_light(KioskLight::Fault);
+        assert!(m.is_present());
+        assert_eq!(bus.lock().unwrap().opens, 2);
+        let v = values(&bus);
+        assert_eq!(v[3..], [(0x31, (-8i16) as u16), (0x06, 2)]);
+        assert!(m.state().is_some());
+    }
+
+    #[test]
+    fn absent_kinect_is_not_an_error() {
+        let bus = Arc::new(Mutex::new(Bus {
+            unplugged: true,
+            ..Bus::default()
+        }));
+        let mut m = KinectMotor::with_opener(KinectMotorOptions::default(), opener(&bus));
+        assert!(!m.is_present());
+        for _ in 0..100 {
+            m.set_light(KioskLight::Attract);
+        }
+        assert!(m.state().is_none());
+        assert_eq!(m.light(), Some(KioskLight::Attract));
+        assert!(bus.lock().unwrap().sent.is_empty());
+    }
+}
