@@ -132,4 +132,7 @@ pub enum SelectorAction {
 }
 
 pub mod display_file;
+pub mod evdev_keys;
 pub mod fbdev;
+pub mod gpio;
+pub mod selector;

@@ -2,5 +2,6 @@
 //! inputs and their queue, gestures, systemd notification, signals, logs).
 
 pub mod notify;
+pub mod queue;
 pub mod signals;
 mod sys;

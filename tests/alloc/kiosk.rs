@@ -52,3 +52,24 @@ fn file_display_present_allocates_nothing() {
     });
     assert_eq!(allocs, 0);
 }
+
+#[test]
+fn queue_push_pop_allocate_nothing() {
+    use fitmirror::hw::SelectorAction;
+    use fitmirror::kiosk::queue::ActionQueue;
+    let q = ActionQueue::new(4);
+    let (_, allocs) = count_allocs(|| {
+        for i in 0..1000u32 {
+            // Overflow on purpose: drop-oldest must not allocate either.
+            q.push(SelectorAction::Select(i));
+            q.push(SelectorAction::Next);
+            q.push(SelectorAction::Previous);
+            let _ = q.try_pop();
+            let _ = q.pop_timeout(Duration::ZERO);
+        }
+    });
+    assert_eq!(allocs, 0);
+    assert!(q.dropped() > 0);
+    // Steady state: 2 left + 3 pushed = 5 > 4 drops one, 2 popped.
+    assert_eq!(q.len(), 2);
+}
