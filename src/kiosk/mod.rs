@@ -7,6 +7,7 @@ pub mod engagement;
 pub mod mailbox;
 pub mod notify;
 pub mod output;
+pub mod queue;
 pub mod signals;
 pub mod state;
 pub mod stats;
