@@ -2,10 +2,19 @@
 //! features, candidate search and the windowed dynamic programme that picks
 //! one database frame per shopper frame.
 
+pub mod dp;
+pub mod engine;
 pub mod features;
+pub mod kdtree;
+pub mod params;
 pub mod pca;
+pub mod search;
+pub mod synthetic;
 
-pub use features::{POSE_DIM, pose_vector};
+pub use engine::{Decision, Engine, TransferError};
+pub use features::{MOTION_DIM, POSE_DIM, pose_vector};
+pub use params::{FeatureMode, JointWeights, SearchMethod, TransferParams};
+pub use search::SimdLevel;
 
 /// A read-only view of the database the engine searches: per-frame pose
 /// vectors (unweighted, millimetres, relative to HipCenter; see

@@ -1,0 +1,260 @@
+//! Selection by dynamic programming: the paper's objective
+//! `E = sum_i D(l_i, i) + lambda * sum_i S(l_{i-1}, l_i)` minimised over one
+//! window of candidate sets.
+//!
+//! [`WindowDp`] solves one window given three cost functions: `d(k, b)`
+//! (candidate `b` of window frame `k`, in mm), `start(b)` (the smoothness
+//! cost from the already committed label of the frame before the window to
+//! candidate `b` of frame 0) and `trans(k, a, b)` (from candidate `a` of
+//! frame `k - 1` to candidate `b` of frame `k`). The engine keeps the
+//! N x N transition matrices in a ring, computed once when the newer frame
+//! arrives, and hands them in through `trans`; the solver itself does no
+//! distance work.
+//!
+//! Ties are broken towards the lower candidate position (candidates are
+//! sorted best first), so results are deterministic. Allocates only in
+//! [`WindowDp::new`]; [`WindowDp::solve`] allocates nothing.
+
+use super::DbView;
+
+/// True when `b` continues `a`'s run: the same clip and
+/// `0 <= index(b) - index(a) <= max_skip` (0 holds the frame; playing
+/// backwards is not a continuation, cloth dynamics are not reversible).
+#[inline]
+pub fn is_continuation(db: &DbView<'_>, a: usize, b: usize, max_skip: u32) -> bool {
+    db.clip[a] == db.clip[b] && b >= a && {
+        let (ia, ib) = (db.index_in_clip[a], db.index_in_clip[b]);
+        ib >= ia && ib - ia <= max_skip && (b - a) as u32 == ib - ia
+    }
+}
+
+/// Scratch for solving windows of up to `max_frames` frames with up to
+/// `max_candidates` candidates each.
+#[derive(Clone, Debug)]
+pub struct WindowDp {
+    max_candidates: usize,
+    max_frames: usize,
+    cost: Vec<f32>,
+    next: Vec<f32>,
+    back: Vec<u16>,
+}
+
+impl WindowDp {
+    /// Allocates the scratch. `max_candidates` must fit a `u16`.
+    pub fn new(max_candidates: usize, max_frames: usize) -> WindowDp {
+        assert!(max_candidates <= u16::MAX as usize && max_frames > 0);
+        WindowDp {
+            max_candidates,
+            max_frames,
+            cost: vec![0.0; max_candidates],
+            next: vec![0.0; max_candidates],
+            back: vec![0; max_candidates * max_frames],
+        }
+    }
+
+    /// Minimises the window's cost. `counts[k]` is the number of candidates
+    /// of window frame `k` (every count at least 1, at most
+    /// `max_candidates`; at most `max_frames` frames). Writes the optimal
+    /// candidate position per frame into `path` and returns the optimal
+    /// cost; returns `None` (and leaves `path` alone) for an empty window or
+    /// an empty candidate set.
+    pub fn solve(
+        &mut self,
+        counts: &[usize],
+        d: impl Fn(usize, usize) -> f32,
+        start: impl Fn(usize) -> f32,
+        trans: impl Fn(usize, usize, usize) -> f32,
+        path: &mut [u16],
+    ) -> Option<f32> {
+        let frames = counts.len();
+        if frames == 0
+            || frames > self.max_frames
+            || path.len() < frames
+            || counts.iter().any(|&c| c == 0 || c > self.max_candidates)
+        {
+            return None;
+        }
+        let cap = self.max_candidates;
+        for b in 0..counts[0] {
+            self.cost[b] = d(0, b) + start(b);
+        }
+        for k in 1..frames {
+            let (na, nb) = (counts[k - 1], counts[k]);
+            for b in 0..nb {
+                let mut best = f32::INFINITY;
+                let mut arg = 0u16;
+                for a in 0..na {
+                    let c = self.cost[a] + trans(k, a, b);
+                    if c < best {
+                        best = c;
+                        arg = a as u16;
+                    }
+                }
+                self.next[b] = best + d(k, b);
+                self.back[k * cap + b] = arg;
+            }
+            std::mem::swap(&mut self.cost, &mut self.next);
+        }
+        let last = frames - 1;
+        let mut best = f32::INFINITY;
+        let mut arg = 0usize;
+        for b in 0..counts[last] {
+            if self.cost[b] < best {
+                best = self.cost[b];
+                arg = b;
+            }
+        }
+        path[last] = arg as u16;
+        for k in (1..frames).rev() {
+            path[k - 1] = self.back[k * cap + path[k] as usize];
+        }
+        Some(best)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn continuation_rule() {
+        let pose = vec![0f32; 6 * 60];
+        let clip = [0, 0, 0, 0, 1, 1];
+        let idx = [0, 1, 2, 3, 0, 1];
+        let db = DbView {
+            pose: &pose,
+            clip: &clip,
+            index_in_clip: &idx,
+        };
+        assert!(is_continuation(&db, 0, 0, 0));
+        assert!(is_continuation(&db, 0, 3, 3));
+        assert!(!is_continuation(&db, 0, 3, 2));
+        assert!(!is_continuation(&db, 2, 1, 4), "backwards");
+        assert!(!is_continuation(&db, 3, 4, 4), "other clip");
+    }
+
+    fn rnd(seed: &mut u64) -> f32 {
+        *seed = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (*seed >> 40) as f32 / (1u64 << 24) as f32
+    }
+
+    /// Minimum over every label chain, by enumeration.
+    fn exhaustive(
+        counts: &[usize],
+        d: &[Vec<f32>],
+        start: &[f32],
+        tr: &[Vec<f32>],
+        cap: usize,
+    ) -> (f32, Vec<u16>) {
+        let frames = counts.len();
+        let mut labels = vec![0usize; frames];
+        let mut best = (f32::INFINITY, Vec::new());
+        loop {
+            let mut c = d[0][labels[0]] + start[labels[0]];
+            for k in 1..frames {
+                c += tr[k][labels[k - 1] * cap + labels[k]] + d[k][labels[k]];
+            }
+            if c < best.0 {
+                best = (c, labels.iter().map(|&l| l as u16).collect());
+            }
+            let mut k = frames;
+            loop {
+                if k == 0 {
+                    return best;
+                }
+                k -= 1;
+                labels[k] += 1;
+                if labels[k] < counts[k] {
+                    break;
+                }
+                labels[k] = 0;
+            }
+        }
+    }
+
+    #[test]
+    fn window_dp_equals_exhaustive_search_on_seeded_instances() {
+        let mut seed = 2024;
+        let cap = 4;
+        let mut dp = WindowDp::new(cap, 6);
+        let mut path = [0u16; 6];
+        for instance in 0..400 {
+            let frames = 1 + instance % 6;
+            let counts: Vec<usize> = (0..frames)
+                .map(|_| 1 + (rnd(&mut seed) * cap as f32) as usize % cap)
+                .collect();
+            // Integer-valued costs make exact ties common; compare costs, and
+            // paths only when the optimum is unique.
+            let d: Vec<Vec<f32>> = (0..frames)
+                .map(|_| (0..cap).map(|_| (rnd(&mut seed) * 50.0).floor()).collect())
+                .collect();
+            let start: Vec<f32> = (0..cap)
+                .map(|_| if rnd(&mut seed) < 0.3 { 0.0 } else { 100.0 })
+                .collect();
+            let tr: Vec<Vec<f32>> = (0..frames)
+                .map(|_| {
+                    (0..cap * cap)
+                        .map(|_| {
+                            if rnd(&mut seed) < 0.4 {
+                                0.0
+                            } else {
+                                (rnd(&mut seed) * 120.0).floor()
+                            }
+                        })
+                        .collect()
+                })
+                .collect();
+            let got = dp
+                .solve(
+                    &counts,
+                    |k, b| d[k][b],
+                    |b| start[b],
+                    |k, a, b| tr[k][a * cap + b],
+                    &mut path,
+                )
+                .unwrap();
+            let (want, want_path) = exhaustive(&counts, &d, &start, &tr, cap);
+            assert_eq!(got, want, "instance {instance}");
+            // The returned path must achieve the returned cost.
+            let mut c = d[0][path[0] as usize] + start[path[0] as usize];
+            for k in 1..frames {
+                c += tr[k][path[k - 1] as usize * cap + path[k] as usize] + d[k][path[k] as usize];
+            }
+            assert_eq!(
+                c, got,
+                "instance {instance}: path does not achieve its cost"
+            );
+            assert!(
+                path[..frames]
+                    .iter()
+                    .zip(&counts)
+                    .all(|(&p, &n)| (p as usize) < n)
+            );
+            let _ = want_path;
+        }
+    }
+
+    #[test]
+    fn bad_windows_are_refused() {
+        let mut dp = WindowDp::new(3, 2);
+        let mut path = [0u16; 3];
+        assert!(
+            dp.solve(&[], |_, _| 0.0, |_| 0.0, |_, _, _| 0.0, &mut path)
+                .is_none()
+        );
+        assert!(
+            dp.solve(&[1, 0], |_, _| 0.0, |_| 0.0, |_, _, _| 0.0, &mut path)
+                .is_none()
+        );
+        assert!(
+            dp.solve(&[1, 1, 1], |_, _| 0.0, |_| 0.0, |_, _, _| 0.0, &mut path)
+                .is_none()
+        );
+        assert!(
+            dp.solve(&[4], |_, _| 0.0, |_| 0.0, |_, _, _| 0.0, &mut path)
+                .is_none()
+        );
+    }
+}

@@ -1,0 +1,516 @@
+//! The streaming transfer engine: shopper skeletons in, one database frame
+//! per shopper frame out, `M = lookahead_frames` frames behind.
+//!
+//! Per pushed skeleton: the query pose vector (missing joints hold their
+//! last value, optional body-size normalisation), the candidate search
+//! (exact or kd-tree, pose or motion), optional continuation candidates,
+//! the N x N transition costs from the previous candidate set (computed
+//! once, kept in a ring of `M + 2` sets for the windows that use them) and
+//! the DP over the window `[i-1, i+M]`, whose first label is committed as
+//! the decision for frame `i`.
+//!
+//! - Dead-end exclusion (`exclude_dead_ends`): the last `dead_end_frames`
+//!   frames of every clip are never returned by the search, so the
+//!   selection does not jump into a clip that is about to end and force a
+//!   second jump. A run already in progress may still play into them
+//!   through its continuation candidates.
+//! - Continuation candidates (`continuation_candidates`): the successors
+//!   `+0 ..= +max_skip_frames` (within the clip) of the previous frame's
+//!   current best label (the committed label when `M = 0`, else the last
+//!   window's optimum) are added to the newest candidate set with their
+//!   exact distances, so a run does not break only because its next frame
+//!   fell just outside the top N.
+//!
+//! The engine never holds a borrow of the database: every call takes a
+//! [`DbView`], so the owner can keep a memory-mapped file beside it. The
+//! view must describe the same database as the one given to
+//! [`Engine::new`] (same length; checked, a mismatch yields no decision).
+//!
+//! Allocates only in [`Engine::new`]; `push`, `flush` and `reset` allocate
+//! nothing.
+
+use super::DbView;
+use super::dp::{WindowDp, is_continuation};
+use super::features::{
+    MOTION_DIM, MOTION_FRAMES, POSE_DIM, db_motion_vector, median_torso_mm, pose_vector, torso_mm,
+};
+use super::kdtree::{KdError, KdSearcher, axes_needed, fit_pca};
+use super::params::{FeatureMode, SearchMethod, TransferParams};
+use super::pca::Pca;
+use super::search::{CandidateSet, ExactSearch, Kernels, SimdLevel, eligible_frames};
+use crate::skeleton::{JOINT_COUNT, Joint, Skeleton};
+
+/// The label chosen for one shopper frame.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Decision {
+    /// Index of the shopper frame since the last reset (0-based).
+    pub input_index: u64,
+    /// Database frame shown for it.
+    pub db_frame: u32,
+    /// Its clip.
+    pub clip: u32,
+    /// D: weighted distance of the query to the frame, mm (pose or motion).
+    pub d_mm: f32,
+    /// True when this frame does not continue the previous decision's run
+    /// (the first frame after a reset, or a jump).
+    pub new_run: bool,
+    /// Optimal cost of the window that decided it (mm).
+    pub window_cost: f32,
+}
+
+/// Why an engine could not be built.
+#[derive(Debug, thiserror::Error)]
+pub enum TransferError {
+    #[error("invalid transfer parameter: {0}")]
+    Params(&'static str),
+    #[error("the garment database has no frames")]
+    EmptyDatabase,
+    #[error(
+        "database view is inconsistent: {frames} frames, {pose_values} pose values, {index_values} clip indices (expected {POSE_DIM} pose values per frame)"
+    )]
+    DbShape {
+        frames: usize,
+        pose_values: usize,
+        index_values: usize,
+    },
+    #[error(
+        "database clip structure is broken at frame {frame}: index_in_clip must be 0 or the previous frame's index + 1 in the same clip"
+    )]
+    ClipStructure { frame: usize },
+    #[error("kd-tree search could not be built")]
+    KdTree(#[source] KdError),
+}
+
+enum Search {
+    Exact(Box<ExactSearch>),
+    Kd(Box<KdSearcher>),
+}
+
+/// Smoothing of the shopper's torso-length estimate per frame.
+const TORSO_EMA: f32 = 0.1;
+/// Body-size ratios beyond this are treated as tracking errors and clamped.
+const TORSO_RATIO_LIMITS: (f32, f32) = (0.5, 2.0);
+
+/// The engine; see the module documentation.
+pub struct Engine {
+    params: TransferParams,
+    frames: usize,
+    motion_weights: Vec<f32>,
+    kernels: Kernels,
+    search: Search,
+    model_torso_mm: f32,
+    shopper_torso_mm: Option<f32>,
+    last_raw: [f32; POSE_DIM],
+    have_raw: bool,
+    query: [f32; POSE_DIM],
+    cap: usize,
+    ring: usize,
+    sets: Vec<CandidateSet>,
+    /// Transition costs into set `k` (from set `k - 1`), `cap x cap` per slot.
+    trans: Vec<f32>,
+    motion_prev: Vec<f32>,
+    motion_cur: Vec<f32>,
+    dp: WindowDp,
+    path: Vec<u16>,
+    counts: Vec<usize>,
+    /// Frames pushed since the last reset.
+    t: u64,
+    /// First frame without a decision.
+    next_decide: u64,
+    /// The last decision: (db frame, position in its candidate set).
+    committed: Option<(u32, u16)>,
+    /// The newest frame's label in the last solved window.
+    provisional: Option<u32>,
+}
+
+impl std::fmt::Debug for Engine {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Engine")
+            .field("frames", &self.frames)
+            .field("mode", &self.params.mode)
+            .field("search", &self.params.search)
+            .field("level", &self.simd_level())
+            .field("t", &self.t)
+            .finish()
+    }
+}
+
+fn check_db(db: &DbView<'_>) -> Result<(), TransferError> {
+    let n = db.len();
+    if n == 0 {
+        return Err(TransferError::EmptyDatabase);
+    }
+    if db.pose.len() != n * POSE_DIM || db.index_in_clip.len() != n {
+        return Err(TransferError::DbShape {
+            frames: n,
+            pose_values: db.pose.len(),
+            index_values: db.index_in_clip.len(),
+        });
+    }
+    for j in 0..n {
+        let idx = db.index_in_clip[j];
+        let ok = if j == 0 {
+            idx == 0
+        } else {
+            idx == 0 || (db.clip[j] == db.clip[j - 1] && idx == db.index_in_clip[j - 1] + 1)
+        };
+        if !ok {
+            return Err(TransferError::ClipStructure { frame: j });
+        }
+    }
+    Ok(())
+}
+
+impl Engine {
+    /// Builds an engine for `db` with the best SIMD level of this CPU.
+    /// `pca` is used by the kd-tree search (fitted here when `None`).
+    pub fn new(
+        db: DbView<'_>,
+        params: &TransferParams,
+        pca: Option<&Pca>,
+    ) -> Result<Engine, TransferError> {
+        Engine::with_simd_level(db, params, pca, SimdLevel::detect())
+    }
+
+    /// As [`Engine::new`] with the kernels forced to `level` (or the best
+    /// supported level below it).
+    pub fn with_simd_level(
+        db: DbView<'_>,
+        params: &TransferParams,
+        pca: Option<&Pca>,
+        level: SimdLevel,
+    ) -> Result<Engine, TransferError> {
+        params.validate().map_err(TransferError::Params)?;
+        check_db(&db)?;
+        let n = db.len();
+        let weights = params.joint_weights.per_dim();
+        let motion_weights: Vec<f32> = (0..MOTION_FRAMES).flat_map(|_| weights).collect();
+        let eligible = eligible_frames(&db, params.exclude_dead_ends, params.dead_end_frames);
+        let search = match params.search {
+            SearchMethod::Exact => Search::Exact(Box::new(ExactSearch::new(
+                &db,
+                params.mode,
+                weights,
+                eligible,
+                params.candidates,
+                level,
+            ))),
+            SearchMethod::Kdtree => {
+                let pca = match pca {
+                    Some(p) => p.clone(),
+                    None => fit_pca(&db, &weights, axes_needed(params.kd_dim, params.mode)),
+                };
+                Search::Kd(Box::new(
+                    KdSearcher::new(
+                        params.kd_dim,
+                        &db,
+                        params.mode,
+                        weights,
+                        &eligible,
+                        params.candidates,
+                        params.kd_over_fetch,
+                        pca,
+                        level,
+                    )
+                    .map_err(TransferError::KdTree)?,
+                ))
+            }
+        };
+        let cap = params.set_capacity();
+        let ring = params.lookahead_frames + 2;
+        let motion_len = if params.mode == FeatureMode::Motion {
+            cap * MOTION_DIM
+        } else {
+            0
+        };
+        Ok(Engine {
+            params: params.clone(),
+            frames: n,
+            motion_weights,
+            kernels: Kernels::new(level),
+            search,
+            model_torso_mm: median_torso_mm(&db).unwrap_or(0.0),
+            shopper_torso_mm: None,
+            last_raw: [0.0; POSE_DIM],
+            have_raw: false,
+            query: [0.0; POSE_DIM],
+            cap,
+            ring,
+            sets: (0..ring)
+                .map(|_| CandidateSet::with_capacity(cap))
+                .collect(),
+            trans: vec![0.0; ring * cap * cap],
+            motion_prev: vec![0.0; motion_len],
+            motion_cur: vec![0.0; motion_len],
+            dp: WindowDp::new(cap, params.lookahead_frames + 1),
+            path: vec![0; params.lookahead_frames + 1],
+            counts: vec![0; params.lookahead_frames + 1],
+            t: 0,
+            next_decide: 0,
+            committed: None,
+            provisional: None,
+        })
+    }
+
+    /// The parameters in use.
+    pub fn params(&self) -> &TransferParams {
+        &self.params
+    }
+
+    /// The kernel level in use.
+    pub fn simd_level(&self) -> SimdLevel {
+        match &self.search {
+            Search::Exact(s) => s.level(),
+            Search::Kd(s) => s.level(),
+        }
+    }
+
+    /// Forces the kernel level (clamped to what the CPU supports).
+    pub fn set_simd_level(&mut self, level: SimdLevel) {
+        self.kernels = Kernels::new(level);
+        match &mut self.search {
+            Search::Exact(s) => s.set_level(level),
+            Search::Kd(s) => s.set_level(level),
+        }
+    }
+
+    /// The model's torso length (median over the database), mm.
+    pub fn model_torso_mm(&self) -> f32 {
+        self.model_torso_mm
+    }
+
+    /// The candidate frames of the newest pushed frame (empty before the
+    /// first push): the frames about to be drawn, for read-ahead hints.
+    pub fn candidates(&self) -> &[u32] {
+        if self.t == 0 {
+            return &[];
+        }
+        &self.sets[self.slot(self.t - 1)].frames
+    }
+
+    /// Frames pushed since the last reset.
+    pub fn frames_pushed(&self) -> u64 {
+        self.t
+    }
+
+    /// Forgets the shopper: history, pending frames, committed label.
+    pub fn reset(&mut self) {
+        self.t = 0;
+        self.next_decide = 0;
+        self.committed = None;
+        self.provisional = None;
+        self.shopper_torso_mm = None;
+        self.have_raw = false;
+        match &mut self.search {
+            Search::Exact(s) => s.reset(),
+            Search::Kd(s) => s.reset(),
+        }
+    }
+
+    #[inline]
+    fn slot(&self, frame: u64) -> usize {
+        (frame % self.ring as u64) as usize
+    }
+
+    fn build_query(&mut self, skel: &Skeleton) {
+        let mut raw = [0f32; POSE_DIM];
+        if skel.state(Joint::HipCenter).is_usable() {
+            pose_vector(skel, &mut raw);
+            if self.have_raw {
+                for j in 0..JOINT_COUNT {
+                    if !skel.states[j].is_usable() {
+                        raw[j * 3..j * 3 + 3].copy_from_slice(&self.last_raw[j * 3..j * 3 + 3]);
+                    }
+                }
+            }
+        } else if self.have_raw {
+            raw = self.last_raw;
+        }
+        self.last_raw = raw;
+        self.have_raw = true;
+        let mut scale = 1.0;
+        if self.params.body_size_normalisation && self.model_torso_mm > 0.0 {
+            if let Some(l) = torso_mm(skel) {
+                self.shopper_torso_mm = Some(match self.shopper_torso_mm {
+                    None => l,
+                    Some(e) => e + TORSO_EMA * (l - e),
+                });
+            }
+            if let Some(e) = self.shopper_torso_mm {
+                scale = (self.model_torso_mm / e).clamp(TORSO_RATIO_LIMITS.0, TORSO_RATIO_LIMITS.1);
+            }
+        }
+        for (q, r) in self.query.iter_mut().zip(&raw) {
+            *q = r * scale;
+        }
+    }
+
+    /// Pushes the next shopper skeleton (filtered upstream). Returns the
+    /// decision for the frame `M` behind once `M + 1` frames have arrived.
+    pub fn push(&mut self, db: DbView<'_>, skel: &Skeleton) -> Option<Decision> {
+        if db.len() != self.frames || db.pose.len() != self.frames * POSE_DIM {
+            return None;
+        }
+        self.build_query(skel);
+        let t = self.t;
+        let slot = self.slot(t);
+        let mut set = std::mem::take(&mut self.sets[slot]);
+        match &mut self.search {
+            Search::Exact(s) => {
+                s.push_query(&db, &self.query);
+                s.top_n(&mut set);
+            }
+            Search::Kd(s) => {
+                s.push_query(&self.query);
+                s.top_n(&db, &mut set);
+            }
+        }
+        if self.params.continuation_candidates
+            && let Some(p) = self.provisional
+        {
+            {
+                for step in 0..=self.params.max_skip_frames {
+                    let j = p as usize + step as usize;
+                    if j >= self.frames
+                        || !is_continuation(&db, p as usize, j, self.params.max_skip_frames)
+                    {
+                        break;
+                    }
+                    if set.len() < self.cap && !set.frames.contains(&(j as u32)) {
+                        let d = match &self.search {
+                            Search::Exact(s) => s.sq_distance(j),
+                            Search::Kd(s) => s.sq_distance(&db, j),
+                        };
+                        set.push(j as u32, d);
+                    }
+                }
+            }
+        }
+        self.sets[slot] = set;
+        if self.params.mode == FeatureMode::Motion {
+            std::mem::swap(&mut self.motion_prev, &mut self.motion_cur);
+            for (b, &j) in self.sets[slot].frames.iter().enumerate() {
+                db_motion_vector(
+                    &db,
+                    j as usize,
+                    &mut self.motion_cur[b * MOTION_DIM..(b + 1) * MOTION_DIM],
+                );
+            }
+        }
+        if t > 0 {
+            self.compute_transitions(&db, t);
+        }
+        self.t += 1;
+        let newest = t;
+        if newest - self.next_decide >= self.params.lookahead_frames as u64 {
+            self.decide(&db, newest)
+        } else {
+            // No decision yet: solve anyway for the provisional label.
+            self.solve_window(newest);
+            None
+        }
+    }
+
+    fn compute_transitions(&mut self, db: &DbView<'_>, t: u64) {
+        let (ps, cs) = (self.slot(t - 1), self.slot(t));
+        let cap = self.cap;
+        let lambda = self.params.lambda;
+        let max_skip = self.params.max_skip_frames;
+        let (na, nb) = (self.sets[ps].len(), self.sets[cs].len());
+        let base = cs * cap * cap;
+        for a in 0..na {
+            let fa = self.sets[ps].frames[a] as usize;
+            for b in 0..nb {
+                let fb = self.sets[cs].frames[b] as usize;
+                let s = if is_continuation(db, fa, fb, max_skip) {
+                    0.0
+                } else {
+                    match self.params.mode {
+                        FeatureMode::Pose => 1.0,
+                        FeatureMode::Motion => self
+                            .kernels
+                            .weighted_sq_dist(
+                                &self.motion_prev[a * MOTION_DIM..(a + 1) * MOTION_DIM],
+                                &self.motion_cur[b * MOTION_DIM..(b + 1) * MOTION_DIM],
+                                &self.motion_weights,
+                            )
+                            .sqrt(),
+                    }
+                };
+                self.trans[base + a * cap + b] = lambda * s;
+            }
+        }
+    }
+
+    /// Solves the window `next_decide ..= newest`; returns its cost.
+    fn solve_window(&mut self, newest: u64) -> Option<f32> {
+        let first = self.next_decide;
+        let frames = (newest - first + 1) as usize;
+        for k in 0..frames {
+            self.counts[k] = self.sets[self.slot(first + k as u64)].len();
+        }
+        let cap = self.cap;
+        let ring = self.ring as u64;
+        let sets = &self.sets;
+        let trans = &self.trans;
+        let committed = self.committed;
+        let slot = |f: u64| (f % ring) as usize;
+        let s0 = slot(first);
+        let cost = self.dp.solve(
+            &self.counts[..frames],
+            |k, b| sets[slot(first + k as u64)].sq_dist[b].max(0.0).sqrt(),
+            |b| match committed {
+                Some((_, pos)) => trans[s0 * cap * cap + pos as usize * cap + b],
+                None => 0.0,
+            },
+            |k, a, b| trans[slot(first + k as u64) * cap * cap + a * cap + b],
+            &mut self.path[..frames],
+        )?;
+        let last = self.path[frames - 1] as usize;
+        self.provisional = Some(self.sets[slot(newest)].frames[last]);
+        Some(cost)
+    }
+
+    fn decide(&mut self, db: &DbView<'_>, newest: u64) -> Option<Decision> {
+        let cost = self.solve_window(newest)?;
+        let i = self.next_decide;
+        let set = &self.sets[self.slot(i)];
+        let pos = self.path[0];
+        let frame = set.frames[pos as usize];
+        let new_run = match self.committed {
+            None => true,
+            Some((prev, _)) => !is_continuation(
+                db,
+                prev as usize,
+                frame as usize,
+                self.params.max_skip_frames,
+            ),
+        };
+        let d = Decision {
+            input_index: i,
+            db_frame: frame,
+            clip: db.clip[frame as usize],
+            d_mm: set.sq_dist[pos as usize].max(0.0).sqrt(),
+            new_run,
+            window_cost: cost,
+        };
+        self.committed = Some((frame, pos));
+        self.next_decide += 1;
+        Some(d)
+    }
+
+    /// Decides every pending frame (the end of a track: the look-ahead
+    /// shrinks to what has arrived), hands each decision to `out` in order,
+    /// then resets the engine for the next track.
+    pub fn flush(&mut self, db: DbView<'_>, out: &mut impl FnMut(Decision)) {
+        if db.len() == self.frames {
+            while self.next_decide < self.t {
+                match self.decide(&db, self.t - 1) {
+                    Some(d) => out(d),
+                    None => break,
+                }
+            }
+        }
+        self.reset();
+    }
+}

@@ -1,0 +1,268 @@
+//! Parameters of the transfer engine, as the configuration file spells them
+//! (`[transfer]` table). Defaults are the paper's (N = 75, M = 10,
+//! lambda = 100, skips up to x4) plus this project's choices (motion mode,
+//! exact search, hands and feet down-weighted); [`TransferParams::validate`]
+//! names the first bad field.
+
+use serde::{Deserialize, Deserializer, Serialize};
+
+use crate::skeleton::{JOINT_COUNT, Joint};
+
+/// What the query vector is.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum FeatureMode {
+    /// One pose vector (60-D); a jump costs `lambda`.
+    Pose,
+    /// The causal window of 11 pose vectors (660-D); a jump costs `lambda`
+    /// times the motion-vector distance of the two frames, in mm.
+    Motion,
+}
+
+/// How candidates are found.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum SearchMethod {
+    /// Exact SIMD scan of every database frame.
+    Exact,
+    /// kiddo kd-trees over a PCA projection, over-fetch, exact re-ranking.
+    Kdtree,
+}
+
+/// Weight of each joint in the squared pose distance, SDK order. In the
+/// configuration either an array of 20 numbers or a table by joint name
+/// (`{ HandLeft = 0.3 }`; joints not named keep their default).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct JointWeights(pub [f32; JOINT_COUNT]);
+
+/// Default weight of hands and feet: their Kinect v1 estimates are the
+/// noisiest joints (often inferred), so they count a third.
+pub const EXTREMITY_WEIGHT: f32 = 0.3;
+
+impl Default for JointWeights {
+    fn default() -> Self {
+        let mut w = [1.0; JOINT_COUNT];
+        for j in [
+            Joint::HandLeft,
+            Joint::HandRight,
+            Joint::FootLeft,
+            Joint::FootRight,
+        ] {
+            w[j.index()] = EXTREMITY_WEIGHT;
+        }
+        JointWeights(w)
+    }
+}
+
+impl JointWeights {
+    /// The weight of joint `j`.
+    pub fn get(&self, j: Joint) -> f32 {
+        self.0[j.index()]
+    }
+
+    /// The 60 per-coordinate weights (each joint's weight three times).
+    pub fn per_dim(&self) -> [f32; JOINT_COUNT * 3] {
+        let mut out = [0.0; JOINT_COUNT * 3];
+        for (j, &w) in self.0.iter().enumerate() {
+            out[j * 3..j * 3 + 3].fill(w);
+        }
+        out
+    }
+}
+
+impl<'de> Deserialize<'de> for JointWeights {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        #[derive(Deserialize)]
+        #[serde(untagged)]
+        enum Raw {
+            Array(Vec<f32>),
+            Table(std::collections::BTreeMap<String, f32>),
+        }
+        match Raw::deserialize(d)? {
+            Raw::Array(v) => {
+                let arr: [f32; JOINT_COUNT] = v.as_slice().try_into().map_err(|_| {
+                    serde::de::Error::custom(format!(
+                        "joint_weights: expected {JOINT_COUNT} numbers in SDK order, got {}",
+                        v.len()
+                    ))
+                })?;
+                Ok(JointWeights(arr))
+            }
+            Raw::Table(t) => {
+                let mut w = JointWeights::default();
+                for (name, value) in t {
+                    let j = Joint::from_name(&name).ok_or_else(|| {
+                        serde::de::Error::custom(format!(
+                            "joint_weights: unknown joint `{name}` (use SDK names such as HandLeft)"
+                        ))
+                    })?;
+                    w.0[j.index()] = value;
+                }
+                Ok(w)
+            }
+        }
+    }
+}
+
+/// Every setting of the transfer engine.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TransferParams {
+    /// N: candidates per frame from the search (75).
+    pub candidates: usize,
+    /// M: frames of look-ahead; the decision for frame i is made when frame
+    /// i + M arrives (10; 0 is allowed: lowest latency, no look-ahead).
+    pub lookahead_frames: usize,
+    /// Weight of the smoothness term; with D in mm, a pose-mode jump costs
+    /// as much as `lambda` mm of pose distance (100).
+    pub lambda: f32,
+    /// Largest step b - a inside one clip that still counts as continuing a
+    /// run (4: up to x4 speed-up; 0 only allows holding a frame).
+    pub max_skip_frames: u32,
+    /// Query features: `pose` or `motion` (default).
+    pub mode: FeatureMode,
+    /// Candidate search: `exact` (default) or `kdtree`.
+    pub search: SearchMethod,
+    /// kd-tree dimension after PCA: 8, 12 (default) or 16.
+    pub kd_dim: usize,
+    /// kd-tree over-fetch: frames fetched per candidate before exact
+    /// re-ranking (4).
+    pub kd_over_fetch: usize,
+    /// Per-joint weights of the distance (hands and feet 0.3, others 1).
+    pub joint_weights: JointWeights,
+    /// Scale the shopper's pose by the ratio of torso lengths (model /
+    /// shopper), so a tall shopper matches the model's poses (true).
+    pub body_size_normalisation: bool,
+    /// Leave each clip's last `dead_end_frames` frames out of the searched
+    /// candidates (false). Continuations may still reach them.
+    pub exclude_dead_ends: bool,
+    /// How many frames at a clip's end count as dead ends (10).
+    pub dead_end_frames: u32,
+    /// Add the successors (+0 .. +max_skip_frames in its clip) of the
+    /// previous frame's current best label to every candidate set (true).
+    pub continuation_candidates: bool,
+}
+
+impl Default for TransferParams {
+    fn default() -> Self {
+        TransferParams {
+            candidates: 75,
+            lookahead_frames: 10,
+            lambda: 100.0,
+            max_skip_frames: 4,
+            mode: FeatureMode::Motion,
+            search: SearchMethod::Exact,
+            kd_dim: 12,
+            kd_over_fetch: 4,
+            joint_weights: JointWeights::default(),
+            body_size_normalisation: true,
+            exclude_dead_ends: false,
+            dead_end_frames: 10,
+            continuation_candidates: true,
+        }
+    }
+}
+
+/// Largest accepted `candidates` (transition matrices are N x N per frame).
+pub const MAX_CANDIDATES: usize = 1024;
+/// Largest accepted `lookahead_frames` (4 s at 30 fps).
+pub const MAX_LOOKAHEAD_FRAMES: usize = 120;
+
+impl TransferParams {
+    /// Checks every field; the message names the first bad one.
+    pub fn validate(&self) -> Result<(), &'static str> {
+        if self.candidates == 0 || self.candidates > MAX_CANDIDATES {
+            return Err("candidates must be within 1..=1024");
+        }
+        if self.lookahead_frames > MAX_LOOKAHEAD_FRAMES {
+            return Err("lookahead_frames must be within 0..=120");
+        }
+        if !(self.lambda.is_finite() && self.lambda >= 0.0) {
+            return Err("lambda must be finite and >= 0");
+        }
+        if self.max_skip_frames > 30 {
+            return Err("max_skip_frames must be within 0..=30");
+        }
+        if ![8, 12, 16].contains(&self.kd_dim) {
+            return Err("kd_dim must be 8, 12 or 16");
+        }
+        if self.kd_over_fetch == 0 || self.kd_over_fetch > 64 {
+            return Err("kd_over_fetch must be within 1..=64");
+        }
+        if !self
+            .joint_weights
+            .0
+            .iter()
+            .all(|w| w.is_finite() && *w >= 0.0)
+        {
+            return Err("joint_weights must all be finite and >= 0");
+        }
+        if self.joint_weights.0.iter().all(|w| *w == 0.0) {
+            return Err("joint_weights must not all be zero");
+        }
+        if self.dead_end_frames > 1000 {
+            return Err("dead_end_frames must be within 0..=1000");
+        }
+        Ok(())
+    }
+
+    /// Capacity of one candidate set: N plus the continuation candidates.
+    pub fn set_capacity(&self) -> usize {
+        self.candidates
+            + if self.continuation_candidates {
+                self.max_skip_frames as usize + 1
+            } else {
+                0
+            }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_validate_and_toml_maps_on() {
+        assert_eq!(TransferParams::default().validate(), Ok(()));
+        let p: TransferParams = toml::from_str(
+            "candidates = 40\nmode = \"pose\"\nsearch = \"kdtree\"\n\
+             joint_weights = { HandLeft = 0.1, Head = 2.0 }",
+        )
+        .unwrap();
+        assert_eq!(p.candidates, 40);
+        assert_eq!(p.mode, FeatureMode::Pose);
+        assert_eq!(p.search, SearchMethod::Kdtree);
+        assert_eq!(p.joint_weights.get(Joint::HandLeft), 0.1);
+        assert_eq!(p.joint_weights.get(Joint::Head), 2.0);
+        assert_eq!(p.joint_weights.get(Joint::FootLeft), EXTREMITY_WEIGHT);
+        assert_eq!(p.lambda, 100.0);
+        let arr = format!("joint_weights = [{}]", vec!["0.5"; 20].join(","));
+        let p: TransferParams = toml::from_str(&arr).unwrap();
+        assert!(p.joint_weights.0.iter().all(|&w| w == 0.5));
+    }
+
+    #[test]
+    fn bad_input_is_refused_with_the_field_named() {
+        assert!(toml::from_str::<TransferParams>("candidate = 3").is_err());
+        let e = toml::from_str::<TransferParams>("joint_weights = { Hand = 1.0 }")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("joint_weights"), "{e}");
+        assert!(toml::from_str::<TransferParams>("joint_weights = [1.0, 2.0]").is_err());
+        let p = TransferParams {
+            kd_dim: 10,
+            ..Default::default()
+        };
+        assert!(p.validate().unwrap_err().starts_with("kd_dim"));
+        let p = TransferParams {
+            lambda: f32::NAN,
+            ..Default::default()
+        };
+        assert!(p.validate().unwrap_err().starts_with("lambda"));
+        let p = TransferParams {
+            candidates: 0,
+            ..Default::default()
+        };
+        assert!(p.validate().unwrap_err().starts_with("candidates"));
+    }
+}
