@@ -6,3 +6,4 @@ mod imaging;
 mod kiosk_devices;
 mod sensors;
 mod tracks;
+mod transfer;
