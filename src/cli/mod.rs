@@ -25,6 +25,8 @@ pub enum Command {
     /// Print a skeleton track's summary (frames, clips, tracked joints) and
     /// optionally convert it to the project's CSV format.
     Track(TrackArgs),
+    /// Garment databases: build from a capture folder, inspect, verify.
+    Db(crate::garment::cli::DbArgs),
 }
 
 /// Arguments of `fitmirror track`.
@@ -74,6 +76,7 @@ fn run_track(a: &TrackArgs) -> anyhow::Result<()> {
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Track(a) => run_track(&a),
+        Command::Db(a) => crate::garment::cli::run(&a),
     }
 }
 

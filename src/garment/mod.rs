@@ -7,10 +7,14 @@
 //! [`format`]; all unsafe code (mapping, slice casts, mincore) is in `sys`.
 //! Reading never panics and never trusts the file: see [`reader`].
 
+pub mod build;
+pub mod cli;
 pub mod error;
 pub mod format;
 pub mod frame;
+pub mod key;
 pub mod reader;
+pub mod sheet;
 mod sys;
 pub mod writer;
 

@@ -734,6 +734,11 @@ impl GarmentDb {
         })
     }
 
+    /// Width and height of frame `i`'s crop, from its record (no pixel read).
+    pub fn crop_size(&self, i: u32) -> Option<[u32; 2]> {
+        ((i as usize) < self.len()).then(|| self.record(i as usize).size)
+    }
+
     /// Position of frame `i` in the capture it was built from.
     pub fn source_frame(&self, i: u32) -> Option<u32> {
         ((i as usize) < self.len()).then(|| self.record(i as usize).source_frame)

@@ -1,0 +1,399 @@
+//! `fitmirror db build|inspect|verify`: the garment database tools.
+//!
+//! Wrong requests (missing or conflicting options, a malformed
+//! `capture.toml`, invalid names) are [`UsageError`]s (exit 1); bad capture
+//! data and damaged databases are runtime failures (exit 2).
+
+use std::path::{Path, PathBuf};
+
+use anyhow::Context as _;
+
+use super::build::{BuildInputs, BuildParams, build};
+use super::key::KeyColour;
+use super::sheet::{SheetLayout, contact_sheet};
+use super::{GarmentDb, OpenOptions};
+use crate::cli::UsageError;
+use crate::skeleton::Intrinsics;
+
+/// Arguments of `fitmirror db`.
+#[derive(Debug, clap::Args)]
+pub struct DbArgs {
+    #[command(subcommand)]
+    pub command: DbCommand,
+}
+
+/// The `db` subcommands.
+#[derive(Debug, clap::Subcommand)]
+pub enum DbCommand {
+    /// Build a `.garment` file from a capture folder (frames, skeleton track,
+    /// capture.toml; see docs/capture-layout.md).
+    Build(BuildArgs),
+    /// Print a database's summary; optionally draw a contact sheet.
+    Inspect(InspectArgs),
+    /// Check every checksum of one or more databases (exit 0 when all are good).
+    Verify(VerifyArgs),
+}
+
+/// Arguments of `fitmirror db build`.
+#[derive(Debug, clap::Args)]
+pub struct BuildArgs {
+    /// Capture folder holding frames/, skeleton.csv, capture.toml and
+    /// optionally masks/.
+    #[arg(long, conflicts_with_all = ["frames", "skeleton"])]
+    pub capture: Option<PathBuf>,
+    /// Folder of frame images (PNG or JPEG, taken in name order).
+    #[arg(long, requires = "skeleton")]
+    pub frames: Option<PathBuf>,
+    /// Skeleton track, one row per frame, with clip ids.
+    #[arg(long, requires = "frames")]
+    pub skeleton: Option<PathBuf>,
+    /// Output `.garment` file.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Backdrop colour (default: capture.toml's, else auto).
+    #[arg(long, value_enum)]
+    pub key: Option<KeyColour>,
+    /// Short garment name, [a-z0-9._-] (default: capture.toml's, else the
+    /// output file's stem).
+    #[arg(long)]
+    pub name: Option<String>,
+    /// Name shown to shoppers (default: capture.toml's, else the name).
+    #[arg(long)]
+    pub display_name: Option<String>,
+    /// Capture camera focal length x, pixels.
+    #[arg(long)]
+    pub fx: Option<f32>,
+    /// Capture camera focal length y, pixels.
+    #[arg(long)]
+    pub fy: Option<f32>,
+    /// Capture camera principal point x, pixels.
+    #[arg(long)]
+    pub cx: Option<f32>,
+    /// Capture camera principal point y, pixels.
+    #[arg(long)]
+    pub cy: Option<f32>,
+    /// Per-frame masks (8-bit grey, 255 = garment) used instead of keying.
+    #[arg(long)]
+    pub masks: Option<PathBuf>,
+    /// Leave bad frames out and report them instead of failing.
+    #[arg(long)]
+    pub skip_bad: bool,
+    /// Worker threads (default: one per CPU).
+    #[arg(long)]
+    pub jobs: Option<u32>,
+    /// Dimensions of the PCA payload (0 = none).
+    #[arg(long, default_value_t = 16)]
+    pub pca_dims: u32,
+}
+
+/// Arguments of `fitmirror db inspect`.
+#[derive(Debug, clap::Args)]
+pub struct InspectArgs {
+    pub file: PathBuf,
+    /// Write a contact sheet of evenly spaced frames with their skeletons.
+    #[arg(long)]
+    pub sheet: Option<PathBuf>,
+    /// Frames on the sheet.
+    #[arg(long, default_value_t = 16)]
+    pub sheet_frames: u32,
+}
+
+/// Arguments of `fitmirror db verify`.
+#[derive(Debug, clap::Args)]
+pub struct VerifyArgs {
+    #[arg(required = true)]
+    pub files: Vec<PathBuf>,
+}
+
+/// `capture.toml`: every key optional; command-line options override.
+#[derive(Debug, Default, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CaptureToml {
+    pub camera: CameraToml,
+    pub capture: CaptureSection,
+}
+
+/// `[camera]` of `capture.toml`.
+#[derive(Debug, Default, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CameraToml {
+    pub width: Option<u32>,
+    pub height: Option<u32>,
+    pub fx: Option<f32>,
+    pub fy: Option<f32>,
+    pub cx: Option<f32>,
+    pub cy: Option<f32>,
+}
+
+/// `[capture]` of `capture.toml`.
+#[derive(Debug, Default, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CaptureSection {
+    pub key: Option<KeyColour>,
+    pub garment: Option<String>,
+    pub display_name: Option<String>,
+}
+
+/// Reads `capture.toml`; an absent file is an empty one.
+pub fn read_capture_toml(path: &Path) -> anyhow::Result<CaptureToml> {
+    let text = match std::fs::read_to_string(path) {
+        Ok(t) => t,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(CaptureToml::default()),
+        Err(e) => return Err(e).with_context(|| format!("{}: read", path.display())),
+    };
+    toml::from_str(&text).map_err(|e| UsageError(format!("{}: {e}", path.display())).into())
+}
+
+fn slug(stem: &str) -> String {
+    let s: String = stem
+        .to_ascii_lowercase()
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || "._-".contains(c) {
+                c
+            } else {
+                '-'
+            }
+        })
+        .collect();
+    let s = s.trim_start_matches(['.', '_', '-']).to_string();
+    if s.is_empty() {
+        "garment".to_string()
+    } else {
+        s.chars().take(63).collect()
+    }
+}
+
+fn run_build(a: &BuildArgs) -> anyhow::Result<()> {
+    let (frames_dir, skeleton, toml_path, masks) = match (&a.capture, &a.frames, &a.skeleton) {
+        (Some(c), _, _) => {
+            let m = c.join("masks");
+            (
+                c.join("frames"),
+                c.join("skeleton.csv"),
+                c.join("capture.toml"),
+                a.masks.clone().or(m.is_dir().then_some(m)),
+            )
+        }
+        (None, Some(f), Some(s)) => {
+            let beside = f.parent().map(|p| p.join("capture.toml"));
+            let toml = match beside {
+                Some(b) if b.is_file() => b,
+                _ => f.join("capture.toml"),
+            };
+            (f.clone(), s.clone(), toml, a.masks.clone())
+        }
+        _ => {
+            return Err(UsageError(
+                "db build needs --capture DIR, or --frames DIR and --skeleton TRACK".into(),
+            )
+            .into());
+        }
+    };
+    let ct = read_capture_toml(&toml_path)?;
+    let mut params = BuildParams {
+        pca_dims: a.pca_dims,
+        jobs: a.jobs.unwrap_or(0),
+        skip_bad: a.skip_bad,
+        ..BuildParams::default()
+    };
+    params.key.key = a.key.or(ct.capture.key).unwrap_or(KeyColour::Auto);
+    params.validate().map_err(UsageError)?;
+    let name = a
+        .name
+        .clone()
+        .or(ct.capture.garment.clone())
+        .unwrap_or_else(|| slug(&a.out.file_stem().unwrap_or_default().to_string_lossy()));
+    if !super::format::is_valid_name(&name) {
+        return Err(UsageError(format!(
+            "garment name `{name}`: use 1-63 of a-z, 0-9, `.`, `_`, `-`, starting with a letter or digit"
+        ))
+        .into());
+    }
+    let display_name = a
+        .display_name
+        .clone()
+        .or(ct.capture.display_name.clone())
+        .unwrap_or_else(|| name.clone());
+    let cam = &ct.camera;
+    let any_cam = [cam.fx, cam.fy, cam.cx, cam.cy, a.fx, a.fy, a.cx, a.cy]
+        .iter()
+        .any(Option::is_some)
+        || cam.width.is_some()
+        || cam.height.is_some();
+    let intrinsics = if any_cam {
+        let (w, h) = match (cam.width, cam.height) {
+            (Some(w), Some(h)) => (w, h),
+            (None, None) => {
+                let first = super::build::list_frames(&frames_dir)?;
+                image::image_dimensions(&first[0])
+                    .with_context(|| format!("{}: read image size", first[0].display()))?
+            }
+            _ => {
+                return Err(UsageError(format!(
+                    "{}: [camera] needs both width and height, or neither",
+                    toml_path.display()
+                ))
+                .into());
+            }
+        };
+        let base = Intrinsics::default().scaled_to(w, h);
+        Some(Intrinsics {
+            width: w,
+            height: h,
+            fx: a.fx.or(cam.fx).unwrap_or(base.fx),
+            fy: a.fy.or(cam.fy).unwrap_or(base.fy),
+            cx: a.cx.or(cam.cx).unwrap_or(base.cx),
+            cy: a.cy.or(cam.cy).unwrap_or(base.cy),
+        })
+    } else {
+        None
+    };
+    let inputs = BuildInputs {
+        frames_dir,
+        skeleton,
+        masks_dir: masks,
+        out: a.out.clone(),
+        name,
+        display_name,
+        intrinsics,
+        created_unix_s: std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.as_secs() as i64),
+    };
+    let report = build(&inputs, &params, true)?;
+    for s in &report.skipped {
+        eprintln!(
+            "db build: skipped frame {} ({}): {}",
+            s.index,
+            s.path.display(),
+            chain(&s.error)
+        );
+    }
+    let sum = &report.summary;
+    println!(
+        "{}: {} frames ({} skipped), {} clips, {:.1} MB, key {}, {:.1} s, {:.1} frames/s",
+        a.out.display(),
+        sum.frames,
+        report.skipped.len(),
+        sum.clips,
+        sum.bytes as f64 / 1e6,
+        report.key.map_or("masks", KeyColour::name),
+        report.seconds,
+        report.fps
+    );
+    Ok(())
+}
+
+/// An error and its sources, `a: b: c`, as `{:#}` prints an anyhow chain.
+fn chain(e: &dyn std::error::Error) -> String {
+    let mut s = e.to_string();
+    let mut cur = e.source();
+    while let Some(c) = cur {
+        s.push_str(": ");
+        s.push_str(&c.to_string());
+        cur = c.source();
+    }
+    s
+}
+
+fn run_inspect(a: &InspectArgs) -> anyhow::Result<()> {
+    let db = GarmentDb::open(&a.file, &OpenOptions::default())?;
+    let k = db.intrinsics();
+    println!("{}", a.file.display());
+    println!("  name          {} ({})", db.name(), db.display_name());
+    println!("  id            {:016x}", db.id());
+    println!("  created       {} (unix s)", db.created_unix_s());
+    println!("  frames        {} in {} clips", db.len(), db.clip_count());
+    println!(
+        "  capture       {}x{}, fx {} fy {} cx {} cy {}",
+        k.width, k.height, k.fx, k.fy, k.cx, k.cy
+    );
+    println!("  matte         {}", db.matte().name());
+    let (mut min, mut max, mut sum) = (u64::MAX, 0u64, 0u64);
+    let view = db.view();
+    for i in 0..db.len() {
+        // Crop sizes come from the records, so no pixel is read here.
+        let px = db
+            .crop_size(i as u32)
+            .map_or(0, |[w, h]| w as u64 * h as u64);
+        min = min.min(px);
+        max = max.max(px);
+        sum += px;
+    }
+    println!(
+        "  crops         {:.0} px mean, {} .. {} px",
+        sum as f64 / db.len() as f64,
+        min,
+        max
+    );
+    println!(
+        "  features      pose {}-D f32 (mm, relative to HipCenter), {} frames; PCA {}",
+        crate::transfer::POSE_DIM,
+        view.len(),
+        db.pca().map_or("none".to_string(), |p| format!(
+            "{} -> {}",
+            p.dim_in, p.dim_out
+        ))
+    );
+    println!(
+        "  size          {:.1} MB ({:.1} MB pixels, {:.2} MB metadata and features)",
+        db.file_len() as f64 / 1e6,
+        db.pixel_bytes() as f64 / 1e6,
+        db.feature_bytes() as f64 / 1e6
+    );
+    println!(
+        "  resident      {:.1} MB",
+        db.resident_bytes()? as f64 / 1e6
+    );
+    if let Some(out) = &a.sheet {
+        let layout = SheetLayout {
+            frames: a.sheet_frames.max(1),
+            ..SheetLayout::default()
+        };
+        let sheet = contact_sheet(&db, &layout)?;
+        let mut png = Vec::new();
+        sheet
+            .write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
+            .context("encode contact sheet")?;
+        crate::skeleton::track::write_atomic(out, &png)
+            .with_context(|| format!("{}: write", out.display()))?;
+        println!("  sheet         {}", out.display());
+    }
+    Ok(())
+}
+
+fn run_verify(a: &VerifyArgs) -> anyhow::Result<()> {
+    let mut first: Option<super::DbError> = None;
+    let mut bad = 0;
+    for f in &a.files {
+        let r = GarmentDb::open(f, &OpenOptions::default()).and_then(|db| {
+            db.verify()?;
+            Ok(db.len())
+        });
+        match r {
+            Ok(n) => println!("{}: ok ({n} frames)", f.display()),
+            Err(e) => {
+                println!("{}: BAD: {e}", f.display());
+                bad += 1;
+                first.get_or_insert(e);
+            }
+        }
+    }
+    match first {
+        None => Ok(()),
+        Some(e) => Err(anyhow::Error::from(e).context(format!(
+            "{bad} of {} garment files failed verification; first",
+            a.files.len()
+        ))),
+    }
+}
+
+/// Runs `fitmirror db ...`.
+pub fn run(a: &DbArgs) -> anyhow::Result<()> {
+    match &a.command {
+        DbCommand::Build(b) => run_build(b),
+        DbCommand::Inspect(i) => run_inspect(i),
+        DbCommand::Verify(v) => run_verify(v),
+    }
+}

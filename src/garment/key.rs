@@ -1,0 +1,749 @@
+//! Chroma keying: turns a capture frame shot against a blue or green
+//! backdrop into a premultiplied RGBA image of the garment alone.
+//!
+//! Steps, per frame:
+//! 1. Backdrop colour: the per-channel median of the border band's pixels
+//!    whose dominant channel is the key (with [`KeyColour::Auto`], the key is
+//!    the channel that dominates most border pixels).
+//! 2. Raw alpha, a colour-difference key: with `k(c) = c[key] - max(other
+//!    two)`, `alpha = 1 - k(c) / k(backdrop)`, clamped, with small values
+//!    clipped to 0 (backdrop noise) and values near 1 to 1.
+//! 3. Edge refinement: for every pixel with a raw alpha strictly between 0
+//!    and 1, the garment colour `F` is estimated as the mean of the nearby
+//!    opaque "core" pixels (box window, integral images), and alpha is
+//!    re-solved from the compositing equation `C = a F + (1 - a) B` using
+//!    the two non-key channels only. Spill raises the key channel of
+//!    garment pixels near the backdrop; ignoring that channel makes the
+//!    matte robust to it (a spilled opaque pixel stays opaque).
+//! 4. Colour: the backdrop's share is removed (`C - (1 - a) B`, which is
+//!    the premultiplied colour), then spill suppression limits the key
+//!    channel of rim pixels (within `spill_px` of the matte's edge) to what
+//!    the same colour has in the nearby deep interior.
+//! 5. Clean-up: connected components (4-neighbour) of non-zero alpha
+//!    smaller than `min_speckle_px` are removed; background components that
+//!    do not touch the border and are smaller than `max_hole_px` are filled
+//!    (opaque, original colour).
+//!
+//! The clothing model wears a bodysuit, hood and gloves of the backdrop
+//! colour, so everything that is not garment keys out. Written by hand:
+//! no maintained Rust keying crate exists. Allocates per call (ingest only,
+//! never on the kiosk's frame path). Never panics on any image content.
+
+use crate::imaging::RgbaImage;
+
+/// Which backdrop colour to key.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum KeyColour {
+    /// Detect blue or green from the image borders.
+    #[default]
+    Auto,
+    Blue,
+    Green,
+}
+
+impl KeyColour {
+    /// The key channel index (RGB order), `None` for `Auto`.
+    pub const fn channel(self) -> Option<usize> {
+        match self {
+            KeyColour::Auto => None,
+            KeyColour::Blue => Some(2),
+            KeyColour::Green => Some(1),
+        }
+    }
+
+    pub const fn name(self) -> &'static str {
+        match self {
+            KeyColour::Auto => "auto",
+            KeyColour::Blue => "blue",
+            KeyColour::Green => "green",
+        }
+    }
+}
+
+/// Keying parameters (the documented defaults are `Default`).
+#[derive(Clone, Copy, Debug, PartialEq, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct KeyParams {
+    /// Backdrop colour to key (default auto).
+    pub key: KeyColour,
+    /// Width of the border band the backdrop is estimated from, pixels (8).
+    pub border_px: u32,
+    /// Minimum key strength of the backdrop, `key - max(others)` in 8-bit
+    /// levels, below which the border is not a usable backdrop (40).
+    pub min_backdrop_strength: u32,
+    /// Raw alpha below this is backdrop noise and becomes 0 (0.06).
+    pub black_clip: f32,
+    /// Raw alpha above this becomes 1 (0.97).
+    pub white_clip: f32,
+    /// Radius of the window the garment colour of edge pixels is taken
+    /// from, pixels (5).
+    pub edge_radius_px: u32,
+    /// Smallest garment-vs-backdrop distance in the non-key channels (8-bit
+    /// levels) for which alpha is re-solved from the garment colour (24).
+    pub min_colour_separation: f32,
+    /// Width of the rim where spill is suppressed, pixels; 0 = off (4).
+    pub spill_px: u32,
+    /// Connected pieces of matte smaller than this are removed, pixels (64).
+    pub min_speckle_px: u32,
+    /// Enclosed holes smaller than this are filled, pixels (64).
+    pub max_hole_px: u32,
+    /// Margin added around the garment's bounding box when cropping (4).
+    pub margin_px: u32,
+}
+
+impl Default for KeyParams {
+    fn default() -> Self {
+        KeyParams {
+            key: KeyColour::Auto,
+            border_px: 8,
+            min_backdrop_strength: 40,
+            black_clip: 0.06,
+            white_clip: 0.97,
+            edge_radius_px: 5,
+            min_colour_separation: 24.0,
+            spill_px: 4,
+            min_speckle_px: 64,
+            max_hole_px: 64,
+            margin_px: 4,
+        }
+    }
+}
+
+impl KeyParams {
+    /// Checks ranges; the message names the bad field.
+    pub fn validate(&self) -> Result<(), String> {
+        if !(1..=256).contains(&self.border_px) {
+            return Err(format!("border_px = {} must be 1..=256", self.border_px));
+        }
+        if !(1..=255).contains(&self.min_backdrop_strength) {
+            return Err(format!(
+                "min_backdrop_strength = {} must be 1..=255",
+                self.min_backdrop_strength
+            ));
+        }
+        if !(0.0..0.5).contains(&self.black_clip) {
+            return Err(format!(
+                "black_clip = {} must be in [0, 0.5)",
+                self.black_clip
+            ));
+        }
+        if !(self.white_clip > 0.5 && self.white_clip <= 1.0) {
+            return Err(format!(
+                "white_clip = {} must be in (0.5, 1]",
+                self.white_clip
+            ));
+        }
+        if !(1..=64).contains(&self.edge_radius_px) {
+            return Err(format!(
+                "edge_radius_px = {} must be 1..=64",
+                self.edge_radius_px
+            ));
+        }
+        if !(self.min_colour_separation >= 1.0 && self.min_colour_separation <= 255.0) {
+            return Err(format!(
+                "min_colour_separation = {} must be in [1, 255]",
+                self.min_colour_separation
+            ));
+        }
+        if self.spill_px > 32 {
+            return Err(format!("spill_px = {} must be at most 32", self.spill_px));
+        }
+        if self.margin_px > 1024 {
+            return Err(format!(
+                "margin_px = {} must be at most 1024",
+                self.margin_px
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// Why a frame could not be keyed.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum KeyError {
+    #[error("no blue or green backdrop at the image borders (median border colour {0:?})")]
+    NoBackdrop([u8; 3]),
+    #[error("the image borders are not a {wanted} backdrop (median border colour {found:?})")]
+    WrongBackdrop {
+        wanted: &'static str,
+        found: [u8; 3],
+    },
+    #[error(
+        "image buffer of {len} bytes does not hold {width}x{height} pixels of {channels} channels"
+    )]
+    BadBuffer {
+        width: u32,
+        height: u32,
+        channels: usize,
+        len: usize,
+    },
+}
+
+/// A keyed frame, at full capture size.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Keyed {
+    /// The key actually used (never `Auto`).
+    pub key: KeyColour,
+    /// The estimated backdrop colour.
+    pub backdrop: [u8; 3],
+    /// Premultiplied garment image, alpha 0 outside the garment.
+    pub image: RgbaImage,
+}
+
+/// A borrowed 8-bit RGB or RGBA source image (straight alpha ignored:
+/// capture frames are opaque).
+#[derive(Clone, Copy, Debug)]
+pub struct Source<'a> {
+    pub width: u32,
+    pub height: u32,
+    /// 3 (RGB) or 4 (RGBA).
+    pub channels: usize,
+    /// Rows packed.
+    pub data: &'a [u8],
+}
+
+impl Source<'_> {
+    fn check(&self) -> Result<(), KeyError> {
+        let need = self.width as usize * self.height as usize * self.channels;
+        if !(self.channels == 3 || self.channels == 4) || self.data.len() != need {
+            return Err(KeyError::BadBuffer {
+                width: self.width,
+                height: self.height,
+                channels: self.channels,
+                len: self.data.len(),
+            });
+        }
+        Ok(())
+    }
+
+    #[inline]
+    fn rgb(&self, i: usize) -> [u8; 3] {
+        let s = i * self.channels;
+        [self.data[s], self.data[s + 1], self.data[s + 2]]
+    }
+}
+
+#[inline]
+fn strength(c: [u8; 3], kc: usize) -> i32 {
+    let (o1, o2) = others(kc);
+    c[kc] as i32 - (c[o1] as i32).max(c[o2] as i32)
+}
+
+#[inline]
+const fn others(kc: usize) -> (usize, usize) {
+    match kc {
+        0 => (1, 2),
+        1 => (0, 2),
+        _ => (0, 1),
+    }
+}
+
+fn median(v: &mut [u8]) -> u8 {
+    if v.is_empty() {
+        return 0;
+    }
+    let mid = v.len() / 2;
+    *v.select_nth_unstable(mid).1
+}
+
+/// Estimates the key channel and the backdrop colour from the border band.
+pub fn estimate_backdrop(src: &Source<'_>, p: &KeyParams) -> Result<(usize, [u8; 3]), KeyError> {
+    src.check()?;
+    let (w, h) = (src.width as usize, src.height as usize);
+    let b = (p.border_px as usize).min(w / 2).min(h / 2).max(1);
+    let mut border: Vec<[u8; 3]> = Vec::new();
+    for y in 0..h {
+        let edge_row = y < b || y + b >= h;
+        let mut x = 0;
+        while x < w {
+            if edge_row || x < b || x + b >= w {
+                border.push(src.rgb(y * w + x));
+                x += 1;
+            } else {
+                x = w - b;
+            }
+        }
+    }
+    let all_median = |px: &[[u8; 3]]| {
+        let mut out = [0u8; 3];
+        for (c, o) in out.iter_mut().enumerate() {
+            let mut v: Vec<u8> = px.iter().map(|p| p[c]).collect();
+            *o = median(&mut v);
+        }
+        out
+    };
+    let min = p.min_backdrop_strength as i32;
+    let kc = match p.key.channel() {
+        Some(kc) => kc,
+        None => {
+            let green = border.iter().filter(|c| strength(**c, 1) >= min).count();
+            let blue = border.iter().filter(|c| strength(**c, 2) >= min).count();
+            if green.max(blue) * 4 < border.len() {
+                return Err(KeyError::NoBackdrop(all_median(&border)));
+            }
+            if blue >= green { 2 } else { 1 }
+        }
+    };
+    let keyed: Vec<[u8; 3]> = border
+        .iter()
+        .copied()
+        .filter(|c| strength(*c, kc) >= min)
+        .collect();
+    // At least a quarter of the border must be backdrop; the garment may
+    // touch the border elsewhere.
+    if keyed.len() * 4 < border.len() {
+        let found = all_median(&border);
+        return Err(match p.key {
+            KeyColour::Auto => KeyError::NoBackdrop(found),
+            k => KeyError::WrongBackdrop {
+                wanted: k.name(),
+                found,
+            },
+        });
+    }
+    Ok((kc, all_median(&keyed)))
+}
+
+/// Keys one frame. See the module doc for the method.
+pub fn key_frame(src: &Source<'_>, p: &KeyParams) -> Result<Keyed, KeyError> {
+    let (kc, bg) = estimate_backdrop(src, p)?;
+    let (w, h) = (src.width as usize, src.height as usize);
+    let n = w * h;
+    let kb = strength(bg, kc).max(1) as f32;
+    let (o1, o2) = others(kc);
+
+    // 2. Raw alpha.
+    let mut alpha = vec![0f32; n];
+    for (i, a) in alpha.iter_mut().enumerate() {
+        let k = strength(src.rgb(i), kc) as f32;
+        let v = (1.0 - k / kb).clamp(0.0, 1.0);
+        *a = if v < p.black_clip {
+            0.0
+        } else if v > p.white_clip {
+            1.0
+        } else {
+            v
+        };
+    }
+
+    // 3. Integral images of the core (opaque) pixels' colours and count.
+    let iw = w + 1;
+    let mut integ = vec![[0u32; 4]; iw * (h + 1)];
+    for y in 0..h {
+        let mut row = [0u32; 4];
+        for x in 0..w {
+            let i = y * w + x;
+            if alpha[i] >= 1.0 {
+                let c = src.rgb(i);
+                row[0] += c[0] as u32;
+                row[1] += c[1] as u32;
+                row[2] += c[2] as u32;
+                row[3] += 1;
+            }
+            let up = integ[y * iw + x + 1];
+            integ[(y + 1) * iw + x + 1] = [
+                up[0] + row[0],
+                up[1] + row[1],
+                up[2] + row[2],
+                up[3] + row[3],
+            ];
+        }
+    }
+    let r = p.edge_radius_px as usize;
+    let core_mean = |x: usize, y: usize| -> Option<[f32; 3]> {
+        let (x0, y0) = (x.saturating_sub(r), y.saturating_sub(r));
+        let (x1, y1) = ((x + r + 1).min(w), (y + r + 1).min(h));
+        let s = |xx: usize, yy: usize| integ[yy * iw + xx];
+        let (a, b, c, d) = (s(x1, y1), s(x0, y1), s(x1, y0), s(x0, y0));
+        let cnt = a[3] + d[3] - b[3] - c[3];
+        if cnt == 0 {
+            return None;
+        }
+        let m = |k: usize| (a[k] + d[k] - b[k] - c[k]) as f32 / cnt as f32;
+        Some([m(0), m(1), m(2)])
+    };
+
+    // 3-4. Refine edge alpha, unmix the backdrop, suppress spill.
+    let bgf = [bg[0] as f32, bg[1] as f32, bg[2] as f32];
+    let mut out = RgbaImage::new(src.width, src.height);
+    let min_sep2 = p.min_colour_separation * p.min_colour_separation;
+    for y in 0..h {
+        for x in 0..w {
+            let i = y * w + x;
+            let c = src.rgb(i);
+            let mut a = alpha[i];
+            if a <= 0.0 {
+                continue;
+            }
+            let cf = [c[0] as f32, c[1] as f32, c[2] as f32];
+            let px = &mut out.data[i * 4..i * 4 + 4];
+            if a >= 1.0 {
+                px.copy_from_slice(&[c[0], c[1], c[2], 255]);
+                continue;
+            }
+            let f = core_mean(x, y);
+            if let Some(f) = f {
+                let (d1, d2) = (f[o1] - bgf[o1], f[o2] - bgf[o2]);
+                let sep2 = d1 * d1 + d2 * d2;
+                if sep2 >= min_sep2 {
+                    let num = (cf[o1] - bgf[o1]) * d1 + (cf[o2] - bgf[o2]) * d2;
+                    a = (num / sep2).clamp(0.0, 1.0);
+                    if a < p.black_clip {
+                        a = 0.0;
+                    } else if a > p.white_clip {
+                        a = 1.0;
+                    }
+                }
+            }
+            alpha[i] = a;
+            if a <= 0.0 {
+                continue;
+            }
+            let a8 = (a * 255.0 + 0.5) as u8;
+            for k in 0..3 {
+                let pm = (cf[k] - (1.0 - a) * bgf[k]).clamp(0.0, 255.0 * a);
+                px[k] = ((pm + 0.5) as u8).min(a8);
+            }
+            px[3] = a8;
+        }
+    }
+
+    // 4b. Spill suppression on the rim.
+    suppress_spill(&mut out, kc, p.spill_px as usize);
+
+    // 5. Speckles and holes.
+    clean_up(&mut out, src, p);
+    Ok(Keyed {
+        key: if kc == 2 {
+            KeyColour::Blue
+        } else {
+            KeyColour::Green
+        },
+        backdrop: bg,
+        image: out,
+    })
+}
+
+/// Limits the key channel of every garment pixel within `band` pixels of
+/// the matte's edge to that of the best-matching "deep" garment pixel
+/// nearby (opaque, farther than `band` from any non-opaque pixel; matched on
+/// the two non-key channels), times alpha. Spill is backdrop light on the
+/// garment's rim and raises the key channel only; the deep interior has
+/// none, so the rim may not be more key-coloured than the same colour there.
+/// Where no deep pixel of a matching colour is near (thin parts, colours
+/// found only on the rim), the classic limit applies: the key channel may
+/// not exceed the larger of the other two.
+fn suppress_spill(img: &mut RgbaImage, kc: usize, band: usize) {
+    if band == 0 {
+        return;
+    }
+    let (w, h) = (img.width as usize, img.height as usize);
+    let iw = w + 1;
+    let mut opaque = vec![0u32; iw * (h + 1)];
+    for y in 0..h {
+        let mut row = 0u32;
+        for x in 0..w {
+            row += u32::from(img.data[(y * w + x) * 4 + 3] == 255);
+            opaque[(y + 1) * iw + x + 1] = opaque[y * iw + x + 1] + row;
+        }
+    }
+    let full = |x: usize, y: usize, r: usize| -> bool {
+        if x < r || y < r || x + r >= w || y + r >= h {
+            return false;
+        }
+        let (x0, y0, x1, y1) = (x - r, y - r, x + r + 1, y + r + 1);
+        let s = opaque[y1 * iw + x1] + opaque[y0 * iw + x0]
+            - opaque[y0 * iw + x1]
+            - opaque[y1 * iw + x0];
+        s as usize == (2 * r + 1) * (2 * r + 1)
+    };
+    let (o1, o2) = others(kc);
+    let reach = band + 3;
+    for y in 0..h {
+        for x in 0..w {
+            let i = (y * w + x) * 4;
+            let a = img.data[i + 3];
+            if a == 0 || full(x, y, band) {
+                continue;
+            }
+            // The deep pixel whose non-key channels (which spill leaves
+            // alone) match this pixel's best gives the key channel's limit.
+            let af = a as f32 / 255.0;
+            let (c1, c2) = (img.data[i + o1] as f32 / af, img.data[i + o2] as f32 / af);
+            let mut best: Option<(f32, u8)> = None;
+            for yy in y.saturating_sub(reach)..(y + reach + 1).min(h) {
+                for xx in x.saturating_sub(reach)..(x + reach + 1).min(w) {
+                    if full(xx, yy, band) {
+                        let j = (yy * w + xx) * 4;
+                        let d = (img.data[j + o1] as f32 - c1).powi(2)
+                            + (img.data[j + o2] as f32 - c2).powi(2);
+                        if best.is_none_or(|(bd, _)| d < bd) {
+                            best = Some((d, img.data[j + kc]));
+                        }
+                    }
+                }
+            }
+            // A match farther than 20 levels per channel is another colour.
+            let limit = match best.filter(|(d, _)| *d <= 800.0) {
+                Some((_, m)) => ((m as u32 * a as u32 + 127) / 255) as u8,
+                None => img.data[i + o1].max(img.data[i + o2]),
+            };
+            img.data[i + kc] = img.data[i + kc].min(limit);
+        }
+    }
+}
+
+/// Removes small matte pieces and fills small enclosed holes.
+fn clean_up(img: &mut RgbaImage, src: &Source<'_>, p: &KeyParams) {
+    let (w, h) = (img.width as usize, img.height as usize);
+    let mut stack: Vec<usize> = Vec::new();
+    let mut members: Vec<usize> = Vec::new();
+    let mut seen = vec![false; w * h];
+    // Pass 1: speckles (components of alpha > 0).
+    // Pass 2: holes (components of alpha < 128 not touching the border).
+    for pass in 0..2 {
+        seen.iter_mut().for_each(|s| *s = false);
+        let inside = |img: &RgbaImage, i: usize| {
+            let a = img.data[i * 4 + 3];
+            if pass == 0 { a > 0 } else { a < 128 }
+        };
+        let limit = if pass == 0 {
+            p.min_speckle_px
+        } else {
+            p.max_hole_px
+        } as usize;
+        if limit == 0 {
+            continue;
+        }
+        for start in 0..w * h {
+            if seen[start] || !inside(img, start) {
+                continue;
+            }
+            seen[start] = true;
+            stack.clear();
+            members.clear();
+            stack.push(start);
+            let mut touches_border = false;
+            while let Some(i) = stack.pop() {
+                if members.len() <= limit {
+                    members.push(i);
+                }
+                let (x, y) = (i % w, i / w);
+                if x == 0 || y == 0 || x + 1 == w || y + 1 == h {
+                    touches_border = true;
+                }
+                let mut visit = |j: usize| {
+                    if !seen[j] && inside(img, j) {
+                        seen[j] = true;
+                        stack.push(j);
+                    }
+                };
+                if x > 0 {
+                    visit(i - 1);
+                }
+                if x + 1 < w {
+                    visit(i + 1);
+                }
+                if y > 0 {
+                    visit(i - w);
+                }
+                if y + 1 < h {
+                    visit(i + w);
+                }
+            }
+            if members.len() >= limit {
+                continue;
+            }
+            for &i in &members {
+                let px = &mut img.data[i * 4..i * 4 + 4];
+                if pass == 0 {
+                    px.copy_from_slice(&[0, 0, 0, 0]);
+                } else if !touches_border {
+                    let c = src.rgb(i);
+                    px.copy_from_slice(&[c[0], c[1], c[2], 255]);
+                }
+            }
+        }
+    }
+}
+
+/// Applies a mask (8-bit grey, 255 = garment) instead of keying:
+/// premultiplies the source by it.
+pub fn apply_mask(src: &Source<'_>, mask: &[u8]) -> Result<RgbaImage, KeyError> {
+    src.check()?;
+    let n = src.width as usize * src.height as usize;
+    if mask.len() != n {
+        return Err(KeyError::BadBuffer {
+            width: src.width,
+            height: src.height,
+            channels: 1,
+            len: mask.len(),
+        });
+    }
+    let mut out = RgbaImage::new(src.width, src.height);
+    for (i, &a) in mask.iter().enumerate() {
+        let c = src.rgb(i);
+        let m = |v: u8| ((v as u32 * a as u32 + 127) / 255) as u8;
+        out.data[i * 4..i * 4 + 4].copy_from_slice(&[m(c[0]), m(c[1]), m(c[2]), a]);
+    }
+    Ok(out)
+}
+
+/// The bounding box of non-zero alpha grown by `margin` and clamped to the
+/// image, as (origin, cropped copy). An all-transparent image gives an empty
+/// crop at (0, 0).
+pub fn crop_to_garment(img: &RgbaImage, margin: u32) -> ([i32; 2], RgbaImage) {
+    let (w, h) = (img.width as usize, img.height as usize);
+    let (mut x0, mut y0, mut x1, mut y1) = (usize::MAX, usize::MAX, 0usize, 0usize);
+    for y in 0..h {
+        let row = &img.data[y * w * 4..(y + 1) * w * 4];
+        let first = row.chunks_exact(4).position(|p| p[3] != 0);
+        if let Some(f) = first {
+            let last = row.chunks_exact(4).rposition(|p| p[3] != 0).unwrap_or(f);
+            x0 = x0.min(f);
+            x1 = x1.max(last + 1);
+            y0 = y0.min(y);
+            y1 = y + 1;
+        }
+    }
+    if x0 == usize::MAX {
+        return ([0, 0], RgbaImage::new(0, 0));
+    }
+    let m = margin as usize;
+    let (x0, y0) = (x0.saturating_sub(m), y0.saturating_sub(m));
+    let (x1, y1) = ((x1 + m).min(w), (y1 + m).min(h));
+    let (cw, ch) = (x1 - x0, y1 - y0);
+    let mut out = RgbaImage::new(cw as u32, ch as u32);
+    for y in 0..ch {
+        let s = ((y0 + y) * w + x0) * 4;
+        out.data[y * cw * 4..(y + 1) * cw * 4].copy_from_slice(&img.data[s..s + cw * 4]);
+    }
+    ([x0 as i32, y0 as i32], out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn frame(w: u32, h: u32, bg: [u8; 3]) -> Vec<u8> {
+        let mut v = Vec::with_capacity((w * h * 3) as usize);
+        for _ in 0..w * h {
+            v.extend_from_slice(&bg);
+        }
+        v
+    }
+
+    #[test]
+    fn detects_key_and_keys_a_square() {
+        let (w, h) = (64u32, 48u32);
+        for (bg, want) in [
+            ([20, 40, 200], KeyColour::Blue),
+            ([30, 190, 40], KeyColour::Green),
+        ] {
+            let mut v = frame(w, h, bg);
+            for y in 10..30 {
+                for x in 20..40 {
+                    let i = ((y * w + x) * 3) as usize;
+                    v[i..i + 3].copy_from_slice(&[200, 60, 50]);
+                }
+            }
+            let src = Source {
+                width: w,
+                height: h,
+                channels: 3,
+                data: &v,
+            };
+            let k = key_frame(&src, &KeyParams::default()).unwrap();
+            assert_eq!(k.key, want);
+            assert_eq!(k.backdrop, bg);
+            assert_eq!(k.image.pixel(25, 15), [200, 60, 50, 255]);
+            assert_eq!(k.image.pixel(5, 5)[3], 0);
+            let (o, c) = crop_to_garment(&k.image, 2);
+            assert_eq!(o, [18, 8]);
+            assert_eq!((c.width, c.height), (24, 24));
+        }
+    }
+
+    #[test]
+    fn refuses_non_backdrop_and_cleans_speckles_and_holes() {
+        let (w, h) = (40u32, 40u32);
+        let grey = frame(w, h, [128, 128, 128]);
+        let src = Source {
+            width: w,
+            height: h,
+            channels: 3,
+            data: &grey,
+        };
+        assert!(matches!(
+            key_frame(&src, &KeyParams::default()),
+            Err(KeyError::NoBackdrop(_))
+        ));
+        let blue = frame(w, h, [20, 40, 200]);
+        let src = Source { data: &blue, ..src };
+        let p = KeyParams {
+            key: KeyColour::Green,
+            ..KeyParams::default()
+        };
+        assert!(matches!(
+            key_frame(&src, &p),
+            Err(KeyError::WrongBackdrop { .. })
+        ));
+        // A 3x3 speckle and a 20x20 square with a 2x2 blue hole.
+        let mut v = blue.clone();
+        let mut put = |x: u32, y: u32, c: [u8; 3]| {
+            let i = ((y * w + x) * 3) as usize;
+            v[i..i + 3].copy_from_slice(&c);
+        };
+        for y in 2..5 {
+            for x in 30..33 {
+                put(x, y, [250, 250, 250]);
+            }
+        }
+        for y in 12..32 {
+            for x in 10..30 {
+                put(x, y, [90, 90, 90]);
+            }
+        }
+        for y in 20..22 {
+            for x in 20..22 {
+                put(x, y, [20, 40, 200]);
+            }
+        }
+        let src = Source { data: &v, ..src };
+        let k = key_frame(&src, &KeyParams::default()).unwrap();
+        assert_eq!(k.image.pixel(31, 3)[3], 0, "speckle removed");
+        assert_eq!(k.image.pixel(20, 20)[3], 255, "hole filled");
+        assert_eq!(k.image.pixel(15, 15), [90, 90, 90, 255]);
+        assert!(matches!(
+            key_frame(
+                &Source {
+                    data: &v[1..],
+                    ..src
+                },
+                &KeyParams::default()
+            ),
+            Err(KeyError::BadBuffer { .. })
+        ));
+        assert!(KeyParams::default().validate().is_ok());
+        let bad = KeyParams {
+            white_clip: 0.2,
+            ..KeyParams::default()
+        };
+        assert!(bad.validate().unwrap_err().contains("white_clip"));
+    }
+
+    #[test]
+    fn mask_premultiplies() {
+        let v = [200u8, 100, 50, 10, 20, 30];
+        let src = Source {
+            width: 2,
+            height: 1,
+            channels: 3,
+            data: &v,
+        };
+        let m = apply_mask(&src, &[128, 0]).unwrap();
+        assert_eq!(m.pixel(0, 0), [100, 50, 25, 128]);
+        assert_eq!(m.pixel(1, 0), [0, 0, 0, 0]);
+    }
+}
