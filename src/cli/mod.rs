@@ -28,6 +28,8 @@ pub enum Command {
     /// Validate a configuration file without touching any hardware; prints
     /// `FILE:LINE:COL: message` for each problem and exits 1 if there is one.
     CheckConfig(CheckConfigArgs),
+    /// Garment databases: build from a capture folder, inspect, verify.
+    Db(crate::garment::cli::DbArgs),
 }
 
 /// Arguments of `fitmirror check-config`.
@@ -72,7 +74,6 @@ fn run_check_config(a: &CheckConfigArgs) -> anyhow::Result<()> {
         .into());
     }
     Ok(())
-}
 
 /// Arguments of `fitmirror track`.
 #[derive(Debug, clap::Args)]
@@ -122,6 +123,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Track(a) => run_track(&a),
         Command::CheckConfig(a) => run_check_config(&a),
+        Command::Db(a) => crate::garment::cli::run(&a),
     }
 }
 
