@@ -17,4 +17,5 @@ pub mod garment;
 pub mod hw;
 pub mod imaging;
 pub mod skeleton;
+pub mod studio;
 pub mod transfer;

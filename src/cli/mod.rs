@@ -25,6 +25,8 @@ pub enum Command {
     /// Print a skeleton track's summary (frames, clips, tracked joints) and
     /// optionally convert it to the project's CSV format.
     Track(TrackArgs),
+    /// Synthetic studio: garment captures, shopper recordings, contact sheets.
+    Synth(crate::studio::cli::SynthArgs),
 }
 
 /// Arguments of `fitmirror track`.
@@ -74,6 +76,7 @@ fn run_track(a: &TrackArgs) -> anyhow::Result<()> {
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Track(a) => run_track(&a),
+        Command::Synth(a) => crate::studio::cli::run(&a),
     }
 }
 

@@ -1,0 +1,279 @@
+//! `fitmirror synth ...`: garment captures, shopper recordings and contact
+//! sheets from the command line. Bad requests (unknown motion or garment,
+//! malformed BVH, out-of-range parameters) are [`UsageError`]s (exit 1);
+//! failures while rendering or writing are other errors (exit 2).
+
+use std::path::PathBuf;
+
+use super::StudioError;
+use super::body::BodyParams;
+use super::capture::{self, CaptureSpec, CaptureSummary, Key, ShopperSpec};
+use super::garments::GarmentKind;
+use super::motion::MotionSpec;
+use crate::cli::UsageError;
+
+/// Arguments of `fitmirror synth`.
+#[derive(Debug, clap::Args)]
+pub struct SynthArgs {
+    #[command(subcommand)]
+    pub command: SynthCommand,
+}
+
+#[derive(Debug, clap::Subcommand)]
+pub enum SynthCommand {
+    /// Render a garment capture: the clothing model in a chroma-key bodysuit
+    /// wearing a garment before a blue or green screen.
+    Capture(CaptureArgs),
+    /// Render a shopper recording (room background, noisy skeleton) and,
+    /// with --with-garment, its ground truth.
+    Shopper(ShopperArgs),
+    /// Write a contact sheet of a capture or shopper folder.
+    Sheet(SheetArgs),
+}
+
+/// Options shared by captures and shoppers.
+#[derive(Debug, clap::Args)]
+pub struct CommonArgs {
+    /// Motion: a procedural name (idle, turn-slow, turn-fast, spin-slow,
+    /// spin-fast, arms-raise, wave, walk-in-place, twist, bow,
+    /// fitting-session) or a .bvh file; options as NAME:speed=1.5:amp=0.8,
+    /// FILE.bvh:map=MAP.toml. Repeat to string motions together.
+    #[arg(long = "motion", required = true)]
+    pub motions: Vec<String>,
+    /// Number of frames (default: the motions once; more repeats them).
+    #[arg(long)]
+    pub frames: Option<usize>,
+    /// Seed of every random choice.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Image size WxH (the camera scales from fx = fy = 525 at 640x480).
+    #[arg(long, default_value = "640x480")]
+    pub size: String,
+    /// Output folder.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// No progress bar.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// Arguments of `fitmirror synth capture`.
+#[derive(Debug, clap::Args)]
+pub struct CaptureArgs {
+    /// Garment: dress, jacket or tshirt.
+    #[arg(long)]
+    pub garment: String,
+    /// Backdrop colour: blue or green.
+    #[arg(long, default_value = "blue")]
+    pub key: String,
+    #[command(flatten)]
+    pub common: CommonArgs,
+}
+
+/// Arguments of `fitmirror synth shopper`.
+#[derive(Debug, clap::Args)]
+pub struct ShopperArgs {
+    /// Render the ground truth wearing this garment (dress, jacket, tshirt).
+    #[arg(long)]
+    pub with_garment: Option<String>,
+    /// Body preset number (height and width within +-10 % of the model's,
+    /// skin, hair and clothes varied).
+    #[arg(long, default_value_t = 1)]
+    pub body: u32,
+    /// Override the preset's height, metres.
+    #[arg(long)]
+    pub height: Option<f32>,
+    /// Override the preset's width factor (1 = average build).
+    #[arg(long)]
+    pub build: Option<f32>,
+    /// Override the skin colour, RRGGBB.
+    #[arg(long)]
+    pub skin: Option<String>,
+    /// Override the hair colour, RRGGBB.
+    #[arg(long)]
+    pub hair: Option<String>,
+    /// Write a clean skeleton.csv (no Kinect-like noise).
+    #[arg(long)]
+    pub no_noise: bool,
+    #[command(flatten)]
+    pub common: CommonArgs,
+}
+
+/// Arguments of `fitmirror synth sheet`.
+#[derive(Debug, clap::Args)]
+pub struct SheetArgs {
+    /// A capture or shopper folder.
+    pub dir: PathBuf,
+    /// The PNG to write.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Frames on the sheet.
+    #[arg(long, default_value_t = 12)]
+    pub count: usize,
+    /// Tiles per row.
+    #[arg(long, default_value_t = 4)]
+    pub cols: u32,
+    /// Tile width, pixels.
+    #[arg(long, default_value_t = 200)]
+    pub tile: u32,
+}
+
+fn usage(msg: impl Into<String>) -> anyhow::Error {
+    UsageError(msg.into()).into()
+}
+
+fn studio_err(e: StudioError) -> anyhow::Error {
+    if e.is_input_error() {
+        // Keep the message and its chain, but mark it as a usage error.
+        let mut msg = e.to_string();
+        let mut src = std::error::Error::source(&e);
+        while let Some(s) = src {
+            msg.push_str(": ");
+            msg.push_str(&s.to_string());
+            src = s.source();
+        }
+        usage(msg)
+    } else {
+        anyhow::Error::new(e)
+    }
+}
+
+/// Parses `WxH`.
+pub fn parse_size(s: &str) -> Result<(u32, u32), String> {
+    let (w, h) = s
+        .split_once(['x', 'X'])
+        .ok_or_else(|| format!("--size `{s}`: expected WxH"))?;
+    match (w.parse::<u32>(), h.parse::<u32>()) {
+        (Ok(w), Ok(h)) => Ok((w, h)),
+        _ => Err(format!("--size `{s}`: expected WxH with whole numbers")),
+    }
+}
+
+fn parse_rgb(s: &str, what: &str) -> Result<[u8; 3], String> {
+    let t = s.trim_start_matches('#');
+    let v = (t.len() == 6)
+        .then(|| u32::from_str_radix(t, 16).ok())
+        .flatten();
+    v.map(|v| [(v >> 16) as u8, (v >> 8) as u8, v as u8])
+        .ok_or_else(|| format!("--{what} `{s}`: expected RRGGBB"))
+}
+
+fn garment(s: &str) -> Result<GarmentKind, anyhow::Error> {
+    GarmentKind::from_name(s).ok_or_else(|| {
+        usage(format!(
+            "unknown garment `{s}`: expected dress, jacket or tshirt"
+        ))
+    })
+}
+
+fn motions(c: &CommonArgs) -> Result<Vec<MotionSpec>, anyhow::Error> {
+    c.motions
+        .iter()
+        .map(|m| MotionSpec::parse(m).map_err(usage))
+        .collect()
+}
+
+fn bar(quiet: bool) -> indicatif::ProgressBar {
+    if quiet {
+        return indicatif::ProgressBar::hidden();
+    }
+    let b = indicatif::ProgressBar::new(0);
+    b.set_style(
+        indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} frames {per_sec} eta {eta}")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    b
+}
+
+fn report(s: &CaptureSummary) {
+    println!(
+        "wrote {}: {} frames ({:.1} s, {} clips); cloth {:.2} s; render {:.2} ms/frame + PNG {:.2} ms/frame per core; wall {:.2} s ({:.1} frames/s on {} threads)",
+        s.dir.display(),
+        s.frames,
+        s.duration_s,
+        s.clips,
+        s.simulate_s,
+        s.render_ms_per_frame,
+        s.encode_ms_per_frame,
+        s.render_wall_s,
+        s.frames as f64 / s.render_wall_s.max(1e-9),
+        rayon::current_num_threads()
+    );
+    if !s.hem_radius_m.is_empty() {
+        let max = s.hem_radius_m.iter().copied().fold(0.0f32, f32::max);
+        let min = s.hem_radius_m.iter().copied().fold(f32::INFINITY, f32::min);
+        println!("hem radius {min:.3} .. {max:.3} m");
+    }
+}
+
+/// Runs `fitmirror synth ...`.
+pub fn run(a: &SynthArgs) -> anyhow::Result<()> {
+    match &a.command {
+        SynthCommand::Capture(c) => {
+            let (width, height) = parse_size(&c.common.size).map_err(usage)?;
+            let key = Key::from_name(&c.key)
+                .ok_or_else(|| usage(format!("--key `{}`: expected blue or green", c.key)))?;
+            let mut spec = CaptureSpec::new(garment(&c.garment)?, motions(&c.common)?);
+            spec.frames = c.common.frames;
+            spec.seed = c.common.seed;
+            spec.key = key;
+            spec.width = width;
+            spec.height = height;
+            let b = bar(c.common.quiet);
+            let s = capture::render_capture(&spec, &c.common.out, &|d, n| {
+                b.set_length(n as u64);
+                b.set_position(d as u64);
+            })
+            .map_err(studio_err)?;
+            b.finish_and_clear();
+            report(&s);
+            Ok(())
+        }
+        SynthCommand::Shopper(c) => {
+            let (width, height) = parse_size(&c.common.size).map_err(usage)?;
+            let mut body = BodyParams::shopper(c.body);
+            if let Some(h) = c.height {
+                body.height_m = h;
+            }
+            if let Some(w) = c.build {
+                body.width = w;
+            }
+            if let Some(s) = &c.skin {
+                body.skin = parse_rgb(s, "skin").map_err(usage)?;
+            }
+            if let Some(s) = &c.hair {
+                body.hair = parse_rgb(s, "hair").map_err(usage)?;
+            }
+            body.validate().map_err(usage)?;
+            let mut spec = ShopperSpec::new(motions(&c.common)?);
+            spec.body = body;
+            spec.frames = c.common.frames;
+            spec.seed = c.common.seed;
+            spec.width = width;
+            spec.height = height;
+            spec.with_garment = c.with_garment.as_deref().map(garment).transpose()?;
+            if c.no_noise {
+                spec.noise.jitter_m = 0.0;
+                spec.noise.inferred_rate = 0.0;
+                spec.noise.lost_rate = 0.0;
+            }
+            let b = bar(c.common.quiet);
+            let s = capture::render_shopper(&spec, &c.common.out, &|d, n| {
+                b.set_length(n as u64);
+                b.set_position(d as u64);
+            })
+            .map_err(studio_err)?;
+            b.finish_and_clear();
+            report(&s);
+            Ok(())
+        }
+        SynthCommand::Sheet(s) => {
+            if !s.dir.join("frames").is_dir() {
+                return Err(usage(format!("{}: no frames/ folder", s.dir.display())));
+            }
+            capture::contact_sheet(&s.dir, &s.out, s.count, s.cols, s.tile).map_err(studio_err)?;
+            println!("wrote {}", s.out.display());
+            Ok(())
+        }
+    }
+}

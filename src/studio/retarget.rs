@@ -1,0 +1,393 @@
+//! Retargeting BVH motion onto the 20 Kinect joints of a body.
+//!
+//! A [`JointMap`] names, for each Kinect joint, the BVH joint(s) that stand
+//! for it (the first that exists is used). Built-in maps cover the
+//! Bandai-Namco Research Motion naming, the CMU conversions and Mixamo
+//! (prefix `mixamorig:` ignored); [`JointMap::detect`] picks the one whose
+//! names a file carries. A map file (TOML) gives its own:
+//!
+//! ```toml
+//! up = "y"             # the file's up axis: "y" (default) or "z"
+//! [joints]
+//! HipCenter = "Hips"
+//! HandLeft = ["LeftHandIndex1", "LeftHand"]
+//! # ... all 20 Kinect joints
+//! ```
+//!
+//! Retargeting keeps the source's bone directions and the target rig's bone
+//! lengths, so a clip plays on any body with constant bone lengths; where a
+//! Kinect joint maps onto the same BVH joint as its parent (the Bandai-Namco
+//! hands), the bone continues its parent's direction. Root motion is scaled
+//! by the ratio of leg lengths. The clip is turned so the subject faces the
+//! sensor at its first frame and placed `SUBJECT_Z` metres away, feet on the
+//! floor. Output is Kinect skeleton space (+x the sensor's left, +y up, +z
+//! away).
+
+use std::path::Path;
+
+use serde::Deserialize;
+
+use super::StudioError;
+use super::body::{FLOOR_Y, Rig, SUBJECT_Z};
+use super::bvh::Bvh;
+use super::math::*;
+use crate::skeleton::{JOINT_COUNT, Joint, Vec3};
+
+/// BVH joint names per Kinect joint (SDK order), first match wins.
+#[derive(Clone, Debug, PartialEq)]
+pub struct JointMap {
+    pub name: String,
+    pub names: [Vec<String>; JOINT_COUNT],
+    /// Index of the up axis in the file (1 = y, 2 = z).
+    pub up_axis: usize,
+}
+
+fn map_of(name: &str, table: [&[&str]; JOINT_COUNT]) -> JointMap {
+    JointMap {
+        name: name.to_string(),
+        names: table.map(|c| c.iter().map(|s| s.to_string()).collect()),
+        up_axis: 1,
+    }
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct MapFile {
+    #[serde(default)]
+    up: Option<String>,
+    joints: std::collections::BTreeMap<String, OneOrMany>,
+}
+
+#[derive(Deserialize)]
+#[serde(untagged)]
+enum OneOrMany {
+    One(String),
+    Many(Vec<String>),
+}
+
+impl JointMap {
+    /// The Bandai-Namco Research Motion dataset's naming.
+    pub fn bandai_namco() -> JointMap {
+        map_of(
+            "bandai-namco",
+            [
+                &["Hips"],
+                &["Spine"],
+                &["Neck"],
+                &["Head"],
+                &["UpperArm_L"],
+                &["LowerArm_L"],
+                &["Hand_L"],
+                &["Hand_L"],
+                &["UpperArm_R"],
+                &["LowerArm_R"],
+                &["Hand_R"],
+                &["Hand_R"],
+                &["UpperLeg_L"],
+                &["LowerLeg_L"],
+                &["Foot_L"],
+                &["Toes_L"],
+                &["UpperLeg_R"],
+                &["LowerLeg_R"],
+                &["Foot_R"],
+                &["Toes_R"],
+            ],
+        )
+    }
+
+    /// The CMU motion-capture BVH conversions' naming.
+    pub fn cmu() -> JointMap {
+        map_of(
+            "cmu",
+            [
+                &["Hips"],
+                &["Spine", "LowerBack"],
+                &["Neck", "Neck1"],
+                &["Head"],
+                &["LeftArm"],
+                &["LeftForeArm"],
+                &["LeftHand"],
+                &["LeftFingerBase", "LeftHandIndex1", "LeftHand"],
+                &["RightArm"],
+                &["RightForeArm"],
+                &["RightHand"],
+                &["RightFingerBase", "RightHandIndex1", "RightHand"],
+                &["LeftUpLeg"],
+                &["LeftLeg"],
+                &["LeftFoot"],
+                &["LeftToeBase"],
+                &["RightUpLeg"],
+                &["RightLeg"],
+                &["RightFoot"],
+                &["RightToeBase"],
+            ],
+        )
+    }
+
+    /// Mixamo's naming (with or without the `mixamorig:` prefix).
+    pub fn mixamo() -> JointMap {
+        map_of(
+            "mixamo",
+            [
+                &["Hips"],
+                &["Spine1", "Spine"],
+                &["Neck"],
+                &["Head"],
+                &["LeftArm"],
+                &["LeftForeArm"],
+                &["LeftHand"],
+                &["LeftHandMiddle1", "LeftHandIndex1", "LeftHand"],
+                &["RightArm"],
+                &["RightForeArm"],
+                &["RightHand"],
+                &["RightHandMiddle1", "RightHandIndex1", "RightHand"],
+                &["LeftUpLeg"],
+                &["LeftLeg"],
+                &["LeftFoot"],
+                &["LeftToeBase", "LeftToe_End"],
+                &["RightUpLeg"],
+                &["RightLeg"],
+                &["RightFoot"],
+                &["RightToeBase", "RightToe_End"],
+            ],
+        )
+    }
+
+    /// The built-in maps, most specific first.
+    pub fn builtin() -> [JointMap; 3] {
+        [
+            JointMap::bandai_namco(),
+            JointMap::mixamo(),
+            JointMap::cmu(),
+        ]
+    }
+
+    /// The first built-in map that resolves every joint of `bvh`.
+    pub fn detect(bvh: &Bvh) -> Option<JointMap> {
+        JointMap::builtin()
+            .into_iter()
+            .find(|m| m.resolve(bvh).is_ok())
+    }
+
+    /// Reads a map file (see the module documentation).
+    pub fn read(path: &Path) -> Result<JointMap, StudioError> {
+        let text = std::fs::read_to_string(path).map_err(|source| StudioError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        JointMap::parse(&text, path)
+    }
+
+    /// Parses a map file's text; `path` is used in error messages.
+    pub fn parse(text: &str, path: &Path) -> Result<JointMap, StudioError> {
+        let f: MapFile = toml::from_str(text).map_err(|source| StudioError::MapFile {
+            path: path.to_path_buf(),
+            source: Box::new(source),
+        })?;
+        let bad = |msg: String| StudioError::Retarget {
+            path: path.to_path_buf(),
+            msg,
+        };
+        let up_axis = match f.up.as_deref() {
+            None | Some("y") | Some("Y") => 1,
+            Some("z") | Some("Z") => 2,
+            Some(o) => return Err(bad(format!("up = \"{o}\": expected \"y\" or \"z\""))),
+        };
+        let mut names: [Vec<String>; JOINT_COUNT] = Default::default();
+        for (k, v) in f.joints {
+            let j = Joint::from_name(&k)
+                .ok_or_else(|| bad(format!("joints.{k}: not a Kinect joint name")))?;
+            names[j.index()] = match v {
+                OneOrMany::One(s) => vec![s],
+                OneOrMany::Many(v) => v,
+            };
+        }
+        if let Some(j) = Joint::ALL.iter().find(|j| names[j.index()].is_empty()) {
+            return Err(bad(format!("joints.{} is missing", j.name())));
+        }
+        Ok(JointMap {
+            name: path.display().to_string(),
+            names,
+            up_axis,
+        })
+    }
+
+    /// BVH joint index per Kinect joint, or the first Kinect joint that has
+    /// no match.
+    pub fn resolve(&self, bvh: &Bvh) -> Result<[usize; JOINT_COUNT], String> {
+        let mut out = [0usize; JOINT_COUNT];
+        for j in Joint::ALL {
+            let cands = &self.names[j.index()];
+            let found = cands.iter().find_map(|n| {
+                bvh.joint_index(n).or_else(|| {
+                    bvh.joints
+                        .iter()
+                        .position(|b| b.name.rsplit(':').next() == Some(n.as_str()))
+                })
+            });
+            out[j.index()] = found.ok_or_else(|| {
+                format!(
+                    "map `{}`: no BVH joint for {} (tried {})",
+                    self.name,
+                    j.name(),
+                    cands.join(", ")
+                )
+            })?;
+        }
+        Ok(out)
+    }
+}
+
+/// Options of retargeting.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RetargetOptions {
+    /// Playback speed factor.
+    pub speed: f32,
+    /// Drop horizontal root motion (the subject stays on its spot).
+    pub in_place: bool,
+}
+
+impl Default for RetargetOptions {
+    fn default() -> Self {
+        RetargetOptions {
+            speed: 1.0,
+            in_place: false,
+        }
+    }
+}
+
+/// A BVH clip converted to Kinect-space bone directions and a root path.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Retargeted {
+    pub name: String,
+    /// Seconds per stored frame (after the speed factor).
+    pub frame_time: f64,
+    /// HipCenter per frame, source units relative to the first frame's
+    /// ground point, in Kinect orientation.
+    root: Vec<Vec3>,
+    /// Unit direction parent -> joint per frame and joint (HipCenter unused).
+    dirs: Vec<[Vec3; JOINT_COUNT]>,
+    /// Source hip-to-ankle length, source units.
+    src_leg: f32,
+    /// Lowest ankle height over the clip above the source floor, source units.
+    src_root_h0: f32,
+}
+
+impl Retargeted {
+    /// Retargets `bvh` through `map` for bodies like `rig` (lengths are
+    /// applied at sampling time).
+    pub fn new(
+        bvh: &Bvh,
+        map: &JointMap,
+        opts: &RetargetOptions,
+        _rig: &Rig,
+    ) -> Result<Retargeted, String> {
+        let idx = map.resolve(bvh)?;
+        if bvh.frame_count == 0 {
+            return Err("the clip has no frames".into());
+        }
+        let mut w = Vec::new();
+        let n = bvh.frame_count;
+        let up_i = map.up_axis;
+        let to3 = |p: [f64; 3]| -> Vec3 {
+            // Reorder so the file's up axis becomes y (z-up files: x, z, -y).
+            if up_i == 2 {
+                [p[0] as f32, p[2] as f32, -p[1] as f32]
+            } else {
+                [p[0] as f32, p[1] as f32, p[2] as f32]
+            }
+        };
+        let mut src: Vec<[Vec3; JOINT_COUNT]> = Vec::with_capacity(n);
+        for f in 0..n {
+            bvh.world_positions(f, &mut w);
+            src.push(idx.map(|i| to3(w[i])));
+        }
+        let g = |f: usize, j: Joint| src[f][j.index()];
+        // Facing at frame 0: subject's left from the hips, up = +y.
+        let lat0 = sub(g(0, Joint::HipLeft), g(0, Joint::HipRight));
+        let lat0 = norm_or([lat0[0], 0.0, lat0[2]], [1.0, 0.0, 0.0]);
+        let up = [0.0, 1.0, 0.0];
+        let fwd0 = cross(lat0, up);
+        // Rotation taking (lat0, up, fwd0) to Kinect's (-x, +y, -z).
+        let s = from_cols(lat0, up, fwd0);
+        let st = [
+            [s[0][0], s[1][0], s[2][0]],
+            [s[0][1], s[1][1], s[2][1]],
+            [s[0][2], s[1][2], s[2][2]],
+        ];
+        let k = from_cols([-1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, -1.0]);
+        let r = mul_mm(&k, &st);
+        let src_leg = dist(g(0, Joint::HipLeft), g(0, Joint::KneeLeft))
+            + dist(g(0, Joint::KneeLeft), g(0, Joint::AnkleLeft));
+        if !(src_leg.is_finite() && src_leg > 1e-6) {
+            return Err("the source legs have zero length".into());
+        }
+        let min_ankle = src
+            .iter()
+            .map(|f| f[Joint::AnkleLeft.index()][1].min(f[Joint::AnkleRight.index()][1]))
+            .fold(f32::INFINITY, f32::min);
+        let origin = g(0, Joint::HipCenter);
+        let mut root = Vec::with_capacity(n);
+        let mut dirs = Vec::with_capacity(n);
+        for f in &src {
+            let mut rel = sub(f[Joint::HipCenter.index()], origin);
+            rel[1] = f[Joint::HipCenter.index()][1] - min_ankle;
+            if opts.in_place {
+                rel[0] = 0.0;
+                rel[2] = 0.0;
+            }
+            root.push(mul_mv(&r, rel));
+            let mut d = [[0.0f32; 3]; JOINT_COUNT];
+            for j in Joint::ALL {
+                let Some(p) = j.parent() else { continue };
+                let v = mul_mv(&r, sub(f[j.index()], f[p.index()]));
+                d[j.index()] = if len(v) > 1e-6 * src_leg {
+                    norm_or(v, [0.0, -1.0, 0.0])
+                } else {
+                    // Same source joint as the parent: continue the parent bone.
+                    d[p.index()]
+                };
+            }
+            dirs.push(d);
+        }
+        let h0 = root[0][1];
+        Ok(Retargeted {
+            name: format!("bvh({n} frames, map {})", map.name),
+            frame_time: bvh.frame_time / f64::from(opts.speed.max(1e-3)),
+            root,
+            dirs,
+            src_leg,
+            src_root_h0: h0,
+        })
+    }
+
+    /// Duration, seconds.
+    pub fn duration(&self) -> f64 {
+        (self.dirs.len().saturating_sub(1)) as f64 * self.frame_time
+    }
+
+    /// Joints at time `t` (seconds from the clip's start) on `rig`.
+    pub fn joints_at(&self, t: f64, rig: &Rig) -> [Vec3; JOINT_COUNT] {
+        let n = self.dirs.len();
+        let f = (t / self.frame_time).max(0.0);
+        let i0 = (f.floor() as usize).min(n - 1);
+        let i1 = (i0 + 1).min(n - 1);
+        let a = (f - i0 as f64).clamp(0.0, 1.0) as f32;
+        let ratio = rig.leg_length() / self.src_leg;
+        let root = lerp(self.root[i0], self.root[i1], a);
+        // Standing height of the source root maps onto the rig's.
+        let stand = rig.hc_height - rig.ankle_height();
+        let y = FLOOR_Y + rig.ankle_height() + stand + (root[1] - self.src_root_h0) * ratio;
+        let mut j = [[0.0f32; 3]; JOINT_COUNT];
+        j[0] = [root[0] * ratio, y, SUBJECT_Z + root[2] * ratio];
+        for k in Joint::ALL.iter().skip(1) {
+            let p = k.parent().map_or(0, |p| p.index());
+            let d = norm_or(
+                lerp(self.dirs[i0][k.index()], self.dirs[i1][k.index()], a),
+                [0.0, -1.0, 0.0],
+            );
+            j[k.index()] = madd(j[p], d, rig.bone_length(*k));
+        }
+        j
+    }
+}
