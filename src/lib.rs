@@ -21,4 +21,5 @@ pub mod hw;
 pub mod imaging;
 pub mod kiosk;
 pub mod skeleton;
+pub mod studio;
 pub mod transfer;

@@ -30,6 +30,8 @@ pub enum Command {
     CheckConfig(CheckConfigArgs),
     /// Garment databases: build from a capture folder, inspect, verify.
     Db(crate::garment::cli::DbArgs),
+    /// Synthetic studio: garment captures, shopper recordings, contact sheets.
+    Synth(crate::studio::cli::SynthArgs),
 }
 
 /// Arguments of `fitmirror check-config`.
@@ -124,6 +126,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Track(a) => run_track(&a),
         Command::CheckConfig(a) => run_check_config(&a),
         Command::Db(a) => crate::garment::cli::run(&a),
+        Command::Synth(a) => crate::studio::cli::run(&a),
     }
 }
 

@@ -5,5 +5,6 @@ mod garment;
 mod imaging;
 mod kiosk_devices;
 mod sensors;
+mod studio;
 mod tracks;
 mod transfer;
