@@ -8,6 +8,7 @@
 pub mod blend;
 pub mod buffer;
 pub mod convert;
+pub mod flow;
 pub mod mls;
 pub mod pixfmt;
 pub mod placement;

@@ -1,4 +1,5 @@
 //! Integration test modules, one per area.
 
 mod imaging;
+mod imaging_flow;
 mod tracks;

@@ -1,0 +1,17 @@
+//! The flow kernels compiled with AVX2 enabled (no FMA, so products are
+//! rounded as in the scalar build).
+
+use super::{FlowParams, Level, kernels};
+
+/// One pyramid level (see `scalar::run_level`).
+///
+/// # Safety
+/// The CPU must support AVX2.
+#[target_feature(enable = "avx2")]
+pub unsafe fn run_level(lv: &mut Level, p: &FlowParams) {
+    kernels::search_level(lv, p.iterations, p.min_step);
+    kernels::densify_level(lv);
+    if p.variational.outer > 0 {
+        kernels::refine_level(lv, &p.variational);
+    }
+}
