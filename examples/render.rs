@@ -1,9 +1,13 @@
 //! Renders the synthetic garment onto a synthetic shopper with raised arms
-//! and writes the composite (and the bare layer) as PNGs.
+//! and writes PNGs: the composite, the bare garment, the mirrored screen
+//! with text, and the "please call staff" screen.
 //!
 //! `cargo run --release --example render -- OUT_DIR [LIFT_RADIANS]`
 
+use fitmirror::imaging::convert::{ConvertParams, Converter};
+use fitmirror::imaging::pixfmt::FrameLayout;
 use fitmirror::imaging::synth::{posed_joints, synth_garment};
+use fitmirror::imaging::text::{Anchor, KioskScreen, TextPainter, TextStyle};
 use fitmirror::imaging::{GarmentLayer, GarmentRenderer, RenderParams, RgbaImage, blend};
 use fitmirror::skeleton::JointState;
 
@@ -52,6 +56,40 @@ fn main() -> anyhow::Result<()> {
     g.image
         .to_straight_image()
         .save(out.join("render-garment.png"))?;
-    println!("wrote {}", out.join("render-composite.png").display());
+
+    // What the (mirrored) screen shows: text drawn pre-mirrored, then the
+    // frame converted to the vfb's R,G,B,A layout, read back as a PNG.
+    let params = ConvertParams::default();
+    let layout = FrameLayout::rgba8888(640, 480);
+    let conv = Converter::new(640, 480, &layout, &params, r.level())?;
+    let painter = TextPainter::new(conv.is_mirrored());
+    let area = conv.visible_rect();
+    let mut screen = cam.clone();
+    let title = TextStyle::default();
+    painter.draw_in(
+        &mut screen,
+        "Striped shirt (3/8)",
+        area,
+        Anchor::TopCenter,
+        &title,
+    );
+    let small = TextStyle {
+        scale: 2,
+        ..TextStyle::default()
+    };
+    let hint = "Press the button for the next garment";
+    painter.draw_in(&mut screen, hint, area, Anchor::BottomCenter, &small);
+    let mut fb = vec![0u8; layout.frame_bytes()];
+    conv.convert(&screen.view(), &mut fb)?;
+    image::RgbaImage::from_raw(640, 480, fb.clone())
+        .expect("frame size")
+        .save(out.join("render-screen.png"))?;
+    let mut staff = RgbaImage::new(640, 480);
+    painter.draw_screen(&mut staff, KioskScreen::CallStaff, area);
+    conv.convert(&staff.view(), &mut fb)?;
+    image::RgbaImage::from_raw(640, 480, fb)
+        .expect("frame size")
+        .save(out.join("render-call-staff.png"))?;
+    println!("wrote {}", out.join("render-*.png").display());
     Ok(())
 }

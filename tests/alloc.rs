@@ -112,3 +112,32 @@ fn render_composite_convert_allocate_nothing() {
     });
     assert_eq!(n, 0);
 }
+
+#[test]
+fn transition_allocates_nothing() {
+    use fitmirror::imaging::synth::{posed_joints, synth_garment};
+    use fitmirror::imaging::transition::{Transition, TransitionParams};
+    use fitmirror::imaging::{GarmentLayer, GarmentRenderer, RenderParams};
+    use fitmirror::skeleton::JointState;
+
+    let g = synth_garment(300, 400, [170, 40]);
+    let g2 = synth_garment(290, 390, [176, 46]);
+    let st = [JointState::Tracked; 20];
+    let mut r = GarmentRenderer::new(640, 480, &RenderParams::default());
+    let (mut a, mut b, mut out) = (
+        GarmentLayer::new(640, 480),
+        GarmentLayer::new(640, 480),
+        GarmentLayer::new(640, 480),
+    );
+    let mut t = Transition::new(640, 480, &TransitionParams::default());
+    let shopper = posed_joints(&g.joints_2d, 1.0, [0.0, 0.0], 0.3);
+    r.render(&g.frame(), &shopper, &st, &mut a);
+    r.render(&g2.frame(), &shopper, &st, &mut b);
+    let (_, n) = count_allocs(|| {
+        for _ in 0..2 {
+            t.begin(&a, &b);
+            while t.step(&b, &mut out) {}
+        }
+    });
+    assert_eq!(n, 0);
+}

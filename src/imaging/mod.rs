@@ -15,6 +15,8 @@ pub mod placement;
 pub mod render;
 pub mod simd;
 pub mod synth;
+pub mod text;
+pub mod transition;
 pub mod warp;
 
 pub use buffer::{RgbaImage, RgbaView, RgbaViewMut};

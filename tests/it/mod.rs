@@ -2,4 +2,5 @@
 
 mod imaging;
 mod imaging_flow;
+mod imaging_transition;
 mod tracks;

@@ -1,0 +1,396 @@
+//! Transitions between garment runs (the paper's Section 4, last step):
+//! where the frame selection jumps from run A (..., A_n) to run B
+//! (B_1, B_2, ...), the first K = 5 shown frames are interpolated:
+//! `B'_k` from `B'_{k-1}` and `B_k`, with `B'_0 = A_n`, moving along the
+//! optical flow from `A_n` to `B_1` (both already placed and warped to the
+//! current shopper pose, so the residual motion is small), alpha included.
+//!
+//! With `t_k = k / K` the share of the way done after step k, step k covers
+//! `s_k = (t_k - t_{k-1}) / (1 - t_{k-1}) = 1 / (K - k + 1)` of what is left,
+//! `R = (1 - t_{k-1}) F` (F the flow A_n -> B_1, sampled at the output pixel):
+//!
+//! ```text
+//! B'_k(x) = (1 - s_k) B'_{k-1}(x - s_k R(x)) + s_k B_k(x + (1 - s_k) R(x))
+//! ```
+//!
+//! so `s_K = 1` and the K-th frame is exactly `B_K`. The cross-fade is the
+//! same recursion with `F = 0`.
+//!
+//! When is the flow trusted? At `begin`, the photometric residual of the
+//! premultiplied RGBA layers (mean absolute difference over pixels where
+//! either layer is not transparent, on a 2-pixel lattice) is measured with
+//! the flow, `|A(x) - B(x + F(x))|`, and without, `|A(x) - B(x)|`. The
+//! flow is used when it explains the change: the flow residual is at most
+//! `max_residual_ratio` times the plain one, or below `residual_floor`
+//! (levels out of 255; the layers already agree). Otherwise (a jump to a
+//! pose the flow cannot follow, large occlusions) the transition falls back
+//! to the cross-fade. One flow per transition, so the cost is bounded.
+//!
+//! Invariant: [`Transition::new`] allocates the flow, both ping-pong layers
+//! and the row scratch for the output size; `begin` and `step` allocate
+//! nothing.
+
+use serde::Deserialize;
+
+use super::flow::{DisFlow, FlowParams};
+use super::render::{GarmentLayer, union_box};
+use super::simd::SimdLevel;
+use super::warp::{self, COORD_FRAC_BITS, scalar as wscalar};
+use super::{RgbaImage, RgbaView};
+
+/// What transitions do.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum TransitionMode {
+    /// Cut straight to the new run.
+    Off,
+    /// Blend without motion.
+    Crossfade,
+    /// Interpolate along optical flow (cross-fade when it is unreliable).
+    #[default]
+    Flow,
+}
+
+/// Transition settings.
+#[derive(Clone, Copy, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TransitionParams {
+    pub mode: TransitionMode,
+    /// Interpolated frames K. Default 5 (the paper's).
+    pub frames: u32,
+    /// Flow settings (default: [`FlowParams::fast`]).
+    pub flow: FlowParams,
+    /// Flow is trusted when its residual is at most this share of the
+    /// residual without motion. Default 0.7.
+    pub max_residual_ratio: f32,
+    /// ... or below this many levels (of 255). Default 2.
+    pub residual_floor: f32,
+    /// Pixels added around the two layers' boxes for the flow. Default 8.
+    pub margin_px: u32,
+    /// Highest SIMD level (`None`: what the CPU has). Can only lower.
+    pub max_simd: Option<SimdLevel>,
+}
+
+impl Default for TransitionParams {
+    fn default() -> Self {
+        TransitionParams {
+            mode: TransitionMode::Flow,
+            frames: 5,
+            flow: FlowParams::fast(),
+            max_residual_ratio: 0.7,
+            residual_floor: 2.0,
+            margin_px: 8,
+            max_simd: None,
+        }
+    }
+}
+
+impl TransitionParams {
+    /// Checks ranges; the message names the bad field.
+    pub fn validate(&self) -> Result<(), String> {
+        if !(1..=60).contains(&self.frames) {
+            return Err(format!(
+                "transition.frames = {}: must be 1..=60",
+                self.frames
+            ));
+        }
+        if !(self.max_residual_ratio.is_finite() && self.max_residual_ratio > 0.0) {
+            return Err("transition.max_residual_ratio must be > 0".into());
+        }
+        if !(self.residual_floor.is_finite() && self.residual_floor >= 0.0) {
+            return Err("transition.residual_floor must be >= 0".into());
+        }
+        self.flow.validate()
+    }
+}
+
+/// How a transition was started.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum TransitionKind {
+    /// No transition (mode off, or both layers empty).
+    Cut,
+    Crossfade,
+    Flow,
+}
+
+/// What `begin` measured and decided.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TransitionStart {
+    pub kind: TransitionKind,
+    /// Mean residual with the flow and without motion (levels of 255);
+    /// zero when no flow was computed.
+    pub residual_flow: f32,
+    pub residual_still: f32,
+}
+
+/// A running (or idle) transition.
+#[derive(Debug)]
+pub struct Transition {
+    params: TransitionParams,
+    width: u32,
+    height: u32,
+    level: SimdLevel,
+    flow: DisFlow,
+    /// `B'_{k-1}` and the buffer `B'_k` is written into.
+    prev: GarmentLayer,
+    next: GarmentLayer,
+    /// Box the flow was computed on (`[x0, y0, x1, y1)`), empty for none.
+    flow_box: [u32; 4],
+    kind: TransitionKind,
+    /// Steps done (k - 1 before step k).
+    done: u32,
+    coords_a: Vec<i32>,
+    coords_b: Vec<i32>,
+    row_a: Vec<u8>,
+    row_b: Vec<u8>,
+}
+
+impl Transition {
+    /// A transition engine for `w x h` layers.
+    pub fn new(w: u32, h: u32, params: &TransitionParams) -> Transition {
+        let mut fp = params.flow;
+        fp.max_simd = match (fp.max_simd, params.max_simd) {
+            (Some(a), Some(b)) => Some(a.min(b)),
+            (a, b) => a.or(b),
+        };
+        Transition {
+            params: *params,
+            width: w,
+            height: h,
+            level: SimdLevel::capped(params.max_simd),
+            flow: DisFlow::new(w, h, &fp),
+            prev: GarmentLayer::new(w, h),
+            next: GarmentLayer::new(w, h),
+            flow_box: [0; 4],
+            kind: TransitionKind::Cut,
+            done: 0,
+            coords_a: vec![0; w as usize * 2],
+            coords_b: vec![0; w as usize * 2],
+            row_a: vec![0; w as usize * 4],
+            row_b: vec![0; w as usize * 4],
+        }
+    }
+
+    /// Forces a SIMD level for the sampling (tests, benches).
+    pub fn set_level(&mut self, level: SimdLevel) {
+        self.level = level.min(SimdLevel::detect());
+        self.flow.set_level(level);
+    }
+
+    /// True while interpolated frames remain.
+    pub fn is_active(&self) -> bool {
+        self.kind != TransitionKind::Cut && self.done < self.params.frames
+    }
+
+    /// The kind of the current (or last) transition.
+    pub fn kind(&self) -> TransitionKind {
+        self.kind
+    }
+
+    /// Abandons a running transition (e.g. on a garment switch).
+    pub fn cancel(&mut self) {
+        self.kind = TransitionKind::Cut;
+    }
+
+    /// Starts a transition from `outgoing` (A_n) to `incoming` (B_1), both
+    /// rendered at the current pose. Layers of another size than `new`'s
+    /// cut straight to the new run.
+    pub fn begin(&mut self, outgoing: &GarmentLayer, incoming: &GarmentLayer) -> TransitionStart {
+        let cut = TransitionStart {
+            kind: TransitionKind::Cut,
+            residual_flow: 0.0,
+            residual_still: 0.0,
+        };
+        self.done = 0;
+        self.kind = TransitionKind::Cut;
+        self.flow_box = [0; 4];
+        let sized = |l: &GarmentLayer| l.image.width == self.width && l.image.height == self.height;
+        if self.params.mode == TransitionMode::Off || !sized(outgoing) || !sized(incoming) {
+            return cut;
+        }
+        let work = union_box(outgoing.bbox, incoming.bbox);
+        if work[0] >= work[2] || work[1] >= work[3] {
+            return cut;
+        }
+        // B'_0 = A_n.
+        self.prev.clear();
+        copy_box(&outgoing.image, &mut self.prev.image, outgoing.bbox);
+        self.prev.bbox = outgoing.bbox;
+        self.kind = TransitionKind::Crossfade;
+        let mut start = TransitionStart {
+            kind: TransitionKind::Crossfade,
+            residual_flow: 0.0,
+            residual_still: 0.0,
+        };
+        if self.params.mode != TransitionMode::Flow {
+            return start;
+        }
+        let m = self.params.margin_px;
+        let fb = [
+            work[0].saturating_sub(m),
+            work[1].saturating_sub(m),
+            (work[2] + m).min(self.width),
+            (work[3] + m).min(self.height),
+        ];
+        let a = sub_view(&outgoing.image, fb);
+        let b = sub_view(&incoming.image, fb);
+        if self.flow.compute_rgba(&a, &b).is_err() {
+            // Too small a box for the pyramid: no motion to follow.
+            return start;
+        }
+        self.flow_box = fb;
+        let (rf, rs) = self.residuals(&a, &b);
+        start.residual_flow = rf;
+        start.residual_still = rs;
+        if rf <= self.params.max_residual_ratio * rs || rf <= self.params.residual_floor {
+            self.kind = TransitionKind::Flow;
+            start.kind = TransitionKind::Flow;
+        } else {
+            self.flow_box = [0; 4];
+        }
+        start
+    }
+
+    fn residuals(&self, a: &RgbaView<'_>, b: &RgbaView<'_>) -> (f32, f32) {
+        let f = self.flow.flow();
+        let (mut rf, mut rs, mut n) = (0u64, 0u64, 0u64);
+        let one = (1i32 << COORD_FRAC_BITS) as f32;
+        for y in (0..a.height).step_by(2) {
+            for x in (0..a.width).step_by(2) {
+                let i = y as usize * a.stride + x as usize * 4;
+                let pa = &a.data[i..i + 4];
+                let pb = &b.data[i..i + 4];
+                if pa[3] == 0 && pb[3] == 0 {
+                    continue;
+                }
+                let [u, v] = f.at(x, y);
+                let q = wscalar::sample_px(
+                    b,
+                    ((x as f32 + u) * one).round() as i32,
+                    ((y as f32 + v) * one).round() as i32,
+                );
+                for c in 0..4 {
+                    rf += (pa[c] as i32 - q[c] as i32).unsigned_abs() as u64;
+                    rs += (pa[c] as i32 - pb[c] as i32).unsigned_abs() as u64;
+                }
+                n += 4;
+            }
+        }
+        if n == 0 {
+            return (0.0, 0.0);
+        }
+        (rf as f32 / n as f32, rs as f32 / n as f32)
+    }
+
+    /// Produces the next shown frame from `incoming_k` (B_k rendered at the
+    /// current pose) into `out`. Returns true while more interpolated frames
+    /// follow; after the K-th step (and whenever no transition runs) `out`
+    /// is a copy of `incoming_k`.
+    pub fn step(&mut self, incoming_k: &GarmentLayer, out: &mut GarmentLayer) -> bool {
+        if out.image.width != self.width || out.image.height != self.height {
+            out.image.resize(self.width, self.height);
+            out.image.data.fill(0);
+            out.bbox = [0; 4];
+        }
+        let sized = incoming_k.image.width == self.width && incoming_k.image.height == self.height;
+        if !self.is_active() || !sized {
+            self.kind = TransitionKind::Cut;
+            out.clear();
+            if sized {
+                copy_box(&incoming_k.image, &mut out.image, incoming_k.bbox);
+                out.bbox = incoming_k.bbox;
+            }
+            return false;
+        }
+        let k = self.done + 1;
+        let kk = self.params.frames;
+        let t_prev = (k - 1) as f32 / kk as f32;
+        let s = 1.0 / (kk - k + 1) as f32;
+        let s8 = (s * 256.0).round() as u32;
+        let rem = 1.0 - t_prev;
+        let work = union_box(self.prev.bbox, incoming_k.bbox);
+        self.next.clear();
+        let one = (1i32 << COORD_FRAC_BITS) as f32;
+        let (x0, x1) = (work[0], work[2]);
+        let n = (x1 - x0) as usize;
+        let flow = self.flow.flow();
+        let fb = self.flow_box;
+        let prev_view = self.prev.image.view();
+        let inc_view = incoming_k.image.view();
+        let stride = self.next.image.stride();
+        for y in work[1]..work[3] {
+            for (j, x) in (x0..x1).enumerate() {
+                let [u, v] = if x >= fb[0] && x < fb[2] && y >= fb[1] && y < fb[3] {
+                    let f = flow.at(x - fb[0], y - fb[1]);
+                    [f[0] * rem, f[1] * rem]
+                } else {
+                    [0.0, 0.0]
+                };
+                let (xf, yf) = (x as f32, y as f32);
+                self.coords_a[2 * j] = ((xf - s * u) * one).round() as i32;
+                self.coords_a[2 * j + 1] = ((yf - s * v) * one).round() as i32;
+                self.coords_b[2 * j] = ((xf + (1.0 - s) * u) * one).round() as i32;
+                self.coords_b[2 * j + 1] = ((yf + (1.0 - s) * v) * one).round() as i32;
+            }
+            warp::sample_row(
+                self.level,
+                &prev_view,
+                &self.coords_a[..2 * n],
+                &mut self.row_a[..4 * n],
+            );
+            warp::sample_row(
+                self.level,
+                &inc_view,
+                &self.coords_b[..2 * n],
+                &mut self.row_b[..4 * n],
+            );
+            let o = y as usize * stride + x0 as usize * 4;
+            mix_row(
+                &self.row_a[..4 * n],
+                &self.row_b[..4 * n],
+                s8,
+                &mut self.next.image.data[o..o + 4 * n],
+            );
+        }
+        self.next.bbox = work;
+        std::mem::swap(&mut self.prev, &mut self.next);
+        self.done = k;
+        out.clear();
+        copy_box(&self.prev.image, &mut out.image, work);
+        out.bbox = work;
+        self.is_active()
+    }
+}
+
+/// `out = ((256 - s) a + s b + 128) >> 8`: `s = 256` gives `b` exactly.
+fn mix_row(a: &[u8], b: &[u8], s: u32, out: &mut [u8]) {
+    let r = 256 - s;
+    for ((o, &pa), &pb) in out.iter_mut().zip(a).zip(b) {
+        *o = ((r * pa as u32 + s * pb as u32 + 128) >> 8) as u8;
+    }
+}
+
+fn sub_view(img: &RgbaImage, b: [u32; 4]) -> RgbaView<'_> {
+    let stride = img.stride();
+    let start = b[1] as usize * stride + b[0] as usize * 4;
+    RgbaView {
+        width: b[2] - b[0],
+        height: b[3] - b[1],
+        stride,
+        data: &img.data[start..],
+    }
+}
+
+fn copy_box(src: &RgbaImage, dst: &mut RgbaImage, b: [u32; 4]) {
+    let x1 = b[2].min(src.width).min(dst.width);
+    let y1 = b[3].min(src.height).min(dst.height);
+    if b[0] >= x1 || b[1] >= y1 {
+        return;
+    }
+    let stride = src.stride();
+    for y in b[1]..y1 {
+        let s = y as usize * stride + b[0] as usize * 4;
+        let e = y as usize * stride + x1 as usize * 4;
+        dst.data[s..e].copy_from_slice(&src.data[s..e]);
+    }
+}
