@@ -8,12 +8,15 @@
 pub mod blend;
 pub mod buffer;
 pub mod convert;
+pub mod flow;
 pub mod mls;
 pub mod pixfmt;
 pub mod placement;
 pub mod render;
 pub mod simd;
 pub mod synth;
+pub mod text;
+pub mod transition;
 pub mod warp;
 
 pub use buffer::{RgbaImage, RgbaView, RgbaViewMut};

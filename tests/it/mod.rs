@@ -6,5 +6,7 @@ mod imaging;
 mod kiosk_devices;
 mod sensors;
 mod studio;
+mod imaging_flow;
+mod imaging_transition;
 mod tracks;
 mod transfer;
