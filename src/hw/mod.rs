@@ -10,11 +10,20 @@
 
 use std::time::Duration;
 
+pub mod capture;
 pub mod convert;
 pub mod kinect_usb;
 pub mod reopen;
 pub mod replay;
 pub mod udp;
+/// V4L2 capture: the real backend with the cargo feature `v4l2`, else a
+/// stand-in whose constructors return [`DeviceError::NotBuilt`].
+#[cfg(feature = "v4l2")]
+#[path = "v4l2/enabled.rs"]
+pub mod v4l2;
+#[cfg(not(feature = "v4l2"))]
+#[path = "v4l2/disabled.rs"]
+pub mod v4l2;
 
 use crate::imaging::RgbaImage;
 use crate::imaging::pixfmt::FrameLayout;

@@ -263,3 +263,97 @@ mod kinect {
         assert!(bus.lock().unwrap().sent.is_empty());
     }
 }
+
+/// Tests on real devices: run them as described in hardware-notes/kinect-v1.md.
+mod hardware {
+    #[cfg(feature = "v4l2")]
+    use std::path::PathBuf;
+    use std::time::Duration;
+
+    #[cfg(feature = "v4l2")]
+    fn env_path(var: &str, default: &str) -> PathBuf {
+        std::env::var_os(var).map_or_else(|| PathBuf::from(default), PathBuf::from)
+    }
+
+    #[cfg(feature = "v4l2")]
+    #[test]
+    #[ignore = "needs a V4L2 colour camera at $FITMIRROR_TEST_VIDEO (default /dev/video0)"]
+    fn colour_camera_delivers_frames() {
+        use fitmirror::hw::ColourSource;
+        use fitmirror::hw::capture::CaptureOptions;
+        use fitmirror::hw::v4l2::V4l2Colour;
+        let opts = CaptureOptions {
+            device: env_path("FITMIRROR_TEST_VIDEO", "/dev/video0"),
+            ..CaptureOptions::default()
+        };
+        let mut cam = V4l2Colour::open(&opts).expect("open camera");
+        eprintln!("{}", cam.describe());
+        let (w, h) = cam.size();
+        let mut img = fitmirror::imaging::RgbaImage::new(w, h);
+        let mut last: Option<(u64, f64)> = None;
+        let mut got = 0;
+        for _ in 0..60 {
+            if let Some(m) = cam.next_frame(&mut img, Duration::from_secs(2)).unwrap() {
+                if let Some((seq, t)) = last {
+                    assert!(m.seq > seq && m.t_ms > t, "{m:?} after {seq} {t}");
+                }
+                last = Some((m.seq, m.t_ms));
+                got += 1;
+            }
+        }
+        assert!(got >= 30, "only {got} frames in 60 waits");
+        assert!(img.data.chunks_exact(4).all(|p| p[3] == 255));
+        let out = std::env::temp_dir().join("fitmirror-camera-test.png");
+        img.to_straight_image().save(&out).unwrap();
+        eprintln!("last frame: {} (look at it)", out.display());
+    }
+
+    #[cfg(feature = "v4l2")]
+    #[test]
+    #[ignore = "needs a Kinect v1 with gspca_kinect depth_mode=1 at $FITMIRROR_TEST_DEPTH"]
+    fn kinect_depth_delivers_millimetres() {
+        use fitmirror::hw::capture::DepthCaptureOptions;
+        use fitmirror::hw::v4l2::V4l2Depth;
+        let opts = DepthCaptureOptions {
+            device: env_path("FITMIRROR_TEST_DEPTH", "/dev/video0"),
+            ..DepthCaptureOptions::default()
+        };
+        let mut cam = V4l2Depth::open(&opts).expect("open depth camera");
+        eprintln!("{}", cam.describe());
+        let (w, h) = cam.size();
+        let mut mm = vec![0u16; (w * h) as usize];
+        let mut frames = 0;
+        for _ in 0..30 {
+            if cam
+                .next_frame(&mut mm, Duration::from_secs(2))
+                .unwrap()
+                .is_some()
+            {
+                frames += 1;
+            }
+        }
+        assert!(frames >= 10);
+        let valid: Vec<u16> = mm.iter().copied().filter(|&d| d > 0).collect();
+        assert!(valid.len() > mm.len() / 4, "mostly no reading");
+        assert!(valid.iter().all(|&d| (300..=10_000).contains(&d)));
+        let centre = mm[(h / 2 * w + w / 2) as usize];
+        eprintln!("centre pixel: {centre} mm (compare with a tape measure)");
+    }
+
+    #[test]
+    #[ignore = "needs a Kinect v1 model 1414 (045e:02b0) on USB, user allowed to open it"]
+    fn kinect_motor_tilts_and_reads_state() {
+        use fitmirror::hw::kinect_usb::{KinectDevice, Led, RusbTransport};
+        let mut dev = KinectDevice::new(RusbTransport::open().expect("open 045e:02b0"));
+        dev.set_led(Led::BlinkRedYellow).unwrap();
+        assert_eq!(dev.set_tilt_deg(10.0).unwrap(), 10.0);
+        std::thread::sleep(Duration::from_secs(3));
+        let s = dev.read_state().unwrap();
+        eprintln!("{s:?}");
+        let g = s.accel_g.iter().map(|a| a * a).sum::<f64>().sqrt();
+        assert!((0.8..1.2).contains(&g), "|a| = {g} g at rest");
+        assert!(s.tilt_deg.is_some_and(|t| (t - 10.0).abs() <= 2.0));
+        dev.set_tilt_deg(0.0).unwrap();
+        dev.set_led(Led::Green).unwrap();
+    }
+}
