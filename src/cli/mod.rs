@@ -25,6 +25,11 @@ pub enum Command {
     /// Print a skeleton track's summary (frames, clips, tracked joints) and
     /// optionally convert it to the project's CSV format.
     Track(TrackArgs),
+    /// List cameras, framebuffers, GPIO chips, input devices and a Kinect,
+    /// and whether this user may open them.
+    Doctor(crate::hw::doctor::DoctorArgs),
+    /// Record colour frames and skeletons into a capture folder.
+    Record(crate::hw::record::RecordArgs),
 }
 
 /// Arguments of `fitmirror track`.
@@ -74,6 +79,8 @@ fn run_track(a: &TrackArgs) -> anyhow::Result<()> {
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Track(a) => run_track(&a),
+        Command::Doctor(a) => crate::hw::doctor::run(&a, &[]),
+        Command::Record(a) => crate::hw::record::run(&a),
     }
 }
 

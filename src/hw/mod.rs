@@ -12,7 +12,9 @@ use std::time::Duration;
 
 pub mod capture;
 pub mod convert;
+pub mod doctor;
 pub mod kinect_usb;
+pub mod record;
 pub mod reopen;
 pub mod replay;
 pub mod udp;

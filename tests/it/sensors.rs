@@ -357,3 +357,319 @@ mod hardware {
         dev.set_led(Led::Green).unwrap();
     }
 }
+
+mod doctor {
+    use std::path::PathBuf;
+
+    use fitmirror::hw::doctor::{self, Roots};
+
+    fn write(p: PathBuf, text: &str) {
+        std::fs::create_dir_all(p.parent().unwrap()).unwrap();
+        std::fs::write(p, text).unwrap();
+    }
+
+    #[test]
+    fn reports_a_fake_machine() {
+        let t = crate::util::tempdir();
+        let (sys, proc_, dev) = (
+            t.path().join("sys"),
+            t.path().join("proc"),
+            t.path().join("dev"),
+        );
+        let fb = sys.join("class/graphics/fb0");
+        write(fb.join("name"), "vfb\n");
+        write(fb.join("modes"), "U:1920x1080p-0\nU:1280x720p-0\n");
+        write(fb.join("bits_per_pixel"), "32\n");
+        write(fb.join("virtual_size"), "1920,2160\n");
+        write(fb.join("stride"), "7680\n");
+        write(sys.join("class/graphics/fbcon/x"), "");
+        write(dev.join("fb0"), "");
+        write(dev.join("video0"), "");
+        write(dev.join("video1"), "");
+        std::fs::create_dir_all(sys.join("bus/gpio/devices/gpiochip0")).unwrap();
+        write(dev.join("gpiochip0"), "");
+        let legacy = sys.join("class/gpio/gpiochip512");
+        write(legacy.join("label"), "gpio-sim.0-node0\n");
+        write(legacy.join("ngpio"), "16\n");
+        std::os::unix::fs::symlink(
+            sys.join("bus/gpio/devices/gpiochip0"),
+            legacy.join("device"),
+        )
+        .unwrap();
+        write(
+            proc_.join("bus/input/devices"),
+            "I: Bus=0003\nN: Name=\"Kiosk Buttons\"\nP: Phys=usb-1/input0\nH: Handlers=kbd event4\n\n",
+        );
+        write(dev.join("input/event4"), "");
+        let roots = Roots {
+            sys,
+            proc: proc_,
+            dev: dev.clone(),
+            probe_devices: false,
+        };
+        let missing = dev.join("video9");
+        let r = doctor::report_with(&roots, &[dev.join("video0"), missing.clone()]);
+
+        assert_eq!(r.video.nodes.len(), 2);
+        assert!(r.video.nodes[0].access.present && r.video.nodes[0].access.read);
+        assert_eq!(r.framebuffers.len(), 1);
+        let f = &r.framebuffers[0];
+        assert_eq!(f.driver.as_deref(), Some("vfb"));
+        assert_eq!(f.modes, ["U:1920x1080p-0", "U:1280x720p-0"]);
+        assert_eq!(
+            (f.bits_per_pixel, f.virtual_size, f.stride),
+            (Some(32), Some((1920, 2160)), Some(7680))
+        );
+        assert_eq!(r.gpio_chips.len(), 1);
+        assert_eq!(r.gpio_chips[0].label.as_deref(), Some("gpio-sim.0-node0"));
+        assert_eq!(r.gpio_chips[0].lines, Some(16));
+        assert_eq!(r.input_devices[0].name, "Kiosk Buttons");
+        assert!(r.input_devices[0].events[0].access.present);
+        assert!(r.config_paths[0].access.present);
+        assert!(!r.config_paths[1].access.present);
+
+        let text = r.to_text();
+        assert!(text.contains("fb0 (vfb)"), "{text}");
+        assert!(
+            text.contains("32 bpp, virtual 1920x2160, stride 7680 bytes"),
+            "{text}"
+        );
+        assert!(
+            text.contains(&format!("{}: MISSING", missing.display())),
+            "{text}"
+        );
+        let json = serde_json::to_value(&r).unwrap();
+        assert_eq!(json["framebuffers"][0]["stride"], 7680);
+    }
+
+    #[test]
+    fn doctor_on_this_machine_is_sensible() {
+        let out = std::process::Command::new(crate::util::fitmirror_bin())
+            .args(["doctor", "--json"])
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        for key in [
+            "video",
+            "framebuffers",
+            "gpio_chips",
+            "input_devices",
+            "kinect",
+        ] {
+            assert!(v.get(key).is_some(), "missing {key}");
+        }
+        assert_eq!(v["video"]["v4l2_built"], cfg!(feature = "v4l2"));
+        if !cfg!(feature = "v4l2") {
+            assert!(
+                v["video"]["note"]
+                    .as_str()
+                    .unwrap()
+                    .contains("--features v4l2")
+            );
+        }
+        let text = std::process::Command::new(crate::util::fitmirror_bin())
+            .arg("doctor")
+            .output()
+            .unwrap();
+        assert!(text.status.success());
+        let text = String::from_utf8(text.stdout).unwrap();
+        for heading in [
+            "V4L2 cameras",
+            "Framebuffers",
+            "GPIO chips",
+            "Input devices",
+            "Kinect",
+        ] {
+            assert!(text.contains(heading), "{text}");
+        }
+    }
+}
+
+mod record {
+    use std::time::Duration;
+
+    use fitmirror::hw::record::{RecordOptions, Recorder};
+    use fitmirror::hw::replay::{ReplayColour, ReplayOptions, ReplaySkeleton, TrackReplayOptions};
+    use fitmirror::skeleton::{JOINT_COUNT, JointState, Skeleton, Track};
+
+    fn make_capture(dir: &std::path::Path, n: usize) -> Track {
+        std::fs::create_dir_all(dir.join("frames")).unwrap();
+        let mut track = Track::default();
+        for i in 0..n {
+            let img = image::RgbImage::from_fn(32, 24, |x, y| {
+                image::Rgb([(i * 20) as u8, (x * 8) as u8, (y * 10) as u8])
+            });
+            img.save(dir.join(format!("frames/{i:06}.png"))).unwrap();
+            let mut joints = [[0.0f32; 3]; JOINT_COUNT];
+            for (j, p) in joints.iter_mut().enumerate() {
+                *p = [0.01 * j as f32 + 0.1 * i as f32, 0.5 - 0.05 * j as f32, 2.5];
+            }
+            let mut s = Skeleton::tracked(i as f64 * 1000.0 / 30.0, joints);
+            s.states[7] = JointState::Inferred;
+            track.push(0, s);
+        }
+        track.write_csv(&dir.join("skeleton.csv")).unwrap();
+        track
+    }
+
+    #[test]
+    fn record_from_replays_round_trips() {
+        let t = crate::util::tempdir();
+        let src = t.path().join("src");
+        let track = make_capture(&src, 8);
+        let unpaced = ReplayOptions {
+            paced: false,
+            ..ReplayOptions::default()
+        };
+        let mut colour = ReplayColour::open(&src, unpaced).unwrap();
+        let mut skel = ReplaySkeleton::open(
+            &src.join("skeleton.csv"),
+            TrackReplayOptions {
+                paced: false,
+                ..TrackReplayOptions::default()
+            },
+        )
+        .unwrap();
+        let out = t.path().join("out");
+        let opts = RecordOptions {
+            seconds: 60.0,
+            camera: None,
+        };
+        let mut rec = Recorder::new(&out, opts.clone()).unwrap();
+        let s = rec.run(&mut colour, &mut skel).unwrap();
+        assert_eq!(s.frames, 8);
+        assert_eq!(s.frames_with_skeleton, 8);
+        assert!(s.ended_early);
+
+        let back = Track::read(&out.join("skeleton.csv")).unwrap();
+        assert_eq!(back.len(), 8);
+        for (i, (a, b)) in back.frames.iter().zip(&track.frames).enumerate() {
+            assert_eq!(a.states, b.states, "frame {i}");
+            for (p, q) in a.joints.iter().zip(&b.joints) {
+                for k in 0..3 {
+                    assert!((p[k] - q[k]).abs() < 1e-3, "frame {i}: {p:?} vs {q:?}");
+                }
+            }
+            assert!((a.t_ms - b.t_ms).abs() < 0.01);
+        }
+        // Frames replay identically.
+        let mut again = ReplayColour::open(
+            &out,
+            ReplayOptions {
+                paced: false,
+                ..ReplayOptions::default()
+            },
+        )
+        .unwrap();
+        let mut orig = ReplayColour::open(
+            &src,
+            ReplayOptions {
+                paced: false,
+                ..ReplayOptions::default()
+            },
+        )
+        .unwrap();
+        let mut a = fitmirror::imaging::RgbaImage::new(32, 24);
+        let mut b = a.clone();
+        use fitmirror::hw::ColourSource;
+        for _ in 0..8 {
+            again.next_frame(&mut a, Duration::ZERO).unwrap().unwrap();
+            orig.next_frame(&mut b, Duration::ZERO).unwrap().unwrap();
+            assert_eq!(a, b);
+        }
+        let toml_text = std::fs::read_to_string(out.join("capture.toml")).unwrap();
+        let v: toml::Value = toml::from_str(&toml_text).unwrap();
+        assert_eq!(v["camera"]["width"].as_integer(), Some(32));
+        assert_eq!(v["camera"]["fx"].as_float(), Some(26.25));
+        // A second recording into the same folder is refused.
+        assert!(Recorder::new(&out, opts).is_err());
+    }
+
+    #[test]
+    fn record_stops_at_the_requested_length() {
+        let t = crate::util::tempdir();
+        let src = t.path().join("src");
+        make_capture(&src, 4);
+        let looping = ReplayOptions {
+            paced: false,
+            looping: true,
+            ..ReplayOptions::default()
+        };
+        let mut colour = ReplayColour::open(&src, looping).unwrap();
+        let mut skel = ReplaySkeleton::open(
+            &src.join("skeleton.csv"),
+            TrackReplayOptions {
+                paced: false,
+                looping: true,
+                ..TrackReplayOptions::default()
+            },
+        )
+        .unwrap();
+        let out = t.path().join("out");
+        let mut rec = Recorder::new(
+            &out,
+            RecordOptions {
+                seconds: 1.0,
+                camera: None,
+            },
+        )
+        .unwrap();
+        let s = rec.run(&mut colour, &mut skel).unwrap();
+        // 30 fps source time: frames at 0..=966.7 ms.
+        assert_eq!(s.frames, 30);
+        assert!(!s.ended_early);
+        let back = Track::read(&out.join("skeleton.csv")).unwrap();
+        assert_eq!(back.len(), 30);
+        assert_eq!(std::fs::read_dir(out.join("frames")).unwrap().count(), 30);
+    }
+
+    #[test]
+    fn record_cli_writes_the_capture_layout() {
+        let t = crate::util::tempdir();
+        let src = t.path().join("src");
+        make_capture(&src, 3);
+        let out = t.path().join("cap");
+        let o = std::process::Command::new(crate::util::fitmirror_bin())
+            .arg("record")
+            .arg("--replay-frames")
+            .arg(&src)
+            .arg("--replay-skeleton")
+            .arg(src.join("skeleton.csv"))
+            .args(["--unpaced", "--seconds", "5", "--out"])
+            .arg(&out)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        assert!(out.join("frames/000002.png").exists());
+        assert_eq!(Track::read(&out.join("skeleton.csv")).unwrap().len(), 3);
+        // Missing source options are a usage error (exit code 2 from clap).
+        let o = std::process::Command::new(crate::util::fitmirror_bin())
+            .args(["record", "--seconds", "1", "--out"])
+            .arg(t.path().join("x"))
+            .output()
+            .unwrap();
+        assert!(!o.status.success());
+        // Recording into a non-empty folder: exit 1.
+        let o = std::process::Command::new(crate::util::fitmirror_bin())
+            .arg("record")
+            .arg("--replay-frames")
+            .arg(&src)
+            .arg("--replay-skeleton")
+            .arg(src.join("skeleton.csv"))
+            .args(["--unpaced", "--out"])
+            .arg(&out)
+            .output()
+            .unwrap();
+        assert_eq!(
+            o.status.code(),
+            Some(1),
+            "{}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+    }
+}
