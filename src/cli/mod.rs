@@ -32,6 +32,11 @@ pub enum Command {
     Db(crate::garment::cli::DbArgs),
     /// Synthetic studio: garment captures, shopper recordings, contact sheets.
     Synth(crate::studio::cli::SynthArgs),
+    /// List cameras, framebuffers, GPIO chips, input devices and a Kinect,
+    /// and whether this user may open them.
+    Doctor(crate::hw::doctor::DoctorArgs),
+    /// Record colour frames and skeletons into a capture folder.
+    Record(crate::hw::record::RecordArgs),
 }
 
 /// Arguments of `fitmirror check-config`.
@@ -127,6 +132,8 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::CheckConfig(a) => run_check_config(&a),
         Command::Db(a) => crate::garment::cli::run(&a),
         Command::Synth(a) => crate::studio::cli::run(&a),
+        Command::Doctor(a) => crate::hw::doctor::run(&a, &[]),
+        Command::Record(a) => crate::hw::record::run(&a),
     }
 }
 
