@@ -73,3 +73,33 @@ fn queue_push_pop_allocate_nothing() {
     // Steady state: 2 left + 3 pushed = 5 > 4 drops one, 2 popped.
     assert_eq!(q.len(), 2);
 }
+
+#[test]
+fn gesture_update_allocates_nothing() {
+    use fitmirror::kiosk::gesture::{GestureDetector, GestureParams};
+    use fitmirror::skeleton::{Joint, Skeleton};
+    let mut d = GestureDetector::new(GestureParams {
+        enabled: true,
+        ..Default::default()
+    });
+    let mut joints = [[0.0f32, 0.0, 2.5]; 20];
+    joints[Joint::ShoulderCenter.index()] = [0.0, 0.5, 2.5];
+    joints[Joint::ShoulderLeft.index()] = [-0.18, 0.47, 2.5];
+    joints[Joint::ShoulderRight.index()] = [0.18, 0.47, 2.5];
+    joints[Joint::Head.index()] = [0.0, 0.7, 2.5];
+    let frames: Vec<Skeleton> = (0..300)
+        .map(|i| {
+            let mut j = joints;
+            let f = (i as f32 * 0.1).sin();
+            j[Joint::HandRight.index()] = [0.3 * f, 0.45, 2.2];
+            j[Joint::HandLeft.index()] = [-0.2, 0.8 + 0.1 * f, 2.4];
+            Skeleton::tracked(i as f64 * 33.3, j)
+        })
+        .collect();
+    let (_, allocs) = count_allocs(|| {
+        for s in &frames {
+            std::hint::black_box(d.update(s));
+        }
+    });
+    assert_eq!(allocs, 0);
+}

@@ -1,4 +1,5 @@
 //! Integration test modules, one per area.
 
 mod kiosk_devices;
+mod kiosk_gestures;
 mod tracks;
