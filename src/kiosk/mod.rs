@@ -2,6 +2,7 @@
 //! inputs and their queue, gestures, systemd notification, signals, logs).
 
 pub mod gesture;
+pub mod logging;
 pub mod notify;
 pub mod queue;
 pub mod signals;
