@@ -170,3 +170,77 @@ fn notify_send_failure_is_an_error_not_a_panic() {
     let e = n.ready().unwrap_err();
     assert!(e.to_string().contains("READY=1"), "{e}");
 }
+
+fn shipped(rel: &str) -> String {
+    let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(rel);
+    std::fs::read_to_string(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+}
+
+#[test]
+fn udev_rules_give_group_access_never_world() {
+    let rules = shipped("systemd/99-fitmirror.rules");
+    assert!(!rules.contains("0666"));
+    for pid in ["02b0", "02ad", "02ae"] {
+        let line = rules
+            .lines()
+            .find(|l| l.contains(&format!("ATTR{{idProduct}}==\"{pid}\"")))
+            .unwrap_or_else(|| panic!("no rule for 045e:{pid}"));
+        assert!(line.contains("ATTR{idVendor}==\"045e\""), "{line}");
+        assert!(
+            line.contains("GROUP=\"plugdev\"") && line.contains("MODE=\"0660\""),
+            "{line}"
+        );
+    }
+    for subsystem in ["video4linux", "graphics", "gpio"] {
+        assert!(
+            rules
+                .lines()
+                .any(|l| l.contains(&format!("SUBSYSTEM==\"{subsystem}\""))
+                    && l.contains("TAG+=\"systemd\"")),
+            "{subsystem} not tagged for systemd"
+        );
+    }
+}
+
+#[test]
+fn service_unit_is_notify_and_hardened_within_exposure_2() {
+    let unit = shipped("systemd/fitmirror.service");
+    for key in [
+        "Type=notify",
+        "RestartPreventExitStatus=1",
+        "Restart=on-failure",
+        "ExecReload=/bin/kill -HUP $MAINPID",
+        "DevicePolicy=closed",
+        "CapabilityBoundingSet=\n",
+        "SystemCallFilter=@system-service",
+    ] {
+        assert!(unit.contains(key), "missing {key:?}");
+    }
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("systemd/fitmirror.service");
+    let out = match std::process::Command::new("systemd-analyze")
+        .args(["security", "--offline=yes"])
+        .arg(&path)
+        .output()
+    {
+        Ok(o) => o,
+        Err(e) => {
+            eprintln!("skipping the exposure check: systemd-analyze: {e}");
+            return;
+        }
+    };
+    let text =
+        String::from_utf8_lossy(&out.stdout).into_owned() + &String::from_utf8_lossy(&out.stderr);
+    let Some(level) = text
+        .lines()
+        .find_map(|l| {
+            l.split("Overall exposure level for fitmirror.service:")
+                .nth(1)
+        })
+        .and_then(|rest| rest.split_whitespace().next())
+        .and_then(|v| v.parse::<f32>().ok())
+    else {
+        eprintln!("skipping the exposure check: no exposure line in {text:?}");
+        return;
+    };
+    assert!(level <= 2.0, "exposure {level}");
+}
