@@ -81,6 +81,7 @@ fn run_check_config(a: &CheckConfigArgs) -> anyhow::Result<()> {
         .into());
     }
     Ok(())
+}
 
 /// Arguments of `fitmirror track`.
 #[derive(Debug, clap::Args)]

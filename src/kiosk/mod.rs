@@ -4,6 +4,8 @@
 
 pub mod delay;
 pub mod engagement;
+pub mod gesture;
+pub mod logging;
 pub mod mailbox;
 pub mod notify;
 pub mod output;

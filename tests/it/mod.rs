@@ -8,5 +8,6 @@ mod sensors;
 mod studio;
 mod imaging_flow;
 mod imaging_transition;
+mod kiosk_gestures;
 mod tracks;
 mod transfer;
