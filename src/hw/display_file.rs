@@ -279,8 +279,12 @@ impl FileFrame {
     }
 
     /// The colour of pixel (x, y), decoded through the layout's bitfields
-    /// and scaled to 8 bits; alpha 255 when the layout has none.
-    pub fn pixel_rgba(&self, x: u32, y: u32) -> [u8; 4] {
+    /// and scaled to 8 bits; alpha 255 when the layout has none. `None`
+    /// outside the frame.
+    pub fn pixel_rgba(&self, x: u32, y: u32) -> Option<[u8; 4]> {
+        if x >= self.layout.width || y >= self.layout.height {
+            return None;
+        }
         decode_pixel(&self.layout, &self.pixels, x, y)
     }
 
@@ -289,35 +293,40 @@ impl FileFrame {
         let mut img = RgbaImage::new(self.layout.width, self.layout.height);
         for y in 0..self.layout.height {
             for x in 0..self.layout.width {
-                img.set_pixel(x, y, self.pixel_rgba(x, y));
+                // `parse` checked that the pixels cover the layout.
+                img.set_pixel(x, y, self.pixel_rgba(x, y).unwrap_or([0, 0, 0, 255]));
             }
         }
         img
     }
 }
 
-/// Decodes pixel (x, y) of `buf` in `layout` to RGBA8.
-pub fn decode_pixel(layout: &FrameLayout, buf: &[u8], x: u32, y: u32) -> [u8; 4] {
-    let bytes = layout.bits_per_pixel as usize / 8;
+/// Decodes pixel (x, y) of `buf` in `layout` to RGBA8; `None` when the
+/// pixel lies beyond `buf`.
+pub fn decode_pixel(layout: &FrameLayout, buf: &[u8], x: u32, y: u32) -> Option<[u8; 4]> {
+    let bytes = (layout.bits_per_pixel as usize / 8).min(4);
     let at = y as usize * layout.stride + x as usize * bytes;
+    let px = buf.get(at..at + bytes)?;
     let mut v: u32 = 0;
-    for (i, b) in buf[at..at + bytes].iter().enumerate() {
+    for (i, b) in px.iter().enumerate() {
         v |= u32::from(*b) << (8 * i);
     }
     let chan = |b: Bitfield, absent: u8| -> u8 {
         if b.length == 0 {
             return absent;
         }
-        let max = (1u32 << b.length) - 1;
-        let c = (v >> b.offset) & max;
+        // Lengths beyond 16 bits cannot come from a checked layout; clamp
+        // so that no shift or product can overflow.
+        let max = (1u32 << b.length.min(16)) - 1;
+        let c = v.checked_shr(b.offset).unwrap_or(0) & max;
         ((c * 255 + max / 2) / max) as u8
     };
-    [
+    Some([
         chan(layout.red, 0),
         chan(layout.green, 0),
         chan(layout.blue, 0),
         chan(layout.transp, 255),
-    ]
+    ])
 }
 
 /// Options of [`PngDisplay`]. Config section `[display.png]`.
@@ -521,8 +530,9 @@ mod tests {
     fn decode_xrgb_and_rgb565() {
         let l = FrameLayout::xrgb8888(2, 1);
         let buf = [0x30, 0x20, 0x10, 0x00, 0xff, 0x00, 0x00, 0x00];
-        assert_eq!(decode_pixel(&l, &buf, 0, 0), [0x10, 0x20, 0x30, 255]);
-        assert_eq!(decode_pixel(&l, &buf, 1, 0), [0, 0, 255, 255]);
+        assert_eq!(decode_pixel(&l, &buf, 0, 0), Some([0x10, 0x20, 0x30, 255]));
+        assert_eq!(decode_pixel(&l, &buf, 1, 0), Some([0, 0, 255, 255]));
+        assert_eq!(decode_pixel(&l, &buf, 2, 0), None);
         let l = FrameLayout {
             width: 1,
             height: 1,
@@ -543,7 +553,10 @@ mod tests {
             transp: Bitfield::default(),
         };
         // pure red in RGB565 = 0xF800
-        assert_eq!(decode_pixel(&l, &[0x00, 0xf8], 0, 0), [255, 0, 0, 255]);
+        assert_eq!(
+            decode_pixel(&l, &[0x00, 0xf8], 0, 0),
+            Some([255, 0, 0, 255])
+        );
     }
 
     #[test]

@@ -26,6 +26,10 @@ struct Ring<T> {
     len: usize,
     pushed: u64,
     dropped: u64,
+    /// Consumers blocked in `pop_timeout`: `push` signals the condvar only
+    /// when there is one (a futex wake is a system call even with no
+    /// waiter).
+    waiters: usize,
 }
 
 /// A fixed-capacity multi-producer queue that drops the oldest item on overflow.
@@ -50,6 +54,7 @@ impl<T> DropOldestQueue<T> {
                 len: 0,
                 pushed: 0,
                 dropped: 0,
+                waiters: 0,
             }),
             ready: Condvar::new(),
             capacity,
@@ -77,8 +82,11 @@ impl<T> DropOldestQueue<T> {
         r.slots[tail] = Some(item);
         r.len += 1;
         r.pushed += 1;
+        let wake = r.waiters > 0;
         drop(r);
-        self.ready.notify_one();
+        if wake {
+            self.ready.notify_one();
+        }
         evicted
     }
 
@@ -109,11 +117,13 @@ impl<T> DropOldestQueue<T> {
             if now >= deadline {
                 return None;
             }
+            r.waiters += 1;
             r = self
                 .ready
                 .wait_timeout(r, deadline - now)
                 .unwrap_or_else(PoisonError::into_inner)
                 .0;
+            r.waiters -= 1;
         }
     }
 

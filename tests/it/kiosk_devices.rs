@@ -48,8 +48,9 @@ fn file_display_round_trip_with_padded_stride() {
     let f = FileFrame::read(&path).unwrap();
     assert_eq!(f.layout, layout);
     assert_eq!(f.presented, 2);
-    assert_eq!(f.pixel_rgba(0, 0), [0, 0, 200, 255]);
-    assert_eq!(f.pixel_rgba(63, 47), [251, 249, 200, 255]);
+    assert_eq!(f.pixel_rgba(0, 0), Some([0, 0, 200, 255]));
+    assert_eq!(f.pixel_rgba(63, 47), Some([251, 249, 200, 255]));
+    assert_eq!(f.pixel_rgba(64, 0), None);
     let img = f.to_rgba();
     assert_eq!(img.pixel(32, 24), [127, 127, 200, 255]);
     drop(d);

@@ -329,9 +329,12 @@ impl FbDisplay {
         let mut fix = sys::get_fix(fd).map_err(|e| io_err(path, "FBIOGET_FSCREENINFO", e))?;
         let mut layout = layout_from_screeninfo(&var, &fix).map_err(unsupported)?;
         let mut original_var = None;
-        if opts.buffers == 2 && opts.enlarge_virtual && var.yres_virtual < var.yres * 2 {
+        if opts.buffers == 2
+            && opts.enlarge_virtual
+            && var.yres_virtual < var.yres.saturating_mul(2)
+        {
             let mut want = var;
-            want.yres_virtual = var.yres * 2;
+            want.yres_virtual = var.yres.saturating_mul(2);
             want.xres_virtual = var.xres_virtual.max(var.xres);
             want.xoffset = 0;
             want.yoffset = 0;
