@@ -484,6 +484,51 @@ mod tests {
         );
     }
 
+    /// Against the kernel's GPIO simulator, as root with the `gpio-sim`
+    /// module and configfs mounted: `cargo test --lib gpio -- --ignored`.
+    #[test]
+    #[ignore = "needs root, configfs and the gpio-sim module"]
+    fn gpio_sim_edges_become_actions() {
+        use std::fs;
+        let root = Path::new("/sys/kernel/config/gpio-sim/fitmirror-test");
+        fs::create_dir(root).unwrap();
+        fs::create_dir(root.join("bank0")).unwrap();
+        fs::write(root.join("bank0/num_lines"), "4").unwrap();
+        fs::write(root.join("live"), "1").unwrap();
+        let chip = fs::read_to_string(root.join("bank0/chip_name")).unwrap();
+        let dev = fs::read_to_string(root.join("dev_name")).unwrap();
+        let (chip, dev) = (chip.trim().to_string(), dev.trim().to_string());
+        let pull = |line: u32, v: &str| {
+            let p = format!("/sys/devices/platform/{dev}/{chip}/sim_gpio{line}/pull");
+            fs::write(p, v).unwrap();
+            std::thread::sleep(Duration::from_millis(120));
+        };
+        let o: GpioOptions = toml::from_str(&format!(
+            "[[buttons]]\nchip = \"{chip}\"\nline = 1\naction = \"next\"\nactive_low = false\ndebounce_ms = 10\n\
+             [[buttons]]\nchip = \"{chip}\"\nline = 2\naction = \"select:3\"\nactive_low = false\ndebounce_ms = 10"
+        ))
+        .unwrap();
+        let q = Arc::new(ActionQueue::new(8));
+        let sel = GpioSelector::spawn(&o, Arc::clone(&q)).unwrap();
+        std::thread::sleep(Duration::from_millis(500));
+        pull(1, "pull-up");
+        pull(1, "pull-down");
+        pull(2, "pull-up");
+        pull(2, "pull-down");
+        let got = [
+            q.pop_timeout(Duration::from_secs(1)),
+            q.pop_timeout(Duration::from_secs(1)),
+        ];
+        drop(sel);
+        fs::write(root.join("live"), "0").unwrap();
+        fs::remove_dir(root.join("bank0")).unwrap();
+        fs::remove_dir(root).unwrap();
+        assert_eq!(
+            got,
+            [Some(SelectorAction::Next), Some(SelectorAction::Select(2))]
+        );
+    }
+
     #[test]
     fn missing_chip_is_retried_and_the_thread_stops_promptly() {
         let q = Arc::new(ActionQueue::new(8));
