@@ -288,6 +288,12 @@ impl FileFrame {
         decode_pixel(&self.layout, &self.pixels, x, y)
     }
 
+    /// Writes the frame as a PNG screenshot, atomically.
+    pub fn write_png(&self, path: &Path) -> Result<(), DeviceError> {
+        let img = self.to_rgba();
+        write_png_rgba(path, img.width, img.height, &img.data)
+    }
+
     /// The whole frame as straight RGBA8 (for a PNG screenshot).
     pub fn to_rgba(&self) -> RgbaImage {
         let mut img = RgbaImage::new(self.layout.width, self.layout.height);
@@ -426,26 +432,59 @@ impl PngDisplay {
     /// Writes the current back buffer to `path` as a PNG, atomically (a
     /// snapshot: not counted as a presented frame).
     pub fn save_png(&mut self, path: &Path) -> Result<(), DeviceError> {
-        for (rgb, rgba) in self.rgb.chunks_exact_mut(3).zip(self.buf.chunks_exact(4)) {
-            rgb.copy_from_slice(&rgba[..3]);
-        }
-        self.encoded.clear();
-        let enc = image::codecs::png::PngEncoder::new_with_quality(
-            &mut self.encoded,
-            image::codecs::png::CompressionType::Fast,
-            image::codecs::png::FilterType::Sub,
-        );
-        image::ImageEncoder::write_image(
-            enc,
-            &self.rgb,
-            self.layout.width,
-            self.layout.height,
-            image::ExtendedColorType::Rgb8,
-        )
-        .map_err(|e| io_err(path, "png encode", io::Error::other(e)))?;
+        let (w, h) = (self.layout.width, self.layout.height);
+        encode_opaque_png(&self.buf, w, h, &mut self.rgb, &mut self.encoded)
+            .map_err(|e| io_err(path, "png encode", io::Error::other(e)))?;
         crate::skeleton::track::write_atomic(path, &self.encoded)
             .map_err(|e| io_err(path, "write", e))
     }
+}
+
+/// Encodes tightly packed RGBA8 (`w * h * 4` bytes) as an opaque RGB PNG
+/// into `out`, through the scratch `rgb` (both resized as needed).
+fn encode_opaque_png(
+    rgba: &[u8],
+    w: u32,
+    h: u32,
+    rgb: &mut Vec<u8>,
+    out: &mut Vec<u8>,
+) -> Result<(), image::ImageError> {
+    let px = w as usize * h as usize;
+    rgb.resize(px * 3, 0);
+    for (d, s) in rgb.chunks_exact_mut(3).zip(rgba.chunks_exact(4)) {
+        d.copy_from_slice(&s[..3]);
+    }
+    out.clear();
+    let enc = image::codecs::png::PngEncoder::new_with_quality(
+        &mut *out,
+        image::codecs::png::CompressionType::Fast,
+        image::codecs::png::FilterType::Sub,
+    );
+    image::ImageEncoder::write_image(enc, rgb, w, h, image::ExtendedColorType::Rgb8)
+}
+
+/// Writes tightly packed RGBA8 pixels as an opaque PNG, atomically (a
+/// snapshot of a composed frame; allocates its scratch).
+pub fn write_png_rgba(
+    path: &Path,
+    width: u32,
+    height: u32,
+    rgba: &[u8],
+) -> Result<(), DeviceError> {
+    let need = width as usize * height as usize * 4;
+    if width == 0 || height == 0 || rgba.len() != need {
+        return Err(DeviceError::Unsupported {
+            device: path.display().to_string(),
+            reason: format!(
+                "{} bytes of RGBA for a {width}x{height} image (need {need})",
+                rgba.len()
+            ),
+        });
+    }
+    let (mut rgb, mut out) = (Vec::new(), Vec::new());
+    encode_opaque_png(rgba, width, height, &mut rgb, &mut out)
+        .map_err(|e| io_err(path, "png encode", io::Error::other(e)))?;
+    crate::skeleton::track::write_atomic(path, &out).map_err(|e| io_err(path, "write", e))
 }
 
 impl Display for PngDisplay {

@@ -53,6 +53,15 @@ fn file_display_round_trip_with_padded_stride() {
     assert_eq!(f.pixel_rgba(64, 0), None);
     let img = f.to_rgba();
     assert_eq!(img.pixel(32, 24), [127, 127, 200, 255]);
+    // The technician's screenshot: the frame file as a PNG.
+    let shot = tmp.path().join("screenshot.png");
+    f.write_png(&shot).unwrap();
+    let back = image::open(&shot).unwrap().to_rgb8();
+    assert_eq!(back.dimensions(), (64, 48));
+    assert_eq!(back.get_pixel(32, 24).0, [127, 127, 200]);
+    if let Ok(keep) = std::env::var("FITMIRROR_KEEP_SCREENSHOT") {
+        std::fs::copy(&shot, keep).unwrap();
+    }
     drop(d);
 
     // A truncated or foreign file is refused with the path in the message.
