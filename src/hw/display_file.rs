@@ -279,9 +279,19 @@ impl FileFrame {
     }
 
     /// The colour of pixel (x, y), decoded through the layout's bitfields
-    /// and scaled to 8 bits; alpha 255 when the layout has none.
-    pub fn pixel_rgba(&self, x: u32, y: u32) -> [u8; 4] {
+    /// and scaled to 8 bits; alpha 255 when the layout has none. `None`
+    /// outside the frame.
+    pub fn pixel_rgba(&self, x: u32, y: u32) -> Option<[u8; 4]> {
+        if x >= self.layout.width || y >= self.layout.height {
+            return None;
+        }
         decode_pixel(&self.layout, &self.pixels, x, y)
+    }
+
+    /// Writes the frame as a PNG screenshot, atomically.
+    pub fn write_png(&self, path: &Path) -> Result<(), DeviceError> {
+        let img = self.to_rgba();
+        write_png_rgba(path, img.width, img.height, &img.data)
     }
 
     /// The whole frame as straight RGBA8 (for a PNG screenshot).
@@ -289,35 +299,40 @@ impl FileFrame {
         let mut img = RgbaImage::new(self.layout.width, self.layout.height);
         for y in 0..self.layout.height {
             for x in 0..self.layout.width {
-                img.set_pixel(x, y, self.pixel_rgba(x, y));
+                // `parse` checked that the pixels cover the layout.
+                img.set_pixel(x, y, self.pixel_rgba(x, y).unwrap_or([0, 0, 0, 255]));
             }
         }
         img
     }
 }
 
-/// Decodes pixel (x, y) of `buf` in `layout` to RGBA8.
-pub fn decode_pixel(layout: &FrameLayout, buf: &[u8], x: u32, y: u32) -> [u8; 4] {
-    let bytes = layout.bits_per_pixel as usize / 8;
+/// Decodes pixel (x, y) of `buf` in `layout` to RGBA8; `None` when the
+/// pixel lies beyond `buf`.
+pub fn decode_pixel(layout: &FrameLayout, buf: &[u8], x: u32, y: u32) -> Option<[u8; 4]> {
+    let bytes = (layout.bits_per_pixel as usize / 8).min(4);
     let at = y as usize * layout.stride + x as usize * bytes;
+    let px = buf.get(at..at + bytes)?;
     let mut v: u32 = 0;
-    for (i, b) in buf[at..at + bytes].iter().enumerate() {
+    for (i, b) in px.iter().enumerate() {
         v |= u32::from(*b) << (8 * i);
     }
     let chan = |b: Bitfield, absent: u8| -> u8 {
         if b.length == 0 {
             return absent;
         }
-        let max = (1u32 << b.length) - 1;
-        let c = (v >> b.offset) & max;
+        // Lengths beyond 16 bits cannot come from a checked layout; clamp
+        // so that no shift or product can overflow.
+        let max = (1u32 << b.length.min(16)) - 1;
+        let c = v.checked_shr(b.offset).unwrap_or(0) & max;
         ((c * 255 + max / 2) / max) as u8
     };
-    [
+    Some([
         chan(layout.red, 0),
         chan(layout.green, 0),
         chan(layout.blue, 0),
         chan(layout.transp, 255),
-    ]
+    ])
 }
 
 /// Options of [`PngDisplay`]. Config section `[display.png]`.
@@ -417,26 +432,59 @@ impl PngDisplay {
     /// Writes the current back buffer to `path` as a PNG, atomically (a
     /// snapshot: not counted as a presented frame).
     pub fn save_png(&mut self, path: &Path) -> Result<(), DeviceError> {
-        for (rgb, rgba) in self.rgb.chunks_exact_mut(3).zip(self.buf.chunks_exact(4)) {
-            rgb.copy_from_slice(&rgba[..3]);
-        }
-        self.encoded.clear();
-        let enc = image::codecs::png::PngEncoder::new_with_quality(
-            &mut self.encoded,
-            image::codecs::png::CompressionType::Fast,
-            image::codecs::png::FilterType::Sub,
-        );
-        image::ImageEncoder::write_image(
-            enc,
-            &self.rgb,
-            self.layout.width,
-            self.layout.height,
-            image::ExtendedColorType::Rgb8,
-        )
-        .map_err(|e| io_err(path, "png encode", io::Error::other(e)))?;
+        let (w, h) = (self.layout.width, self.layout.height);
+        encode_opaque_png(&self.buf, w, h, &mut self.rgb, &mut self.encoded)
+            .map_err(|e| io_err(path, "png encode", io::Error::other(e)))?;
         crate::skeleton::track::write_atomic(path, &self.encoded)
             .map_err(|e| io_err(path, "write", e))
     }
+}
+
+/// Encodes tightly packed RGBA8 (`w * h * 4` bytes) as an opaque RGB PNG
+/// into `out`, through the scratch `rgb` (both resized as needed).
+fn encode_opaque_png(
+    rgba: &[u8],
+    w: u32,
+    h: u32,
+    rgb: &mut Vec<u8>,
+    out: &mut Vec<u8>,
+) -> Result<(), image::ImageError> {
+    let px = w as usize * h as usize;
+    rgb.resize(px * 3, 0);
+    for (d, s) in rgb.chunks_exact_mut(3).zip(rgba.chunks_exact(4)) {
+        d.copy_from_slice(&s[..3]);
+    }
+    out.clear();
+    let enc = image::codecs::png::PngEncoder::new_with_quality(
+        &mut *out,
+        image::codecs::png::CompressionType::Fast,
+        image::codecs::png::FilterType::Sub,
+    );
+    image::ImageEncoder::write_image(enc, rgb, w, h, image::ExtendedColorType::Rgb8)
+}
+
+/// Writes tightly packed RGBA8 pixels as an opaque PNG, atomically (a
+/// snapshot of a composed frame; allocates its scratch).
+pub fn write_png_rgba(
+    path: &Path,
+    width: u32,
+    height: u32,
+    rgba: &[u8],
+) -> Result<(), DeviceError> {
+    let need = width as usize * height as usize * 4;
+    if width == 0 || height == 0 || rgba.len() != need {
+        return Err(DeviceError::Unsupported {
+            device: path.display().to_string(),
+            reason: format!(
+                "{} bytes of RGBA for a {width}x{height} image (need {need})",
+                rgba.len()
+            ),
+        });
+    }
+    let (mut rgb, mut out) = (Vec::new(), Vec::new());
+    encode_opaque_png(rgba, width, height, &mut rgb, &mut out)
+        .map_err(|e| io_err(path, "png encode", io::Error::other(e)))?;
+    crate::skeleton::track::write_atomic(path, &out).map_err(|e| io_err(path, "write", e))
 }
 
 impl Display for PngDisplay {
@@ -521,8 +569,9 @@ mod tests {
     fn decode_xrgb_and_rgb565() {
         let l = FrameLayout::xrgb8888(2, 1);
         let buf = [0x30, 0x20, 0x10, 0x00, 0xff, 0x00, 0x00, 0x00];
-        assert_eq!(decode_pixel(&l, &buf, 0, 0), [0x10, 0x20, 0x30, 255]);
-        assert_eq!(decode_pixel(&l, &buf, 1, 0), [0, 0, 255, 255]);
+        assert_eq!(decode_pixel(&l, &buf, 0, 0), Some([0x10, 0x20, 0x30, 255]));
+        assert_eq!(decode_pixel(&l, &buf, 1, 0), Some([0, 0, 255, 255]));
+        assert_eq!(decode_pixel(&l, &buf, 2, 0), None);
         let l = FrameLayout {
             width: 1,
             height: 1,
@@ -543,7 +592,10 @@ mod tests {
             transp: Bitfield::default(),
         };
         // pure red in RGB565 = 0xF800
-        assert_eq!(decode_pixel(&l, &[0x00, 0xf8], 0, 0), [255, 0, 0, 255]);
+        assert_eq!(
+            decode_pixel(&l, &[0x00, 0xf8], 0, 0),
+            Some([255, 0, 0, 255])
+        );
     }
 
     #[test]
