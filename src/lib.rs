@@ -20,6 +20,7 @@ pub mod garment;
 pub mod hw;
 pub mod imaging;
 pub mod kiosk;
+pub mod simd;
 pub mod skeleton;
 pub mod studio;
 pub mod transfer;

@@ -4,14 +4,22 @@
 
 use std::path::{Path, PathBuf};
 
-use serde::{Deserialize, Serialize};
+use serde::Deserialize;
 
 use super::{Invalid, Warning};
-use crate::skeleton::Intrinsics;
+use crate::garment::Preload;
+use crate::hw::evdev_keys::KeyOptions;
+use crate::hw::gpio::GpioOptions;
+use crate::hw::kinect_usb::KinectMotorOptions;
+use crate::imaging::render::RenderParams;
+use crate::imaging::transition::TransitionParams;
+use crate::kiosk::gesture::GestureParams;
 use crate::skeleton::filter::HoltParams;
+use crate::skeleton::{Extrinsics, Intrinsics};
+use crate::transfer::TransferParams;
 
 /// The whole file.
-#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Default, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct RawConfig {
     pub kiosk: KioskSection,
@@ -20,12 +28,29 @@ pub struct RawConfig {
     pub camera: CameraSection,
     pub skeleton: SkeletonSection,
     pub filter: HoltParams,
+    pub transfer: TransferParams,
+    pub render: RenderParams,
+    pub transition: TransitionParams,
     pub display: DisplaySection,
+    pub selector: SelectorSection,
+    pub kinect: KinectMotorOptions,
     pub logging: LoggingSection,
 }
 
+/// `[selector]`: what changes the garment.
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SelectorSection {
+    /// GPIO buttons: `[[selector.gpio.buttons]]`.
+    pub gpio: GpioOptions,
+    /// Key input devices: `[[selector.keys.devices]]`.
+    pub keys: KeyOptions,
+    /// Gestures from the shopper's own skeleton: `[selector.gestures]`.
+    pub gestures: GestureParams,
+}
+
 /// `[kiosk]`: the frame loop and the screens.
-#[derive(Debug, Clone, Serialize, Deserialize)]
+#[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct KioskSection {
     /// Frame rate of the loop when the camera does not pace it.
@@ -67,7 +92,7 @@ impl Default for KioskSection {
 }
 
 /// `[garments]`: which databases to offer, in order.
-#[derive(Debug, Clone, Serialize, Deserialize)]
+#[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct GarmentsSection {
     /// Folder of `.garment` files (taken in name order) when `files` is empty.
@@ -77,7 +102,7 @@ pub struct GarmentsSection {
     /// Position of the garment shown first.
     pub start: u32,
     /// What to fault into memory at start: "none", "features" or "all".
-    pub preload: String,
+    pub preload: Preload,
 }
 
 impl Default for GarmentsSection {
@@ -86,13 +111,13 @@ impl Default for GarmentsSection {
             dir: PathBuf::from("/var/lib/fitmirror/garments"),
             files: Vec::new(),
             start: 0,
-            preload: "features".into(),
+            preload: Preload::Features,
         }
     }
 }
 
 /// `[engagement]`: who counts as the shopper.
-#[derive(Debug, Clone, Serialize, Deserialize)]
+#[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct EngagementSection {
     /// Distance range from the sensor (HipCenter z).
@@ -124,7 +149,7 @@ impl Default for EngagementSection {
 }
 
 /// Kind of colour source.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum CameraKind {
     /// A V4L2 device (needs the `v4l2` build feature).
@@ -136,7 +161,7 @@ pub enum CameraKind {
 }
 
 /// `[camera]`: the colour camera the mirror shows.
-#[derive(Debug, Clone, Serialize, Deserialize)]
+#[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct CameraSection {
     pub source: CameraKind,
@@ -152,6 +177,8 @@ pub struct CameraSection {
     pub replay_loop: bool,
     /// Colour camera intrinsics at `width` x `height`.
     pub intrinsics: Intrinsics,
+    /// Skeleton sensor to colour camera (identity: the same camera).
+    pub extrinsics: Extrinsics,
 }
 
 impl Default for CameraSection {
@@ -166,12 +193,13 @@ impl Default for CameraSection {
             replay_dir: PathBuf::new(),
             replay_loop: true,
             intrinsics: Intrinsics::default(),
+            extrinsics: Extrinsics::default(),
         }
     }
 }
 
 /// Kind of skeleton source.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum SkeletonKind {
     /// Datagrams from a tracker process (docs/skeleton-datagram.md).
@@ -181,7 +209,7 @@ pub enum SkeletonKind {
 }
 
 /// `[skeleton]`: where the skeletons come from.
-#[derive(Debug, Clone, Serialize, Deserialize)]
+#[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SkeletonSection {
     pub source: SkeletonKind,
@@ -204,7 +232,7 @@ impl Default for SkeletonSection {
 }
 
 /// Kind of display.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum DisplayKind {
     /// A Linux framebuffer device.
@@ -218,7 +246,7 @@ pub enum DisplayKind {
 }
 
 /// How the camera image fills a screen of another aspect ratio.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum ScaleKind {
     /// Fill the screen, cropping the overflow.
@@ -228,7 +256,7 @@ pub enum ScaleKind {
 }
 
 /// `[display]`: where frames go.
-#[derive(Debug, Clone, Serialize, Deserialize)]
+#[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct DisplaySection {
     pub kind: DisplayKind,
@@ -268,7 +296,7 @@ impl Default for DisplaySection {
 }
 
 /// `[logging]`.
-#[derive(Debug, Clone, Serialize, Deserialize)]
+#[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct LoggingSection {
     /// "error", "warn", "info", "debug" or "trace" (RUST_LOG overrides).
@@ -280,6 +308,27 @@ impl Default for LoggingSection {
         LoggingSection {
             level: "info".into(),
         }
+    }
+}
+
+/// The dotted key a section's validation message is about: the message
+/// starts with the field (`lambda must be ...`, `mls.grid_px = 1: ...`,
+/// `devices[0].keys.KEY_X: ...`).
+fn key_of(section: &str, msg: &str) -> String {
+    let first = msg.split([' ', ':', '=']).next().unwrap_or("");
+    let field = first.replace('[', ".").replace(']', "");
+    let field = field.trim_matches('.');
+    let top = section.rsplit('.').next().unwrap_or(section);
+    if field.is_empty()
+        || !field
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '.')
+    {
+        section.to_string()
+    } else if let Some(rest) = field.strip_prefix(top).and_then(|r| r.strip_prefix('.')) {
+        format!("{section}.{rest}")
+    } else {
+        format!("{section}.{field}")
     }
 }
 
@@ -336,15 +385,6 @@ impl RawConfig {
                 "garments.dir: {} does not exist: no garments to show",
                 self.garments.dir.display()
             )));
-        }
-        if !["none", "features", "all"].contains(&self.garments.preload.as_str()) {
-            out.push(Invalid::new(
-                "garments.preload",
-                format!(
-                    "`{}`: expected none, features or all",
-                    self.garments.preload
-                ),
-            ));
         }
         let e = &self.engagement;
         range(out, "engagement.min_distance_m", e.min_distance_m, 0.3, 8.0);
@@ -441,9 +481,23 @@ impl RawConfig {
                 }
             }
         }
-        if let Err(m) = self.filter.validate() {
-            let field = m.split_whitespace().next().unwrap_or("");
-            out.push(Invalid::new(format!("filter.{field}"), m));
+        let sections: [(&str, Result<(), String>); 8] = [
+            ("filter", self.filter.validate().map_err(String::from)),
+            ("transfer", self.transfer.validate().map_err(String::from)),
+            ("render", self.render.validate()),
+            ("transition", self.transition.validate()),
+            ("selector.gpio", self.selector.gpio.validate()),
+            ("selector.keys", self.selector.keys.validate()),
+            (
+                "selector.gestures",
+                self.selector.gestures.validate().map_err(String::from),
+            ),
+            ("kinect", self.kinect.validate()),
+        ];
+        for (section, r) in sections {
+            if let Err(m) = r {
+                out.push(Invalid::new(key_of(section, &m), m));
+            }
         }
         let d = &self.display;
         range(out, "display.every_n", d.every_n, 1, 100_000);

@@ -9,6 +9,7 @@ pub mod logging;
 pub mod mailbox;
 pub mod notify;
 pub mod output;
+pub mod pipeline;
 pub mod queue;
 pub mod signals;
 pub mod state;

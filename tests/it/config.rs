@@ -49,8 +49,8 @@ fn the_documented_file_holds_every_default() {
     let documented: fitmirror::config::RawConfig = toml::from_str(&text).unwrap();
     let defaults = fitmirror::config::RawConfig::default();
     assert_eq!(
-        toml::to_string(&documented).unwrap(),
-        toml::to_string(&defaults).unwrap(),
+        format!("{documented:#?}"),
+        format!("{defaults:#?}"),
         "config/fitmirror.toml and the built-in defaults differ"
     );
 }

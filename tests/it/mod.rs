@@ -3,11 +3,11 @@
 mod config;
 mod garment;
 mod imaging;
-mod kiosk_devices;
-mod sensors;
-mod studio;
 mod imaging_flow;
 mod imaging_transition;
+mod kiosk_devices;
 mod kiosk_gestures;
+mod sensors;
+mod studio;
 mod tracks;
 mod transfer;

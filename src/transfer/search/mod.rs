@@ -24,61 +24,11 @@ pub mod scalar;
 #[cfg(target_arch = "x86_64")]
 mod sse41;
 
-use serde::{Deserialize, Serialize};
-
 use super::DbView;
 use super::features::{MOTION_FRAMES, POSE_DIM, motion_source_frame};
 use super::params::FeatureMode;
 
-/// Instruction-set level of the distance kernels.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum SimdLevel {
-    /// Portable reference.
-    Scalar,
-    /// SSE4.1, 4 lanes (x86_64).
-    Sse41,
-    /// AVX2 with FMA, 8 lanes (x86_64).
-    Avx2,
-}
-
-impl SimdLevel {
-    /// The best level this CPU supports.
-    pub fn detect() -> SimdLevel {
-        [SimdLevel::Avx2, SimdLevel::Sse41]
-            .into_iter()
-            .find(|l| l.is_supported())
-            .unwrap_or(SimdLevel::Scalar)
-    }
-
-    /// True when this CPU can run the level.
-    pub fn is_supported(self) -> bool {
-        match self {
-            SimdLevel::Scalar => true,
-            #[cfg(target_arch = "x86_64")]
-            SimdLevel::Sse41 => std::arch::is_x86_feature_detected!("sse4.1"),
-            #[cfg(target_arch = "x86_64")]
-            SimdLevel::Avx2 => {
-                std::arch::is_x86_feature_detected!("avx2")
-                    && std::arch::is_x86_feature_detected!("fma")
-            }
-            #[cfg(not(target_arch = "x86_64"))]
-            _ => false,
-        }
-    }
-
-    /// Every level this CPU supports, scalar first (tests and benches).
-    pub fn supported() -> impl Iterator<Item = SimdLevel> {
-        [SimdLevel::Scalar, SimdLevel::Sse41, SimdLevel::Avx2]
-            .into_iter()
-            .filter(|l| l.is_supported())
-    }
-
-    /// `self` if the CPU supports it, else the best supported level below it.
-    pub fn clamp_to_cpu(self) -> SimdLevel {
-        self.min(SimdLevel::detect())
-    }
-}
+pub use crate::simd::SimdLevel;
 
 /// The distance kernels of one [`SimdLevel`]; a level the CPU lacks is never
 /// stored (construction clamps it), which is what makes the calls sound.

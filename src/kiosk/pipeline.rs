@@ -1,0 +1,552 @@
+//! The per-frame pipeline the daemon, `demo` and `replay` share.
+//!
+//! ```text
+//! skeletons -> engagement -> Holt filter -> transfer engine (search + DP, M ahead)
+//! colour ----> delay line (M) --------------------------+
+//!                                 decision for frame i-M |
+//!            garment frame (mmap) -> renderer (placement + MLS + resample)
+//!                                 -> transition (flow / cross-fade at jumps)
+//!                                 -> opacity (lost fade, garment switch)
+//!                                 -> composite over the delayed frame -> text
+//! ```
+//!
+//! `Pipeline::new` allocates every buffer; `step` allocates nothing (the
+//! allocation test drives it for hundreds of frames). A garment switch
+//! builds a new transfer engine (allocation allowed then: it is not the
+//! steady state).
+//!
+//! Time: the pipeline never reads a clock. Callers pass `now_ms` (the
+//! daemon's monotonic clock, replay's recorded timestamps), so replay and
+//! tests are deterministic.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use crate::config::Config;
+use crate::garment::{GarmentDb, OpenOptions};
+use crate::hw::SkeletonFrame;
+use crate::imaging::RgbaImage;
+use crate::imaging::blend;
+use crate::imaging::placement::project_joints;
+use crate::imaging::render::{GarmentLayer, GarmentRenderer, RenderInfo};
+use crate::imaging::simd::SimdLevel;
+use crate::imaging::text::{Anchor, KioskScreen, TextPainter, TextStyle};
+use crate::imaging::transition::{Transition, TransitionKind};
+use crate::kiosk::delay::DelayLine;
+use crate::kiosk::engagement::{Choice, Engagement};
+use crate::kiosk::state::{Observation, State, StateMachine};
+use crate::kiosk::stats::{Stage, Stats};
+use crate::skeleton::filter::HoltFilter;
+use crate::skeleton::{JOINT_COUNT, JointState, Skeleton};
+use crate::transfer::{Decision, Engine};
+
+/// Frames of skeleton history kept to warm a new engine at a garment switch
+/// (the motion window needs 11 frames; the look-ahead adds M).
+const WARM_FRAMES: usize = 11;
+
+/// One opened garment database.
+pub struct LoadedGarment {
+    pub path: PathBuf,
+    pub db: GarmentDb,
+}
+
+/// One shopper frame remembered until its decision arrives M frames later.
+#[derive(Clone, Copy, Debug, Default)]
+struct Pending {
+    input_index: u64,
+    joints_2d: [[f32; 2]; JOINT_COUNT],
+    states: [JointState; JOINT_COUNT],
+    skeleton: Skeleton,
+}
+
+/// What one `step` did, for traces, stats and tests.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct FrameReport {
+    pub state: Option<State>,
+    /// A state change this frame: (old, new).
+    pub changed: Option<(State, State)>,
+    /// The decision shown this frame.
+    pub decision: Option<Decision>,
+    pub render: Option<RenderInfo>,
+    /// A transition is being interpolated this frame.
+    pub transition: bool,
+    pub shopper: bool,
+    /// Per-stage milliseconds (Stage order).
+    pub stage_ms: [f64; Stage::COUNT],
+}
+
+/// The pipeline.
+pub struct Pipeline {
+    width: u32,
+    height: u32,
+    cfg: Config,
+    garments: Vec<LoadedGarment>,
+    active: usize,
+    engine: Option<Engine>,
+    filter: HoltFilter,
+    engagement: Engagement,
+    machine: StateMachine,
+    delay: DelayLine,
+    /// Ring of the last `WARM_FRAMES + M + 1` shopper frames, by input index.
+    pending: Vec<Pending>,
+    /// Shopper frames seen (a global index into `pending`).
+    pushed: u64,
+    /// `pending` index of the engine's input 0 (the engine counts from its reset).
+    engine_offset: u64,
+    /// Colour frames through the delay line.
+    frames: u64,
+    /// Database frames that failed their checksum.
+    bad_frames: u64,
+    painter: TextPainter,
+    renderer: GarmentRenderer,
+    transition: Transition,
+    /// The garment as rendered for the current decision.
+    layer: GarmentLayer,
+    /// The garment as shown (after transition), kept for the lost hold.
+    shown: GarmentLayer,
+    /// The previous garment during a switch cross-fade.
+    outgoing: GarmentLayer,
+    switch_started_ms: Option<f64>,
+    composed: RgbaImage,
+    level: SimdLevel,
+    last_decision: Option<Decision>,
+    pub stats: Stats,
+}
+
+impl Pipeline {
+    /// Builds the pipeline for `cfg` with the garments already opened
+    /// (see [`open_garments`]). Allocates every buffer.
+    pub fn new(cfg: &Config, garments: Vec<LoadedGarment>, now_ms: f64) -> anyhow::Result<Self> {
+        let c = &cfg.raw;
+        let (w, h) = (c.camera.width, c.camera.height);
+        let m = c.transfer.lookahead_frames;
+        let level = SimdLevel::capped(simd_cap(&c.kiosk.simd));
+        let mut p = Pipeline {
+            width: w,
+            height: h,
+            cfg: cfg.clone(),
+            active: (c.garments.start as usize).min(garments.len().saturating_sub(1)),
+            garments,
+            engine: None,
+            filter: HoltFilter::new(c.filter),
+            engagement: Engagement::new(&c.engagement),
+            machine: StateMachine::new(c.kiosk.lost_hold_ms, c.kiosk.lost_fade_ms, now_ms),
+            delay: DelayLine::new(m, w, h),
+            pending: vec![Pending::default(); WARM_FRAMES + m + 1],
+            pushed: 0,
+            engine_offset: 0,
+            frames: 0,
+            bad_frames: 0,
+            painter: TextPainter::new(c.display.mirror),
+            renderer: GarmentRenderer::new(w, h, &c.render),
+            transition: Transition::new(w, h, &c.transition),
+            layer: GarmentLayer::new(w, h),
+            shown: GarmentLayer::new(w, h),
+            outgoing: GarmentLayer::new(w, h),
+            switch_started_ms: None,
+            composed: RgbaImage::new(w, h),
+            level,
+            last_decision: None,
+            stats: Stats::default(),
+        };
+        p.stats.reset(now_ms);
+        if !p.garments.is_empty() {
+            p.build_engine()?;
+        }
+        Ok(p)
+    }
+}
+
+fn simd_cap(s: &str) -> Option<SimdLevel> {
+    match s {
+        "scalar" => Some(SimdLevel::Scalar),
+        "sse4.1" => Some(SimdLevel::Sse41),
+        "avx2" => Some(SimdLevel::Avx2),
+        _ => None,
+    }
+}
+
+/// Opens every configured garment; a bad one is logged and skipped.
+pub fn open_garments(cfg: &Config) -> Vec<LoadedGarment> {
+    let opts = OpenOptions {
+        preload: cfg.raw.garments.preload,
+        ..OpenOptions::default()
+    };
+    let mut out = Vec::new();
+    for path in &cfg.garment_files {
+        match GarmentDb::open(path, &opts) {
+            Ok(db) => {
+                tracing::info!(garment = db.name(), frames = db.len(), path = %path.display(), "garment opened");
+                out.push(LoadedGarment {
+                    path: path.clone(),
+                    db,
+                });
+            }
+            Err(e) => tracing::error!(path = %path.display(), "garment skipped: {e:#}"),
+        }
+    }
+    out
+}
+
+impl Pipeline {
+    fn build_engine(&mut self) -> anyhow::Result<()> {
+        let g = &self.garments[self.active];
+        let pca = g.db.pca();
+        let engine = Engine::new(g.db.view(), &self.cfg.raw.transfer, pca.as_ref())
+            .map_err(|e| anyhow::anyhow!("{}: transfer engine: {e}", g.path.display()))?;
+        self.engine = Some(engine);
+        Ok(())
+    }
+
+    /// Camera-size frame last composed.
+    pub fn composed(&self) -> &RgbaImage {
+        &self.composed
+    }
+
+    pub fn state(&self) -> State {
+        self.machine.state()
+    }
+
+    pub fn garments(&self) -> &[LoadedGarment] {
+        &self.garments
+    }
+
+    pub fn active_garment(&self) -> Option<&LoadedGarment> {
+        self.garments.get(self.active)
+    }
+
+    pub fn active_index(&self) -> usize {
+        self.active
+    }
+
+    /// Switches to garment `index` (wrapping), cross-fading from the current one.
+    /// Builds a new transfer engine (allocates) and warms it with the recent
+    /// skeleton history so the new garment follows at once.
+    pub fn switch_to(&mut self, index: usize, now_ms: f64) -> anyhow::Result<()> {
+        if self.garments.is_empty() {
+            return Ok(());
+        }
+        let index = index % self.garments.len();
+        if index == self.active && self.engine.is_some() {
+            return Ok(());
+        }
+        let old = self.active;
+        self.active = index;
+        if let Err(e) = self.build_engine() {
+            self.active = old;
+            return Err(e);
+        }
+        std::mem::swap(&mut self.outgoing, &mut self.shown);
+        self.shown.clear();
+        self.switch_started_ms = Some(now_ms);
+        self.transition.cancel();
+        self.last_decision = None;
+        // Warm the new engine with the frames since the shopper engaged.
+        let n = (self.pushed - self.engine_offset).min(self.pending.len() as u64 - 1);
+        let first = self.pushed - n;
+        self.engine_offset = first;
+        let db = self.garments[self.active].db.view();
+        let engine = self.engine.as_mut().expect("built above");
+        for k in first..self.pushed {
+            let p = &self.pending[(k % self.pending.len() as u64) as usize];
+            let _ = engine.push(db, &p.skeleton);
+        }
+        tracing::info!(
+            garment = self.garments[index].db.name(),
+            "garment={}",
+            self.garments[index].db.name()
+        );
+        Ok(())
+    }
+
+    pub fn next_garment(&mut self, now_ms: f64) -> anyhow::Result<()> {
+        self.switch_to(self.active + 1, now_ms)
+    }
+
+    pub fn previous_garment(&mut self, now_ms: f64) -> anyhow::Result<()> {
+        let n = self.garments.len().max(1);
+        self.switch_to(self.active + n - 1, now_ms)
+    }
+}
+
+impl Pipeline {
+    /// Runs one frame: `colour` is the newest camera frame, `skel` the newest
+    /// skeleton frame, `now_ms` the caller's clock, `sensors_ok` false while a
+    /// device is being reopened. The result is in [`Pipeline::composed`].
+    pub fn step(
+        &mut self,
+        colour: &RgbaImage,
+        skel: &SkeletonFrame,
+        now_ms: f64,
+        sensors_ok: bool,
+    ) -> FrameReport {
+        let t_frame = Instant::now();
+        let mut rep = FrameReport::default();
+        let t = Instant::now();
+        let choice = self.engagement.update(skel, now_ms);
+        let garments_ok = self.engine.is_some();
+        let obs = Observation {
+            shopper: matches!(choice, Choice::Shopper { .. }),
+            shopper_missing: choice == Choice::Missing,
+            sensors_ok,
+            garments_ok,
+        };
+        rep.changed = self.machine.update(obs, now_ms);
+        rep.shopper = obs.shopper;
+        let state = self.machine.state();
+        rep.state = Some(state);
+
+        // Transfer: one engine push per frame while a shopper is engaged (the
+        // last skeleton repeated while they are briefly missing, so that engine
+        // frames and delayed colour frames stay in step).
+        let mut decision = None;
+        if state == State::Fitting && garments_ok {
+            let body = match choice {
+                Choice::Shopper { index, is_new, .. } => {
+                    if is_new {
+                        self.filter.reset();
+                        if let Some(e) = self.engine.as_mut() {
+                            e.reset();
+                        }
+                        self.engine_offset = self.pushed;
+                        self.last_decision = None;
+                        self.transition.cancel();
+                    }
+                    let mut s = skel.bodies()[index].skeleton;
+                    self.filter.apply(&mut s);
+                    Some(s)
+                }
+                _ => (self.pushed > self.engine_offset).then(|| {
+                    self.pending[((self.pushed - 1) % self.pending.len() as u64) as usize].skeleton
+                }),
+            };
+            if let Some(s) = body {
+                let (uv, st) = project_joints(
+                    &s,
+                    &self.cfg.raw.camera.intrinsics,
+                    &self.cfg.raw.camera.extrinsics,
+                );
+                let len = self.pending.len() as u64;
+                self.pending[(self.pushed % len) as usize] = Pending {
+                    input_index: self.pushed,
+                    joints_2d: uv,
+                    states: st,
+                    skeleton: s,
+                };
+                self.pushed += 1;
+                let g = &self.garments[self.active];
+                let engine = self.engine.as_mut().expect("garments_ok");
+                decision = engine.push(g.db.view(), &s);
+                g.db.advise(engine.candidates());
+            }
+        }
+        rep.stage_ms[Stage::Transfer as usize] = ms(t);
+
+        // Colour: delayed by M frames so the decision for frame i lands on frame i.
+        let t = Instant::now();
+        let (delayed, _) = self.delay.push(colour, self.frames);
+        self.composed.data.copy_from_slice(&delayed.data);
+        self.frames += 1;
+        rep.stage_ms[Stage::Capture as usize] = ms(t);
+
+        // Render the decided frame onto the shopper as they were at that frame.
+        if let Some(d) = decision {
+            let t = Instant::now();
+            let len = self.pending.len() as u64;
+            let idx = d.input_index + self.engine_offset;
+            let pend = self.pending[(idx % len) as usize];
+            debug_assert_eq!(pend.input_index, idx);
+            let g = &self.garments[self.active];
+            match g.db.frame(d.db_frame) {
+                Ok(frame) => {
+                    let info = self.renderer.render(
+                        &frame,
+                        &pend.joints_2d,
+                        &pend.states,
+                        &mut self.layer,
+                    );
+                    rep.render = Some(info);
+                }
+                Err(e) => {
+                    self.bad_frames += 1;
+                    if self.bad_frames.is_power_of_two() {
+                        tracing::error!(
+                            garment = g.db.name(),
+                            count = self.bad_frames,
+                            "garment frame unusable: {e}"
+                        );
+                    }
+                }
+            }
+            rep.stage_ms[Stage::Render as usize] = ms(t);
+            let t = Instant::now();
+            let jump = d.new_run && self.last_decision.is_some();
+            if jump {
+                self.stats.jumps += 1;
+                if self.transition.begin(&self.shown, &self.layer).kind != TransitionKind::Cut {
+                    self.stats.transitions += 1;
+                }
+            }
+            if self.transition.is_active() {
+                self.transition.step(&self.layer, &mut self.shown);
+                rep.transition = true;
+            } else {
+                std::mem::swap(&mut self.layer, &mut self.shown);
+            }
+            rep.stage_ms[Stage::Transition as usize] = ms(t);
+            self.last_decision = Some(d);
+            rep.decision = Some(d);
+        }
+
+        // Composite: the garment (fading when lost, cross-fading at a switch).
+        let t = Instant::now();
+        let mut opacity = self.machine.garment_opacity(now_ms);
+        if let Some(t0) = self.switch_started_ms {
+            let fade = self.cfg.raw.kiosk.switch_fade_ms as f64;
+            let k = if fade <= 0.0 {
+                1.0
+            } else {
+                ((now_ms - t0) / fade).clamp(0.0, 1.0) as f32
+            };
+            if k >= 1.0 {
+                self.switch_started_ms = None;
+                self.outgoing.clear();
+            } else {
+                blend_layer(
+                    self.level,
+                    &mut self.composed,
+                    &self.outgoing,
+                    opacity * (1.0 - k),
+                );
+                opacity *= k;
+            }
+        }
+        if state == State::Attract || state == State::Fault {
+            self.shown.clear();
+        }
+        blend_layer(self.level, &mut self.composed, &self.shown, opacity);
+        rep.stage_ms[Stage::Composite as usize] = ms(t);
+        rep.stage_ms[Stage::Frame as usize] = ms(t_frame);
+        self.stats.frames += 1;
+        self.stats.frames_with_shopper += rep.shopper as u64;
+        for s in Stage::ALL {
+            if rep.stage_ms[s as usize] > 0.0 {
+                self.stats.record(s, rep.stage_ms[s as usize]);
+            }
+        }
+        rep
+    }
+}
+
+fn ms(t: Instant) -> f64 {
+    t.elapsed().as_secs_f64() * 1000.0
+}
+
+/// Composites `layer` over `dst` at `opacity` (0..=1).
+fn blend_layer(level: SimdLevel, dst: &mut RgbaImage, layer: &GarmentLayer, opacity: f32) {
+    if layer.is_empty() || opacity <= 0.0 {
+        return;
+    }
+    let mut d = dst.view_mut();
+    if opacity >= 1.0 {
+        blend::over(level, &mut d, &layer.image.view(), layer.bbox);
+    } else {
+        fade_over(dst, &layer.image, layer.bbox, opacity);
+    }
+}
+
+/// Premultiplied "over" at a reduced opacity, for the short fades (shopper
+/// lost, garment switch). Scalar on purpose: it runs for a fraction of a
+/// second at a time; the steady state uses the SIMD `blend::over`.
+fn fade_over(dst: &mut RgbaImage, layer: &RgbaImage, bbox: [u32; 4], opacity: f32) {
+    let k = (opacity.clamp(0.0, 1.0) * 256.0) as u32;
+    let w = dst.width as usize;
+    for y in bbox[1]..bbox[3].min(dst.height) {
+        let s = (y as usize * w + bbox[0] as usize) * 4;
+        let e = (y as usize * w + bbox[2].min(dst.width) as usize) * 4;
+        for (d, l) in dst.data[s..e]
+            .chunks_exact_mut(4)
+            .zip(layer.data[s..e].chunks_exact(4))
+        {
+            let a = (l[3] as u32 * k) >> 8;
+            if a == 0 {
+                continue;
+            }
+            let inv = 255 - a;
+            for c in 0..4 {
+                let src = (l[c] as u32 * k) >> 8;
+                d[c] = (src + (d[c] as u32 * inv + 127) / 255).min(255) as u8;
+            }
+        }
+    }
+}
+
+impl Pipeline {
+    /// Draws the state's text onto the composed frame: the invitation and the
+    /// garment's name while nobody is engaged, the garment's name while
+    /// fitting, the "please call staff" screen on a fault. Text is drawn
+    /// pre-flipped when the display mirrors, so it reads correctly on screen.
+    pub fn overlay(&mut self) {
+        let (w, h) = (self.width, self.height);
+        let area = [0, 0, w, h];
+        let name = self
+            .garments
+            .get(self.active)
+            .map(|g| g.db.display_name())
+            .unwrap_or("");
+        let small = TextStyle {
+            scale: (h / 240).max(1),
+            ..TextStyle::default()
+        };
+        let big = TextStyle {
+            scale: (h / 160).max(2),
+            ..TextStyle::default()
+        };
+        match self.machine.state() {
+            State::Fault => {
+                let reason = if self.garments.is_empty() {
+                    "No garment database could be opened."
+                } else {
+                    self.cfg.raw.kiosk.fault_text.as_str()
+                };
+                if self.garments.is_empty() {
+                    self.painter
+                        .draw_screen(&mut self.composed, KioskScreen::Error(reason), area);
+                } else {
+                    self.painter
+                        .draw_screen(&mut self.composed, KioskScreen::CallStaff, area);
+                }
+            }
+            State::Attract => {
+                let margin = h / 12;
+                self.painter.draw_in(
+                    &mut self.composed,
+                    &self.cfg.raw.kiosk.attract_text,
+                    [0, margin, w, h],
+                    Anchor::TopCenter,
+                    &big,
+                );
+                if !name.is_empty() {
+                    self.painter.draw_in(
+                        &mut self.composed,
+                        name,
+                        [0, 0, w, h - margin],
+                        Anchor::BottomCenter,
+                        &small,
+                    );
+                }
+            }
+            State::Fitting | State::Lost => {
+                if !name.is_empty() {
+                    self.painter.draw_in(
+                        &mut self.composed,
+                        name,
+                        [0, 0, w, h - h / 24],
+                        Anchor::BottomCenter,
+                        &small,
+                    );
+                }
+            }
+        }
+    }
+}
