@@ -71,6 +71,9 @@ pub struct FrameReport {
     /// A transition is being interpolated this frame.
     pub transition: bool,
     pub shopper: bool,
+    /// Index (0-based count of `step` calls) of the colour frame shown this
+    /// frame: `M` behind the newest while the delay line is full.
+    pub shown_frame: u64,
     /// Per-stage milliseconds (Stage order).
     pub stage_ms: [f64; Stage::COUNT],
 }
@@ -201,6 +204,16 @@ impl Pipeline {
     /// Camera-size frame last composed.
     pub fn composed(&self) -> &RgbaImage {
         &self.composed
+    }
+
+    /// The garment layer shown with the last composed frame (before fades).
+    pub fn shown_layer(&self) -> &GarmentLayer {
+        &self.shown
+    }
+
+    /// The look-ahead M in frames (the delay of the shown colour frame).
+    pub fn delay_frames(&self) -> usize {
+        self.delay.delay()
     }
 
     pub fn state(&self) -> State {
@@ -344,7 +357,8 @@ impl Pipeline {
 
         // Colour: delayed by M frames so the decision for frame i lands on frame i.
         let t = Instant::now();
-        let (delayed, _) = self.delay.push(colour, self.frames);
+        let (delayed, shown_frame) = self.delay.push(colour, self.frames);
+        rep.shown_frame = shown_frame;
         self.composed.data.copy_from_slice(&delayed.data);
         self.frames += 1;
         rep.stage_ms[Stage::Capture as usize] = ms(t);
