@@ -37,6 +37,9 @@ pub enum Command {
     Doctor(crate::hw::doctor::DoctorArgs),
     /// Record colour frames and skeletons into a capture folder.
     Record(crate::hw::record::RecordArgs),
+    /// The mirror on the built-in demo: studio data (generated on the first
+    /// run), the kiosk pipeline, frames, a contact sheet and a preview out.
+    Demo(crate::kiosk::demo::DemoArgs),
 }
 
 /// Arguments of `fitmirror check-config`.
@@ -135,6 +138,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Synth(a) => crate::studio::cli::run(&a),
         Command::Doctor(a) => crate::hw::doctor::run(&a, &[]),
         Command::Record(a) => crate::hw::record::run(&a),
+        Command::Demo(a) => crate::kiosk::demo::run(&a),
     }
 }
 

@@ -3,11 +3,13 @@
 //! notification, signals, logs).
 
 pub mod delay;
+pub mod demo;
 pub mod engagement;
 pub mod gesture;
 pub mod logging;
 pub mod mailbox;
 pub mod notify;
+pub mod offline;
 pub mod output;
 pub mod pipeline;
 pub mod queue;

@@ -1,0 +1,292 @@
+//! `fitmirror demo`: the mirror on a bare machine, no hardware, no data files.
+//!
+//! First run: the studio renders a blue-screen capture of a clothing model
+//! in a flared dress and in a T-shirt, `db build` keys them into garment
+//! databases, and the studio records a different shopper (other body, other
+//! motions) in front of a room. Later runs reuse that cache. Then the
+//! recording goes through exactly the daemon's [`Pipeline`] and [`Output`]s
+//! (png and file displays), with one scripted "next garment" press, and the
+//! demo writes the frames, a contact sheet, an animated preview and prints a
+//! summary.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::Context as _;
+
+use crate::config::Config;
+use crate::config::raw::DisplayKind;
+use crate::garment::build::{BuildInputs, BuildParams, build};
+use crate::hw::display_file::FileDisplay;
+use crate::hw::replay::{ReplayColour, ReplayOptions, ReplaySkeleton, TrackReplayOptions};
+use crate::imaging::pixfmt::FrameLayout;
+use crate::imaging::simd::SimdLevel;
+use crate::kiosk::offline::{self, Scripted};
+use crate::kiosk::output::Output;
+use crate::kiosk::pipeline::{Pipeline, open_garments};
+use crate::studio::capture::{CaptureSpec, ShopperSpec, render_capture, render_shopper};
+use crate::studio::garments::GarmentKind;
+use crate::studio::motion::{MotionSpec, Procedural};
+
+/// The configuration the demo uses when `config/demo.toml` is not found
+/// (a binary run outside the source tree): the same file, built in.
+const EMBEDDED_DEMO_TOML: &str = include_str!("../../config/demo.toml");
+
+/// Arguments of `fitmirror demo`.
+#[derive(Debug, clap::Args)]
+pub struct DemoArgs {
+    /// Output folder: frames/, screen.fb, contact-sheet.png, preview.gif.
+    #[arg(long, default_value = "demo-out")]
+    pub out: PathBuf,
+    /// Configuration (default: config/demo.toml, or a built-in copy of it).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Render the studio data again even when cached.
+    #[arg(long)]
+    pub regenerate: bool,
+    /// Frames of the shopper recording.
+    #[arg(long, default_value_t = 300)]
+    pub frames: usize,
+}
+
+/// The demo's garments: (file stem, studio garment, display name, capture frames).
+const GARMENTS: [(&str, GarmentKind, &str, usize); 2] = [
+    ("dress", GarmentKind::Dress, "Flared summer dress", 1350),
+    ("tshirt", GarmentKind::Tshirt, "Striped T-shirt", 600),
+];
+
+fn load_config(args: &DemoArgs) -> anyhow::Result<Config> {
+    let (cfg, _warnings) = match &args.config {
+        Some(p) => Config::load(p),
+        None if Path::new("config/demo.toml").is_file() => {
+            Config::load(Path::new("config/demo.toml"))
+        }
+        None => Config::from_str(EMBEDDED_DEMO_TOML, Path::new("config/demo.toml")),
+    }
+    .map_err(|e| crate::cli::UsageError(e.to_string()))?;
+    Ok(cfg)
+}
+
+fn progress_line(what: &str) -> impl Fn(usize, usize) + Sync + '_ {
+    move |done, total| {
+        if done == total || done % 100 == 0 {
+            eprintln!("  {what}: {done}/{total}");
+        }
+    }
+}
+
+/// Makes sure the demo garments and the shopper recording exist under
+/// `cache` (the parent of the configured garments folder).
+fn ensure_data(
+    garments_dir: &Path,
+    cache: &Path,
+    regenerate: bool,
+    frames: usize,
+) -> anyhow::Result<PathBuf> {
+    std::fs::create_dir_all(garments_dir)
+        .with_context(|| format!("{}: cannot create", garments_dir.display()))?;
+    for (stem, kind, display, n) in GARMENTS {
+        let out = garments_dir.join(format!("{stem}.garment"));
+        if out.is_file() && !regenerate {
+            continue;
+        }
+        let cap = cache.join(format!("capture-{stem}"));
+        eprintln!(
+            "demo: rendering the {stem} capture (first run only) into {}",
+            cap.display()
+        );
+        let mut spec = CaptureSpec::new(
+            kind,
+            vec![MotionSpec::procedural(Procedural::FittingSession)],
+        );
+        spec.frames = Some(n);
+        spec.seed = 7;
+        render_capture(&spec, &cap, &progress_line("capture"))?;
+        eprintln!("demo: keying the capture into {}", out.display());
+        let inputs = BuildInputs {
+            frames_dir: cap.join("frames"),
+            skeleton: cap.join("skeleton.csv"),
+            masks_dir: None,
+            out: out.clone(),
+            name: stem.to_string(),
+            display_name: display.to_string(),
+            intrinsics: Some(crate::studio::capture::camera(spec.width, spec.height)),
+            created_unix_s: 0,
+        };
+        build(&inputs, &BuildParams::default(), false)?;
+    }
+    let shopper = cache.join("shopper");
+    if !shopper.join("skeleton.csv").is_file() || regenerate {
+        eprintln!(
+            "demo: recording the demo shopper (first run only) into {}",
+            shopper.display()
+        );
+        let motions = [
+            "idle",
+            "turn-fast",
+            "wave",
+            "spin-slow",
+            "arms-raise:speed=1.3",
+            "twist",
+            "turn-slow",
+        ]
+        .iter()
+        .map(|m| MotionSpec::parse(m).map_err(anyhow::Error::msg))
+        .collect::<anyhow::Result<Vec<_>>>()?;
+        let mut spec = ShopperSpec::new(motions);
+        spec.frames = Some(frames);
+        spec.seed = 11;
+        spec.with_garment = Some(GarmentKind::Dress);
+        render_shopper(&spec, &shopper, &progress_line("shopper"))?;
+    }
+    Ok(shopper)
+}
+
+/// Runs the demo.
+pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
+    let t0 = std::time::Instant::now();
+    let mut cfg = load_config(args)?;
+    let garments_dir = cfg.raw.garments.dir.clone();
+    let cache = garments_dir
+        .parent()
+        .map(Path::to_path_buf)
+        .unwrap_or_else(|| PathBuf::from("."));
+    let shopper = ensure_data(&garments_dir, &cache, args.regenerate, args.frames)?;
+    cfg.garment_files = cfg
+        .raw
+        .garment_files()
+        .map_err(|p| anyhow::anyhow!("{}: {}", p.key, p.msg))?;
+    let prepared_s = t0.elapsed().as_secs_f64();
+
+    let frames_dir = args.out.join("frames");
+    if frames_dir.is_dir() {
+        for e in std::fs::read_dir(&frames_dir)?.flatten() {
+            if e.path().extension().is_some_and(|x| x == "png") {
+                std::fs::remove_file(e.path())?;
+            }
+        }
+    }
+    cfg.raw.display.kind = DisplayKind::Png;
+    cfg.raw.display.path = frames_dir.clone();
+    let (w, h) = (cfg.raw.camera.width, cfg.raw.camera.height);
+    let level = SimdLevel::detect();
+    let mut outputs = vec![Output::open(&cfg, w, h, level)?];
+    let fb = FileDisplay::create(&args.out.join("screen.fb"), FrameLayout::xrgb8888(w, h))?;
+    outputs.push(Output::with_display(Box::new(fb), &cfg, w, h, level)?);
+
+    let garments = open_garments(&cfg);
+    anyhow::ensure!(
+        !garments.is_empty(),
+        "no demo garment could be opened from {}",
+        garments_dir.display()
+    );
+    let names: Vec<String> = garments
+        .iter()
+        .map(|g| g.db.display_name().to_string())
+        .collect();
+    let mut pipeline = Pipeline::new(&cfg, garments, 0.0)?;
+    let mut colour = ReplayColour::open(
+        &shopper.join("frames"),
+        ReplayOptions {
+            paced: false,
+            ..ReplayOptions::default()
+        },
+    )?;
+    let mut skel = ReplaySkeleton::open(
+        &shopper.join("skeleton.csv"),
+        TrackReplayOptions {
+            paced: false,
+            ..TrackReplayOptions::default()
+        },
+    )?;
+    let switch_at = (args.frames as u64 * 3) / 5;
+    let summary = offline::run(
+        &cfg,
+        &mut pipeline,
+        &mut colour,
+        &mut skel,
+        &mut outputs,
+        None,
+        &[(switch_at, Scripted::NextGarment)],
+        None,
+    )?;
+    drop(outputs);
+    let sheet = args.out.join("contact-sheet.png");
+    let gif = args.out.join("preview.gif");
+    preview::write_sheet_and_gif(&frames_dir, &sheet, &gif)?;
+    println!(
+        "fitmirror demo: garments {}; garment switched at frame {switch_at}",
+        names.join(", ")
+    );
+    println!("{}", summary.describe());
+    println!(
+        "data ready in {prepared_s:.1} s; output in {} (frames/, screen.fb, {}, {})",
+        args.out.display(),
+        sheet.file_name().unwrap_or_default().to_string_lossy(),
+        gif.file_name().unwrap_or_default().to_string_lossy()
+    );
+    Ok(())
+}
+
+mod preview {
+    //! Contact sheet and animated preview of a folder of output frames.
+
+    use std::path::Path;
+
+    use anyhow::Context as _;
+    use image::imageops::FilterType;
+    use image::{Delay, Frame, RgbaImage};
+
+    pub fn write_sheet_and_gif(frames_dir: &Path, sheet: &Path, gif: &Path) -> anyhow::Result<()> {
+        let mut files: Vec<_> = std::fs::read_dir(frames_dir)
+            .with_context(|| format!("{}", frames_dir.display()))?
+            .flatten()
+            .map(|e| e.path())
+            .filter(|p| p.extension().is_some_and(|x| x == "png"))
+            .collect();
+        files.sort();
+        anyhow::ensure!(
+            !files.is_empty(),
+            "{}: no frames were written",
+            frames_dir.display()
+        );
+        // Contact sheet: 12 evenly spaced frames, 4 per row, 320 px wide tiles.
+        let picks: Vec<_> = (0..12)
+            .map(|i| &files[i * (files.len() - 1) / 11])
+            .collect();
+        let (tw, th) = (320u32, 240u32);
+        let mut sheet_img = RgbaImage::from_pixel(
+            tw * 4 + 5 * 4,
+            th * 3 + 4 * 4,
+            image::Rgba([24, 24, 24, 255]),
+        );
+        for (i, f) in picks.iter().enumerate() {
+            let img = image::open(f)
+                .with_context(|| format!("{}", f.display()))?
+                .to_rgba8();
+            let t = image::imageops::resize(&img, tw, th, FilterType::Triangle);
+            let (x, y) = (4 + (i as u32 % 4) * (tw + 4), 4 + (i as u32 / 4) * (th + 4));
+            image::imageops::overlay(&mut sheet_img, &t, x as i64, y as i64);
+        }
+        sheet_img
+            .save(sheet)
+            .with_context(|| format!("{}", sheet.display()))?;
+        // Animated preview: every second frame at 240 px wide, 15 frames/s.
+        let file = std::fs::File::create(gif).with_context(|| format!("{}", gif.display()))?;
+        let mut enc =
+            image::codecs::gif::GifEncoder::new_with_speed(std::io::BufWriter::new(file), 20);
+        enc.set_repeat(image::codecs::gif::Repeat::Infinite)?;
+        for f in files.iter().step_by(2) {
+            let img = image::open(f)
+                .with_context(|| format!("{}", f.display()))?
+                .to_rgba8();
+            let small = image::imageops::resize(&img, 240, 180, FilterType::Triangle);
+            enc.encode_frame(Frame::from_parts(
+                small,
+                0,
+                0,
+                Delay::from_numer_denom_ms(1000, 15),
+            ))?;
+        }
+        Ok(())
+    }
+}
