@@ -40,6 +40,11 @@ pub enum Command {
     /// The mirror on the built-in demo: studio data (generated on the first
     /// run), the kiosk pipeline, frames, a contact sheet and a preview out.
     Demo(crate::kiosk::demo::DemoArgs),
+    /// A skeleton recording (and optionally its video) through the pipeline
+    /// into PNG frames, with an optional per-frame JSON trace.
+    Replay(crate::kiosk::replay::ReplayArgs),
+    /// Run the kiosk daemon (under systemd: Type=notify, watchdog, SIGHUP reload).
+    Run(crate::kiosk::daemon::RunArgs),
 }
 
 /// Arguments of `fitmirror check-config`.
@@ -139,6 +144,8 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Doctor(a) => crate::hw::doctor::run(&a, &[]),
         Command::Record(a) => crate::hw::record::run(&a),
         Command::Demo(a) => crate::kiosk::demo::run(&a),
+        Command::Replay(a) => crate::kiosk::replay::run(&a),
+        Command::Run(a) => crate::kiosk::daemon::run(&a),
     }
 }
 

@@ -2,6 +2,7 @@
 //! operations side (selector inputs and their queue, gestures, systemd
 //! notification, signals, logs).
 
+pub mod daemon;
 pub mod delay;
 pub mod demo;
 pub mod engagement;
@@ -13,6 +14,7 @@ pub mod offline;
 pub mod output;
 pub mod pipeline;
 pub mod queue;
+pub mod replay;
 pub mod signals;
 pub mod state;
 pub mod stats;

@@ -160,7 +160,7 @@ impl Pipeline {
     }
 }
 
-fn simd_cap(s: &str) -> Option<SimdLevel> {
+pub fn simd_cap(s: &str) -> Option<SimdLevel> {
     match s {
         "scalar" => Some(SimdLevel::Scalar),
         "sse4.1" => Some(SimdLevel::Sse41),
@@ -209,6 +209,12 @@ impl Pipeline {
     /// The garment layer shown with the last composed frame (before fades).
     pub fn shown_layer(&self) -> &GarmentLayer {
         &self.shown
+    }
+
+    /// The engaged shopper's latest filtered skeleton (for gestures).
+    pub fn shopper_skeleton(&self) -> Option<&Skeleton> {
+        (self.machine.state() == State::Fitting && self.pushed > self.engine_offset)
+            .then(|| &self.pending[((self.pushed - 1) % self.pending.len() as u64) as usize].skeleton)
     }
 
     /// The look-ahead M in frames (the delay of the shown colour frame).

@@ -2,6 +2,7 @@
 
 mod config;
 mod garment;
+mod kiosk;
 mod imaging;
 mod imaging_flow;
 mod imaging_transition;

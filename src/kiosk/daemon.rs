@@ -1,0 +1,516 @@
+//! `fitmirror run`: the kiosk daemon's frame loop and its supervision.
+//!
+//! Threads: one per device source (colour, skeleton) hands frames to the
+//! loop through a [`Mailbox`] (drop oldest, counted); selector inputs put
+//! actions into a bounded [`ActionQueue`]; the loop never waits on a device
+//! longer than two frame periods. A source whose device fails is reopened by
+//! its own thread with back-off ([`Reopener`]) while the loop shows the
+//! fault screen; nothing about a device is fatal except a display that
+//! cannot be opened at start (exit 2: systemd restarts the unit).
+//!
+//! Supervision: READY=1 once garments and display are up; WATCHDOG=1 from
+//! the frame loop only (a wedged loop starves the watchdog); STATUS= a
+//! one-line dashboard every second; SIGHUP reloads the configuration (an
+//! invalid file is refused, logged, and the old one kept); SIGUSR1 logs a
+//! stats snapshot; SIGTERM/SIGINT stop within a frame or two with exit 0 and
+//! a cleared screen.
+//!
+//! Steady state: the loop reuses its buffers; the per-frame path allocates
+//! nothing (the stats line reports allocations since start).
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use anyhow::Context as _;
+
+use crate::cli::UsageError;
+use crate::config::Config;
+use crate::config::raw::{CameraKind, SkeletonKind};
+use crate::hw::capture::{CaptureOptions, PixelFormat};
+use crate::hw::evdev_keys::KeySelector;
+use crate::hw::gpio::GpioSelector;
+use crate::hw::kinect_usb::{KinectMotor, KioskLight};
+use crate::hw::reopen::Reopener;
+use crate::hw::replay::{
+    NeutralColour, ReplayColour, ReplayOptions, ReplaySkeleton, TrackReplayOptions, frames_dir,
+};
+use crate::hw::udp::{UdpOptions, UdpSkeletonSource};
+use crate::hw::{ColourSource, DeviceError, FrameMeta, SelectorAction, SkeletonFrame, SkeletonSource};
+use crate::imaging::RgbaImage;
+use crate::imaging::simd::SimdLevel;
+use crate::kiosk::gesture::GestureDetector;
+use crate::kiosk::logging;
+use crate::kiosk::mailbox::{Mailbox, Take};
+use crate::kiosk::notify::Notifier;
+use crate::kiosk::output::Output;
+use crate::kiosk::pipeline::{Pipeline, open_garments, simd_cap};
+use crate::kiosk::queue::ActionQueue;
+use crate::kiosk::signals::Signals;
+use crate::kiosk::state::State;
+use crate::kiosk::stats::Stage;
+
+/// Default configuration path of the installed daemon.
+pub const DEFAULT_CONFIG: &str = "/etc/fitmirror/fitmirror.toml";
+/// Without a colour frame for this long the sensors count as failed.
+pub const COLOUR_STALE: Duration = Duration::from_millis(1000);
+/// A skeleton frame older than this is replaced by "nobody".
+pub const SKELETON_STALE: Duration = Duration::from_millis(500);
+/// How long a source thread waits for one frame before checking its stop flag.
+const SOURCE_POLL: Duration = Duration::from_millis(100);
+/// STATUS= period.
+const STATUS_PERIOD: Duration = Duration::from_secs(1);
+/// Capacity of the selector action queue.
+const ACTION_QUEUE: usize = 16;
+
+/// Arguments of `fitmirror run`.
+#[derive(Debug, clap::Args)]
+pub struct RunArgs {
+    /// Configuration file.
+    #[arg(long, default_value = DEFAULT_CONFIG)]
+    pub config: PathBuf,
+}
+
+/// Health of a device source, shared between its thread and the loop.
+#[derive(Debug, Default)]
+pub struct SourceHealth {
+    ok: AtomicBool,
+    failures: AtomicU64,
+}
+
+impl SourceHealth {
+    pub fn is_ok(&self) -> bool {
+        self.ok.load(Ordering::Relaxed)
+    }
+    fn set(&self, ok: bool) {
+        if !ok && self.is_ok() {
+            self.failures.fetch_add(1, Ordering::Relaxed);
+        }
+        self.ok.store(ok, Ordering::Relaxed);
+    }
+    pub fn failures(&self) -> u64 {
+        self.failures.load(Ordering::Relaxed)
+    }
+}
+
+fn pixel_formats(name: &str) -> Vec<PixelFormat> {
+    let all = CaptureOptions::default().formats;
+    match name {
+        "yuyv" => vec![PixelFormat::Yuyv],
+        "mjpeg" => vec![PixelFormat::Mjpeg],
+        "rgb24" => vec![PixelFormat::Rgb24],
+        "bgr24" => vec![PixelFormat::Bgr24],
+        "grbg" => vec![PixelFormat::Grbg],
+        _ => all,
+    }
+}
+
+/// Opens the configured colour source.
+pub fn open_colour(cfg: &Config) -> Result<Box<dyn ColourSource>, DeviceError> {
+    let c = &cfg.raw.camera;
+    let paced = ReplayOptions { fps: c.fps as f64, paced: true, looping: c.replay_loop, ..ReplayOptions::default() };
+    let gone = |e: &dyn std::fmt::Display, dev: &Path| DeviceError::Gone {
+        device: dev.display().to_string(),
+        reason: e.to_string(),
+    };
+    Ok(match c.source {
+        CameraKind::V4l2 => Box::new(crate::hw::v4l2::V4l2Colour::open(&CaptureOptions {
+            device: c.device.clone(),
+            width: c.width,
+            height: c.height,
+            fps: c.fps.round() as u32,
+            formats: pixel_formats(&c.format),
+            ..CaptureOptions::default()
+        })?),
+        CameraKind::Replay => Box::new(
+            ReplayColour::open(&frames_dir(&c.replay_dir), paced).map_err(|e| gone(&e, &c.replay_dir))?,
+        ),
+        CameraKind::Neutral => Box::new(
+            NeutralColour::grey(c.width, c.height, paced).map_err(|e| gone(&e, Path::new("neutral")))?,
+        ),
+    })
+}
+
+/// Opens the configured skeleton source.
+pub fn open_skeletons(cfg: &Config) -> Result<Box<dyn SkeletonSource>, DeviceError> {
+    let s = &cfg.raw.skeleton;
+    Ok(match s.source {
+        SkeletonKind::Udp => {
+            let bind = s.udp_listen.parse().map_err(|_| DeviceError::Unsupported {
+                device: s.udp_listen.clone(),
+                reason: "not an address:port".into(),
+            })?;
+            Box::new(UdpSkeletonSource::bind(UdpOptions { bind, ..UdpOptions::default() })?)
+        }
+        SkeletonKind::Replay => Box::new(
+            ReplaySkeleton::open(
+                &s.replay_track,
+                TrackReplayOptions { paced: true, looping: s.replay_loop, ..TrackReplayOptions::default() },
+            )
+            .map_err(|e| DeviceError::Gone { device: s.replay_track.display().to_string(), reason: e.to_string() })?,
+        ),
+    })
+}
+
+/// A device thread: opens its source (with back-off), moves frames into the
+/// mailbox, reopens on failure, until `stop`.
+fn spawn_source<T: Send + 'static, S: ?Sized + Send + 'static>(
+    name: &'static str,
+    mut open: impl FnMut() -> Result<Box<S>, DeviceError> + Send + 'static,
+    mut read: impl FnMut(&mut S, &mut T) -> Result<bool, DeviceError> + Send + 'static,
+    mut buf: T,
+    mailbox: Arc<Mailbox<T>>,
+    health: Arc<SourceHealth>,
+    stop: Arc<AtomicBool>,
+) -> std::io::Result<JoinHandle<()>> {
+    std::thread::Builder::new().name(format!("fitmirror-{name}")).spawn(move || {
+        let mut reopen = Reopener::default();
+        let mut src: Option<Box<S>> = None;
+        let mut logged = false;
+        while !stop.load(Ordering::Relaxed) {
+            let Some(s) = src.as_mut() else {
+                match reopen.attempt(Instant::now(), &mut open) {
+                    Some(Ok(s)) => {
+                        tracing::info!(source = name, "{name} source opened");
+                        logged = false;
+                        health.set(true);
+                        src = Some(s);
+                    }
+                    Some(Err(e)) => {
+                        health.set(false);
+                        if !logged {
+                            tracing::error!(source = name, "{name} source unavailable, retrying with back-off: {e}");
+                            logged = true;
+                        }
+                    }
+                    None => std::thread::sleep(SOURCE_POLL.min(reopen.next_delay())),
+                }
+                continue;
+            };
+            match read(s, &mut buf) {
+                Ok(true) => mailbox.put(&mut buf),
+                Ok(false) => {}
+                Err(e) => {
+                    tracing::error!(source = name, "{name} source failed, reopening: {e}");
+                    health.set(false);
+                    src = None;
+                    reopen.failed(Instant::now());
+                }
+            }
+        }
+        mailbox.close();
+    })
+}
+
+struct Sources {
+    colour: Arc<Mailbox<(RgbaImage, FrameMeta)>>,
+    colour_health: Arc<SourceHealth>,
+    skeletons: Arc<Mailbox<SkeletonFrame>>,
+    skeleton_health: Arc<SourceHealth>,
+    stop: Arc<AtomicBool>,
+    threads: Vec<JoinHandle<()>>,
+}
+
+impl Sources {
+    fn start(cfg: &Config) -> anyhow::Result<Sources> {
+        let (w, h) = (cfg.raw.camera.width, cfg.raw.camera.height);
+        let stop = Arc::new(AtomicBool::new(false));
+        let colour = Arc::new(Mailbox::new((RgbaImage::new(w, h), FrameMeta::default())));
+        let skeletons = Arc::new(Mailbox::new(SkeletonFrame::default()));
+        let colour_health = Arc::new(SourceHealth::default());
+        let skeleton_health = Arc::new(SourceHealth::default());
+        let c = cfg.clone();
+        let t1 = spawn_source(
+            "camera",
+            move || open_colour(&c),
+            |s: &mut dyn ColourSource, buf: &mut (RgbaImage, FrameMeta)| {
+                let (img, meta) = buf;
+                match s.next_frame(img, SOURCE_POLL)? {
+                    Some(m) => {
+                        *meta = m;
+                        Ok(true)
+                    }
+                    None => Ok(false),
+                }
+            },
+            (RgbaImage::new(w, h), FrameMeta::default()),
+            colour.clone(),
+            colour_health.clone(),
+            stop.clone(),
+        )?;
+        let c = cfg.clone();
+        let t2 = spawn_source(
+            "skeleton",
+            move || open_skeletons(&c),
+            |s: &mut dyn SkeletonSource, buf: &mut SkeletonFrame| s.poll(buf, SOURCE_POLL),
+            SkeletonFrame::default(),
+            skeletons.clone(),
+            skeleton_health.clone(),
+            stop.clone(),
+        )?;
+        Ok(Sources { colour, colour_health, skeletons, skeleton_health, stop, threads: vec![t1, t2] })
+    }
+
+    fn stop(self) {
+        self.stop.store(true, Ordering::Relaxed);
+        for t in self.threads {
+            let _ = t.join();
+        }
+    }
+}
+
+fn now_ms(t0: Instant) -> f64 {
+    t0.elapsed().as_secs_f64() * 1000.0
+}
+
+fn light_of(state: State) -> KioskLight {
+    match state {
+        State::Attract => KioskLight::Attract,
+        State::Fitting | State::Lost => KioskLight::Fitting,
+        State::Fault => KioskLight::Fault,
+    }
+}
+
+/// Runs the daemon until SIGTERM/SIGINT.
+pub fn run(a: &RunArgs) -> anyhow::Result<()> {
+    let (cfg, warnings) = Config::load(&a.config).map_err(|e| UsageError(e.to_string()))?;
+    let log = logging::init(&cfg.raw.logging.level).context("logging")?;
+    for w in warnings {
+        tracing::warn!("{w}");
+    }
+    let signals = Signals::install().context("signal handlers")?;
+    let mut notifier = Notifier::from_env().unwrap_or_else(|e| {
+        tracing::warn!("systemd notification disabled: {e}");
+        Notifier::disabled()
+    });
+    let _ = notifier.extend_timeout(Duration::from_secs(60));
+    let t0 = Instant::now();
+    let level = SimdLevel::capped(simd_cap(&cfg.raw.kiosk.simd));
+    tracing::info!(simd = level.name(), config = %a.config.display(), "fitmirror {} starting", env!("CARGO_PKG_VERSION"));
+    let garments = open_garments(&cfg);
+    if garments.is_empty() {
+        tracing::error!("no usable garment: showing the fault screen");
+    }
+    let (w, h) = (cfg.raw.camera.width, cfg.raw.camera.height);
+    let mut output = Output::open(&cfg, w, h, level).context("display")?;
+    tracing::info!(display = %output.describe(), "display open");
+    let mut pipeline = Pipeline::new(&cfg, garments, now_ms(t0))?;
+    let mut cfg = cfg;
+    let sources = Sources::start(&cfg)?;
+    let actions = Arc::new(ActionQueue::new(ACTION_QUEUE));
+    let _gpio = GpioSelector::spawn(&cfg.raw.selector.gpio, actions.clone())
+        .map_err(|e| tracing::error!("GPIO buttons disabled: {e}"))
+        .ok();
+    let _keys = KeySelector::spawn(&cfg.raw.selector.keys, actions.clone())
+        .map_err(|e| tracing::error!("key inputs disabled: {e}"))
+        .ok();
+    let mut gestures = GestureDetector::new(cfg.raw.selector.gestures.clone());
+    let mut kinect = cfg.raw.kinect.enabled.then(|| KinectMotor::open(cfg.raw.kinect.clone()));
+
+    let mut frame = RgbaImage::new(w, h);
+    let mut meta = FrameMeta::default();
+    let mut skel = SkeletonFrame::default();
+    let mut empty = SkeletonFrame::default();
+    let mut last_colour = Instant::now();
+    let mut last_skel = Instant::now();
+    let mut last_status = Instant::now();
+    let mut last_stats = Instant::now();
+    let mut display_errors = 0u64;
+    let mut state = pipeline.state();
+    let period = Duration::from_secs_f64(1.0 / cfg.raw.kiosk.fps.max(1.0) as f64);
+    if let Some(k) = kinect.as_mut() {
+        k.set_light(light_of(state));
+    }
+    let _ = notifier.ready();
+    tracing::info!("ready: state={state}");
+
+    while !signals.is_stop_requested() {
+        if signals.take_reload() {
+            reload(&a.config, &mut cfg, &mut pipeline, &mut notifier, &log, t0);
+            gestures = GestureDetector::new(cfg.raw.selector.gestures.clone());
+        }
+        if signals.take_stats() {
+            log_stats(&pipeline, &sources, now_ms(t0));
+        }
+        let mut pair = (std::mem::take(&mut frame), meta);
+        let fresh = sources.colour.take(&mut pair, period * 2) == Take::Fresh;
+        (frame, meta) = pair;
+        if fresh {
+            last_colour = Instant::now();
+        }
+        if sources.skeletons.take(&mut skel, Duration::ZERO) == Take::Fresh {
+            last_skel = Instant::now();
+        }
+        let sensors_ok = sources.colour_health.is_ok()
+            && sources.skeleton_health.is_ok()
+            && last_colour.elapsed() < COLOUR_STALE;
+        let now = now_ms(t0);
+        while let Some(act) = actions.try_pop() {
+            apply_action(act, &mut pipeline, &cfg, now);
+        }
+        if let Some(g) = pipeline.shopper_skeleton().and_then(|s| gestures.update(s)).and_then(|g| g.action()) {
+            apply_action(g, &mut pipeline, &cfg, now);
+        }
+        let skeletons = if last_skel.elapsed() < SKELETON_STALE { &skel } else { &mut empty };
+        let rep = pipeline.step(&frame, skeletons, now, sensors_ok);
+        if let Some((old, new)) = rep.changed {
+            tracing::info!(state = new.name(), previous = old.name(), "state={new}");
+            state = new;
+            if let Some(k) = kinect.as_mut() {
+                k.set_light(light_of(state));
+            }
+        }
+        pipeline.overlay();
+        if let Err(e) = output.show(pipeline.composed()) {
+            display_errors += 1;
+            if display_errors.is_power_of_two() {
+                tracing::error!(count = display_errors, "display: {e}");
+            }
+        }
+        let _ = notifier.watchdog_tick(Instant::now());
+        if last_status.elapsed() >= STATUS_PERIOD {
+            last_status = Instant::now();
+            let g = pipeline.active_garment().map(|g| g.db.name()).unwrap_or("none");
+            let _ = notifier.status_fmt(format_args!(
+                "{state} | {:.1} fps | garment {g} | camera {} | skeleton {}",
+                pipeline.stats.fps(now),
+                if sources.colour_health.is_ok() { "ok" } else { "FAULT" },
+                if sources.skeleton_health.is_ok() { "ok" } else { "FAULT" },
+            ));
+        }
+        if last_stats.elapsed() >= Duration::from_secs(cfg.raw.kiosk.stats_interval_s as u64) {
+            last_stats = Instant::now();
+            log_stats(&pipeline, &sources, now);
+            pipeline.stats.reset(now);
+        }
+    }
+    tracing::info!("stopping");
+    let _ = notifier.stopping();
+    sources.stop();
+    if let Err(e) = output.clear() {
+        tracing::warn!("display: cannot clear: {e}");
+    }
+    if let Some(k) = kinect.as_mut() {
+        k.set_light(KioskLight::Off);
+    }
+    Ok(())
+}
+
+fn apply_action(a: SelectorAction, p: &mut Pipeline, cfg: &Config, now: f64) {
+    let r = match a {
+        SelectorAction::Next => p.next_garment(now),
+        SelectorAction::Previous => p.previous_garment(now),
+        SelectorAction::Select(i) => p.switch_to(i as usize, now),
+        SelectorAction::Snapshot => {
+            if cfg.raw.kiosk.snapshots {
+                snapshot(p, &cfg.raw.kiosk.snapshot_dir);
+            } else {
+                tracing::info!("snapshot requested but kiosk.snapshots is off");
+            }
+            Ok(())
+        }
+    };
+    if let Err(e) = r {
+        tracing::error!("garment switch failed: {e:#}");
+    }
+}
+
+fn snapshot(p: &Pipeline, dir: &Path) {
+    let img = p.composed();
+    let name = format!(
+        "snapshot-{}.png",
+        std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_millis()).unwrap_or(0)
+    );
+    let path = dir.join(name);
+    let r = std::fs::create_dir_all(dir)
+        .map_err(|e| e.to_string())
+        .and_then(|_| crate::hw::display_file::write_png_rgba(&path, img.width, img.height, &img.data).map_err(|e| e.to_string()));
+    match r {
+        Ok(()) => tracing::info!(path = %path.display(), "snapshot written"),
+        Err(e) => tracing::error!(path = %path.display(), "snapshot failed: {e}"),
+    }
+}
+
+fn log_stats(p: &Pipeline, s: &Sources, now: f64) {
+    let st = &p.stats;
+    let q = |stage: Stage| {
+        let h = st.stage(stage);
+        (h.quantile_ms(0.5), h.quantile_ms(0.99))
+    };
+    let (f50, f99) = q(Stage::Frame);
+    let (t50, t99) = q(Stage::Transfer);
+    let (r50, r99) = q(Stage::Render);
+    let (c50, c99) = q(Stage::Composite);
+    let resident: u64 = p.garments().iter().filter_map(|g| g.db.resident_bytes().ok()).sum();
+    tracing::info!(
+        fps = st.fps(now),
+        frame_p50_ms = f50,
+        frame_p99_ms = f99,
+        dropped_colour = s.colour.dropped(),
+        dropped_skeleton = s.skeletons.dropped(),
+        shopper_pct = st.shopper_percent(),
+        garment = p.active_garment().map(|g| g.db.name()).unwrap_or("none"),
+        allocations = crate::alloc_count::allocations().unwrap_or(0),
+        rss_bytes = crate::alloc_count::rss_bytes().unwrap_or(0),
+        db_resident_bytes = resident,
+        "stats: {:.1} fps, frame {f50:.2}/{f99:.2} ms, transfer {t50:.2}/{t99:.2}, render {r50:.2}/{r99:.2}, composite {c50:.2}/{c99:.2} (p50/p99), dropped {}+{}, shopper {:.0}%, jumps {}, transitions {}, allocations {}, rss {} MB, garments resident {} MB",
+        st.fps(now),
+        s.colour.dropped(),
+        s.skeletons.dropped(),
+        st.shopper_percent(),
+        st.jumps,
+        st.transitions,
+        crate::alloc_count::allocations().unwrap_or(0),
+        crate::alloc_count::rss_bytes().unwrap_or(0) >> 20,
+        resident >> 20,
+    );
+}
+
+/// SIGHUP: re-read the file; refuse it (keeping everything) when invalid;
+/// otherwise rebuild the pipeline with the new settings and garments.
+/// Camera, skeleton and display settings need a restart (logged).
+fn reload(path: &Path, cfg: &mut Config, pipeline: &mut Pipeline, n: &mut Notifier, log: &logging::LogHandle, t0: Instant) {
+    let _ = n.reloading();
+    match Config::load(path) {
+        Err(e) => tracing::error!("reload refused, keeping the running configuration: {e}"),
+        Ok((new, warnings)) => {
+            for w in warnings {
+                tracing::warn!("{w}");
+            }
+            let restart: Vec<&str> = [
+                ("camera", format!("{:?}", new.raw.camera) != format!("{:?}", cfg.raw.camera)),
+                ("skeleton", format!("{:?}", new.raw.skeleton) != format!("{:?}", cfg.raw.skeleton)),
+                ("display", format!("{:?}", new.raw.display) != format!("{:?}", cfg.raw.display)),
+                ("selector", format!("{:?}", new.raw.selector.gpio) != format!("{:?}", cfg.raw.selector.gpio)
+                    || format!("{:?}", new.raw.selector.keys) != format!("{:?}", cfg.raw.selector.keys)),
+            ]
+            .into_iter()
+            .filter_map(|(k, changed)| changed.then_some(k))
+            .collect();
+            if !restart.is_empty() {
+                tracing::warn!("reload: changes to [{}] take effect after a restart", restart.join("], ["));
+            }
+            let mut applied = new.clone();
+            applied.raw.camera = cfg.raw.camera.clone();
+            applied.raw.skeleton = cfg.raw.skeleton.clone();
+            applied.raw.display = cfg.raw.display.clone();
+            let garments = open_garments(&applied);
+            match Pipeline::new(&applied, garments, now_ms(t0)) {
+                Ok(p) => {
+                    let active = pipeline.active_index();
+                    *pipeline = p;
+                    let _ = pipeline.switch_to(active, now_ms(t0));
+                    if let Err(e) = log.set_level(&applied.raw.logging.level) {
+                        tracing::warn!("reload: log level: {e}");
+                    }
+                    *cfg = applied;
+                    tracing::info!("configuration reloaded from {}", path.display());
+                }
+                Err(e) => tracing::error!("reload refused, keeping the running configuration: {e:#}"),
+            }
+        }
+    }
+    let _ = n.ready();
+}

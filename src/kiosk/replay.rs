@@ -1,0 +1,98 @@
+//! `fitmirror replay`: a skeleton recording (and optionally its video) in,
+//! the mirror's frames out, through the daemon's pipeline. Without video the
+//! garment is drawn over a neutral backdrop: this also dresses a virtual
+//! character from motion capture, as the paper suggests.
+
+use std::path::PathBuf;
+
+use crate::cli::UsageError;
+use crate::config::Config;
+use crate::config::raw::DisplayKind;
+use crate::hw::ColourSource;
+use crate::hw::replay::{
+    NeutralColour, ReplayColour, ReplayOptions, ReplaySkeleton, TrackReplayOptions, frames_dir,
+};
+use crate::imaging::simd::SimdLevel;
+use crate::kiosk::offline::{self, Trace};
+use crate::kiosk::output::Output;
+use crate::kiosk::pipeline::{Pipeline, open_garments};
+
+/// Arguments of `fitmirror replay`.
+#[derive(Debug, clap::Args)]
+pub struct ReplayArgs {
+    /// Configuration file (garments, transfer, rendering settings).
+    #[arg(long)]
+    pub config: PathBuf,
+    /// Skeleton track (the project's CSV or a PRECOG recording).
+    #[arg(long)]
+    pub skeleton: PathBuf,
+    /// Colour frames (a recording folder or its frames/); without it, a neutral backdrop.
+    #[arg(long)]
+    pub video: Option<PathBuf>,
+    /// Folder for the output frames (PNG).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// One JSON object per input frame: decision, placement, timings.
+    #[arg(long)]
+    pub trace: Option<PathBuf>,
+    /// Write every Nth frame (default: the configuration's display.every_n).
+    #[arg(long)]
+    pub every: Option<u32>,
+    /// Stop after this many frames.
+    #[arg(long)]
+    pub max_frames: Option<u64>,
+}
+
+/// Runs a replay.
+pub fn run(a: &ReplayArgs) -> anyhow::Result<()> {
+    let (mut cfg, warnings) = Config::load(&a.config).map_err(|e| UsageError(e.to_string()))?;
+    for w in warnings {
+        tracing::debug!("{w}");
+    }
+    if !a.skeleton.is_file() {
+        return Err(UsageError(format!("{}: no such track file", a.skeleton.display())).into());
+    }
+    cfg.raw.display.kind = DisplayKind::Png;
+    cfg.raw.display.path = a.out.clone();
+    if let Some(n) = a.every {
+        cfg.raw.display.every_n = n.max(1);
+    }
+    let (w, h) = (cfg.raw.camera.width, cfg.raw.camera.height);
+    let fast = ReplayOptions { paced: false, ..ReplayOptions::default() };
+    let mut colour: Box<dyn ColourSource> = match &a.video {
+        Some(v) => {
+            let c = ReplayColour::open(&frames_dir(v), fast)?;
+            if c.size() != (w, h) {
+                return Err(UsageError(format!(
+                    "{}: frames are {}x{}, camera.width/height in {} say {w}x{h}",
+                    v.display(),
+                    c.size().0,
+                    c.size().1,
+                    a.config.display()
+                ))
+                .into());
+            }
+            Box::new(c)
+        }
+        None => Box::new(NeutralColour::grey(w, h, ReplayOptions { looping: true, ..fast })?),
+    };
+    let mut skel =
+        ReplaySkeleton::open(&a.skeleton, TrackReplayOptions { paced: false, ..TrackReplayOptions::default() })?;
+    let garments = open_garments(&cfg);
+    if garments.is_empty() {
+        return Err(UsageError(format!(
+            "{}: no usable garment database (garments.dir = {})",
+            a.config.display(),
+            cfg.raw.garments.dir.display()
+        ))
+        .into());
+    }
+    let level = SimdLevel::capped(crate::kiosk::pipeline::simd_cap(&cfg.raw.kiosk.simd));
+    let mut outputs = vec![Output::open(&cfg, w, h, level)?];
+    let mut pipeline = Pipeline::new(&cfg, garments, 0.0)?;
+    let trace = a.trace.as_deref().map(Trace::create).transpose()?;
+    let summary =
+        offline::run(&cfg, &mut pipeline, colour.as_mut(), &mut skel, &mut outputs, trace, &[], a.max_frames)?;
+    println!("{}", summary.describe());
+    Ok(())
+}

@@ -1,0 +1,231 @@
+//! The kiosk end to end: studio data -> garment database -> `replay` and the
+//! daemon as a child process.
+
+use std::os::unix::net::UnixDatagram;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use fitmirror::garment::build::{BuildInputs, BuildParams, build};
+use fitmirror::skeleton::{Joint, JointState, Track};
+use fitmirror::studio::capture::{CaptureSpec, ShopperSpec, camera, render_capture, render_shopper};
+use fitmirror::studio::garments::GarmentKind;
+use fitmirror::studio::motion::MotionSpec;
+
+use crate::util::{fitmirror_bin, tempdir};
+
+const W: u32 = 160;
+const H: u32 = 120;
+
+/// A small dress database and a shopper recording whose first frames have
+/// no usable torso (nobody in front of the mirror).
+fn fixture(dir: &Path) -> (PathBuf, PathBuf, usize) {
+    let motions = |names: &[&str]| names.iter().map(|m| MotionSpec::parse(m).unwrap()).collect::<Vec<_>>();
+    let mut cap = CaptureSpec::new(GarmentKind::Dress, motions(&["turn-slow", "arms-raise"]));
+    cap.frames = Some(90);
+    cap.width = W;
+    cap.height = H;
+    render_capture(&cap, &dir.join("capture"), &|_, _| {}).unwrap();
+    let garments = dir.join("garments");
+    std::fs::create_dir_all(&garments).unwrap();
+    let inputs = BuildInputs {
+        frames_dir: dir.join("capture/frames"),
+        skeleton: dir.join("capture/skeleton.csv"),
+        masks_dir: None,
+        out: garments.join("dress.garment"),
+        name: "dress".into(),
+        display_name: "Dress".into(),
+        intrinsics: Some(camera(W, H)),
+        created_unix_s: 0,
+    };
+    build(&inputs, &BuildParams::default(), false).unwrap();
+    let mut sh = ShopperSpec::new(motions(&["wave", "turn-slow"]));
+    sh.frames = Some(48);
+    sh.width = W;
+    sh.height = H;
+    render_shopper(&sh, &dir.join("shopper"), &|_, _| {}).unwrap();
+    // Nobody for the first frames: the torso is not tracked.
+    let absent = 12;
+    let track_path = dir.join("shopper/skeleton.csv");
+    let mut t = Track::read(&track_path).unwrap();
+    for s in t.frames.iter_mut().take(absent) {
+        s.states = [JointState::NotTracked; 20];
+    }
+    t.write_csv(&track_path).unwrap();
+    (garments, dir.join("shopper"), absent)
+}
+
+fn config(dir: &Path, garments: &Path, extra: &str) -> PathBuf {
+    let k = camera(W, H);
+    let text = format!(
+        "[garments]\ndir = \"{}\"\n\n[camera]\nsource = \"neutral\"\nwidth = {W}\nheight = {H}\n\n\
+         [camera.intrinsics]\nwidth = {W}\nheight = {H}\nfx = {}\nfy = {}\ncx = {}\ncy = {}\n\n\
+         [engagement]\nengage_after_ms = 100\n\n[transfer]\nlookahead_frames = 4\n\n[display]\nmirror = false\n{extra}",
+        garments.display(),
+        k.fx,
+        k.fy,
+        k.cx,
+        k.cy
+    );
+    let p = dir.join("fitmirror.toml");
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+#[test]
+fn replay_dresses_the_shopper_frame_by_frame() {
+    let tmp = tempdir();
+    let (garments, shopper, absent) = fixture(tmp.path());
+    let cfg = config(tmp.path(), &garments, "");
+    let out = tmp.path().join("out");
+    let trace = tmp.path().join("trace.jsonl");
+    let st = Command::new(fitmirror_bin())
+        .args(["replay", "--config"])
+        .arg(&cfg)
+        .arg("--skeleton")
+        .arg(shopper.join("skeleton.csv"))
+        .arg("--video")
+        .arg(&shopper)
+        .arg("--out")
+        .arg(&out)
+        .arg("--trace")
+        .arg(&trace)
+        .output()
+        .unwrap();
+    assert!(st.status.success(), "{}", String::from_utf8_lossy(&st.stderr));
+    let frames: Vec<_> = std::fs::read_dir(&out).unwrap().flatten().collect();
+    assert_eq!(frames.len(), 48, "one output frame per input frame");
+    let lines: Vec<serde_json::Value> = std::fs::read_to_string(&trace)
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(lines.len(), 48);
+    let truth = Track::read(&shopper.join("truth_skeleton.csv")).unwrap();
+    let k = camera(W, H);
+    let mut dressed = 0;
+    for (i, l) in lines.iter().enumerate() {
+        for key in ["frame", "db_frame", "clip", "d", "jump", "translate", "scale", "ms"] {
+            assert!(l.get(key).is_some(), "trace line {i} lacks {key}");
+        }
+        let shown = l["shown_frame"].as_u64().unwrap() as usize;
+        let has_garment = l["bbox"].is_array();
+        if shown < absent {
+            assert!(!has_garment, "frame {i} shows input {shown}: nobody there, yet a garment");
+            continue;
+        }
+        if !has_garment {
+            // Engagement dwell plus the look-ahead: only the first frames after arrival.
+            assert!(shown < absent + 10, "frame {i} (input {shown}): shopper present but no garment");
+            continue;
+        }
+        dressed += 1;
+        // The garment covers the torso: the mid-point of the true spine and
+        // shoulder centre lies inside the drawn box.
+        let s = &truth.frames[shown];
+        let a = k.project(s.joint(Joint::Spine)).unwrap();
+        let b = k.project(s.joint(Joint::ShoulderCenter)).unwrap();
+        let (x, y) = ((a[0] + b[0]) / 2.0, (a[1] + b[1]) / 2.0);
+        let bb: Vec<f64> = l["bbox"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+        assert!(
+            x as f64 >= bb[0] && x as f64 <= bb[2] && y as f64 >= bb[1] && y as f64 <= bb[3],
+            "frame {i}: torso ({x:.0}, {y:.0}) outside the garment box {bb:?}"
+        );
+    }
+    assert!(dressed >= 24, "only {dressed} dressed frames");
+}
+
+/// A NOTIFY_SOCKET for the child and the messages it receives.
+struct NotifySocket {
+    sock: UnixDatagram,
+    path: PathBuf,
+}
+
+impl NotifySocket {
+    fn new(dir: &Path) -> Self {
+        let path = dir.join("notify.sock");
+        let sock = UnixDatagram::bind(&path).unwrap();
+        sock.set_read_timeout(Some(Duration::from_millis(200))).unwrap();
+        NotifySocket { sock, path }
+    }
+
+    fn wait_for(&self, what: &str, timeout: Duration) -> bool {
+        let t0 = Instant::now();
+        let mut buf = [0u8; 4096];
+        while t0.elapsed() < timeout {
+            if let Ok(n) = self.sock.recv(&mut buf)
+                && String::from_utf8_lossy(&buf[..n]).lines().any(|l| l == what)
+            {
+                return true;
+            }
+        }
+        false
+    }
+}
+
+#[test]
+fn daemon_reports_ready_reloads_and_stops_cleanly() {
+    let tmp = tempdir();
+    let (garments, shopper, _) = fixture(tmp.path());
+    let screen = tmp.path().join("screen.fb");
+    let extra = format!(
+        "kind = \"file\"\npath = \"{}\"\n\n[skeleton]\nsource = \"replay\"\nreplay_track = \"{}\"\n\n[kinect]\nenabled = false\n",
+        screen.display(),
+        shopper.join("skeleton.csv").display()
+    );
+    let cfg = config(tmp.path(), &garments, &extra);
+    let notify = NotifySocket::new(tmp.path());
+    let log = tmp.path().join("daemon.log");
+    let mut child = Command::new(fitmirror_bin())
+        .args(["run", "--config"])
+        .arg(&cfg)
+        .env("NOTIFY_SOCKET", &notify.path)
+        .env_remove("JOURNAL_STREAM")
+        .stdout(Stdio::null())
+        .stderr(std::fs::File::create(&log).unwrap())
+        .spawn()
+        .unwrap();
+    let pid = child.id() as i32;
+    let logs = || std::fs::read_to_string(&log).unwrap_or_default();
+    assert!(notify.wait_for("READY=1", Duration::from_secs(20)), "no READY=1; log:\n{}", logs());
+    // Frames reach the screen file.
+    let t0 = Instant::now();
+    while !(screen.exists() && std::fs::metadata(&screen).unwrap().len() > 0) && t0.elapsed() < Duration::from_secs(5) {
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let frame = fitmirror::hw::display_file::FileFrame::read(&screen).unwrap();
+    assert_eq!((frame.to_rgba().width, frame.to_rgba().height), (W, H));
+    // A broken reload is refused and the daemon keeps running.
+    let good = std::fs::read_to_string(&cfg).unwrap();
+    std::fs::write(&cfg, "[kiosk]\nfps = \"fast\"\n").unwrap();
+    // SAFETY: kill(2) on our own child's pid.
+    unsafe { libc::kill(pid, libc::SIGHUP) };
+    assert!(notify.wait_for("READY=1", Duration::from_secs(10)), "no READY=1 after reload; log:\n{}", logs());
+    assert!(child.try_wait().unwrap().is_none(), "daemon exited on a bad reload; log:\n{}", logs());
+    assert!(logs().contains("reload refused"), "log:\n{}", logs());
+    // A good reload is applied.
+    std::fs::write(&cfg, good).unwrap();
+    // SAFETY: as above.
+    unsafe { libc::kill(pid, libc::SIGHUP) };
+    assert!(notify.wait_for("READY=1", Duration::from_secs(10)));
+    let t0 = Instant::now();
+    while !logs().contains("configuration reloaded") && t0.elapsed() < Duration::from_secs(10) {
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    assert!(logs().contains("configuration reloaded"), "log:\n{}", logs());
+    // SIGTERM: exit 0 within a second.
+    // SAFETY: as above.
+    unsafe { libc::kill(pid, libc::SIGTERM) };
+    let t0 = Instant::now();
+    let status = loop {
+        if let Some(s) = child.try_wait().unwrap() {
+            break s;
+        }
+        assert!(t0.elapsed() < Duration::from_secs(1), "did not stop within 1 s; log:\n{}", logs());
+        std::thread::sleep(Duration::from_millis(10));
+    };
+    assert!(status.success(), "exit {status:?}; log:\n{}", logs());
+    // The screen is left cleared.
+    let last = fitmirror::hw::display_file::FileFrame::read(&screen).unwrap().to_rgba();
+    assert!(last.data.chunks_exact(4).all(|p| p[0] == 0 && p[1] == 0 && p[2] == 0), "screen not cleared");
+}
