@@ -3,25 +3,89 @@
 //! scalar and every SIMD level in the same run.
 //!
 //! `cargo bench --bench imaging`
+//!
+//! Times are this thread's CPU time (`CLOCK_THREAD_CPUTIME_ID` through the
+//! `cpu-time` crate), not wall time: the build machine is a 2-core VM
+//! shared with other jobs, where wall time measures the queue, not the code.
 
 use std::hint::black_box;
 use std::time::Duration;
 
-use criterion::{Criterion, criterion_group, criterion_main};
+use criterion::measurement::{Measurement, ValueFormatter};
+use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use fitmirror::imaging::convert::{ConvertParams, Converter, Fit};
+use fitmirror::imaging::flow::{DisFlow, FlowParams};
 use fitmirror::imaging::mls::{ControlPoints, GridMap, MlsParams};
 use fitmirror::imaging::pixfmt::{Bitfield, FrameLayout};
 use fitmirror::imaging::placement::Placement;
 use fitmirror::imaging::synth::{posed_joints, synth_garment};
+use fitmirror::imaging::transition::{Transition, TransitionParams};
 use fitmirror::imaging::warp::Resampler;
 use fitmirror::imaging::{
-    GarmentLayer, GarmentRenderer, RenderParams, RgbaImage, SimdLevel, blend,
+    GarmentLayer, GarmentRenderer, RenderParams, RgbaImage, RgbaView, SimdLevel, blend,
 };
 use fitmirror::skeleton::{JOINT_COUNT, JointState};
 
 const TRACKED: [JointState; JOINT_COUNT] = [JointState::Tracked; JOINT_COUNT];
 
-fn rendering(c: &mut Criterion) {
+/// Thread CPU time as a criterion measurement.
+struct CpuTime;
+
+struct NsFormatter;
+
+impl ValueFormatter for NsFormatter {
+    fn scale_values(&self, typical: f64, values: &mut [f64]) -> &'static str {
+        let (div, unit) = if typical < 1e3 {
+            (1.0, "ns")
+        } else if typical < 1e6 {
+            (1e3, "µs")
+        } else {
+            (1e6, "ms")
+        };
+        for v in values {
+            *v /= div;
+        }
+        unit
+    }
+    fn scale_throughputs(&self, _: f64, _: &Throughput, values: &mut [f64]) -> &'static str {
+        for v in values {
+            *v = 1e9 / *v;
+        }
+        "iter/s"
+    }
+    fn scale_for_machines(&self, _: &mut [f64]) -> &'static str {
+        "ns"
+    }
+}
+
+impl Measurement for CpuTime {
+    type Intermediate = cpu_time::ThreadTime;
+    type Value = Duration;
+    fn start(&self) -> Self::Intermediate {
+        cpu_time::ThreadTime::now()
+    }
+    fn end(&self, i: Self::Intermediate) -> Duration {
+        i.elapsed()
+    }
+    fn add(&self, a: &Duration, b: &Duration) -> Duration {
+        *a + *b
+    }
+    fn zero(&self) -> Duration {
+        Duration::ZERO
+    }
+    fn to_f64(&self, v: &Duration) -> f64 {
+        v.as_nanos() as f64
+    }
+    fn formatter(&self) -> &dyn ValueFormatter {
+        &NsFormatter
+    }
+}
+
+fn cpu_criterion() -> Criterion<CpuTime> {
+    Criterion::default().with_measurement(CpuTime)
+}
+
+fn rendering(c: &mut Criterion<CpuTime>) {
     let g = synth_garment(300, 400, [170, 40]);
     let frame = g.frame();
     let shopper = posed_joints(&g.joints_2d, 1.0, [0.0, 20.0], 0.4);
@@ -138,5 +202,73 @@ fn rendering(c: &mut Criterion) {
     grp.finish();
 }
 
-criterion_group!(benches, rendering);
+fn view300x400(d: &[u8]) -> RgbaView<'_> {
+    RgbaView {
+        width: 300,
+        height: 400,
+        stride: 300 * 4,
+        data: d,
+    }
+}
+
+fn flow_and_transition(c: &mut Criterion<CpuTime>) {
+    let g = synth_garment(300, 400, [170, 40]);
+    let g2 = synth_garment(292, 394, [174, 44]);
+    let mut r = GarmentRenderer::new(640, 480, &RenderParams::default());
+    let (mut a, mut b) = (GarmentLayer::new(640, 480), GarmentLayer::new(640, 480));
+    let shopper = posed_joints(&g.joints_2d, 1.0, [0.0, 20.0], 0.4);
+    r.render(&g.frame(), &shopper, &TRACKED, &mut a);
+    r.render(&g2.frame(), &shopper, &TRACKED, &mut b);
+    // The 300x400 garment area of both layers.
+    let bx = [170u32, 40, 470, 440];
+    let crop = |l: &GarmentLayer| -> Vec<u8> {
+        let s = l.image.stride();
+        let mut v = Vec::with_capacity(300 * 400 * 4);
+        for y in bx[1]..bx[3] {
+            let o = y as usize * s + bx[0] as usize * 4;
+            v.extend_from_slice(&l.image.data[o..o + 300 * 4]);
+        }
+        v
+    };
+    let (ca, cb) = (crop(&a), crop(&b));
+    let mut grp = c.benchmark_group("flow");
+    grp.measurement_time(Duration::from_secs(2))
+        .warm_up_time(Duration::from_millis(500))
+        .sample_size(20);
+    for (name, params) in [
+        ("fast", FlowParams::fast()),
+        ("default", FlowParams::default()),
+    ] {
+        for &level in SimdLevel::available() {
+            let mut dis = DisFlow::new(300, 400, &params);
+            dis.set_level(level);
+            let (va, vb) = (view300x400(&ca), view300x400(&cb));
+            grp.bench_function(format!("dis_{name}_300x400/{}", level.name()), |bch| {
+                bch.iter(|| {
+                    dis.compute_rgba(black_box(&va), black_box(&vb)).unwrap();
+                })
+            });
+        }
+    }
+    let mut t = Transition::new(640, 480, &TransitionParams::default());
+    let mut out = GarmentLayer::new(640, 480);
+    grp.bench_function("transition_begin_flow_640x480", |bch| {
+        bch.iter(|| t.begin(black_box(&a), black_box(&b)))
+    });
+    grp.bench_function("transition_step", |bch| {
+        bch.iter(|| {
+            if !t.is_active() {
+                t.begin(&a, &b);
+            }
+            t.step(black_box(&b), &mut out)
+        })
+    });
+    grp.finish();
+}
+
+criterion_group! {
+    name = benches;
+    config = cpu_criterion();
+    targets = rendering, flow_and_transition
+}
 criterion_main!(benches);

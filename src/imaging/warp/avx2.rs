@@ -1,69 +1,52 @@
-//! AVX2 bilinear sampling: eight output pixels per iteration, two pixels per
-//! 256-bit register (one per lane); identical arithmetic to `scalar.rs`.
+//! AVX2 bilinear sampling: eight output pixels per iteration. The integer
+//! positions and the bilinear weights of all eight are computed in one
+//! 256-bit pass; each pixel's two tap pairs are then widened and weighted
+//! with `pmaddwd` as in `sse41.rs`. Identical arithmetic to `scalar.rs`.
 
 use std::arch::x86_64::*;
 
 use super::scalar;
 use crate::imaging::RgbaView;
 
-/// Reorders `[p0 | p1]` (8 bytes) per lane into `r0 r1 g0 g1 b0 b1 a0 a1`.
-const SHUF: [i8; 16] = [0, 4, 1, 5, 2, 6, 3, 7, 8, 12, 9, 13, 10, 14, 11, 15];
+/// Interleaves `[p0 | p1]` (8 bytes) into `r0 r1 g0 g1 b0 b1 a0 a1` as u16.
+const INTERLEAVE: [i8; 16] = [
+    0, -128, 4, -128, 1, -128, 5, -128, 2, -128, 6, -128, 3, -128, 7, -128,
+];
 
-/// Tap pairs of one pixel as two 8-byte halves `(top, bottom)` packed in the
-/// low 64 bits of each value, plus its weight words.
+/// One pixel's four i32 channel sums (rounded, shifted), from its integer
+/// position and packed weight words.
 ///
 /// # Safety
 /// The CPU must support AVX2; `src` meets `super::sample_row`'s contract.
 #[inline]
 #[target_feature(enable = "avx2")]
-unsafe fn pixel_taps(src: &RgbaView<'_>, cx: i32, cy: i32) -> (u64, u64, i32, i32) {
-    let (x, fx) = scalar::split(cx);
-    let (y, fy) = scalar::split(cy);
-    let w = scalar::weights(fx, fy);
-    let (wt, wb) = (w[0] | (w[1] << 16), w[2] | (w[3] << 16));
-    if scalar::is_inside(x, y, src.width, src.height) {
+unsafe fn pixel(src: &RgbaView<'_>, x: i32, y: i32, wt: i32, wb: i32, mask: __m128i) -> __m128i {
+    let (top, bot) = if scalar::is_inside(x, y, src.width, src.height) {
         let i = y as usize * src.stride + x as usize * 4;
-        // SAFETY: is_inside guarantees both 8-byte reads lie within rows y
-        // and y + 1 of the view.
+        // SAFETY: is_inside guarantees x + 1 < width and y + 1 < height, so
+        // both 8-byte loads lie within rows y and y + 1 of the view.
         unsafe {
             let p = src.data.as_ptr().add(i);
             (
-                (p as *const u64).read_unaligned(),
-                (p.add(src.stride) as *const u64).read_unaligned(),
-                wt,
-                wb,
+                _mm_loadl_epi64(p as *const __m128i),
+                _mm_loadl_epi64(p.add(src.stride) as *const __m128i),
             )
         }
     } else if scalar::is_outside(x, y, src.width, src.height) {
-        (0, 0, 0, 0)
+        return _mm_setzero_si128();
     } else {
         let t = scalar::taps(src, x, y);
         (
-            t[0] as u64 | (t[1] as u64) << 32,
-            t[2] as u64 | (t[3] as u64) << 32,
-            wt,
-            wb,
+            _mm_set_epi32(0, 0, t[1] as i32, t[0] as i32),
+            _mm_set_epi32(0, 0, t[3] as i32, t[2] as i32),
         )
-    }
-}
-
-/// Two pixels' accumulators, `[pixel a | pixel b]`, 4 x i32 each.
-///
-/// # Safety
-/// The CPU must support AVX2; `src` meets `super::sample_row`'s contract.
-#[inline]
-#[target_feature(enable = "avx2")]
-unsafe fn pair_acc(src: &RgbaView<'_>, c: &[i32], shuf: __m128i) -> __m256i {
-    // SAFETY: AVX2 is enabled for this function.
-    let (a, b) = unsafe { (pixel_taps(src, c[0], c[1]), pixel_taps(src, c[2], c[3])) };
-    let top = _mm_shuffle_epi8(_mm_set_epi64x(b.0 as i64, a.0 as i64), shuf);
-    let bot = _mm_shuffle_epi8(_mm_set_epi64x(b.1 as i64, a.1 as i64), shuf);
-    let top = _mm256_cvtepu8_epi16(top);
-    let bot = _mm256_cvtepu8_epi16(bot);
-    let wt = _mm256_setr_epi32(a.2, a.2, a.2, a.2, b.2, b.2, b.2, b.2);
-    let wb = _mm256_setr_epi32(a.3, a.3, a.3, a.3, b.3, b.3, b.3, b.3);
-    let s = _mm256_add_epi32(_mm256_madd_epi16(top, wt), _mm256_madd_epi16(bot, wb));
-    _mm256_srai_epi32(_mm256_add_epi32(s, _mm256_set1_epi32(1 << 13)), 14)
+    };
+    let a = _mm_madd_epi16(_mm_shuffle_epi8(top, mask), _mm_set1_epi32(wt));
+    let b = _mm_madd_epi16(_mm_shuffle_epi8(bot, mask), _mm_set1_epi32(wb));
+    _mm_srai_epi32(
+        _mm_add_epi32(_mm_add_epi32(a, b), _mm_set1_epi32(1 << 13)),
+        14,
+    )
 }
 
 /// AVX2 row kernel (see `super::sample_row`).
@@ -75,26 +58,58 @@ unsafe fn pair_acc(src: &RgbaView<'_>, c: &[i32], shuf: __m128i) -> __m256i {
 #[target_feature(enable = "avx2")]
 pub unsafe fn sample_row(src: &RgbaView<'_>, coords: &[i32], out: &mut [u8]) {
     // SAFETY: plain load of a 16-byte array.
-    let shuf = unsafe { _mm_loadu_si128(SHUF.as_ptr() as *const __m128i) };
-    let perm = _mm256_setr_epi32(0, 4, 1, 5, 2, 6, 3, 7);
+    let mask = unsafe { _mm_loadu_si128(INTERLEAVE.as_ptr() as *const __m128i) };
+    let deint = _mm256_setr_epi32(0, 2, 4, 6, 1, 3, 5, 7);
+    let one = _mm256_set1_epi32(128);
+    let m127 = _mm256_set1_epi32(127);
     let n = coords.len() / 2;
     let mut k = 0;
+    let (mut xs, mut ys, mut wts, mut wbs) = ([0i32; 8], [0i32; 8], [0i32; 8], [0i32; 8]);
     while k + 8 <= n {
-        let c = &coords[k * 2..k * 2 + 16];
-        // SAFETY: AVX2 is enabled for this function; src meets the contract.
-        let (ab, cd, ef, gh) = unsafe {
-            (
-                pair_acc(src, &c[0..4], shuf),
-                pair_acc(src, &c[4..8], shuf),
-                pair_acc(src, &c[8..12], shuf),
-                pair_acc(src, &c[12..16], shuf),
-            )
-        };
-        // packs: lane0 [a c], lane1 [b d]; packus: lane0 [a c e g], lane1 [b d f h].
-        let v = _mm256_packus_epi16(_mm256_packs_epi32(ab, cd), _mm256_packs_epi32(ef, gh));
-        let v = _mm256_permutevar8x32_epi32(v, perm);
+        // SAFETY: coords holds 2 * n values and k + 8 <= n, so 16 values
+        // from 2k are in bounds; the stores go to 8-element arrays.
+        unsafe {
+            let c0 = _mm256_loadu_si256(coords.as_ptr().add(2 * k) as *const __m256i);
+            let c1 = _mm256_loadu_si256(coords.as_ptr().add(2 * k + 8) as *const __m256i);
+            let p0 = _mm256_permutevar8x32_epi32(c0, deint);
+            let p1 = _mm256_permutevar8x32_epi32(c1, deint);
+            let cx = _mm256_permute2x128_si256(p0, p1, 0x20);
+            let cy = _mm256_permute2x128_si256(p0, p1, 0x31);
+            let fx = _mm256_and_si256(_mm256_srai_epi32(cx, 9), m127);
+            let fy = _mm256_and_si256(_mm256_srai_epi32(cy, 9), m127);
+            let gx = _mm256_sub_epi32(one, fx);
+            let gy = _mm256_sub_epi32(one, fy);
+            let wt = _mm256_or_si256(
+                _mm256_mullo_epi32(gx, gy),
+                _mm256_slli_epi32(_mm256_mullo_epi32(fx, gy), 16),
+            );
+            let wb = _mm256_or_si256(
+                _mm256_mullo_epi32(gx, fy),
+                _mm256_slli_epi32(_mm256_mullo_epi32(fx, fy), 16),
+            );
+            _mm256_storeu_si256(xs.as_mut_ptr() as *mut __m256i, _mm256_srai_epi32(cx, 16));
+            _mm256_storeu_si256(ys.as_mut_ptr() as *mut __m256i, _mm256_srai_epi32(cy, 16));
+            _mm256_storeu_si256(wts.as_mut_ptr() as *mut __m256i, wt);
+            _mm256_storeu_si256(wbs.as_mut_ptr() as *mut __m256i, wb);
+        }
+        let mut acc = [_mm_setzero_si128(); 8];
+        for p in 0..8 {
+            // SAFETY: AVX2 is enabled for this function; src meets the contract.
+            acc[p] = unsafe { pixel(src, xs[p], ys[p], wts[p], wbs[p], mask) };
+        }
+        let lo = _mm_packus_epi16(
+            _mm_packs_epi32(acc[0], acc[1]),
+            _mm_packs_epi32(acc[2], acc[3]),
+        );
+        let hi = _mm_packus_epi16(
+            _mm_packs_epi32(acc[4], acc[5]),
+            _mm_packs_epi32(acc[6], acc[7]),
+        );
         // SAFETY: out has 4 bytes per pixel, and pixels k..k+8 exist.
-        unsafe { _mm256_storeu_si256(out.as_mut_ptr().add(k * 4) as *mut __m256i, v) };
+        unsafe {
+            _mm_storeu_si128(out.as_mut_ptr().add(k * 4) as *mut __m128i, lo);
+            _mm_storeu_si128(out.as_mut_ptr().add(k * 4 + 16) as *mut __m128i, hi);
+        }
         k += 8;
     }
     while k < n {

@@ -111,7 +111,9 @@ impl Resampler {
 #[inline]
 fn to_fixed(v: f32, scale: f32) -> i32 {
     let v = if v.is_finite() { v } else { -COORD_LIMIT_PX };
-    (v.clamp(-COORD_LIMIT_PX, COORD_LIMIT_PX) * scale).round() as i32
+    // Add 0.5 and truncate (`f32::round` is a libm call on the baseline
+    // target); off by at most 1/65536 px for negative values, at every level.
+    (v.clamp(-COORD_LIMIT_PX, COORD_LIMIT_PX) * scale + 0.5) as i32
 }
 
 /// Steps the row's node values across each cell: pixel `gx0 + k` (grid
@@ -119,6 +121,10 @@ fn to_fixed(v: f32, scale: f32) -> i32 {
 /// offset in the cell.
 fn fill_row_coords(nodes: &[[i32; 2]], gx0: i32, c: i32, out: &mut [i32]) {
     let n = out.len() / 2;
+    // A float reciprocal instead of two integer divisions per cell (the
+    // step's rounding differs by at most 1/65536 px, identically at every
+    // SIMD level since this code is shared).
+    let inv_c = 1.0 / c as f32;
     let last = nodes.len() as i32 - 2;
     let mut k = 0usize;
     while k < n {
@@ -126,7 +132,10 @@ fn fill_row_coords(nodes: &[[i32; 2]], gx0: i32, c: i32, out: &mut [i32]) {
         let i = (gx.max(0) / c).min(last.max(0));
         let t0 = gx - i * c;
         let (l, r) = (nodes[i as usize], nodes[i as usize + 1]);
-        let step = [(r[0] - l[0]) / c, (r[1] - l[1]) / c];
+        let step = [
+            ((r[0] - l[0]) as f32 * inv_c) as i32,
+            ((r[1] - l[1]) as f32 * inv_c) as i32,
+        ];
         let mut cx = l[0] + step[0] * t0;
         let mut cy = l[1] + step[1] * t0;
         let run = ((c - t0).max(1) as usize).min(n - k);
