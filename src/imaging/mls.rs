@@ -177,21 +177,31 @@ pub fn deform(cp: &ControlPoints, v: [f32; 2], mode: MlsMode, alpha: f32) -> [f3
     if cp.n == 0 {
         return v;
     }
+    // Fixed-size lanes (unused ones carry weight 0) so that the per-point
+    // arithmetic vectorises; sums keep a fixed order.
     let mut w = [0.0f32; MAX_CONTROL];
-    let (mut sw, mut ps, mut qs) = (0.0f32, [0.0f32; 2], [0.0f32; 2]);
-    for i in 0..cp.n {
+    for i in 0..MAX_CONTROL {
         let dx = cp.p[i][0] - v[0];
         let dy = cp.p[i][1] - v[1];
-        let d2 = dx * dx + dy * dy;
-        if d2 < 1e-10 {
+        w[i] = dx * dx + dy * dy;
+    }
+    for i in 0..cp.n {
+        if w[i] < 1e-10 {
             return cp.q[i];
         }
-        let wi = if alpha == 1.0 {
-            cp.c[i] / d2
+    }
+    for i in 0..MAX_CONTROL {
+        let c = if i < cp.n { cp.c[i] } else { 0.0 };
+        let d2 = w[i].max(1e-10);
+        w[i] = if alpha == 1.0 {
+            c / d2
         } else {
-            cp.c[i] / d2.powf(alpha)
+            c / d2.powf(alpha)
         };
-        w[i] = wi;
+    }
+    let (mut sw, mut ps, mut qs) = (0.0f32, [0.0f32; 2], [0.0f32; 2]);
+    for i in 0..MAX_CONTROL {
+        let wi = w[i];
         sw += wi;
         ps[0] += wi * cp.p[i][0];
         ps[1] += wi * cp.p[i][1];
@@ -205,7 +215,7 @@ pub fn deform(cp: &ControlPoints, v: [f32; 2], mode: MlsMode, alpha: f32) -> [f3
     let (mut re, mut im, mut pp) = (0.0f32, 0.0f32, 0.0f32);
     let (mut a11, mut a12, mut a22) = (0.0f32, 0.0f32, 0.0f32);
     let (mut b11, mut b12, mut b21, mut b22) = (0.0f32, 0.0f32, 0.0f32, 0.0f32);
-    for i in 0..cp.n {
+    for i in 0..MAX_CONTROL {
         let ph = [cp.p[i][0] - ps[0], cp.p[i][1] - ps[1]];
         let qh = [cp.q[i][0] - qs[0], cp.q[i][1] - qs[1]];
         let wi = w[i];

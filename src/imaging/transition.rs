@@ -264,11 +264,7 @@ impl Transition {
                     continue;
                 }
                 let [u, v] = f.at(x, y);
-                let q = wscalar::sample_px(
-                    b,
-                    ((x as f32 + u) * one).round() as i32,
-                    ((y as f32 + v) * one).round() as i32,
-                );
+                let q = wscalar::sample_px(b, fixed(x as f32 + u, one), fixed(y as f32 + v, one));
                 for c in 0..4 {
                     rf += (pa[c] as i32 - q[c] as i32).unsigned_abs() as u64;
                     rs += (pa[c] as i32 - pb[c] as i32).unsigned_abs() as u64;
@@ -327,10 +323,10 @@ impl Transition {
                     [0.0, 0.0]
                 };
                 let (xf, yf) = (x as f32, y as f32);
-                self.coords_a[2 * j] = ((xf - s * u) * one).round() as i32;
-                self.coords_a[2 * j + 1] = ((yf - s * v) * one).round() as i32;
-                self.coords_b[2 * j] = ((xf + (1.0 - s) * u) * one).round() as i32;
-                self.coords_b[2 * j + 1] = ((yf + (1.0 - s) * v) * one).round() as i32;
+                self.coords_a[2 * j] = fixed(xf - s * u, one);
+                self.coords_a[2 * j + 1] = fixed(yf - s * v, one);
+                self.coords_b[2 * j] = fixed(xf + (1.0 - s) * u, one);
+                self.coords_b[2 * j + 1] = fixed(yf + (1.0 - s) * v, one);
             }
             warp::sample_row(
                 self.level,
@@ -360,6 +356,19 @@ impl Transition {
         out.bbox = work;
         self.is_active()
     }
+}
+
+/// A pixel coordinate in 16.16 fixed point, clamped so that it cannot
+/// overflow; `+ 0.5` and truncation instead of `f32::round` (a libm call on
+/// the baseline target), at most 1/65536 px off.
+#[inline(always)]
+fn fixed(v: f32, one: f32) -> i32 {
+    let v = if v.is_finite() {
+        v
+    } else {
+        -warp::COORD_LIMIT_PX
+    };
+    (v.clamp(-warp::COORD_LIMIT_PX, warp::COORD_LIMIT_PX) * one + 0.5) as i32
 }
 
 /// `out = ((256 - s) a + s b + 128) >> 8`: `s = 256` gives `b` exactly.

@@ -7,9 +7,7 @@ use fitmirror::imaging::pixfmt::{Bitfield, FrameLayout};
 use fitmirror::imaging::placement::Placement;
 use fitmirror::imaging::synth::{posed_joints, synth_garment};
 use fitmirror::imaging::warp::{self, scalar as warp_scalar};
-use fitmirror::imaging::{
-    GarmentLayer, GarmentRenderer, RenderParams, RgbaImage, RgbaView, SimdLevel,
-};
+use fitmirror::imaging::{GarmentLayer, GarmentRenderer, RenderParams, RgbaImage, SimdLevel};
 use fitmirror::skeleton::{JOINT_COUNT, Joint, JointState};
 
 /// A small deterministic generator (xorshift64*).
@@ -601,10 +599,4 @@ fn shuffle_rows_equal_scalar() {
             }
         }
     }
-    let _ = RgbaView {
-        width: 0,
-        height: 0,
-        stride: 0,
-        data: &[],
-    };
 }

@@ -6,8 +6,7 @@ use fitmirror::imaging::flow::io::{read_flo, write_flo};
 use fitmirror::imaging::flow::{DisFlow, FlowError, FlowField, FlowParams, GrayView};
 
 /// A smooth random texture: a sum of sinusoids of several scales.
-fn texture(w: u32, h: u32, x: f32, y: f32) -> f32 {
-    let _ = (w, h);
+fn texture(x: f32, y: f32) -> f32 {
     let mut v = 128.0;
     let waves = [
         (0.071f32, 0.033f32, 40.0f32, 0.3f32),
@@ -32,11 +31,11 @@ fn pair(w: u32, h: u32, a: [[f32; 3]; 2]) -> (Vec<u8>, Vec<u8>) {
     for y in 0..h {
         for x in 0..w {
             let (xf, yf) = (x as f32, y as f32);
-            ia[(y * w + x) as usize] = texture(w, h, xf, yf).round() as u8;
+            ia[(y * w + x) as usize] = texture(xf, yf).round() as u8;
             let (dx, dy) = (xf - a[0][2], yf - a[1][2]);
             let sx = (a[1][1] * dx - a[0][1] * dy) / det;
             let sy = (-a[1][0] * dx + a[0][0] * dy) / det;
-            ib[(y * w + x) as usize] = texture(w, h, sx, sy).round() as u8;
+            ib[(y * w + x) as usize] = texture(sx, sy).round() as u8;
         }
     }
     (ia, ib)

@@ -3,33 +3,68 @@
 
 use super::{FILL_OPAQUE, FILL_ZERO};
 
+/// A `Bytes32` map as shifts on little-endian pixel words: destination
+/// byte `j` takes source byte `src[j]` (R, G, B only), then `fill` is ORed in.
+#[derive(Clone, Copy, Debug)]
+pub struct ShiftMap {
+    src: [u32; 3],
+    dst: [u32; 3],
+    fill: u32,
+}
+
+impl ShiftMap {
+    pub fn new(map: [u8; 4]) -> ShiftMap {
+        let (mut src, mut dst, mut fill, mut n) = ([0; 3], [0; 3], 0u32, 0);
+        for (j, &m) in map.iter().enumerate() {
+            match m {
+                FILL_OPAQUE => fill |= 0xFF << (8 * j),
+                FILL_ZERO => {}
+                m => {
+                    src[n] = 8 * m as u32;
+                    dst[n] = 8 * j as u32;
+                    n += 1;
+                }
+            }
+        }
+        ShiftMap { src, dst, fill }
+    }
+
+    #[inline(always)]
+    pub fn apply(&self, v: u32) -> u32 {
+        (((v >> self.src[0]) & 0xFF) << self.dst[0])
+            | (((v >> self.src[1]) & 0xFF) << self.dst[1])
+            | (((v >> self.src[2]) & 0xFF) << self.dst[2])
+            | self.fill
+    }
+}
+
+#[inline(always)]
+fn word(s: &[u8], o: usize) -> u32 {
+    u32::from_le_bytes([s[o], s[o + 1], s[o + 2], s[o + 3]])
+}
+
 /// One pixel through a `Bytes32` map.
 #[inline(always)]
 pub fn shuffle_px(s: &[u8], d: &mut [u8], map: [u8; 4]) {
-    for j in 0..4 {
-        d[j] = match map[j] {
-            FILL_OPAQUE => 0xFF,
-            FILL_ZERO => 0,
-            m => s[m as usize],
-        };
-    }
+    d[..4].copy_from_slice(&ShiftMap::new(map).apply(word(s, 0)).to_le_bytes());
 }
 
 /// Reference for `super::shuffle_row`.
 pub fn shuffle_row(src: &[u8], dst: &mut [u8], map: [u8; 4], reverse: bool) {
+    let m = ShiftMap::new(map);
     let n = src.len() / 4;
     for (j, d) in dst.chunks_exact_mut(4).enumerate() {
         let k = if reverse { n - 1 - j } else { j };
-        shuffle_px(&src[k * 4..k * 4 + 4], d, map);
+        d.copy_from_slice(&m.apply(word(src, k * 4)).to_le_bytes());
     }
 }
 
 /// Scaled/rotated 32-bit byte-aligned rows: pixel `j` comes from
 /// `src[base + cols[j]]`.
 pub fn gather_bytes32(src: &[u8], base: usize, cols: &[u32], dst: &mut [u8], map: [u8; 4]) {
+    let m = ShiftMap::new(map);
     for (&c, d) in cols.iter().zip(dst.chunks_exact_mut(4)) {
-        let o = base + c as usize;
-        shuffle_px(&src[o..o + 4], d, map);
+        d.copy_from_slice(&m.apply(word(src, base + c as usize)).to_le_bytes());
     }
 }
 
@@ -47,10 +82,29 @@ pub fn gather_lut(
     fixed: u32,
     bytes_pp: usize,
 ) {
+    // One loop per pixel size, so that every store has a constant length.
+    match bytes_pp {
+        1 => gather_lut_n::<1>(src, base, cols, dst, lut, dither, fixed),
+        2 => gather_lut_n::<2>(src, base, cols, dst, lut, dither, fixed),
+        3 => gather_lut_n::<3>(src, base, cols, dst, lut, dither, fixed),
+        _ => gather_lut_n::<4>(src, base, cols, dst, lut, dither, fixed),
+    }
+}
+
+#[inline(always)]
+fn gather_lut_n<const B: usize>(
+    src: &[u8],
+    base: usize,
+    cols: &[u32],
+    dst: &mut [u8],
+    lut: &[u32],
+    dither: Option<(usize, usize)>,
+    fixed: u32,
+) {
     let phases = if dither.is_some() { 16 } else { 1 };
     let (lr, rest) = lut.split_at(phases * 256);
     let (lg, lb) = rest.split_at(phases * 256);
-    for (j, (&c, d)) in cols.iter().zip(dst.chunks_exact_mut(bytes_pp)).enumerate() {
+    for (j, (&c, d)) in cols.iter().zip(dst.chunks_exact_mut(B)).enumerate() {
         let o = base + c as usize;
         let ph = match dither {
             Some((row, dx0)) => (row + ((dx0 + j) & 3)) * 256,
@@ -60,7 +114,8 @@ pub fn gather_lut(
             | lg[ph + src[o + 1] as usize]
             | lb[ph + src[o + 2] as usize]
             | fixed;
-        d.copy_from_slice(&v.to_le_bytes()[..bytes_pp]);
+        let b: [u8; 4] = v.to_le_bytes();
+        d.copy_from_slice(&b[..B]);
     }
 }
 

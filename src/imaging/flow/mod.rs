@@ -517,10 +517,10 @@ impl DisFlow {
             let (cw, ch) = ((p.w / 2).max(1), (p.h / 2).max(1));
             c.w = cw;
             c.h = ch;
-            downsample(&p.i0, p.w, 0, p.w, &mut c.i0, cw, ch, 0, cw);
+            downsample(&p.i0, p.w, 0, &mut c.i0, cw, ch, 0, cw);
             let pps = p.w + 2 * BORDER;
             let cps = cw + 2 * BORDER;
-            downsample(&p.i1p, pps, BORDER, p.w, &mut c.i1p, cw, ch, BORDER, cps);
+            downsample(&p.i1p, pps, BORDER, &mut c.i1p, cw, ch, BORDER, cps);
             pad_borders(&mut c.i1p, cw, ch);
         }
         for l in fin..=top {
@@ -618,21 +618,19 @@ fn pad_borders(dst: &mut [f32], w: usize, h: usize) {
     }
 }
 
-/// 2x2 box downsampling of the `sw`-wide interior at offset `so` of `src`
-/// (row stride `ss`) into `cw x ch` at offset `co` of `dst` (stride `cs`).
+/// 2x2 box downsampling of the interior at offset `so` of `src` (row stride
+/// `ss`) into `cw x ch` at offset `co` of `dst` (stride `cs`).
 #[allow(clippy::too_many_arguments)]
 fn downsample(
     src: &[f32],
     ss: usize,
     so: usize,
-    sw: usize,
     dst: &mut [f32],
     cw: usize,
     ch: usize,
     co: usize,
     cs: usize,
 ) {
-    let _ = sw;
     for y in 0..ch {
         let r0 = (so + 2 * y) * ss + so;
         let r1 = r0 + ss;
