@@ -114,6 +114,9 @@ pub struct RenderInfo {
     pub bbox: [u32; 4],
     /// Control points the MLS used.
     pub control_points: u32,
+    /// Grid evaluations needed (more than 1 when the garment reached the
+    /// edge of the first box estimate).
+    pub grid_builds: u32,
 }
 
 /// Places and warps garment frames onto the shopper.
@@ -200,7 +203,9 @@ impl GarmentRenderer {
         );
         let mut est = self.forward_box(&cp, &pl, frame);
         let mut bbox = [0; 4];
+        let mut builds = 0;
         for _ in 0..3 {
+            builds += 1;
             self.grid.build(est, &cp, mls, &pl, frame.origin);
             bbox = self.tight_box(src, est);
             // Grow the estimate where the garment touches an edge that is
@@ -252,11 +257,12 @@ impl GarmentRenderer {
             scale: pl.scale,
             bbox,
             control_points: cp.n as u32,
+            grid_builds: builds,
         }
     }
 
     /// Box estimate: the crop outline pushed through the placement and the
-    /// forward MLS, plus two grid cells, clipped to the output.
+    /// forward MLS, padded, clipped to the output.
     fn forward_box(
         &self,
         cp: &ControlPoints,
@@ -293,13 +299,17 @@ impl GarmentRenderer {
         if lo[0] > hi[0] {
             return [0; 4];
         }
-        let m = 2.0 * self.grid.cell as f32;
+        // The forward map only approximates the inverse of the backward one
+        // (they differ most far from the control points): pad by two cells
+        // and 15 % of the size so that one grid evaluation usually suffices.
+        let c = 2.0 * self.grid.cell as f32;
+        let (mx, my) = (c + 0.15 * (hi[0] - lo[0]), c + 0.15 * (hi[1] - lo[1]));
         let clip = |v: f32, max: u32| v.clamp(0.0, max as f32) as u32;
         [
-            clip((lo[0] - m).floor(), self.width),
-            clip((lo[1] - m).floor(), self.height),
-            clip((hi[0] + m).ceil() + 1.0, self.width),
-            clip((hi[1] + m).ceil() + 1.0, self.height),
+            clip((lo[0] - mx).floor(), self.width),
+            clip((lo[1] - my).floor(), self.height),
+            clip((hi[0] + mx).ceil() + 1.0, self.width),
+            clip((hi[1] + my).ceil() + 1.0, self.height),
         ]
     }
 
