@@ -139,6 +139,9 @@ pub struct Transition {
     kind: TransitionKind,
     /// Steps done (k - 1 before step k).
     done: u32,
+    /// The flow over `flow_box` in 1/256 px.
+    fu: Vec<i32>,
+    fv: Vec<i32>,
     coords_a: Vec<i32>,
     coords_b: Vec<i32>,
     row_a: Vec<u8>,
@@ -164,6 +167,8 @@ impl Transition {
             flow_box: [0; 4],
             kind: TransitionKind::Cut,
             done: 0,
+            fu: vec![0; w as usize * h as usize],
+            fv: vec![0; w as usize * h as usize],
             coords_a: vec![0; w as usize * 2],
             coords_b: vec![0; w as usize * 2],
             row_a: vec![0; w as usize * 4],
@@ -245,6 +250,13 @@ impl Transition {
         if rf <= self.params.max_residual_ratio * rs || rf <= self.params.residual_floor {
             self.kind = TransitionKind::Flow;
             start.kind = TransitionKind::Flow;
+            let f = self.flow.flow();
+            let n = f.width as usize * f.height as usize;
+            let to = |v: f32| (v.clamp(-warp::COORD_LIMIT_PX, warp::COORD_LIMIT_PX) * 256.0) as i32;
+            for q in 0..n {
+                self.fu[q] = to(f.u[q]);
+                self.fv[q] = to(f.v[q]);
+            }
         } else {
             self.flow_box = [0; 4];
         }
@@ -306,27 +318,46 @@ impl Transition {
         let rem = 1.0 - t_prev;
         let work = union_box(self.prev.bbox, incoming_k.bbox);
         self.next.clear();
-        let one = (1i32 << COORD_FRAC_BITS) as f32;
         let (x0, x1) = (work[0], work[2]);
         let n = (x1 - x0) as usize;
-        let flow = self.flow.flow();
         let fb = self.flow_box;
+        let fbw = (fb[2] - fb[0]) as usize;
+        let ka = (s * rem * 65536.0 + 0.5) as i64;
+        let kb = ((1.0 - s) * rem * 65536.0 + 0.5) as i64;
         let prev_view = self.prev.image.view();
         let inc_view = incoming_k.image.view();
         let stride = self.next.image.stride();
+        let is_flow = self.kind == TransitionKind::Flow;
         for y in work[1]..work[3] {
+            if !is_flow {
+                // Zero motion: sampling at pixel centres is the identity.
+                let o = y as usize * stride + x0 as usize * 4;
+                let pa = &prev_view.data[o..o + 4 * n];
+                let pb = &inc_view.data[o..o + 4 * n];
+                mix_row(pa, pb, s8, &mut self.next.image.data[o..o + 4 * n]);
+                continue;
+            }
+            let yf = (y as i32) << COORD_FRAC_BITS;
             for (j, x) in (x0..x1).enumerate() {
-                let [u, v] = if x >= fb[0] && x < fb[2] && y >= fb[1] && y < fb[3] {
-                    let f = flow.at(x - fb[0], y - fb[1]);
-                    [f[0] * rem, f[1] * rem]
-                } else {
-                    [0.0, 0.0]
-                };
-                let (xf, yf) = (x as f32, y as f32);
-                self.coords_a[2 * j] = fixed(xf - s * u, one);
-                self.coords_a[2 * j + 1] = fixed(yf - s * v, one);
-                self.coords_b[2 * j] = fixed(xf + (1.0 - s) * u, one);
-                self.coords_b[2 * j + 1] = fixed(yf + (1.0 - s) * v, one);
+                let xf = (x as i32) << COORD_FRAC_BITS;
+                self.coords_a[2 * j] = xf;
+                self.coords_a[2 * j + 1] = yf;
+                self.coords_b[2 * j] = xf;
+                self.coords_b[2 * j + 1] = yf;
+            }
+            if y >= fb[1] && y < fb[3] {
+                // Flow in 1/256 px times a 16-bit factor, >> 8: 16.16.
+                let (lo, hi) = (x0.max(fb[0]), x1.min(fb[2]));
+                let row = (y - fb[1]) as usize * fbw;
+                for x in lo..hi {
+                    let j = (x - x0) as usize;
+                    let q = row + (x - fb[0]) as usize;
+                    let (u, v) = (self.fu[q] as i64, self.fv[q] as i64);
+                    self.coords_a[2 * j] -= ((u * ka) >> 8) as i32;
+                    self.coords_a[2 * j + 1] -= ((v * ka) >> 8) as i32;
+                    self.coords_b[2 * j] += ((u * kb) >> 8) as i32;
+                    self.coords_b[2 * j + 1] += ((v * kb) >> 8) as i32;
+                }
             }
             warp::sample_row(
                 self.level,
