@@ -4,6 +4,22 @@
 //! Convention: every image in the pipeline is 8-bit RGBA with premultiplied
 //! alpha, rows tightly packed unless a view says otherwise. Camera frames are
 //! the same layout with alpha 255.
+//!
+//! One frame of the pipeline, each stage built once and allocation-free
+//! afterwards:
+//!
+//! ```text
+//! placement::project_joints(shopper skeleton)          -> shopper_2d, states
+//! GarmentRenderer::render(frame, shopper_2d, states)   -> GarmentLayer
+//! Transition::begin(A_n, B_1) at a jump; step(B_k)     -> GarmentLayer
+//! blend::over(camera frame, layer, layer.bbox)
+//! text::TextPainter (pre-mirrored)                      -> camera frame
+//! Converter::convert(camera frame, framebuffer bytes)   (mirror, rotate, scale)
+//! ```
+//!
+//! Everything before `Converter` works in the camera's unmirrored view.
+//! SIMD kernels (`warp`, `blend`, `convert`, `flow`) keep a scalar reference
+//! and take their [`SimdLevel`] from the struct that owns them.
 
 pub mod blend;
 pub mod buffer;
