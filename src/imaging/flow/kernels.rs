@@ -223,6 +223,35 @@ pub fn densify_level(lv: &mut Level) {
     }
 }
 
+/// One SOR update of the total flow at `(x, y)` with bounds checks (border
+/// rows), the same arithmetic as the interior loop of [`refine_level`].
+#[inline(always)]
+fn sor_pixel_checked(lv: &mut Level, x: usize, y: usize, keep: f32) {
+    let w = lv.w;
+    let q = y * w + x;
+    let (mut su, mut sv) = (0.0f32, 0.0f32);
+    if x > 0 {
+        su += lv.psi_d[q - 1] * lv.du[q - 1];
+        sv += lv.psi_d[q - 1] * lv.dv[q - 1];
+    }
+    if x + 1 < w {
+        su += lv.psi_d[q] * lv.du[q + 1];
+        sv += lv.psi_d[q] * lv.dv[q + 1];
+    }
+    if y > 0 {
+        su += lv.psi_g[q - w] * lv.du[q - w];
+        sv += lv.psi_g[q - w] * lv.dv[q - w];
+    }
+    if y + 1 < lv.h {
+        su += lv.psi_g[q] * lv.du[q + w];
+        sv += lv.psi_g[q] * lv.dv[q + w];
+    }
+    let a12 = lv.c_a12[q];
+    let nu = keep * lv.du[q] + lv.c_inv1[q] * (lv.c_b1[q] - a12 * lv.dv[q] + su);
+    lv.du[q] = nu;
+    lv.dv[q] = keep * lv.dv[q] + lv.c_inv2[q] * (lv.c_b2[q] - a12 * nu + sv);
+}
+
 /// Variational refinement (Sec. 2.3, after Brox et al.): `outer` fixed-point
 /// iterations of a linearised brightness-constancy plus gradient-constancy
 /// data term with a total-variation smoothness term (Charbonnier
@@ -308,8 +337,10 @@ pub fn refine_level(lv: &mut Level, p: &super::VariationalParams) {
         }
         // Per outer iteration: the 2x2 systems with their smoothness
         // diagonals folded in and inverted, stored over the data planes.
-        for q in 0..npix {
-            let (x, y) = (q % w, q / w);
+        // Nested loops, not q / w and q % w: an integer division per pixel
+        // cost more than the rest of this loop.
+        for (y, x) in (0..h).flat_map(|y| (0..w).map(move |x| (y, x))) {
+            let q = y * w + x;
             let pd = lv.psi_d[q];
             let pg = lv.psi_g[q];
             let (ix, iy, it) = (lv.rx[q], lv.ry[q], lv.rt[q]);
@@ -333,49 +364,57 @@ pub fn refine_level(lv: &mut Level, p: &super::VariationalParams) {
             let a22 = pd * iy * iy + pg * (gxy * gxy + gyy * gyy);
             let b1 = -(pd * ix * it + pg * (gxx * gxt + gxy * gyt));
             let b2 = -(pd * iy * it + pg * (gxy * gxt + gyy * gyt));
+            // Sweeps work on the total flow t = u + du:
+            //   t_new = (1 - omega) t + omega (E - a12 t_other + sum s_n t_n) / (a + sw)
+            // with E1 = b1 + a11 u + a12 v and E2 = b2 + a22 v + a12 u.
+            let (uq, vq) = (lv.u[q], lv.v[q]);
             lv.c_a12[q] = a12;
-            lv.c_b1[q] = b1;
-            lv.c_b2[q] = b2;
+            lv.c_b1[q] = b1 + a11 * uq + a12 * vq;
+            lv.c_b2[q] = b2 + a22 * vq + a12 * uq;
             lv.c_inv1[q] = p.omega / (a11 + sw).max(1e-9);
             lv.c_inv2[q] = p.omega / (a22 + sw).max(1e-9);
         }
+        // Edge weights to the right and downwards, zero past the border
+        // (stored over the data-term weights, no longer needed).
+        for y in 0..h {
+            for x in 0..w {
+                let q = y * w + x;
+                lv.psi_d[q] = if x + 1 < w { lv.psi_s[q] } else { 0.0 };
+                lv.psi_g[q] = if y + 1 < h { lv.psi_s[q] } else { 0.0 };
+            }
+        }
+        for q in 0..npix {
+            lv.du[q] += lv.u[q];
+            lv.dv[q] += lv.v[q];
+        }
+        let keep = 1.0 - p.omega;
         for _ in 0..p.inner {
-            for y in 0..h {
-                let r = y * w;
+            // First and last rows: neighbours checked one by one.
+            for y in [0, h - 1] {
                 for x in 0..w {
-                    let q = r + x;
-                    let (uq, vq) = (lv.u[q], lv.v[q]);
-                    let (mut su, mut sv) = (0.0f32, 0.0f32);
-                    if x > 0 {
-                        let s = lv.psi_s[q - 1];
-                        su += s * (lv.u[q - 1] + lv.du[q - 1] - uq);
-                        sv += s * (lv.v[q - 1] + lv.dv[q - 1] - vq);
-                    }
-                    if x + 1 < w {
-                        let s = lv.psi_s[q];
-                        su += s * (lv.u[q + 1] + lv.du[q + 1] - uq);
-                        sv += s * (lv.v[q + 1] + lv.dv[q + 1] - vq);
-                    }
-                    if y > 0 {
-                        let s = lv.psi_s[q - w];
-                        su += s * (lv.u[q - w] + lv.du[q - w] - uq);
-                        sv += s * (lv.v[q - w] + lv.dv[q - w] - vq);
-                    }
-                    if y + 1 < h {
-                        let s = lv.psi_s[q];
-                        su += s * (lv.u[q + w] + lv.du[q + w] - uq);
-                        sv += s * (lv.v[q + w] + lv.dv[q + w] - vq);
-                    }
-                    // SOR: x <- x + omega * (x_gs - x), omega folded into inv.
-                    let (du0, dv0) = (lv.du[q], lv.dv[q]);
-                    let d1 = lv.c_b1[q] - lv.c_a12[q] * dv0 + su;
-                    let du = du0 + (lv.c_inv1[q] * d1 - p.omega * du0);
-                    let d2 = lv.c_b2[q] - lv.c_a12[q] * du + sv;
-                    let dv = dv0 + (lv.c_inv2[q] * d2 - p.omega * dv0);
-                    lv.du[q] = du;
-                    lv.dv[q] = dv;
+                    sor_pixel_checked(lv, x, y, keep);
                 }
             }
+            // Interior rows: every neighbour index exists; the weights of
+            // the missing ones at the left and right ends are zero.
+            for y in 1..h - 1 {
+                let r = y * w;
+                let (sr, sd) = (&lv.psi_d[..], &lv.psi_g[..]);
+                let (tu, tv) = (&mut lv.du[..], &mut lv.dv[..]);
+                for q in r..r + w {
+                    let (wl, wr, wu, wd) = (sr[q - 1], sr[q], sd[q - w], sd[q]);
+                    let su = wl * tu[q - 1] + wr * tu[q + 1] + wu * tu[q - w] + wd * tu[q + w];
+                    let sv = wl * tv[q - 1] + wr * tv[q + 1] + wu * tv[q - w] + wd * tv[q + w];
+                    let a12 = lv.c_a12[q];
+                    let nu = keep * tu[q] + lv.c_inv1[q] * (lv.c_b1[q] - a12 * tv[q] + su);
+                    tu[q] = nu;
+                    tv[q] = keep * tv[q] + lv.c_inv2[q] * (lv.c_b2[q] - a12 * nu + sv);
+                }
+            }
+        }
+        for q in 0..npix {
+            lv.du[q] -= lv.u[q];
+            lv.dv[q] -= lv.v[q];
         }
     }
     for q in 0..npix {
