@@ -42,6 +42,7 @@ use super::motion::{MotionSpec, Performance};
 use super::noise::NoiseParams;
 use super::render::{RenderParams, Renderer};
 use super::rng::Rng;
+use super::sys::thread_cpu_s;
 use crate::imaging::RgbaImage;
 use crate::skeleton::{Intrinsics, JOINT_COUNT, Skeleton, Track, Vec3};
 
@@ -229,10 +230,11 @@ pub struct CaptureSummary {
     pub simulate_s: f64,
     /// Wall-clock seconds of rendering and writing the frames.
     pub render_wall_s: f64,
-    /// Mean CPU time per frame spent rendering (meshes, rasterising,
-    /// resolving, faults), milliseconds; PNG encoding and writing excluded.
+    /// Mean CPU time (of the rendering thread) per frame spent rendering
+    /// (meshes, rasterising, resolving, faults), milliseconds; PNG encoding
+    /// and writing excluded.
     pub render_ms_per_frame: f64,
-    /// Mean time per frame spent encoding and writing PNGs, milliseconds.
+    /// Mean CPU time per frame spent encoding and writing PNGs, milliseconds.
     pub encode_ms_per_frame: f64,
     /// Fraction of the image the garment covers, per frame (alpha mean).
     pub garment_coverage: Vec<f32>,
@@ -346,9 +348,10 @@ impl FrameRenderer {
     }
 
     /// Renders a body (and optionally a garment) over `background` (RGB,
-    /// f32 0..=255 per channel) into `self.rgb`, with the light map
-    /// `light` (one factor per pixel, or empty), spill towards `spill_rgb`,
-    /// and sensor noise from the stream (`seed`, `frame`).
+    /// f32 0..=255 per channel, already lit) into `self.rgb`; the subject is
+    /// lit by `light` (one factor per pixel, or empty for even light);
+    /// `spill` = (key colour, amount, radius) bleeds the key into the
+    /// garment's edges; sensor noise comes from the stream (`seed`, `frame`).
     #[allow(clippy::too_many_arguments)]
     pub fn frame(
         &mut self,
@@ -391,14 +394,25 @@ impl FrameRenderer {
             let s = (v & 0xFF) + ((v >> 8) & 0xFF) + ((v >> 16) & 0xFF) + (v >> 24);
             (s as f32 - 510.0) * sigma
         };
+        let lit = |i: usize| if light.is_empty() { 1.0 } else { light[i] };
         for i in 0..w * h {
             let f = &self.fg.data[i * 4..i * 4 + 4];
-            let inv = 1.0 - f32::from(f[3]) / 255.0;
-            let l = if light.is_empty() { 1.0 } else { light[i] };
-            for c in 0..3 {
-                let v = (f32::from(f[c]) + inv * background[i * 3 + c]) * l;
-                let v = if sigma > 0.0 { v + noise() } else { v };
-                self.rgb[i * 3 + c] = v.round().clamp(0.0, 255.0) as u8;
+            let bgp = &background[i * 3..i * 3 + 3];
+            let out = &mut self.rgb[i * 3..i * 3 + 3];
+            if f[3] == 0 {
+                for c in 0..3 {
+                    let v = bgp[c] + if sigma > 0.0 { noise() } else { 0.0 };
+                    out[c] = (v.clamp(0.0, 255.0) + 0.5) as u8;
+                }
+            } else {
+                let inv = 1.0 - f32::from(f[3]) / 255.0;
+                let l = lit(i);
+                for c in 0..3 {
+                    let v = f32::from(f[c]) * l
+                        + inv * bgp[c]
+                        + if sigma > 0.0 { noise() } else { 0.0 };
+                    out[c] = (v.clamp(0.0, 255.0) + 0.5) as u8;
+                }
             }
         }
     }
@@ -705,6 +719,11 @@ pub fn render_capture(
     let k = camera(spec.width, spec.height);
     let bg = backdrop(&k, spec.key, spec.seed);
     let light = light_map(&k, spec.faults.light_falloff, spec.seed);
+    let bg: Vec<f32> = bg
+        .iter()
+        .enumerate()
+        .map(|(i, v)| v * light[i / 3])
+        .collect();
     let look = BodyLook::suit(spec.key.rgb());
     let done = AtomicUsize::new(0);
     let t0 = Instant::now();
@@ -718,7 +737,7 @@ pub fn render_capture(
         .map_init(
             || FrameRenderer::new(k, spec.render.clone()),
             |fr, i| -> Result<FrameStats, StudioError> {
-                let t = Instant::now();
+                let t = thread_cpu_s();
                 let cloth = prep.cloth.as_ref().map(|(c, s)| (c, s[i].as_slice()));
                 fr.frame(
                     &prep.joints[i],
@@ -732,8 +751,8 @@ pub fn render_capture(
                     spec.seed,
                     i as u64,
                 );
-                let render_s = t.elapsed().as_secs_f64();
-                let t = Instant::now();
+                let render_s = thread_cpu_s() - t;
+                let t = thread_cpu_s();
                 let name = frame_name(i);
                 write_png(
                     &out.join("frames").join(&name),
@@ -755,7 +774,7 @@ pub fn render_capture(
                 Ok(FrameStats {
                     coverage: cov,
                     render_s,
-                    encode_s: t.elapsed().as_secs_f64(),
+                    encode_s: thread_cpu_s() - t,
                 })
             },
         )
@@ -837,7 +856,7 @@ pub fn render_shopper(
             || FrameRenderer::new(k, spec.render.clone()),
             |fr, i| -> Result<FrameStats, StudioError> {
                 let name = frame_name(i);
-                let t = Instant::now();
+                let t = thread_cpu_s();
                 fr.frame(
                     &prep.joints[i],
                     &spec.body,
@@ -850,8 +869,8 @@ pub fn render_shopper(
                     spec.seed,
                     i as u64,
                 );
-                let mut render_s = t.elapsed().as_secs_f64();
-                let t = Instant::now();
+                let mut render_s = thread_cpu_s() - t;
+                let t = thread_cpu_s();
                 write_png(
                     &out.join("frames").join(&name),
                     &fr.rgb,
@@ -859,10 +878,10 @@ pub fn render_shopper(
                     k.height,
                     true,
                 )?;
-                let mut encode_s = t.elapsed().as_secs_f64();
+                let mut encode_s = thread_cpu_s() - t;
                 let mut cov = 0.0;
                 if let Some(g) = spec.with_garment {
-                    let t = Instant::now();
+                    let t = thread_cpu_s();
                     let cloth = prep.cloth.as_ref().map(|(c, s)| (c, s[i].as_slice()));
                     fr.frame(
                         &prep.joints[i],
@@ -876,8 +895,8 @@ pub fn render_shopper(
                         spec.seed,
                         i as u64,
                     );
-                    render_s += t.elapsed().as_secs_f64();
-                    let t = Instant::now();
+                    render_s += thread_cpu_s() - t;
+                    let t = thread_cpu_s();
                     write_png(
                         &out.join("truth").join(&name),
                         &fr.rgb,
@@ -892,7 +911,7 @@ pub fn render_shopper(
                         k.height,
                         false,
                     )?;
-                    encode_s += t.elapsed().as_secs_f64();
+                    encode_s += thread_cpu_s() - t;
                     cov = fr.garment_alpha.iter().map(|&a| u64::from(a)).sum::<u64>() as f32
                         / (255.0 * fr.garment_alpha.len() as f32);
                 }

@@ -187,7 +187,7 @@ fn bar(quiet: bool) -> indicatif::ProgressBar {
 
 fn report(s: &CaptureSummary) {
     println!(
-        "wrote {}: {} frames ({:.1} s, {} clips); cloth {:.2} s; render {:.2} ms/frame + PNG {:.2} ms/frame per core; wall {:.2} s ({:.1} frames/s on {} threads)",
+        "wrote {}: {} frames ({:.1} s, {} clips); cloth {:.2} s; render {:.2} ms + PNG {:.2} ms CPU per frame; wall {:.2} s ({:.1} frames/s on {} threads)",
         s.dir.display(),
         s.frames,
         s.duration_s,

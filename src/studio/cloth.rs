@@ -177,7 +177,7 @@ impl Cloth {
         let (_, hw, hd) = torso_section(j, &rig, c.p.attach_s, c.p.pad_m);
         let mut rest = vec![[0.0f32; 3]; n];
         for col in 0..cols {
-            let th = std::f32::consts::TAU * col as f32 / cols as f32;
+            let th = std::f32::consts::TAU * col as f32 / cols as f32 + std::f32::consts::PI;
             let top = [hw * th.sin(), 0.0, hd * th.cos()];
             let out = norm_or([th.sin() / hw, 0.0, th.cos() / hd], [0.0, 0.0, 1.0]);
             for row in 0..rows {
@@ -264,7 +264,8 @@ impl Cloth {
     }
 
     fn ring_point(&self, f: &super::body::Frame, hw: f32, hd: f32, col: usize) -> Vec3 {
-        let th = std::f32::consts::TAU * col as f32 / self.p.cols as f32;
+        // Column 0 at the back, as the torso's seam.
+        let th = std::f32::consts::TAU * col as f32 / self.p.cols as f32 + std::f32::consts::PI;
         f.at(hw * th.sin(), 0.0, hd * th.cos())
     }
 

@@ -100,6 +100,14 @@ pub fn from_cols(a: Vec3, b: Vec3, c: Vec3) -> Mat3 {
     [[a[0], b[0], c[0]], [a[1], b[1], c[1]], [a[2], b[2], c[2]]]
 }
 
+/// Fractional part in [0, 1] of `x` (for |x| < 2^24; cheaper than
+/// `rem_euclid`, which calls `fmodf`).
+#[inline]
+pub fn frac(x: f32) -> f32 {
+    let f = x - (x as i32) as f32;
+    if f < 0.0 { f + 1.0 } else { f }
+}
+
 /// Smoothstep-like ease from 0 to 1 with zero velocity and acceleration at
 /// both ends (quintic).
 #[inline]

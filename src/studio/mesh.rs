@@ -69,19 +69,19 @@ impl Material {
                 along_v,
             } => {
                 let x = if along_v { uv[0] } else { uv[1] };
-                let f = (x / period).rem_euclid(1.0);
+                let f = frac(x / period);
                 if f < duty { 1.0 } else { 0.0 }
             }
             Pattern::Checks { period } => {
-                let fu = (uv[0] / period).rem_euclid(1.0) < 0.5;
-                let fv = (uv[1] / period).rem_euclid(1.0) < 0.5;
+                let fu = frac(uv[0] / period) < 0.5;
+                let fv = frac(uv[1] / period) < 0.5;
                 0.5 * (f32::from(u8::from(fu)) + f32::from(u8::from(fv)))
             }
             Pattern::Dots { period } => {
-                let row = (uv[1] / period).floor();
+                let row = uv[1] / period - frac(uv[1] / period);
                 let shift = if (row as i64) & 1 == 0 { 0.0 } else { 0.5 };
-                let fu = (uv[0] / period + shift).rem_euclid(1.0) - 0.5;
-                let fv = (uv[1] / period).rem_euclid(1.0) - 0.5;
+                let fu = frac(uv[0] / period + shift) - 0.5;
+                let fv = frac(uv[1] / period) - 0.5;
                 let r = (fu * fu + fv * fv).sqrt();
                 if r < 0.22 || (0.30..0.36).contains(&r) {
                     1.0
@@ -261,17 +261,26 @@ impl MeshBuilder {
                 vdist[r] = vdist[r - 1] + dist(sections[r].0.o, sections[r - 1].0.o);
             }
         }
+        let girth = sections[..rings]
+            .iter()
+            .map(|&(_, hw, hd)| {
+                std::f32::consts::PI
+                    * (3.0 * (hw + hd) - ((3.0 * hw + hd) * (hw + 3.0 * hd)).sqrt())
+            })
+            .sum::<f32>()
+            / rings as f32;
         let base = self.grid(
             rings,
             segs,
             true,
             |r, c| {
                 let (f, hw, hd) = sections[r];
-                let th = std::f32::consts::TAU * c as f32 / segs as f32;
+                // Column 0 (the seam) at the back, the front at the middle.
+                let th = std::f32::consts::TAU * c as f32 / segs as f32 + std::f32::consts::PI;
                 let p = f.at(hw * th.sin(), 0.0, hd * th.cos());
-                let perim = std::f32::consts::PI
-                    * (3.0 * (hw + hd) - ((3.0 * hw + hd) * (hw + 3.0 * hd)).sqrt());
-                (p, [perim * c as f32 / segs as f32, vdist[r]])
+                // u by angle, scaled by the mean girth: the print keeps its
+                // angle around the body, as on fabric cut in panels.
+                (p, [girth * c as f32 / segs as f32, vdist[r]])
             },
             |_, _| m,
         );

@@ -28,6 +28,7 @@ pub mod noise;
 pub mod render;
 pub mod retarget;
 pub mod rng;
+pub mod sys;
 
 use std::path::PathBuf;
 

@@ -199,12 +199,27 @@ impl Renderer {
             let solid = matches!(m.pattern, super::mesh::Pattern::Solid);
             for y in y0..=y1 {
                 let fy = y as f32;
-                let fx0 = x0 as f32;
+                // The span of this row inside all three edges (one sample of
+                // slack each side; the exact test below decides).
+                let (mut xs, mut xe) = (x0 as f32, x1 as f32);
+                for (ex, ey, ez) in [ea, eb, ec] {
+                    let w0 = ey * fy + ez;
+                    if ex > 1e-12 {
+                        xs = xs.max((-w0 / ex).floor() - 1.0);
+                    } else if ex < -1e-12 {
+                        xe = xe.min((-w0 / ex).ceil() + 1.0);
+                    }
+                }
+                if xs > xe {
+                    continue;
+                }
+                let (xs, xe) = (xs as i64, xe as i64);
+                let fx0 = xs as f32;
                 let mut wa = ea.0 * fx0 + ea.1 * fy + ea.2;
                 let mut wb = eb.0 * fx0 + eb.1 * fy + eb.2;
                 let mut wc = ec.0 * fx0 + ec.1 * fy + ec.2;
                 let row = y as usize * self.sw;
-                for x in x0..=x1 {
+                for x in xs..=xe {
                     if wa >= 0.0 && wb >= 0.0 && wc >= 0.0 {
                         let (ba, bb, bc) = (wa * inv_area, wb * inv_area, wc * inv_area);
                         let iz = ba * pa[2] + bb * pb[2] + bc * pc[2];

@@ -299,12 +299,12 @@ fn golden_frames() {
         }
     }
     let want: [u64; 6] = [
-        0xed962a27e274b03f,
-        0x93d7106cae0ddc79,
-        0x54f7bf4e69cc964d,
-        0x2e1b8b54b83cfd1e,
-        0xe0a64116a57c2304,
-        0x8b316ec563f14ffd,
+        0xc28bb5114c475135,
+        0xf9aa2a507f833e57,
+        0xbf3b637e085a6968,
+        0x984d31122b1d9b6e,
+        0xdd03986101321616,
+        0x5b43b49cb10450df,
     ];
     assert_eq!(got, want, "golden checksums: {got:#018x?}");
 }
