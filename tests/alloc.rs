@@ -73,3 +73,48 @@ fn holt_filter_allocates_nothing() {
     });
     assert_eq!(n, 0);
 }
+
+#[test]
+fn studio_frame_rendering_allocates_nothing_after_warm_up() {
+    use fitmirror::studio::body::{BodyLook, BodyParams};
+    use fitmirror::studio::capture::{self, FrameRenderer, Key};
+    use fitmirror::studio::garments::GarmentKind;
+    use fitmirror::studio::motion::{MotionSpec, Performance, Procedural};
+    use fitmirror::studio::render::RenderParams;
+    let body = BodyParams::model();
+    let perf = Performance::new(
+        &[MotionSpec::procedural(Procedural::TurnFast)],
+        &body.rig(),
+        1,
+    )
+    .unwrap();
+    let prep = capture::prepare(perf, Some(GarmentKind::Dress), 4, 30);
+    let k = capture::camera(96, 72);
+    let light = capture::light_map(&k, 0.3, 1);
+    let bg = capture::backdrop(&k, Key::Blue, 1);
+    let look = BodyLook::suit(Key::Blue.rgb());
+    let (cloth, snaps) = prep.cloth.as_ref().unwrap();
+    let mut fr = FrameRenderer::new(k, RenderParams::default());
+    let render = |fr: &mut FrameRenderer, i: usize| {
+        fr.frame(
+            &prep.joints[i],
+            &body,
+            &look,
+            Some((GarmentKind::Dress, Some((cloth, snaps[i].as_slice())))),
+            &bg,
+            &light,
+            Some((Key::Blue.rgb(), 0.3, 4)),
+            2.5,
+            1,
+            i as u64,
+        )
+    };
+    render(&mut fr, 0);
+    let (_, n) = count_allocs(|| {
+        for i in 1..4 {
+            render(&mut fr, i);
+        }
+    });
+    assert_eq!(n, 0);
+    assert!(fr.garment_alpha.contains(&255));
+}

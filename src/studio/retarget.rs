@@ -40,6 +40,9 @@ pub struct JointMap {
     pub names: [Vec<String>; JOINT_COUNT],
     /// Index of the up axis in the file (1 = y, 2 = z).
     pub up_axis: usize,
+    /// Joint names a file must have for [`JointMap::detect`] to pick this
+    /// map (telling schemes with shared names apart).
+    pub signature: Vec<String>,
 }
 
 fn map_of(name: &str, table: [&[&str]; JOINT_COUNT]) -> JointMap {
@@ -47,6 +50,7 @@ fn map_of(name: &str, table: [&[&str]; JOINT_COUNT]) -> JointMap {
         name: name.to_string(),
         names: table.map(|c| c.iter().map(|s| s.to_string()).collect()),
         up_axis: 1,
+        signature: Vec::new(),
     }
 }
 
@@ -155,18 +159,17 @@ impl JointMap {
 
     /// The built-in maps, most specific first.
     pub fn builtin() -> [JointMap; 3] {
-        [
-            JointMap::bandai_namco(),
-            JointMap::mixamo(),
-            JointMap::cmu(),
-        ]
+        let mut cmu = JointMap::cmu();
+        cmu.signature = vec!["LowerBack".into()];
+        [JointMap::bandai_namco(), cmu, JointMap::mixamo()]
     }
 
-    /// The first built-in map that resolves every joint of `bvh`.
+    /// The first built-in map whose signature names exist in `bvh` and that
+    /// resolves every joint.
     pub fn detect(bvh: &Bvh) -> Option<JointMap> {
-        JointMap::builtin()
-            .into_iter()
-            .find(|m| m.resolve(bvh).is_ok())
+        JointMap::builtin().into_iter().find(|m| {
+            m.signature.iter().all(|n| bvh.joint_index(n).is_some()) && m.resolve(bvh).is_ok()
+        })
     }
 
     /// Reads a map file (see the module documentation).
@@ -209,6 +212,7 @@ impl JointMap {
             name: path.display().to_string(),
             names,
             up_axis,
+            signature: Vec::new(),
         })
     }
 
@@ -389,5 +393,115 @@ impl Retargeted {
             j[k.index()] = madd(j[p], d, rig.bone_length(*k));
         }
         j
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::studio::body::BodyParams;
+
+    /// A standing CMU-style skeleton (y up, facing +z), `frames` still frames.
+    fn cmu_bvh(prefix: &str, frames: usize) -> String {
+        let mut s = format!(
+            "HIERARCHY\nROOT {prefix}Hips\n{{\nOFFSET 0 95 0\nCHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation\n"
+        );
+        // Chains written flat (each joint a child of the previous) by nesting.
+        let chains: [&[(&str, [f32; 3])]; 5] = [
+            &[
+                ("LowerBack", [0.0, 5.0, 0.0]),
+                ("Spine", [0.0, 15.0, 0.0]),
+                ("Spine1", [0.0, 15.0, 0.0]),
+                ("Neck", [0.0, 15.0, 0.0]),
+                ("Head", [0.0, 10.0, 0.0]),
+            ],
+            &[
+                ("LeftArm", [18.0, 45.0, 0.0]),
+                ("LeftForeArm", [28.0, 0.0, 0.0]),
+                ("LeftHand", [25.0, 0.0, 0.0]),
+                ("LeftFingerBase", [8.0, 0.0, 0.0]),
+            ],
+            &[
+                ("RightArm", [-18.0, 45.0, 0.0]),
+                ("RightForeArm", [-28.0, 0.0, 0.0]),
+                ("RightHand", [-25.0, 0.0, 0.0]),
+                ("RightFingerBase", [-8.0, 0.0, 0.0]),
+            ],
+            &[
+                ("LeftUpLeg", [9.0, -5.0, 0.0]),
+                ("LeftLeg", [0.0, -42.0, 0.0]),
+                ("LeftFoot", [0.0, -40.0, 0.0]),
+                ("LeftToeBase", [0.0, -5.0, 12.0]),
+            ],
+            &[
+                ("RightUpLeg", [-9.0, -5.0, 0.0]),
+                ("RightLeg", [0.0, -42.0, 0.0]),
+                ("RightFoot", [0.0, -40.0, 0.0]),
+                ("RightToeBase", [0.0, -5.0, 12.0]),
+            ],
+        ];
+        let mut channels = 6;
+        for chain in chains {
+            for (name, off) in chain.iter() {
+                s.push_str(&format!(
+                    "JOINT {prefix}{name}\n{{\nOFFSET {} {} {}\nCHANNELS 3 Zrotation Xrotation Yrotation\n",
+                    off[0], off[1], off[2]
+                ));
+                channels += 3;
+            }
+            for _ in chain.iter() {
+                s.push_str("}\n");
+            }
+        }
+        s.push_str("}\nMOTION\n");
+        s.push_str(&format!("Frames: {frames}\nFrame Time: 0.0333333\n"));
+        for _ in 0..frames {
+            let mut v = vec!["0"; channels];
+            v[1] = "95";
+            s.push_str(&v.join(" "));
+            s.push('\n');
+        }
+        s
+    }
+
+    #[test]
+    fn naming_schemes_are_recognised() {
+        let p = Path::new("t.bvh");
+        let cmu = Bvh::parse(&cmu_bvh("", 3), p).unwrap();
+        assert_eq!(JointMap::detect(&cmu).unwrap().name, "cmu");
+        // The same names without LowerBack and with Mixamo's prefix.
+        let mix = cmu_bvh("mixamorig:", 3).replace("mixamorig:LowerBack", "mixamorig:Spine0");
+        let mix = Bvh::parse(&mix, p).unwrap();
+        assert_eq!(JointMap::detect(&mix).unwrap().name, "mixamo");
+        let rig = BodyParams::default().rig();
+        let rt =
+            Retargeted::new(&cmu, &JointMap::cmu(), &RetargetOptions::default(), &rig).unwrap();
+        let j = rt.joints_at(0.0, &rig);
+        // Facing the sensor: the subject's left (file +x) is the sensor's right.
+        assert!(j[Joint::ShoulderLeft.index()][0] < j[Joint::ShoulderRight.index()][0]);
+        // Toes point towards the sensor.
+        assert!(j[Joint::FootLeft.index()][2] < j[Joint::AnkleLeft.index()][2]);
+    }
+
+    #[test]
+    fn map_files_parse_and_name_their_errors() {
+        let p = Path::new("map.toml");
+        let mut text = String::from("up = \"y\"\n[joints]\n");
+        for (j, names) in Joint::ALL.iter().zip(JointMap::cmu().names) {
+            text.push_str(&format!("{} = {:?}\n", j.name(), names));
+        }
+        let m = JointMap::parse(&text, p).unwrap();
+        assert_eq!(m.names, JointMap::cmu().names);
+        let missing = text.replace("HandRight = ", "# HandRight = ");
+        let e = JointMap::parse(&missing, p).unwrap_err().to_string();
+        assert!(e.contains("HandRight"), "{e}");
+        let bad = text.replace("[joints]", "[joints]\nElbow = \"x\"");
+        assert!(
+            JointMap::parse(&bad, p)
+                .unwrap_err()
+                .to_string()
+                .contains("joints.Elbow")
+        );
+        assert!(JointMap::parse("up = 3", p).is_err());
     }
 }
