@@ -14,8 +14,8 @@
 //! The solver steps at the fixed rate `rate_hz`, independent of the output
 //! frame rate; [`simulate`] samples the motion at every step and interpolates
 //! the two states around each output frame. Sequential and deterministic:
-//! fixed constraint order, no threads, no randomness. Allocates in `new`
-//! only.
+//! fixed constraint order, no threads, no randomness. A [`Cloth`] allocates
+//! in `new` only; [`simulate`] allocates the per-frame snapshots it returns.
 
 use serde::Deserialize;
 
