@@ -370,10 +370,10 @@ impl RawConfig {
     pub fn validate(&self, out: &mut Vec<Invalid>, warn: &mut Vec<Warning>) {
         let k = &self.kiosk;
         range(out, "kiosk.fps", k.fps, 1.0, 240.0);
-        if !["auto", "avx2", "sse4.1", "scalar"].contains(&k.simd.as_str()) {
+        if !["auto", "avx2", "sse41", "sse4.1", "scalar"].contains(&k.simd.as_str()) {
             out.push(Invalid::new(
                 "kiosk.simd",
-                format!("`{}`: expected auto, avx2, sse4.1 or scalar", k.simd),
+                format!("`{}`: expected auto, avx2, sse41 or scalar", k.simd),
             ));
         }
         range(out, "kiosk.lost_hold_ms", k.lost_hold_ms, 0, 60_000);
@@ -481,7 +481,8 @@ impl RawConfig {
                 }
             }
         }
-        let sections: [(&str, Result<(), String>); 8] = [
+        let sections: [(&str, Result<(), String>); 9] = [
+            ("camera.extrinsics", self.camera.extrinsics.validate()),
             ("filter", self.filter.validate().map_err(String::from)),
             ("transfer", self.transfer.validate().map_err(String::from)),
             ("render", self.render.validate()),

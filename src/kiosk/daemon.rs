@@ -38,7 +38,9 @@ use crate::hw::replay::{
     NeutralColour, ReplayColour, ReplayOptions, ReplaySkeleton, TrackReplayOptions, frames_dir,
 };
 use crate::hw::udp::{UdpOptions, UdpSkeletonSource};
-use crate::hw::{ColourSource, DeviceError, FrameMeta, SelectorAction, SkeletonFrame, SkeletonSource};
+use crate::hw::{
+    ColourSource, DeviceError, FrameMeta, SelectorAction, SkeletonFrame, SkeletonSource,
+};
 use crate::imaging::RgbaImage;
 use crate::imaging::simd::SimdLevel;
 use crate::kiosk::gesture::GestureDetector;
@@ -110,7 +112,12 @@ fn pixel_formats(name: &str) -> Vec<PixelFormat> {
 /// Opens the configured colour source.
 pub fn open_colour(cfg: &Config) -> Result<Box<dyn ColourSource>, DeviceError> {
     let c = &cfg.raw.camera;
-    let paced = ReplayOptions { fps: c.fps as f64, paced: true, looping: c.replay_loop, ..ReplayOptions::default() };
+    let paced = ReplayOptions {
+        fps: c.fps as f64,
+        paced: true,
+        looping: c.replay_loop,
+        ..ReplayOptions::default()
+    };
     let gone = |e: &dyn std::fmt::Display, dev: &Path| DeviceError::Gone {
         device: dev.display().to_string(),
         reason: e.to_string(),
@@ -125,10 +132,12 @@ pub fn open_colour(cfg: &Config) -> Result<Box<dyn ColourSource>, DeviceError> {
             ..CaptureOptions::default()
         })?),
         CameraKind::Replay => Box::new(
-            ReplayColour::open(&frames_dir(&c.replay_dir), paced).map_err(|e| gone(&e, &c.replay_dir))?,
+            ReplayColour::open(&frames_dir(&c.replay_dir), paced)
+                .map_err(|e| gone(&e, &c.replay_dir))?,
         ),
         CameraKind::Neutral => Box::new(
-            NeutralColour::grey(c.width, c.height, paced).map_err(|e| gone(&e, Path::new("neutral")))?,
+            NeutralColour::grey(c.width, c.height, paced)
+                .map_err(|e| gone(&e, Path::new("neutral")))?,
         ),
     })
 }
@@ -142,14 +151,24 @@ pub fn open_skeletons(cfg: &Config) -> Result<Box<dyn SkeletonSource>, DeviceErr
                 device: s.udp_listen.clone(),
                 reason: "not an address:port".into(),
             })?;
-            Box::new(UdpSkeletonSource::bind(UdpOptions { bind, ..UdpOptions::default() })?)
+            Box::new(UdpSkeletonSource::bind(UdpOptions {
+                bind,
+                ..UdpOptions::default()
+            })?)
         }
         SkeletonKind::Replay => Box::new(
             ReplaySkeleton::open(
                 &s.replay_track,
-                TrackReplayOptions { paced: true, looping: s.replay_loop, ..TrackReplayOptions::default() },
+                TrackReplayOptions {
+                    paced: true,
+                    looping: s.replay_loop,
+                    ..TrackReplayOptions::default()
+                },
             )
-            .map_err(|e| DeviceError::Gone { device: s.replay_track.display().to_string(), reason: e.to_string() })?,
+            .map_err(|e| DeviceError::Gone {
+                device: s.replay_track.display().to_string(),
+                reason: e.to_string(),
+            })?,
         ),
     })
 }
@@ -165,43 +184,48 @@ fn spawn_source<T: Send + 'static, S: ?Sized + Send + 'static>(
     health: Arc<SourceHealth>,
     stop: Arc<AtomicBool>,
 ) -> std::io::Result<JoinHandle<()>> {
-    std::thread::Builder::new().name(format!("fitmirror-{name}")).spawn(move || {
-        let mut reopen = Reopener::default();
-        let mut src: Option<Box<S>> = None;
-        let mut logged = false;
-        while !stop.load(Ordering::Relaxed) {
-            let Some(s) = src.as_mut() else {
-                match reopen.attempt(Instant::now(), &mut open) {
-                    Some(Ok(s)) => {
-                        tracing::info!(source = name, "{name} source opened");
-                        logged = false;
-                        health.set(true);
-                        src = Some(s);
-                    }
-                    Some(Err(e)) => {
-                        health.set(false);
-                        if !logged {
-                            tracing::error!(source = name, "{name} source unavailable, retrying with back-off: {e}");
-                            logged = true;
+    std::thread::Builder::new()
+        .name(format!("fitmirror-{name}"))
+        .spawn(move || {
+            let mut reopen = Reopener::default();
+            let mut src: Option<Box<S>> = None;
+            let mut logged = false;
+            while !stop.load(Ordering::Relaxed) {
+                let Some(s) = src.as_mut() else {
+                    match reopen.attempt(Instant::now(), &mut open) {
+                        Some(Ok(s)) => {
+                            tracing::info!(source = name, "{name} source opened");
+                            logged = false;
+                            health.set(true);
+                            src = Some(s);
                         }
+                        Some(Err(e)) => {
+                            health.set(false);
+                            if !logged {
+                                tracing::error!(
+                                    source = name,
+                                    "{name} source unavailable, retrying with back-off: {e}"
+                                );
+                                logged = true;
+                            }
+                        }
+                        None => std::thread::sleep(SOURCE_POLL.min(reopen.next_delay())),
                     }
-                    None => std::thread::sleep(SOURCE_POLL.min(reopen.next_delay())),
-                }
-                continue;
-            };
-            match read(s, &mut buf) {
-                Ok(true) => mailbox.put(&mut buf),
-                Ok(false) => {}
-                Err(e) => {
-                    tracing::error!(source = name, "{name} source failed, reopening: {e}");
-                    health.set(false);
-                    src = None;
-                    reopen.failed(Instant::now());
+                    continue;
+                };
+                match read(s, &mut buf) {
+                    Ok(true) => mailbox.put(&mut buf),
+                    Ok(false) => {}
+                    Err(e) => {
+                        tracing::error!(source = name, "{name} source failed, reopening: {e}");
+                        health.set(false);
+                        src = None;
+                        reopen.failed(Instant::now());
+                    }
                 }
             }
-        }
-        mailbox.close();
-    })
+            mailbox.close();
+        })
 }
 
 struct Sources {
@@ -225,7 +249,7 @@ impl Sources {
         let t1 = spawn_source(
             "camera",
             move || open_colour(&c),
-            |s: &mut dyn ColourSource, buf: &mut (RgbaImage, FrameMeta)| {
+            |s: &mut (dyn ColourSource + 'static), buf: &mut (RgbaImage, FrameMeta)| {
                 let (img, meta) = buf;
                 match s.next_frame(img, SOURCE_POLL)? {
                     Some(m) => {
@@ -244,13 +268,20 @@ impl Sources {
         let t2 = spawn_source(
             "skeleton",
             move || open_skeletons(&c),
-            |s: &mut dyn SkeletonSource, buf: &mut SkeletonFrame| s.poll(buf, SOURCE_POLL),
+            |s: &mut (dyn SkeletonSource + 'static), buf: &mut SkeletonFrame| s.poll(buf, SOURCE_POLL),
             SkeletonFrame::default(),
             skeletons.clone(),
             skeleton_health.clone(),
             stop.clone(),
         )?;
-        Ok(Sources { colour, colour_health, skeletons, skeleton_health, stop, threads: vec![t1, t2] })
+        Ok(Sources {
+            colour,
+            colour_health,
+            skeletons,
+            skeleton_health,
+            stop,
+            threads: vec![t1, t2],
+        })
     }
 
     fn stop(self) {
@@ -307,7 +338,11 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
         .map_err(|e| tracing::error!("key inputs disabled: {e}"))
         .ok();
     let mut gestures = GestureDetector::new(cfg.raw.selector.gestures.clone());
-    let mut kinect = cfg.raw.kinect.enabled.then(|| KinectMotor::open(cfg.raw.kinect.clone()));
+    let mut kinect = cfg
+        .raw
+        .kinect
+        .enabled
+        .then(|| KinectMotor::open(cfg.raw.kinect.clone()));
 
     let mut frame = RgbaImage::new(w, h);
     let mut meta = FrameMeta::default();
@@ -350,10 +385,18 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
         while let Some(act) = actions.try_pop() {
             apply_action(act, &mut pipeline, &cfg, now);
         }
-        if let Some(g) = pipeline.shopper_skeleton().and_then(|s| gestures.update(s)).and_then(|g| g.action()) {
+        if let Some(g) = pipeline
+            .shopper_skeleton()
+            .and_then(|s| gestures.update(s))
+            .and_then(|g| g.action())
+        {
             apply_action(g, &mut pipeline, &cfg, now);
         }
-        let skeletons = if last_skel.elapsed() < SKELETON_STALE { &skel } else { &mut empty };
+        let skeletons = if last_skel.elapsed() < SKELETON_STALE {
+            &skel
+        } else {
+            &mut empty
+        };
         let rep = pipeline.step(&frame, skeletons, now, sensors_ok);
         if let Some((old, new)) = rep.changed {
             tracing::info!(state = new.name(), previous = old.name(), "state={new}");
@@ -372,12 +415,23 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
         let _ = notifier.watchdog_tick(Instant::now());
         if last_status.elapsed() >= STATUS_PERIOD {
             last_status = Instant::now();
-            let g = pipeline.active_garment().map(|g| g.db.name()).unwrap_or("none");
+            let g = pipeline
+                .active_garment()
+                .map(|g| g.db.name())
+                .unwrap_or("none");
             let _ = notifier.status_fmt(format_args!(
                 "{state} | {:.1} fps | garment {g} | camera {} | skeleton {}",
                 pipeline.stats.fps(now),
-                if sources.colour_health.is_ok() { "ok" } else { "FAULT" },
-                if sources.skeleton_health.is_ok() { "ok" } else { "FAULT" },
+                if sources.colour_health.is_ok() {
+                    "ok"
+                } else {
+                    "FAULT"
+                },
+                if sources.skeleton_health.is_ok() {
+                    "ok"
+                } else {
+                    "FAULT"
+                },
             ));
         }
         if last_stats.elapsed() >= Duration::from_secs(cfg.raw.kiosk.stats_interval_s as u64) {
@@ -421,12 +475,18 @@ fn snapshot(p: &Pipeline, dir: &Path) {
     let img = p.composed();
     let name = format!(
         "snapshot-{}.png",
-        std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_millis()).unwrap_or(0)
+        std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map(|d| d.as_millis())
+            .unwrap_or(0)
     );
     let path = dir.join(name);
     let r = std::fs::create_dir_all(dir)
         .map_err(|e| e.to_string())
-        .and_then(|_| crate::hw::display_file::write_png_rgba(&path, img.width, img.height, &img.data).map_err(|e| e.to_string()));
+        .and_then(|_| {
+            crate::hw::display_file::write_png_rgba(&path, img.width, img.height, &img.data)
+                .map_err(|e| e.to_string())
+        });
     match r {
         Ok(()) => tracing::info!(path = %path.display(), "snapshot written"),
         Err(e) => tracing::error!(path = %path.display(), "snapshot failed: {e}"),
@@ -443,7 +503,11 @@ fn log_stats(p: &Pipeline, s: &Sources, now: f64) {
     let (t50, t99) = q(Stage::Transfer);
     let (r50, r99) = q(Stage::Render);
     let (c50, c99) = q(Stage::Composite);
-    let resident: u64 = p.garments().iter().filter_map(|g| g.db.resident_bytes().ok()).sum();
+    let resident: u64 = p
+        .garments()
+        .iter()
+        .filter_map(|g| g.db.resident_bytes().ok())
+        .sum();
     tracing::info!(
         fps = st.fps(now),
         frame_p50_ms = f50,
@@ -471,7 +535,14 @@ fn log_stats(p: &Pipeline, s: &Sources, now: f64) {
 /// SIGHUP: re-read the file; refuse it (keeping everything) when invalid;
 /// otherwise rebuild the pipeline with the new settings and garments.
 /// Camera, skeleton and display settings need a restart (logged).
-fn reload(path: &Path, cfg: &mut Config, pipeline: &mut Pipeline, n: &mut Notifier, log: &logging::LogHandle, t0: Instant) {
+fn reload(
+    path: &Path,
+    cfg: &mut Config,
+    pipeline: &mut Pipeline,
+    n: &mut Notifier,
+    log: &logging::LogHandle,
+    t0: Instant,
+) {
     let _ = n.reloading();
     match Config::load(path) {
         Err(e) => tracing::error!("reload refused, keeping the running configuration: {e}"),
@@ -480,17 +551,34 @@ fn reload(path: &Path, cfg: &mut Config, pipeline: &mut Pipeline, n: &mut Notifi
                 tracing::warn!("{w}");
             }
             let restart: Vec<&str> = [
-                ("camera", format!("{:?}", new.raw.camera) != format!("{:?}", cfg.raw.camera)),
-                ("skeleton", format!("{:?}", new.raw.skeleton) != format!("{:?}", cfg.raw.skeleton)),
-                ("display", format!("{:?}", new.raw.display) != format!("{:?}", cfg.raw.display)),
-                ("selector", format!("{:?}", new.raw.selector.gpio) != format!("{:?}", cfg.raw.selector.gpio)
-                    || format!("{:?}", new.raw.selector.keys) != format!("{:?}", cfg.raw.selector.keys)),
+                (
+                    "camera",
+                    format!("{:?}", new.raw.camera) != format!("{:?}", cfg.raw.camera),
+                ),
+                (
+                    "skeleton",
+                    format!("{:?}", new.raw.skeleton) != format!("{:?}", cfg.raw.skeleton),
+                ),
+                (
+                    "display",
+                    format!("{:?}", new.raw.display) != format!("{:?}", cfg.raw.display),
+                ),
+                (
+                    "selector",
+                    format!("{:?}", new.raw.selector.gpio)
+                        != format!("{:?}", cfg.raw.selector.gpio)
+                        || format!("{:?}", new.raw.selector.keys)
+                            != format!("{:?}", cfg.raw.selector.keys),
+                ),
             ]
             .into_iter()
             .filter_map(|(k, changed)| changed.then_some(k))
             .collect();
             if !restart.is_empty() {
-                tracing::warn!("reload: changes to [{}] take effect after a restart", restart.join("], ["));
+                tracing::warn!(
+                    "reload: changes to [{}] take effect after a restart",
+                    restart.join("], [")
+                );
             }
             let mut applied = new.clone();
             applied.raw.camera = cfg.raw.camera.clone();
@@ -508,7 +596,9 @@ fn reload(path: &Path, cfg: &mut Config, pipeline: &mut Pipeline, n: &mut Notifi
                     *cfg = applied;
                     tracing::info!("configuration reloaded from {}", path.display());
                 }
-                Err(e) => tracing::error!("reload refused, keeping the running configuration: {e:#}"),
+                Err(e) => {
+                    tracing::error!("reload refused, keeping the running configuration: {e:#}")
+                }
             }
         }
     }

@@ -163,7 +163,7 @@ impl Pipeline {
 pub fn simd_cap(s: &str) -> Option<SimdLevel> {
     match s {
         "scalar" => Some(SimdLevel::Scalar),
-        "sse4.1" => Some(SimdLevel::Sse41),
+        "sse41" | "sse4.1" => Some(SimdLevel::Sse41),
         "avx2" => Some(SimdLevel::Avx2),
         _ => None,
     }
@@ -213,8 +213,9 @@ impl Pipeline {
 
     /// The engaged shopper's latest filtered skeleton (for gestures).
     pub fn shopper_skeleton(&self) -> Option<&Skeleton> {
-        (self.machine.state() == State::Fitting && self.pushed > self.engine_offset)
-            .then(|| &self.pending[((self.pushed - 1) % self.pending.len() as u64) as usize].skeleton)
+        (self.machine.state() == State::Fitting && self.pushed > self.engine_offset).then(|| {
+            &self.pending[((self.pushed - 1) % self.pending.len() as u64) as usize].skeleton
+        })
     }
 
     /// The look-ahead M in frames (the delay of the shown colour frame).

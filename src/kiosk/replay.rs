@@ -58,7 +58,10 @@ pub fn run(a: &ReplayArgs) -> anyhow::Result<()> {
         cfg.raw.display.every_n = n.max(1);
     }
     let (w, h) = (cfg.raw.camera.width, cfg.raw.camera.height);
-    let fast = ReplayOptions { paced: false, ..ReplayOptions::default() };
+    let fast = ReplayOptions {
+        paced: false,
+        ..ReplayOptions::default()
+    };
     let mut colour: Box<dyn ColourSource> = match &a.video {
         Some(v) => {
             let c = ReplayColour::open(&frames_dir(v), fast)?;
@@ -74,10 +77,22 @@ pub fn run(a: &ReplayArgs) -> anyhow::Result<()> {
             }
             Box::new(c)
         }
-        None => Box::new(NeutralColour::grey(w, h, ReplayOptions { looping: true, ..fast })?),
+        None => Box::new(NeutralColour::grey(
+            w,
+            h,
+            ReplayOptions {
+                looping: true,
+                ..fast
+            },
+        )?),
     };
-    let mut skel =
-        ReplaySkeleton::open(&a.skeleton, TrackReplayOptions { paced: false, ..TrackReplayOptions::default() })?;
+    let mut skel = ReplaySkeleton::open(
+        &a.skeleton,
+        TrackReplayOptions {
+            paced: false,
+            ..TrackReplayOptions::default()
+        },
+    )?;
     let garments = open_garments(&cfg);
     if garments.is_empty() {
         return Err(UsageError(format!(
@@ -91,8 +106,16 @@ pub fn run(a: &ReplayArgs) -> anyhow::Result<()> {
     let mut outputs = vec![Output::open(&cfg, w, h, level)?];
     let mut pipeline = Pipeline::new(&cfg, garments, 0.0)?;
     let trace = a.trace.as_deref().map(Trace::create).transpose()?;
-    let summary =
-        offline::run(&cfg, &mut pipeline, colour.as_mut(), &mut skel, &mut outputs, trace, &[], a.max_frames)?;
+    let summary = offline::run(
+        &cfg,
+        &mut pipeline,
+        colour.as_mut(),
+        &mut skel,
+        &mut outputs,
+        trace,
+        &[],
+        a.max_frames,
+    )?;
     println!("{}", summary.describe());
     Ok(())
 }

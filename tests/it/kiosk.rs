@@ -8,7 +8,9 @@ use std::time::{Duration, Instant};
 
 use fitmirror::garment::build::{BuildInputs, BuildParams, build};
 use fitmirror::skeleton::{Joint, JointState, Track};
-use fitmirror::studio::capture::{CaptureSpec, ShopperSpec, camera, render_capture, render_shopper};
+use fitmirror::studio::capture::{
+    CaptureSpec, ShopperSpec, camera, render_capture, render_shopper,
+};
 use fitmirror::studio::garments::GarmentKind;
 use fitmirror::studio::motion::MotionSpec;
 
@@ -20,7 +22,12 @@ const H: u32 = 120;
 /// A small dress database and a shopper recording whose first frames have
 /// no usable torso (nobody in front of the mirror).
 fn fixture(dir: &Path) -> (PathBuf, PathBuf, usize) {
-    let motions = |names: &[&str]| names.iter().map(|m| MotionSpec::parse(m).unwrap()).collect::<Vec<_>>();
+    let motions = |names: &[&str]| {
+        names
+            .iter()
+            .map(|m| MotionSpec::parse(m).unwrap())
+            .collect::<Vec<_>>()
+    };
     let mut cap = CaptureSpec::new(GarmentKind::Dress, motions(&["turn-slow", "arms-raise"]));
     cap.frames = Some(90);
     cap.width = W;
@@ -92,7 +99,11 @@ fn replay_dresses_the_shopper_frame_by_frame() {
         .arg(&trace)
         .output()
         .unwrap();
-    assert!(st.status.success(), "{}", String::from_utf8_lossy(&st.stderr));
+    assert!(
+        st.status.success(),
+        "{}",
+        String::from_utf8_lossy(&st.stderr)
+    );
     let frames: Vec<_> = std::fs::read_dir(&out).unwrap().flatten().collect();
     assert_eq!(frames.len(), 48, "one output frame per input frame");
     let lines: Vec<serde_json::Value> = std::fs::read_to_string(&trace)
@@ -105,18 +116,33 @@ fn replay_dresses_the_shopper_frame_by_frame() {
     let k = camera(W, H);
     let mut dressed = 0;
     for (i, l) in lines.iter().enumerate() {
-        for key in ["frame", "db_frame", "clip", "d", "jump", "translate", "scale", "ms"] {
+        for key in [
+            "frame",
+            "db_frame",
+            "clip",
+            "d",
+            "jump",
+            "translate",
+            "scale",
+            "ms",
+        ] {
             assert!(l.get(key).is_some(), "trace line {i} lacks {key}");
         }
         let shown = l["shown_frame"].as_u64().unwrap() as usize;
         let has_garment = l["bbox"].is_array();
         if shown < absent {
-            assert!(!has_garment, "frame {i} shows input {shown}: nobody there, yet a garment");
+            assert!(
+                !has_garment,
+                "frame {i} shows input {shown}: nobody there, yet a garment"
+            );
             continue;
         }
         if !has_garment {
             // Engagement dwell plus the look-ahead: only the first frames after arrival.
-            assert!(shown < absent + 10, "frame {i} (input {shown}): shopper present but no garment");
+            assert!(
+                shown < absent + 10,
+                "frame {i} (input {shown}): shopper present but no garment"
+            );
             continue;
         }
         dressed += 1;
@@ -126,7 +152,12 @@ fn replay_dresses_the_shopper_frame_by_frame() {
         let a = k.project(s.joint(Joint::Spine)).unwrap();
         let b = k.project(s.joint(Joint::ShoulderCenter)).unwrap();
         let (x, y) = ((a[0] + b[0]) / 2.0, (a[1] + b[1]) / 2.0);
-        let bb: Vec<f64> = l["bbox"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+        let bb: Vec<f64> = l["bbox"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect();
         assert!(
             x as f64 >= bb[0] && x as f64 <= bb[2] && y as f64 >= bb[1] && y as f64 <= bb[3],
             "frame {i}: torso ({x:.0}, {y:.0}) outside the garment box {bb:?}"
@@ -145,7 +176,8 @@ impl NotifySocket {
     fn new(dir: &Path) -> Self {
         let path = dir.join("notify.sock");
         let sock = UnixDatagram::bind(&path).unwrap();
-        sock.set_read_timeout(Some(Duration::from_millis(200))).unwrap();
+        sock.set_read_timeout(Some(Duration::from_millis(200)))
+            .unwrap();
         NotifySocket { sock, path }
     }
 
@@ -154,7 +186,9 @@ impl NotifySocket {
         let mut buf = [0u8; 4096];
         while t0.elapsed() < timeout {
             if let Ok(n) = self.sock.recv(&mut buf)
-                && String::from_utf8_lossy(&buf[..n]).lines().any(|l| l == what)
+                && String::from_utf8_lossy(&buf[..n])
+                    .lines()
+                    .any(|l| l == what)
             {
                 return true;
             }
@@ -187,10 +221,16 @@ fn daemon_reports_ready_reloads_and_stops_cleanly() {
         .unwrap();
     let pid = child.id() as i32;
     let logs = || std::fs::read_to_string(&log).unwrap_or_default();
-    assert!(notify.wait_for("READY=1", Duration::from_secs(20)), "no READY=1; log:\n{}", logs());
+    assert!(
+        notify.wait_for("READY=1", Duration::from_secs(20)),
+        "no READY=1; log:\n{}",
+        logs()
+    );
     // Frames reach the screen file.
     let t0 = Instant::now();
-    while !(screen.exists() && std::fs::metadata(&screen).unwrap().len() > 0) && t0.elapsed() < Duration::from_secs(5) {
+    while !(screen.exists() && std::fs::metadata(&screen).unwrap().len() > 0)
+        && t0.elapsed() < Duration::from_secs(5)
+    {
         std::thread::sleep(Duration::from_millis(50));
     }
     let frame = fitmirror::hw::display_file::FileFrame::read(&screen).unwrap();
@@ -200,8 +240,16 @@ fn daemon_reports_ready_reloads_and_stops_cleanly() {
     std::fs::write(&cfg, "[kiosk]\nfps = \"fast\"\n").unwrap();
     // SAFETY: kill(2) on our own child's pid.
     unsafe { libc::kill(pid, libc::SIGHUP) };
-    assert!(notify.wait_for("READY=1", Duration::from_secs(10)), "no READY=1 after reload; log:\n{}", logs());
-    assert!(child.try_wait().unwrap().is_none(), "daemon exited on a bad reload; log:\n{}", logs());
+    assert!(
+        notify.wait_for("READY=1", Duration::from_secs(10)),
+        "no READY=1 after reload; log:\n{}",
+        logs()
+    );
+    assert!(
+        child.try_wait().unwrap().is_none(),
+        "daemon exited on a bad reload; log:\n{}",
+        logs()
+    );
     assert!(logs().contains("reload refused"), "log:\n{}", logs());
     // A good reload is applied.
     std::fs::write(&cfg, good).unwrap();
@@ -212,7 +260,11 @@ fn daemon_reports_ready_reloads_and_stops_cleanly() {
     while !logs().contains("configuration reloaded") && t0.elapsed() < Duration::from_secs(10) {
         std::thread::sleep(Duration::from_millis(50));
     }
-    assert!(logs().contains("configuration reloaded"), "log:\n{}", logs());
+    assert!(
+        logs().contains("configuration reloaded"),
+        "log:\n{}",
+        logs()
+    );
     // SIGTERM: exit 0 within a second.
     // SAFETY: as above.
     unsafe { libc::kill(pid, libc::SIGTERM) };
@@ -221,11 +273,22 @@ fn daemon_reports_ready_reloads_and_stops_cleanly() {
         if let Some(s) = child.try_wait().unwrap() {
             break s;
         }
-        assert!(t0.elapsed() < Duration::from_secs(1), "did not stop within 1 s; log:\n{}", logs());
+        assert!(
+            t0.elapsed() < Duration::from_secs(1),
+            "did not stop within 1 s; log:\n{}",
+            logs()
+        );
         std::thread::sleep(Duration::from_millis(10));
     };
     assert!(status.success(), "exit {status:?}; log:\n{}", logs());
     // The screen is left cleared.
-    let last = fitmirror::hw::display_file::FileFrame::read(&screen).unwrap().to_rgba();
-    assert!(last.data.chunks_exact(4).all(|p| p[0] == 0 && p[1] == 0 && p[2] == 0), "screen not cleared");
+    let last = fitmirror::hw::display_file::FileFrame::read(&screen)
+        .unwrap()
+        .to_rgba();
+    assert!(
+        last.data
+            .chunks_exact(4)
+            .all(|p| p[0] == 0 && p[1] == 0 && p[2] == 0),
+        "screen not cleared"
+    );
 }

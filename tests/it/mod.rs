@@ -2,10 +2,10 @@
 
 mod config;
 mod garment;
-mod kiosk;
 mod imaging;
 mod imaging_flow;
 mod imaging_transition;
+mod kiosk;
 mod kiosk_devices;
 mod kiosk_gestures;
 mod sensors;
