@@ -73,3 +73,50 @@ fn holt_filter_allocates_nothing() {
     });
     assert_eq!(n, 0);
 }
+
+#[test]
+fn transfer_step_allocates_nothing_after_warm_up() {
+    use fitmirror::skeleton::filter::{HoltFilter, HoltParams};
+    use fitmirror::transfer::synthetic::{Gesture, SyntheticDb, track};
+    use fitmirror::transfer::{Engine, FeatureMode, SearchMethod, TransferParams};
+    let db = SyntheticDb::standard(2000, 4);
+    let shopper = track(&Gesture::turn(), 1.3, 1.0, 60, 1.05);
+    for mode in [FeatureMode::Pose, FeatureMode::Motion] {
+        for search in [SearchMethod::Exact, SearchMethod::Kdtree] {
+            for lookahead_frames in [0, 10] {
+                let p = TransferParams {
+                    mode,
+                    search,
+                    lookahead_frames,
+                    ..Default::default()
+                };
+                let mut filter = HoltFilter::new(HoltParams::default());
+                let mut engine = Engine::new(db.view(), &p, None).unwrap();
+                // Warm-up: fill the look-ahead and motion windows.
+                for s in &shopper[..20] {
+                    let mut s = *s;
+                    filter.apply(&mut s);
+                    engine.push(db.view(), &s);
+                }
+                let (decided, n) = count_allocs(|| {
+                    let mut decided = 0;
+                    for s in &shopper[20..] {
+                        let mut s = *s;
+                        filter.apply(&mut s);
+                        decided += engine.push(db.view(), &s).is_some() as usize;
+                        decided += (!engine.candidates().is_empty()) as usize;
+                    }
+                    engine.flush(db.view(), &mut |_| decided += 1);
+                    engine.reset();
+                    filter.reset();
+                    decided
+                });
+                assert!(decided > 40);
+                assert_eq!(
+                    n, 0,
+                    "{mode:?} {search:?} M={lookahead_frames}: {n} allocations"
+                );
+            }
+        }
+    }
+}

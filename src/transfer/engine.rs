@@ -32,7 +32,8 @@
 use super::DbView;
 use super::dp::{WindowDp, is_continuation};
 use super::features::{
-    MOTION_DIM, MOTION_FRAMES, POSE_DIM, db_motion_vector, median_torso_mm, pose_vector, torso_mm,
+    MOTION_DIM, MOTION_FRAMES, MotionHistory, POSE_DIM, db_motion_vector, median_torso_mm,
+    pose_vector, torso_mm,
 };
 use super::kdtree::{KdError, KdSearcher, axes_needed, fit_pca};
 use super::params::{FeatureMode, SearchMethod, TransferParams};
@@ -95,7 +96,6 @@ const TORSO_RATIO_LIMITS: (f32, f32) = (0.5, 2.0);
 pub struct Engine {
     params: TransferParams,
     frames: usize,
-    motion_weights: Vec<f32>,
     kernels: Kernels,
     search: Search,
     model_torso_mm: f32,
@@ -110,6 +110,16 @@ pub struct Engine {
     trans: Vec<f32>,
     motion_prev: Vec<f32>,
     motion_cur: Vec<f32>,
+    /// The query's motion window (the centre of the transition distances).
+    history: MotionHistory,
+    centre: Vec<f32>,
+    sqrt_motion_weights: Vec<f32>,
+    /// Centred, weighted motion vectors of the previous and newest sets.
+    centred_prev: Vec<f32>,
+    centred_cur: Vec<f32>,
+    norm_prev: Vec<f32>,
+    norm_cur: Vec<f32>,
+    dot_row: Vec<f32>,
     dp: WindowDp,
     path: Vec<u16>,
     counts: Vec<usize>,
@@ -226,7 +236,6 @@ impl Engine {
         Ok(Engine {
             params: params.clone(),
             frames: n,
-            motion_weights,
             kernels: Kernels::new(level),
             search,
             model_torso_mm: median_torso_mm(&db).unwrap_or(0.0),
@@ -242,6 +251,14 @@ impl Engine {
             trans: vec![0.0; ring * cap * cap],
             motion_prev: vec![0.0; motion_len],
             motion_cur: vec![0.0; motion_len],
+            history: MotionHistory::default(),
+            centre: vec![0.0; MOTION_DIM],
+            sqrt_motion_weights: motion_weights.iter().map(|w| w.sqrt()).collect(),
+            centred_prev: vec![0.0; motion_len],
+            centred_cur: vec![0.0; motion_len],
+            norm_prev: vec![0.0; cap],
+            norm_cur: vec![0.0; cap],
+            dot_row: vec![0.0; cap],
             dp: WindowDp::new(cap, params.lookahead_frames + 1),
             path: vec![0; params.lookahead_frames + 1],
             counts: vec![0; params.lookahead_frames + 1],
@@ -301,6 +318,7 @@ impl Engine {
         self.provisional = None;
         self.shopper_torso_mm = None;
         self.have_raw = false;
+        self.history.reset();
         match &mut self.search {
             Search::Exact(s) => s.reset(),
             Search::Kd(s) => s.reset(),
@@ -343,6 +361,7 @@ impl Engine {
         for (q, r) in self.query.iter_mut().zip(&raw) {
             *q = r * scale;
         }
+        self.history.push(&self.query);
     }
 
     /// Pushes the next shopper skeleton (filtered upstream). Returns the
@@ -411,6 +430,46 @@ impl Engine {
         }
     }
 
+    /// Motion-mode transition distances between the previous and the newest
+    /// candidate set: `|u_a - u_b|^2 = |u_a|^2 + |u_b|^2 - 2 u_a . u_b` with
+    /// `u = sqrt(w) * (motion vector - query motion vector)`. Centring on the
+    /// query keeps the vectors short (every candidate is near the query), so
+    /// the expansion loses little to cancellation, and the N x N products
+    /// run as blocked dot products (one FMA per element instead of a
+    /// subtract, a multiply and an FMA).
+    fn centre_motion_sets(&mut self, na: usize, nb: usize) {
+        self.history.motion_vector(&mut self.centre);
+        let centre_set =
+            |raw: &[f32], out: &mut [f32], norms: &mut [f32], n: usize, sw: &[f32], c: &[f32]| {
+                for k in 0..n {
+                    let r = &raw[k * MOTION_DIM..(k + 1) * MOTION_DIM];
+                    let o = &mut out[k * MOTION_DIM..(k + 1) * MOTION_DIM];
+                    let mut acc = 0f32;
+                    for (((o, &x), &w), &m) in o.iter_mut().zip(r).zip(sw).zip(c) {
+                        *o = (x - m) * w;
+                        acc += *o * *o;
+                    }
+                    norms[k] = acc;
+                }
+            };
+        centre_set(
+            &self.motion_prev,
+            &mut self.centred_prev,
+            &mut self.norm_prev,
+            na,
+            &self.sqrt_motion_weights,
+            &self.centre,
+        );
+        centre_set(
+            &self.motion_cur,
+            &mut self.centred_cur,
+            &mut self.norm_cur,
+            nb,
+            &self.sqrt_motion_weights,
+            &self.centre,
+        );
+    }
+
     fn compute_transitions(&mut self, db: &DbView<'_>, t: u64) {
         let (ps, cs) = (self.slot(t - 1), self.slot(t));
         let cap = self.cap;
@@ -418,24 +477,29 @@ impl Engine {
         let max_skip = self.params.max_skip_frames;
         let (na, nb) = (self.sets[ps].len(), self.sets[cs].len());
         let base = cs * cap * cap;
+        let motion = self.params.mode == FeatureMode::Motion;
+        if motion {
+            self.centre_motion_sets(na, nb);
+        }
         for a in 0..na {
             let fa = self.sets[ps].frames[a] as usize;
+            if motion {
+                self.kernels.dots(
+                    &self.centred_prev[a * MOTION_DIM..(a + 1) * MOTION_DIM],
+                    &self.centred_cur[..nb * MOTION_DIM],
+                    &mut self.dot_row[..nb],
+                );
+            }
             for b in 0..nb {
                 let fb = self.sets[cs].frames[b] as usize;
                 let s = if is_continuation(db, fa, fb, max_skip) {
                     0.0
+                } else if motion {
+                    (self.norm_prev[a] + self.norm_cur[b] - 2.0 * self.dot_row[b])
+                        .max(0.0)
+                        .sqrt()
                 } else {
-                    match self.params.mode {
-                        FeatureMode::Pose => 1.0,
-                        FeatureMode::Motion => self
-                            .kernels
-                            .weighted_sq_dist(
-                                &self.motion_prev[a * MOTION_DIM..(a + 1) * MOTION_DIM],
-                                &self.motion_cur[b * MOTION_DIM..(b + 1) * MOTION_DIM],
-                                &self.motion_weights,
-                            )
-                            .sqrt(),
-                    }
+                    1.0
                 };
                 self.trans[base + a * cap + b] = lambda * s;
             }

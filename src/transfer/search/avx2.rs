@@ -71,3 +71,98 @@ pub unsafe fn scan(q: &[f32], w: &[f32], rows: &[f32], out: &mut [f32]) {
         *o = unsafe { weighted_sq_dist(q, row, w) };
     }
 }
+
+/// Horizontal sum of eight lanes.
+#[inline]
+#[target_feature(enable = "avx2,fma")]
+fn hsum256(v: __m256) -> f32 {
+    let v4 = _mm_add_ps(_mm256_castps256_ps128(v), _mm256_extractf128_ps::<1>(v));
+    let sh = _mm_movehdup_ps(v4);
+    let s = _mm_add_ps(v4, sh);
+    let hi = _mm_movehl_ps(sh, s);
+    _mm_cvtss_f32(_mm_add_ss(s, hi))
+}
+
+/// Dot product over the common length.
+///
+/// # Safety
+/// The CPU must support AVX2 and FMA.
+#[inline]
+#[target_feature(enable = "avx2,fma")]
+pub unsafe fn dot(a: &[f32], b: &[f32]) -> f32 {
+    let n = a.len().min(b.len());
+    let mut acc = _mm256_setzero_ps();
+    let mut i = 0;
+    while i + 8 <= n {
+        // SAFETY: i + 8 <= n, and both slices hold at least n values.
+        let (va, vb) = unsafe {
+            (
+                _mm256_loadu_ps(a.as_ptr().add(i)),
+                _mm256_loadu_ps(b.as_ptr().add(i)),
+            )
+        };
+        acc = _mm256_fmadd_ps(va, vb, acc);
+        i += 8;
+    }
+    let mut r = hsum256(acc);
+    while i < n {
+        r += a[i] * b[i];
+        i += 1;
+    }
+    r
+}
+
+/// Dot products of `a` with each row, four rows per pass so that each load
+/// of `a` serves four products.
+///
+/// # Safety
+/// The CPU must support AVX2 and FMA.
+#[target_feature(enable = "avx2,fma")]
+pub unsafe fn dots(a: &[f32], rows: &[f32], out: &mut [f32]) {
+    let dim = a.len();
+    if dim == 0 {
+        out.iter_mut().for_each(|o| *o = 0.0);
+        return;
+    }
+    let count = out.len().min(rows.len() / dim);
+    let mut r = 0;
+    while r + 4 <= count {
+        let base = &rows[r * dim..(r + 4) * dim];
+        let (r0, rest) = base.split_at(dim);
+        let (r1, rest) = rest.split_at(dim);
+        let (r2, r3) = rest.split_at(dim);
+        let (mut a0, mut a1, mut a2, mut a3) = (
+            _mm256_setzero_ps(),
+            _mm256_setzero_ps(),
+            _mm256_setzero_ps(),
+            _mm256_setzero_ps(),
+        );
+        let mut i = 0;
+        while i + 8 <= dim {
+            // SAFETY: i + 8 <= dim; `a` and the four rows hold dim values each.
+            unsafe {
+                let va = _mm256_loadu_ps(a.as_ptr().add(i));
+                a0 = _mm256_fmadd_ps(va, _mm256_loadu_ps(r0.as_ptr().add(i)), a0);
+                a1 = _mm256_fmadd_ps(va, _mm256_loadu_ps(r1.as_ptr().add(i)), a1);
+                a2 = _mm256_fmadd_ps(va, _mm256_loadu_ps(r2.as_ptr().add(i)), a2);
+                a3 = _mm256_fmadd_ps(va, _mm256_loadu_ps(r3.as_ptr().add(i)), a3);
+            }
+            i += 8;
+        }
+        let mut s = [hsum256(a0), hsum256(a1), hsum256(a2), hsum256(a3)];
+        while i < dim {
+            s[0] += a[i] * r0[i];
+            s[1] += a[i] * r1[i];
+            s[2] += a[i] * r2[i];
+            s[3] += a[i] * r3[i];
+            i += 1;
+        }
+        out[r..r + 4].copy_from_slice(&s);
+        r += 4;
+    }
+    while r < count {
+        // SAFETY: this function's own contract (AVX2 and FMA present).
+        out[r] = unsafe { dot(a, &rows[r * dim..(r + 1) * dim]) };
+        r += 1;
+    }
+}

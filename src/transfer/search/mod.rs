@@ -132,6 +132,39 @@ impl Kernels {
     }
 }
 
+impl Kernels {
+    /// Dot product over the common length.
+    #[inline]
+    pub fn dot(&self, a: &[f32], b: &[f32]) -> f32 {
+        match self.level {
+            SimdLevel::Scalar => scalar::dot(a, b),
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: `Kernels::new` only stores levels the CPU supports.
+            SimdLevel::Sse41 => unsafe { sse41::dot(a, b) },
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: `Kernels::new` only stores levels the CPU supports.
+            SimdLevel::Avx2 => unsafe { avx2::dot(a, b) },
+            #[cfg(not(target_arch = "x86_64"))]
+            _ => scalar::dot(a, b),
+        }
+    }
+
+    /// Dot product of `a` with each `a.len()`-value row of `rows`, into `out`.
+    pub fn dots(&self, a: &[f32], rows: &[f32], out: &mut [f32]) {
+        match self.level {
+            SimdLevel::Scalar => scalar::dots(a, rows, out),
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: `Kernels::new` only stores levels the CPU supports.
+            SimdLevel::Sse41 => unsafe { sse41::dots(a, rows, out) },
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: `Kernels::new` only stores levels the CPU supports.
+            SimdLevel::Avx2 => unsafe { avx2::dots(a, rows, out) },
+            #[cfg(not(target_arch = "x86_64"))]
+            _ => scalar::dots(a, rows, out),
+        }
+    }
+}
+
 /// Bounded selection of the `k` smallest `(distance, frame)` pairs, ordered
 /// by distance then frame index (the deterministic tie-break). A max-heap
 /// in a buffer allocated once; `offer` is O(1) for a rejected item.
@@ -467,6 +500,36 @@ mod tests {
                     assert!(
                         (r - v).abs() <= 1e-5 * r.abs().max(1.0),
                         "{level:?} len {len}: {r} vs {v}"
+                    );
+                }
+            }
+            for len in [0, 1, 5, 8, 13, 60, 660] {
+                let r = scalar::dot(&a[..len], &b[1..1 + len]);
+                let v = k.dot(&a[..len], &b[1..1 + len]);
+                // Stated epsilon: 1e-5 of the sum of |products| (cancellation).
+                let mag: f32 = a[..len]
+                    .iter()
+                    .zip(&b[1..1 + len])
+                    .map(|(x, y)| (x * y).abs())
+                    .sum();
+                assert!((r - v).abs() <= 1e-5 * mag.max(1.0), "{level:?} dot {len}");
+            }
+            for rows_n in [0, 1, 3, 4, 5, 9] {
+                let dim = 61;
+                let rows = &b[3..3 + dim * rows_n];
+                let mut o1 = [0f32; 9];
+                let mut o2 = [0f32; 9];
+                scalar::dots(&a[..dim], rows, &mut o1[..rows_n]);
+                k.dots(&a[..dim], rows, &mut o2[..rows_n]);
+                for (i, (r, v)) in o1.iter().zip(&o2).enumerate().take(rows_n) {
+                    let mag: f32 = a[..dim]
+                        .iter()
+                        .zip(&rows[i * dim..])
+                        .map(|(x, y)| (x * y).abs())
+                        .sum();
+                    assert!(
+                        (r - v).abs() <= 1e-5 * mag.max(1.0),
+                        "{level:?} dots {rows_n}"
                     );
                 }
             }
