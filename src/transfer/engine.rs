@@ -19,7 +19,15 @@
 //!   current best label (the committed label when `M = 0`, else the last
 //!   window's optimum) are added to the newest candidate set with their
 //!   exact distances, so a run does not break only because its next frame
-//!   fell just outside the top N.
+//!   fell just outside the top N. Only successors whose D is at most
+//!   `continuation_max_ratio` (1.25) times the worst searched candidate's
+//!   are added: in motion mode a jump costs `lambda` times a motion
+//!   distance in mm, so an uncapped continuation keeps a run alive however
+//!   far it drifts from the shopper. Measured on three noisy synthetic
+//!   shoppers whose motion is not in a 2,500-frame database (motion mode,
+//!   exact, N = 75; `tests/it/transfer.rs`, `continuation_sweep`): 3.33
+//!   jumps per 100 frames and mean D 855 mm without, 2.50 and 896 mm at the
+//!   1.25 cap, 0.83 and 999 mm at 2, 0 and 1440 mm uncapped.
 //!
 //! The engine never holds a borrow of the database: every call takes a
 //! [`DbView`], so the owner can keep a memory-mapped file beside it. The
@@ -387,6 +395,11 @@ impl Engine {
         if self.params.continuation_candidates
             && let Some(p) = self.provisional
         {
+            let ratio = self.params.continuation_max_ratio;
+            let limit_sq = match set.sq_dist.last() {
+                Some(&worst) if ratio.is_finite() => worst * ratio * ratio,
+                _ => f32::INFINITY,
+            };
             {
                 for step in 0..=self.params.max_skip_frames {
                     let j = p as usize + step as usize;
@@ -400,7 +413,9 @@ impl Engine {
                             Search::Exact(s) => s.sq_distance(j),
                             Search::Kd(s) => s.sq_distance(&db, j),
                         };
-                        set.push(j as u32, d);
+                        if d <= limit_sq {
+                            set.push(j as u32, d);
+                        }
                     }
                 }
             }

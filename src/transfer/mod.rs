@@ -1,6 +1,14 @@
 //! The garment transfer engine (the paper's Section 4): pose and motion
 //! features, candidate search and the windowed dynamic programme that picks
 //! one database frame per shopper frame.
+//!
+//! Entry point: [`Engine`] (owns parameters, searcher, DP scratch and rings;
+//! allocates in `new` only) with [`TransferParams`]. Modules, bottom up:
+//! [`features`] (pose and motion vectors), [`search`] (exact SIMD scan and
+//! its per-ISA kernels), [`kdtree`] (kiddo over a PCA projection), [`dp`]
+//! (the window DP), [`engine`], and [`synthetic`] (procedural motion for
+//! tests and benches). The engine never borrows the database: each call
+//! takes a [`DbView`].
 
 pub mod dp;
 pub mod engine;

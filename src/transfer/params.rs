@@ -141,6 +141,11 @@ pub struct TransferParams {
     /// Add the successors (+0 .. +max_skip_frames in its clip) of the
     /// previous frame's current best label to every candidate set (true).
     pub continuation_candidates: bool,
+    /// A continuation candidate is added only when its distance D is at most
+    /// this many times the worst searched candidate's (1.25): it rescues a
+    /// run whose next frame just missed the top N, and does not keep a run
+    /// alive that has drifted far from the shopper. `inf` disables the cap.
+    pub continuation_max_ratio: f32,
 }
 
 impl Default for TransferParams {
@@ -159,6 +164,7 @@ impl Default for TransferParams {
             exclude_dead_ends: false,
             dead_end_frames: 10,
             continuation_candidates: true,
+            continuation_max_ratio: 1.25,
         }
     }
 }
@@ -199,6 +205,9 @@ impl TransferParams {
         }
         if self.joint_weights.0.iter().all(|w| *w == 0.0) {
             return Err("joint_weights must not all be zero");
+        }
+        if self.continuation_max_ratio.is_nan() || self.continuation_max_ratio < 1.0 {
+            return Err("continuation_max_ratio must be >= 1");
         }
         if self.dead_end_frames > 1000 {
             return Err("dead_end_frames must be within 0..=1000");

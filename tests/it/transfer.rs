@@ -577,34 +577,62 @@ fn body_size_normalisation_matches_a_taller_shopper() {
     assert!(with < 0.2 * without, "{with} vs {without}");
 }
 
-/// Jumps per 100 frames on noisy replays, with and without continuation
-/// candidates (exact, motion mode, small N so the top-N is tight).
-fn jump_rate(continuation: bool, n: usize) -> f32 {
+/// Jumps per 100 frames for noisy shoppers whose motion is not in the
+/// database (exact search, motion mode), with and without continuation
+/// candidates.
+fn jump_rate(continuation: bool, n: usize, ratio: f32) -> (f32, f32) {
     let sdb = SyntheticDb::standard(2500, 5);
     let db = sdb.view();
     let p = TransferParams {
         candidates: n,
         continuation_candidates: continuation,
+        continuation_max_ratio: ratio,
         ..Default::default()
     };
     let mut e = Engine::new(db, &p, None).unwrap();
-    let (mut jumps, mut frames) = (0usize, 0usize);
-    for c in (0..sdb.clips.len()).step_by(4) {
-        let q = sdb.replay(c, 0.03, c as u64);
+    let (mut jumps, mut frames, mut d_sum) = (0usize, 0usize, 0f32);
+    for seed in 0..3 {
+        let mut rng = Rng(100 + seed);
+        let g = Gesture::random(&mut rng);
+        let q: Vec<Skeleton> = track(&g, 1.0, 0.0, 120, 1.0)
+            .iter()
+            .map(|s| jitter(s, 0.02, &mut rng))
+            .collect();
         let ds = run(&mut e, db, &q);
         jumps += ds.iter().skip(1).filter(|d| d.new_run).count();
+        d_sum += ds.iter().map(|d| d.d_mm).sum::<f32>();
         frames += ds.len();
     }
-    100.0 * jumps as f32 / frames as f32
+    (100.0 * jumps as f32 / frames as f32, d_sum / frames as f32)
 }
 
 #[test]
-fn continuation_candidates_do_not_add_jumps() {
-    for n in [10, 40] {
-        let (with, without) = (jump_rate(true, n), jump_rate(false, n));
+fn continuation_candidates_rescue_runs_at_little_cost_in_distance() {
+    let (without, d_without) = jump_rate(false, 20, 1.0);
+    let (with, d_with) = jump_rate(true, 20, 1.25);
+    eprintln!(
+        "N=20: {with:.2} jumps/100 frames (mean D {d_with:.0} mm) with, {without:.2} ({d_without:.0} mm) without"
+    );
+    assert!(with < without, "{with} >= {without}");
+    assert!(d_with <= 1.15 * d_without, "{d_with} vs {d_without}");
+}
+
+/// The full sweep behind the default `continuation_max_ratio` (slow; run
+/// with `cargo test --test tests continuation_sweep -- --ignored --nocapture`).
+#[test]
+#[ignore]
+fn continuation_sweep() {
+    for n in [5, 20, 75] {
+        let (without, d_without) = jump_rate(false, n, 1.0);
         eprintln!(
-            "jumps per 100 frames, N={n}: {with:.2} with continuation candidates, {without:.2} without"
+            "N={n}: without continuation candidates: {without:.2} jumps per 100 frames, mean D {d_without:.0} mm"
         );
-        assert!(with <= without, "N={n}: {with} > {without}");
+        for ratio in [1.0, 1.25, 1.5, 2.0, f32::INFINITY] {
+            let (with, d_with) = jump_rate(true, n, ratio);
+            eprintln!(
+                "N={n}: with, max ratio {ratio}: {with:.2} jumps per 100 frames, mean D {d_with:.0} mm"
+            );
+            assert!(with <= without, "N={n} ratio {ratio}: {with} > {without}");
+        }
     }
 }

@@ -16,7 +16,10 @@
 //!
 //! Top-N selection is [`TopK`], a bounded max-heap with ties broken by the
 //! lower frame index. Everything allocates in `new`; `push_query`,
-//! `top_n` and `sq_distance` allocate nothing.
+//! `top_n` and `sq_distance` allocate nothing and never panic on odd
+//! lengths (kernels work on the common length of their inputs). A
+//! [`Kernels`] value never holds a level the CPU lacks: that is the whole
+//! safety argument of the SIMD calls.
 
 #[cfg(target_arch = "x86_64")]
 mod avx2;
@@ -284,7 +287,8 @@ impl CandidateSet {
 }
 
 /// Marks the frames a search may return: all of them, or all but each
-/// clip's last `dead_end_frames` when dead ends are excluded.
+/// clip's last `dead_end_frames` when dead ends are excluded (all of them
+/// again if that would exclude every frame).
 pub fn eligible_frames(
     db: &DbView<'_>,
     exclude_dead_ends: bool,
@@ -300,6 +304,11 @@ pub fn eligible_frames(
                 j + 1 == n || db.clip[j + 1] != db.clip[j] || db.index_in_clip[j + 1] == 0;
             to_end = if is_last { 0 } else { to_end + 1 };
             ok[j] = to_end >= dead_end_frames;
+        }
+        // Clips all shorter than the dead-end span: exclusion would leave
+        // nothing to show, so it is dropped.
+        if !ok.contains(&true) {
+            ok.fill(true);
         }
     }
     ok
