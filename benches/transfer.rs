@@ -4,10 +4,17 @@
 //! 100k database frames of synthetic skeleton motion.
 //!
 //! Run: `cargo bench --bench transfer` (filters: `-- search/`, `-- step/`).
+//!
+//! Times are the benchmark thread's CPU time (`CLOCK_THREAD_CPUTIME_ID`
+//! through the `cpu-time` crate), not wall time: the build machine is
+//! shared, and "per frame on one core" is CPU time by definition; wall time
+//! under load only measures the neighbours.
 
 use std::hint::black_box;
 use std::time::Duration;
 
+use cpu_time::ThreadTime;
+use criterion::measurement::{Measurement, ValueFormatter, WallTime};
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use fitmirror::skeleton::Skeleton;
 use fitmirror::transfer::dp::WindowDp;
@@ -19,6 +26,36 @@ use fitmirror::transfer::{
 };
 
 const SIZES: [usize; 3] = [5_000, 20_000, 100_000];
+
+/// Criterion measurement of the calling thread's CPU time.
+struct ThreadCpu;
+
+static WALL: WallTime = WallTime;
+
+impl Measurement for ThreadCpu {
+    type Intermediate = ThreadTime;
+    type Value = Duration;
+    fn start(&self) -> ThreadTime {
+        ThreadTime::now()
+    }
+    fn end(&self, i: ThreadTime) -> Duration {
+        i.elapsed()
+    }
+    fn add(&self, a: &Duration, b: &Duration) -> Duration {
+        *a + *b
+    }
+    fn zero(&self) -> Duration {
+        Duration::ZERO
+    }
+    fn to_f64(&self, v: &Duration) -> f64 {
+        v.as_nanos() as f64
+    }
+    fn formatter(&self) -> &dyn ValueFormatter {
+        WALL.formatter()
+    }
+}
+
+type C = Criterion<ThreadCpu>;
 
 fn shopper(frames: usize) -> Vec<Skeleton> {
     let mut rng = Rng(42);
@@ -40,7 +77,7 @@ fn queries(track: &[Skeleton]) -> Vec<[f32; POSE_DIM]> {
         .collect()
 }
 
-fn search(c: &mut Criterion) {
+fn search(c: &mut C) {
     let qs = queries(&shopper(300));
     let w = TransferParams::default().joint_weights.per_dim();
     let mut g = c.benchmark_group("search");
@@ -80,7 +117,7 @@ fn search(c: &mut Criterion) {
     g.finish();
 }
 
-fn simd_levels(c: &mut Criterion) {
+fn simd_levels(c: &mut C) {
     let qs = queries(&shopper(300));
     let w = TransferParams::default().joint_weights.per_dim();
     let sdb = SyntheticDb::standard(20_000, 7);
@@ -110,7 +147,7 @@ fn simd_levels(c: &mut Criterion) {
     g.finish();
 }
 
-fn dp(c: &mut Criterion) {
+fn dp(c: &mut C) {
     let (cap, frames) = (80, 11);
     let mut rng = Rng(3);
     let d: Vec<f32> = (0..cap * frames).map(|_| rng.range(0.0, 300.0)).collect();
@@ -134,7 +171,7 @@ fn dp(c: &mut Criterion) {
                 black_box(&counts),
                 |k, j| d[k * cap + j],
                 |j| tr[j],
-                |k, a, j| tr[(k * cap + a) * cap + j],
+                |k, a| &tr[(k * cap + a) * cap..(k * cap + a + 1) * cap],
                 &mut path,
             )
         })
@@ -142,7 +179,7 @@ fn dp(c: &mut Criterion) {
     g.finish();
 }
 
-fn step(c: &mut Criterion) {
+fn step(c: &mut C) {
     let tr = shopper(600);
     let mut g = c.benchmark_group("step");
     g.sample_size(10)
@@ -181,7 +218,7 @@ fn step(c: &mut Criterion) {
 
 criterion_group! {
     name = benches;
-    config = Criterion::default();
+    config = Criterion::default().with_measurement(ThreadCpu);
     targets = search, simd_levels, dp, step
 }
 criterion_main!(benches);

@@ -54,16 +54,18 @@ impl WindowDp {
 
     /// Minimises the window's cost. `counts[k]` is the number of candidates
     /// of window frame `k` (every count at least 1, at most
-    /// `max_candidates`; at most `max_frames` frames). Writes the optimal
-    /// candidate position per frame into `path` and returns the optimal
-    /// cost; returns `None` (and leaves `path` alone) for an empty window or
-    /// an empty candidate set.
-    pub fn solve(
+    /// `max_candidates`; at most `max_frames` frames). `trans_row(k, a)` is
+    /// the row of transition costs from candidate `a` of frame `k - 1` to
+    /// every candidate of frame `k` (at least `counts[k]` values). Writes
+    /// the optimal candidate position per frame into `path` and returns the
+    /// optimal cost; returns `None` (and leaves `path` alone) for an empty
+    /// window, an empty candidate set or a short row.
+    pub fn solve<'t>(
         &mut self,
         counts: &[usize],
         d: impl Fn(usize, usize) -> f32,
         start: impl Fn(usize) -> f32,
-        trans: impl Fn(usize, usize, usize) -> f32,
+        trans_row: impl Fn(usize, usize) -> &'t [f32],
         path: &mut [u16],
     ) -> Option<f32> {
         let frames = counts.len();
@@ -80,18 +82,27 @@ impl WindowDp {
         }
         for k in 1..frames {
             let (na, nb) = (counts[k - 1], counts[k]);
-            for b in 0..nb {
-                let mut best = f32::INFINITY;
-                let mut arg = 0u16;
-                for a in 0..na {
-                    let c = self.cost[a] + trans(k, a, b);
-                    if c < best {
-                        best = c;
-                        arg = a as u16;
+            let next = &mut self.next[..nb];
+            let back = &mut self.back[k * cap..k * cap + nb];
+            next.fill(f32::INFINITY);
+            back.fill(0);
+            // Rows in ascending `a` with a strict `<`: ties keep the lowest a.
+            for a in 0..na {
+                let ca = self.cost[a];
+                let row = trans_row(k, a);
+                if row.len() < nb {
+                    return None;
+                }
+                for ((n, bk), &t) in next.iter_mut().zip(back.iter_mut()).zip(&row[..nb]) {
+                    let c = ca + t;
+                    if c < *n {
+                        *n = c;
+                        *bk = a as u16;
                     }
                 }
-                self.next[b] = best + d(k, b);
-                self.back[k * cap + b] = arg;
+            }
+            for (b, n) in next.iter_mut().enumerate() {
+                *n += d(k, b);
             }
             std::mem::swap(&mut self.cost, &mut self.next);
         }
@@ -147,18 +158,16 @@ mod tests {
         start: &[f32],
         tr: &[Vec<f32>],
         cap: usize,
-    ) -> (f32, Vec<u16>) {
+    ) -> f32 {
         let frames = counts.len();
         let mut labels = vec![0usize; frames];
-        let mut best = (f32::INFINITY, Vec::new());
+        let mut best = f32::INFINITY;
         loop {
             let mut c = d[0][labels[0]] + start[labels[0]];
             for k in 1..frames {
                 c += tr[k][labels[k - 1] * cap + labels[k]] + d[k][labels[k]];
             }
-            if c < best.0 {
-                best = (c, labels.iter().map(|&l| l as u16).collect());
-            }
+            best = best.min(c);
             let mut k = frames;
             loop {
                 if k == 0 {
@@ -211,11 +220,11 @@ mod tests {
                     &counts,
                     |k, b| d[k][b],
                     |b| start[b],
-                    |k, a, b| tr[k][a * cap + b],
+                    |k, a| &tr[k][a * cap..(a + 1) * cap],
                     &mut path,
                 )
                 .unwrap();
-            let (want, want_path) = exhaustive(&counts, &d, &start, &tr, cap);
+            let want = exhaustive(&counts, &d, &start, &tr, cap);
             assert_eq!(got, want, "instance {instance}");
             // The returned path must achieve the returned cost.
             let mut c = d[0][path[0] as usize] + start[path[0] as usize];
@@ -232,7 +241,6 @@ mod tests {
                     .zip(&counts)
                     .all(|(&p, &n)| (p as usize) < n)
             );
-            let _ = want_path;
         }
     }
 
@@ -241,19 +249,31 @@ mod tests {
         let mut dp = WindowDp::new(3, 2);
         let mut path = [0u16; 3];
         assert!(
-            dp.solve(&[], |_, _| 0.0, |_| 0.0, |_, _, _| 0.0, &mut path)
+            dp.solve(&[], |_, _| 0.0, |_| 0.0, |_, _| &[0.0; 4][..], &mut path)
                 .is_none()
         );
         assert!(
-            dp.solve(&[1, 0], |_, _| 0.0, |_| 0.0, |_, _, _| 0.0, &mut path)
-                .is_none()
+            dp.solve(
+                &[1, 0],
+                |_, _| 0.0,
+                |_| 0.0,
+                |_, _| &[0.0; 4][..],
+                &mut path
+            )
+            .is_none()
         );
         assert!(
-            dp.solve(&[1, 1, 1], |_, _| 0.0, |_| 0.0, |_, _, _| 0.0, &mut path)
-                .is_none()
+            dp.solve(
+                &[1, 1, 1],
+                |_, _| 0.0,
+                |_| 0.0,
+                |_, _| &[0.0; 4][..],
+                &mut path
+            )
+            .is_none()
         );
         assert!(
-            dp.solve(&[4], |_, _| 0.0, |_| 0.0, |_, _, _| 0.0, &mut path)
+            dp.solve(&[4], |_, _| 0.0, |_| 0.0, |_, _| &[0.0; 4][..], &mut path)
                 .is_none()
         );
     }

@@ -40,7 +40,7 @@
 use super::DbView;
 use super::dp::{WindowDp, is_continuation};
 use super::features::{
-    MOTION_DIM, MOTION_FRAMES, MotionHistory, POSE_DIM, db_motion_vector, median_torso_mm,
+    MOTION_DIM, MOTION_FRAMES, MotionHistory, POSE_DIM, median_torso_mm, motion_source_frame,
     pose_vector, torso_mm,
 };
 use super::kdtree::{KdError, KdSearcher, axes_needed, fit_pca};
@@ -116,8 +116,6 @@ pub struct Engine {
     sets: Vec<CandidateSet>,
     /// Transition costs into set `k` (from set `k - 1`), `cap x cap` per slot.
     trans: Vec<f32>,
-    motion_prev: Vec<f32>,
-    motion_cur: Vec<f32>,
     /// The query's motion window (the centre of the transition distances).
     history: MotionHistory,
     centre: Vec<f32>,
@@ -257,8 +255,6 @@ impl Engine {
                 .map(|_| CandidateSet::with_capacity(cap))
                 .collect(),
             trans: vec![0.0; ring * cap * cap],
-            motion_prev: vec![0.0; motion_len],
-            motion_cur: vec![0.0; motion_len],
             history: MotionHistory::default(),
             centre: vec![0.0; MOTION_DIM],
             sqrt_motion_weights: motion_weights.iter().map(|w| w.sqrt()).collect(),
@@ -266,7 +262,7 @@ impl Engine {
             centred_cur: vec![0.0; motion_len],
             norm_prev: vec![0.0; cap],
             norm_cur: vec![0.0; cap],
-            dot_row: vec![0.0; cap],
+            dot_row: vec![0.0; 2 * cap],
             dp: WindowDp::new(cap, params.lookahead_frames + 1),
             path: vec![0; params.lookahead_frames + 1],
             counts: vec![0; params.lookahead_frames + 1],
@@ -421,16 +417,6 @@ impl Engine {
             }
         }
         self.sets[slot] = set;
-        if self.params.mode == FeatureMode::Motion {
-            std::mem::swap(&mut self.motion_prev, &mut self.motion_cur);
-            for (b, &j) in self.sets[slot].frames.iter().enumerate() {
-                db_motion_vector(
-                    &db,
-                    j as usize,
-                    &mut self.motion_cur[b * MOTION_DIM..(b + 1) * MOTION_DIM],
-                );
-            }
-        }
         if t > 0 {
             self.compute_transitions(&db, t);
         }
@@ -452,36 +438,41 @@ impl Engine {
     /// the expansion loses little to cancellation, and the N x N products
     /// run as blocked dot products (one FMA per element instead of a
     /// subtract, a multiply and an FMA).
-    fn centre_motion_sets(&mut self, na: usize, nb: usize) {
+    fn centre_motion_sets(&mut self, db: &DbView<'_>, na: usize, nb: usize) {
         self.history.motion_vector(&mut self.centre);
-        let centre_set =
-            |raw: &[f32], out: &mut [f32], norms: &mut [f32], n: usize, sw: &[f32], c: &[f32]| {
-                for k in 0..n {
-                    let r = &raw[k * MOTION_DIM..(k + 1) * MOTION_DIM];
-                    let o = &mut out[k * MOTION_DIM..(k + 1) * MOTION_DIM];
-                    let mut acc = 0f32;
-                    for (((o, &x), &w), &m) in o.iter_mut().zip(r).zip(sw).zip(c) {
+        let (ps, cs) = (self.slot(self.t - 1), self.slot(self.t));
+        let sw = &self.sqrt_motion_weights;
+        let centre = &self.centre;
+        let centre_set = |frames: &[u32], out: &mut [f32], norms: &mut [f32], n: usize| {
+            for (c, &j) in frames.iter().take(n).enumerate() {
+                let j = j as usize;
+                let idx = db.index_in_clip[j];
+                let mut acc = 0f32;
+                for k in 0..MOTION_FRAMES {
+                    let src = db.pose_of(motion_source_frame(j, idx, k));
+                    let at = c * MOTION_DIM + k * POSE_DIM;
+                    let o = &mut out[at..at + POSE_DIM];
+                    let m = &centre[k * POSE_DIM..(k + 1) * POSE_DIM];
+                    let w = &sw[k * POSE_DIM..(k + 1) * POSE_DIM];
+                    for (((o, &x), &w), &m) in o.iter_mut().zip(src).zip(w).zip(m) {
                         *o = (x - m) * w;
                         acc += *o * *o;
                     }
-                    norms[k] = acc;
                 }
-            };
+                norms[c] = acc;
+            }
+        };
         centre_set(
-            &self.motion_prev,
+            &self.sets[ps].frames,
             &mut self.centred_prev,
             &mut self.norm_prev,
             na,
-            &self.sqrt_motion_weights,
-            &self.centre,
         );
         centre_set(
-            &self.motion_cur,
+            &self.sets[cs].frames,
             &mut self.centred_cur,
             &mut self.norm_cur,
             nb,
-            &self.sqrt_motion_weights,
-            &self.centre,
         );
     }
 
@@ -494,23 +485,32 @@ impl Engine {
         let base = cs * cap * cap;
         let motion = self.params.mode == FeatureMode::Motion;
         if motion {
-            self.centre_motion_sets(na, nb);
+            self.centre_motion_sets(db, na, nb);
         }
         for a in 0..na {
             let fa = self.sets[ps].frames[a] as usize;
             if motion {
-                self.kernels.dots(
-                    &self.centred_prev[a * MOTION_DIM..(a + 1) * MOTION_DIM],
-                    &self.centred_cur[..nb * MOTION_DIM],
-                    &mut self.dot_row[..nb],
-                );
+                // Rows two at a time: the even row computes both.
+                if a % 2 == 0 {
+                    let rows = &self.centred_cur[..nb * MOTION_DIM];
+                    let a0 = &self.centred_prev[a * MOTION_DIM..(a + 1) * MOTION_DIM];
+                    if a + 1 < na {
+                        let a1 = &self.centred_prev[(a + 1) * MOTION_DIM..(a + 2) * MOTION_DIM];
+                        let (r0, r1) = self.dot_row.split_at_mut(cap);
+                        self.kernels
+                            .dots2(a0, a1, rows, &mut r0[..nb], &mut r1[..nb]);
+                    } else {
+                        self.kernels.dots(a0, rows, &mut self.dot_row[..nb]);
+                    }
+                }
             }
+            let row_off = if a % 2 == 0 { 0 } else { cap };
             for b in 0..nb {
                 let fb = self.sets[cs].frames[b] as usize;
                 let s = if is_continuation(db, fa, fb, max_skip) {
                     0.0
                 } else if motion {
-                    (self.norm_prev[a] + self.norm_cur[b] - 2.0 * self.dot_row[b])
+                    (self.norm_prev[a] + self.norm_cur[b] - 2.0 * self.dot_row[row_off + b])
                         .max(0.0)
                         .sqrt()
                 } else {
@@ -542,7 +542,10 @@ impl Engine {
                 Some((_, pos)) => trans[s0 * cap * cap + pos as usize * cap + b],
                 None => 0.0,
             },
-            |k, a, b| trans[slot(first + k as u64) * cap * cap + a * cap + b],
+            |k, a| {
+                let at = slot(first + k as u64) * cap * cap + a * cap;
+                &trans[at..at + cap]
+            },
             &mut self.path[..frames],
         )?;
         let last = self.path[frames - 1] as usize;

@@ -166,3 +166,71 @@ pub unsafe fn dots(a: &[f32], rows: &[f32], out: &mut [f32]) {
         r += 1;
     }
 }
+
+/// Dot products of two vectors `a0`, `a1` with each row: a 2 x 4 register
+/// tile, so that six loads feed eight FMAs.
+///
+/// # Safety
+/// The CPU must support AVX2 and FMA.
+#[target_feature(enable = "avx2,fma")]
+pub unsafe fn dots2(a0: &[f32], a1: &[f32], rows: &[f32], out0: &mut [f32], out1: &mut [f32]) {
+    let dim = a0.len().min(a1.len());
+    if dim == 0 {
+        out0.iter_mut().for_each(|o| *o = 0.0);
+        out1.iter_mut().for_each(|o| *o = 0.0);
+        return;
+    }
+    let count = out0.len().min(out1.len()).min(rows.len() / dim);
+    let mut r = 0;
+    while r + 4 <= count {
+        let base = &rows[r * dim..(r + 4) * dim];
+        let (r0, rest) = base.split_at(dim);
+        let (r1, rest) = rest.split_at(dim);
+        let (r2, r3) = rest.split_at(dim);
+        let z = _mm256_setzero_ps();
+        let (mut p0, mut p1, mut p2, mut p3) = (z, z, z, z);
+        let (mut q0, mut q1, mut q2, mut q3) = (z, z, z, z);
+        let mut i = 0;
+        while i + 8 <= dim {
+            // SAFETY: i + 8 <= dim; a0, a1 and the four rows hold dim values each.
+            unsafe {
+                let va = _mm256_loadu_ps(a0.as_ptr().add(i));
+                let vb = _mm256_loadu_ps(a1.as_ptr().add(i));
+                let x0 = _mm256_loadu_ps(r0.as_ptr().add(i));
+                let x1 = _mm256_loadu_ps(r1.as_ptr().add(i));
+                let x2 = _mm256_loadu_ps(r2.as_ptr().add(i));
+                let x3 = _mm256_loadu_ps(r3.as_ptr().add(i));
+                p0 = _mm256_fmadd_ps(va, x0, p0);
+                p1 = _mm256_fmadd_ps(va, x1, p1);
+                p2 = _mm256_fmadd_ps(va, x2, p2);
+                p3 = _mm256_fmadd_ps(va, x3, p3);
+                q0 = _mm256_fmadd_ps(vb, x0, q0);
+                q1 = _mm256_fmadd_ps(vb, x1, q1);
+                q2 = _mm256_fmadd_ps(vb, x2, q2);
+                q3 = _mm256_fmadd_ps(vb, x3, q3);
+            }
+            i += 8;
+        }
+        let mut s = [hsum256(p0), hsum256(p1), hsum256(p2), hsum256(p3)];
+        let mut t = [hsum256(q0), hsum256(q1), hsum256(q2), hsum256(q3)];
+        while i < dim {
+            for (j, row) in [r0, r1, r2, r3].iter().enumerate() {
+                s[j] += a0[i] * row[i];
+                t[j] += a1[i] * row[i];
+            }
+            i += 1;
+        }
+        out0[r..r + 4].copy_from_slice(&s);
+        out1[r..r + 4].copy_from_slice(&t);
+        r += 4;
+    }
+    while r < count {
+        let row = &rows[r * dim..(r + 1) * dim];
+        // SAFETY: this function's own contract (AVX2 and FMA present).
+        unsafe {
+            out0[r] = dot(a0, row);
+            out1[r] = dot(a1, row);
+        }
+        r += 1;
+    }
+}

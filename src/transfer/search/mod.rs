@@ -168,6 +168,22 @@ impl Kernels {
     }
 }
 
+impl Kernels {
+    /// Dot products of `a0` and of `a1` with each row of `rows`, into `out0`
+    /// and `out1` (one pass over the rows on AVX2, two elsewhere).
+    pub fn dots2(&self, a0: &[f32], a1: &[f32], rows: &[f32], out0: &mut [f32], out1: &mut [f32]) {
+        match self.level {
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: `Kernels::new` only stores levels the CPU supports.
+            SimdLevel::Avx2 => unsafe { avx2::dots2(a0, a1, rows, out0, out1) },
+            _ => {
+                self.dots(a0, rows, out0);
+                self.dots(a1, rows, out1);
+            }
+        }
+    }
+}
+
 /// Bounded selection of the `k` smallest `(distance, frame)` pairs, ordered
 /// by distance then frame index (the deterministic tie-break). A max-heap
 /// in a buffer allocated once; `offer` is O(1) for a rejected item.
@@ -493,7 +509,7 @@ mod tests {
 
     #[test]
     fn every_level_matches_scalar_on_odd_lengths_and_unaligned_starts() {
-        let mut seed = 7;
+        let mut seed = 7u64;
         let a: Vec<f32> = (0..700).map(|_| rnd(&mut seed) * 800.0).collect();
         let b: Vec<f32> = (0..700).map(|_| rnd(&mut seed) * 800.0).collect();
         let w: Vec<f32> = (0..700).map(|_| rnd(&mut seed) + 0.5).collect();
@@ -540,6 +556,25 @@ mod tests {
                         (r - v).abs() <= 1e-5 * mag.max(1.0),
                         "{level:?} dots {rows_n}"
                     );
+                }
+            }
+            {
+                let dim = 661;
+                let big: Vec<f32> = (0..dim * 6).map(|_| rnd(&mut seed) * 800.0).collect();
+                let rows = &big[..];
+                let (a0, a1) = (&big[..dim], &big[dim + 3..2 * dim + 3]);
+                let (mut o0, mut o1) = ([0f32; 6], [0f32; 6]);
+                k.dots2(a0, a1, rows, &mut o0, &mut o1);
+                for r in 0..6 {
+                    let row = &rows[r * dim..(r + 1) * dim];
+                    for (x, o) in [(a0, o0[r]), (a1, o1[r])] {
+                        let want = scalar::dot(x, row);
+                        let mag: f32 = x.iter().zip(row).map(|(p, q)| (p * q).abs()).sum();
+                        assert!(
+                            (want - o).abs() <= 1e-5 * mag.max(1.0),
+                            "{level:?} dots2 row {r}"
+                        );
+                    }
                 }
             }
             let rows = &a[1..1 + 60 * 11];
