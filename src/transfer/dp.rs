@@ -36,7 +36,7 @@ pub struct WindowDp {
     max_frames: usize,
     cost: Vec<f32>,
     next: Vec<f32>,
-    back: Vec<u16>,
+    back: Vec<u32>,
 }
 
 impl WindowDp {
@@ -93,12 +93,14 @@ impl WindowDp {
                 if row.len() < nb {
                     return None;
                 }
+                // Branch-free select on equal-width lanes (f32, u32) so the
+                // loop vectorises.
+                let au = a as u32;
                 for ((n, bk), &t) in next.iter_mut().zip(back.iter_mut()).zip(&row[..nb]) {
                     let c = ca + t;
-                    if c < *n {
-                        *n = c;
-                        *bk = a as u16;
-                    }
+                    let better = c < *n;
+                    *n = if better { c } else { *n };
+                    *bk = if better { au } else { *bk };
                 }
             }
             for (b, n) in next.iter_mut().enumerate() {
@@ -117,7 +119,7 @@ impl WindowDp {
         }
         path[last] = arg as u16;
         for k in (1..frames).rev() {
-            path[k - 1] = self.back[k * cap + path[k] as usize];
+            path[k - 1] = self.back[k * cap + path[k] as usize] as u16;
         }
         Some(best)
     }
