@@ -371,7 +371,10 @@ impl Engine {
     /// Pushes the next shopper skeleton (filtered upstream). Returns the
     /// decision for the frame `M` behind once `M + 1` frames have arrived.
     pub fn push(&mut self, db: DbView<'_>, skel: &Skeleton) -> Option<Decision> {
-        if db.len() != self.frames || db.pose.len() != self.frames * POSE_DIM {
+        if db.len() != self.frames
+            || db.pose.len() != self.frames * POSE_DIM
+            || db.index_in_clip.len() != self.frames
+        {
             return None;
         }
         self.build_query(skel);
@@ -585,7 +588,7 @@ impl Engine {
     /// shrinks to what has arrived), hands each decision to `out` in order,
     /// then resets the engine for the next track.
     pub fn flush(&mut self, db: DbView<'_>, out: &mut impl FnMut(Decision)) {
-        if db.len() == self.frames {
+        if db.len() == self.frames && db.index_in_clip.len() == self.frames {
             while self.next_decide < self.t {
                 match self.decide(&db, self.t - 1) {
                     Some(d) => out(d),
