@@ -19,7 +19,15 @@
 //!   current best label (the committed label when `M = 0`, else the last
 //!   window's optimum) are added to the newest candidate set with their
 //!   exact distances, so a run does not break only because its next frame
-//!   fell just outside the top N.
+//!   fell just outside the top N. Only successors whose D is at most
+//!   `continuation_max_ratio` (1.25) times the worst searched candidate's
+//!   are added: in motion mode a jump costs `lambda` times a motion
+//!   distance in mm, so an uncapped continuation keeps a run alive however
+//!   far it drifts from the shopper. Measured on three noisy synthetic
+//!   shoppers whose motion is not in a 2,500-frame database (motion mode,
+//!   exact, N = 75; `tests/it/transfer.rs`, `continuation_sweep`): 3.33
+//!   jumps per 100 frames and mean D 855 mm without, 2.50 and 896 mm at the
+//!   1.25 cap, 0.83 and 999 mm at 2, 0 and 1440 mm uncapped.
 //!
 //! The engine never holds a borrow of the database: every call takes a
 //! [`DbView`], so the owner can keep a memory-mapped file beside it. The
@@ -32,7 +40,8 @@
 use super::DbView;
 use super::dp::{WindowDp, is_continuation};
 use super::features::{
-    MOTION_DIM, MOTION_FRAMES, POSE_DIM, db_motion_vector, median_torso_mm, pose_vector, torso_mm,
+    MOTION_DIM, MOTION_FRAMES, MotionHistory, POSE_DIM, median_torso_mm, motion_source_frame,
+    pose_vector, torso_mm,
 };
 use super::kdtree::{KdError, KdSearcher, axes_needed, fit_pca};
 use super::params::{FeatureMode, SearchMethod, TransferParams};
@@ -95,7 +104,6 @@ const TORSO_RATIO_LIMITS: (f32, f32) = (0.5, 2.0);
 pub struct Engine {
     params: TransferParams,
     frames: usize,
-    motion_weights: Vec<f32>,
     kernels: Kernels,
     search: Search,
     model_torso_mm: f32,
@@ -108,8 +116,16 @@ pub struct Engine {
     sets: Vec<CandidateSet>,
     /// Transition costs into set `k` (from set `k - 1`), `cap x cap` per slot.
     trans: Vec<f32>,
-    motion_prev: Vec<f32>,
-    motion_cur: Vec<f32>,
+    /// The query's motion window (the centre of the transition distances).
+    history: MotionHistory,
+    centre: Vec<f32>,
+    sqrt_motion_weights: Vec<f32>,
+    /// Centred, weighted motion vectors of the previous and newest sets.
+    centred_prev: Vec<f32>,
+    centred_cur: Vec<f32>,
+    norm_prev: Vec<f32>,
+    norm_cur: Vec<f32>,
+    dot_row: Vec<f32>,
     dp: WindowDp,
     path: Vec<u16>,
     counts: Vec<usize>,
@@ -226,7 +242,6 @@ impl Engine {
         Ok(Engine {
             params: params.clone(),
             frames: n,
-            motion_weights,
             kernels: Kernels::new(level),
             search,
             model_torso_mm: median_torso_mm(&db).unwrap_or(0.0),
@@ -240,8 +255,14 @@ impl Engine {
                 .map(|_| CandidateSet::with_capacity(cap))
                 .collect(),
             trans: vec![0.0; ring * cap * cap],
-            motion_prev: vec![0.0; motion_len],
-            motion_cur: vec![0.0; motion_len],
+            history: MotionHistory::default(),
+            centre: vec![0.0; MOTION_DIM],
+            sqrt_motion_weights: motion_weights.iter().map(|w| w.sqrt()).collect(),
+            centred_prev: vec![0.0; motion_len],
+            centred_cur: vec![0.0; motion_len],
+            norm_prev: vec![0.0; cap],
+            norm_cur: vec![0.0; cap],
+            dot_row: vec![0.0; 2 * cap],
             dp: WindowDp::new(cap, params.lookahead_frames + 1),
             path: vec![0; params.lookahead_frames + 1],
             counts: vec![0; params.lookahead_frames + 1],
@@ -301,6 +322,7 @@ impl Engine {
         self.provisional = None;
         self.shopper_torso_mm = None;
         self.have_raw = false;
+        self.history.reset();
         match &mut self.search {
             Search::Exact(s) => s.reset(),
             Search::Kd(s) => s.reset(),
@@ -343,12 +365,16 @@ impl Engine {
         for (q, r) in self.query.iter_mut().zip(&raw) {
             *q = r * scale;
         }
+        self.history.push(&self.query);
     }
 
     /// Pushes the next shopper skeleton (filtered upstream). Returns the
     /// decision for the frame `M` behind once `M + 1` frames have arrived.
     pub fn push(&mut self, db: DbView<'_>, skel: &Skeleton) -> Option<Decision> {
-        if db.len() != self.frames || db.pose.len() != self.frames * POSE_DIM {
+        if db.len() != self.frames
+            || db.pose.len() != self.frames * POSE_DIM
+            || db.index_in_clip.len() != self.frames
+        {
             return None;
         }
         self.build_query(skel);
@@ -368,6 +394,11 @@ impl Engine {
         if self.params.continuation_candidates
             && let Some(p) = self.provisional
         {
+            let ratio = self.params.continuation_max_ratio;
+            let limit_sq = match set.sq_dist.last() {
+                Some(&worst) if ratio.is_finite() => worst * ratio * ratio,
+                _ => f32::INFINITY,
+            };
             {
                 for step in 0..=self.params.max_skip_frames {
                     let j = p as usize + step as usize;
@@ -381,22 +412,14 @@ impl Engine {
                             Search::Exact(s) => s.sq_distance(j),
                             Search::Kd(s) => s.sq_distance(&db, j),
                         };
-                        set.push(j as u32, d);
+                        if d <= limit_sq {
+                            set.push(j as u32, d);
+                        }
                     }
                 }
             }
         }
         self.sets[slot] = set;
-        if self.params.mode == FeatureMode::Motion {
-            std::mem::swap(&mut self.motion_prev, &mut self.motion_cur);
-            for (b, &j) in self.sets[slot].frames.iter().enumerate() {
-                db_motion_vector(
-                    &db,
-                    j as usize,
-                    &mut self.motion_cur[b * MOTION_DIM..(b + 1) * MOTION_DIM],
-                );
-            }
-        }
         if t > 0 {
             self.compute_transitions(&db, t);
         }
@@ -411,6 +434,51 @@ impl Engine {
         }
     }
 
+    /// Motion-mode transition distances between the previous and the newest
+    /// candidate set: `|u_a - u_b|^2 = |u_a|^2 + |u_b|^2 - 2 u_a . u_b` with
+    /// `u = sqrt(w) * (motion vector - query motion vector)`. Centring on the
+    /// query keeps the vectors short (every candidate is near the query), so
+    /// the expansion loses little to cancellation, and the N x N products
+    /// run as blocked dot products (one FMA per element instead of a
+    /// subtract, a multiply and an FMA).
+    fn centre_motion_sets(&mut self, db: &DbView<'_>, na: usize, nb: usize) {
+        self.history.motion_vector(&mut self.centre);
+        let (ps, cs) = (self.slot(self.t - 1), self.slot(self.t));
+        let sw = &self.sqrt_motion_weights;
+        let centre = &self.centre;
+        let centre_set = |frames: &[u32], out: &mut [f32], norms: &mut [f32], n: usize| {
+            for (c, &j) in frames.iter().take(n).enumerate() {
+                let j = j as usize;
+                let idx = db.index_in_clip[j];
+                let mut acc = 0f32;
+                for k in 0..MOTION_FRAMES {
+                    let src = db.pose_of(motion_source_frame(j, idx, k));
+                    let at = c * MOTION_DIM + k * POSE_DIM;
+                    let o = &mut out[at..at + POSE_DIM];
+                    let m = &centre[k * POSE_DIM..(k + 1) * POSE_DIM];
+                    let w = &sw[k * POSE_DIM..(k + 1) * POSE_DIM];
+                    for (((o, &x), &w), &m) in o.iter_mut().zip(src).zip(w).zip(m) {
+                        *o = (x - m) * w;
+                        acc += *o * *o;
+                    }
+                }
+                norms[c] = acc;
+            }
+        };
+        centre_set(
+            &self.sets[ps].frames,
+            &mut self.centred_prev,
+            &mut self.norm_prev,
+            na,
+        );
+        centre_set(
+            &self.sets[cs].frames,
+            &mut self.centred_cur,
+            &mut self.norm_cur,
+            nb,
+        );
+    }
+
     fn compute_transitions(&mut self, db: &DbView<'_>, t: u64) {
         let (ps, cs) = (self.slot(t - 1), self.slot(t));
         let cap = self.cap;
@@ -418,24 +486,38 @@ impl Engine {
         let max_skip = self.params.max_skip_frames;
         let (na, nb) = (self.sets[ps].len(), self.sets[cs].len());
         let base = cs * cap * cap;
+        let motion = self.params.mode == FeatureMode::Motion;
+        if motion {
+            self.centre_motion_sets(db, na, nb);
+        }
         for a in 0..na {
             let fa = self.sets[ps].frames[a] as usize;
+            if motion {
+                // Rows two at a time: the even row computes both.
+                if a % 2 == 0 {
+                    let rows = &self.centred_cur[..nb * MOTION_DIM];
+                    let a0 = &self.centred_prev[a * MOTION_DIM..(a + 1) * MOTION_DIM];
+                    if a + 1 < na {
+                        let a1 = &self.centred_prev[(a + 1) * MOTION_DIM..(a + 2) * MOTION_DIM];
+                        let (r0, r1) = self.dot_row.split_at_mut(cap);
+                        self.kernels
+                            .dots2(a0, a1, rows, &mut r0[..nb], &mut r1[..nb]);
+                    } else {
+                        self.kernels.dots(a0, rows, &mut self.dot_row[..nb]);
+                    }
+                }
+            }
+            let row_off = if a % 2 == 0 { 0 } else { cap };
             for b in 0..nb {
                 let fb = self.sets[cs].frames[b] as usize;
                 let s = if is_continuation(db, fa, fb, max_skip) {
                     0.0
+                } else if motion {
+                    (self.norm_prev[a] + self.norm_cur[b] - 2.0 * self.dot_row[row_off + b])
+                        .max(0.0)
+                        .sqrt()
                 } else {
-                    match self.params.mode {
-                        FeatureMode::Pose => 1.0,
-                        FeatureMode::Motion => self
-                            .kernels
-                            .weighted_sq_dist(
-                                &self.motion_prev[a * MOTION_DIM..(a + 1) * MOTION_DIM],
-                                &self.motion_cur[b * MOTION_DIM..(b + 1) * MOTION_DIM],
-                                &self.motion_weights,
-                            )
-                            .sqrt(),
-                    }
+                    1.0
                 };
                 self.trans[base + a * cap + b] = lambda * s;
             }
@@ -463,7 +545,10 @@ impl Engine {
                 Some((_, pos)) => trans[s0 * cap * cap + pos as usize * cap + b],
                 None => 0.0,
             },
-            |k, a, b| trans[slot(first + k as u64) * cap * cap + a * cap + b],
+            |k, a| {
+                let at = slot(first + k as u64) * cap * cap + a * cap;
+                &trans[at..at + cap]
+            },
             &mut self.path[..frames],
         )?;
         let last = self.path[frames - 1] as usize;
@@ -503,7 +588,7 @@ impl Engine {
     /// shrinks to what has arrived), hands each decision to `out` in order,
     /// then resets the engine for the next track.
     pub fn flush(&mut self, db: DbView<'_>, out: &mut impl FnMut(Decision)) {
-        if db.len() == self.frames {
+        if db.len() == self.frames && db.index_in_clip.len() == self.frames {
             while self.next_decide < self.t {
                 match self.decide(&db, self.t - 1) {
                     Some(d) => out(d),

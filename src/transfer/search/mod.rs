@@ -16,7 +16,10 @@
 //!
 //! Top-N selection is [`TopK`], a bounded max-heap with ties broken by the
 //! lower frame index. Everything allocates in `new`; `push_query`,
-//! `top_n` and `sq_distance` allocate nothing.
+//! `top_n` and `sq_distance` allocate nothing and never panic on odd
+//! lengths (kernels work on the common length of their inputs). A
+//! [`Kernels`] value never holds a level the CPU lacks: that is the whole
+//! safety argument of the SIMD calls.
 
 #[cfg(target_arch = "x86_64")]
 mod avx2;
@@ -78,6 +81,55 @@ impl Kernels {
             SimdLevel::Avx2 => unsafe { avx2::scan(q, w, rows, out) },
             #[cfg(not(target_arch = "x86_64"))]
             _ => scalar::scan(q, w, rows, out),
+        }
+    }
+}
+
+impl Kernels {
+    /// Dot product over the common length.
+    #[inline]
+    pub fn dot(&self, a: &[f32], b: &[f32]) -> f32 {
+        match self.level {
+            SimdLevel::Scalar => scalar::dot(a, b),
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: `Kernels::new` only stores levels the CPU supports.
+            SimdLevel::Sse41 => unsafe { sse41::dot(a, b) },
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: `Kernels::new` only stores levels the CPU supports.
+            SimdLevel::Avx2 => unsafe { avx2::dot(a, b) },
+            #[cfg(not(target_arch = "x86_64"))]
+            _ => scalar::dot(a, b),
+        }
+    }
+
+    /// Dot product of `a` with each `a.len()`-value row of `rows`, into `out`.
+    pub fn dots(&self, a: &[f32], rows: &[f32], out: &mut [f32]) {
+        match self.level {
+            SimdLevel::Scalar => scalar::dots(a, rows, out),
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: `Kernels::new` only stores levels the CPU supports.
+            SimdLevel::Sse41 => unsafe { sse41::dots(a, rows, out) },
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: `Kernels::new` only stores levels the CPU supports.
+            SimdLevel::Avx2 => unsafe { avx2::dots(a, rows, out) },
+            #[cfg(not(target_arch = "x86_64"))]
+            _ => scalar::dots(a, rows, out),
+        }
+    }
+}
+
+impl Kernels {
+    /// Dot products of `a0` and of `a1` with each row of `rows`, into `out0`
+    /// and `out1` (one pass over the rows on AVX2, two elsewhere).
+    pub fn dots2(&self, a0: &[f32], a1: &[f32], rows: &[f32], out0: &mut [f32], out1: &mut [f32]) {
+        match self.level {
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: `Kernels::new` only stores levels the CPU supports.
+            SimdLevel::Avx2 => unsafe { avx2::dots2(a0, a1, rows, out0, out1) },
+            _ => {
+                self.dots(a0, rows, out0);
+                self.dots(a1, rows, out1);
+            }
         }
     }
 }
@@ -201,7 +253,8 @@ impl CandidateSet {
 }
 
 /// Marks the frames a search may return: all of them, or all but each
-/// clip's last `dead_end_frames` when dead ends are excluded.
+/// clip's last `dead_end_frames` when dead ends are excluded (all of them
+/// again if that would exclude every frame).
 pub fn eligible_frames(
     db: &DbView<'_>,
     exclude_dead_ends: bool,
@@ -217,6 +270,11 @@ pub fn eligible_frames(
                 j + 1 == n || db.clip[j + 1] != db.clip[j] || db.index_in_clip[j + 1] == 0;
             to_end = if is_last { 0 } else { to_end + 1 };
             ok[j] = to_end >= dead_end_frames;
+        }
+        // Clips all shorter than the dead-end span: exclusion would leave
+        // nothing to show, so it is dropped.
+        if !ok.contains(&true) {
+            ok.fill(true);
         }
     }
     ok
@@ -401,7 +459,7 @@ mod tests {
 
     #[test]
     fn every_level_matches_scalar_on_odd_lengths_and_unaligned_starts() {
-        let mut seed = 7;
+        let mut seed = 7u64;
         let a: Vec<f32> = (0..700).map(|_| rnd(&mut seed) * 800.0).collect();
         let b: Vec<f32> = (0..700).map(|_| rnd(&mut seed) * 800.0).collect();
         let w: Vec<f32> = (0..700).map(|_| rnd(&mut seed) + 0.5).collect();
@@ -418,6 +476,55 @@ mod tests {
                         (r - v).abs() <= 1e-5 * r.abs().max(1.0),
                         "{level:?} len {len}: {r} vs {v}"
                     );
+                }
+            }
+            for len in [0, 1, 5, 8, 13, 60, 660] {
+                let r = scalar::dot(&a[..len], &b[1..1 + len]);
+                let v = k.dot(&a[..len], &b[1..1 + len]);
+                // Stated epsilon: 1e-5 of the sum of |products| (cancellation).
+                let mag: f32 = a[..len]
+                    .iter()
+                    .zip(&b[1..1 + len])
+                    .map(|(x, y)| (x * y).abs())
+                    .sum();
+                assert!((r - v).abs() <= 1e-5 * mag.max(1.0), "{level:?} dot {len}");
+            }
+            for rows_n in [0, 1, 3, 4, 5, 9] {
+                let dim = 61;
+                let rows = &b[3..3 + dim * rows_n];
+                let mut o1 = [0f32; 9];
+                let mut o2 = [0f32; 9];
+                scalar::dots(&a[..dim], rows, &mut o1[..rows_n]);
+                k.dots(&a[..dim], rows, &mut o2[..rows_n]);
+                for (i, (r, v)) in o1.iter().zip(&o2).enumerate().take(rows_n) {
+                    let mag: f32 = a[..dim]
+                        .iter()
+                        .zip(&rows[i * dim..])
+                        .map(|(x, y)| (x * y).abs())
+                        .sum();
+                    assert!(
+                        (r - v).abs() <= 1e-5 * mag.max(1.0),
+                        "{level:?} dots {rows_n}"
+                    );
+                }
+            }
+            {
+                let dim = 661;
+                let big: Vec<f32> = (0..dim * 6).map(|_| rnd(&mut seed) * 800.0).collect();
+                let rows = &big[..];
+                let (a0, a1) = (&big[..dim], &big[dim + 3..2 * dim + 3]);
+                let (mut o0, mut o1) = ([0f32; 6], [0f32; 6]);
+                k.dots2(a0, a1, rows, &mut o0, &mut o1);
+                for r in 0..6 {
+                    let row = &rows[r * dim..(r + 1) * dim];
+                    for (x, o) in [(a0, o0[r]), (a1, o1[r])] {
+                        let want = scalar::dot(x, row);
+                        let mag: f32 = x.iter().zip(row).map(|(p, q)| (p * q).abs()).sum();
+                        assert!(
+                            (want - o).abs() <= 1e-5 * mag.max(1.0),
+                            "{level:?} dots2 row {r}"
+                        );
+                    }
                 }
             }
             let rows = &a[1..1 + 60 * 11];
