@@ -73,3 +73,52 @@ fn holt_filter_allocates_nothing() {
     });
     assert_eq!(n, 0);
 }
+
+#[test]
+fn garment_frame_access_allocates_nothing() {
+    use fitmirror::garment::{
+        FrameMeta, GarmentDb, GarmentMeta, GarmentWriter, Matte, OpenOptions, WriteOptions,
+    };
+    use fitmirror::imaging::RgbaImage;
+    use fitmirror::skeleton::{Intrinsics, Skeleton};
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("a.garment");
+    let meta = GarmentMeta {
+        name: "a".into(),
+        display_name: "A".into(),
+        intrinsics: Intrinsics::default(),
+        matte: Matte::Blue,
+        created_unix_s: 0,
+    };
+    let mut w = GarmentWriter::create(&path, meta, WriteOptions::default(), 8).unwrap();
+    let crop = RgbaImage::filled(30, 40, [10, 20, 30, 255]);
+    for i in 0..8u32 {
+        let s = Skeleton::tracked(i as f64, [[0.1, 0.2, 2.0 + i as f32 * 0.01]; 20]);
+        let m = FrameMeta {
+            clip: 0,
+            index_in_clip: i,
+            skeleton: s,
+            joints_2d: [[5.0, 6.0]; 20],
+            origin: [1, 2],
+            source_frame: i,
+        };
+        w.push(&m, crop.view()).unwrap();
+    }
+    w.finish().unwrap();
+    let db = GarmentDb::open(&path, &OpenOptions::default()).unwrap();
+    let (sum, n) = count_allocs(|| {
+        let mut sum = 0usize;
+        // First use (checksum) and later uses, hints and the view.
+        for round in 0..3 {
+            for i in 0..8u32 {
+                let f = db.frame(i).unwrap();
+                sum += f.pixels.data.len() + round;
+            }
+            db.advise(&[0, 3, 7, 100]);
+            sum += db.view().pose.len();
+        }
+        sum
+    });
+    assert!(sum > 0);
+    assert_eq!(n, 0, "frame/advise/view allocated {n} times");
+}

@@ -96,6 +96,9 @@ pub struct InspectArgs {
     /// Frames on the sheet.
     #[arg(long, default_value_t = 16)]
     pub sheet_frames: u32,
+    /// Width of one sheet cell, pixels.
+    #[arg(long, default_value_t = 240)]
+    pub sheet_cell_width: u32,
 }
 
 /// Arguments of `fitmirror db verify`.
@@ -349,6 +352,7 @@ fn run_inspect(a: &InspectArgs) -> anyhow::Result<()> {
     if let Some(out) = &a.sheet {
         let layout = SheetLayout {
             frames: a.sheet_frames.max(1),
+            cell_width: a.sheet_cell_width,
             ..SheetLayout::default()
         };
         let sheet = contact_sheet(&db, &layout)?;

@@ -14,7 +14,9 @@
 //!    re-solved from the compositing equation `C = a F + (1 - a) B` using
 //!    the two non-key channels only. Spill raises the key channel of
 //!    garment pixels near the backdrop; ignoring that channel makes the
-//!    matte robust to it (a spilled opaque pixel stays opaque).
+//!    matte robust to it (a spilled opaque pixel stays opaque). Faint
+//!    pixels with no garment core nearby (the bodysuit's slightly different
+//!    shade) are dropped.
 //! 4. Colour: the backdrop's share is removed (`C - (1 - a) B`, which is
 //!    the premultiplied colour), then spill suppression limits the key
 //!    channel of rim pixels (within `spill_px` of the matte's edge) to what
@@ -82,6 +84,11 @@ pub struct KeyParams {
     /// Smallest garment-vs-backdrop distance in the non-key channels (8-bit
     /// levels) for which alpha is re-solved from the garment colour (24).
     pub min_colour_separation: f32,
+    /// Semi-transparent pixels with no opaque garment within
+    /// `edge_radius_px` are dropped below this alpha (0.35): the bodysuit's
+    /// shade differs a little from the backdrop's and keys to a faint haze.
+    /// Sheer fabric more opaque than this survives.
+    pub isolated_min: f32,
     /// Width of the rim where spill is suppressed, pixels; 0 = off (4).
     pub spill_px: u32,
     /// Connected pieces of matte smaller than this are removed, pixels (64).
@@ -102,6 +109,7 @@ impl Default for KeyParams {
             white_clip: 0.97,
             edge_radius_px: 5,
             min_colour_separation: 24.0,
+            isolated_min: 0.35,
             spill_px: 4,
             min_speckle_px: 64,
             max_hole_px: 64,
@@ -144,6 +152,12 @@ impl KeyParams {
             return Err(format!(
                 "min_colour_separation = {} must be in [1, 255]",
                 self.min_colour_separation
+            ));
+        }
+        if !(0.0..=1.0).contains(&self.isolated_min) {
+            return Err(format!(
+                "isolated_min = {} must be in [0, 1]",
+                self.isolated_min
             ));
         }
         if self.spill_px > 32 {
@@ -383,6 +397,12 @@ pub fn key_frame(src: &Source<'_>, p: &KeyParams) -> Result<Keyed, KeyError> {
                 continue;
             }
             let f = core_mean(x, y);
+            if f.is_none() && a < p.isolated_min {
+                // Faint matte far from any opaque garment: a bodysuit or
+                // backdrop shade, not a garment edge.
+                alpha[i] = 0.0;
+                continue;
+            }
             if let Some(f) = f {
                 let (d1, d2) = (f[o1] - bgf[o1], f[o2] - bgf[o2]);
                 let sep2 = d1 * d1 + d2 * d2;
@@ -458,13 +478,14 @@ fn suppress_spill(img: &mut RgbaImage, kc: usize, band: usize) {
             - opaque[y1 * iw + x0];
         s as usize == (2 * r + 1) * (2 * r + 1)
     };
+    let deep: Vec<bool> = (0..w * h).map(|i| full(i % w, i / w, band)).collect();
     let (o1, o2) = others(kc);
     let reach = band + 3;
     for y in 0..h {
         for x in 0..w {
             let i = (y * w + x) * 4;
             let a = img.data[i + 3];
-            if a == 0 || full(x, y, band) {
+            if a == 0 || deep[y * w + x] {
                 continue;
             }
             // The deep pixel whose non-key channels (which spill leaves
@@ -474,7 +495,7 @@ fn suppress_spill(img: &mut RgbaImage, kc: usize, band: usize) {
             let mut best: Option<(f32, u8)> = None;
             for yy in y.saturating_sub(reach)..(y + reach + 1).min(h) {
                 for xx in x.saturating_sub(reach)..(x + reach + 1).min(w) {
-                    if full(xx, yy, band) {
+                    if deep[yy * w + xx] {
                         let j = (yy * w + xx) * 4;
                         let d = (img.data[j + o1] as f32 - c1).powi(2)
                             + (img.data[j + o2] as f32 - c2).powi(2);

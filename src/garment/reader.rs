@@ -278,6 +278,19 @@ fn check_header(path: &Path, bytes: &[u8]) -> Result<Header, DbError> {
     Ok(h)
 }
 
+/// Drops a garment file's cached pages from the page cache (clean pages
+/// only; no privileges needed), so that the next open starts cold. For
+/// measuring what opening and first frame use read.
+pub fn evict_from_page_cache(path: &Path) -> Result<(), DbError> {
+    let io = |op, source| DbError::Io {
+        path: path.to_path_buf(),
+        op,
+        source,
+    };
+    let f = File::open(path).map_err(|e| io("open", e))?;
+    sys::drop_cached_pages(&f).map_err(|e| io("posix_fadvise", e))
+}
+
 impl GarmentDb {
     /// Opens and checks a database (see the module doc for what is checked).
     pub fn open(path: &Path, opts: &OpenOptions) -> Result<GarmentDb, DbError> {

@@ -93,11 +93,11 @@ fn bone_colour(j: Joint) -> [u8; 3] {
 /// Draws the contact sheet (opaque RGB).
 pub fn contact_sheet(db: &GarmentDb, layout: &SheetLayout) -> Result<image::RgbImage, DbError> {
     let k = db.intrinsics();
-    let cols = layout.columns.max(1);
+    let picks = sheet_frames(db.len(), layout.frames);
+    let cols = layout.columns.clamp(1, picks.len() as u32);
     let cw = layout.cell_width.clamp(16, 4096);
     let scale = cw as f32 / k.width as f32;
     let ch = ((k.height as f32 * scale).round() as u32).max(1);
-    let picks = sheet_frames(db.len(), layout.frames);
     let rows = (picks.len() as u32).div_ceil(cols);
     let gap = 4u32;
     let (sw, sh) = (cols * (cw + gap) + gap, rows * (ch + gap) + gap);

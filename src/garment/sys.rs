@@ -42,6 +42,20 @@ pub fn as_u32s(bytes: &[u8]) -> Option<&[u32]> {
     (pre.is_empty() && post.is_empty()).then_some(mid)
 }
 
+/// Asks the kernel to drop `file`'s clean pages from the page cache
+/// (POSIX_FADV_DONTNEED), so that the next read comes from the disk.
+pub fn drop_cached_pages(file: &File) -> std::io::Result<()> {
+    use std::os::fd::AsRawFd;
+    // SAFETY: posix_fadvise only reads its integer arguments; the
+    // descriptor is valid for the duration of the borrow.
+    let rc = unsafe { libc::posix_fadvise(file.as_raw_fd(), 0, 0, libc::POSIX_FADV_DONTNEED) };
+    if rc == 0 {
+        Ok(())
+    } else {
+        Err(std::io::Error::from_raw_os_error(rc))
+    }
+}
+
 /// The host's page size.
 pub fn page_size() -> usize {
     // SAFETY: sysconf has no preconditions; it returns -1 on error.

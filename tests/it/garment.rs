@@ -460,7 +460,7 @@ fn keying_matches_known_alpha_with_soft_edges_and_spill() {
              key-channel error on the opaque rim {spill_left:.2} levels",
             if green { "green" } else { "blue" }
         );
-        // Stated bounds: overall MAE under 0.01, edge-band MAE under 0.08,
+        // Stated bounds: overall MAE under 0.004, edge-band MAE under 0.08,
         // mean key-channel error on the opaque rim under 3 levels (the
         // drawn spill puts it above 4 before keying).
         assert!(rim_n > 100, "rim too small to measure: {rim_n}");
@@ -468,7 +468,7 @@ fn keying_matches_known_alpha_with_soft_edges_and_spill() {
             raw_rim > 4.0,
             "the test frames have too little spill: {raw_rim}"
         );
-        assert!(worst_all < 0.01, "overall alpha MAE {worst_all}");
+        assert!(worst_all < 0.004, "overall alpha MAE {worst_all}");
         assert!(worst_edge < 0.08, "edge alpha MAE {worst_edge}");
         assert!(spill_left < 3.0, "spill left {spill_left}");
     }
