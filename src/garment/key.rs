@@ -327,8 +327,10 @@ pub fn key_frame(src: &Source<'_>, p: &KeyParams) -> Result<Keyed, KeyError> {
     let kb = strength(bg, kc).max(1) as f32;
     let (o1, o2) = others(kc);
 
-    // 2. Raw alpha.
+    // 2. Raw alpha, and the region holding all of it (later passes only
+    // visit that region, padded by the windows' reach).
     let mut alpha = vec![0f32; n];
+    let (mut bx0, mut by0, mut bx1, mut by1) = (usize::MAX, usize::MAX, 0usize, 0usize);
     for (i, a) in alpha.iter_mut().enumerate() {
         let k = strength(src.rgb(i), kc) as f32;
         let v = (1.0 - k / kb).clamp(0.0, 1.0);
@@ -339,15 +341,43 @@ pub fn key_frame(src: &Source<'_>, p: &KeyParams) -> Result<Keyed, KeyError> {
         } else {
             v
         };
+        if *a > 0.0 {
+            let (x, y) = (i % w, i / w);
+            bx0 = bx0.min(x);
+            bx1 = bx1.max(x + 1);
+            by0 = by0.min(y);
+            by1 = by1.max(y + 1);
+        }
     }
+    let key = if kc == 2 {
+        KeyColour::Blue
+    } else {
+        KeyColour::Green
+    };
+    if bx0 == usize::MAX {
+        return Ok(Keyed {
+            key,
+            backdrop: bg,
+            image: RgbaImage::new(src.width, src.height),
+        });
+    }
+    let pad = (p.edge_radius_px.max(p.spill_px + 3) + 1) as usize;
+    let reg = Region {
+        x0: bx0.saturating_sub(pad),
+        y0: by0.saturating_sub(pad),
+        x1: (bx1 + pad).min(w),
+        y1: (by1 + pad).min(h),
+    };
 
-    // 3. Integral images of the core (opaque) pixels' colours and count.
-    let iw = w + 1;
-    let mut integ = vec![[0u32; 4]; iw * (h + 1)];
-    for y in 0..h {
+    // 3. Integral images of the core (opaque) pixels' colours and count,
+    // over the region (local coordinates).
+    let (rw, rh) = (reg.x1 - reg.x0, reg.y1 - reg.y0);
+    let iw = rw + 1;
+    let mut integ = vec![[0u32; 4]; iw * (rh + 1)];
+    for y in 0..rh {
         let mut row = [0u32; 4];
-        for x in 0..w {
-            let i = y * w + x;
+        for x in 0..rw {
+            let i = (reg.y0 + y) * w + reg.x0 + x;
             if alpha[i] >= 1.0 {
                 let c = src.rgb(i);
                 row[0] += c[0] as u32;
@@ -365,9 +395,11 @@ pub fn key_frame(src: &Source<'_>, p: &KeyParams) -> Result<Keyed, KeyError> {
         }
     }
     let r = p.edge_radius_px as usize;
+    // (x, y) in image coordinates inside the region.
     let core_mean = |x: usize, y: usize| -> Option<[f32; 3]> {
+        let (x, y) = (x - reg.x0, y - reg.y0);
         let (x0, y0) = (x.saturating_sub(r), y.saturating_sub(r));
-        let (x1, y1) = ((x + r + 1).min(w), (y + r + 1).min(h));
+        let (x1, y1) = ((x + r + 1).min(rw), (y + r + 1).min(rh));
         let s = |xx: usize, yy: usize| integ[yy * iw + xx];
         let (a, b, c, d) = (s(x1, y1), s(x0, y1), s(x1, y0), s(x0, y0));
         let cnt = a[3] + d[3] - b[3] - c[3];
@@ -382,8 +414,8 @@ pub fn key_frame(src: &Source<'_>, p: &KeyParams) -> Result<Keyed, KeyError> {
     let bgf = [bg[0] as f32, bg[1] as f32, bg[2] as f32];
     let mut out = RgbaImage::new(src.width, src.height);
     let min_sep2 = p.min_colour_separation * p.min_colour_separation;
-    for y in 0..h {
-        for x in 0..w {
+    for y in reg.y0..reg.y1 {
+        for x in reg.x0..reg.x1 {
             let i = y * w + x;
             let c = src.rgb(i);
             let mut a = alpha[i];
@@ -430,19 +462,25 @@ pub fn key_frame(src: &Source<'_>, p: &KeyParams) -> Result<Keyed, KeyError> {
     }
 
     // 4b. Spill suppression on the rim.
-    suppress_spill(&mut out, kc, p.spill_px as usize);
+    suppress_spill(&mut out, kc, p.spill_px as usize, reg);
 
     // 5. Speckles and holes.
-    clean_up(&mut out, src, p);
+    clean_up(&mut out, src, p, reg);
     Ok(Keyed {
-        key: if kc == 2 {
-            KeyColour::Blue
-        } else {
-            KeyColour::Green
-        },
+        key,
         backdrop: bg,
         image: out,
     })
+}
+
+/// A rectangle of the image, `x0..x1` by `y0..y1`, outside which the matte
+/// is zero and stays zero.
+#[derive(Clone, Copy, Debug)]
+struct Region {
+    x0: usize,
+    y0: usize,
+    x1: usize,
+    y1: usize,
 }
 
 /// Limits the key channel of every garment pixel within `band` pixels of
@@ -454,17 +492,20 @@ pub fn key_frame(src: &Source<'_>, p: &KeyParams) -> Result<Keyed, KeyError> {
 /// Where no deep pixel of a matching colour is near (thin parts, colours
 /// found only on the rim), the classic limit applies: the key channel may
 /// not exceed the larger of the other two.
-fn suppress_spill(img: &mut RgbaImage, kc: usize, band: usize) {
+fn suppress_spill(img: &mut RgbaImage, kc: usize, band: usize, reg: Region) {
     if band == 0 {
         return;
     }
-    let (w, h) = (img.width as usize, img.height as usize);
+    let stride = img.width as usize;
+    // Local coordinates inside the region from here on.
+    let (w, h) = (reg.x1 - reg.x0, reg.y1 - reg.y0);
+    let at = |x: usize, y: usize| ((reg.y0 + y) * stride + reg.x0 + x) * 4;
     let iw = w + 1;
     let mut opaque = vec![0u32; iw * (h + 1)];
     for y in 0..h {
         let mut row = 0u32;
         for x in 0..w {
-            row += u32::from(img.data[(y * w + x) * 4 + 3] == 255);
+            row += u32::from(img.data[at(x, y) + 3] == 255);
             opaque[(y + 1) * iw + x + 1] = opaque[y * iw + x + 1] + row;
         }
     }
@@ -483,7 +524,7 @@ fn suppress_spill(img: &mut RgbaImage, kc: usize, band: usize) {
     let reach = band + 3;
     for y in 0..h {
         for x in 0..w {
-            let i = (y * w + x) * 4;
+            let i = at(x, y);
             let a = img.data[i + 3];
             if a == 0 || deep[y * w + x] {
                 continue;
@@ -496,7 +537,7 @@ fn suppress_spill(img: &mut RgbaImage, kc: usize, band: usize) {
             for yy in y.saturating_sub(reach)..(y + reach + 1).min(h) {
                 for xx in x.saturating_sub(reach)..(x + reach + 1).min(w) {
                     if deep[yy * w + xx] {
-                        let j = (yy * w + xx) * 4;
+                        let j = at(xx, yy);
                         let d = (img.data[j + o1] as f32 - c1).powi(2)
                             + (img.data[j + o2] as f32 - c2).powi(2);
                         if best.is_none_or(|(bd, _)| d < bd) {
@@ -515,18 +556,22 @@ fn suppress_spill(img: &mut RgbaImage, kc: usize, band: usize) {
     }
 }
 
-/// Removes small matte pieces and fills small enclosed holes.
-fn clean_up(img: &mut RgbaImage, src: &Source<'_>, p: &KeyParams) {
-    let (w, h) = (img.width as usize, img.height as usize);
+/// Removes small matte pieces and fills small enclosed holes, inside the
+/// region (whose one-pixel rim is matte-free, so a background piece that
+/// reaches the rim is connected to the backdrop outside).
+fn clean_up(img: &mut RgbaImage, src: &Source<'_>, p: &KeyParams, reg: Region) {
+    let stride = img.width as usize;
+    let (w, h) = (reg.x1 - reg.x0, reg.y1 - reg.y0);
+    let at = |l: usize| (reg.y0 + l / w) * stride + reg.x0 + l % w;
     let mut stack: Vec<usize> = Vec::new();
     let mut members: Vec<usize> = Vec::new();
     let mut seen = vec![false; w * h];
     // Pass 1: speckles (components of alpha > 0).
-    // Pass 2: holes (components of alpha < 128 not touching the border).
+    // Pass 2: holes (components of alpha < 128 not touching the rim).
     for pass in 0..2 {
         seen.iter_mut().for_each(|s| *s = false);
-        let inside = |img: &RgbaImage, i: usize| {
-            let a = img.data[i * 4 + 3];
+        let inside = |img: &RgbaImage, l: usize| {
+            let a = img.data[at(l) * 4 + 3];
             if pass == 0 { a > 0 } else { a < 128 }
         };
         let limit = if pass == 0 {
@@ -545,14 +590,14 @@ fn clean_up(img: &mut RgbaImage, src: &Source<'_>, p: &KeyParams) {
             stack.clear();
             members.clear();
             stack.push(start);
-            let mut touches_border = false;
-            while let Some(i) = stack.pop() {
+            let mut touches_rim = false;
+            while let Some(l) = stack.pop() {
                 if members.len() <= limit {
-                    members.push(i);
+                    members.push(l);
                 }
-                let (x, y) = (i % w, i / w);
+                let (x, y) = (l % w, l / w);
                 if x == 0 || y == 0 || x + 1 == w || y + 1 == h {
-                    touches_border = true;
+                    touches_rim = true;
                 }
                 let mut visit = |j: usize| {
                     if !seen[j] && inside(img, j) {
@@ -561,26 +606,27 @@ fn clean_up(img: &mut RgbaImage, src: &Source<'_>, p: &KeyParams) {
                     }
                 };
                 if x > 0 {
-                    visit(i - 1);
+                    visit(l - 1);
                 }
                 if x + 1 < w {
-                    visit(i + 1);
+                    visit(l + 1);
                 }
                 if y > 0 {
-                    visit(i - w);
+                    visit(l - w);
                 }
                 if y + 1 < h {
-                    visit(i + w);
+                    visit(l + w);
                 }
             }
             if members.len() >= limit {
                 continue;
             }
-            for &i in &members {
+            for &l in &members {
+                let i = at(l);
                 let px = &mut img.data[i * 4..i * 4 + 4];
                 if pass == 0 {
                     px.copy_from_slice(&[0, 0, 0, 0]);
-                } else if !touches_border {
+                } else if !touches_rim {
                     let c = src.rgb(i);
                     px.copy_from_slice(&[c[0], c[1], c[2], 255]);
                 }
