@@ -562,18 +562,22 @@ fn suppress_spill(img: &mut RgbaImage, kc: usize, band: usize, reg: Region) {
 fn clean_up(img: &mut RgbaImage, src: &Source<'_>, p: &KeyParams, reg: Region) {
     let stride = img.width as usize;
     let (w, h) = (reg.x1 - reg.x0, reg.y1 - reg.y0);
-    let at = |l: usize| (reg.y0 + l / w) * stride + reg.x0 + l % w;
-    let mut stack: Vec<usize> = Vec::new();
-    let mut members: Vec<usize> = Vec::new();
+    let at = |x: usize, y: usize| (reg.y0 + y) * stride + reg.x0 + x;
+    // Local copy of the region's alpha: the flood fills index it directly.
+    let mut la = vec![0u8; w * h];
+    for y in 0..h {
+        for x in 0..w {
+            la[y * w + x] = img.data[at(x, y) * 4 + 3];
+        }
+    }
+    let mut stack: Vec<u32> = Vec::new();
+    let mut members: Vec<u32> = Vec::new();
     let mut seen = vec![false; w * h];
     // Pass 1: speckles (components of alpha > 0).
     // Pass 2: holes (components of alpha < 128 not touching the rim).
     for pass in 0..2 {
         seen.iter_mut().for_each(|s| *s = false);
-        let inside = |img: &RgbaImage, l: usize| {
-            let a = img.data[at(l) * 4 + 3];
-            if pass == 0 { a > 0 } else { a < 128 }
-        };
+        let inside = |a: u8| if pass == 0 { a > 0 } else { a < 128 };
         let limit = if pass == 0 {
             p.min_speckle_px
         } else {
@@ -583,52 +587,49 @@ fn clean_up(img: &mut RgbaImage, src: &Source<'_>, p: &KeyParams, reg: Region) {
             continue;
         }
         for start in 0..w * h {
-            if seen[start] || !inside(img, start) {
+            if seen[start] || !inside(la[start]) {
                 continue;
             }
             seen[start] = true;
             stack.clear();
             members.clear();
-            stack.push(start);
+            stack.push(start as u32);
             let mut touches_rim = false;
             while let Some(l) = stack.pop() {
+                let l = l as usize;
                 if members.len() <= limit {
-                    members.push(l);
+                    members.push(l as u32);
                 }
                 let (x, y) = (l % w, l / w);
                 if x == 0 || y == 0 || x + 1 == w || y + 1 == h {
                     touches_rim = true;
                 }
-                let mut visit = |j: usize| {
-                    if !seen[j] && inside(img, j) {
+                for (ok, j) in [
+                    (x > 0, l.wrapping_sub(1)),
+                    (x + 1 < w, l + 1),
+                    (y > 0, l.wrapping_sub(w)),
+                    (y + 1 < h, l + w),
+                ] {
+                    if ok && !seen[j] && inside(la[j]) {
                         seen[j] = true;
-                        stack.push(j);
+                        stack.push(j as u32);
                     }
-                };
-                if x > 0 {
-                    visit(l - 1);
-                }
-                if x + 1 < w {
-                    visit(l + 1);
-                }
-                if y > 0 {
-                    visit(l - w);
-                }
-                if y + 1 < h {
-                    visit(l + w);
                 }
             }
             if members.len() >= limit {
                 continue;
             }
             for &l in &members {
-                let i = at(l);
+                let l = l as usize;
+                let i = at(l % w, l / w);
                 let px = &mut img.data[i * 4..i * 4 + 4];
                 if pass == 0 {
                     px.copy_from_slice(&[0, 0, 0, 0]);
+                    la[l] = 0;
                 } else if !touches_rim {
                     let c = src.rgb(i);
                     px.copy_from_slice(&[c[0], c[1], c[2], 255]);
+                    la[l] = 255;
                 }
             }
         }
