@@ -4,7 +4,7 @@
 //! (`fitmirror db build|inspect|verify`).
 //!
 //! The byte layout is specified in `docs/garment-format.md` and encoded in
-//! [`format`]; all unsafe code (mapping, slice casts, mincore) is in `sys`.
+//! [`mod@format`]; all unsafe code (mapping, slice casts, mincore) is in `sys`.
 //! Reading never panics and never trusts the file: see [`reader`].
 
 pub mod build;

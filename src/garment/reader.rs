@@ -566,8 +566,21 @@ impl GarmentDb {
     }
 
     fn pixel_range(&self, r: &FrameRecord) -> Range<usize> {
-        let s = self.pixels.start + r.pixel_offset as usize;
-        s..s + r.pixel_len as usize
+        let s = self.pixels.start.saturating_add(r.pixel_offset as usize);
+        s..s.saturating_add(r.pixel_len as usize)
+    }
+
+    /// Frame `i`'s pixel bytes. The range was checked at open; it is
+    /// checked again here (cheaply) so that a file changed in place behind
+    /// the reader's back gives an error, not a panic.
+    fn pixel_bytes_of(&self, i: usize, r: &FrameRecord) -> Result<&[u8], DbError> {
+        let range = self.pixel_range(r);
+        if range.start < self.pixels.start || range.end > self.pixels.end {
+            return Err(self.bad_frame(i as u32, "pixels outside the pixel section"));
+        }
+        self.map
+            .get(range)
+            .ok_or_else(|| self.bad_frame(i as u32, "pixels outside the pixel section"))
     }
 
     /// The file path this database was opened from.
@@ -693,7 +706,7 @@ impl GarmentDb {
                 frame: i as u32,
             }),
             _ => {
-                let ok = xxh3_64(&self.map[self.pixel_range(r)]) == r.pixel_checksum;
+                let ok = xxh3_64(self.pixel_bytes_of(i, r)?) == r.pixel_checksum;
                 self.checked[i].store(if ok { GOOD } else { BAD }, Ordering::Release);
                 if ok {
                     Ok(())
@@ -724,6 +737,10 @@ impl GarmentDb {
         if self.check_pixels {
             self.check_frame(idx, &r)?;
         }
+        let data = self.pixel_bytes_of(idx, &r)?;
+        if data.len() as u64 != r.size[0] as u64 * r.size[1] as u64 * 4 {
+            return Err(self.bad_frame(i, "pixel length does not match the crop size"));
+        }
         let mut states = [JointState::NotTracked; JOINT_COUNT];
         for (s, &v) in states.iter_mut().zip(&r.states) {
             *s = JointState::from_u8(v).unwrap_or_default();
@@ -733,7 +750,7 @@ impl GarmentDb {
                 width: r.size[0],
                 height: r.size[1],
                 stride: r.size[0] as usize * 4,
-                data: &self.map[self.pixel_range(&r)],
+                data,
             },
             origin: r.origin,
             joints_2d: r.joints_2d,
@@ -765,6 +782,9 @@ impl GarmentDb {
             if (i as usize) < self.len() {
                 let r = self.record(i as usize);
                 let range = self.pixel_range(&r);
+                if range.end > self.pixels.end {
+                    continue;
+                }
                 let _ = sys::will_need(&self.map, range.start, range.len());
             }
         }
