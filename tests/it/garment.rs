@@ -135,13 +135,25 @@ fn writer_reader_round_trip_and_view_from_mapping() {
     ));
     // Residency and hints run; after preloading everything, all of it is resident.
     db.advise(&[0, 3, 9, 1000]);
+    db.preload(Preload::Features).unwrap();
+    assert!(db.resident_bytes().unwrap() >= db.feature_bytes());
     db.preload(Preload::All).unwrap();
     let res = db.resident_bytes().unwrap();
     assert!(res > 0 && res <= db.file_len(), "{res}");
 
     let w0 = write_small(dir.path(), 3, 0);
-    let db0 = open(&w0.path).unwrap();
+    let opts = OpenOptions {
+        preload: Preload::Features,
+        check_pixels: false,
+    };
+    let db0 = GarmentDb::open(&w0.path, &opts).unwrap();
     assert!(db0.pca().is_none());
+    db0.frame(2).unwrap();
+    assert_eq!(
+        db0.verified_frames(),
+        0,
+        "check_pixels = false skips the checksum"
+    );
 }
 
 /// Returns the section entries of a file.
