@@ -84,7 +84,7 @@ pub struct BuildInputs {
 /// What is wrong with one frame.
 #[derive(Debug, thiserror::Error)]
 pub enum FrameError {
-    #[error("cannot read: {0}")]
+    #[error("cannot read")]
     Read(#[source] image::ImageError),
     #[error("is {got_w}x{got_h}, the capture is {want_w}x{want_h}")]
     Size {

@@ -378,7 +378,7 @@ fn run_verify(a: &VerifyArgs) -> anyhow::Result<()> {
         match r {
             Ok(n) => println!("{}: ok ({n} frames)", f.display()),
             Err(e) => {
-                println!("{}: BAD: {e}", f.display());
+                println!("{}: BAD: {}", f.display(), chain(&e));
                 bad += 1;
                 first.get_or_insert(e);
             }

@@ -8,7 +8,7 @@ use crate::transfer::pca::PcaError;
 /// What went wrong with a garment database file.
 #[derive(Debug, thiserror::Error)]
 pub enum DbError {
-    #[error("{}: {op}: {source}", path.display())]
+    #[error("{}: {op}", path.display())]
     Io {
         path: PathBuf,
         op: &'static str,
