@@ -581,6 +581,26 @@ mod tests {
     use super::*;
 
     #[test]
+    fn numbered_frames_keep_their_positions() {
+        let p = |s: &str| PathBuf::from(format!("f/{s}"));
+        let slots = frame_slots(vec![p("000000.png"), p("000002.png"), p("000003.jpg")]);
+        assert_eq!(
+            slots,
+            vec![
+                Some(p("000000.png")),
+                None,
+                Some(p("000002.png")),
+                Some(p("000003.jpg"))
+            ]
+        );
+        let named = frame_slots(vec![p("a.png"), p("b.png")]);
+        assert_eq!(named, vec![Some(p("a.png")), Some(p("b.png"))]);
+        // An absurd number falls back to name order instead of a huge table.
+        let odd = frame_slots(vec![p("0.png"), p("99999999.png")]);
+        assert_eq!(odd.len(), 2);
+    }
+
+    #[test]
     fn finds_non_finite_rows() {
         let mut t = Track::default();
         for i in 0..3 {
