@@ -84,7 +84,7 @@ pub struct BuildInputs {
 /// What is wrong with one frame.
 #[derive(Debug, thiserror::Error)]
 pub enum FrameError {
-    #[error("cannot read: {0}")]
+    #[error("cannot read")]
     Read(#[source] image::ImageError),
     #[error("is {got_w}x{got_h}, the capture is {want_w}x{want_h}")]
     Size {
@@ -579,6 +579,26 @@ pub fn build(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn numbered_frames_keep_their_positions() {
+        let p = |s: &str| PathBuf::from(format!("f/{s}"));
+        let slots = frame_slots(vec![p("000000.png"), p("000002.png"), p("000003.jpg")]);
+        assert_eq!(
+            slots,
+            vec![
+                Some(p("000000.png")),
+                None,
+                Some(p("000002.png")),
+                Some(p("000003.jpg"))
+            ]
+        );
+        let named = frame_slots(vec![p("a.png"), p("b.png")]);
+        assert_eq!(named, vec![Some(p("a.png")), Some(p("b.png"))]);
+        // An absurd number falls back to name order instead of a huge table.
+        let odd = frame_slots(vec![p("0.png"), p("99999999.png")]);
+        assert_eq!(odd.len(), 2);
+    }
 
     #[test]
     fn finds_non_finite_rows() {

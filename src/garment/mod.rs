@@ -4,7 +4,7 @@
 //! (`fitmirror db build|inspect|verify`).
 //!
 //! The byte layout is specified in `docs/garment-format.md` and encoded in
-//! [`format`]; all unsafe code (mapping, slice casts, mincore) is in `sys`.
+//! [`mod@format`]; all unsafe code (mapping, slice casts, mincore) is in `sys`.
 //! Reading never panics and never trusts the file: see [`reader`].
 
 pub mod build;
@@ -21,5 +21,5 @@ pub mod writer;
 pub use error::DbError;
 pub use format::Matte;
 pub use frame::GarmentFrame;
-pub use reader::{GarmentDb, OpenOptions, Preload};
+pub use reader::{GarmentDb, OpenOptions, Preload, evict_from_page_cache};
 pub use writer::{FrameMeta, GarmentMeta, GarmentWriter, WriteOptions, WriteSummary};

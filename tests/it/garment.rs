@@ -135,13 +135,25 @@ fn writer_reader_round_trip_and_view_from_mapping() {
     ));
     // Residency and hints run; after preloading everything, all of it is resident.
     db.advise(&[0, 3, 9, 1000]);
+    db.preload(Preload::Features).unwrap();
+    assert!(db.resident_bytes().unwrap() >= db.feature_bytes());
     db.preload(Preload::All).unwrap();
     let res = db.resident_bytes().unwrap();
     assert!(res > 0 && res <= db.file_len(), "{res}");
 
     let w0 = write_small(dir.path(), 3, 0);
-    let db0 = open(&w0.path).unwrap();
+    let opts = OpenOptions {
+        preload: Preload::Features,
+        check_pixels: false,
+    };
+    let db0 = GarmentDb::open(&w0.path, &opts).unwrap();
     assert!(db0.pca().is_none());
+    db0.frame(2).unwrap();
+    assert_eq!(
+        db0.verified_frames(),
+        0,
+        "check_pixels = false skips the checksum"
+    );
 }
 
 /// Returns the section entries of a file.
@@ -460,7 +472,7 @@ fn keying_matches_known_alpha_with_soft_edges_and_spill() {
              key-channel error on the opaque rim {spill_left:.2} levels",
             if green { "green" } else { "blue" }
         );
-        // Stated bounds: overall MAE under 0.01, edge-band MAE under 0.08,
+        // Stated bounds: overall MAE under 0.004, edge-band MAE under 0.08,
         // mean key-channel error on the opaque rim under 3 levels (the
         // drawn spill puts it above 4 before keying).
         assert!(rim_n > 100, "rim too small to measure: {rim_n}");
@@ -468,7 +480,7 @@ fn keying_matches_known_alpha_with_soft_edges_and_spill() {
             raw_rim > 4.0,
             "the test frames have too little spill: {raw_rim}"
         );
-        assert!(worst_all < 0.01, "overall alpha MAE {worst_all}");
+        assert!(worst_all < 0.004, "overall alpha MAE {worst_all}");
         assert!(worst_edge < 0.08, "edge alpha MAE {worst_edge}");
         assert!(spill_left < 3.0, "spill left {spill_left}");
     }
