@@ -173,3 +173,36 @@ fn replay_sources_allocate_nothing_per_frame() {
     });
     assert_eq!(n, 0);
 }
+
+#[test]
+fn camera_conversions_allocate_nothing() {
+    use fitmirror::hw::capture::{ColourConverter, DepthConverter, PixelFormat};
+    use fitmirror::hw::convert::{self, DisparityBits, DisparityTable};
+    use fitmirror::imaging::RgbaImage;
+    let (w, h) = (64u32, 48u32);
+    let px = (w * h) as usize;
+    let raw: Vec<u8> = (0..px * 3).map(|i| (i * 13) as u8).collect();
+    let mut out = RgbaImage::new(w, h);
+    let mut mm = vec![0u16; px];
+    let table = DisparityTable::new(DisparityBits::Ten);
+    let mut yuyv = ColourConverter::new(PixelFormat::Yuyv, w, h, 0).unwrap();
+    let mut bayer = ColourConverter::new(PixelFormat::Grbg, w, h, 0).unwrap();
+    let mut bgr = ColourConverter::new(PixelFormat::Bgr24, w, h, 0).unwrap();
+    let z16 = DepthConverter::new(PixelFormat::Z16, w, h, 0).unwrap();
+    let y10b = DepthConverter::new(PixelFormat::Y10b, w, h, 0).unwrap();
+    let (_, n) = count_allocs(|| {
+        for _ in 0..3 {
+            yuyv.convert(&raw[..px * 2], &mut out).unwrap();
+            bayer.convert(&raw[..px], &mut out).unwrap();
+            bgr.convert(&raw, &mut out).unwrap();
+            z16.convert(&raw[..px * 2], &mut mm).unwrap();
+            y10b.convert(&raw[..px * 10 / 8], &mut mm).unwrap();
+            convert::rgb24_to_rgba(&raw, w as usize * 3, w, h, &mut out.data).unwrap();
+            convert::unpack_y10b(&raw, w as usize * 10 / 8, w, h, &mut mm).unwrap();
+            table.apply(&mut mm);
+            // Errors are values, not allocations.
+            assert!(convert::yuyv_to_rgba(&raw[..10], 128, w, h, &mut out.data).is_err());
+        }
+    });
+    assert_eq!(n, 0);
+}

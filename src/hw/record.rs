@@ -177,61 +177,67 @@ impl Recorder {
         let mut with_skeleton = 0;
         let mut covered_ms = 0.0;
         let mut ended_early = false;
-        loop {
-            let Some(meta) = colour
-                .next_frame(&mut img, FRAME_WAIT)
-                .map_err(RecordError::Colour)?
-            else {
-                if last_frame_at.elapsed() >= IDLE_STOP {
-                    ended_early = true;
-                    break;
-                }
-                continue;
-            };
-            last_frame_at = Instant::now();
-            let t0 = *first_colour.get_or_insert(meta.t_ms);
-            let rel = meta.t_ms - t0;
-            if rel >= limit_ms {
-                break;
-            }
-            covered_ms = rel;
-            // Take every skeleton not later than this frame.
+        // A source failing mid-way still leaves a complete capture of the
+        // frames so far; the error is returned after the files are written.
+        let mut record = || -> Result<(), RecordError> {
             loop {
-                if pending.is_none() {
-                    if skeleton
-                        .poll(&mut sframe, Duration::ZERO)
-                        .map_err(RecordError::Skeleton)?
-                    {
-                        pending = Some(sframe);
-                    } else {
+                let Some(meta) = colour
+                    .next_frame(&mut img, FRAME_WAIT)
+                    .map_err(RecordError::Colour)?
+                else {
+                    if last_frame_at.elapsed() >= IDLE_STOP {
+                        ended_early = true;
                         break;
                     }
-                }
-                let p = pending.as_ref().expect("pending is set");
-                let s0 = *first_skel.get_or_insert(p.t_ms);
-                if p.t_ms - s0 > rel + 1e-3 {
+                    continue;
+                };
+                last_frame_at = Instant::now();
+                let t0 = *first_colour.get_or_insert(meta.t_ms);
+                let rel = meta.t_ms - t0;
+                if rel >= limit_ms {
                     break;
                 }
-                current = best_body(p).map(|s| (s, Instant::now()));
-                pending = None;
-            }
-            let mut row = match &current {
-                Some((s, at)) if at.elapsed() <= STALE_SKELETON => {
-                    with_skeleton += 1;
-                    *s
+                covered_ms = rel;
+                // Take every skeleton not later than this frame.
+                loop {
+                    if pending.is_none() {
+                        if skeleton
+                            .poll(&mut sframe, Duration::ZERO)
+                            .map_err(RecordError::Skeleton)?
+                        {
+                            pending = Some(sframe);
+                        } else {
+                            break;
+                        }
+                    }
+                    let p = pending.as_ref().expect("pending is set");
+                    let s0 = *first_skel.get_or_insert(p.t_ms);
+                    if p.t_ms - s0 > rel + 1e-3 {
+                        break;
+                    }
+                    current = best_body(p).map(|s| (s, Instant::now()));
+                    pending = None;
                 }
-                _ => Skeleton::default(),
-            };
-            row.t_ms = rel;
-            let index = track.len();
-            let path = self.dir.join(format!("frames/{index:06}.png"));
-            for (d, s) in rgb.chunks_exact_mut(3).zip(img.data.chunks_exact(4)) {
-                d.copy_from_slice(&s[..3]);
+                let mut row = match &current {
+                    Some((s, at)) if at.elapsed() <= STALE_SKELETON => {
+                        with_skeleton += 1;
+                        *s
+                    }
+                    _ => Skeleton::default(),
+                };
+                row.t_ms = rel;
+                let index = track.len();
+                let path = self.dir.join(format!("frames/{index:06}.png"));
+                for (d, s) in rgb.chunks_exact_mut(3).zip(img.data.chunks_exact(4)) {
+                    d.copy_from_slice(&s[..3]);
+                }
+                image::save_buffer(&path, &rgb, w, h, image::ColorType::Rgb8)
+                    .map_err(|source| RecordError::Png { path, source })?;
+                track.push(0, row);
             }
-            image::save_buffer(&path, &rgb, w, h, image::ColorType::Rgb8)
-                .map_err(|source| RecordError::Png { path, source })?;
-            track.push(0, row);
-        }
+            Ok(())
+        };
+        let outcome = record();
         track.write_csv(&self.dir.join("skeleton.csv"))?;
         let camera = self
             .opts
@@ -254,6 +260,7 @@ impl Recorder {
         let toml_path = self.dir.join("capture.toml");
         crate::skeleton::track::write_atomic(&toml_path, text.as_bytes())
             .map_err(io(&toml_path, "write"))?;
+        outcome?;
         Ok(RecordSummary {
             frames: track.len(),
             frames_with_skeleton: with_skeleton,
