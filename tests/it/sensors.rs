@@ -673,3 +673,82 @@ mod record {
         );
     }
 }
+
+mod record_faults {
+    use std::time::Duration;
+
+    use fitmirror::hw::record::{RecordError, RecordOptions, Recorder};
+    use fitmirror::hw::replay::{NeutralColour, ReplayOptions, ReplaySkeleton, TrackReplayOptions};
+    use fitmirror::hw::{ColourSource, DeviceError, FrameMeta};
+    use fitmirror::imaging::RgbaImage;
+    use fitmirror::skeleton::{Skeleton, Track};
+
+    /// A camera that delivers `left` frames, then is unplugged.
+    struct Unplugged {
+        inner: NeutralColour,
+        left: u32,
+    }
+
+    impl ColourSource for Unplugged {
+        fn size(&self) -> (u32, u32) {
+            self.inner.size()
+        }
+        fn next_frame(
+            &mut self,
+            out: &mut RgbaImage,
+            timeout: Duration,
+        ) -> Result<Option<FrameMeta>, DeviceError> {
+            if self.left == 0 {
+                return Err(DeviceError::Gone {
+                    device: "/dev/video0".into(),
+                    reason: "unplugged".into(),
+                });
+            }
+            self.left -= 1;
+            self.inner.next_frame(out, timeout)
+        }
+        fn describe(&self) -> String {
+            "unplugging camera".into()
+        }
+    }
+
+    #[test]
+    fn a_vanishing_camera_still_leaves_a_complete_capture() {
+        let t = crate::util::tempdir();
+        let unpaced = ReplayOptions {
+            paced: false,
+            ..ReplayOptions::default()
+        };
+        let mut colour = Unplugged {
+            inner: NeutralColour::new(8, 6, [10, 20, 30], unpaced).unwrap(),
+            left: 5,
+        };
+        let mut track = Track::default();
+        for i in 0..20 {
+            track.push(0, Skeleton::tracked(i as f64 * 33.3, [[0.1, 0.2, 2.0]; 20]));
+        }
+        let mut skel = ReplaySkeleton::from_track(
+            track,
+            std::path::Path::new("mem"),
+            TrackReplayOptions {
+                paced: false,
+                ..TrackReplayOptions::default()
+            },
+        )
+        .unwrap();
+        let out = t.path().join("cap");
+        let mut rec = Recorder::new(&out, RecordOptions::default()).unwrap();
+        let err = rec.run(&mut colour, &mut skel).unwrap_err();
+        assert!(
+            matches!(err, RecordError::Colour(DeviceError::Gone { .. })),
+            "{err:?}"
+        );
+        assert_eq!(Track::read(&out.join("skeleton.csv")).unwrap().len(), 5);
+        assert_eq!(std::fs::read_dir(out.join("frames")).unwrap().count(), 5);
+        assert!(out.join("capture.toml").exists());
+        let px = image::open(out.join("frames/000004.png"))
+            .unwrap()
+            .to_rgb8();
+        assert_eq!(px.get_pixel(7, 5).0, [10, 20, 30]);
+    }
+}
