@@ -268,7 +268,9 @@ impl Sources {
         let t2 = spawn_source(
             "skeleton",
             move || open_skeletons(&c),
-            |s: &mut (dyn SkeletonSource + 'static), buf: &mut SkeletonFrame| s.poll(buf, SOURCE_POLL),
+            |s: &mut (dyn SkeletonSource + 'static), buf: &mut SkeletonFrame| {
+                s.poll(buf, SOURCE_POLL)
+            },
             SkeletonFrame::default(),
             skeletons.clone(),
             skeleton_health.clone(),
