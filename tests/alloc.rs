@@ -417,3 +417,84 @@ fn camera_conversions_allocate_nothing() {
     });
     assert_eq!(n, 0);
 }
+
+#[test]
+fn kiosk_pipeline_steady_state_allocates_nothing() {
+    use fitmirror::config::Config;
+    use fitmirror::garment::build::{BuildInputs, BuildParams, build};
+    use fitmirror::hw::{Body, SkeletonFrame};
+    use fitmirror::imaging::RgbaImage;
+    use fitmirror::kiosk::pipeline::{Pipeline, open_garments};
+    use fitmirror::skeleton::Track;
+    use fitmirror::studio::capture::{CaptureSpec, camera, render_capture};
+    use fitmirror::studio::garments::GarmentKind;
+    use fitmirror::studio::motion::MotionSpec;
+
+    let (w, h) = (160u32, 120u32);
+    let tmp = tempfile::tempdir().unwrap();
+    let mut cap = CaptureSpec::new(
+        GarmentKind::Dress,
+        vec![MotionSpec::parse("turn-fast").unwrap(), MotionSpec::parse("wave").unwrap()],
+    );
+    cap.frames = Some(80);
+    cap.width = w;
+    cap.height = h;
+    render_capture(&cap, &tmp.path().join("cap"), &|_, _| {}).unwrap();
+    std::fs::create_dir_all(tmp.path().join("g")).unwrap();
+    build(
+        &BuildInputs {
+            frames_dir: tmp.path().join("cap/frames"),
+            skeleton: tmp.path().join("cap/skeleton.csv"),
+            masks_dir: None,
+            out: tmp.path().join("g/dress.garment"),
+            name: "dress".into(),
+            display_name: "Dress".into(),
+            intrinsics: Some(camera(w, h)),
+            created_unix_s: 0,
+        },
+        &BuildParams::default(),
+        false,
+    )
+    .unwrap();
+    let k = camera(w, h);
+    let text = format!(
+        "[garments]\ndir = \"{}\"\n[camera]\nsource = \"neutral\"\nwidth = {w}\nheight = {h}\n\
+         [camera.intrinsics]\nwidth = {w}\nheight = {h}\nfx = {}\nfy = {}\ncx = {}\ncy = {}\n\
+         [engagement]\nengage_after_ms = 0\n",
+        tmp.path().join("g").display(),
+        k.fx,
+        k.fy,
+        k.cx,
+        k.cy
+    );
+    let (cfg, _) = Config::from_str(&text, &tmp.path().join("c.toml")).unwrap();
+    let mut p = Pipeline::new(&cfg, open_garments(&cfg), 0.0).unwrap();
+    // The clothing model's own motion, played back as a shopper, twice
+    // (jumps and transitions happen at the loop point).
+    let track = Track::read(&tmp.path().join("cap/skeleton.csv")).unwrap();
+    let colour = RgbaImage::filled(w, h, [90, 100, 110, 255]);
+    let mut frame = SkeletonFrame::default();
+    frame.push(Body { id: 1, skeleton: track.frames[0] });
+    let mut t = 0.0;
+    let mut step = |p: &mut Pipeline, i: usize| {
+        frame.bodies[0].skeleton = track.frames[i % track.len()];
+        let r = p.step(&colour, &frame, t, true);
+        p.overlay();
+        t += 33.3;
+        r
+    };
+    for i in 0..60 {
+        step(&mut p, i);
+    }
+    let mut drawn = 0;
+    let mut transitions = 0;
+    let (_, n) = count_allocs(|| {
+        for i in 60..260 {
+            let r = step(&mut p, i);
+            drawn += r.render.is_some_and(|r| r.placed) as u32;
+            transitions += r.transition as u32;
+        }
+    });
+    assert!(drawn > 150, "the garment was drawn in only {drawn} of 200 frames");
+    assert_eq!(n, 0, "{n} allocations in 200 steady-state frames ({transitions} in transition)");
+}
