@@ -1,4 +1,4 @@
 //! The instruction-set level of the pixel kernels: the crate-wide
-//! [`SimdLevel`](crate::simd::SimdLevel), re-exported where the kernels live.
+//! [`crate::simd::SimdLevel`], re-exported where the kernels live.
 
 pub use crate::simd::SimdLevel;
