@@ -1,0 +1,1030 @@
+//! The scenarios of the VM device tests. Each one first checks the virtual
+//! devices it needs (so a failure there is told apart from a daemon bug),
+//! then runs the daemon against them. The tolerances and time limits are
+//! the named constants below; `hardware-notes/vm-tests.md` documents them.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+use crate::Env;
+use crate::camera;
+use crate::compare::{self, RgbFrame, Tolerance};
+use crate::daemon::Daemon;
+use crate::fb::{self, Fb};
+use crate::gpio::{EdgeLine, SimChip};
+use crate::keys::{self, VirtualKeyboard};
+use crate::kinect::{self, FakeKinect};
+use crate::report::{CheckError, Outcome, Scenario, Verdict, fail};
+use crate::sys;
+use crate::track;
+use crate::util;
+
+/// Camera and screen size of every scenario.
+const WIDTH: u32 = 640;
+const HEIGHT: u32 = 480;
+/// Name vfb gives its framebuffer (`drivers/video/fbdev/vfb.c`).
+const VFB_NAME: &str = "Virtual FB";
+/// Under TCG the daemon starts slowly: generous limits for start-up.
+const READY_TIMEOUT: Duration = Duration::from_secs(60);
+const STATE_TIMEOUT: Duration = Duration::from_secs(20);
+const STOP_TIMEOUT: Duration = Duration::from_secs(10);
+/// The issue's bound: the fault screen shows within 2 s of the camera loss.
+const FAULT_SCREEN_LIMIT: Duration = Duration::from_secs(2);
+/// A reopened camera must be back on screen within this (back-off included).
+const RESUME_LIMIT: Duration = Duration::from_secs(20);
+/// A garment switch must be logged within this of the button press.
+const SWITCH_LIMIT: Duration = Duration::from_secs(3);
+/// How long a button is held down, and the burst the debounce must merge
+/// (presses 2 ms apart: far below any sensible debounce interval).
+const PRESS_HOLD: Duration = Duration::from_millis(80);
+const BURST_PRESSES: u32 = 6;
+const BURST_GAP: Duration = Duration::from_millis(2);
+/// After a switch, nothing more may be logged for this long.
+const QUIET_AFTER_SWITCH: Duration = Duration::from_millis(1500);
+/// A switch is "visible" when at least this fraction of the screen changed.
+const VISIBLE_CHANGE: f64 = 0.002;
+/// The fault screen replaces the mirror: at least this fraction changes.
+const FAULT_CHANGE: f64 = 0.3;
+/// The Kinect: the tilt the config asks for, and how long start-up may take.
+const KINECT_TILT_DEG: i32 = 10;
+const KINECT_START_LIMIT: Duration = Duration::from_secs(10);
+/// After an unplug the daemon gets this long to log it (once).
+const UNPLUG_WINDOW: Duration = Duration::from_secs(5);
+const REPLUG_LIMIT: Duration = Duration::from_secs(20);
+/// Screen reads used to decide that the picture is steady.
+const STEADY_INTERVAL: Duration = Duration::from_millis(400);
+const STEADY_TIMEOUT: Duration = Duration::from_secs(15);
+
+fn pass(s: impl Into<String>) -> Result<Outcome, CheckError> {
+    Ok(Outcome::Pass(s.into()))
+}
+
+fn scenario_dir(env: &Env, id: u8) -> Result<PathBuf, CheckError> {
+    let d = env.work.join(format!("s{id}"));
+    std::fs::create_dir_all(&d).map_err(CheckError::io("mkdir", &d))?;
+    Ok(d)
+}
+
+/// The daemon configuration every scenario starts from (the keys of
+/// `config/fitmirror.toml`): vivid in RGB24 (no colour conversion, so
+/// pixels outside the garment are the camera's exactly), the still track,
+/// vfb without mirroring or scaling.
+fn base_config(env: &Env, camera: &Path, fb: &Path, track: &Path) -> String {
+    format!(
+        r#"# written by vm_guest
+[camera]
+source = "v4l2"
+device = "{camera}"
+format = "rgb24"
+width = {WIDTH}
+height = {HEIGHT}
+
+[skeleton]
+source = "replay"
+replay_track = "{track}"
+replay_loop = true
+
+[display]
+kind = "fbdev"
+device = "{fb}"
+mirror = false
+rotation = 0
+vsync = false
+
+[garments]
+dir = "{garments}"
+
+[logging]
+level = "info"
+"#,
+        camera = camera.display(),
+        fb = fb.display(),
+        track = track.display(),
+        garments = env.garments.display(),
+    )
+}
+
+/// What a daemon scenario needs before it can start; `Err` is the skip reason.
+fn daemon_prerequisites(env: &Env, min_garments: usize) -> Result<(), String> {
+    if let Some(r) = &env.daemon_missing {
+        return Err(r.clone());
+    }
+    if let Some(r) = env.garments_missing() {
+        return Err(format!("daemon not built: no garments ({r})"));
+    }
+    let n = env.garment_names().len();
+    if n < min_garments {
+        return Err(format!(
+            "daemon not built: {n} garments prepared, {min_garments} needed"
+        ));
+    }
+    Ok(())
+}
+
+/// Writes the config and checks it with `fitmirror check-config`.
+fn write_config(env: &Env, dir: &Path, text: &str) -> Result<PathBuf, CheckError> {
+    let p = dir.join("fitmirror.toml");
+    std::fs::write(&p, text).map_err(CheckError::io("write", &p))?;
+    let out = Command::new(&env.fitmirror)
+        .arg("check-config")
+        .arg(&p)
+        .output()
+        .map_err(CheckError::io("spawn check-config", &env.fitmirror))?;
+    if !out.status.success() {
+        return fail(format!(
+            "check-config refused the scenario config: {}",
+            String::from_utf8_lossy(&out.stderr).trim()
+        ));
+    }
+    Ok(p)
+}
+
+/// Reads the screen until two reads `STEADY_INTERVAL` apart are equal.
+fn steady_screen(fb: &Fb) -> Result<RgbFrame, CheckError> {
+    let t = Instant::now();
+    let mut last = fb.read()?;
+    loop {
+        std::thread::sleep(STEADY_INTERVAL);
+        let now = fb.read()?;
+        if now == last {
+            return Ok(now);
+        }
+        if t.elapsed() > STEADY_TIMEOUT {
+            return fail(format!(
+                "screen never steady within {STEADY_TIMEOUT:?} ({:.2}% of pixels changed in the last {STEADY_INTERVAL:?})",
+                100.0 * now.differing_fraction(&last)
+            ));
+        }
+        last = now;
+    }
+}
+
+fn print_daemon_log(d: &Daemon) {
+    for l in d.dump().lines() {
+        println!("VMT daemon | {l}");
+    }
+}
+
+/// The vivid node with on-screen text off, and one clean frame of it.
+fn vivid_frame(sc: &mut Scenario, env: &mut Env) -> Option<PathBuf> {
+    let mut node = None;
+    sc.check("vivid-node", || {
+        let n = camera::wait_vivid(Duration::from_secs(3))?;
+        let name = util::read_attr(
+            Path::new("/sys/class/video4linux")
+                .join(n.file_name().unwrap_or_default())
+                .join("name"),
+        )?;
+        node = Some(n.clone());
+        pass(format!("{} ({name})", n.display()))
+    });
+    let node = node?;
+    let ok = sc.check("vivid-static-pattern", || {
+        camera::osd_off(&node)?;
+        let frames = camera::capture_rgb(&node, WIDTH, HEIGHT, 3)?;
+        let colours = frames[2].distinct_colours();
+        if frames[1] != frames[2] {
+            return fail(format!(
+                "two frames with OSD off differ in {:.2}% of pixels",
+                100.0 * frames[1].differing_fraction(&frames[2])
+            ));
+        }
+        if colours < 8 {
+            return fail(format!("test pattern has only {colours} colours"));
+        }
+        env.camera_frame = Some(frames[2].clone());
+        pass(format!(
+            "{WIDTH}x{HEIGHT} RGB24, identical frames, {colours} colours"
+        ))
+    });
+    ok.then_some(node)
+}
+
+fn vfb(sc: &mut Scenario, env: &Env) -> Option<Fb> {
+    let mut out = None;
+    sc.check("vfb-layout", || {
+        let p = fb::find_by_name(VFB_NAME)
+            .ok_or_else(|| CheckError::Failed("no Virtual FB under /sys/class/graphics".into()))?;
+        let f = Fb::open(&p)?;
+        let (l, _, id) = f.layout()?;
+        if (l.width, l.height, l.bits_per_pixel) != (WIDTH, HEIGHT, 32) {
+            return fail(format!(
+                "{id}: {}x{}-{}, not {WIDTH}x{HEIGHT}-32",
+                l.width, l.height, l.bits_per_pixel
+            ));
+        }
+        // vfb's 32-bpp layout is R,G,B,A in byte order (red offset 0); a
+        // screen read back with any other assumption would hide bugs.
+        if (l.red.offset, l.green.offset, l.blue.offset) != (0, 8, 16) {
+            return fail(format!("unexpected vfb layout {l:?}"));
+        }
+        let detail = format!(
+            "{} {id} {}x{}-{} line_length={} red@{} green@{} blue@{}",
+            p.display(),
+            l.width,
+            l.height,
+            l.bits_per_pixel,
+            l.line_length,
+            l.red.offset,
+            l.green.offset,
+            l.blue.offset
+        );
+        out = Some(f);
+        pass(detail)
+    });
+    let f = out?;
+    let ok = sc.check("fb-write-readback", || {
+        let Some(frame) = env.camera_frame.as_ref() else {
+            return Ok(Outcome::Skip("no camera frame".into()));
+        };
+        f.write(frame)?;
+        let back = f.read()?;
+        if &back != frame {
+            return fail(format!(
+                "read back differs in {:.2}% of pixels",
+                100.0 * back.differing_fraction(frame)
+            ));
+        }
+        pass("camera frame written in the reported layout reads back identical")
+    });
+    ok.then_some(f)
+}
+
+/// Starts the daemon and waits for READY and `state=fitting`.
+fn start_daemon(sc: &mut Scenario, env: &Env, dir: &Path, config: &Path) -> Option<Daemon> {
+    let mut out = None;
+    sc.check("daemon-ready", || {
+        let mut d = Daemon::start(&env.fitmirror, config, &dir.join("daemon.log"))?;
+        let t = d.wait_ready(READY_TIMEOUT);
+        let r = t.map(|t| format!("READY=1 after {} ms (pid {})", t.as_millis(), d.pid()));
+        out = Some(d);
+        r.map(Outcome::Pass)
+    });
+    let mut d = out?;
+    let ok = sc.check("daemon-fitting", || {
+        let l = d.wait_line(0, "state=fitting", STATE_TIMEOUT)?;
+        pass(format!(
+            "state=fitting {} ms after start",
+            l.at.duration_since(d.started).as_millis()
+        ))
+    });
+    if !ok {
+        print_daemon_log(&d);
+        return None;
+    }
+    Some(d)
+}
+
+/// Stops the daemon (a check of its own) and prints its log when anything
+/// in the scenario failed.
+fn stop_daemon(sc: &mut Scenario, d: Daemon) {
+    let log_path = d.log_path.clone();
+    sc.check("daemon-sigterm", || {
+        let t = d.stop(STOP_TIMEOUT)?;
+        pass(format!("exit 0 {} ms after SIGTERM", t.as_millis()))
+    });
+    if sc.has_failures() {
+        let log = std::fs::read_to_string(&log_path).unwrap_or_default();
+        for l in log.lines() {
+            println!("VMT daemon | {l}");
+        }
+    }
+}
+
+fn load_png(path: &Path) -> Result<RgbFrame, CheckError> {
+    let img = image::open(path)
+        .map_err(|source| CheckError::Image {
+            path: path.to_owned(),
+            source,
+        })?
+        .to_rgb8();
+    Ok(RgbFrame {
+        width: img.width(),
+        height: img.height(),
+        rgb: img.into_raw(),
+    })
+}
+
+fn save_png(path: &Path, f: &RgbFrame) -> Result<(), CheckError> {
+    image::save_buffer(
+        path,
+        &f.rgb,
+        f.width,
+        f.height,
+        image::ExtendedColorType::Rgb8,
+    )
+    .map_err(|source| CheckError::Image {
+        path: path.to_owned(),
+        source,
+    })
+}
+
+/// Scenario 1: capture to screen.
+pub fn capture_to_screen(env: &mut Env) -> Verdict {
+    let mut sc = Scenario::begin(1, "capture-to-screen");
+    let node = vivid_frame(&mut sc, env);
+    let screen = vfb(&mut sc, env);
+    let (Some(node), Some(screen)) = (node, screen) else {
+        sc.fail_now(
+            "devices",
+            "device checks failed: daemon part not run".into(),
+        );
+        return sc.finish();
+    };
+    if let Err(reason) = daemon_prerequisites(env, 1) {
+        sc.skip("daemon", &reason);
+        return sc.finish();
+    }
+    let Ok(dir) = scenario_dir(env, 1) else {
+        sc.fail_now("scratch", "cannot create the scenario folder".into());
+        return sc.finish();
+    };
+    let track = dir.join("still.csv");
+    let camera_png = dir.join("camera.png");
+    let mut config = None;
+    let ok = sc.check("config", || {
+        track::write_still_track(&track, 20)?;
+        let frame = env
+            .camera_frame
+            .as_ref()
+            .ok_or_else(|| CheckError::Failed("no camera frame".into()))?;
+        save_png(&camera_png, frame)?;
+        let p = write_config(env, &dir, &base_config(env, &node, &screen_path(), &track))?;
+        config = Some(p.clone());
+        pass(format!("{} accepted by check-config", p.display()))
+    });
+    let Some(config) = config.filter(|_| ok) else {
+        return sc.finish();
+    };
+    // The comparison frame: the same binary, offline, from the same camera
+    // frame and the same still track.
+    let expected_png = dir.join("expected.png");
+    let mut expected = None;
+    match &env.render_missing {
+        Some(r) => sc.skip("offline-render", r),
+        None => {
+            sc.check("offline-render", || {
+                let out = Command::new(&env.fitmirror)
+                    .arg("render")
+                    .arg("--config")
+                    .arg(&config)
+                    .arg("--camera-frame")
+                    .arg(&camera_png)
+                    .arg("--out")
+                    .arg(&expected_png)
+                    .output()
+                    .map_err(CheckError::io("spawn render", &env.fitmirror))?;
+                if !out.status.success() {
+                    return fail(format!(
+                        "fitmirror render failed ({}): {}",
+                        out.status,
+                        String::from_utf8_lossy(&out.stderr).trim()
+                    ));
+                }
+                let e = load_png(&expected_png)?;
+                if (e.width, e.height) != (WIDTH, HEIGHT) {
+                    return fail(format!(
+                        "render is {}x{}, not {WIDTH}x{HEIGHT}",
+                        e.width, e.height
+                    ));
+                }
+                expected = Some(e);
+                pass(format!("{}", expected_png.display()))
+            });
+        }
+    }
+    let Some(d) = start_daemon(&mut sc, env, &dir, &config) else {
+        return sc.finish();
+    };
+    let mut shown = None;
+    sc.check("screen-steady", || {
+        let f = steady_screen(&screen)?;
+        save_png(&dir.join("screen.png"), &f)?;
+        shown = Some(f);
+        pass(format!("{}", dir.join("screen.png").display()))
+    });
+    if let (Some(shown), Some(camera)) = (&shown, env.camera_frame.as_ref()) {
+        match &expected {
+            None => sc.skip("screen-matches-render", "no offline render to compare with"),
+            Some(exp) => {
+                sc.check("screen-matches-render", || {
+                    let tol = Tolerance::default();
+                    let c = compare::compare(shown, exp, camera, &tol);
+                    c.verdict(&tol).map_err(CheckError::Failed)?;
+                    pass(format!(
+                        "garment {:.2}% of the screen, {} outside pixels exact, inside mean |diff| {:.2}",
+                        100.0 * c.coverage,
+                        c.outside_pixels,
+                        c.inside_mean_abs
+                    ))
+                });
+            }
+        }
+    }
+    stop_daemon(&mut sc, d);
+    sc.finish()
+}
+
+fn screen_path() -> PathBuf {
+    fb::find_by_name(VFB_NAME).unwrap_or_else(|| PathBuf::from("/dev/fb0"))
+}
+
+/// The chip label, line offsets and keyboard name scenario 2 uses.
+const BUTTONS_LABEL: &str = "fitmirror-buttons";
+const LINE_NEXT: u32 = 0;
+const LINE_PREVIOUS: u32 = 1;
+const LINE_PROBE: u32 = 2;
+const KEYBOARD_NAME: &str = "fitmirror-vmtest-keys";
+
+/// Waits for exactly one `garment=` line after `mark` naming `want`, and
+/// nothing further for `QUIET_AFTER_SWITCH`.
+fn expect_one_switch(
+    d: &mut Daemon,
+    mark: usize,
+    want: &str,
+    t0: Instant,
+) -> Result<String, CheckError> {
+    let l = d.wait_line(mark, "garment=", SWITCH_LIMIT)?;
+    let ms = l.at.duration_since(t0).as_millis();
+    std::thread::sleep(QUIET_AFTER_SWITCH);
+    let switches: Vec<String> = d
+        .lines_since(mark)
+        .into_iter()
+        .filter(|l| l.text.contains("garment="))
+        .map(|l| l.text)
+        .collect();
+    if switches.len() != 1 {
+        return fail(format!(
+            "{} garment switches logged, not 1: {switches:?}",
+            switches.len()
+        ));
+    }
+    if !switches[0].contains(&format!("garment={want}")) {
+        return fail(format!(
+            "switched to the wrong garment (wanted {want}): {}",
+            switches[0]
+        ));
+    }
+    Ok(format!("garment={want} logged {ms} ms after the input"))
+}
+
+/// Scenario 2: buttons (gpio-sim, uinput keyboard, debounce).
+pub fn buttons(env: &mut Env) -> Verdict {
+    let mut sc = Scenario::begin(2, "buttons");
+    let mut chip = None;
+    sc.check("gpio-sim-chip", || {
+        let c = SimChip::create(
+            "vmt-buttons",
+            BUTTONS_LABEL,
+            8,
+            &[
+                (LINE_NEXT, "btn-next"),
+                (LINE_PREVIOUS, "btn-previous"),
+                (LINE_PROBE, "probe"),
+            ],
+        )?;
+        let detail = format!(
+            "{} ({}) label {}",
+            c.dev_path().display(),
+            c.dev_name,
+            c.label
+        );
+        chip = Some(c);
+        pass(detail)
+    });
+    if let Some(c) = &chip {
+        sc.check("gpio-edge-events", || {
+            let mut line = EdgeLine::request(c, LINE_PROBE)?;
+            c.pull(LINE_PROBE, true)?;
+            let a = line.next_edge(Duration::from_secs(2))?;
+            c.pull(LINE_PROBE, false)?;
+            let b = line.next_edge(Duration::from_secs(2))?;
+            if (a, b) != (sys::GPIO_EVENT_RISING, sys::GPIO_EVENT_FALLING) {
+                return fail(format!(
+                    "edge ids {a}, {b}: wanted rising (1) then falling (2)"
+                ));
+            }
+            pass("pull-up -> rising, pull-down -> falling (GPIO v2 uAPI)")
+        });
+    }
+    let mut kbd = None;
+    sc.check("uinput-evdev", || {
+        let mut k = VirtualKeyboard::create(KEYBOARD_NAME, &[keys::KEY_RIGHT, keys::KEY_LEFT])?;
+        let mut node =
+            std::fs::File::open(&k.event_node).map_err(CheckError::io("open", &k.event_node))?;
+        k.tap(keys::KEY_RIGHT)?;
+        let got = keys::read_keys(&mut node, 2, Duration::from_secs(2))?;
+        if got != [(keys::KEY_RIGHT, 1), (keys::KEY_RIGHT, 0)] {
+            return fail(format!("evdev delivered {got:?}"));
+        }
+        let detail = format!(
+            "{} ({}) delivered KEY_RIGHT down/up",
+            k.event_node.display(),
+            k.name
+        );
+        kbd = Some(k);
+        pass(detail)
+    });
+    let (Some(chip), Some(mut kbd)) = (chip, kbd) else {
+        sc.fail_now(
+            "devices",
+            "device checks failed: daemon part not run".into(),
+        );
+        return sc.finish();
+    };
+    if let Err(reason) = daemon_prerequisites(env, 2) {
+        sc.skip("daemon", &reason);
+        return sc.finish();
+    }
+    let names = env.garment_names();
+    let (Ok(dir), Some(node)) = (scenario_dir(env, 2), camera::find_vivid()) else {
+        sc.fail_now("scratch", "no scenario folder or no vivid node".into());
+        return sc.finish();
+    };
+    let screen = screen_path();
+    let track = dir.join("still.csv");
+    let mut config = None;
+    sc.check("config", || {
+        track::write_still_track(&track, 20)?;
+        // Active-low buttons rest high.
+        chip.pull(LINE_NEXT, true)?;
+        chip.pull(LINE_PREVIOUS, true)?;
+        let text = format!(
+            "{}\n[[selector.gpio]]\nchip = \"{BUTTONS_LABEL}\"\nline = {LINE_NEXT}\naction = \"next\"\nactive_low = true\n\n\
+             [[selector.gpio]]\nchip = \"{BUTTONS_LABEL}\"\nline = {LINE_PREVIOUS}\naction = \"previous\"\nactive_low = true\n\n\
+             [[selector.keys]]\ndevice = \"{KEYBOARD_NAME}\"\nkey = \"KEY_RIGHT\"\naction = \"next\"\n",
+            base_config(env, &node, &screen, &track)
+        );
+        let p = write_config(env, &dir, &text)?;
+        config = Some(p.clone());
+        pass(format!("{} accepted by check-config", p.display()))
+    });
+    let Some(config) = config else {
+        return sc.finish();
+    };
+    let Some(mut d) = start_daemon(&mut sc, env, &dir, &config) else {
+        return sc.finish();
+    };
+    let Ok(fbdev) = Fb::open(&screen) else {
+        sc.fail_now("screen", format!("cannot open {}", screen.display()));
+        return sc.finish();
+    };
+    sc.check("gpio-next", || {
+        let before = steady_screen(&fbdev)?;
+        let mark = d.mark();
+        let t0 = Instant::now();
+        chip.press_active_low(LINE_NEXT, PRESS_HOLD)?;
+        let msg = expect_one_switch(&mut d, mark, &names[1], t0)?;
+        let after = steady_screen(&fbdev)?;
+        let changed = after.differing_fraction(&before);
+        if changed < VISIBLE_CHANGE {
+            return fail(format!(
+                "{msg}, but only {:.3}% of the screen changed",
+                100.0 * changed
+            ));
+        }
+        pass(format!(
+            "{msg}; {:.2}% of the screen changed",
+            100.0 * changed
+        ))
+    });
+    sc.check("gpio-previous", || {
+        let mark = d.mark();
+        let t0 = Instant::now();
+        chip.press_active_low(LINE_PREVIOUS, PRESS_HOLD)?;
+        expect_one_switch(&mut d, mark, &names[0], t0).map(Outcome::Pass)
+    });
+    sc.check("evdev-key-next", || {
+        let mark = d.mark();
+        let t0 = Instant::now();
+        kbd.tap(keys::KEY_RIGHT)?;
+        expect_one_switch(&mut d, mark, &names[1], t0).map(Outcome::Pass)
+    });
+    sc.check("debounce-burst", || {
+        let mark = d.mark();
+        let t0 = Instant::now();
+        for _ in 0..BURST_PRESSES {
+            chip.press_active_low(LINE_NEXT, BURST_GAP)?;
+            std::thread::sleep(BURST_GAP);
+        }
+        let burst_ms = t0.elapsed().as_millis();
+        let want = &names[2 % names.len()];
+        expect_one_switch(&mut d, mark, want, t0).map(|m| {
+            Outcome::Pass(format!(
+                "{BURST_PRESSES} presses in {burst_ms} ms counted once: {m}"
+            ))
+        })
+    });
+    stop_daemon(&mut sc, d);
+    sc.finish()
+}
+
+/// Scenario 3: the Kinect motor.
+pub fn kinect_motor(env: &mut Env) -> Verdict {
+    let mut sc = Scenario::begin(3, "kinect-motor");
+    let Ok(dir) = scenario_dir(env, 3) else {
+        sc.fail_now("scratch", "cannot create the scenario folder".into());
+        return sc.finish();
+    };
+    let udc_ok = sc.check("gadgetfs-udc", || {
+        let udcs: Vec<String> = std::fs::read_dir("/sys/class/udc")
+            .map_err(CheckError::io("read_dir", "/sys/class/udc"))?
+            .filter_map(|e| e.ok())
+            .map(|e| e.file_name().to_string_lossy().into_owned())
+            .collect();
+        let ep0 = std::fs::read_dir("/dev/gadget")
+            .map_err(CheckError::io(
+                "read_dir",
+                "/dev/gadget (gadgetfs mounted?)",
+            ))?
+            .filter_map(|e| e.ok())
+            .map(|e| e.file_name().to_string_lossy().into_owned())
+            .collect::<Vec<_>>();
+        if udcs.is_empty() || ep0.is_empty() {
+            return fail(format!("UDCs {udcs:?}, gadgetfs files {ep0:?}"));
+        }
+        pass(format!("UDC {udcs:?}, gadgetfs {ep0:?}"))
+    });
+    let smoke_log = dir.join("fake-smoke.log");
+    let mut fake = None;
+    if udc_ok {
+        sc.check("fake-kinect-enumerates", || {
+            let t = Instant::now();
+            let f = FakeKinect::plug(&env.fake_kinect, &smoke_log)?;
+            fake = Some(f);
+            pass(format!(
+                "045e:02b0 on the bus after {} ms",
+                t.elapsed().as_millis()
+            ))
+        });
+    }
+    if let Some(f) = &mut fake {
+        sc.check("motor-control-transfers", || {
+            let before = kinect::read_log(&smoke_log)?.len();
+            let st = kinect::drive_directly(4, -30)?;
+            let tilt = st[8] as i8;
+            let accel_y = i16::from_be_bytes([st[4], st[5]]);
+            if tilt != -30 || accel_y != 819 {
+                return fail(format!(
+                    "state {st:02x?}: tilt {tilt} (want -30), accel y {accel_y} (want 819)"
+                ));
+            }
+            let seen: Vec<kinect::Request> = kinect::read_log(&smoke_log)?.split_off(before);
+            let cmds: Vec<String> = seen
+                .iter()
+                .filter(|r| r.is_command())
+                .map(|r| format!("{}:{}", r.event, r.get("value").unwrap_or("?")))
+                .collect();
+            if cmds != ["set_led:4", "set_tilt:65506"] {
+                return fail(format!(
+                    "fake recorded {cmds:?}, wanted [set_led:4, set_tilt:65506]"
+                ));
+            }
+            if !seen.iter().any(|r| r.event == "get_state") {
+                return fail("fake did not record the state read");
+            }
+            pass(format!(
+                "LED 4, tilt -15 deg, state {st:02x?}, fake log agrees"
+            ))
+        });
+        sc.check("unplug-replug", || {
+            f.unplug()?;
+            let t = Instant::now();
+            let again = FakeKinect::plug(&env.fake_kinect, &smoke_log)?;
+            let ms = t.elapsed().as_millis();
+            drop(again);
+            pass(format!("gone after SIGTERM, back {ms} ms after restart"))
+        });
+    }
+    drop(fake);
+    if let Err(reason) = daemon_prerequisites(env, 1) {
+        sc.skip("daemon", &reason);
+        return sc.finish();
+    }
+    if !udc_ok {
+        sc.fail_now(
+            "devices",
+            "no gadget controller: daemon part not run".into(),
+        );
+        return sc.finish();
+    }
+    // Make sure no fake from the smoke part lingers on the bus.
+    if let Err(e) = util::wait_until("the bus to be empty", Duration::from_secs(5), || {
+        kinect::sysfs_device().is_none().then_some(())
+    }) {
+        sc.fail_now("bus-empty", crate::report::error_chain(&e));
+        return sc.finish();
+    }
+    let Some(node) = camera::find_vivid() else {
+        sc.fail_now("camera", "no vivid node".into());
+        return sc.finish();
+    };
+    let track = dir.join("still.csv");
+    let daemon_log = dir.join("fake-daemon.log");
+    let replug_log = dir.join("fake-replug.log");
+    let mut fake = None;
+    let mut config = None;
+    sc.check("config", || {
+        track::write_still_track(&track, 20)?;
+        let text = format!(
+            "{}\n[kinect]\nenabled = true\ntilt_deg = {KINECT_TILT_DEG}\nled = true\n",
+            base_config(env, &node, &screen_path(), &track)
+        );
+        let p = write_config(env, &dir, &text)?;
+        fake = Some(FakeKinect::plug(&env.fake_kinect, &daemon_log)?);
+        config = Some(p.clone());
+        pass(format!(
+            "{} accepted by check-config; fake motor plugged",
+            p.display()
+        ))
+    });
+    let (Some(config), Some(mut fake)) = (config, fake) else {
+        return sc.finish();
+    };
+    let mut out = None;
+    sc.check("daemon-ready", || {
+        let mut d = Daemon::start(&env.fitmirror, &config, &dir.join("daemon.log"))?;
+        let r = d.wait_ready(READY_TIMEOUT);
+        out = Some(d);
+        r.map(|t| Outcome::Pass(format!("READY=1 after {} ms", t.as_millis())))
+    });
+    let Some(mut d) = out else {
+        return sc.finish();
+    };
+    sc.check("start-tilt-and-led", || {
+        let t = Instant::now();
+        util::wait_until("set_tilt and set_led at the fake", KINECT_START_LIMIT, || {
+            let log = kinect::read_log(&daemon_log).ok()?;
+            (log.iter().any(|r| r.event == "set_tilt") && log.iter().any(|r| r.event == "set_led")).then_some(())
+        })?;
+        let ms = t.elapsed().as_millis();
+        std::thread::sleep(Duration::from_secs(1));
+        let log = kinect::read_log(&daemon_log)?;
+        let cmds: Vec<&kinect::Request> = log.iter().filter(|r| r.is_command()).collect();
+        let tilts: Vec<&str> = cmds.iter().filter(|r| r.event == "set_tilt").filter_map(|r| r.get("half_deg")).collect();
+        let leds: Vec<&str> = cmds.iter().filter(|r| r.event == "set_led").filter_map(|r| r.get("value")).collect();
+        let want_tilt = (2 * KINECT_TILT_DEG).to_string();
+        let led_ok = leds.len() == 1 && leds[0].parse::<u16>().is_ok_and(|v| (1..=6).contains(&v));
+        if tilts != [want_tilt.as_str()] || !led_ok || cmds.len() != 2 {
+            let all: Vec<String> = cmds.iter().map(|r| format!("{} {:?}", r.event, r.fields)).collect();
+            return fail(format!(
+                "wanted exactly one set_tilt half_deg={want_tilt} and one set_led 1..6, fake saw {all:?}"
+            ));
+        }
+        pass(format!("tilt {} half-degrees and LED {} within {ms} ms, nothing else", tilts[0], leds[0]))
+    });
+    sc.check("unplug-logged-once", || {
+        let mark = d.mark();
+        fake.unplug()?;
+        std::thread::sleep(UNPLUG_WINDOW);
+        let lines: Vec<String> = d
+            .lines_since(mark)
+            .into_iter()
+            .filter(|l| l.text.to_ascii_lowercase().contains("kinect"))
+            .map(|l| l.text)
+            .collect();
+        if let Some(status) = d.exited()? {
+            return fail(format!("daemon exited with {status} after the unplug"));
+        }
+        if lines.len() != 1 {
+            return fail(format!(
+                "{} log lines mention the Kinect in {UNPLUG_WINDOW:?} after the unplug: {lines:?}",
+                lines.len()
+            ));
+        }
+        pass(format!("one line: {}", lines[0]))
+    });
+    sc.check("replug-restores-led", || {
+        let t = Instant::now();
+        let _replugged = FakeKinect::plug(&env.fake_kinect, &replug_log)?;
+        util::wait_until("set_led after the replug", REPLUG_LIMIT, || {
+            let log = kinect::read_log(&replug_log).ok()?;
+            log.iter()
+                .find(|r| r.event == "set_led" && r.get("value").is_some_and(|v| v != "0"))
+                .map(|r| r.get("value").unwrap_or("?").to_owned())
+        })
+        .map(|v| {
+            Outcome::Pass(format!(
+                "LED {v} set again {} ms after the replug",
+                t.elapsed().as_millis()
+            ))
+        })
+    });
+    stop_daemon(&mut sc, d);
+    sc.finish()
+}
+
+/// Scenario 4: camera loss and recovery.
+pub fn camera_loss(env: &mut Env) -> Verdict {
+    let mut sc = Scenario::begin(4, "camera-loss");
+    let mut node = None;
+    sc.check("vivid-unbind-while-streaming", || {
+        let n = camera::wait_vivid(Duration::from_secs(3))?;
+        let dev = v4l::Device::with_path(&n).map_err(|source| CheckError::V4l2 {
+            call: "open",
+            path: n.clone(),
+            source,
+        })?;
+        use v4l::io::traits::CaptureStream as _;
+        let mut stream =
+            v4l::prelude::MmapStream::with_buffers(&dev, v4l::buffer::Type::VideoCapture, 2)
+                .map_err(|source| CheckError::V4l2 {
+                    call: "REQBUFS",
+                    path: n.clone(),
+                    source,
+                })?;
+        stream.set_timeout(Duration::from_secs(3));
+        stream.next().map_err(|source| CheckError::V4l2 {
+            call: "DQBUF",
+            path: n.clone(),
+            source,
+        })?;
+        let t = Instant::now();
+        camera::unbind()?;
+        let mut err = None;
+        for _ in 0..10 {
+            if let Err(e) = stream.next() {
+                err = Some(e);
+                break;
+            }
+        }
+        let ms = t.elapsed().as_millis();
+        let Some(e) = err else {
+            return fail("frames kept coming after the unbind");
+        };
+        drop(stream);
+        drop(dev);
+        util::wait_until("the node to vanish", Duration::from_secs(3), || {
+            (!n.exists()).then_some(())
+        })?;
+        node = Some(n);
+        pass(format!(
+            "capture failed {ms} ms after the unbind ({e}), node removed"
+        ))
+    });
+    sc.check("vivid-rebind", || {
+        camera::bind()?;
+        let n = camera::wait_vivid(Duration::from_secs(5))?;
+        camera::osd_off(&n)?;
+        let f = camera::capture_rgb(&n, WIDTH, HEIGHT, 2)?;
+        if let Some(c) = &env.camera_frame {
+            if &f[1] != c {
+                return fail("the pattern after the rebind differs from the one before");
+            }
+        }
+        pass(format!("{} back, same pattern", n.display()))
+    });
+    let Some(node) = node.filter(|n| n.exists()) else {
+        sc.fail_now(
+            "devices",
+            "device checks failed: daemon part not run".into(),
+        );
+        return sc.finish();
+    };
+    if let Err(reason) = daemon_prerequisites(env, 1) {
+        sc.skip("daemon", &reason);
+        return sc.finish();
+    }
+    let (Ok(dir), Some(camera_frame)) = (scenario_dir(env, 4), env.camera_frame.clone()) else {
+        sc.fail_now(
+            "scratch",
+            "no scenario folder or no reference camera frame".into(),
+        );
+        return sc.finish();
+    };
+    let screen = screen_path();
+    let track = dir.join("still.csv");
+    let mut config = None;
+    sc.check("config", || {
+        track::write_still_track(&track, 20)?;
+        let p = write_config(env, &dir, &base_config(env, &node, &screen, &track))?;
+        config = Some(p.clone());
+        pass(format!("{} accepted by check-config", p.display()))
+    });
+    let Some(config) = config else {
+        return sc.finish();
+    };
+    let Some(mut d) = start_daemon(&mut sc, env, &dir, &config) else {
+        return sc.finish();
+    };
+    let Ok(fbdev) = Fb::open(&screen) else {
+        sc.fail_now("screen", format!("cannot open {}", screen.display()));
+        return sc.finish();
+    };
+    let pid = d.pid();
+    let mut mirror = None;
+    sc.check("mirror-steady", || {
+        let f = steady_screen(&fbdev)?;
+        let off = f.differing_fraction(&camera_frame);
+        mirror = Some(f);
+        pass(format!(
+            "{:.2}% of the screen differs from the camera frame (the garment)",
+            100.0 * off
+        ))
+    });
+    let Some(mirror) = mirror else {
+        stop_daemon(&mut sc, d);
+        return sc.finish();
+    };
+    let mut fault_mark = d.mark();
+    sc.check("fault-screen-within-2s", || {
+        fault_mark = d.mark();
+        let t0 = Instant::now();
+        camera::unbind()?;
+        let mut logged = None;
+        let mut shown = None;
+        while t0.elapsed() <= FAULT_SCREEN_LIMIT + Duration::from_millis(500) {
+            if logged.is_none() && d.lines_since(fault_mark).iter().any(|l| l.text.contains("state=fault")) {
+                logged = Some(t0.elapsed());
+            }
+            if shown.is_none() && fbdev.read()?.differing_fraction(&mirror) >= FAULT_CHANGE {
+                shown = Some(t0.elapsed());
+            }
+            if logged.is_some() && shown.is_some() {
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        match (logged, shown) {
+            (Some(l), Some(s)) if l <= FAULT_SCREEN_LIMIT && s <= FAULT_SCREEN_LIMIT => pass(format!(
+                "state=fault logged after {} ms, fault screen after {} ms",
+                l.as_millis(),
+                s.as_millis()
+            )),
+            _ => fail(format!("after the unbind: state=fault logged {logged:?}, screen changed {shown:?}, limit {FAULT_SCREEN_LIMIT:?}")),
+        }
+    });
+    sc.check("resume-without-restart", || {
+        let mark = d.mark();
+        let t0 = Instant::now();
+        camera::bind()?;
+        let n = camera::wait_vivid(Duration::from_secs(5))?;
+        // A new vivid instance starts with its on-screen text on again.
+        camera::osd_off(&n)?;
+        let l = util::wait_until(
+            "state=fitting or state=attract after the rebind",
+            RESUME_LIMIT,
+            || {
+                d.lines_since(mark)
+                    .into_iter()
+                    .find(|l| l.text.contains("state=fitting") || l.text.contains("state=attract"))
+            },
+        )?;
+        let logged_ms = l.at.duration_since(t0).as_millis();
+        let limit = mirror.differing_fraction(&camera_frame) + 0.01;
+        util::wait_until(
+            "the camera picture back on the screen",
+            RESUME_LIMIT,
+            || {
+                let f = fbdev.read().ok()?;
+                (f.differing_fraction(&camera_frame) <= limit).then_some(())
+            },
+        )?;
+        if let Some(status) = d.exited()? {
+            return fail(format!("daemon exited with {status}"));
+        }
+        if d.pid() != pid {
+            return fail("daemon restarted");
+        }
+        pass(format!(
+            "resumed (logged after {logged_ms} ms, picture back after {} ms), same pid {pid}",
+            t0.elapsed().as_millis()
+        ))
+    });
+    stop_daemon(&mut sc, d);
+    sc.finish()
+}
+
+/// Paths of the systemd guest: the daemon's default config file and state folder.
+const SYSTEMD_CONFIG: &str = "etc/fitmirror/fitmirror.toml";
+const SYSTEMD_STATE: &str = "var/lib/fitmirror";
+
+/// Writes the systemd guest's daemon config and still track under `root`
+/// (a root file system being assembled on the host).
+pub fn prepare_systemd_root(root: &Path) -> Result<(), CheckError> {
+    let state = root.join(SYSTEMD_STATE);
+    std::fs::create_dir_all(&state).map_err(CheckError::io("mkdir", &state))?;
+    let track = state.join("still.csv");
+    track::write_still_track(&track, 20)?;
+    let env = Env {
+        work: PathBuf::from("/tmp"),
+        fitmirror: PathBuf::from("/usr/bin/fitmirror"),
+        fake_kinect: PathBuf::from("/usr/bin/fake_kinect"),
+        garments: Path::new("/").join(SYSTEMD_STATE).join("garments"),
+        daemon_missing: None,
+        render_missing: None,
+        camera_frame: None,
+    };
+    let text = base_config(
+        &env,
+        Path::new("/dev/video0"),
+        Path::new("/dev/fb0"),
+        &Path::new("/").join(SYSTEMD_STATE).join("still.csv"),
+    );
+    let cfg = root.join(SYSTEMD_CONFIG);
+    if let Some(d) = cfg.parent() {
+        std::fs::create_dir_all(d).map_err(CheckError::io("mkdir", d))?;
+    }
+    std::fs::write(&cfg, text).map_err(CheckError::io("write", &cfg))
+}

@@ -1,0 +1,321 @@
+//! Scenario 5, run as a oneshot unit inside the systemd guest: the shipped
+//! unit and udev rules start the daemon as its unprivileged user with only
+//! the devices it needs; `systemctl reload` with a broken config keeps it
+//! running; a daemon frozen with SIGSTOP is restarted by the watchdog; the
+//! exposure level of `systemd-analyze security` matches the offline one.
+//!
+//! Talks to systemd only through `systemctl`, `journalctl` and
+//! `systemd-analyze`, as a technician would.
+
+use std::path::Path;
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+use crate::report::{CheckError, Outcome, Scenario, Verdict, fail};
+use crate::{sys, util};
+
+const UNIT: &str = "fitmirror.service";
+const CONFIG: &str = "/etc/fitmirror/fitmirror.toml";
+/// Device groups the daemon may need (`DeviceAllow=` globs only groups;
+/// see DESIGN.md, "Hardware facts").
+const ALLOWED_DEVICE_GROUPS: [&str; 5] = [
+    "char-video4linux",
+    "char-fb",
+    "char-gpiochip",
+    "char-input",
+    "char-usb_device",
+];
+/// Under TCG a unit start takes seconds.
+const ACTIVE_TIMEOUT: Duration = Duration::from_secs(90);
+/// Slack on top of WatchdogSec + RestartSec for the emulated CPU to notice
+/// the timeout and fork the new process.
+const WATCHDOG_SLACK: Duration = Duration::from_secs(1);
+/// The exposure levels must agree to this (systemd prints one decimal).
+const EXPOSURE_EPSILON: f64 = 0.05;
+
+fn pass(s: impl Into<String>) -> Result<Outcome, CheckError> {
+    Ok(Outcome::Pass(s.into()))
+}
+
+/// Runs a command, returning its stdout (trimmed) and whether it succeeded.
+fn cmd(prog: &str, args: &[&str]) -> Result<(bool, String), CheckError> {
+    let out = Command::new(prog)
+        .args(args)
+        .output()
+        .map_err(CheckError::io("spawn", prog))?;
+    let mut text = String::from_utf8_lossy(&out.stdout).trim().to_owned();
+    if !out.status.success() {
+        let err = String::from_utf8_lossy(&out.stderr);
+        if !err.trim().is_empty() {
+            text.push_str(" / ");
+            text.push_str(err.trim());
+        }
+    }
+    Ok((out.status.success(), text))
+}
+
+fn show(prop: &str) -> Result<String, CheckError> {
+    Ok(cmd("systemctl", &["show", "-p", prop, "--value", UNIT])?.1)
+}
+
+fn main_pid() -> Result<u32, CheckError> {
+    Ok(show("MainPID")?.parse().unwrap_or(0))
+}
+
+fn is_active(unit: &str) -> Result<String, CheckError> {
+    Ok(cmd("systemctl", &["is-active", unit])?.1)
+}
+
+/// `USec` properties print as "1min 30s", "10s", "500ms"... or "infinity".
+fn parse_usec_text(s: &str) -> Option<Duration> {
+    let mut total = Duration::ZERO;
+    for part in s.split_whitespace() {
+        let split = part.find(|c: char| !c.is_ascii_digit() && c != '.')?;
+        let (num, unit) = part.split_at(split);
+        let v: f64 = num.parse().ok()?;
+        let secs = match unit {
+            "us" => v / 1e6,
+            "ms" => v / 1e3,
+            "s" => v,
+            "min" => v * 60.0,
+            "h" => v * 3600.0,
+            _ => return None,
+        };
+        total += Duration::from_secs_f64(secs);
+    }
+    (!s.is_empty()).then_some(total)
+}
+
+/// "→ Overall exposure level for fitmirror.service: 2.1 OK" -> 2.1
+pub fn parse_exposure(text: &str) -> Option<f64> {
+    let line = text
+        .lines()
+        .find(|l| l.contains("Overall exposure level"))?;
+    let after = line.rsplit_once(':')?.1;
+    after.split_whitespace().next()?.parse().ok()
+}
+
+fn uid_of(pid: u32) -> Result<u32, CheckError> {
+    let p = format!("/proc/{pid}/status");
+    let s = std::fs::read_to_string(&p).map_err(CheckError::io("read", &p))?;
+    s.lines()
+        .find_map(|l| l.strip_prefix("Uid:"))
+        .and_then(|l| l.split_whitespace().next())
+        .and_then(|u| u.parse().ok())
+        .ok_or_else(|| CheckError::Failed(format!("no Uid in {p}")))
+}
+
+/// Runs scenario 5; `offline_exposure` is the host's `systemd-analyze
+/// security --offline=true` figure for the same unit file, when known.
+pub fn scenario(offline_exposure: Option<f64>) -> Verdict {
+    let mut sc = Scenario::begin(5, "systemd");
+    sc.check("systemd-pid1", || {
+        let comm = util::read_attr("/proc/1/comm")?;
+        if comm != "systemd" {
+            return fail(format!("PID 1 is {comm:?}"));
+        }
+        let udev = is_active("systemd-udevd.service")?;
+        if udev != "active" {
+            return fail(format!("systemd-udevd is {udev}"));
+        }
+        pass(format!(
+            "systemd {}",
+            cmd("systemctl", &["--version"])?
+                .1
+                .lines()
+                .next()
+                .unwrap_or("?")
+        ))
+    });
+    sc.check("modules-and-nodes", || {
+        let mods = std::fs::read_to_string("/proc/modules").map_err(CheckError::io("read", "/proc/modules"))?;
+        let missing: Vec<&str> = ["vivid", "vfb", "gpio_sim", "uinput", "dummy_hcd"]
+            .into_iter()
+            .filter(|m| !mods.lines().any(|l| l.split_whitespace().next() == Some(m)))
+            .collect();
+        if !missing.is_empty() {
+            return fail(format!("modules-load.d did not load {missing:?}"));
+        }
+        for n in ["/dev/video0", "/dev/fb0", "/dev/uinput"] {
+            if !Path::new(n).exists() {
+                return fail(format!("{n} missing"));
+            }
+        }
+        pass("vivid, vfb, gpio_sim, uinput, dummy_hcd loaded by modules-load.d; /dev/video0, /dev/fb0 present")
+    });
+    let installed = cmd("systemctl", &["cat", UNIT])
+        .map(|(ok, _)| ok)
+        .unwrap_or(false);
+    if !installed {
+        sc.skip(
+            "daemon",
+            "daemon not built (no fitmirror.service installed)",
+        );
+        return sc.finish();
+    }
+    let active = sc.check("unit-active", || {
+        let t = Instant::now();
+        let state = util::wait_for(ACTIVE_TIMEOUT, Duration::from_millis(250), || {
+            let s = is_active(UNIT).ok()?;
+            matches!(s.as_str(), "active" | "failed").then_some(s)
+        });
+        match state.as_deref() {
+            Some("active") => pass(format!(
+                "{UNIT} active {} ms after this check began",
+                t.elapsed().as_millis()
+            )),
+            other => fail(format!(
+                "{UNIT} is {other:?}; journal: {}",
+                cmd("journalctl", &["-u", UNIT, "-n", "30", "--no-pager"])?.1
+            )),
+        }
+    });
+    if !active {
+        return sc.finish();
+    }
+    sc.check("device-units", || {
+        let mut states = Vec::new();
+        for u in ["dev-video0.device", "dev-fb0.device"] {
+            let s = is_active(u)?;
+            if s != "active" {
+                return fail(format!(
+                    "{u} is {s}: the shipped udev rules must tag it for systemd"
+                ));
+            }
+            states.push(format!("{u} {s}"));
+        }
+        pass(states.join(", "))
+    });
+    sc.check("unprivileged-user", || {
+        let pid = main_pid()?;
+        let uid = uid_of(pid)?;
+        let user = show("User")?;
+        if uid == 0 {
+            return fail(format!("MainPID {pid} runs as root"));
+        }
+        pass(format!("MainPID {pid} runs as uid {uid} (User={user})"))
+    });
+    sc.check("only-needed-devices", || {
+        let policy = show("DevicePolicy")?;
+        let allow = show("DeviceAllow")?;
+        if !matches!(policy.as_str(), "closed" | "strict") {
+            return fail(format!("DevicePolicy={policy}, want closed or strict"));
+        }
+        // DeviceAllow prints as "char-fb rw char-video4linux rw ...".
+        let entries: Vec<&str> = allow.split_whitespace().step_by(2).collect();
+        let extra: Vec<&&str> = entries
+            .iter()
+            .filter(|e| !ALLOWED_DEVICE_GROUPS.contains(e))
+            .collect();
+        if entries.is_empty() || !extra.is_empty() {
+            return fail(format!("DeviceAllow={allow:?}: unexpected {extra:?}"));
+        }
+        pass(format!("DevicePolicy={policy} DeviceAllow={allow}"))
+    });
+    sc.check("reload-broken-config", || {
+        let pid = main_pid()?;
+        let good = std::fs::read_to_string(CONFIG).map_err(CheckError::io("read", CONFIG))?;
+        let since = cmd("date", &["+%Y-%m-%d %H:%M:%S"])?.1;
+        std::fs::write(CONFIG, format!("{good}\n[camera\nbroken = \n"))
+            .map_err(CheckError::io("write", CONFIG))?;
+        let (_, reload) = cmd("systemctl", &["reload", UNIT])?;
+        std::thread::sleep(Duration::from_secs(3));
+        let state = is_active(UNIT)?;
+        let pid_after = main_pid()?;
+        let journal = cmd(
+            "journalctl",
+            &["-u", UNIT, "--since", &since, "--no-pager", "-o", "cat"],
+        )?
+        .1;
+        std::fs::write(CONFIG, &good).map_err(CheckError::io("write", CONFIG))?;
+        let (restored, _) = cmd("systemctl", &["reload", UNIT])?;
+        if state != "active" || pid_after != pid {
+            return fail(format!(
+                "after the broken reload: {state}, MainPID {pid} -> {pid_after} ({reload})"
+            ));
+        }
+        let Some(line) = journal.lines().find(|l| l.contains("fitmirror.toml:")) else {
+            return fail(format!("no FILE:LINE:COL error in the journal: {journal}"));
+        };
+        if !restored {
+            return fail("reload with the good config failed");
+        }
+        pass(format!("kept running as {pid}; journal: {line}"))
+    });
+    sc.check("watchdog-restart", || {
+        let watchdog = parse_usec_text(&show("WatchdogUSec")?).unwrap_or(Duration::ZERO);
+        let restart = parse_usec_text(&show("RestartUSec")?).unwrap_or(Duration::ZERO);
+        if watchdog.is_zero() {
+            return fail("WatchdogSec is not set");
+        }
+        let limit = watchdog + restart + WATCHDOG_SLACK;
+        let pid = main_pid()?;
+        sys::kill(pid, libc::SIGSTOP).map_err(CheckError::io("kill -STOP", "fitmirror"))?;
+        let t = Instant::now();
+        let new_pid = util::wait_for(limit + Duration::from_secs(30), Duration::from_millis(100), || {
+            let p = main_pid().ok()?;
+            (p != 0 && p != pid).then_some(p)
+        });
+        let took = t.elapsed();
+        let Some(new_pid) = new_pid else {
+            return fail(format!("no new MainPID {}s after SIGSTOP", took.as_secs()));
+        };
+        if took > limit {
+            return fail(format!(
+                "restarted after {} ms, limit WatchdogSec {watchdog:?} + RestartSec {restart:?} + {WATCHDOG_SLACK:?}",
+                took.as_millis()
+            ));
+        }
+        let active = util::wait_for(ACTIVE_TIMEOUT, Duration::from_millis(250), || {
+            (is_active(UNIT).ok()? == "active").then_some(())
+        });
+        if active.is_none() {
+            return fail(format!("new MainPID {new_pid} never became active"));
+        }
+        pass(format!(
+            "frozen {pid} replaced by {new_pid} after {} ms (WatchdogSec {watchdog:?} + RestartSec {restart:?})",
+            took.as_millis()
+        ))
+    });
+    match offline_exposure {
+        None => sc.skip(
+            "security-exposure",
+            "no offline figure (host without systemd-analyze)",
+        ),
+        Some(offline) => {
+            sc.check("security-exposure", || {
+                let (_, text) = cmd("systemd-analyze", &["security", "--no-pager", UNIT])?;
+                let Some(online) = parse_exposure(&text) else {
+                    return fail(format!("no exposure level in: {text}"));
+                };
+                if (online - offline).abs() > EXPOSURE_EPSILON {
+                    return fail(format!("exposure {online} in the guest, {offline} offline"));
+                }
+                pass(format!("exposure {online} (offline {offline})"))
+            });
+        }
+    }
+    sc.finish()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn usec_texts_parse() {
+        assert_eq!(parse_usec_text("10s"), Some(Duration::from_secs(10)));
+        assert_eq!(parse_usec_text("1min 30s"), Some(Duration::from_secs(90)));
+        assert_eq!(parse_usec_text("500ms"), Some(Duration::from_millis(500)));
+        assert_eq!(parse_usec_text("infinity"), None);
+        assert_eq!(parse_usec_text(""), None);
+    }
+
+    #[test]
+    fn exposure_line_parses() {
+        let t =
+            "  ✗ PrivateNetwork= ...\n→ Overall exposure level for fitmirror.service: 2.1 OK 🙂\n";
+        assert_eq!(parse_exposure(t), Some(2.1));
+        assert_eq!(parse_exposure("nothing"), None);
+    }
+}
