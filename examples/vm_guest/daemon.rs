@@ -35,6 +35,27 @@ pub fn missing_subcommand(bin: &Path, sub: &[&str]) -> Option<String> {
     })
 }
 
+/// `text` without ANSI escape sequences (`ESC [ ... letter`), in case the
+/// daemon colours its log although stderr is a pipe.
+pub fn strip_ansi(text: &str) -> String {
+    let mut out = String::with_capacity(text.len());
+    let mut chars = text.chars();
+    while let Some(c) = chars.next() {
+        if c == '\u{1b}' {
+            if chars.next() == Some('[') {
+                for d in chars.by_ref() {
+                    if d.is_ascii_alphabetic() {
+                        break;
+                    }
+                }
+            }
+            continue;
+        }
+        out.push(c);
+    }
+    out
+}
+
 /// One stderr line and when it arrived.
 #[derive(Clone, Debug)]
 pub struct LogLine {
@@ -65,6 +86,8 @@ impl Daemon {
             .arg(config)
             .env("NOTIFY_SOCKET", &notify_path)
             .env("RUST_BACKTRACE", "1")
+            // Colour codes would split `state=fitting` into pieces.
+            .env("NO_COLOR", "1")
             .stdin(Stdio::null())
             .stdout(Stdio::null())
             .stderr(Stdio::piped())
@@ -78,7 +101,8 @@ impl Daemon {
             std::fs::File::create(log_path).map_err(CheckError::io("create", log_path))?;
         std::thread::spawn(move || {
             for line in BufReader::new(stderr).lines() {
-                let Ok(text) = line else { break };
+                let Ok(raw) = line else { break };
+                let text = strip_ansi(&raw);
                 let _ = writeln!(copy, "{:8.3} {text}", started.elapsed().as_secs_f64());
                 if let Ok(mut v) = sink.lock() {
                     v.push(LogLine {
@@ -230,5 +254,69 @@ impl Drop for Daemon {
             let _ = self.child.wait();
         }
         let _ = std::fs::remove_file(&self.notify_path);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A stand-in daemon in Python (skipped without python3): READY=1 on
+    /// NOTIFY_SOCKET, two state lines, exit 0 on SIGTERM.
+    const STAND_IN: &str = r#"#!/usr/bin/env python3
+import os, signal, socket, sys, time
+if sys.argv[1:2] == ["run"] and "--help" in sys.argv:
+    sys.exit(0)
+if sys.argv[1:2] != ["run"]:
+    sys.exit(2)
+signal.signal(signal.SIGTERM, lambda *a: sys.exit(0))
+s = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+s.sendto(b"STATUS=starting\nREADY=1\n", os.environ["NOTIFY_SOCKET"])
+print("level=info state=attract", file=sys.stderr, flush=True)
+time.sleep(0.2)
+print("level=info state=fitting garment=a-tshirt", file=sys.stderr, flush=True)
+while True:
+    time.sleep(1)
+"#;
+
+    #[test]
+    fn ansi_codes_are_removed() {
+        let coloured = "\u{1b}[2m2026\u{1b}[0m \u{1b}[32m INFO\u{1b}[0m \u{1b}[3mstate\u{1b}[0m\u{1b}[2m=\u{1b}[0mfitting";
+        assert_eq!(strip_ansi(coloured), "2026  INFO state=fitting");
+        assert_eq!(strip_ansi("plain garment=a"), "plain garment=a");
+    }
+
+    #[test]
+    fn ready_lines_and_sigterm_with_a_stand_in() {
+        let has_python = Command::new("python3")
+            .arg("-c")
+            .arg("pass")
+            .status()
+            .is_ok_and(|s| s.success());
+        if !has_python {
+            eprintln!("skipping: no python3 for the stand-in daemon");
+            return;
+        }
+        let dir = tempfile::tempdir().expect("temp dir");
+        let bin = dir.path().join("fitmirror");
+        std::fs::write(&bin, STAND_IN).expect("write stand-in");
+        std::fs::set_permissions(&bin, std::os::unix::fs::PermissionsExt::from_mode(0o755))
+            .expect("chmod");
+        assert_eq!(missing_subcommand(&bin, &["run"]), None);
+        assert!(missing_subcommand(&bin, &["render"]).is_some());
+        let cfg = dir.path().join("c.toml");
+        let mut d = Daemon::start(&bin, &cfg, &dir.path().join("d.log")).expect("start");
+        d.wait_ready(Duration::from_secs(20)).expect("READY=1");
+        let l = d
+            .wait_line(0, "state=fitting", Duration::from_secs(20))
+            .expect("fitting");
+        assert!(l.text.contains("garment=a-tshirt"));
+        let mark = d.mark();
+        assert!(
+            d.wait_line(mark, "state=fault", Duration::from_millis(300))
+                .is_err()
+        );
+        d.stop(Duration::from_secs(10))
+            .expect("exit 0 after SIGTERM");
     }
 }

@@ -85,6 +85,9 @@ impl Env {
     }
 }
 
+/// A scenario of the busybox guest.
+type ScenarioFn = fn(&mut Env) -> Verdict;
+
 fn run(only: &[u8]) -> u8 {
     let fitmirror = PathBuf::from("/usr/bin/fitmirror");
     let mut env = Env {
@@ -108,7 +111,7 @@ fn run(only: &[u8]) -> u8 {
         ),
     }
     let mut failed = 0u8;
-    let all: [(u8, fn(&mut Env) -> Verdict); 4] = [
+    let all: [(u8, ScenarioFn); 4] = [
         (1, scenarios::capture_to_screen),
         (2, scenarios::buttons),
         (3, scenarios::kinect_motor),

@@ -868,10 +868,8 @@ pub fn camera_loss(env: &mut Env) -> Verdict {
         let n = camera::wait_vivid(Duration::from_secs(5))?;
         camera::osd_off(&n)?;
         let f = camera::capture_rgb(&n, WIDTH, HEIGHT, 2)?;
-        if let Some(c) = &env.camera_frame {
-            if &f[1] != c {
-                return fail("the pattern after the rebind differs from the one before");
-            }
+        if env.camera_frame.as_ref().is_some_and(|c| &f[1] != c) {
+            return fail("the pattern after the rebind differs from the one before");
         }
         pass(format!("{} back, same pattern", n.display()))
     });
