@@ -51,7 +51,7 @@ pub struct DemoArgs {
 /// The demo's garments: (file stem, studio garment, display name, capture frames).
 const GARMENTS: [(&str, GarmentKind, &str, usize); 2] = [
     ("dress", GarmentKind::Dress, "Flared summer dress", 1350),
-    ("tshirt", GarmentKind::Tshirt, "Striped T-shirt", 600),
+    ("tshirt", GarmentKind::Tshirt, "Polka-dot T-shirt", 600),
 ];
 
 fn load_config(args: &DemoArgs) -> anyhow::Result<Config> {
