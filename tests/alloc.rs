@@ -434,7 +434,10 @@ fn kiosk_pipeline_steady_state_allocates_nothing() {
     let tmp = tempfile::tempdir().unwrap();
     let mut cap = CaptureSpec::new(
         GarmentKind::Dress,
-        vec![MotionSpec::parse("turn-fast").unwrap(), MotionSpec::parse("wave").unwrap()],
+        vec![
+            MotionSpec::parse("turn-fast").unwrap(),
+            MotionSpec::parse("wave").unwrap(),
+        ],
     );
     cap.frames = Some(80);
     cap.width = w;
@@ -474,7 +477,10 @@ fn kiosk_pipeline_steady_state_allocates_nothing() {
     let track = Track::read(&tmp.path().join("cap/skeleton.csv")).unwrap();
     let colour = RgbaImage::filled(w, h, [90, 100, 110, 255]);
     let mut frame = SkeletonFrame::default();
-    frame.push(Body { id: 1, skeleton: track.frames[0] });
+    frame.push(Body {
+        id: 1,
+        skeleton: track.frames[0],
+    });
     let mut t = 0.0;
     let mut step = |p: &mut Pipeline, i: usize| {
         frame.bodies[0].skeleton = track.frames[i % track.len()];
@@ -495,6 +501,12 @@ fn kiosk_pipeline_steady_state_allocates_nothing() {
             transitions += r.transition as u32;
         }
     });
-    assert!(drawn > 150, "the garment was drawn in only {drawn} of 200 frames");
-    assert_eq!(n, 0, "{n} allocations in 200 steady-state frames ({transitions} in transition)");
+    assert!(
+        drawn > 150,
+        "the garment was drawn in only {drawn} of 200 frames"
+    );
+    assert_eq!(
+        n, 0,
+        "{n} allocations in 200 steady-state frames ({transitions} in transition)"
+    );
 }

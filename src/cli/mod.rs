@@ -134,6 +134,37 @@ fn run_track(a: &TrackArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// The devices and files a configuration names, for `doctor --config`.
+fn config_device_paths(cfg: &crate::config::Config) -> Vec<std::path::PathBuf> {
+    use crate::config::raw::{CameraKind, DisplayKind, SkeletonKind};
+    let r = &cfg.raw;
+    let mut v = Vec::new();
+    match r.camera.source {
+        CameraKind::V4l2 => v.push(r.camera.device.clone()),
+        CameraKind::Replay => v.push(r.camera.replay_dir.clone()),
+        CameraKind::Neutral => {}
+    }
+    if r.skeleton.source == SkeletonKind::Replay {
+        v.push(r.skeleton.replay_track.clone());
+    }
+    if r.display.kind == DisplayKind::Fbdev {
+        v.push(r.display.device.clone());
+    }
+    for b in &r.selector.gpio.buttons {
+        if b.chip.starts_with('/') {
+            v.push(b.chip.clone().into());
+        }
+    }
+    for d in &r.selector.keys.devices {
+        if d.device.starts_with('/') {
+            v.push(d.device.clone().into());
+        }
+    }
+    v.push(r.garments.dir.clone());
+    v.extend(r.garments.files.iter().cloned());
+    v
+}
+
 /// Runs a parsed command line.
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
@@ -141,7 +172,17 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::CheckConfig(a) => run_check_config(&a),
         Command::Db(a) => crate::garment::cli::run(&a),
         Command::Synth(a) => crate::studio::cli::run(&a),
-        Command::Doctor(a) => crate::hw::doctor::run(&a, &[]),
+        Command::Doctor(a) => {
+            let paths = match &a.config {
+                Some(p) => config_device_paths(
+                    &crate::config::Config::load(p)
+                        .map_err(|e| UsageError(e.to_string()))?
+                        .0,
+                ),
+                None => Vec::new(),
+            };
+            crate::hw::doctor::run(&a, &paths)
+        }
         Command::Record(a) => crate::hw::record::run(&a),
         Command::Demo(a) => crate::kiosk::demo::run(&a),
         Command::Replay(a) => crate::kiosk::replay::run(&a),

@@ -591,6 +591,9 @@ pub struct DoctorArgs {
     /// Print the report as JSON.
     #[arg(long)]
     pub json: bool,
+    /// Also report the devices and files this configuration names.
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
 }
 
 /// Runs `fitmirror doctor` (the integrator passes the configuration's device paths).

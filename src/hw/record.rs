@@ -280,9 +280,13 @@ fn best_body(f: &SkeletonFrame) -> Option<Skeleton> {
 
 /// Arguments of `fitmirror record`.
 #[derive(Debug, clap::Args)]
-#[command(group(clap::ArgGroup::new("colour").required(true).args(["video", "replay_frames"])))]
-#[command(group(clap::ArgGroup::new("skeletons").required(true).args(["udp", "replay_skeleton"])))]
+#[command(group(clap::ArgGroup::new("colour").required(true).args(["video", "replay_frames", "config"])))]
+#[command(group(clap::ArgGroup::new("skeletons").required(true).args(["udp", "replay_skeleton", "config"])))]
 pub struct RecordArgs {
+    /// Take the sources (camera, skeleton feed, intrinsics) from the kiosk's
+    /// configuration file; explicit source options override it.
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
     /// V4L2 colour camera (device node or /dev/v4l/by-id link; needs the v4l2 feature).
     #[arg(long, value_name = "PATH")]
     pub video: Option<PathBuf>,
@@ -316,9 +320,17 @@ pub struct RecordArgs {
 /// Runs `fitmirror record` with the sources named on the command line.
 pub fn run(a: &RecordArgs) -> anyhow::Result<()> {
     use crate::cli::UsageError;
+    let cfg = match &a.config {
+        Some(p) => Some(
+            crate::config::Config::load(p)
+                .map_err(|e| UsageError(e.to_string()))?
+                .0,
+        ),
+        None => None,
+    };
     let opts = RecordOptions {
         seconds: a.seconds,
-        camera: None,
+        camera: cfg.as_ref().map(|c| c.raw.camera.intrinsics),
     };
     opts.validate()
         .map_err(|m| UsageError(format!("--seconds: {m}")))?;
@@ -342,7 +354,12 @@ pub fn run(a: &RecordArgs) -> anyhow::Result<()> {
             )
             .map_err(|e| UsageError(format!("--replay-frames: {e}")))?,
         ),
-        (None, None) => return Err(UsageError("give --video or --replay-frames".into()).into()),
+        (None, None) => match &cfg {
+            Some(c) => crate::kiosk::daemon::open_colour(c)?,
+            None => {
+                return Err(UsageError("give --video, --replay-frames or --config".into()).into());
+            }
+        },
     };
     let mut skeleton: Box<dyn SkeletonSource> = match (&a.udp, &a.replay_skeleton) {
         (Some(addr), _) => Box::new(super::udp::UdpSkeletonSource::bind(
@@ -361,9 +378,12 @@ pub fn run(a: &RecordArgs) -> anyhow::Result<()> {
             )
             .map_err(|e| UsageError(format!("--replay-skeleton: {e}")))?,
         ),
-        (None, None) => {
-            return Err(UsageError("give --udp or --replay-skeleton".into()).into());
-        }
+        (None, None) => match &cfg {
+            Some(c) => crate::kiosk::daemon::open_skeletons(c)?,
+            None => {
+                return Err(UsageError("give --udp, --replay-skeleton or --config".into()).into());
+            }
+        },
     };
     let mut rec = Recorder::new(&a.out, opts).map_err(|e| match e {
         RecordError::NotEmpty { .. } => anyhow::Error::new(UsageError(e.to_string())),
