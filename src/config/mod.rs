@@ -80,53 +80,19 @@ impl Config {
     }
 
     /// Parses and validates configuration text; `path` names it in errors
-    /// and anchors relative paths.
+    /// and anchors relative paths. Reports the first problem.
     pub fn from_str(text: &str, path: &Path) -> Result<(Config, Vec<Warning>), ConfigError> {
-        let at = |pos: usize, msg: String| {
-            let (line, col) = locate::line_col(text, pos);
-            ConfigError {
-                path: path.to_path_buf(),
-                line,
-                col,
-                msg,
-            }
-        };
-        let mut raw: RawConfig = toml::from_str(text).map_err(|e: toml::de::Error| {
-            at(
-                e.span().map_or(0, |s| s.start),
-                e.message().trim().replace('\n', "; "),
-            )
-        })?;
-        let base = path.parent().map(Path::to_path_buf).unwrap_or_default();
-        raw.resolve_paths(&base);
-        let mut problems = Vec::new();
-        let mut warnings = Vec::new();
-        raw.validate(&mut problems, &mut warnings);
-        let garment_files = match raw.garment_files() {
-            Ok(g) => g,
-            Err(p) => {
-                problems.push(p);
-                Vec::new()
-            }
-        };
-        if let Some(p) = problems.first() {
-            return Err(at(
-                locate::span_of(text, &p.key),
-                format!("{}: {}", p.key, p.msg),
-            ));
-        }
-        Ok((
-            Config {
-                source: Some(path.to_path_buf()),
-                raw,
-                garment_files,
-            },
-            warnings,
-        ))
+        Config::parse(text, path).map_err(|mut errs| errs.swap_remove(0))
     }
 
     /// Every problem in the file, not only the first (for `check-config`).
     pub fn check_all(text: &str, path: &Path) -> Result<Vec<Warning>, Vec<ConfigError>> {
+        Config::parse(text, path).map(|(_, w)| w)
+    }
+
+    /// Both steps; on failure every problem, in file order of detection
+    /// (never empty).
+    fn parse(text: &str, path: &Path) -> Result<(Config, Vec<Warning>), Vec<ConfigError>> {
         let at = |pos: usize, msg: String| {
             let (line, col) = locate::line_col(text, pos);
             ConfigError {
@@ -147,13 +113,12 @@ impl Config {
         let mut problems = Vec::new();
         let mut warnings = Vec::new();
         raw.validate(&mut problems, &mut warnings);
-        if let Err(p) = raw.garment_files() {
+        let garment_files = raw.garment_files().unwrap_or_else(|p| {
             problems.push(p);
-        }
-        if problems.is_empty() {
-            Ok(warnings)
-        } else {
-            Err(problems
+            Vec::new()
+        });
+        if !problems.is_empty() {
+            return Err(problems
                 .into_iter()
                 .map(|p| {
                     at(
@@ -161,8 +126,16 @@ impl Config {
                         format!("{}: {}", p.key, p.msg),
                     )
                 })
-                .collect())
+                .collect());
         }
+        Ok((
+            Config {
+                source: Some(path.to_path_buf()),
+                raw,
+                garment_files,
+            },
+            warnings,
+        ))
     }
 }
 
