@@ -97,6 +97,11 @@ pub struct KeyParams {
     pub max_hole_px: u32,
     /// Margin added around the garment's bounding box when cropping (4).
     pub margin_px: u32,
+    /// Strands of matte at most about twice this wide that do not belong to
+    /// the garment's body are removed, pixels; 0 = off (2). The bodysuit's
+    /// silhouette rim, darkened by grazing light, keys to such thin dark
+    /// outlines, which the warp would otherwise drag around the shopper.
+    pub thin_px: u32,
 }
 
 impl Default for KeyParams {
@@ -114,6 +119,7 @@ impl Default for KeyParams {
             min_speckle_px: 64,
             max_hole_px: 64,
             margin_px: 4,
+            thin_px: 2,
         }
     }
 }
@@ -121,6 +127,9 @@ impl Default for KeyParams {
 impl KeyParams {
     /// Checks ranges; the message names the bad field.
     pub fn validate(&self) -> Result<(), String> {
+        if self.thin_px > 16 {
+            return Err(format!("thin_px = {} must be 0..=16", self.thin_px));
+        }
         if !(1..=256).contains(&self.border_px) {
             return Err(format!("border_px = {} must be 1..=256", self.border_px));
         }
@@ -465,6 +474,7 @@ pub fn key_frame(src: &Source<'_>, p: &KeyParams) -> Result<Keyed, KeyError> {
     suppress_spill(&mut out, kc, p.spill_px as usize, reg);
 
     // 5. Speckles and holes.
+    remove_thin_strands(&mut out, p.thin_px as usize, reg);
     clean_up(&mut out, src, p, reg);
     Ok(Keyed {
         key,
@@ -552,6 +562,79 @@ fn suppress_spill(img: &mut RgbaImage, kc: usize, band: usize, reg: Region) {
                 None => img.data[i + o1].max(img.data[i + o2]),
             };
             img.data[i + kc] = img.data[i + kc].min(limit);
+        }
+    }
+}
+
+/// Square min (`grow = false`) or max filter of radius `r` over a `w x h`
+/// mask, separable: rows into `tmp`, then columns back into `out`.
+fn square_filter(
+    m: &[u8],
+    w: usize,
+    h: usize,
+    r: usize,
+    grow: bool,
+    tmp: &mut [u8],
+    out: &mut [u8],
+) {
+    let pick = |a: u8, b: u8| if grow { a.max(b) } else { a.min(b) };
+    let edge = if grow { 0 } else { 1 };
+    for y in 0..h {
+        for x in 0..w {
+            let mut v = m[y * w + x];
+            for d in 1..=r {
+                let l = if x >= d { m[y * w + x - d] } else { edge };
+                let rr = if x + d < w { m[y * w + x + d] } else { edge };
+                v = pick(v, pick(l, rr));
+            }
+            tmp[y * w + x] = v;
+        }
+    }
+    for y in 0..h {
+        for x in 0..w {
+            let mut v = tmp[y * w + x];
+            for d in 1..=r {
+                let u = if y >= d { tmp[(y - d) * w + x] } else { edge };
+                let dn = if y + d < h {
+                    tmp[(y + d) * w + x]
+                } else {
+                    edge
+                };
+                v = pick(v, pick(u, dn));
+            }
+            out[y * w + x] = v;
+        }
+    }
+}
+
+/// Removes thin strands: the opaque matte is opened (eroded, then dilated,
+/// by `r`), and every pixel farther than `r + 2` from the opened body is
+/// cleared, soft edges near the body kept.
+fn remove_thin_strands(img: &mut RgbaImage, r: usize, reg: Region) {
+    if r == 0 {
+        return;
+    }
+    let stride = img.width as usize;
+    let (w, h) = (reg.x1 - reg.x0, reg.y1 - reg.y0);
+    let at = |x: usize, y: usize| (reg.y0 + y) * stride + reg.x0 + x;
+    let mut hard = vec![0u8; w * h];
+    for y in 0..h {
+        for x in 0..w {
+            hard[y * w + x] = (img.data[at(x, y) * 4 + 3] >= 128) as u8;
+        }
+    }
+    let mut tmp = vec![0u8; w * h];
+    let mut a = vec![0u8; w * h];
+    let mut b = vec![0u8; w * h];
+    square_filter(&hard, w, h, r, false, &mut tmp, &mut a);
+    square_filter(&a, w, h, r, true, &mut tmp, &mut b);
+    square_filter(&b, w, h, r + 2, true, &mut tmp, &mut a);
+    for y in 0..h {
+        for x in 0..w {
+            if a[y * w + x] == 0 {
+                let i = at(x, y) * 4;
+                img.data[i..i + 4].copy_from_slice(&[0, 0, 0, 0]);
+            }
         }
     }
 }
@@ -799,6 +882,36 @@ mod tests {
             ..KeyParams::default()
         };
         assert!(bad.validate().unwrap_err().contains("white_clip"));
+    }
+
+    #[test]
+    fn thin_strands_go_and_the_body_stays() {
+        let (w, h) = (40usize, 30usize);
+        let mut img = RgbaImage::new(w as u32, h as u32);
+        let mut set = |x: usize, y: usize| {
+            img.data[(y * w + x) * 4..(y * w + x) * 4 + 4].copy_from_slice(&[200, 0, 0, 255])
+        };
+        for y in 5..20 {
+            for x in 5..15 {
+                set(x, y);
+            }
+        }
+        for x in 15..38 {
+            set(x, 12);
+            set(x, 13);
+        }
+        let reg = Region {
+            x0: 0,
+            y0: 0,
+            x1: w,
+            y1: h,
+        };
+        remove_thin_strands(&mut img, 2, reg);
+        let a = |x: usize, y: usize| img.data[(y * w + x) * 4 + 3];
+        assert_eq!(a(10, 10), 255);
+        assert_eq!(a(5, 5), 255, "corners of the body survive the opening");
+        assert_eq!(a(30, 12), 0, "the 2-pixel strand is gone");
+        assert_eq!(a(16, 12), 255, "within r + 2 of the body it stays");
     }
 
     #[test]
