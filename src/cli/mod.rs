@@ -37,6 +37,8 @@ pub enum Command {
     Doctor(crate::hw::doctor::DoctorArgs),
     /// Record colour frames and skeletons into a capture folder.
     Record(crate::hw::record::RecordArgs),
+    /// Score the mirror against studio ground truth, with ablations.
+    Eval(crate::eval::cli::EvalArgs),
 }
 
 /// Arguments of `fitmirror check-config`.
@@ -135,6 +137,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Synth(a) => crate::studio::cli::run(&a),
         Command::Doctor(a) => crate::hw::doctor::run(&a, &[]),
         Command::Record(a) => crate::hw::record::run(&a),
+        Command::Eval(a) => crate::eval::cli::run(&a),
     }
 }
 

@@ -40,6 +40,10 @@ pub enum MlsMode {
 #[derive(Clone, Copy, Debug, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct MlsParams {
+    /// Warp the garment onto the shopper's limbs. When false the garment is
+    /// only placed (translate and scale): no control point is used, so the
+    /// deformation is the identity. Default true.
+    pub enabled: bool,
     /// Local transform family. Default rigid.
     pub mode: MlsMode,
     /// Grid cell size in output pixels. Default 8.
@@ -56,6 +60,7 @@ pub struct MlsParams {
 impl Default for MlsParams {
     fn default() -> Self {
         MlsParams {
+            enabled: true,
             mode: MlsMode::Rigid,
             grid_px: 8,
             alpha: 1.0,
@@ -118,7 +123,8 @@ pub struct ControlPoints {
 
 impl ControlPoints {
     /// Pairs the shopper's joints with the placed model joints; joints not
-    /// usable in both are left out, inferred ones down-weighted.
+    /// usable in both are left out, inferred ones down-weighted. None at all when
+    /// `params.enabled` is false (placement only).
     pub fn from_joints(
         shopper_2d: &[[f32; 2]; JOINT_COUNT],
         shopper_states: &[JointState; JOINT_COUNT],
@@ -128,6 +134,9 @@ impl ControlPoints {
         params: &MlsParams,
     ) -> ControlPoints {
         let mut cp = ControlPoints::default();
+        if !params.enabled {
+            return cp;
+        }
         let torso: &[Joint] = if params.torso_anchors {
             &TORSO_JOINTS
         } else {

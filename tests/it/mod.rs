@@ -1,6 +1,7 @@
 //! Integration test modules, one per area.
 
 mod config;
+mod eval;
 mod garment;
 mod imaging;
 mod imaging_flow;

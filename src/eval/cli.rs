@@ -1,0 +1,94 @@
+//! `fitmirror eval`: arguments and entry point.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use super::EvalError;
+use super::ablation::{Setting, run_all};
+use super::data::{Scenario, prepare};
+use super::report::{EvalReport, REGION, markdown_table, write_all};
+
+/// Arguments of `fitmirror eval`.
+#[derive(Debug, clap::Args)]
+pub struct EvalArgs {
+    /// Print the JSON report (with its `ablations` rows) on stdout instead
+    /// of the markdown table.
+    #[arg(long)]
+    pub json: bool,
+    /// Output folder: cached studio data in `data/`, the table, JSON,
+    /// per-frame CSV and plots at the top.
+    #[arg(long, default_value = "eval-out")]
+    pub out: PathBuf,
+    /// A tiny scenario (128x96, one short shopper): a smoke test, not a
+    /// measurement.
+    #[arg(long)]
+    pub quick: bool,
+}
+
+/// Runs the evaluation of `sc` into `out` with `settings`; returns the
+/// report (also written to `out`).
+pub fn evaluate(
+    sc: &Scenario,
+    name: &str,
+    out: &Path,
+    settings: &[Setting],
+) -> Result<EvalReport, EvalError> {
+    let t0 = Instant::now();
+    let data = out.join("data");
+    std::fs::create_dir_all(&data).map_err(|source| EvalError::Io {
+        path: data.clone(),
+        op: "create folder",
+        source,
+    })?;
+    // The pipeline's configuration names the database by absolute path.
+    let data = data.canonicalize().map_err(|source| EvalError::Io {
+        path: data.clone(),
+        op: "resolve path",
+        source,
+    })?;
+    let prep = prepare(sc, &data)?;
+    let runs = run_all(sc, &prep, settings)?;
+    let report = EvalReport {
+        scenario: name.to_string(),
+        width: sc.width,
+        height: sc.height,
+        fps: sc.fps,
+        capture_frames: prep.capture_frames,
+        shoppers: prep.shoppers.iter().map(|s| s.name.clone()).collect(),
+        frames_per_shopper: prep.shoppers.iter().map(|s| s.frames.len()).collect(),
+        region: REGION,
+        ablations: runs.iter().map(|r| r.row.clone()).collect(),
+        generate_s: prep.generate_s,
+        total_s: t0.elapsed().as_secs_f64(),
+    };
+    write_all(out, &report, &runs)?;
+    Ok(report)
+}
+
+/// Entry point of `fitmirror eval`.
+pub fn run(a: &EvalArgs) -> anyhow::Result<()> {
+    let (sc, name) = if a.quick {
+        (Scenario::quick(), "quick")
+    } else {
+        (Scenario::full(), "full")
+    };
+    let report = evaluate(&sc, name, &a.out, &Setting::all())?;
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        print!("{}", markdown_table(&report.ablations));
+        println!(
+            "\nPSNR and flicker region: {REGION}.\n{} shoppers x {:?} frames, capture {} frames, {}x{} at {} fps; {:.1} s ({:.1} s generating). Files in {}.",
+            report.shoppers.len(),
+            report.frames_per_shopper,
+            report.capture_frames,
+            report.width,
+            report.height,
+            report.fps,
+            report.total_s,
+            report.generate_s,
+            a.out.display()
+        );
+    }
+    Ok(())
+}

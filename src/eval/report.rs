@@ -1,0 +1,194 @@
+//! What `fitmirror eval` writes: the markdown table, the JSON object, the
+//! per-frame CSV and the PNG plots. Pure formatting of measured rows.
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use serde::Serialize;
+
+use super::EvalError;
+use super::ablation::{Row, SettingRun, transition_str};
+use super::plot;
+
+/// The JSON document of one evaluation.
+#[derive(Clone, Debug, Serialize)]
+pub struct EvalReport {
+    /// "full" or "quick".
+    pub scenario: String,
+    pub width: u32,
+    pub height: u32,
+    pub fps: u32,
+    pub capture_frames: usize,
+    pub shoppers: Vec<String>,
+    pub frames_per_shopper: Vec<usize>,
+    /// How PSNR and flicker regions are defined.
+    pub region: &'static str,
+    pub ablations: Vec<Row>,
+    /// Seconds spent rendering studio data (0 when cached).
+    pub generate_s: f64,
+    /// Seconds of the whole run.
+    pub total_s: f64,
+}
+
+/// The region definition, stated in every output.
+pub const REGION: &str =
+    "union of the output's and the ground truth's garment masks (alpha >= 128)";
+
+fn finite(v: f64) -> f64 {
+    if v.is_finite() { v } else { 0.0 }
+}
+
+/// The markdown table of the rows.
+pub fn markdown_table(rows: &[Row]) -> String {
+    let mut s = String::new();
+    s.push_str("| setting | query | warp | transition | M | lambda | IoU | PSNR dB | placement px | flicker | jumps/s | in transition | latency ms (M) | frame ms |\n");
+    s.push_str("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
+    for r in rows {
+        let st = &r.setting;
+        let _ = writeln!(
+            s,
+            "| {} | {} | {} | {} | {} | {} | {:.4} | {:.2} | {:.2} | {:+.3} | {:.2} | {:.1}% | {:.0} | {:.2} |",
+            st.name,
+            match st.query {
+                crate::transfer::FeatureMode::Pose => "pose",
+                crate::transfer::FeatureMode::Motion => "motion",
+            },
+            if st.warp { "on" } else { "off" },
+            transition_str(st.transition),
+            st.lookahead,
+            st.lambda,
+            r.iou,
+            r.psnr,
+            r.placement_px,
+            r.flicker,
+            r.jump_rate,
+            100.0 * r.transition_share,
+            r.lookahead_latency_ms,
+            r.frame_ms
+        );
+    }
+    s
+}
+
+fn io<'a>(path: &'a Path, op: &'static str) -> impl FnOnce(std::io::Error) -> EvalError + 'a {
+    move |source| EvalError::Io {
+        path: path.to_path_buf(),
+        op,
+        source,
+    }
+}
+
+/// Writes `table.md`, `ablations.json`, `per_frame.csv`, `ablations.png`,
+/// `iou_per_frame.png` and `lookahead.png` into `dir`.
+pub fn write_all(dir: &Path, report: &EvalReport, runs: &[SettingRun]) -> Result<(), EvalError> {
+    let md = dir.join("table.md");
+    std::fs::write(&md, markdown_table(&report.ablations)).map_err(io(&md, "write"))?;
+    let js = dir.join("ablations.json");
+    let text = serde_json::to_string_pretty(report).expect("rows serialise");
+    std::fs::write(&js, text).map_err(io(&js, "write"))?;
+    let csv = dir.join("per_frame.csv");
+    let mut s = String::from(
+        "setting,shopper,frame,iou,psnr,placement_px,flicker,jump,transition,frame_ms\n",
+    );
+    for r in runs {
+        for (sh, f) in &r.frames {
+            let _ = writeln!(
+                s,
+                "{},{},{},{:.5},{},{:.3},{},{},{},{:.3}",
+                r.row.setting.name,
+                sh,
+                f.frame,
+                f.iou,
+                f.psnr.map(|v| format!("{v:.3}")).unwrap_or_default(),
+                f.placement_px,
+                f.flicker.map(|v| format!("{v:.4}")).unwrap_or_default(),
+                f.jump as u8,
+                f.transition as u8,
+                f.frame_ms
+            );
+        }
+    }
+    std::fs::write(&csv, s).map_err(io(&csv, "write"))?;
+
+    let rows = &report.ablations;
+    let labels: Vec<String> = rows.iter().map(|r| r.setting.name.clone()).collect();
+    let col = |f: &dyn Fn(&Row) -> f64| rows.iter().map(|r| finite(f(r))).collect::<Vec<_>>();
+    plot::bar_panels(
+        &dir.join("ablations.png"),
+        &labels,
+        &[
+            ("IoU (higher better)", col(&|r| r.iou)),
+            ("PSNR dB (higher)", col(&|r| r.psnr)),
+            ("placement px (lower)", col(&|r| r.placement_px)),
+            ("flicker (closer to 0)", col(&|r| r.flicker)),
+            ("jumps/s", col(&|r| r.jump_rate)),
+        ],
+    )?;
+    // IoU over time for the query and warp ablations, first shopper.
+    let first = report.shoppers.first().cloned().unwrap_or_default();
+    let pick = ["default", "query=pose", "warp=off", "transition=off"];
+    let series: Vec<(&str, Vec<[f64; 2]>)> = pick
+        .iter()
+        .filter_map(|name| {
+            runs.iter().find(|r| r.row.setting.name == *name).map(|r| {
+                (
+                    *name,
+                    r.frames
+                        .iter()
+                        .filter(|(sh, _)| *sh == first)
+                        .map(|(_, f)| [f.frame as f64, f.iou])
+                        .collect(),
+                )
+            })
+        })
+        .collect();
+    plot::lines(
+        &dir.join("iou_per_frame.png"),
+        &format!("garment-mask IoU per frame ({first})"),
+        "frame",
+        &series,
+    )?;
+    // Look-ahead: latency against flicker and jump rate.
+    let mut la: Vec<&Row> = rows
+        .iter()
+        .filter(|r| r.setting.name.starts_with("M=") || r.setting.name == "default")
+        .collect();
+    la.sort_by_key(|r| r.setting.lookahead);
+    plot::lines(
+        &dir.join("lookahead.png"),
+        "look-ahead M (x: latency ms): jumps/s and 10 x |flicker|",
+        "latency ms",
+        &[
+            (
+                "jumps/s",
+                la.iter()
+                    .map(|r| [r.lookahead_latency_ms, r.jump_rate])
+                    .collect(),
+            ),
+            (
+                "10 x |flicker|",
+                la.iter()
+                    .map(|r| [r.lookahead_latency_ms, 10.0 * r.flicker.abs()])
+                    .collect(),
+            ),
+        ],
+    )?;
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::eval::ablation::{Setting, aggregate};
+
+    #[test]
+    fn table_has_one_line_per_row() {
+        let rows: Vec<Row> = Setting::all()
+            .iter()
+            .map(|s| aggregate(s, &[], 30.0))
+            .collect();
+        let t = markdown_table(&rows);
+        assert_eq!(t.lines().count(), rows.len() + 2);
+        assert!(t.contains("| query=pose | pose | on | flow | 10 |"));
+    }
+}
