@@ -39,6 +39,8 @@ pub enum Command {
     Record(crate::hw::record::RecordArgs),
     /// Score the mirror against studio ground truth, with ablations.
     Eval(crate::eval::cli::EvalArgs),
+    /// Whole-pipeline throughput and stage latencies on synthetic databases.
+    Bench(crate::eval::bench::BenchArgs),
 }
 
 /// Arguments of `fitmirror check-config`.
@@ -138,6 +140,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Doctor(a) => crate::hw::doctor::run(&a, &[]),
         Command::Record(a) => crate::hw::record::run(&a),
         Command::Eval(a) => crate::eval::cli::run(&a),
+        Command::Bench(a) => crate::eval::bench::run(&a),
     }
 }
 

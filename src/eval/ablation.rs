@@ -65,7 +65,7 @@ impl Setting {
     }
 
     /// Every ablation of the evaluation, the default first; each row changes
-    /// one setting.
+    /// the settings its name lists (`key=value`, comma-separated).
     pub fn all() -> Vec<Setting> {
         let d = Setting::default_row();
         let mut v = vec![d.clone()];
@@ -88,6 +88,15 @@ impl Setting {
         }
         for l in [0.0f32, 10.0, 1000.0] {
             v.push(with(&format!("lambda={l}"), &|s| s.lambda = l));
+        }
+        // The pose query's own lambda sweep: its jump cost is lambda itself,
+        // the motion query's is lambda times a motion distance, so the two
+        // are compared at several lambdas, not only at the default.
+        for l in [0.0f32, 10.0, 1000.0] {
+            v.push(with(&format!("query=pose,lambda={l}"), &|s| {
+                s.query = FeatureMode::Pose;
+                s.lambda = l;
+            }));
         }
         v
     }
@@ -394,7 +403,7 @@ mod tests {
     }
 
     #[test]
-    fn every_ablation_changes_one_setting() {
+    fn every_ablation_changes_what_its_name_says() {
         let all = Setting::all();
         let d = &all[0];
         assert_eq!(d.name, "default");
@@ -404,7 +413,7 @@ mod tests {
                 + (s.transition != d.transition) as u32
                 + (s.lookahead != d.lookahead) as u32
                 + (s.lambda != d.lambda) as u32;
-            assert_eq!(diffs, 1, "{}", s.name);
+            assert_eq!(diffs as usize, s.name.split(',').count(), "{}", s.name);
         }
     }
 }

@@ -40,7 +40,8 @@ fn motions(list: &[&str]) -> Vec<MotionSpec> {
 
 impl Scenario {
     /// The full run: 320x240 at 30 fps, a fitting session captured (about
-    /// 1,700 frames), two held-out shoppers of 300 frames each.
+    /// 1,700 frames), three held-out shoppers of 450 frames each (other
+    /// bodies, seeds, motions and speeds).
     pub fn full() -> Scenario {
         Scenario::build(
             320,
@@ -57,7 +58,7 @@ impl Scenario {
                         "spin-slow:speed=0.8",
                         "wave:speed=1.2",
                     ][..],
-                    300,
+                    450,
                 ),
                 (
                     "shopper-b",
@@ -68,7 +69,18 @@ impl Scenario {
                         "twist:speed=1.3",
                         "spin-fast:speed=0.9",
                     ][..],
-                    300,
+                    450,
+                ),
+                (
+                    "shopper-c",
+                    4,
+                    13,
+                    &[
+                        "walk-in-place:speed=1.1",
+                        "turn-slow:speed=1.4",
+                        "bow:speed=0.9",
+                    ][..],
+                    450,
                 ),
             ],
         )

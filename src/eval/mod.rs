@@ -9,6 +9,7 @@
 //! freely. It never writes outside the output folder it is given.
 
 pub mod ablation;
+pub mod bench;
 pub mod cli;
 pub mod data;
 pub mod metrics;
