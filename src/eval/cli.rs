@@ -23,6 +23,10 @@ pub struct EvalArgs {
     /// measurement.
     #[arg(long)]
     pub quick: bool,
+    /// Also copy the table and the plots into this folder (the
+    /// documentation's figures: `--publish docs/evaluation`).
+    #[arg(long)]
+    pub publish: Option<PathBuf>,
 }
 
 /// Runs the evaluation of `sc` into `out` with `settings`; returns the
@@ -73,6 +77,21 @@ pub fn run(a: &EvalArgs) -> anyhow::Result<()> {
         (Scenario::full(), "full")
     };
     let report = evaluate(&sc, name, &a.out, &Setting::all())?;
+    if let Some(dir) = &a.publish {
+        std::fs::create_dir_all(dir).map_err(|source| EvalError::Io {
+            path: dir.clone(),
+            op: "create folder",
+            source,
+        })?;
+        for f in super::report::PUBLISHED {
+            let (from, to) = (a.out.join(f), dir.join(f));
+            std::fs::copy(&from, &to).map_err(|source| EvalError::Io {
+                path: to.clone(),
+                op: "copy",
+                source,
+            })?;
+        }
+    }
     if a.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
     } else {

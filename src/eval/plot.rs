@@ -255,6 +255,12 @@ pub fn lines(
                 );
             }
         }
+        if s.len() <= 12 {
+            for q in s.iter().filter(|q| q[1].is_finite()) {
+                let (x, y) = (px(q[0]) as i64, py(q[1]) as i64);
+                rect(&mut img, x - 3, y - 3, x + 4, y + 4, c);
+            }
+        }
         let ly = h as i64 - 16;
         rect(&mut img, lx, ly + 2, lx + 14, ly + 6, c);
         text(&mut img, name, lx + 18, ly, AXIS);

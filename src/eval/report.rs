@@ -30,6 +30,16 @@ pub struct EvalReport {
     pub total_s: f64,
 }
 
+/// The files `eval --publish DIR` copies.
+pub const PUBLISHED: [&str; 6] = [
+    "table.md",
+    "ablations.json",
+    "ablations.png",
+    "iou_per_frame.png",
+    "lookahead.png",
+    "lambda.png",
+];
+
 /// The region definition, stated in every output.
 pub const REGION: &str =
     "union of the output's and the ground truth's garment masks (alpha >= 128)";
@@ -79,7 +89,7 @@ fn io<'a>(path: &'a Path, op: &'static str) -> impl FnOnce(std::io::Error) -> Ev
 }
 
 /// Writes `table.md`, `ablations.json`, `per_frame.csv`, `ablations.png`,
-/// `iou_per_frame.png` and `lookahead.png` into `dir`.
+/// `iou_per_frame.png`, `lookahead.png` and `lambda.png` into `dir`.
 pub fn write_all(dir: &Path, report: &EvalReport, runs: &[SettingRun]) -> Result<(), EvalError> {
     let md = dir.join("table.md");
     std::fs::write(&md, markdown_table(&report.ablations)).map_err(io(&md, "write"))?;
@@ -126,7 +136,7 @@ pub fn write_all(dir: &Path, report: &EvalReport, runs: &[SettingRun]) -> Result
     )?;
     // IoU over time for the query and warp ablations, first shopper.
     let first = report.shoppers.first().cloned().unwrap_or_default();
-    let pick = ["default", "query=pose", "warp=off", "transition=off"];
+    let pick = ["default", "query=pose", "warp=off", "lambda=10"];
     let series: Vec<(&str, Vec<[f64; 2]>)> = pick
         .iter()
         .filter_map(|name| {
@@ -148,7 +158,7 @@ pub fn write_all(dir: &Path, report: &EvalReport, runs: &[SettingRun]) -> Result
         "frame",
         &series,
     )?;
-    // Look-ahead: latency against flicker and jump rate.
+    // Look-ahead: what the latency buys in garment-mask IoU.
     let mut la: Vec<&Row> = rows
         .iter()
         .filter(|r| r.setting.name.starts_with("M=") || r.setting.name == "default")
@@ -156,22 +166,32 @@ pub fn write_all(dir: &Path, report: &EvalReport, runs: &[SettingRun]) -> Result
     la.sort_by_key(|r| r.setting.lookahead);
     plot::lines(
         &dir.join("lookahead.png"),
-        "look-ahead M (x: latency ms): jumps/s and 10 x |flicker|",
-        "latency ms",
-        &[
-            (
-                "jumps/s",
-                la.iter()
-                    .map(|r| [r.lookahead_latency_ms, r.jump_rate])
-                    .collect(),
-            ),
-            (
-                "10 x |flicker|",
-                la.iter()
-                    .map(|r| [r.lookahead_latency_ms, 10.0 * r.flicker.abs()])
-                    .collect(),
-            ),
-        ],
+        "look-ahead M = 0, 2, 5, 10: mean garment-mask IoU against latency",
+        "latency ms (M / 30 fps)",
+        &[(
+            "IoU",
+            la.iter().map(|r| [r.lookahead_latency_ms, r.iou]).collect(),
+        )],
+    )?;
+    // Smoothness against accuracy: the lambda sweeps of both queries.
+    let sweep = |pose: bool| -> Vec<[f64; 2]> {
+        let mut v: Vec<[f64; 2]> = rows
+            .iter()
+            .filter(|r| {
+                let n = &r.setting.name;
+                let is_pose = r.setting.query == crate::transfer::FeatureMode::Pose;
+                is_pose == pose && (n.contains("lambda=") || n == "default" || n == "query=pose")
+            })
+            .map(|r| [r.jump_rate, r.iou])
+            .collect();
+        v.sort_by(|a, b| a[0].total_cmp(&b[0]));
+        v
+    };
+    plot::lines(
+        &dir.join("lambda.png"),
+        "lambda sweep (0, 10, 100, 1000): IoU against jumps per second",
+        "jumps/s",
+        &[("motion query", sweep(false)), ("pose query", sweep(true))],
     )?;
     Ok(())
 }

@@ -91,6 +91,7 @@ fn quick_eval_through_the_studio() {
         "per_frame.csv",
         "ablations.png",
         "lookahead.png",
+        "lambda.png",
     ] {
         assert!(dir.path().join(f).is_file(), "{f}");
     }
