@@ -242,8 +242,8 @@ pub fn lines(
         h as i64 - b + 6,
         AXIS,
     );
-    let mut lx = l + 8;
-    for (si, (name, s)) in series.iter().enumerate() {
+    // Series are drawn last to first, so the first (the reference) is on top.
+    for (si, (_, s)) in series.iter().enumerate().rev() {
         let c = PALETTE[si % PALETTE.len()];
         for wdw in s.windows(2) {
             if wdw[0][1].is_finite() && wdw[1][1].is_finite() {
@@ -261,6 +261,10 @@ pub fn lines(
                 rect(&mut img, x - 3, y - 3, x + 4, y + 4, c);
             }
         }
+    }
+    let mut lx = l + 8;
+    for (si, (name, _)) in series.iter().enumerate() {
+        let c = PALETTE[si % PALETTE.len()];
         let ly = h as i64 - 16;
         rect(&mut img, lx, ly + 2, lx + 14, ly + 6, c);
         text(&mut img, name, lx + 18, ly, AXIS);

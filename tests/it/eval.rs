@@ -1,5 +1,5 @@
 //! The evaluation: JSON shape of the report, and a quick run through the
-//! studio and the real pipeline (ignored by default: it renders).
+//! studio and the real pipeline (a 128x96 scenario: a few seconds).
 
 use fitmirror::eval::ablation::{FrameScore, Setting, aggregate};
 use fitmirror::eval::cli::evaluate;
@@ -63,7 +63,6 @@ fn report_json_has_the_required_keys() {
 }
 
 #[test]
-#[ignore = "slow: runs the studio (about a minute in the test profile)"]
 fn quick_eval_through_the_studio() {
     let dir = crate::util::tempdir();
     let all = Setting::all();
