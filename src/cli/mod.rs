@@ -45,6 +45,10 @@ pub enum Command {
     Replay(crate::kiosk::replay::ReplayArgs),
     /// Run the kiosk daemon (under systemd: Type=notify, watchdog, SIGHUP reload).
     Run(crate::kiosk::daemon::RunArgs),
+    /// Score the mirror against studio ground truth, with ablations.
+    Eval(crate::eval::cli::EvalArgs),
+    /// Whole-pipeline throughput and stage latencies on synthetic databases.
+    Bench(crate::eval::bench::BenchArgs),
 }
 
 /// Arguments of `fitmirror check-config`.
@@ -187,6 +191,8 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Demo(a) => crate::kiosk::demo::run(&a),
         Command::Replay(a) => crate::kiosk::replay::run(&a),
         Command::Run(a) => crate::kiosk::daemon::run(&a),
+        Command::Eval(a) => crate::eval::cli::run(&a),
+        Command::Bench(a) => crate::eval::bench::run(&a),
     }
 }
 
