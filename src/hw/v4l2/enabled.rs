@@ -1,20 +1,20 @@
 //! V4L2 capture through the `v4l` crate (cargo feature `v4l2`): colour
-//! ([`V4l2Colour`], a [`ColourSource`]) and depth ([`V4l2Depth`]) from a
+//! ([`V4l2Colour`](crate::hw::v4l2::V4l2Colour), a [`ColourSource`](crate::hw::ColourSource)) and depth ([`V4l2Depth`](crate::hw::v4l2::V4l2Depth)) from a
 //! device node or a `/dev/v4l/by-id/...` link, plus the device listing the
 //! doctor prints.
 //!
 //! Owns: opening, format negotiation (the first of the preferred
-//! [`PixelFormat`]s the device offers; the driver may adjust the size, and
-//! the adjusted size is what [`ColourSource::size`] reports), the frame
+//! [`PixelFormat`](crate::hw::capture::PixelFormat)s the device offers; the driver may adjust the size, and
+//! the adjusted size is what [`ColourSource::size`](crate::hw::ColourSource::size) reports), the frame
 //! rate request (`VIDIOC_S_PARM`, best effort: some drivers have none),
 //! mmap streaming with a fixed set of buffers, timeouts, driver timestamps
-//! and sequence numbers, and conversion through [`super::capture`].
+//! and sequence numbers, and conversion through [`crate::hw::capture`].
 //!
 //! Invariants: after the first frame, a frame costs one `poll`, one
 //! `VIDIOC_QBUF`/`VIDIOC_DQBUF` pair and the conversion; nothing allocates
-//! except the MJPEG decoder (see [`super::convert`]). `ENODEV` (unplugged,
-//! driver unbound) becomes [`DeviceError::Gone`]; the caller reopens with
-//! [`super::reopen::Reopener`].
+//! except the MJPEG decoder (see [`crate::hw::convert`]). `ENODEV` (unplugged,
+//! driver unbound) becomes [`DeviceError::Gone`](crate::hw::DeviceError::Gone); the caller reopens with
+//! [`crate::hw::reopen::Reopener`].
 //!
 //! Two quirks of `v4l` 0.14 shape the code. Its `Stream::next` re-queues
 //! the previous buffer before waiting, so a timeout inside it would leave
