@@ -620,7 +620,7 @@ fn continuation_candidates_rescue_runs_at_little_cost_in_distance() {
 /// The full sweep behind the default `continuation_max_ratio` (slow; run
 /// with `cargo test --test tests continuation_sweep -- --ignored --nocapture`).
 #[test]
-#[ignore]
+#[ignore = "slow measurement sweep: run with --ignored --nocapture"]
 fn continuation_sweep() {
     for n in [5, 20, 75] {
         let (without, d_without) = jump_rate(false, n, 1.0);
