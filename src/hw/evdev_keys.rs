@@ -34,7 +34,8 @@ use evdev::{EventSummary, KeyCode};
 use serde::Deserialize;
 
 use super::SelectorAction;
-use super::selector::{ActionName, Backoff, Debouncer, STOP_POLL, sleep_unless_stopped};
+use super::reopen::Reopener;
+use super::selector::{ActionName, Debouncer, STOP_POLL, sleep_unless_stopped};
 use crate::kiosk::queue::ActionQueue;
 
 /// First delay before looking for a missing or vanished device again.
@@ -308,7 +309,7 @@ fn run_device(
     queue: &ActionQueue,
     stop: &AtomicBool,
 ) {
-    let mut backoff = Backoff::new(KEY_REOPEN_INITIAL, KEY_REOPEN_MAX);
+    let mut backoff = Reopener::new(KEY_REOPEN_INITIAL, KEY_REOPEN_MAX);
     let mut failing = false;
     while !stop.load(Ordering::Relaxed) {
         match open(spec, grab, bindings) {
@@ -319,7 +320,7 @@ fn run_device(
                 } else {
                     tracing::info!(device = %path.display(), %name, grab, "key input ready");
                 }
-                backoff.reset();
+                backoff.succeeded();
                 match serve(&path, &mut dev, bindings, queue, stop) {
                     Ok(()) => return,
                     Err(e) => {
@@ -349,7 +350,7 @@ fn run_device(
                 failing = true;
             }
         }
-        if !sleep_unless_stopped(stop, backoff.next_delay()) {
+        if !sleep_unless_stopped(stop, backoff.failed_wait(std::time::Instant::now())) {
             return;
         }
     }

@@ -28,7 +28,8 @@ use gpiocdev::line::{Bias, EdgeDetection, EdgeKind};
 use serde::Deserialize;
 
 use super::SelectorAction;
-use super::selector::{ActionName, Backoff, Debouncer, STOP_POLL, sleep_unless_stopped};
+use super::reopen::Reopener;
+use super::selector::{ActionName, Debouncer, STOP_POLL, sleep_unless_stopped};
 use crate::kiosk::queue::ActionQueue;
 
 /// First delay before reopening a missing or vanished chip.
@@ -358,7 +359,7 @@ fn run_chip(
     queue: &ActionQueue,
     stop: &AtomicBool,
 ) {
-    let mut backoff = Backoff::new(GPIO_REOPEN_INITIAL, GPIO_REOPEN_MAX);
+    let mut backoff = Reopener::new(GPIO_REOPEN_INITIAL, GPIO_REOPEN_MAX);
     let mut debouncers: Vec<Debouncer> = buttons
         .iter()
         .map(|b| Debouncer::new(Duration::from_millis(u64::from(b.debounce_ms))))
@@ -374,7 +375,7 @@ fn run_chip(
                 } else {
                     tracing::info!(chip = %path.display(), ?lines, "GPIO buttons ready");
                 }
-                backoff.reset();
+                backoff.succeeded();
                 match serve(&path, &req, buttons, &mut debouncers, queue, stop) {
                     Ok(()) => return,
                     Err(e) => {
@@ -404,7 +405,7 @@ fn run_chip(
                 failing = true;
             }
         }
-        if !sleep_unless_stopped(stop, backoff.next_delay()) {
+        if !sleep_unless_stopped(stop, backoff.failed_wait(std::time::Instant::now())) {
             return;
         }
     }

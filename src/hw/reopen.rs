@@ -75,6 +75,14 @@ impl Reopener {
         self.delay
     }
 
+    /// Records a failed attempt at `now` and returns how long to wait before
+    /// the next one (for threads that sleep between attempts).
+    pub fn failed_wait(&mut self, now: Instant) -> Duration {
+        let wait = self.delay;
+        self.failed(now);
+        wait
+    }
+
     /// When the next attempt is due (`None`: now).
     pub fn next_attempt(&self) -> Option<Instant> {
         self.next_attempt
@@ -102,6 +110,16 @@ impl Reopener {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn failed_wait_returns_the_scheduled_delay() {
+        let t0 = Instant::now();
+        let mut r = Reopener::new(Duration::from_millis(250), Duration::from_secs(1));
+        let got: Vec<_> = (0..4).map(|_| r.failed_wait(t0).as_millis()).collect();
+        assert_eq!(got, [250, 500, 1000, 1000]);
+        r.succeeded();
+        assert_eq!(r.failed_wait(t0), Duration::from_millis(250));
+    }
 
     #[test]
     fn delay_doubles_up_to_the_cap_and_resets() {

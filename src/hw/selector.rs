@@ -1,10 +1,12 @@
 //! Pieces shared by the garment-selector inputs ([`super::gpio`],
 //! [`super::evdev_keys`]): action names as the configuration spells them,
-//! the software debounce rule, and the reopen back-off.
+//! the software debounce rule, and a stoppable sleep for their reopen
+//! back-off (the schedule itself is [`super::reopen::Reopener`], shared
+//! with every other device).
 //!
-//! Invariants: [`Debouncer::accept`] and [`Backoff::next_delay`] are pure
-//! arithmetic (no allocation, no clock reads), so they are tested without
-//! devices and can run inside event loops.
+//! Invariants: [`Debouncer::accept`] is pure arithmetic (no allocation, no
+//! clock reads), so it is tested without devices and can run inside event
+//! loops.
 
 use std::fmt;
 use std::str::FromStr;
@@ -104,37 +106,6 @@ impl Debouncer {
     }
 }
 
-/// Exponential back-off for reopening a vanished device.
-#[derive(Clone, Copy, Debug)]
-pub struct Backoff {
-    initial: Duration,
-    max: Duration,
-    next: Duration,
-}
-
-impl Backoff {
-    /// Starts at `initial`, doubles up to `max`.
-    pub fn new(initial: Duration, max: Duration) -> Self {
-        Backoff {
-            initial,
-            max: max.max(initial),
-            next: initial,
-        }
-    }
-
-    /// The delay before the next attempt; doubles the one after.
-    pub fn next_delay(&mut self) -> Duration {
-        let d = self.next;
-        self.next = (self.next * 2).min(self.max);
-        d
-    }
-
-    /// Back to the initial delay (after a successful open).
-    pub fn reset(&mut self) {
-        self.next = self.initial;
-    }
-}
-
 /// Slice of time a stopping input thread may sleep before it looks at the
 /// stop flag again.
 pub const STOP_POLL: Duration = Duration::from_millis(100);
@@ -216,15 +187,6 @@ mod tests {
         let mut d = Debouncer::new(Duration::from_millis(30));
         assert!(d.accept(true, 10_000 * MS));
         assert!(d.accept(true, 5 * MS));
-    }
-
-    #[test]
-    fn backoff_doubles_to_the_cap_and_resets() {
-        let mut b = Backoff::new(Duration::from_millis(250), Duration::from_secs(1));
-        let got: Vec<_> = (0..5).map(|_| b.next_delay().as_millis()).collect();
-        assert_eq!(got, [250, 500, 1000, 1000, 1000]);
-        b.reset();
-        assert_eq!(b.next_delay(), Duration::from_millis(250));
     }
 
     #[test]

@@ -346,10 +346,10 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
         .enabled
         .then(|| KinectMotor::open(cfg.raw.kinect.clone()));
 
-    let mut frame = RgbaImage::new(w, h);
-    let mut meta = FrameMeta::default();
+    // The loop's own camera buffer, swapped with the source thread's.
+    let mut colour = (RgbaImage::new(w, h), FrameMeta::default());
     let mut skel = SkeletonFrame::default();
-    let mut empty = SkeletonFrame::default();
+    let empty = SkeletonFrame::default();
     let mut last_colour = Instant::now();
     let mut last_skel = Instant::now();
     let mut last_status = Instant::now();
@@ -371,10 +371,7 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
         if signals.take_stats() {
             log_stats(&pipeline, &sources, now_ms(t0));
         }
-        let mut pair = (std::mem::take(&mut frame), meta);
-        let fresh = sources.colour.take(&mut pair, period * 2) == Take::Fresh;
-        (frame, meta) = pair;
-        if fresh {
+        if sources.colour.take(&mut colour, period * 2) == Take::Fresh {
             last_colour = Instant::now();
         }
         if sources.skeletons.take(&mut skel, Duration::ZERO) == Take::Fresh {
@@ -397,9 +394,9 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
         let skeletons = if last_skel.elapsed() < SKELETON_STALE {
             &skel
         } else {
-            &mut empty
+            &empty
         };
-        let rep = pipeline.step(&frame, skeletons, now, sensors_ok);
+        let rep = pipeline.step(&colour.0, skeletons, now, sensors_ok);
         if let Some((old, new)) = rep.changed {
             tracing::info!(state = new.name(), previous = old.name(), "state={new}");
             state = new;
