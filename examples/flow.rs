@@ -1,6 +1,6 @@
 //! Dense optical flow between two images with the project's DIS flow.
 //!
-//! `flow A.png B.png OUT.flo [--repeat N] [--preset fast|medium|NAME=VALUE...]`
+//! `flow A.png B.png OUT.flo [--repeat N] [--set NAME=VALUE]...`
 //!
 //! Writes the Middlebury `.flo` file and a colour-coded PNG beside it
 //! (`OUT.png`) and prints the median computation time over `N` runs
@@ -36,6 +36,10 @@ fn main() -> anyhow::Result<()> {
                     "alpha" => params.variational.alpha = v.parse()?,
                     "delta" => params.variational.delta = v.parse()?,
                     "gamma" => params.variational.gamma = v.parse()?,
+                    "omega" => params.variational.omega = v.parse()?,
+                    "epsilon" => params.variational.epsilon = v.parse()?,
+                    "zeta" => params.variational.zeta = v.parse()?,
+                    "min_step" => params.min_step = v.parse()?,
                     _ => bail!("unknown parameter {k}"),
                 }
             }

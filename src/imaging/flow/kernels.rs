@@ -54,23 +54,6 @@ fn load(img: &[f32], stride: usize, x: usize, y: usize) -> Patch {
     p
 }
 
-/// Mean-normalised SSD of `I1` warped by `(u, v)` against the template.
-#[inline(always)]
-fn cost(lv: &Level, t: &Patch, px: usize, py: usize, u: f32, v: f32, w: &mut Patch) -> f32 {
-    let (ox, oy) = clamp_origin(lv, px, py, u, v);
-    warp_patch(&lv.i1p, lv.pstride, ox, oy, w);
-    let mut d = [[0.0f32; PS]; PS];
-    let mut d2 = [[0.0f32; PS]; PS];
-    for r in 0..PS {
-        for c in 0..PS {
-            d[r][c] = w[r][c] - t[r][c];
-            d2[r][c] = d[r][c] * d[r][c];
-        }
-    }
-    let s = hsum(&d);
-    hsum(&d2) - s * s / (PS * PS) as f32
-}
-
 #[inline(always)]
 fn clamp_origin(lv: &Level, px: usize, py: usize, u: f32, v: f32) -> (f32, f32) {
     let b = BORDER as f32;
@@ -81,25 +64,17 @@ fn clamp_origin(lv: &Level, px: usize, py: usize, u: f32, v: f32) -> (f32, f32) 
     (ox, oy)
 }
 
-/// Inverse-compositional Gauss-Newton search of every patch of a level
-/// (Kroeger et al. 2016, Sec. 2.1), with mean normalisation. Each patch
-/// starts from the best of: the coarser level's dense flow at its centre,
-/// and the results of its left and upper neighbours (spatial propagation).
-/// A patch whose final cost is worse than its start, or that moved further
-/// than a patch size, keeps its start.
+/// Per-patch constants of the inverse-compositional search: the inverse of
+/// the mean-normalised template Hessian (`i11, i12, i22`, all zero when the
+/// patch has no usable texture) and the template gradient sums.
 #[inline(always)]
-pub fn search_level(lv: &mut Level, iterations: u32, min_step: f32) {
-    let n = (PS * PS) as f32;
-    let (nx, ny) = (lv.npx, lv.npy);
-    let mut w = [[0.0f32; PS]; PS];
-    for j in 0..ny {
+fn patch_constants(lv: &mut Level) {
+    for j in 0..lv.npy {
         let py = lv.patch_y(j);
-        for i in 0..nx {
+        for i in 0..lv.npx {
             let px = lv.patch_x(i);
-            let t = load(&lv.i0, lv.w, px, py);
             let gx = load(&lv.ix, lv.w, px, py);
             let gy = load(&lv.iy, lv.w, px, py);
-            // Hessian of the mean-normalised template.
             let mut hxx = [[0.0f32; PS]; PS];
             let mut hxy = [[0.0f32; PS]; PS];
             let mut hyy = [[0.0f32; PS]; PS];
@@ -111,70 +86,155 @@ pub fn search_level(lv: &mut Level, iterations: u32, min_step: f32) {
                 }
             }
             let (sgx, sgy) = (hsum(&gx), hsum(&gy));
-            let h11 = hsum(&hxx) - sgx * sgx / n;
-            let h12 = hsum(&hxy) - sgx * sgy / n;
-            let h22 = hsum(&hyy) - sgy * sgy / n;
+            // The plain structure tensor, not the mean-normalised one: the
+            // reference code's choice, measured slightly more accurate here
+            // (its steps are shorter where the patch has a mean gradient).
+            let h11 = hsum(&hxx);
+            let h12 = hsum(&hxy);
+            let h22 = hsum(&hyy);
             let det = h11 * h22 - h12 * h12;
-            // Candidates: coarse init, left, up.
-            let c0 = lv.dense_at(px + PS / 2, py + PS / 2);
-            let mut best = c0;
-            let mut best_cost = cost(lv, &t, px, py, c0[0], c0[1], &mut w);
-            let k = j * nx + i;
-            let mut cands = [[f32::NAN; 2]; 2];
-            if i > 0 {
-                cands[0] = [lv.pu[k - 1], lv.pv[k - 1]];
-            }
-            if j > 0 {
-                cands[1] = [lv.pu[k - nx], lv.pv[k - nx]];
-            }
-            for c in cands {
-                if c[0].is_nan() {
-                    continue;
+            let ok = det > 1e-6 * (h11 * h22).abs().max(1e-12);
+            let k = j * lv.npx + i;
+            lv.pgeo[k] = if ok {
+                [h22 / det, -h12 / det, h11 / det, sgx, sgy]
+            } else {
+                [0.0; 5]
+            };
+        }
+    }
+}
+
+/// One Gauss-Newton evaluation at `(u, v)`: the sums of the difference, of
+/// its square and of its products with the template gradients, in a single
+/// pass over the bilinearly warped patch (rows accumulated lane-wise, then
+/// the lanes in the fixed order of [`hsum`]).
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn gn_eval(
+    lv: &Level,
+    t: &Patch,
+    gx: &Patch,
+    gy: &Patch,
+    px: usize,
+    py: usize,
+    u: f32,
+    v: f32,
+) -> [f32; 4] {
+    let (ox, oy) = clamp_origin(lv, px, py, u, v);
+    let mut w = [[0.0f32; PS]; PS];
+    warp_patch(&lv.i1p, lv.pstride, ox, oy, &mut w);
+    let mut sd = [0.0f32; PS];
+    let mut sd2 = [0.0f32; PS];
+    let mut sx = [0.0f32; PS];
+    let mut sy = [0.0f32; PS];
+    for r in 0..PS {
+        for c in 0..PS {
+            let d = w[r][c] - t[r][c];
+            sd[c] += d;
+            sd2[c] += d * d;
+            sx[c] += gx[r][c] * d;
+            sy[c] += gy[r][c] * d;
+        }
+    }
+    [lanes(&sd), lanes(&sd2), lanes(&sx), lanes(&sy)]
+}
+
+#[inline(always)]
+fn lanes(acc: &[f32; PS]) -> f32 {
+    ((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7]))
+}
+
+/// Inverse-compositional Gauss-Newton search of every patch of a level
+/// (Kroeger et al. 2016, Sec. 2.1), with mean normalisation, in two sweeps
+/// as the paper's reference code does: the first in raster order starting
+/// from the coarser level's dense flow and trying the left and upper
+/// neighbours' results, the second in reverse order starting from the first
+/// sweep's result and trying the right and lower neighbours'. Each sweep
+/// runs half of `iterations` and stops a patch early when its cost stops
+/// falling or the step is below `min_step`, and keeps its start if it
+/// wandered further than a patch size.
+#[inline(always)]
+pub fn search_level(lv: &mut Level, iterations: u32, min_step: f32) {
+    patch_constants(lv);
+    let n = (PS * PS) as f32;
+    let (nx, ny) = (lv.npx, lv.npy);
+    let first = iterations.div_ceil(2);
+    for pass in 0..2 {
+        let iters = if pass == 0 { first } else { iterations - first };
+        for jj in 0..ny {
+            let j = if pass == 0 { jj } else { ny - 1 - jj };
+            let py = lv.patch_y(j);
+            for ii in 0..nx {
+                let i = if pass == 0 { ii } else { nx - 1 - ii };
+                let px = lv.patch_x(i);
+                let k = j * nx + i;
+                let t = load(&lv.i0, lv.w, px, py);
+                let gx = load(&lv.ix, lv.w, px, py);
+                let gy = load(&lv.iy, lv.w, px, py);
+                let mut start = if pass == 0 {
+                    lv.dense_at(px + PS / 2, py + PS / 2)
+                } else {
+                    [lv.pu[k], lv.pv[k]]
+                };
+                let mut sums = gn_eval(lv, &t, &gx, &gy, px, py, start[0], start[1]);
+                let ssd = |s: &[f32; 4]| s[1] - s[0] * s[0] / n;
+                let mut start_cost = ssd(&sums);
+                // Spatial propagation: the neighbours already visited in
+                // this sweep.
+                let (hn, vn) = if pass == 0 {
+                    ((i > 0).then(|| k - 1), (j > 0).then(|| k - nx))
+                } else {
+                    ((i + 1 < nx).then(|| k + 1), (j + 1 < ny).then(|| k + nx))
+                };
+                for c in [hn, vn].into_iter().flatten() {
+                    let cand = [lv.pu[c], lv.pv[c]];
+                    let cs = gn_eval(lv, &t, &gx, &gy, px, py, cand[0], cand[1]);
+                    // A NaN start cost gives way to any candidate.
+                    if start_cost.is_nan() || ssd(&cs) < start_cost {
+                        start_cost = ssd(&cs);
+                        start = cand;
+                        sums = cs;
+                    }
                 }
-                let cc = cost(lv, &t, px, py, c[0], c[1], &mut w);
-                if cc < best_cost {
-                    best_cost = cc;
-                    best = c;
-                }
-            }
-            let start = best;
-            let (mut u, mut v) = (start[0], start[1]);
-            if det.abs() > 1e-6 * (h11 * h22).abs().max(1e-12) && det > 0.0 {
-                let (i11, i12, i22) = (h22 / det, -h12 / det, h11 / det);
-                for _ in 0..iterations {
-                    let (ox, oy) = clamp_origin(lv, px, py, u, v);
-                    warp_patch(&lv.i1p, lv.pstride, ox, oy, &mut w);
-                    let mut d = [[0.0f32; PS]; PS];
-                    let mut bxm = [[0.0f32; PS]; PS];
-                    let mut bym = [[0.0f32; PS]; PS];
-                    for r in 0..PS {
-                        for c in 0..PS {
-                            d[r][c] = w[r][c] - t[r][c];
-                            bxm[r][c] = gx[r][c] * d[r][c];
-                            bym[r][c] = gy[r][c] * d[r][c];
+                let [i11, i12, i22, sgx, sgy] = lv.pgeo[k];
+                let mut best = start;
+                if i11 != 0.0 || i22 != 0.0 {
+                    // As in the reference code: every evaluated point takes
+                    // its step, and the sweep ends after the first step from
+                    // a point whose cost did not fall (measured better here
+                    // than keeping the best point evaluated).
+                    let mut prev = start_cost;
+                    for it in 0..iters {
+                        let md = sums[0] / n;
+                        let bx = sums[2] - sgx * md;
+                        let by = sums[3] - sgy * md;
+                        let du = i11 * bx + i12 * by;
+                        let dv = i12 * bx + i22 * by;
+                        best = [best[0] - du, best[1] - dv];
+                        if it + 1 == iters || du * du + dv * dv < min_step * min_step {
+                            break;
+                        }
+                        sums = gn_eval(lv, &t, &gx, &gy, px, py, best[0], best[1]);
+                        let c = ssd(&sums);
+                        let rising = c.is_nan() || c >= prev;
+                        prev = c;
+                        if rising {
+                            let md = sums[0] / n;
+                            let bx = sums[2] - sgx * md;
+                            let by = sums[3] - sgy * md;
+                            best[0] -= i11 * bx + i12 * by;
+                            best[1] -= i12 * bx + i22 * by;
+                            break;
                         }
                     }
-                    let md = hsum(&d) / n;
-                    let bx = hsum(&bxm) - sgx * md;
-                    let by = hsum(&bym) - sgy * md;
-                    let du = i11 * bx + i12 * by;
-                    let dv = i12 * bx + i22 * by;
-                    u -= du;
-                    v -= dv;
-                    if du * du + dv * dv < min_step * min_step {
-                        break;
+                    let moved = (best[0] - start[0]).powi(2) + (best[1] - start[1]).powi(2);
+                    if moved > (PS * PS) as f32 || !best[0].is_finite() || !best[1].is_finite() {
+                        best = start;
                     }
                 }
-                let moved = (u - start[0]).powi(2) + (v - start[1]).powi(2);
-                let end_cost = cost(lv, &t, px, py, u, v, &mut w);
-                let worse = end_cost.is_nan() || end_cost > best_cost;
-                if worse || moved > (PS * PS) as f32 || !u.is_finite() || !v.is_finite() {
-                    u = start[0];
-                    v = start[1];
-                }
+                lv.pu[k] = best[0];
+                lv.pv[k] = best[1];
             }
-            lv.pu[k] = u;
-            lv.pv[k] = v;
         }
     }
 }
@@ -199,19 +259,21 @@ pub fn densify_level(lv: &mut Level) {
             for (r, wr) in w.iter().enumerate() {
                 let o = (py + r) * lv.w + px;
                 let t = &lv.i0[o..o + PS];
+                let mut e = [0.0f32; PS];
+                for c in 0..PS {
+                    e[c] = 1.0 / (wr[c] - t[c]).abs().max(1.0);
+                }
                 let au = &mut lv.acc_u[o..o + PS];
                 for c in 0..PS {
-                    let e = 1.0 / (wr[c] - t[c]).abs().max(1.0);
-                    au[c] += e * u;
+                    au[c] += e[c] * u;
                 }
                 let av = &mut lv.acc_v[o..o + PS];
                 for c in 0..PS {
-                    let e = 1.0 / (wr[c] - t[c]).abs().max(1.0);
-                    av[c] += e * v;
+                    av[c] += e[c] * v;
                 }
                 let aw = &mut lv.acc_w[o..o + PS];
                 for c in 0..PS {
-                    aw[c] += 1.0 / (wr[c] - t[c]).abs().max(1.0);
+                    aw[c] += e[c];
                 }
             }
         }
@@ -223,56 +285,97 @@ pub fn densify_level(lv: &mut Level) {
     }
 }
 
-/// One SOR update of the total flow at `(x, y)` with bounds checks (border
-/// rows), the same arithmetic as the interior loop of [`refine_level`].
+/// Unscaled central difference `f(i + 1) - f(i - 1)` along x and along y,
+/// edges replicated (so `f(1) - f(0)` at the first column).
 #[inline(always)]
-fn sor_pixel_checked(lv: &mut Level, x: usize, y: usize, keep: f32) {
-    let w = lv.w;
+fn diff_xy(f: &[f32], w: usize, h: usize, dx: &mut [f32], dy: &mut [f32]) {
+    for y in 0..h {
+        let r = y * w;
+        let (ym, yp) = (y.saturating_sub(1) * w, (y + 1).min(h - 1) * w);
+        for x in 0..w {
+            dy[r + x] = f[yp + x] - f[ym + x];
+        }
+        dx[r] = f[r + 1] - f[r];
+        for x in 1..w - 1 {
+            dx[r + x] = f[r + x + 1] - f[r + x - 1];
+        }
+        dx[r + w - 1] = f[r + w - 1] - f[r + w - 2];
+    }
+}
+
+/// The SOR update of pixel `q` (shared by the 8-lane and the one-pixel
+/// paths so that both round alike): increments `(du, dv)` from the
+/// neighbours' increments weighted by the edge weights `(l, r, u, d)`.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn sor_update(
+    du: f32,
+    dv: f32,
+    su: f32,
+    sv: f32,
+    b1: f32,
+    b2: f32,
+    a12: f32,
+    inv1: f32,
+    inv2: f32,
+    keep: f32,
+) -> (f32, f32) {
+    let nu = keep * du + inv1 * (su + b1 - a12 * dv);
+    let nv = keep * dv + inv2 * (sv + b2 - a12 * nu);
+    (nu, nv)
+}
+
+/// The SOR update of pixel `(x, y)` with bounds checks (first and last
+/// rows, row ends), not stored.
+#[inline(always)]
+fn sor_pixel_checked(lv: &Level, x: usize, y: usize, keep: f32) -> (f32, f32) {
+    let (w, h) = (lv.w, lv.h);
     let q = y * w + x;
     let (mut su, mut sv) = (0.0f32, 0.0f32);
     if x > 0 {
-        su += lv.psi_d[q - 1] * lv.du[q - 1];
-        sv += lv.psi_d[q - 1] * lv.dv[q - 1];
+        su += lv.er[q - 1] * lv.du[q - 1];
+        sv += lv.er[q - 1] * lv.dv[q - 1];
     }
     if x + 1 < w {
-        su += lv.psi_d[q] * lv.du[q + 1];
-        sv += lv.psi_d[q] * lv.dv[q + 1];
+        su += lv.er[q] * lv.du[q + 1];
+        sv += lv.er[q] * lv.dv[q + 1];
     }
     if y > 0 {
-        su += lv.psi_g[q - w] * lv.du[q - w];
-        sv += lv.psi_g[q - w] * lv.dv[q - w];
+        su += lv.ed[q - w] * lv.du[q - w];
+        sv += lv.ed[q - w] * lv.dv[q - w];
     }
-    if y + 1 < lv.h {
-        su += lv.psi_g[q] * lv.du[q + w];
-        sv += lv.psi_g[q] * lv.dv[q + w];
+    if y + 1 < h {
+        su += lv.ed[q] * lv.du[q + w];
+        sv += lv.ed[q] * lv.dv[q + w];
     }
-    let a12 = lv.c_a12[q];
-    let nu = keep * lv.du[q] + lv.c_inv1[q] * (lv.c_b1[q] - a12 * lv.dv[q] + su);
-    lv.du[q] = nu;
-    lv.dv[q] = keep * lv.dv[q] + lv.c_inv2[q] * (lv.c_b2[q] - a12 * nu + sv);
+    sor_update(
+        lv.du[q], lv.dv[q], su, sv, lv.b1[q], lv.b2[q], lv.a12[q], lv.a11[q], lv.a22[q], keep,
+    )
 }
 
-/// Variational refinement (Sec. 2.3, after Brox et al.): `outer` fixed-point
-/// iterations of a linearised brightness-constancy plus gradient-constancy
-/// data term with a total-variation smoothness term (Charbonnier
-/// penalties), each solved for the flow increment by `inner` in-place SOR
-/// sweeps.
+/// Variational refinement (Sec. 2.3, after Brox et al. 2004, in the form of
+/// the paper's reference implementation): the flow increment minimising a
+/// brightness-constancy plus gradient-constancy data term, each normalised
+/// by its local gradient magnitude, and a total-variation smoothness term,
+/// all with Charbonnier penalties. `I1` is warped once by the level's flow;
+/// `outer` fixed-point iterations re-weight the penalties, each solved by
+/// `inner` red-black SOR sweeps (the red pixels, `x + y` even, depend only
+/// on black ones and vice versa, so a sweep runs 8 pixels at a time).
 #[inline(always)]
 pub fn refine_level(lv: &mut Level, p: &super::VariationalParams) {
     let (w, h) = (lv.w, lv.h);
-    if w < 3 || h < 3 {
+    if w < 3 || h < 3 || p.outer == 0 {
         return;
     }
     let npix = w * h;
-    // Warped I1 and its gradients; temporal differences.
+    // Warped I1 (bilinear, clamped into the padded image).
+    let maxx = (w + 2 * BORDER - 2) as f32;
+    let maxy = (h + 2 * BORDER - 2) as f32;
     for y in 0..h {
         for x in 0..w {
             let q = y * w + x;
-            let sx = (x + BORDER) as f32 + lv.u[q];
-            let sy = (y + BORDER) as f32 + lv.v[q];
-            let maxx = (w + 2 * BORDER - 2) as f32;
-            let maxy = (h + 2 * BORDER - 2) as f32;
-            let (sx, sy) = (sx.clamp(0.0, maxx), sy.clamp(0.0, maxy));
+            let sx = ((x + BORDER) as f32 + lv.u[q]).clamp(0.0, maxx);
+            let sy = ((y + BORDER) as f32 + lv.v[q]).clamp(0.0, maxy);
             let (x0, y0) = (sx.floor(), sy.floor());
             let (fx, fy) = (sx - x0, sy - y0);
             let b = y0 as usize * lv.pstride + x0 as usize;
@@ -281,144 +384,234 @@ pub fn refine_level(lv: &mut Level, p: &super::VariationalParams) {
                 + fy * ((1.0 - fx) * i[b + lv.pstride] + fx * i[b + lv.pstride + 1]);
         }
     }
-    for y in 0..h {
-        let (ym, yp) = (y.saturating_sub(1), (y + 1).min(h - 1));
-        for x in 0..w {
-            let (xm, xp) = (x.saturating_sub(1), (x + 1).min(w - 1));
-            let q = y * w + x;
-            let wx = 0.5 * (lv.warped[y * w + xp] - lv.warped[y * w + xm]);
-            let wy = 0.5 * (lv.warped[yp * w + x] - lv.warped[ym * w + x]);
-            // Average of the two images' gradients (a symmetric linearisation).
-            lv.rx[q] = 0.5 * (wx + lv.ix[q]);
-            lv.ry[q] = 0.5 * (wy + lv.iy[q]);
-            lv.rt[q] = lv.warped[q] - lv.i0[q];
-        }
+    // Derivatives of the average of I0 and warped I1 (kept in `warped`),
+    // the temporal difference, and the second derivatives.
+    for q in 0..npix {
+        let (a, b) = (lv.i0[q], lv.warped[q]);
+        lv.rt[q] = b - a;
+        lv.warped[q] = 0.5 * (a + b);
     }
-    // Gradient-constancy terms: derivatives of the gradients.
-    for y in 0..h {
-        let (ym, yp) = (y.saturating_sub(1), (y + 1).min(h - 1));
-        for x in 0..w {
-            let (xm, xp) = (x.saturating_sub(1), (x + 1).min(w - 1));
-            let q = y * w + x;
-            lv.gxx[q] = 0.5 * (lv.rx[y * w + xp] - lv.rx[y * w + xm]);
-            lv.gxy[q] = 0.5 * (lv.rx[yp * w + x] - lv.rx[ym * w + x]);
-            lv.gyy[q] = 0.5 * (lv.ry[yp * w + x] - lv.ry[ym * w + x]);
-            // Temporal change of the gradients: warped gradient minus I0's.
-            let wx = 0.5 * (lv.warped[y * w + xp] - lv.warped[y * w + xm]);
-            let wy = 0.5 * (lv.warped[yp * w + x] - lv.warped[ym * w + x]);
-            lv.gxt[q] = wx - lv.ix[q];
-            lv.gyt[q] = wy - lv.iy[q];
-        }
-    }
+    diff_xy(&lv.warped, w, h, &mut lv.rx, &mut lv.ry);
+    diff_xy(&lv.rx, w, h, &mut lv.gxx, &mut lv.gxy);
+    diff_xy(&lv.ry, w, h, &mut lv.a11, &mut lv.gyy);
+    diff_xy(&lv.rt, w, h, &mut lv.gxt, &mut lv.gyt);
     lv.du[..npix].fill(0.0);
     lv.dv[..npix].fill(0.0);
-    let eps2 = p.epsilon * p.epsilon;
+    let z2 = p.zeta * p.zeta;
+    let e2 = p.epsilon * p.epsilon;
+    let (d2, g2) = (0.5 * p.delta, 0.5 * p.gamma);
+    let keep = 1.0 - p.omega;
     for _ in 0..p.outer {
-        // Robust weights of the data terms and the smoothness term.
-        for q in 0..npix {
-            let (du, dv) = (lv.du[q], lv.dv[q]);
-            let e = lv.rx[q] * du + lv.ry[q] * dv + lv.rt[q];
-            let ex = lv.gxx[q] * du + lv.gxy[q] * dv + lv.gxt[q];
-            let ey = lv.gxy[q] * du + lv.gyy[q] * dv + lv.gyt[q];
-            lv.psi_d[q] = p.delta / (e * e + eps2).sqrt();
-            lv.psi_g[q] = p.gamma / (ex * ex + ey * ey + eps2).sqrt();
-        }
-        for y in 0..h {
-            for x in 0..w {
-                let q = y * w + x;
-                let xp = if x + 1 < w { q + 1 } else { q };
-                let yp = if y + 1 < h { q + w } else { q };
-                let ux = lv.u[xp] + lv.du[xp] - lv.u[q] - lv.du[q];
-                let uy = lv.u[yp] + lv.du[yp] - lv.u[q] - lv.du[q];
-                let vx = lv.v[xp] + lv.dv[xp] - lv.v[q] - lv.dv[q];
-                let vy = lv.v[yp] + lv.dv[yp] - lv.v[q] - lv.dv[q];
-                lv.psi_s[q] = p.alpha / (ux * ux + uy * uy + vx * vx + vy * vy + eps2).sqrt();
+        smoothness_weights(lv, p.alpha * 0.5, e2);
+        // Data terms, linearised about the current increment.
+        {
+            let (rx, ry, rt) = (&lv.rx[..npix], &lv.ry[..npix], &lv.rt[..npix]);
+            let (gxx, gxy, gyy) = (&lv.gxx[..npix], &lv.gxy[..npix], &lv.gyy[..npix]);
+            let (gxt, gyt) = (&lv.gxt[..npix], &lv.gyt[..npix]);
+            let (dus, dvs) = (&lv.du[..npix], &lv.dv[..npix]);
+            let (a11, a12, a22) = (
+                &mut lv.a11[..npix],
+                &mut lv.a12[..npix],
+                &mut lv.a22[..npix],
+            );
+            let (b1, b2) = (&mut lv.b1[..npix], &mut lv.b2[..npix]);
+            for q in 0..npix {
+                let (ix, iy, iz) = (rx[q], ry[q], rt[q]);
+                let (du, dv) = (dus[q], dvs[q]);
+                let nrm = ix * ix + iy * iy + z2;
+                let e = iz + ix * du + iy * dv;
+                let wd = d2 / (e * e / nrm + e2).sqrt() / nrm;
+                let (ixx, ixy, iyy) = (gxx[q], gxy[q], gyy[q]);
+                let (ixz, iyz) = (gxt[q], gyt[q]);
+                let n1 = ixx * ixx + ixy * ixy + z2;
+                let n2 = iyy * iyy + ixy * ixy + z2;
+                let ex = ixz + ixx * du + ixy * dv;
+                let ey = iyz + ixy * du + iyy * dv;
+                let wg = g2 / (ex * ex / n1 + ey * ey / n2 + e2).sqrt();
+                a11[q] = wd * ix * ix + z2 + wg * (ixx * ixx / n1 + ixy * ixy / n2);
+                a12[q] = wd * ix * iy + wg * (ixx * ixy / n1 + ixy * iyy / n2);
+                a22[q] = wd * iy * iy + z2 + wg * (ixy * ixy / n1 + iyy * iyy / n2);
+                b1[q] = -(wd * iz * ix + wg * (ixx * ixz / n1 + ixy * iyz / n2));
+                b2[q] = -(wd * iz * iy + wg * (ixy * ixz / n1 + iyy * iyz / n2));
             }
         }
-        // Per outer iteration: the 2x2 systems with their smoothness
-        // diagonals folded in and inverted, stored over the data planes.
-        // Nested loops, not q / w and q % w: an integer division per pixel
-        // cost more than the rest of this loop.
-        for (y, x) in (0..h).flat_map(|y| (0..w).map(move |x| (y, x))) {
-            let q = y * w + x;
-            let pd = lv.psi_d[q];
-            let pg = lv.psi_g[q];
-            let (ix, iy, it) = (lv.rx[q], lv.ry[q], lv.rt[q]);
-            let (gxx, gxy, gyy) = (lv.gxx[q], lv.gxy[q], lv.gyy[q]);
-            let (gxt, gyt) = (lv.gxt[q], lv.gyt[q]);
-            let mut sw = 0.0f32;
-            if x > 0 {
-                sw += lv.psi_s[q - 1];
-            }
-            if x + 1 < w {
-                sw += lv.psi_s[q];
-            }
-            if y > 0 {
-                sw += lv.psi_s[q - w];
-            }
-            if y + 1 < h {
-                sw += lv.psi_s[q];
-            }
-            let a11 = pd * ix * ix + pg * (gxx * gxx + gxy * gxy);
-            let a12 = pd * ix * iy + pg * (gxx * gxy + gxy * gyy);
-            let a22 = pd * iy * iy + pg * (gxy * gxy + gyy * gyy);
-            let b1 = -(pd * ix * it + pg * (gxx * gxt + gxy * gyt));
-            let b2 = -(pd * iy * it + pg * (gxy * gxt + gyy * gyt));
-            // Sweeps work on the total flow t = u + du:
-            //   t_new = (1 - omega) t + omega (E - a12 t_other + sum s_n t_n) / (a + sw)
-            // with E1 = b1 + a11 u + a12 v and E2 = b2 + a22 v + a12 u.
-            let (uq, vq) = (lv.u[q], lv.v[q]);
-            lv.c_a12[q] = a12;
-            lv.c_b1[q] = b1 + a11 * uq + a12 * vq;
-            lv.c_b2[q] = b2 + a22 * vq + a12 * uq;
-            lv.c_inv1[q] = p.omega / (a11 + sw).max(1e-9);
-            lv.c_inv2[q] = p.omega / (a22 + sw).max(1e-9);
-        }
-        // Edge weights to the right and downwards, zero past the border
-        // (stored over the data-term weights, no longer needed).
-        for y in 0..h {
-            for x in 0..w {
-                let q = y * w + x;
-                lv.psi_d[q] = if x + 1 < w { lv.psi_s[q] } else { 0.0 };
-                lv.psi_g[q] = if y + 1 < h { lv.psi_s[q] } else { 0.0 };
-            }
-        }
-        for q in 0..npix {
-            lv.du[q] += lv.u[q];
-            lv.dv[q] += lv.v[q];
-        }
-        let keep = 1.0 - p.omega;
+        smoothness_system(lv, p.omega);
         for _ in 0..p.inner {
-            // First and last rows: neighbours checked one by one.
-            for y in [0, h - 1] {
-                for x in 0..w {
-                    sor_pixel_checked(lv, x, y, keep);
-                }
+            for colour in 0..2 {
+                sor_colour(lv, colour, keep);
             }
-            // Interior rows: every neighbour index exists; the weights of
-            // the missing ones at the left and right ends are zero.
-            for y in 1..h - 1 {
-                let r = y * w;
-                let (sr, sd) = (&lv.psi_d[..], &lv.psi_g[..]);
-                let (tu, tv) = (&mut lv.du[..], &mut lv.dv[..]);
-                for q in r..r + w {
-                    let (wl, wr, wu, wd) = (sr[q - 1], sr[q], sd[q - w], sd[q]);
-                    let su = wl * tu[q - 1] + wr * tu[q + 1] + wu * tu[q - w] + wd * tu[q + w];
-                    let sv = wl * tv[q - 1] + wr * tv[q + 1] + wu * tv[q - w] + wd * tv[q + w];
-                    let a12 = lv.c_a12[q];
-                    let nu = keep * tu[q] + lv.c_inv1[q] * (lv.c_b1[q] - a12 * tv[q] + su);
-                    tu[q] = nu;
-                    tv[q] = keep * tv[q] + lv.c_inv2[q] * (lv.c_b2[q] - a12 * nu + sv);
-                }
-            }
-        }
-        for q in 0..npix {
-            lv.du[q] -= lv.u[q];
-            lv.dv[q] -= lv.v[q];
         }
     }
     for q in 0..npix {
         lv.u[q] += lv.du[q];
         lv.v[q] += lv.dv[q];
+    }
+}
+
+/// Smoothness weights from forward differences of the current flow
+/// `u + du`, one per pixel for its right edge (`er`) and its lower edge
+/// (`ed`), zero for edges past the image.
+#[inline(always)]
+fn smoothness_weights(lv: &mut Level, a2: f32, e2: f32) {
+    let (w, h) = (lv.w, lv.h);
+    let npix = w * h;
+    // The current flow, in two planes not needed until the data term.
+    for q in 0..npix {
+        lv.a11[q] = lv.u[q] + lv.du[q];
+        lv.a12[q] = lv.v[q] + lv.dv[q];
+    }
+    for y in 0..h {
+        let r = y * w;
+        let (cu, cv) = (&lv.a11[r..r + w], &lv.a12[r..r + w]);
+        let yn = if y + 1 < h { r + w } else { r };
+        let (nu, nv) = (&lv.a11[yn..yn + w], &lv.a12[yn..yn + w]);
+        let (er, ed) = (&mut lv.er[r..r + w], &mut lv.ed[r..r + w]);
+        for x in 0..w - 1 {
+            let (ux, vx) = (cu[x + 1] - cu[x], cv[x + 1] - cv[x]);
+            let (uy, vy) = (nu[x] - cu[x], nv[x] - cv[x]);
+            let s = a2 / (ux * ux + vx * vx + uy * uy + vy * vy + e2).sqrt();
+            er[x] = s;
+            ed[x] = s;
+        }
+        let x = w - 1;
+        let (uy, vy) = (nu[x] - cu[x], nv[x] - cv[x]);
+        er[x] = 0.0;
+        ed[x] = a2 / (uy * uy + vy * vy + e2).sqrt();
+        if y + 1 == h {
+            ed.fill(0.0);
+        }
+    }
+}
+
+/// Adds the smoothness term's share to the system (about the flow before
+/// refinement) and turns the diagonals into relaxed inverses
+/// `omega / a`, stored over `a11` and `a22`.
+#[inline(always)]
+fn smoothness_system(lv: &mut Level, omega: f32) {
+    let (w, h) = (lv.w, lv.h);
+    // First and last rows: neighbours checked one by one.
+    for y in [0, h - 1] {
+        for x in 0..w {
+            let q = y * w + x;
+            let (uq, vq) = (lv.u[q], lv.v[q]);
+            let (mut sw, mut bu, mut bv) = (0.0f32, 0.0f32, 0.0f32);
+            let mut add = |wt: f32, n: usize| {
+                sw += wt;
+                bu += wt * (lv.u[n] - uq);
+                bv += wt * (lv.v[n] - vq);
+            };
+            if x > 0 {
+                add(lv.er[q - 1], q - 1);
+            }
+            if x + 1 < w {
+                add(lv.er[q], q + 1);
+            }
+            if y > 0 {
+                add(lv.ed[q - w], q - w);
+            }
+            if y + 1 < h {
+                add(lv.ed[q], q + w);
+            }
+            lv.b1[q] += bu;
+            lv.b2[q] += bv;
+            lv.a11[q] = omega / (lv.a11[q] + sw);
+            lv.a22[q] = omega / (lv.a22[q] + sw);
+        }
+    }
+    // Interior rows: every neighbour index exists, and the weights of the
+    // missing neighbours at the row ends are zero.
+    if h < 3 {
+        return;
+    }
+    let (u, v) = (&lv.u[..w * h], &lv.v[..w * h]);
+    let (er, ed) = (&lv.er[..w * h], &lv.ed[..w * h]);
+    for q in w..w * (h - 1) {
+        let (uq, vq) = (u[q], v[q]);
+        let (wl, wr, wu, wd) = (er[q - 1], er[q], ed[q - w], ed[q]);
+        let sw = (wl + wr) + (wu + wd);
+        let bu = wl * (u[q - 1] - uq)
+            + wr * (u[q + 1] - uq)
+            + wu * (u[q - w] - uq)
+            + wd * (u[q + w] - uq);
+        let bv = wl * (v[q - 1] - vq)
+            + wr * (v[q + 1] - vq)
+            + wu * (v[q - w] - vq)
+            + wd * (v[q + w] - vq);
+        lv.b1[q] += bu;
+        lv.b2[q] += bv;
+        lv.a11[q] = omega / (lv.a11[q] + sw);
+        lv.a22[q] = omega / (lv.a22[q] + sw);
+    }
+}
+
+/// One half-sweep of red-black SOR: every pixel with `(x + y) % 2 ==
+/// colour`. Such a pixel depends only on pixels of the other colour, which
+/// this half-sweep leaves alone, so each row is computed whole into
+/// scratch (a plain loop the compiler vectorises; the other colour's half
+/// is discarded), and then this colour's pixels are stored: no store is
+/// read back within the row.
+#[inline(always)]
+fn sor_colour(lv: &mut Level, colour: usize, keep: f32) {
+    let (w, h) = (lv.w, lv.h);
+    for y in 0..h {
+        let r = y * w;
+        let interior = y > 0 && y + 1 < h;
+        let x0 = if interior {
+            fn row(p: &[f32], o: usize, w: usize) -> &[f32] {
+                &p[o..o + w]
+            }
+            // Rows of the planes around this one, all of length `w`.
+            let (du_u, du_c, du_d) = (
+                row(&lv.du, r - w, w),
+                row(&lv.du, r, w),
+                row(&lv.du, r + w, w),
+            );
+            let (dv_u, dv_c, dv_d) = (
+                row(&lv.dv, r - w, w),
+                row(&lv.dv, r, w),
+                row(&lv.dv, r + w, w),
+            );
+            let (er, ed_u, ed_d) = (row(&lv.er, r, w), row(&lv.ed, r - w, w), row(&lv.ed, r, w));
+            let (b1, b2, a12) = (row(&lv.b1, r, w), row(&lv.b2, r, w), row(&lv.a12, r, w));
+            let (i1, i2) = (row(&lv.a11, r, w), row(&lv.a22, r, w));
+            let (tu, tv) = (&mut lv.row_u[..w], &mut lv.row_v[..w]);
+            for x in 1..w - 1 {
+                let su = er[x - 1] * du_c[x - 1]
+                    + er[x] * du_c[x + 1]
+                    + ed_u[x] * du_u[x]
+                    + ed_d[x] * du_d[x];
+                let sv = er[x - 1] * dv_c[x - 1]
+                    + er[x] * dv_c[x + 1]
+                    + ed_u[x] * dv_u[x]
+                    + ed_d[x] * dv_d[x];
+                let (a, b) = sor_update(
+                    du_c[x], dv_c[x], su, sv, b1[x], b2[x], a12[x], i1[x], i2[x], keep,
+                );
+                tu[x] = a;
+                tv[x] = b;
+            }
+            w - 1
+        } else {
+            0
+        };
+        // The rest of the row, and whole first and last rows, one by one.
+        let mut x = x0 + (y + x0 + colour) % 2;
+        while x < w {
+            let (a, b) = sor_pixel_checked(lv, x, y, keep);
+            lv.row_u[x] = a;
+            lv.row_v[x] = b;
+            x += 2;
+        }
+        if interior && (y + colour).is_multiple_of(2) {
+            let (a, b) = sor_pixel_checked(lv, 0, y, keep);
+            lv.row_u[0] = a;
+            lv.row_v[0] = b;
+        }
+        let mut x = (y + colour) % 2;
+        while x < w {
+            lv.du[r + x] = lv.row_u[x];
+            lv.dv[r + x] = lv.row_v[x];
+            x += 2;
+        }
     }
 }

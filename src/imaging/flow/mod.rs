@@ -1,12 +1,17 @@
 //! Dense optical flow in the manner of DIS (Kroeger, Timofte, Dai and Van
 //! Gool, "Fast Optical Flow using Dense Inverse Search", ECCV 2016):
 //! a coarse-to-fine image pyramid; at each level an inverse-compositional
-//! Gauss-Newton search of overlapping 8x8 patches (mean-normalised, with
-//! spatial propagation from the left and upper neighbours); densification
-//! by photometric-error-weighted averaging; and an optional variational
-//! refinement (brightness and gradient constancy, total-variation
-//! smoothness). Written here rather than taken from a crate: no Rust crate
-//! provides DIS, and the allocation rule below needs owned scratch.
+//! Gauss-Newton search of overlapping 8x8 patches (mean-normalised cost,
+//! Sobel template gradients, two sweeps with spatial propagation: forward
+//! from the left and upper neighbours, backward from the right and lower
+//! ones); densification by photometric-error-weighted averaging; and an
+//! optional variational refinement (brightness and gradient constancy, each
+//! normalised by its local gradient, total-variation smoothness, Charbonnier
+//! penalties, red-black SOR). The choices follow the paper's reference
+//! implementation where this crate measured them better (the figures are in
+//! `hardware-notes/benchmarks-x86_64.md`). Written here rather than taken
+//! from a crate: no Rust crate provides DIS, and the allocation rule below
+//! needs owned scratch.
 //!
 //! Flow `(u, v)` at pixel `x` of image A points to where that point is in
 //! image B: `A(x) ~ B(x + flow(x))`. Images are 8-bit grey (or RGBA
@@ -17,9 +22,10 @@
 //! nothing and refuses larger inputs with [`FlowError`].
 //!
 //! SIMD: the kernels in `kernels.rs` are written lane-wise on 8-wide patch
-//! rows; `scalar.rs` compiles them for the baseline target, `sse41.rs` and
-//! `avx2.rs` compile the same bodies with those features enabled (no FMA),
-//! and `mod.rs` dispatches on the [`SimdLevel`] held by [`DisFlow`].
+//! rows and as plain plane loops; `scalar.rs` compiles them for the
+//! baseline target, `sse41.rs` and `avx2.rs` compile the same bodies with
+//! those features enabled (no FMA), and `mod.rs` dispatches on the
+//! [`SimdLevel`] held by [`DisFlow`].
 
 #[cfg(target_arch = "x86_64")]
 pub mod avx2;
@@ -51,8 +57,11 @@ pub struct VariationalParams {
     pub gamma: f32,
     /// SOR relaxation factor (1..2).
     pub omega: f32,
-    /// Charbonnier epsilon (intensity units).
+    /// Charbonnier epsilon of the penalties.
     pub epsilon: f32,
+    /// Normalisation floor of the data terms (`|grad I|^2 + zeta^2`), also
+    /// a small damping of the increment (intensity units).
+    pub zeta: f32,
 }
 
 impl Default for VariationalParams {
@@ -60,11 +69,12 @@ impl Default for VariationalParams {
         VariationalParams {
             outer: 1,
             inner: 5,
-            alpha: 200.0,
+            alpha: 20.0,
             delta: 5.0,
             gamma: 10.0,
             omega: 1.6,
-            epsilon: 0.1,
+            epsilon: 0.001,
+            zeta: 0.1,
         }
     }
 }
@@ -78,11 +88,13 @@ pub struct FlowParams {
     pub finest_level: u32,
     /// Patch grid stride in pixels (patch size is 8). Default 4.
     pub patch_stride: u32,
-    /// Gauss-Newton iterations per patch. Default 12.
+    /// Gauss-Newton iterations per patch, shared by the two sweeps (the
+    /// first gets the odd one). Default 12.
     pub iterations: u32,
     /// Stop a patch's iterations when its update is below this (pixels).
     pub min_step: f32,
-    /// Variational refinement, per level.
+    /// Variational refinement, per level (default: one fixed-point
+    /// iteration of 5 sweeps; 5 of 5 is the most accurate preset measured).
     pub variational: VariationalParams,
     /// Highest SIMD level to use (`None`: what the CPU has). Can only lower.
     pub max_simd: Option<SimdLevel>,
@@ -138,9 +150,10 @@ impl FlowParams {
             ));
         }
         let v = &self.variational;
-        if !(v.alpha > 0.0 && v.delta >= 0.0 && v.gamma >= 0.0 && v.epsilon > 0.0) {
+        if !(v.alpha > 0.0 && v.delta >= 0.0 && v.gamma >= 0.0 && v.epsilon > 0.0 && v.zeta > 0.0) {
             return Err(
-                "flow.variational: alpha and epsilon must be > 0, delta and gamma >= 0".into(),
+                "flow.variational: alpha, epsilon and zeta must be > 0, delta and gamma >= 0"
+                    .into(),
             );
         }
         if !(1.0..2.0).contains(&v.omega) {
@@ -209,7 +222,11 @@ pub struct Level {
     pub(crate) acc_u: Vec<f32>,
     pub(crate) acc_v: Vec<f32>,
     pub(crate) acc_w: Vec<f32>,
-    // Variational refinement scratch.
+    /// Per patch: inverse Hessian `(i11, i12, i22)` and gradient sums.
+    pub(crate) pgeo: Vec<[f32; 5]>,
+    // Variational refinement scratch: derivatives of the averaged images
+    // (x, y, temporal and second), the increment, the system coefficients
+    // and the smoothness weights of each pixel's right and lower edge.
     pub(crate) warped: Vec<f32>,
     pub(crate) rx: Vec<f32>,
     pub(crate) ry: Vec<f32>,
@@ -221,14 +238,16 @@ pub struct Level {
     pub(crate) gyt: Vec<f32>,
     pub(crate) du: Vec<f32>,
     pub(crate) dv: Vec<f32>,
-    pub(crate) psi_d: Vec<f32>,
-    pub(crate) psi_g: Vec<f32>,
-    pub(crate) psi_s: Vec<f32>,
-    pub(crate) c_a12: Vec<f32>,
-    pub(crate) c_b1: Vec<f32>,
-    pub(crate) c_b2: Vec<f32>,
-    pub(crate) c_inv1: Vec<f32>,
-    pub(crate) c_inv2: Vec<f32>,
+    pub(crate) a11: Vec<f32>,
+    pub(crate) a12: Vec<f32>,
+    pub(crate) a22: Vec<f32>,
+    pub(crate) b1: Vec<f32>,
+    pub(crate) b2: Vec<f32>,
+    pub(crate) er: Vec<f32>,
+    pub(crate) ed: Vec<f32>,
+    /// One row of SOR results (red-black half-sweeps).
+    pub(crate) row_u: Vec<f32>,
+    pub(crate) row_v: Vec<f32>,
 }
 
 fn patch_count(n: usize, stride: usize) -> usize {
@@ -254,6 +273,7 @@ impl Level {
             v: vec![0.0; n],
             pu: vec![0.0; np],
             pv: vec![0.0; np],
+            pgeo: vec![[0.0; 5]; np],
             acc_u: vec![0.0; n],
             acc_v: vec![0.0; n],
             acc_w: vec![0.0; n],
@@ -268,14 +288,15 @@ impl Level {
             gyt: vec![0.0; r],
             du: vec![0.0; r],
             dv: vec![0.0; r],
-            psi_d: vec![0.0; r],
-            psi_g: vec![0.0; r],
-            psi_s: vec![0.0; r],
-            c_a12: vec![0.0; r],
-            c_b1: vec![0.0; r],
-            c_b2: vec![0.0; r],
-            c_inv1: vec![0.0; r],
-            c_inv2: vec![0.0; r],
+            a11: vec![0.0; r],
+            a12: vec![0.0; r],
+            a22: vec![0.0; r],
+            b1: vec![0.0; r],
+            b2: vec![0.0; r],
+            er: vec![0.0; r],
+            ed: vec![0.0; r],
+            row_u: vec![0.0; if refine { w } else { 0 }],
+            row_v: vec![0.0; if refine { w } else { 0 }],
             ..Level::default()
         }
     }
@@ -350,11 +371,14 @@ pub struct DisFlow {
     up: UpTables,
 }
 
-/// Coarsest level index for a size: the coarsest image keeps at least two
-/// patches across its smaller side, as in the DIS reference settings.
+/// Coarsest level index for a size, by the DIS reference rule: the level
+/// where the larger side is about four patches (rounded), but never so
+/// coarse that the smaller side is below one patch.
 fn coarsest_level(w: u32, h: u32) -> u32 {
-    let m = w.min(h) as f32 / (2 * PS) as f32;
-    if m < 1.0 { 0 } else { m.log2().floor() as u32 }
+    let ps = PS as f32;
+    let by_large = (w.max(h) as f32 / (4.0 * ps)).log2().round();
+    let by_small = (w.min(h) as f32 / ps).log2().floor();
+    by_large.min(by_small).max(0.0) as u32
 }
 
 impl DisFlow {
@@ -389,6 +413,7 @@ impl DisFlow {
             up: UpTables {
                 x0: vec![0; max_w as usize],
                 tx: vec![0.0; max_w as usize],
+                row: vec![0.0; max_w as usize],
             },
         }
     }
@@ -642,14 +667,24 @@ fn downsample(
     }
 }
 
-/// Central-difference gradients (one-sided at the edges).
+/// Sobel gradients (3x3, scaled to intensity per pixel), edges replicated.
+/// The reference code's choice: the smoothing across the derivative makes
+/// the patch search markedly more accurate than plain central differences
+/// (alley_1: 0.48 against 0.54 px EPE at the same settings).
 fn gradients(img: &[f32], w: usize, h: usize, gx: &mut [f32], gy: &mut [f32]) {
     for y in 0..h {
-        let (ym, yp) = (y.saturating_sub(1), (y + 1).min(h - 1));
+        let (ym, yp) = (y.saturating_sub(1) * w, (y + 1).min(h - 1) * w);
+        let r = y * w;
+        let (a, b, c) = (&img[ym..ym + w], &img[r..r + w], &img[yp..yp + w]);
+        let (ox, oy) = (&mut gx[r..r + w], &mut gy[r..r + w]);
         for x in 0..w {
             let (xm, xp) = (x.saturating_sub(1), (x + 1).min(w - 1));
-            gx[y * w + x] = (img[y * w + xp] - img[y * w + xm]) / (xp - xm).max(1) as f32;
-            gy[y * w + x] = (img[yp * w + x] - img[ym * w + x]) / (yp - ym).max(1) as f32;
+            let right = a[xp] + 2.0 * b[xp] + c[xp];
+            let left = a[xm] + 2.0 * b[xm] + c[xm];
+            let down = c[xm] + 2.0 * c[x] + c[xp];
+            let up = a[xm] + 2.0 * a[x] + a[xp];
+            ox[x] = 0.125 * (right - left);
+            oy[x] = 0.125 * (down - up);
         }
     }
 }
@@ -659,6 +694,8 @@ fn gradients(img: &[f32], w: usize, h: usize, gx: &mut [f32], gy: &mut [f32]) {
 struct UpTables {
     x0: Vec<u32>,
     tx: Vec<f32>,
+    /// One vertically interpolated source row (exact doubling).
+    row: Vec<f32>,
 }
 
 /// Bilinear upsampling of a flow plane to another size, values scaled by the
@@ -672,6 +709,10 @@ fn upsample_by(
     dh: usize,
     t: &mut UpTables,
 ) {
+    if dw == 2 * sw && dh == 2 * sh && sw >= 2 && sh >= 2 {
+        upsample_2x(src, sw, sh, dst, &mut t.row);
+        return;
+    }
     let (rx, ry) = (sw as f32 / dw as f32, sh as f32 / dh as f32);
     let k = dw as f32 / sw as f32;
     for x in 0..dw {
@@ -694,5 +735,35 @@ fn upsample_by(
             let b = r1[x0] + tx * (r1[x0 + x1off] - r1[x0]);
             *o = k * (a + ty * (b - a));
         }
+    }
+}
+
+/// [`upsample_by`] for an exact doubling of both sides (the common case:
+/// even level sizes): the same bilinear weights, 1/4 and 3/4, with the
+/// vertical blend done once per source row.
+fn upsample_2x(src: &[f32], sw: usize, sh: usize, dst: &mut [f32], row: &mut [f32]) {
+    let dw = 2 * sw;
+    let t = &mut row[..sw];
+    for y in 0..2 * sh {
+        // Source rows and the weight of the second (clamped at the edges).
+        let (y0, y1, ty) = if y % 2 == 0 {
+            let i = y / 2;
+            (i.saturating_sub(1), i, if i == 0 { 0.0 } else { 0.75 })
+        } else {
+            let i = y / 2;
+            (i, (i + 1).min(sh - 1), if i + 1 < sh { 0.25 } else { 0.0 })
+        };
+        let (r0, r1) = (&src[y0 * sw..(y0 + 1) * sw], &src[y1 * sw..(y1 + 1) * sw]);
+        for ((o, &a), &b) in t.iter_mut().zip(r0).zip(r1) {
+            *o = 2.0 * (a + ty * (b - a));
+        }
+        let out = &mut dst[y * dw..(y + 1) * dw];
+        out[0] = t[0];
+        for x in 1..sw {
+            let (a, b) = (t[x - 1], t[x]);
+            out[2 * x - 1] = a + 0.25 * (b - a);
+            out[2 * x] = a + 0.75 * (b - a);
+        }
+        out[dw - 1] = t[sw - 1];
     }
 }
