@@ -510,3 +510,41 @@ fn kiosk_pipeline_steady_state_allocates_nothing() {
         "{n} allocations in 200 steady-state frames ({transitions} in transition)"
     );
 }
+
+#[test]
+fn flow_with_refinement_allocates_nothing() {
+    use fitmirror::imaging::flow::{DisFlow, FlowParams, GrayView};
+
+    // Smaller than the size built for, odd sizes, refinement on (the
+    // default), at every SIMD level.
+    let (w, h) = (101u32, 77u32);
+    let img = |s: f32| -> Vec<u8> {
+        (0..w * h)
+            .map(|i| {
+                let (x, y) = ((i % w) as f32 + s, (i / w) as f32);
+                (128.0 + 60.0 * (0.21 * x).sin() * (0.17 * y).cos()) as u8
+            })
+            .collect()
+    };
+    let (ia, ib) = (img(0.0), img(1.3));
+    fn view(w: u32, h: u32, d: &[u8]) -> GrayView<'_> {
+        GrayView {
+            width: w,
+            height: h,
+            stride: w as usize,
+            data: d,
+        }
+    }
+    let params = FlowParams::default();
+    assert!(params.variational.outer > 0);
+    let mut dis = DisFlow::new(128, 96, &params);
+    for &level in fitmirror::imaging::SimdLevel::available() {
+        dis.set_level(level);
+        let (r, n) = count_allocs(|| {
+            dis.compute(&view(w, h, &ia), &view(w, h, &ib))
+                .map(|f| f.u[0])
+        });
+        assert!(r.is_ok());
+        assert_eq!(n, 0, "{n} allocations at {level:?}");
+    }
+}
