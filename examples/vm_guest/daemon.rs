@@ -71,6 +71,8 @@ pub struct Daemon {
     pub started: Instant,
     pub ready_after: Option<Duration>,
     pub log_path: PathBuf,
+    /// The last `STATUS=` text the daemon sent.
+    last_status: Option<String>,
 }
 
 impl Daemon {
@@ -120,6 +122,7 @@ impl Daemon {
             started,
             ready_after: None,
             log_path: log_path.to_owned(),
+            last_status: None,
         })
     }
 
@@ -147,7 +150,8 @@ impl Daemon {
                 .map_err(CheckError::io("set_read_timeout", &self.notify_path))?;
             match self.notify.recv(&mut buf) {
                 Ok(n) => {
-                    let msg = String::from_utf8_lossy(&buf[..n]);
+                    let msg = String::from_utf8_lossy(&buf[..n]).into_owned();
+                    self.note_status(&msg);
                     if msg.lines().any(|l| l == "READY=1") {
                         let t = self.started.elapsed();
                         self.ready_after = Some(t);
@@ -162,6 +166,26 @@ impl Daemon {
                 Err(e) => return Err(CheckError::io("recv", &self.notify_path)(e)),
             }
         }
+    }
+
+    fn note_status(&mut self, msg: &str) {
+        if let Some(st) = msg.lines().rev().find_map(|l| l.strip_prefix("STATUS=")) {
+            self.last_status = Some(st.to_owned());
+        }
+    }
+
+    /// The daemon's latest `STATUS=` line (its one-line dashboard: state,
+    /// frame rate, garment, devices), after reading what is queued.
+    pub fn status(&mut self) -> Option<String> {
+        let mut buf = [0u8; 4096];
+        if self.notify.set_nonblocking(true).is_ok() {
+            while let Ok(n) = self.notify.recv(&mut buf) {
+                let msg = String::from_utf8_lossy(&buf[..n]).into_owned();
+                self.note_status(&msg);
+            }
+            let _ = self.notify.set_nonblocking(false);
+        }
+        self.last_status.clone()
     }
 
     /// The exit status if the daemon has ended.

@@ -70,6 +70,29 @@ impl Fb {
         Ok(decode(&page, &layout))
     }
 
+    /// For failure reports: the panned offset, and per page of the virtual
+    /// screen how many of its bytes are non-zero.
+    pub fn page_report(&self) -> String {
+        let Ok((layout, offset, _)) = self.layout() else {
+            return "no layout".into();
+        };
+        let Ok((var, _)) = sys::fb_screeninfo(&self.file) else {
+            return "no screeninfo".into();
+        };
+        let page = layout.page_bytes();
+        let mut parts = vec![format!(
+            "yoffset {} (byte {offset}), yres_virtual {}",
+            var.yoffset, var.yres_virtual
+        )];
+        for k in 0..(var.yres_virtual / var.yres.max(1)) as u64 {
+            let mut buf = vec![0u8; page];
+            let got = self.file.read_at(&mut buf, k * page as u64).unwrap_or(0);
+            let nz = buf[..got].iter().filter(|&&b| b != 0).count();
+            parts.push(format!("page {k}: {nz} of {got} bytes non-zero"));
+        }
+        parts.join("; ")
+    }
+
     /// Writes an RGB frame of the screen's size into the visible page.
     pub fn write(&self, frame: &RgbFrame) -> Result<(), CheckError> {
         let (layout, offset, _) = self.layout()?;

@@ -35,11 +35,14 @@ const FAULT_SCREEN_LIMIT: Duration = Duration::from_secs(2);
 const RESUME_LIMIT: Duration = Duration::from_secs(20);
 /// A garment switch must be logged within this of the button press.
 const SWITCH_LIMIT: Duration = Duration::from_secs(3);
-/// How long a button is held down, and the burst the debounce must merge
-/// (presses 2 ms apart: far below any sensible debounce interval).
+/// How long a button is held down, and the contact bounce the debounce must
+/// merge: BURST_PRESSES short closures 2 ms apart, then the press held for
+/// PRESS_HOLD (a bouncing push button), all within one press.
 const PRESS_HOLD: Duration = Duration::from_millis(80);
 const BURST_PRESSES: u32 = 6;
 const BURST_GAP: Duration = Duration::from_millis(2);
+/// The buttons' `debounce_ms` in the scenario config (the default, 30).
+const BUTTON_DEBOUNCE_MS: u32 = 30;
 /// After a switch, nothing more may be logged for this long.
 const QUIET_AFTER_SWITCH: Duration = Duration::from_millis(1500);
 /// A switch is "visible" when at least this fraction of the screen changed.
@@ -52,9 +55,16 @@ const KINECT_START_LIMIT: Duration = Duration::from_secs(10);
 /// After an unplug the daemon gets this long to log it (once).
 const UNPLUG_WINDOW: Duration = Duration::from_secs(5);
 const REPLUG_LIMIT: Duration = Duration::from_secs(20);
-/// Screen reads used to decide that the picture is steady.
-const STEADY_INTERVAL: Duration = Duration::from_millis(400);
-const STEADY_TIMEOUT: Duration = Duration::from_secs(15);
+/// The picture is steady once it stayed the same over this many presented
+/// frames (more than the scenario configs' look-ahead, TRANSFER_LOOKAHEAD:
+/// the delay line shows older camera frames for that many).
+const STEADY_FRAMES: u32 = 5;
+const STEADY_POLL: Duration = Duration::from_millis(15);
+const STEADY_TIMEOUT: Duration = Duration::from_secs(40);
+/// `transfer.lookahead_frames` of the scenario configs: the emulated CPU
+/// runs the daemon at a few frames per second, and every look-ahead frame
+/// delays the picture (and a steady screen) by one frame.
+const TRANSFER_LOOKAHEAD: u32 = 2;
 
 fn pass(s: impl Into<String>) -> Result<Outcome, CheckError> {
     Ok(Outcome::Pass(s.into()))
@@ -69,10 +79,18 @@ fn scenario_dir(env: &Env, id: u8) -> Result<PathBuf, CheckError> {
 /// The daemon configuration every scenario starts from (the keys of
 /// `config/fitmirror.toml`): vivid in RGB24 (no colour conversion, so
 /// pixels outside the garment are the camera's exactly), the still track,
-/// vfb without mirroring or scaling.
+/// vfb without mirroring or scaling, no periodic stats line (it names the
+/// garment, which would count as a switch). No `[kinect]` table: the
+/// scenarios append theirs ([`KINECT_OFF`] or scenario 3's).
 fn base_config(env: &Env, camera: &Path, fb: &Path, track: &Path) -> String {
     format!(
         r#"# written by vm_guest
+[kiosk]
+stats_interval_s = 86400
+
+[transfer]
+lookahead_frames = {TRANSFER_LOOKAHEAD}
+
 [camera]
 source = "v4l2"
 device = "{camera}"
@@ -104,6 +122,9 @@ level = "info"
         garments = env.garments.display(),
     )
 }
+
+/// The `[kinect]` table of the scenarios without a motor.
+const KINECT_OFF: &str = "\n[kinect]\nenabled = false\n";
 
 /// What a daemon scenario needs before it can start; `Err` is the skip reason.
 fn daemon_prerequisites(env: &Env, min_garments: usize) -> Result<(), String> {
@@ -140,23 +161,45 @@ fn write_config(env: &Env, dir: &Path, text: &str) -> Result<PathBuf, CheckError
     Ok(p)
 }
 
-/// Reads the screen until two reads `STEADY_INTERVAL` apart are equal.
+/// Reads the screen until it has stayed the same over [`STEADY_FRAMES`]
+/// presented frames. The daemon double-buffers on vfb and pans to each new
+/// frame, so a change of the panned offset is a new frame, and the page
+/// just panned to is not being drawn while it is read.
 fn steady_screen(fb: &Fb) -> Result<RgbFrame, CheckError> {
     let t = Instant::now();
-    let mut last = fb.read()?;
+    let (_, mut offset, _) = fb.layout()?;
+    let mut last: Option<RgbFrame> = None;
+    let mut same = 0u32;
+    let mut changed = 0.0;
     loop {
-        std::thread::sleep(STEADY_INTERVAL);
-        let now = fb.read()?;
-        if now == last {
-            return Ok(now);
-        }
         if t.elapsed() > STEADY_TIMEOUT {
             return fail(format!(
-                "screen never steady within {STEADY_TIMEOUT:?} ({:.2}% of pixels changed in the last {STEADY_INTERVAL:?})",
-                100.0 * now.differing_fraction(&last)
+                "screen never steady over {STEADY_FRAMES} frames within {STEADY_TIMEOUT:?} ({} equal in a row; {:.2}% of pixels changed at the last change)",
+                same,
+                100.0 * changed
             ));
         }
-        last = now;
+        std::thread::sleep(STEADY_POLL);
+        let (_, o, _) = fb.layout()?;
+        if o == offset {
+            continue;
+        }
+        offset = o;
+        let now = fb.read()?;
+        match &last {
+            Some(l) if *l == now => {
+                same += 1;
+                if same >= STEADY_FRAMES {
+                    return Ok(now);
+                }
+            }
+            Some(l) => {
+                changed = now.differing_fraction(l);
+                same = 0;
+                last = Some(now);
+            }
+            None => last = Some(now),
+        }
     }
 }
 
@@ -350,7 +393,8 @@ pub fn capture_to_screen(env: &mut Env) -> Verdict {
             .as_ref()
             .ok_or_else(|| CheckError::Failed("no camera frame".into()))?;
         save_png(&camera_png, frame)?;
-        let p = write_config(env, &dir, &base_config(env, &node, &screen_path(), &track))?;
+        let text = base_config(env, &node, &screen_path(), &track) + KINECT_OFF;
+        let p = write_config(env, &dir, &text)?;
         config = Some(p.clone());
         pass(format!("{} accepted by check-config", p.display()))
     });
@@ -394,15 +438,21 @@ pub fn capture_to_screen(env: &mut Env) -> Verdict {
             });
         }
     }
-    let Some(d) = start_daemon(&mut sc, env, &dir, &config) else {
+    let Some(mut d) = start_daemon(&mut sc, env, &dir, &config) else {
         return sc.finish();
     };
     let mut shown = None;
     sc.check("screen-steady", || {
+        let t = Instant::now();
         let f = steady_screen(&screen)?;
         save_png(&dir.join("screen.png"), &f)?;
         shown = Some(f);
-        pass(format!("{}", dir.join("screen.png").display()))
+        pass(format!(
+            "{} after {} ms; daemon status: {}",
+            dir.join("screen.png").display(),
+            t.elapsed().as_millis(),
+            d.status().unwrap_or_default()
+        ))
     });
     if let (Some(shown), Some(camera)) = (&shown, env.camera_frame.as_ref()) {
         match &expected {
@@ -411,7 +461,15 @@ pub fn capture_to_screen(env: &mut Env) -> Verdict {
                 sc.check("screen-matches-render", || {
                     let tol = Tolerance::default();
                     let c = compare::compare(shown, exp, camera, &tol);
-                    c.verdict(&tol).map_err(CheckError::Failed)?;
+                    c.verdict(&tol).map_err(|e| {
+                        CheckError::Failed(format!(
+                            "{e}; framebuffer now: {}; samples at y=12 and y=240, x=40+80k: screen {:?}, render {:?}, camera {:?}",
+                            screen.page_report(),
+                            samples(shown),
+                            samples(exp),
+                            samples(camera)
+                        ))
+                    })?;
                     pass(format!(
                         "garment {:.2}% of the screen, {} outside pixels exact, inside mean |diff| {:.2}",
                         100.0 * c.coverage,
@@ -424,6 +482,19 @@ pub fn capture_to_screen(env: &mut Env) -> Verdict {
     }
     stop_daemon(&mut sc, d);
     sc.finish()
+}
+
+/// Pixels at the centres of vivid's eight colour bars, on a row near the
+/// top and on the middle row, for failure messages.
+fn samples(f: &RgbFrame) -> Vec<[u8; 3]> {
+    let mut v = Vec::new();
+    for y in [12, f.height / 2] {
+        for k in 0..8 {
+            let x = (40 + 80 * k).min(f.width.saturating_sub(1));
+            v.push(f.px((y * f.width + x) as usize));
+        }
+    }
+    v
 }
 
 fn screen_path() -> PathBuf {
@@ -550,10 +621,12 @@ pub fn buttons(env: &mut Env) -> Verdict {
         // Active-low buttons rest high.
         chip.pull(LINE_NEXT, true)?;
         chip.pull(LINE_PREVIOUS, true)?;
+        // The schema of config/fitmirror.toml: buttons by chip label, the
+        // keyboard by its device name.
         let text = format!(
-            "{}\n[[selector.gpio]]\nchip = \"{BUTTONS_LABEL}\"\nline = {LINE_NEXT}\naction = \"next\"\nactive_low = true\n\n\
-             [[selector.gpio]]\nchip = \"{BUTTONS_LABEL}\"\nline = {LINE_PREVIOUS}\naction = \"previous\"\nactive_low = true\n\n\
-             [[selector.keys]]\ndevice = \"{KEYBOARD_NAME}\"\nkey = \"KEY_RIGHT\"\naction = \"next\"\n",
+            "{}{KINECT_OFF}\n[[selector.gpio.buttons]]\nchip = \"{BUTTONS_LABEL}\"\nline = {LINE_NEXT}\naction = \"next\"\nactive_low = true\ndebounce_ms = {BUTTON_DEBOUNCE_MS}\n\n\
+             [[selector.gpio.buttons]]\nchip = \"{BUTTONS_LABEL}\"\nline = {LINE_PREVIOUS}\naction = \"previous\"\nactive_low = true\ndebounce_ms = {BUTTON_DEBOUNCE_MS}\n\n\
+             [[selector.keys.devices]]\ndevice = \"{KEYBOARD_NAME}\"\n[selector.keys.devices.keys]\nKEY_RIGHT = \"next\"\n",
             base_config(env, &node, &screen, &track)
         );
         let p = write_config(env, &dir, &text)?;
@@ -604,20 +677,60 @@ pub fn buttons(env: &mut Env) -> Verdict {
     sc.check("debounce-burst", || {
         let mark = d.mark();
         let t0 = Instant::now();
-        for _ in 0..BURST_PRESSES {
+        for _ in 0..BURST_PRESSES - 1 {
             chip.press_active_low(LINE_NEXT, BURST_GAP)?;
             std::thread::sleep(BURST_GAP);
         }
+        chip.press_active_low(LINE_NEXT, PRESS_HOLD)?;
         let burst_ms = t0.elapsed().as_millis();
         let want = &names[2 % names.len()];
         expect_one_switch(&mut d, mark, want, t0).map(|m| {
             Outcome::Pass(format!(
-                "{BURST_PRESSES} presses in {burst_ms} ms counted once: {m}"
+                "{BURST_PRESSES} closures (the last held {} ms) in {burst_ms} ms counted once: {m}",
+                PRESS_HOLD.as_millis()
             ))
         })
     });
     stop_daemon(&mut sc, d);
     sc.finish()
+}
+
+/// The kiosk states in the daemon's log, in order: the state at READY
+/// (`ready: state=X`) and every change (`state=X`), each line's first
+/// `state=` word.
+fn logged_states(lines: &[crate::daemon::LogLine]) -> Vec<String> {
+    const STATES: [&str; 4] = ["attract", "fitting", "lost", "fault"];
+    lines
+        .iter()
+        .filter_map(|l| {
+            let rest = &l.text[l.text.find("state=")? + "state=".len()..];
+            let word: String = rest
+                .chars()
+                .take_while(|c| c.is_ascii_alphabetic())
+                .collect();
+            STATES.contains(&word.as_str()).then_some(word)
+        })
+        .collect()
+}
+
+/// The LED values the daemon's documented behaviour writes for a sequence
+/// of states: the state's colour (`fitmirror::hw::kinect_usb::KioskLight`),
+/// written only when it differs from the one shown.
+fn led_sequence(states: &[String]) -> Vec<u16> {
+    use fitmirror::hw::kinect_usb::KioskLight;
+    let mut out: Vec<u16> = Vec::new();
+    for s in states {
+        let light = match s.as_str() {
+            "attract" => KioskLight::Attract,
+            "fault" => KioskLight::Fault,
+            _ => KioskLight::Fitting,
+        };
+        let v = light.led() as u16;
+        if out.last() != Some(&v) {
+            out.push(v);
+        }
+    }
+    out
 }
 
 /// Scenario 3: the Kinect motor.
@@ -753,26 +866,43 @@ pub fn kinect_motor(env: &mut Env) -> Verdict {
         return sc.finish();
     };
     sc.check("start-tilt-and-led", || {
+        // The documented behaviour: one tilt when the motor appears; the LED
+        // set at start to the colour of the kiosk's state and written again
+        // only when the state's colour changes (attract: blinking green 4,
+        // fitting/lost: green 1, fault: red 2; libfreenect's
+        // freenect_led_options). The still shopper takes the kiosk from
+        // attract to fitting, so the fake must see exactly the LED values
+        // of the states the daemon logged, in order.
         let t = Instant::now();
+        d.wait_line(0, "state=fitting", STATE_TIMEOUT)?;
         util::wait_until("set_tilt and set_led at the fake", KINECT_START_LIMIT, || {
             let log = kinect::read_log(&daemon_log).ok()?;
             (log.iter().any(|r| r.event == "set_tilt") && log.iter().any(|r| r.event == "set_led")).then_some(())
         })?;
         let ms = t.elapsed().as_millis();
         std::thread::sleep(Duration::from_secs(1));
+        let states = logged_states(&d.lines_since(0));
+        let want_leds = led_sequence(&states);
         let log = kinect::read_log(&daemon_log)?;
         let cmds: Vec<&kinect::Request> = log.iter().filter(|r| r.is_command()).collect();
         let tilts: Vec<&str> = cmds.iter().filter(|r| r.event == "set_tilt").filter_map(|r| r.get("half_deg")).collect();
-        let leds: Vec<&str> = cmds.iter().filter(|r| r.event == "set_led").filter_map(|r| r.get("value")).collect();
+        let leds: Vec<u16> = cmds
+            .iter()
+            .filter(|r| r.event == "set_led")
+            .filter_map(|r| r.get("value")?.parse().ok())
+            .collect();
         let want_tilt = (2 * KINECT_TILT_DEG).to_string();
-        let led_ok = leds.len() == 1 && leds[0].parse::<u16>().is_ok_and(|v| (1..=6).contains(&v));
-        if tilts != [want_tilt.as_str()] || !led_ok || cmds.len() != 2 {
+        let others = cmds.iter().filter(|r| !matches!(r.event.as_str(), "set_tilt" | "set_led")).count();
+        if tilts != [want_tilt.as_str()] || leds != want_leds || others != 0 {
             let all: Vec<String> = cmds.iter().map(|r| format!("{} {:?}", r.event, r.fields)).collect();
             return fail(format!(
-                "wanted exactly one set_tilt half_deg={want_tilt} and one set_led 1..6, fake saw {all:?}"
+                "wanted one set_tilt half_deg={want_tilt} and set_led {want_leds:?} (states {states:?}), fake saw {all:?}"
             ));
         }
-        pass(format!("tilt {} half-degrees and LED {} within {ms} ms, nothing else", tilts[0], leds[0]))
+        pass(format!(
+            "tilt {} half-degrees once; LED {leds:?} for states {states:?}; first commands within {ms} ms",
+            tilts[0]
+        ))
     });
     sc.check("unplug-logged-once", || {
         let mark = d.mark();
@@ -798,18 +928,37 @@ pub fn kinect_motor(env: &mut Env) -> Verdict {
     sc.check("replug-restores-led", || {
         let t = Instant::now();
         let _replugged = FakeKinect::plug(&env.fake_kinect, &replug_log)?;
-        util::wait_until("set_led after the replug", REPLUG_LIMIT, || {
+        let v = util::wait_until("set_led after the replug", REPLUG_LIMIT, || {
             let log = kinect::read_log(&replug_log).ok()?;
             log.iter()
-                .find(|r| r.event == "set_led" && r.get("value").is_some_and(|v| v != "0"))
-                .map(|r| r.get("value").unwrap_or("?").to_owned())
-        })
-        .map(|v| {
-            Outcome::Pass(format!(
-                "LED {v} set again {} ms after the replug",
-                t.elapsed().as_millis()
-            ))
-        })
+                .find(|r| r.event == "set_led")
+                .and_then(|r| r.get("value")?.parse::<u16>().ok())
+        })?;
+        let ms = t.elapsed().as_millis();
+        let states = logged_states(&d.lines_since(0));
+        let now_led = led_sequence(&states).last().copied();
+        if now_led != Some(v) {
+            return fail(format!(
+                "LED {v} after the replug, but the state is {:?} (LED {now_led:?})",
+                states.last()
+            ));
+        }
+        let log = kinect::read_log(&replug_log)?;
+        let tilts: Vec<&str> = log
+            .iter()
+            .filter(|r| r.event == "set_tilt")
+            .filter_map(|r| r.get("half_deg"))
+            .collect();
+        if tilts != [(2 * KINECT_TILT_DEG).to_string().as_str()] {
+            return fail(format!(
+                "after the replug the fake saw tilts {tilts:?}, wanted one of {} half-degrees",
+                2 * KINECT_TILT_DEG
+            ));
+        }
+        pass(format!(
+            "tilt and LED {v} ({}) set again {ms} ms after the replug",
+            states.last().map(String::as_str).unwrap_or("?")
+        ))
     });
     stop_daemon(&mut sc, d);
     sc.finish()
@@ -896,7 +1045,8 @@ pub fn camera_loss(env: &mut Env) -> Verdict {
     let mut config = None;
     sc.check("config", || {
         track::write_still_track(&track, 20)?;
-        let p = write_config(env, &dir, &base_config(env, &node, &screen, &track))?;
+        let text = base_config(env, &node, &screen, &track) + KINECT_OFF;
+        let p = write_config(env, &dir, &text)?;
         config = Some(p.clone());
         pass(format!("{} accepted by check-config", p.display()))
     });

@@ -43,6 +43,9 @@ pub enum Command {
     /// A skeleton recording (and optionally its video) through the pipeline
     /// into PNG frames, with an optional per-frame JSON trace.
     Replay(crate::kiosk::replay::ReplayArgs),
+    /// One composed screen frame, offline: a camera picture and a skeleton
+    /// track through the pipeline until the picture settles, as a PNG.
+    Render(crate::kiosk::render::RenderArgs),
     /// Run the kiosk daemon (under systemd: Type=notify, watchdog, SIGHUP reload).
     Run(crate::kiosk::daemon::RunArgs),
     /// Score the mirror against studio ground truth, with ablations.
@@ -190,6 +193,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Record(a) => crate::hw::record::run(&a),
         Command::Demo(a) => crate::kiosk::demo::run(&a),
         Command::Replay(a) => crate::kiosk::replay::run(&a),
+        Command::Render(a) => crate::kiosk::render::run(&a),
         Command::Run(a) => crate::kiosk::daemon::run(&a),
         Command::Eval(a) => crate::eval::cli::run(&a),
         Command::Bench(a) => crate::eval::bench::run(&a),

@@ -135,6 +135,11 @@ pub struct CaptureSection {
     pub key: Option<KeyColour>,
     pub garment: Option<String>,
     pub display_name: Option<String>,
+    /// The studio's random seed (docs/capture-layout.md); provenance only.
+    pub seed: Option<u64>,
+    /// Frame rate of the capture (docs/capture-layout.md); the database
+    /// takes its timing from the skeleton track, so it is not used here.
+    pub fps: Option<f32>,
 }
 
 /// Reads `capture.toml`; an absent file is an empty one.
@@ -399,5 +404,26 @@ pub fn run(a: &DbArgs) -> anyhow::Result<()> {
         DbCommand::Build(b) => run_build(b),
         DbCommand::Inspect(i) => run_inspect(i),
         DbCommand::Verify(v) => run_verify(v),
+    }
+}
+
+#[cfg(test)]
+mod capture_toml_tests {
+    use super::*;
+
+    #[test]
+    fn the_documented_garment_capture_toml_parses() {
+        // The example of docs/capture-layout.md, as `synth capture` writes it.
+        let text = "[camera]\nwidth = 640\nheight = 480\nfx = 525.0\nfy = 525.0\ncx = 319.5\ncy = 239.5\n\n\
+                    [capture]\nkey = \"blue\"\ngarment = \"dress\"\ndisplay_name = \"Flared dress\"\nseed = 1\nfps = 30\n";
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("capture.toml");
+        std::fs::write(&p, text).unwrap();
+        let t = read_capture_toml(&p).unwrap();
+        assert_eq!(t.capture.display_name.as_deref(), Some("Flared dress"));
+        assert_eq!(t.capture.seed, Some(1));
+        assert_eq!(t.camera.fx, Some(525.0));
+        std::fs::write(&p, "[capture]\nsede = 1\n").unwrap();
+        assert!(read_capture_toml(&p).is_err(), "unknown keys stay errors");
     }
 }

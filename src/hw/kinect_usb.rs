@@ -8,7 +8,11 @@
 //! the state reply, a [`ControlTransport`] trait so the encoding is tested
 //! without a device, and [`KinectMotor`], the daemon's handle: optional tilt
 //! when the device appears, the LED following the kiosk state, absence and
-//! unplugging logged once and never fatal, reopening with back-off.
+//! unplugging logged once and never fatal, reopening with back-off. The
+//! daemon calls [`KinectMotor::set_light`] every frame: an open motor is
+//! asked for its state every [`MOTOR_CHECK_PERIOD`] so that an unplug is
+//! noticed (and a replug restores tilt and LED) even while the kiosk state,
+//! and so the LED, stays the same.
 //!
 //! Out of scope: model 1473 and Kinect for Windows. Their motor and LED are
 //! driven through the audio device (`045e:02be`/`02c3`/`02bb`) with bulk
@@ -65,6 +69,10 @@ pub const TILT_ANGLE_UNKNOWN: i8 = -128;
 pub const CONTROL_TIMEOUT: Duration = Duration::from_millis(500);
 /// Longest wait between attempts to find an absent or unplugged Kinect.
 pub const MOTOR_REOPEN_MAX: Duration = Duration::from_secs(30);
+/// How often an open motor's state is read to notice an unplug: a write
+/// only happens on a state change, and libusb reports a vanished device
+/// only to a transfer.
+pub const MOTOR_CHECK_PERIOD: Duration = Duration::from_secs(1);
 
 /// One control transfer's setup fields.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -402,6 +410,8 @@ pub struct KinectMotor {
     /// The light last written to the device (None after a reopen).
     shown: Option<KioskLight>,
     absence_logged: bool,
+    /// When the open device last answered (opened, written or read).
+    last_seen: Option<Instant>,
 }
 
 impl KinectMotor {
@@ -423,6 +433,7 @@ impl KinectMotor {
             light: None,
             shown: None,
             absence_logged: false,
+            last_seen: None,
         };
         m.ensure_open(Instant::now());
         m
@@ -451,6 +462,7 @@ impl KinectMotor {
                     }
                 }
                 self.dev = Some(dev);
+                self.last_seen = Some(now);
             }
             Some(Err(e)) if !self.absence_logged => {
                 self.absence_logged = true;
@@ -468,28 +480,64 @@ impl KinectMotor {
         }
     }
 
-    fn lost(&mut self, e: &KinectError) {
+    fn lost(&mut self, e: &KinectError, now: Instant) {
         if self.dev.take().is_some() {
             tracing::warn!(error = %e, "Kinect motor lost; will reopen with back-off");
             self.absence_logged = true;
-            self.reopen.failed(Instant::now());
+            self.shown = None;
+            self.last_seen = None;
+            self.reopen.failed(now);
         }
     }
 
-    /// Shows the kiosk state on the LED (writes only on a change; reopens
-    /// the device when it is due). Cheap to call every frame.
+    /// Shows the kiosk state on the LED (see [`KinectMotor::tick`]). Cheap
+    /// to call every frame.
     pub fn set_light(&mut self, light: KioskLight) {
         self.light = Some(light);
-        self.ensure_open(Instant::now());
-        if !self.opts.led || self.shown == Some(light) {
+        self.tick(Instant::now());
+    }
+
+    /// Reopens the device when an attempt is due (tilting it again), reads
+    /// its state when [`MOTOR_CHECK_PERIOD`] has passed since it last
+    /// answered (an unplug is logged once and the device dropped), and
+    /// writes the LED when the light asked for differs from the one shown.
+    pub fn tick(&mut self, now: Instant) {
+        self.ensure_open(now);
+        let Some(dev) = self.dev.as_mut() else {
+            return;
+        };
+        if self
+            .last_seen
+            .is_none_or(|t| now.saturating_duration_since(t) >= MOTOR_CHECK_PERIOD)
+        {
+            match dev.read_state() {
+                Ok(_) => self.last_seen = Some(now),
+                Err(e) if e.is_gone() => {
+                    self.lost(&e, now);
+                    return;
+                }
+                Err(e) => {
+                    // Answered, if oddly: the device is still there.
+                    self.last_seen = Some(now);
+                    tracing::debug!(error = %e, "Kinect state read failed");
+                }
+            }
+        }
+        let Some(light) = self.light.filter(|_| self.opts.led) else {
+            return;
+        };
+        if self.shown == Some(light) {
             return;
         }
         let Some(dev) = self.dev.as_mut() else {
             return;
         };
         match dev.set_led(light.led()) {
-            Ok(()) => self.shown = Some(light),
-            Err(e) => self.lost(&e),
+            Ok(()) => {
+                self.shown = Some(light);
+                self.last_seen = Some(now);
+            }
+            Err(e) => self.lost(&e, now),
         }
     }
 
@@ -501,7 +549,7 @@ impl KinectMotor {
             Ok(s) => Some(s),
             Err(e) => {
                 if e.is_gone() {
-                    self.lost(&e);
+                    self.lost(&e, Instant::now());
                 } else {
                     tracing::debug!(error = %e, "Kinect state read failed");
                 }
@@ -595,6 +643,108 @@ mod tests {
             parse_state(&reply[..9]),
             Err(KinectError::ShortState { got: 9 })
         ));
+    }
+
+    /// A motor on a bus that can be unplugged: it records every transfer
+    /// and answers `NoDevice` while unplugged; the opener finds it only
+    /// while plugged.
+    #[derive(Clone, Default)]
+    struct Bus {
+        plugged: std::sync::Arc<std::sync::atomic::AtomicBool>,
+        seen: std::sync::Arc<std::sync::Mutex<Vec<ControlRequest>>>,
+    }
+
+    impl ControlTransport for Bus {
+        fn control_out(&mut self, req: ControlRequest, _: &[u8]) -> Result<usize, rusb::Error> {
+            if !self.plugged.load(std::sync::atomic::Ordering::SeqCst) {
+                return Err(rusb::Error::NoDevice);
+            }
+            self.seen.lock().unwrap().push(req);
+            Ok(0)
+        }
+        fn control_in(
+            &mut self,
+            req: ControlRequest,
+            buf: &mut [u8],
+        ) -> Result<usize, rusb::Error> {
+            if !self.plugged.load(std::sync::atomic::Ordering::SeqCst) {
+                return Err(rusb::Error::NoDevice);
+            }
+            self.seen.lock().unwrap().push(req);
+            buf[..STATE_LEN].copy_from_slice(&[0, 0, 0, 0, 0x03, 0x33, 0, 0, 20, 0]);
+            Ok(STATE_LEN)
+        }
+    }
+
+    impl Bus {
+        fn plug(&self, on: bool) {
+            self.plugged.store(on, std::sync::atomic::Ordering::SeqCst);
+        }
+        /// The commands (tilt, LED) seen since the last call, as (request, value).
+        fn take_commands(&self) -> Vec<(u8, u16)> {
+            std::mem::take(&mut *self.seen.lock().unwrap())
+                .into_iter()
+                .filter(|r| r.request_type == REQUEST_TYPE_OUT)
+                .map(|r| (r.request, r.value))
+                .collect()
+        }
+    }
+
+    #[test]
+    fn unplug_is_noticed_without_a_state_change_and_replug_restores_tilt_and_led() {
+        let bus = Bus::default();
+        bus.plug(true);
+        let b = bus.clone();
+        let opts = KinectMotorOptions {
+            enabled: true,
+            tilt_deg: Some(10.0),
+            led: true,
+        };
+        let mut m = KinectMotor::with_opener(
+            opts,
+            Box::new(move || {
+                if b.plugged.load(std::sync::atomic::Ordering::SeqCst) {
+                    Ok(Box::new(b.clone()) as Box<dyn ControlTransport>)
+                } else {
+                    Err(KinectError::NotFound)
+                }
+            }),
+        );
+        let t0 = Instant::now();
+        m.light = Some(KioskLight::Fitting);
+        m.tick(t0);
+        assert_eq!(
+            bus.take_commands(),
+            [(REQUEST_SET_TILT, 20), (REQUEST_SET_LED, 1)]
+        );
+        // The same light every frame: no further command.
+        for ms in [10, 20, 500] {
+            m.tick(t0 + Duration::from_millis(ms));
+        }
+        assert_eq!(bus.take_commands(), []);
+        // Unplugged while the kiosk state (and so the light) stays the same:
+        // the periodic state read notices it.
+        bus.plug(false);
+        m.tick(t0 + Duration::from_millis(900));
+        assert!(m.is_present(), "checked only once per MOTOR_CHECK_PERIOD");
+        let gone_at = t0 + MOTOR_CHECK_PERIOD + Duration::from_millis(1);
+        m.tick(gone_at);
+        assert!(!m.is_present());
+        // Plugged back: the next due attempt reopens, tilts and sets the LED again.
+        bus.plug(true);
+        m.tick(gone_at + Duration::from_millis(1));
+        assert!(!m.is_present(), "not before the back-off delay");
+        m.tick(gone_at + super::super::reopen::REOPEN_INITIAL);
+        assert!(m.is_present());
+        assert_eq!(
+            bus.take_commands(),
+            [(REQUEST_SET_TILT, 20), (REQUEST_SET_LED, 1)]
+        );
+        // A state change writes the LED once.
+        m.light = Some(KioskLight::Fault);
+        m.tick(gone_at + super::super::reopen::REOPEN_INITIAL);
+        m.tick(gone_at + super::super::reopen::REOPEN_INITIAL);
+        assert_eq!(bus.take_commands(), [(REQUEST_SET_LED, 2)]);
     }
 
     #[test]

@@ -400,9 +400,11 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
         if let Some((old, new)) = rep.changed {
             tracing::info!(state = new.name(), previous = old.name(), "state={new}");
             state = new;
-            if let Some(k) = kinect.as_mut() {
-                k.set_light(light_of(state));
-            }
+        }
+        // Every frame, not only on a state change: the motor handle checks
+        // for an unplug now and then and restores tilt and LED on a replug.
+        if let Some(k) = kinect.as_mut() {
+            k.set_light(light_of(state));
         }
         pipeline.overlay();
         if let Err(e) = output.show(pipeline.composed()) {

@@ -14,6 +14,7 @@ pub mod offline;
 pub mod output;
 pub mod pipeline;
 pub mod queue;
+pub mod render;
 pub mod replay;
 pub mod signals;
 pub mod state;

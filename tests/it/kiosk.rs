@@ -292,3 +292,83 @@ fn daemon_reports_ready_reloads_and_stops_cleanly() {
         "screen not cleared"
     );
 }
+
+/// `fitmirror render`: a still shopper over a camera picture settles on one
+/// frame; the picture shows through outside the garment, the result is
+/// deterministic, and a picture of the wrong size is a usage error.
+#[test]
+fn render_writes_the_settled_screen_frame() {
+    let tmp = tempdir();
+    let (garments, shopper, absent) = fixture(tmp.path());
+    let cfg = config(tmp.path(), &garments, "");
+    // The shopper standing still in one of the recording's tracked poses.
+    let src = Track::read(&shopper.join("skeleton.csv")).unwrap();
+    let mut pose = src.frames[absent + 10];
+    let mut still = Track::default();
+    for i in 0..90 {
+        pose.t_ms = f64::from(i) * 1000.0 / 30.0;
+        still.push(0, pose);
+    }
+    let track = tmp.path().join("still.csv");
+    still.write_csv(&track).unwrap();
+    // A camera picture no garment pixel is likely to match exactly.
+    let camera = image::RgbImage::from_fn(W, H, |x, y| {
+        image::Rgb([
+            (x * 255 / W) as u8,
+            (y * 255 / H) as u8,
+            ((x + y) % 256) as u8,
+        ])
+    });
+    let cam_png = tmp.path().join("camera.png");
+    camera.save(&cam_png).unwrap();
+    let render = |out: &Path, picture: &Path| {
+        Command::new(fitmirror_bin())
+            .args(["render", "--config"])
+            .arg(&cfg)
+            .arg("--camera-frame")
+            .arg(picture)
+            .arg("--skeleton")
+            .arg(&track)
+            .arg("--out")
+            .arg(out)
+            .output()
+            .unwrap()
+    };
+    let out_a = tmp.path().join("a.png");
+    let st = render(&out_a, &cam_png);
+    assert!(
+        st.status.success(),
+        "{}",
+        String::from_utf8_lossy(&st.stderr)
+    );
+    assert!(
+        String::from_utf8_lossy(&st.stdout).contains("settled at frame"),
+        "{}",
+        String::from_utf8_lossy(&st.stdout)
+    );
+    let a = image::open(&out_a).unwrap().to_rgb8();
+    assert_eq!(a.dimensions(), (W, H));
+    let same = a
+        .pixels()
+        .zip(camera.pixels())
+        .filter(|(p, q)| p == q)
+        .count() as f64
+        / f64::from(W * H);
+    assert!(
+        (0.4..0.99).contains(&same),
+        "{:.1}% of the pixels are the camera's: wanted the picture with a garment on it",
+        100.0 * same
+    );
+    let out_b = tmp.path().join("b.png");
+    assert!(render(&out_b, &cam_png).status.success());
+    assert_eq!(
+        a.as_raw(),
+        image::open(&out_b).unwrap().to_rgb8().as_raw(),
+        "two renders of the same inputs differ"
+    );
+    let small = tmp.path().join("small.png");
+    image::RgbImage::new(W / 2, H / 2).save(&small).unwrap();
+    let st = render(&tmp.path().join("c.png"), &small);
+    assert_eq!(st.status.code(), Some(1), "wrong picture size: exit 1");
+    assert!(String::from_utf8_lossy(&st.stderr).contains("camera.width/height"));
+}
