@@ -83,10 +83,16 @@ fn scenario_dir(env: &Env, id: u8) -> Result<PathBuf, CheckError> {
 /// garment, which would count as a switch). No `[kinect]` table: the
 /// scenarios append theirs ([`KINECT_OFF`] or scenario 3's).
 fn base_config(env: &Env, camera: &Path, fb: &Path, track: &Path) -> String {
+    base_config_at(env, camera, fb, track, 30.0)
+}
+
+/// [`base_config`] with the loop and the camera at `fps` frames per second.
+fn base_config_at(env: &Env, camera: &Path, fb: &Path, track: &Path, fps: f32) -> String {
     format!(
         r#"# written by vm_guest
 [kiosk]
 stats_interval_s = 86400
+fps = {fps:.1}
 
 [transfer]
 lookahead_frames = {TRANSFER_LOOKAHEAD}
@@ -95,6 +101,7 @@ lookahead_frames = {TRANSFER_LOOKAHEAD}
 source = "v4l2"
 device = "{camera}"
 format = "rgb24"
+fps = {fps:.1}
 width = {WIDTH}
 height = {HEIGHT}
 
@@ -1147,6 +1154,8 @@ pub fn camera_loss(env: &mut Env) -> Verdict {
 /// Paths of the systemd guest: the daemon's default config file and state folder.
 const SYSTEMD_CONFIG: &str = "etc/fitmirror/fitmirror.toml";
 const SYSTEMD_STATE: &str = "var/lib/fitmirror";
+/// Frame rate of the daemon in the systemd guest (kiosk.fps, camera.fps).
+const SYSTEMD_FPS: f32 = 2.0;
 
 /// Writes the systemd guest's daemon config and still track under `root`
 /// (a root file system being assembled on the host).
@@ -1164,11 +1173,16 @@ pub fn prepare_systemd_root(root: &Path) -> Result<(), CheckError> {
         render_missing: None,
         camera_frame: None,
     };
-    let text = base_config(
+    // The loop and the camera at SYSTEMD_FPS: at full speed the daemon
+    // takes the one emulated CPU from the rest of the boot and from
+    // systemctl (minutes instead of seconds); the watchdog still gets a
+    // WATCHDOG=1 every frame.
+    let text = base_config_at(
         &env,
         Path::new("/dev/video0"),
         Path::new("/dev/fb0"),
         &Path::new("/").join(SYSTEMD_STATE).join("still.csv"),
+        SYSTEMD_FPS,
     );
     let cfg = root.join(SYSTEMD_CONFIG);
     if let Some(d) = cfg.parent() {

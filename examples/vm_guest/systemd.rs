@@ -30,6 +30,8 @@ const ACTIVE_TIMEOUT: Duration = Duration::from_secs(90);
 /// Slack on top of WatchdogSec + RestartSec for the emulated CPU to notice
 /// the timeout and fork the new process.
 const WATCHDOG_SLACK: Duration = Duration::from_secs(1);
+/// How long the daemon may take to log a reload after `systemctl reload`.
+const RELOAD_TIMEOUT: Duration = Duration::from_secs(20);
 /// The exposure levels must agree to this (systemd prints one decimal).
 const EXPOSURE_EPSILON: f64 = 0.05;
 
@@ -198,19 +200,35 @@ pub fn scenario(offline_exposure: Option<f64>) -> Verdict {
     sc.check("only-needed-devices", || {
         let policy = show("DevicePolicy")?;
         let allow = show("DeviceAllow")?;
+        let protect_clock = show("ProtectClock")?;
         if !matches!(policy.as_str(), "closed" | "strict") {
             return fail(format!("DevicePolicy={policy}, want closed or strict"));
         }
-        // DeviceAllow prints as "char-fb rw char-video4linux rw ...".
-        let entries: Vec<&str> = allow.split_whitespace().step_by(2).collect();
-        let extra: Vec<&&str> = entries
+        // DeviceAllow prints as "char-fb rw" entries, one per line.
+        let entries: Vec<(&str, &str)> = allow
+            .lines()
+            .filter_map(|l| l.trim().split_once(' '))
+            .collect();
+        let extra: Vec<&(&str, &str)> = entries
             .iter()
-            .filter(|e| !ALLOWED_DEVICE_GROUPS.contains(e))
+            .filter(|(group, access)| {
+                // ProtectClock=yes adds a read-only char-rtc of its own
+                // (systemd.exec(5)): the clock can be read, not set.
+                let clock = *group == "char-rtc" && *access == "r" && protect_clock == "yes";
+                !ALLOWED_DEVICE_GROUPS.contains(group) && !clock
+            })
             .collect();
         if entries.is_empty() || !extra.is_empty() {
             return fail(format!("DeviceAllow={allow:?}: unexpected {extra:?}"));
         }
-        pass(format!("DevicePolicy={policy} DeviceAllow={allow}"))
+        pass(format!(
+            "DevicePolicy={policy} DeviceAllow={}",
+            entries
+                .iter()
+                .map(|(g, a)| format!("{g} {a}"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        ))
     });
     sc.check("reload-broken-config", || {
         let pid = main_pid()?;
@@ -228,7 +246,8 @@ pub fn scenario(offline_exposure: Option<f64>) -> Verdict {
         )?
         .1;
         std::fs::write(CONFIG, &good).map_err(CheckError::io("write", CONFIG))?;
-        let (restored, _) = cmd("systemctl", &["reload", UNIT])?;
+        let since_good = cmd("date", &["+%Y-%m-%d %H:%M:%S"])?.1;
+        let (restored, restored_text) = cmd("systemctl", &["reload", UNIT])?;
         if state != "active" || pid_after != pid {
             return fail(format!(
                 "after the broken reload: {state}, MainPID {pid} -> {pid_after} ({reload})"
@@ -237,10 +256,53 @@ pub fn scenario(offline_exposure: Option<f64>) -> Verdict {
         let Some(line) = journal.lines().find(|l| l.contains("fitmirror.toml:")) else {
             return fail(format!("no FILE:LINE:COL error in the journal: {journal}"));
         };
-        if !restored {
-            return fail("reload with the good config failed");
+        // The good file is taken: the daemon logs the reload (after SIGHUP).
+        let reloaded = util::wait_for(RELOAD_TIMEOUT, Duration::from_millis(250), || {
+            let j = cmd(
+                "journalctl",
+                &[
+                    "-u",
+                    UNIT,
+                    "--since",
+                    &since_good,
+                    "--no-pager",
+                    "-o",
+                    "cat",
+                ],
+            )
+            .ok()?
+            .1;
+            j.lines()
+                .find(|l| l.contains("configuration reloaded"))
+                .map(str::to_owned)
+        });
+        if !restored || reloaded.is_none() {
+            return fail(format!(
+                "reload with the good config: systemctl {} ({restored_text}); journal: {}",
+                if restored { "ok" } else { "failed" },
+                cmd(
+                    "journalctl",
+                    &[
+                        "-u",
+                        UNIT,
+                        "--since",
+                        &since_good,
+                        "--no-pager",
+                        "-o",
+                        "cat"
+                    ]
+                )?
+                .1
+            ));
         }
-        pass(format!("kept running as {pid}; journal: {line}"))
+        let after = main_pid()?;
+        if after != pid || is_active(UNIT)? != "active" {
+            return fail(format!("after the good reload: MainPID {pid} -> {after}"));
+        }
+        pass(format!(
+            "kept running as {pid}; journal: {line}; good file reloaded: {}",
+            reloaded.unwrap_or_default()
+        ))
     });
     sc.check("watchdog-restart", || {
         let watchdog = parse_usec_text(&show("WatchdogUSec")?).unwrap_or(Duration::ZERO);
@@ -250,16 +312,31 @@ pub fn scenario(offline_exposure: Option<f64>) -> Verdict {
         }
         let limit = watchdog + restart + WATCHDOG_SLACK;
         let pid = main_pid()?;
+        let restarts: u32 = show("NRestarts")?.parse().unwrap_or(0);
         sys::kill(pid, libc::SIGSTOP).map_err(CheckError::io("kill -STOP", "fitmirror"))?;
         let t = Instant::now();
-        let new_pid = util::wait_for(limit + Duration::from_secs(30), Duration::from_millis(100), || {
+        // systemd counts the restart when it starts the unit again, once
+        // RestartSec has passed after the watchdog killed the frozen
+        // process (ExecStartPre then runs before the new main process).
+        let restarted = util::wait_for(limit + Duration::from_secs(30), Duration::from_millis(100), || {
+            let n: u32 = show("NRestarts").ok()?.parse().ok()?;
+            (n > restarts).then_some(())
+        });
+        let took = t.elapsed();
+        if restarted.is_none() {
+            return fail(format!("NRestarts still {restarts} {} s after SIGSTOP", took.as_secs()));
+        }
+        let new_pid = util::wait_for(ACTIVE_TIMEOUT, Duration::from_millis(100), || {
             let p = main_pid().ok()?;
             (p != 0 && p != pid).then_some(p)
         });
-        let took = t.elapsed();
         let Some(new_pid) = new_pid else {
-            return fail(format!("no new MainPID {}s after SIGSTOP", took.as_secs()));
+            return fail(format!("no new MainPID {} s after SIGSTOP", t.elapsed().as_secs()));
         };
+        let journal = cmd("journalctl", &["-u", UNIT, "-n", "80", "--no-pager", "-o", "cat"])?.1;
+        if !journal.contains("Watchdog timeout") {
+            return fail(format!("the journal does not name the watchdog: {journal}"));
+        }
         if took > limit {
             return fail(format!(
                 "restarted after {} ms, limit WatchdogSec {watchdog:?} + RestartSec {restart:?} + {WATCHDOG_SLACK:?}",
@@ -273,7 +350,7 @@ pub fn scenario(offline_exposure: Option<f64>) -> Verdict {
             return fail(format!("new MainPID {new_pid} never became active"));
         }
         pass(format!(
-            "frozen {pid} replaced by {new_pid} after {} ms (WatchdogSec {watchdog:?} + RestartSec {restart:?})",
+            "frozen {pid}: watchdog timeout, restart {} ms after SIGSTOP, new main process {new_pid} active (WatchdogSec {watchdog:?} + RestartSec {restart:?})",
             took.as_millis()
         ))
     });

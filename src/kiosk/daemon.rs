@@ -76,9 +76,13 @@ pub struct RunArgs {
 }
 
 /// Health of a device source, shared between its thread and the loop.
+/// Until its thread has made the first open attempt a source is pending:
+/// neither ok nor failed (a kiosk starting up is not a fault).
 #[derive(Debug, Default)]
 pub struct SourceHealth {
     ok: AtomicBool,
+    /// An open attempt has finished (set by [`SourceHealth::set`]).
+    known: AtomicBool,
     failures: AtomicU64,
 }
 
@@ -86,11 +90,17 @@ impl SourceHealth {
     pub fn is_ok(&self) -> bool {
         self.ok.load(Ordering::Relaxed)
     }
+    /// True once the source failed to open or failed while running, until
+    /// it is open again; false while the first attempt is pending.
+    pub fn is_failed(&self) -> bool {
+        self.known.load(Ordering::Relaxed) && !self.is_ok()
+    }
     fn set(&self, ok: bool) {
         if !ok && self.is_ok() {
             self.failures.fetch_add(1, Ordering::Relaxed);
         }
         self.ok.store(ok, Ordering::Relaxed);
+        self.known.store(true, Ordering::Relaxed);
     }
     pub fn failures(&self) -> u64 {
         self.failures.load(Ordering::Relaxed)
@@ -377,8 +387,10 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
         if sources.skeletons.take(&mut skel, Duration::ZERO) == Take::Fresh {
             last_skel = Instant::now();
         }
-        let sensors_ok = sources.colour_health.is_ok()
-            && sources.skeleton_health.is_ok()
+        // A source still opening is not a fault (no fault screen and red
+        // LED at every start); one that takes longer than COLOUR_STALE is.
+        let sensors_ok = !sources.colour_health.is_failed()
+            && !sources.skeleton_health.is_failed()
             && last_colour.elapsed() < COLOUR_STALE;
         let now = now_ms(t0);
         while let Some(act) = actions.try_pop() {
@@ -604,4 +616,24 @@ fn reload(
         }
     }
     let _ = n.ready();
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_source_is_pending_until_its_first_open_attempt() {
+        let h = SourceHealth::default();
+        assert!(!h.is_ok());
+        assert!(!h.is_failed(), "starting up is not a fault");
+        h.set(false);
+        assert!(h.is_failed());
+        assert_eq!(h.failures(), 0, "never worked: not a lost source");
+        h.set(true);
+        assert!(h.is_ok() && !h.is_failed());
+        h.set(false);
+        assert!(h.is_failed());
+        assert_eq!(h.failures(), 1);
+    }
 }
