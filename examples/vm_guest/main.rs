@@ -42,9 +42,9 @@ use report::Verdict;
 pub struct Env {
     /// Scratch folder (tmpfs).
     pub work: PathBuf,
-    /// The static `fitmirror` binary.
+    /// The `fitmirror` binary.
     pub fitmirror: PathBuf,
-    /// The static fake Kinect motor.
+    /// The fake Kinect motor.
     pub fake_kinect: PathBuf,
     /// Garment databases prepared on the host.
     pub garments: PathBuf,

@@ -97,6 +97,22 @@ pub fn parse_exposure(text: &str) -> Option<f64> {
     after.split_whitespace().next()?.parse().ok()
 }
 
+/// Seconds since boot (`/proc/uptime`, 10 ms steps), the clock of
+/// `journalctl -o short-monotonic` in a guest that never suspends.
+fn uptime_s() -> Result<f64, CheckError> {
+    let t = util::read_attr("/proc/uptime")?;
+    t.split_whitespace()
+        .next()
+        .and_then(|v| v.parse().ok())
+        .ok_or_else(|| CheckError::Failed(format!("/proc/uptime: {t:?}")))
+}
+
+/// "[   81.234567] host fitmirror.service: ..." -> 81.234567
+fn parse_monotonic(line: &str) -> Option<f64> {
+    let inner = line.trim_start().strip_prefix('[')?;
+    inner.split_once(']')?.0.trim().parse().ok()
+}
+
 fn uid_of(pid: u32) -> Result<u32, CheckError> {
     let p = format!("/proc/{pid}/status");
     let s = std::fs::read_to_string(&p).map_err(CheckError::io("read", &p))?;
@@ -313,34 +329,51 @@ pub fn scenario(offline_exposure: Option<f64>) -> Verdict {
         let limit = watchdog + restart + WATCHDOG_SLACK;
         let pid = main_pid()?;
         let restarts: u32 = show("NRestarts")?.parse().unwrap_or(0);
+        let stopped_at = uptime_s()?;
         sys::kill(pid, libc::SIGSTOP).map_err(CheckError::io("kill -STOP", "fitmirror"))?;
-        let t = Instant::now();
-        // systemd counts the restart when it starts the unit again, once
-        // RestartSec has passed after the watchdog killed the frozen
-        // process (ExecStartPre then runs before the new main process).
-        let restarted = util::wait_for(limit + Duration::from_secs(30), Duration::from_millis(100), || {
+        // No polling while systemd's timers run: under TCG every systemctl
+        // call takes the one CPU from systemd itself. The times are
+        // systemd's own, from the journal.
+        std::thread::sleep((watchdog + restart).saturating_sub(Duration::from_secs(2)));
+        let restarted = util::wait_for(limit + Duration::from_secs(30), Duration::from_millis(500), || {
             let n: u32 = show("NRestarts").ok()?.parse().ok()?;
             (n > restarts).then_some(())
         });
-        let took = t.elapsed();
         if restarted.is_none() {
-            return fail(format!("NRestarts still {restarts} {} s after SIGSTOP", took.as_secs()));
+            return fail(format!("NRestarts still {restarts} after SIGSTOP"));
         }
-        let new_pid = util::wait_for(ACTIVE_TIMEOUT, Duration::from_millis(100), || {
+        let new_pid = util::wait_for(ACTIVE_TIMEOUT, Duration::from_millis(250), || {
             let p = main_pid().ok()?;
             (p != 0 && p != pid).then_some(p)
         });
         let Some(new_pid) = new_pid else {
-            return fail(format!("no new MainPID {} s after SIGSTOP", t.elapsed().as_secs()));
+            return fail(format!("no new MainPID after NRestarts went up (old {pid})"));
         };
-        let journal = cmd("journalctl", &["-u", UNIT, "-n", "80", "--no-pager", "-o", "cat"])?.1;
-        if !journal.contains("Watchdog timeout") {
-            return fail(format!("the journal does not name the watchdog: {journal}"));
-        }
-        if took > limit {
+        let journal = cmd(
+            "journalctl",
+            &["-u", UNIT, "-n", "200", "--no-pager", "-o", "short-monotonic"],
+        )?
+        .1;
+        let after_stop = |needle: &str| {
+            journal
+                .lines()
+                .filter(|l| l.contains(needle))
+                .filter_map(parse_monotonic)
+                .find(|&t| t >= stopped_at)
+        };
+        let (Some(fired), Some(scheduled)) = (
+            after_stop("Watchdog timeout"),
+            after_stop("Scheduled restart job"),
+        ) else {
             return fail(format!(
-                "restarted after {} ms, limit WatchdogSec {watchdog:?} + RestartSec {restart:?} + {WATCHDOG_SLACK:?}",
-                took.as_millis()
+                "no `Watchdog timeout` and `Scheduled restart job` after {stopped_at:.2} s in the journal: {journal}"
+            ));
+        };
+        let fired_after = fired - stopped_at;
+        let restart_after = scheduled - stopped_at;
+        if restart_after > limit.as_secs_f64() {
+            return fail(format!(
+                "watchdog fired {fired_after:.2} s and restart scheduled {restart_after:.2} s after SIGSTOP, limit WatchdogSec {watchdog:?} + RestartSec {restart:?} + {WATCHDOG_SLACK:?}"
             ));
         }
         let active = util::wait_for(ACTIVE_TIMEOUT, Duration::from_millis(250), || {
@@ -350,8 +383,7 @@ pub fn scenario(offline_exposure: Option<f64>) -> Verdict {
             return fail(format!("new MainPID {new_pid} never became active"));
         }
         pass(format!(
-            "frozen {pid}: watchdog timeout, restart {} ms after SIGSTOP, new main process {new_pid} active (WatchdogSec {watchdog:?} + RestartSec {restart:?})",
-            took.as_millis()
+            "frozen {pid}: watchdog fired {fired_after:.2} s, restart {restart_after:.2} s after SIGSTOP (WatchdogSec {watchdog:?} + RestartSec {restart:?}); new main process {new_pid} active"
         ))
     });
     match offline_exposure {
@@ -386,6 +418,13 @@ mod tests {
         assert_eq!(parse_usec_text("500ms"), Some(Duration::from_millis(500)));
         assert_eq!(parse_usec_text("infinity"), None);
         assert_eq!(parse_usec_text(""), None);
+    }
+
+    #[test]
+    fn monotonic_journal_lines_parse() {
+        let l = "[   81.234567] fitmirror-vm systemd[1]: fitmirror.service: Watchdog timeout (limit 10s)!";
+        assert_eq!(parse_monotonic(l), Some(81.234567));
+        assert_eq!(parse_monotonic("-- No entries --"), None);
     }
 
     #[test]
