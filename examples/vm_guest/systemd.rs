@@ -30,6 +30,8 @@ const ACTIVE_TIMEOUT: Duration = Duration::from_secs(90);
 /// Slack on top of WatchdogSec + RestartSec for the emulated CPU to notice
 /// the timeout and fork the new process.
 const WATCHDOG_SLACK: Duration = Duration::from_secs(1);
+/// How long the daemon may take to log a reload after `systemctl reload`.
+const RELOAD_TIMEOUT: Duration = Duration::from_secs(20);
 /// The exposure levels must agree to this (systemd prints one decimal).
 const EXPOSURE_EPSILON: f64 = 0.05;
 
@@ -93,6 +95,22 @@ pub fn parse_exposure(text: &str) -> Option<f64> {
         .find(|l| l.contains("Overall exposure level"))?;
     let after = line.rsplit_once(':')?.1;
     after.split_whitespace().next()?.parse().ok()
+}
+
+/// Seconds since boot (`/proc/uptime`, 10 ms steps), the clock of
+/// `journalctl -o short-monotonic` in a guest that never suspends.
+fn uptime_s() -> Result<f64, CheckError> {
+    let t = util::read_attr("/proc/uptime")?;
+    t.split_whitespace()
+        .next()
+        .and_then(|v| v.parse().ok())
+        .ok_or_else(|| CheckError::Failed(format!("/proc/uptime: {t:?}")))
+}
+
+/// "[   81.234567] host fitmirror.service: ..." -> 81.234567
+fn parse_monotonic(line: &str) -> Option<f64> {
+    let inner = line.trim_start().strip_prefix('[')?;
+    inner.split_once(']')?.0.trim().parse().ok()
 }
 
 fn uid_of(pid: u32) -> Result<u32, CheckError> {
@@ -198,19 +216,35 @@ pub fn scenario(offline_exposure: Option<f64>) -> Verdict {
     sc.check("only-needed-devices", || {
         let policy = show("DevicePolicy")?;
         let allow = show("DeviceAllow")?;
+        let protect_clock = show("ProtectClock")?;
         if !matches!(policy.as_str(), "closed" | "strict") {
             return fail(format!("DevicePolicy={policy}, want closed or strict"));
         }
-        // DeviceAllow prints as "char-fb rw char-video4linux rw ...".
-        let entries: Vec<&str> = allow.split_whitespace().step_by(2).collect();
-        let extra: Vec<&&str> = entries
+        // DeviceAllow prints as "char-fb rw" entries, one per line.
+        let entries: Vec<(&str, &str)> = allow
+            .lines()
+            .filter_map(|l| l.trim().split_once(' '))
+            .collect();
+        let extra: Vec<&(&str, &str)> = entries
             .iter()
-            .filter(|e| !ALLOWED_DEVICE_GROUPS.contains(e))
+            .filter(|(group, access)| {
+                // ProtectClock=yes adds a read-only char-rtc of its own
+                // (systemd.exec(5)): the clock can be read, not set.
+                let clock = *group == "char-rtc" && *access == "r" && protect_clock == "yes";
+                !ALLOWED_DEVICE_GROUPS.contains(group) && !clock
+            })
             .collect();
         if entries.is_empty() || !extra.is_empty() {
             return fail(format!("DeviceAllow={allow:?}: unexpected {extra:?}"));
         }
-        pass(format!("DevicePolicy={policy} DeviceAllow={allow}"))
+        pass(format!(
+            "DevicePolicy={policy} DeviceAllow={}",
+            entries
+                .iter()
+                .map(|(g, a)| format!("{g} {a}"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        ))
     });
     sc.check("reload-broken-config", || {
         let pid = main_pid()?;
@@ -228,7 +262,8 @@ pub fn scenario(offline_exposure: Option<f64>) -> Verdict {
         )?
         .1;
         std::fs::write(CONFIG, &good).map_err(CheckError::io("write", CONFIG))?;
-        let (restored, _) = cmd("systemctl", &["reload", UNIT])?;
+        let since_good = cmd("date", &["+%Y-%m-%d %H:%M:%S"])?.1;
+        let (restored, restored_text) = cmd("systemctl", &["reload", UNIT])?;
         if state != "active" || pid_after != pid {
             return fail(format!(
                 "after the broken reload: {state}, MainPID {pid} -> {pid_after} ({reload})"
@@ -237,10 +272,53 @@ pub fn scenario(offline_exposure: Option<f64>) -> Verdict {
         let Some(line) = journal.lines().find(|l| l.contains("fitmirror.toml:")) else {
             return fail(format!("no FILE:LINE:COL error in the journal: {journal}"));
         };
-        if !restored {
-            return fail("reload with the good config failed");
+        // The good file is taken: the daemon logs the reload (after SIGHUP).
+        let reloaded = util::wait_for(RELOAD_TIMEOUT, Duration::from_millis(250), || {
+            let j = cmd(
+                "journalctl",
+                &[
+                    "-u",
+                    UNIT,
+                    "--since",
+                    &since_good,
+                    "--no-pager",
+                    "-o",
+                    "cat",
+                ],
+            )
+            .ok()?
+            .1;
+            j.lines()
+                .find(|l| l.contains("configuration reloaded"))
+                .map(str::to_owned)
+        });
+        if !restored || reloaded.is_none() {
+            return fail(format!(
+                "reload with the good config: systemctl {} ({restored_text}); journal: {}",
+                if restored { "ok" } else { "failed" },
+                cmd(
+                    "journalctl",
+                    &[
+                        "-u",
+                        UNIT,
+                        "--since",
+                        &since_good,
+                        "--no-pager",
+                        "-o",
+                        "cat"
+                    ]
+                )?
+                .1
+            ));
         }
-        pass(format!("kept running as {pid}; journal: {line}"))
+        let after = main_pid()?;
+        if after != pid || is_active(UNIT)? != "active" {
+            return fail(format!("after the good reload: MainPID {pid} -> {after}"));
+        }
+        pass(format!(
+            "kept running as {pid}; journal: {line}; good file reloaded: {}",
+            reloaded.unwrap_or_default()
+        ))
     });
     sc.check("watchdog-restart", || {
         let watchdog = parse_usec_text(&show("WatchdogUSec")?).unwrap_or(Duration::ZERO);
@@ -250,20 +328,52 @@ pub fn scenario(offline_exposure: Option<f64>) -> Verdict {
         }
         let limit = watchdog + restart + WATCHDOG_SLACK;
         let pid = main_pid()?;
+        let restarts: u32 = show("NRestarts")?.parse().unwrap_or(0);
+        let stopped_at = uptime_s()?;
         sys::kill(pid, libc::SIGSTOP).map_err(CheckError::io("kill -STOP", "fitmirror"))?;
-        let t = Instant::now();
-        let new_pid = util::wait_for(limit + Duration::from_secs(30), Duration::from_millis(100), || {
+        // No polling while systemd's timers run: under TCG every systemctl
+        // call takes the one CPU from systemd itself. The times are
+        // systemd's own, from the journal.
+        std::thread::sleep((watchdog + restart).saturating_sub(Duration::from_secs(2)));
+        let restarted = util::wait_for(limit + Duration::from_secs(30), Duration::from_millis(500), || {
+            let n: u32 = show("NRestarts").ok()?.parse().ok()?;
+            (n > restarts).then_some(())
+        });
+        if restarted.is_none() {
+            return fail(format!("NRestarts still {restarts} after SIGSTOP"));
+        }
+        let new_pid = util::wait_for(ACTIVE_TIMEOUT, Duration::from_millis(250), || {
             let p = main_pid().ok()?;
             (p != 0 && p != pid).then_some(p)
         });
-        let took = t.elapsed();
         let Some(new_pid) = new_pid else {
-            return fail(format!("no new MainPID {}s after SIGSTOP", took.as_secs()));
+            return fail(format!("no new MainPID after NRestarts went up (old {pid})"));
         };
-        if took > limit {
+        let journal = cmd(
+            "journalctl",
+            &["-u", UNIT, "-n", "200", "--no-pager", "-o", "short-monotonic"],
+        )?
+        .1;
+        let after_stop = |needle: &str| {
+            journal
+                .lines()
+                .filter(|l| l.contains(needle))
+                .filter_map(parse_monotonic)
+                .find(|&t| t >= stopped_at)
+        };
+        let (Some(fired), Some(scheduled)) = (
+            after_stop("Watchdog timeout"),
+            after_stop("Scheduled restart job"),
+        ) else {
             return fail(format!(
-                "restarted after {} ms, limit WatchdogSec {watchdog:?} + RestartSec {restart:?} + {WATCHDOG_SLACK:?}",
-                took.as_millis()
+                "no `Watchdog timeout` and `Scheduled restart job` after {stopped_at:.2} s in the journal: {journal}"
+            ));
+        };
+        let fired_after = fired - stopped_at;
+        let restart_after = scheduled - stopped_at;
+        if restart_after > limit.as_secs_f64() {
+            return fail(format!(
+                "watchdog fired {fired_after:.2} s and restart scheduled {restart_after:.2} s after SIGSTOP, limit WatchdogSec {watchdog:?} + RestartSec {restart:?} + {WATCHDOG_SLACK:?}"
             ));
         }
         let active = util::wait_for(ACTIVE_TIMEOUT, Duration::from_millis(250), || {
@@ -273,8 +383,7 @@ pub fn scenario(offline_exposure: Option<f64>) -> Verdict {
             return fail(format!("new MainPID {new_pid} never became active"));
         }
         pass(format!(
-            "frozen {pid} replaced by {new_pid} after {} ms (WatchdogSec {watchdog:?} + RestartSec {restart:?})",
-            took.as_millis()
+            "frozen {pid}: watchdog fired {fired_after:.2} s, restart {restart_after:.2} s after SIGSTOP (WatchdogSec {watchdog:?} + RestartSec {restart:?}); new main process {new_pid} active"
         ))
     });
     match offline_exposure {
@@ -309,6 +418,13 @@ mod tests {
         assert_eq!(parse_usec_text("500ms"), Some(Duration::from_millis(500)));
         assert_eq!(parse_usec_text("infinity"), None);
         assert_eq!(parse_usec_text(""), None);
+    }
+
+    #[test]
+    fn monotonic_journal_lines_parse() {
+        let l = "[   81.234567] fitmirror-vm systemd[1]: fitmirror.service: Watchdog timeout (limit 10s)!";
+        assert_eq!(parse_monotonic(l), Some(81.234567));
+        assert_eq!(parse_monotonic("-- No entries --"), None);
     }
 
     #[test]
