@@ -93,8 +93,13 @@ fn rendering(c: &mut Criterion<CpuTime>) {
     let mut r = GarmentRenderer::new(640, 480, &params);
     let mut layer = GarmentLayer::new(640, 480);
     let info = r.render(&frame, &shopper, &TRACKED, &mut layer);
-    let bbox = info.bbox;
-    eprintln!("garment box {bbox:?}, levels {:?}", SimdLevel::available());
+    // The box the renderer resamples; the layer's own (ink) box is inside.
+    let bbox = info.sampled;
+    eprintln!(
+        "resampled box {bbox:?}, layer box {:?}, levels {:?}",
+        info.bbox,
+        SimdLevel::available()
+    );
 
     let mut grp = c.benchmark_group("rendering");
     grp.measurement_time(Duration::from_secs(2))
@@ -110,13 +115,40 @@ fn rendering(c: &mut Criterion<CpuTime>) {
     });
     grid.build(bbox, &cp, &mls, &pl, g.origin);
 
+    // `resample` is what the renderer runs (occupancy map, skipping of
+    // empty cells, run kernels); `resample_dense` samples every pixel of the
+    // box through the checked row kernel (the reference it must equal).
     for &level in SimdLevel::available() {
-        let mut rs = Resampler::new(640, 82, level);
+        let mut rs = Resampler::for_output(640, 480, mls.grid_px, level);
         let src = g.image.view();
         grp.bench_function(format!("resample/{}", level.name()), |b| {
             b.iter(|| {
                 let mut v = layer.image.view_mut();
-                rs.resample(black_box(&src), &grid, bbox, &mut v);
+                black_box(rs.resample(black_box(&src), &grid, bbox, &mut v));
+            })
+        });
+    }
+    for &level in SimdLevel::available() {
+        let mut rs = Resampler::for_output(640, 480, mls.grid_px, level);
+        let src = g.image.view();
+        grp.bench_function(format!("resample_dense/{}", level.name()), |b| {
+            b.iter(|| {
+                let mut v = layer.image.view_mut();
+                rs.resample_dense(black_box(&src), &grid, bbox, &mut v);
+            })
+        });
+    }
+    // Fully opaque crop: no cell can be skipped, every run inside the crop
+    // takes the run kernel (the worst case of the renderer's path).
+    let opaque = RgbaImage::filled(300, 400, [120, 80, 60, 255]);
+    for &level in SimdLevel::available() {
+        let mut rs = Resampler::for_output(640, 480, mls.grid_px, level);
+        let src = opaque.view();
+        let mut out = RgbaImage::new(640, 480);
+        grp.bench_function(format!("resample_opaque/{}", level.name()), |b| {
+            b.iter(|| {
+                let mut v = out.view_mut();
+                black_box(rs.resample(black_box(&src), &grid, bbox, &mut v));
             })
         });
     }
@@ -130,7 +162,7 @@ fn rendering(c: &mut Criterion<CpuTime>) {
         grp.bench_function(format!("composite/{}", level.name()), |b| {
             b.iter(|| {
                 out.data.copy_from_slice(&cam.data);
-                blend::over(level, &mut out.view_mut(), &layer.image.view(), bbox)
+                blend::over(level, &mut out.view_mut(), &layer.image.view(), layer.bbox)
             })
         });
     }

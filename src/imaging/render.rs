@@ -101,6 +101,33 @@ fn clear_box(img: &mut RgbaImage, b: [u32; 4]) {
     }
 }
 
+/// Clears the part of box `old` outside box `keep`.
+fn clear_outside(img: &mut RgbaImage, old: [u32; 4], keep: [u32; 4]) {
+    let x1 = old[2].min(img.width);
+    let y1 = old[3].min(img.height);
+    if old[0] >= x1 || old[1] >= y1 {
+        return;
+    }
+    if keep[0] >= keep[2] || keep[1] >= keep[3] {
+        clear_box(img, old);
+        return;
+    }
+    let stride = img.stride();
+    for y in old[1]..y1 {
+        let s = y as usize * stride;
+        let row = &mut img.data[s + old[0] as usize * 4..s + x1 as usize * 4];
+        if y < keep[1] || y >= keep[3] {
+            row.fill(0);
+            continue;
+        }
+        // Columns of `old` left of and right of `keep`.
+        let a = keep[0].clamp(old[0], x1) - old[0];
+        let b = keep[2].clamp(old[0], x1) - old[0];
+        row[..a as usize * 4].fill(0);
+        row[b as usize * 4..].fill(0);
+    }
+}
+
 /// What one `render` did.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct RenderInfo {
@@ -110,8 +137,12 @@ pub struct RenderInfo {
     /// Placement: output = scale * capture + translate.
     pub translate: [f32; 2],
     pub scale: f32,
-    /// The layer's box `[x0, y0, x1, y1)`.
+    /// The layer's box `[x0, y0, x1, y1)`: outside it the layer is
+    /// transparent (the cells that can reach a non-zero garment byte).
     pub bbox: [u32; 4],
+    /// The box the resampler filled (`bbox` lies inside it; empty when
+    /// nothing was drawn).
+    pub sampled: [u32; 4],
     /// Control points the MLS used.
     pub control_points: u32,
     /// Grid evaluations needed (more than 1 when the garment reached the
@@ -136,13 +167,17 @@ impl GarmentRenderer {
     /// A renderer for `out_w x out_h` layers. Allocates all scratch.
     pub fn new(out_w: u32, out_h: u32, params: &RenderParams) -> GarmentRenderer {
         let grid = GridMap::new(out_w, out_h, params.mls.grid_px);
-        let cols = out_w.div_ceil(params.mls.grid_px.max(1)) + 2;
         GarmentRenderer {
             width: out_w,
             height: out_h,
             params: *params,
             grid,
-            resampler: Resampler::new(out_w, cols, SimdLevel::capped(params.max_simd)),
+            resampler: Resampler::for_output(
+                out_w,
+                out_h,
+                params.mls.grid_px,
+                SimdLevel::capped(params.max_simd),
+            ),
         }
     }
 
@@ -158,8 +193,8 @@ impl GarmentRenderer {
 
     /// Forces a SIMD level (tests and benches); lowered to what the CPU has.
     pub fn set_level(&mut self, level: SimdLevel) {
-        let cols = self.width.div_ceil(self.params.mls.grid_px.max(1)) + 2;
-        self.resampler = Resampler::new(self.width, cols, level);
+        self.resampler =
+            Resampler::for_output(self.width, self.height, self.params.mls.grid_px, level);
     }
 
     /// The grid of the last render (output pixel -> crop pixel).
@@ -180,16 +215,19 @@ impl GarmentRenderer {
             layer.image.resize(self.width, self.height);
             layer.image.data.fill(0);
             layer.bbox = [0; 4];
-        } else {
-            layer.clear();
         }
+        // The previous drawing is cleared where the new one does not
+        // overwrite it (the resampler writes its whole box).
+        let old = layer.bbox;
         let src = &frame.pixels;
         if src.width == 0 || src.height == 0 {
+            layer.clear();
             return RenderInfo::default();
         }
         let model_states = &frame.skeleton.states;
         let Some(pl) = Placement::fit(&frame.joints_2d, model_states, shopper_2d, shopper_states)
         else {
+            layer.clear();
             return RenderInfo::default();
         };
         let mls = &self.params.mls;
@@ -203,6 +241,7 @@ impl GarmentRenderer {
         );
         let mut est = self.forward_box(&cp, &pl, frame);
         let mut bbox = [0; 4];
+        let mut sampled = [0; 4];
         let mut builds = 0;
         for _ in 0..3 {
             builds += 1;
@@ -246,9 +285,14 @@ impl GarmentRenderer {
         }
         if bbox[0] < bbox[2] && bbox[1] < bbox[3] {
             let mut dst = layer.image.view_mut();
-            self.resampler.resample(src, &self.grid, bbox, &mut dst);
-            layer.bbox = bbox;
+            let ink = self.resampler.resample(src, &self.grid, bbox, &mut dst);
+            clear_outside(&mut layer.image, old, bbox);
+            sampled = bbox;
+            // Inside `bbox` but outside `ink` every pixel is transparent.
+            bbox = ink;
+            layer.bbox = ink;
         } else {
+            layer.clear();
             bbox = [0; 4];
         }
         RenderInfo {
@@ -256,6 +300,7 @@ impl GarmentRenderer {
             translate: pl.translate,
             scale: pl.scale,
             bbox,
+            sampled,
             control_points: cp.n as u32,
             grid_builds: builds,
         }

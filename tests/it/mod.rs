@@ -9,6 +9,7 @@ mod imaging_transition;
 mod kiosk;
 mod kiosk_devices;
 mod kiosk_gestures;
+mod rendering;
 mod sensors;
 mod studio;
 mod tracks;

@@ -2,15 +2,124 @@
 //! through a [`GridMap`] into an output-size layer, within a bounding box.
 //!
 //! The grid is interpolated inside the sampling loop, one output row at a
-//! time: the node values of the row are blended vertically in `f32`, turned
-//! into 16.16 fixed point, and stepped across each cell in integers. The
+//! time: the node values are turned into 16.16 fixed point, stepped down
+//! each cell row and then across each cell in integers (the step of a cell
+//! side of `c` pixels is `(end - start) / c`, truncated; the map is off the
+//! exact bilinear one by at most `c / 65536` px). The
 //! per-pixel sampling is pure integer arithmetic (7-bit bilinear weights,
 //! exact rounding), so every SIMD level produces bit-identical output to
 //! `scalar.rs`. Pixels outside the source read as transparent, so the
 //! garment's border is anti-aliased rather than clamped or smeared.
 //!
-//! Invariant: [`Resampler`] allocates its row scratch in `new` (for the
-//! largest output width) and nothing afterwards.
+//! Work is skipped where it cannot change the result, so the output is the
+//! same as sampling every pixel ([`Resampler::resample_dense`], kept as the
+//! oracle):
+//! - an occupancy map of the crop (which 8x8 source blocks hold a non-zero
+//!   byte, as a summed-area table) is built once per call; an output cell
+//!   whose four grid corners, widened by one pixel plus the bilinear tap,
+//!   only reach empty blocks is written as zeros without sampling;
+//! - every run of pixels (one row of one cell, where the coordinates are
+//!   exactly linear) is checked at its two ends: a run whose taps all lie
+//!   inside the crop goes to a branch-free kernel that steps the
+//!   coordinates in registers, a run wholly outside is zeros, and only runs
+//!   crossing the crop's edge take the per-pixel checked kernel.
+//!
+//! The run ends are checked in integers on the coordinates actually used,
+//! so memory safety never depends on the float reasoning behind the
+//! occupancy skip (that one only decides what is provably zero).
+//!
+//! Invariant: [`Resampler`] allocates its scratch (row coordinates, cell
+//! classes, occupancy table) in `new` and nothing afterwards.
+
+/// The per-row driver of [`Resampler::resample`], expanded once per
+/// instruction set so that its run kernel `$inside` (an `unsafe fn(&RgbaView,
+/// [i32; 2], [i32; 2], &mut [u8])` whose taps must lie inside the view)
+/// inlines into it. Walks the row cell by cell: provably empty cells are
+/// zeros, runs wholly inside the crop go to `$inside`, runs wholly outside
+/// are zeros, the rest to the checked `sample_row` at `$level`.
+macro_rules! drive_row {
+    ($plan:expr, $src:expr, $out:expr, $scratch:expr, $level:expr, $inside:path) => {{
+        let plan: &$crate::imaging::warp::RowPlan<'_> = $plan;
+        let src: &$crate::imaging::RgbaView<'_> = $src;
+        let out: &mut [u8] = $out;
+        let scratch: &mut [i32] = $scratch;
+        let c = plan.cell;
+        let last = (plan.nodes.len() as i32 - 2).max(0);
+        let locate = |gx: i32| {
+            let i = (gx.max(0) / c).min(last);
+            (i, gx - i * c)
+        };
+        let (sw, sh) = (src.width as i64, src.height as i64);
+        let w = out.len() / 4;
+        let (mut i, mut t0) = locate(plan.gx0);
+        let mut k = 0usize;
+        while k < w {
+            let run = ((c - t0).max(1) as usize).min(w - k);
+            let l = plan.nodes[i as usize];
+            let st = plan.steps[i as usize];
+            let o = &mut out[k * 4..(k + run) * 4];
+            let in_cell = t0 >= 0 && t0 + run as i32 <= c;
+            let zero = match plan.cells {
+                Some(cl) => in_cell && cl[i as usize] == $crate::imaging::warp::CELL_ZERO,
+                None => false,
+            };
+            if zero {
+                o.fill(0);
+            } else {
+                // Wrapping: far outside the grid (extrapolated) the values
+                // may leave the i32 range; the i64 ends below catch it.
+                let cx = l[0].wrapping_add(st[0].wrapping_mul(t0));
+                let cy = l[1].wrapping_add(st[1].wrapping_mul(t0));
+                let n1 = run as i64 - 1;
+                let ex = cx as i64 + st[0] as i64 * n1;
+                let ey = cy as i64 + st[1] as i64 * n1;
+                let fits = i32::try_from(ex).is_ok() && i32::try_from(ey).is_ok();
+                let (xa, xb) = if ex < cx as i64 {
+                    (ex >> 16, (cx >> 16) as i64)
+                } else {
+                    ((cx >> 16) as i64, ex >> 16)
+                };
+                let (ya, yb) = if ey < cy as i64 {
+                    (ey >> 16, (cy >> 16) as i64)
+                } else {
+                    ((cy >> 16) as i64, ey >> 16)
+                };
+                if fits && xa >= 0 && ya >= 0 && xb < sw - 1 && yb < sh - 1 {
+                    // SAFETY: both ends of the (linear) run, hence all its
+                    // pixels, have their 2x2 taps inside the view, which
+                    // `check_source` verified is as large as its size; the
+                    // CPU feature of `$inside` is that of the caller.
+                    #[allow(unused_unsafe)]
+                    unsafe {
+                        $inside(src, [cx, cy], st, o)
+                    }
+                } else if fits && (xb < -1 || yb < -1 || xa >= sw || ya >= sh) {
+                    o.fill(0);
+                } else {
+                    let coords = &mut scratch[..run * 2];
+                    let (mut x, mut y) = (cx, cy);
+                    for p in coords.chunks_exact_mut(2) {
+                        p[0] = x;
+                        p[1] = y;
+                        x = x.wrapping_add(st[0]);
+                        y = y.wrapping_add(st[1]);
+                    }
+                    $crate::imaging::warp::sample_row($level, src, coords, o);
+                }
+            }
+            k += run;
+            if k >= w {
+                break;
+            }
+            if t0 >= 0 && t0 + run as i32 == c && i < last {
+                i += 1;
+                t0 = 0;
+            } else {
+                (i, t0) = locate(plan.gx0 + k as i32);
+            }
+        }
+    }};
+}
 
 #[cfg(target_arch = "x86_64")]
 pub mod avx2;
@@ -29,6 +138,141 @@ pub const WEIGHT_BITS: u32 = 7;
 /// Source coordinates are clamped to +-this many pixels before conversion to
 /// fixed point, so that no garment crop ever overflows the 16.16 range.
 pub const COORD_LIMIT_PX: f32 = 8192.0;
+/// log2 of the smallest occupancy block side (8 source pixels).
+const OCC_MIN_SHIFT: u32 = 3;
+/// Occupancy blocks per axis the table holds; larger crops use larger
+/// blocks (still exact: a block is empty only if all its bytes are zero).
+const OCC_MAX_BLOCKS: u32 = 128;
+
+/// Which 8x8 (or larger) blocks of a crop hold any non-zero byte, as a
+/// summed-area table so that any block rectangle is tested in four reads.
+#[derive(Clone, Debug)]
+struct Occupancy {
+    shift: u32,
+    /// Blocks per row and per column.
+    bw: u32,
+    bh: u32,
+    /// `(bw + 1) x (bh + 1)` prefix counts of non-empty blocks.
+    sat: Vec<u32>,
+}
+
+impl Occupancy {
+    fn new() -> Occupancy {
+        let n = OCC_MAX_BLOCKS as usize + 1;
+        Occupancy {
+            shift: OCC_MIN_SHIFT,
+            bw: 0,
+            bh: 0,
+            sat: vec![0; n * n],
+        }
+    }
+
+    fn build(&mut self, src: &RgbaView<'_>) {
+        let mut shift = OCC_MIN_SHIFT;
+        while src.width.div_ceil(1 << shift) > OCC_MAX_BLOCKS
+            || src.height.div_ceil(1 << shift) > OCC_MAX_BLOCKS
+        {
+            shift += 1;
+        }
+        self.shift = shift;
+        self.bw = src.width.div_ceil(1 << shift);
+        self.bh = src.height.div_ceil(1 << shift);
+        let sw = self.bw as usize + 1;
+        let sat = &mut self.sat[..sw * (self.bh as usize + 1)];
+        sat.fill(0);
+        let block_bytes = 4usize << shift;
+        let row_bytes = src.width as usize * 4;
+        // Flags first (1 at `[by + 1][bx + 1]` for a non-empty block): a block
+        // known non-empty is not read again in its later rows.
+        let mut unknown = 0;
+        for y in 0..src.height as usize {
+            if y & ((1 << shift) - 1) == 0 {
+                unknown = self.bw;
+            }
+            if unknown == 0 {
+                // Every block of this block row is already non-empty.
+                continue;
+            }
+            let row = &src.data[y * src.stride..y * src.stride + row_bytes];
+            let flags = &mut sat[((y >> shift) + 1) * sw + 1..((y >> shift) + 2) * sw];
+            for (f, chunk) in flags.iter_mut().zip(row.chunks(block_bytes)) {
+                if *f == 0 && !is_all_zero(chunk) {
+                    *f = 1;
+                    unknown -= 1;
+                }
+            }
+        }
+        for by in 1..=self.bh as usize {
+            let mut run = 0;
+            for bx in 1..sw {
+                run += sat[by * sw + bx];
+                sat[by * sw + bx] = run + sat[(by - 1) * sw + bx];
+            }
+        }
+    }
+
+    /// True when no byte of the source pixels `[x0, x1] x [y0, y1]`
+    /// (inclusive, clipped to the crop) is non-zero.
+    fn is_empty(&self, x0: i32, y0: i32, x1: i32, y1: i32) -> bool {
+        let bx0 = (x0.max(0) >> self.shift) as usize;
+        let by0 = (y0.max(0) >> self.shift) as usize;
+        let bx1 = ((x1 >> self.shift) + 1).min(self.bw as i32);
+        let by1 = ((y1 >> self.shift) + 1).min(self.bh as i32);
+        if x1 < 0 || y1 < 0 || bx1 as usize <= bx0 || by1 as usize <= by0 {
+            return true;
+        }
+        let (bx1, by1) = (bx1 as usize, by1 as usize);
+        let sw = self.bw as usize + 1;
+        let s = &self.sat;
+        s[by1 * sw + bx1] + s[by0 * sw + bx0] == s[by0 * sw + bx1] + s[by1 * sw + bx0]
+    }
+}
+
+fn is_all_zero(b: &[u8]) -> bool {
+    let mut words = b.chunks_exact(8);
+    let mut acc = 0u64;
+    for w in &mut words {
+        acc |= u64::from_ne_bytes(w.try_into().unwrap_or([0; 8]));
+    }
+    acc == 0 && words.remainder().iter().all(|&v| v == 0)
+}
+
+/// Cell classes of the current grid.
+const CELL_UNKNOWN: u8 = 0;
+pub(crate) const CELL_ZERO: u8 = 1;
+
+/// One output row as the row drivers see it: the row's node values and
+/// per-cell steps (16.16), the cell classes when they apply to this row,
+/// the grid column of the first pixel and the cell size.
+pub(crate) struct RowPlan<'a> {
+    pub nodes: &'a [[i32; 2]],
+    pub steps: &'a [[i32; 2]],
+    pub cells: Option<&'a [u8]>,
+    pub gx0: i32,
+    pub cell: i32,
+}
+
+fn resample_row(
+    level: SimdLevel,
+    plan: &RowPlan<'_>,
+    src: &RgbaView<'_>,
+    out: &mut [u8],
+    scratch: &mut [i32],
+) {
+    match level {
+        #[cfg(target_arch = "x86_64")]
+        SimdLevel::Avx2 if is_x86_feature_detected!("avx2") => {
+            // SAFETY: AVX2 is present; `src` was checked by `check_source`.
+            unsafe { avx2::resample_row(plan, src, out, scratch) }
+        }
+        #[cfg(target_arch = "x86_64")]
+        SimdLevel::Sse41 | SimdLevel::Avx2 if is_x86_feature_detected!("sse4.1") => {
+            // SAFETY: SSE4.1 and SSSE3 are present; `src` was checked.
+            unsafe { sse41::resample_row(plan, src, out, scratch) }
+        }
+        _ => scalar::resample_row(plan, src, out, scratch),
+    }
+}
 
 /// Resamples garment crops through grid maps; holds the SIMD level and the
 /// per-row scratch.
@@ -39,16 +283,48 @@ pub struct Resampler {
     coords: Vec<i32>,
     /// Node values of the current row, 16.16.
     row_nodes: Vec<[i32; 2]>,
+    /// Per-pixel step across each cell of the current row, 16.16.
+    row_steps: Vec<[i32; 2]>,
+    /// The node row `band` (if any) whose values and per-row steps down to
+    /// the next node row are in `band_top` and `band_step`, 16.16.
+    band: Option<u32>,
+    band_top: Vec<[i32; 2]>,
+    band_step: Vec<[i32; 2]>,
+    /// One class per grid cell (`CELL_*`), row-major.
+    cells: Vec<u8>,
+    occupancy: Occupancy,
 }
 
 impl Resampler {
-    /// A resampler for output rows up to `max_w` pixels wide running at
-    /// `level` (use [`SimdLevel::capped`] to pick it).
+    /// A resampler for output rows up to `max_w` pixels wide and grids up
+    /// to `max_grid_cols` node columns, running at `level` (use
+    /// [`SimdLevel::capped`] to pick it). The cell table is sized for square
+    /// grids of that many columns; [`Resampler::for_output`] sizes it for an
+    /// output. A larger grid is still resampled, without skipping.
     pub fn new(max_w: u32, max_grid_cols: u32, level: SimdLevel) -> Resampler {
+        Resampler::with_capacity(max_w, max_grid_cols, max_grid_cols, level)
+    }
+
+    /// A resampler for the grids [`GridMap::new`]`(out_w, out_h, cell)` can
+    /// hold.
+    pub fn for_output(out_w: u32, out_h: u32, cell: u32, level: SimdLevel) -> Resampler {
+        let cell = cell.max(1);
+        let cols = out_w.div_ceil(cell) + 2;
+        let rows = out_h.div_ceil(cell) + 2;
+        Resampler::with_capacity(out_w, cols, rows, level)
+    }
+
+    fn with_capacity(max_w: u32, cols: u32, rows: u32, level: SimdLevel) -> Resampler {
         Resampler {
             level: level.min(SimdLevel::detect()),
             coords: vec![0; max_w as usize * 2],
-            row_nodes: vec![[0; 2]; max_grid_cols as usize + 1],
+            row_nodes: vec![[0; 2]; cols as usize + 1],
+            row_steps: vec![[0; 2]; cols as usize + 1],
+            band: None,
+            band_top: vec![[0; 2]; cols as usize + 1],
+            band_step: vec![[0; 2]; cols as usize + 1],
+            cells: vec![CELL_UNKNOWN; cols as usize * rows as usize],
+            occupancy: Occupancy::new(),
         }
     }
 
@@ -60,8 +336,71 @@ impl Resampler {
     /// Fills `dst` within `bbox = [x0, y0, x1, y1)` (output pixels, clipped to
     /// `dst`) with `src` sampled through `grid`; pixels of `dst` outside the
     /// box are untouched. The grid must cover the box (as
-    /// [`GridMap::build`] with the same box makes it).
+    /// [`GridMap::build`] with the same box makes it; rows above the grid
+    /// come out transparent).
+    ///
+    /// Returns a box inside `bbox` outside which every written pixel is
+    /// transparent (the union of the grid cells that can reach a non-zero
+    /// source byte), for compositing; empty (`[0; 4]`) when nothing is drawn.
     pub fn resample(
+        &mut self,
+        src: &RgbaView<'_>,
+        grid: &GridMap,
+        bbox: [u32; 4],
+        dst: &mut RgbaViewMut<'_>,
+    ) -> [u32; 4] {
+        let x1 = bbox[2].min(dst.width);
+        let y1 = bbox[3].min(dst.height);
+        let (x0, y0) = (bbox[0], bbox[1]);
+        if x0 >= x1 || y0 >= y1 || grid.cols < 2 || grid.rows < 2 {
+            return [0; 4];
+        }
+        let w = (x1 - x0) as usize;
+        let ncells = (grid.cols as usize - 1) * (grid.rows as usize - 1);
+        if w * 2 > self.coords.len() || grid.cols as usize > self.row_nodes.len() {
+            return [0; 4];
+        }
+        if ncells > self.cells.len() {
+            self.resample_dense(src, grid, bbox, dst);
+            return [x0, y0, x1, y1];
+        }
+        check_source(src);
+        self.band = None;
+        self.occupancy.build(src);
+        let ink = self.classify_cells(src, grid, [x0, y0, x1, y1]);
+        let c = grid.cell as i32;
+        let ccols = grid.cols as usize - 1;
+        for y in y0..y1 {
+            let gy = y as i32 - grid.y0;
+            let s = y as usize * dst.stride + x0 as usize * 4;
+            let out = &mut dst.data[s..s + w * 4];
+            if gy < 0 {
+                // Above the grid: nothing maps here.
+                out.fill(0);
+                continue;
+            }
+            let j = ((gy / c) as u32).min(grid.rows - 2);
+            let ty_px = gy - j as i32 * c;
+            self.prepare_row(grid, j, ty_px);
+            let n = grid.cols as usize;
+            // Below the last node row the map is extrapolated: the cell
+            // classes (made from the corners) do not apply.
+            let plan = RowPlan {
+                nodes: &self.row_nodes[..n],
+                steps: &self.row_steps[..n],
+                cells: (ty_px <= c).then(|| &self.cells[j as usize * ccols..][..ccols]),
+                gx0: x0 as i32 - grid.x0,
+                cell: c,
+            };
+            resample_row(self.level, &plan, src, out, &mut self.coords);
+        }
+        ink
+    }
+
+    /// The reference path: every pixel of the box through the checked row
+    /// kernel, no skipping (same arguments and output as [`Self::resample`],
+    /// which must equal it byte for byte).
+    pub fn resample_dense(
         &mut self,
         src: &RgbaView<'_>,
         grid: &GridMap,
@@ -78,22 +417,18 @@ impl Resampler {
         if w * 2 > self.coords.len() || grid.cols as usize > self.row_nodes.len() {
             return;
         }
+        self.band = None;
         let c = grid.cell as i32;
-        let inv_c = 1.0 / grid.cell as f32;
-        let scale = (1u32 << COORD_FRAC_BITS) as f32;
         for y in y0..y1 {
             let gy = y as i32 - grid.y0;
             if gy < 0 {
+                // Above the grid: nothing maps here.
+                let s = y as usize * dst.stride + x0 as usize * 4;
+                dst.data[s..s + w * 4].fill(0);
                 continue;
             }
             let j = ((gy / c) as u32).min(grid.rows - 2);
-            let ty = (gy - j as i32 * c) as f32 * inv_c;
-            for i in 0..grid.cols {
-                let a = grid.node(i, j);
-                let b = grid.node(i, j + 1);
-                let v = [a[0] + (b[0] - a[0]) * ty, a[1] + (b[1] - a[1]) * ty];
-                self.row_nodes[i as usize] = [to_fixed(v[0], scale), to_fixed(v[1], scale)];
-            }
+            self.prepare_row(grid, j, gy - j as i32 * c);
             fill_row_coords(
                 &self.row_nodes[..grid.cols as usize],
                 x0 as i32 - grid.x0,
@@ -106,6 +441,233 @@ impl Resampler {
             sample_row(self.level, src, coords, out);
         }
     }
+
+    /// The node values (16.16) of the row `ty_px` pixels below node row `j`
+    /// and the per-pixel step across each of its cells. Each node column
+    /// is stepped down a cell row in integers, as the columns of a cell are
+    /// stepped across it: `top + ((bottom - top) / c) * ty_px`.
+    fn prepare_row(&mut self, grid: &GridMap, j: u32, ty_px: i32) {
+        let n = grid.cols as usize;
+        let c = grid.cell as i32;
+        if self.band != Some(j) {
+            let scale = (1u32 << COORD_FRAC_BITS) as f32;
+            let nodes = grid.nodes();
+            let top = &nodes[j as usize * n..][..n];
+            let bot = &nodes[(j as usize + 1) * n..][..n];
+            let (bt, bv) = (&mut self.band_top[..n], &mut self.band_step[..n]);
+            for (((t, v), a), b) in bt.iter_mut().zip(bv.iter_mut()).zip(top).zip(bot) {
+                *t = [to_fixed(a[0], scale), to_fixed(a[1], scale)];
+                let e = [to_fixed(b[0], scale), to_fixed(b[1], scale)];
+                *v = [
+                    cell_step(e[0].wrapping_sub(t[0]), c),
+                    cell_step(e[1].wrapping_sub(t[1]), c),
+                ];
+            }
+            self.band = Some(j);
+        }
+        let out = &mut self.row_nodes[..n];
+        for ((o, t), v) in out
+            .iter_mut()
+            .zip(&self.band_top[..n])
+            .zip(&self.band_step[..n])
+        {
+            *o = [
+                t[0].wrapping_add(v[0].wrapping_mul(ty_px)),
+                t[1].wrapping_add(v[1].wrapping_mul(ty_px)),
+            ];
+        }
+        let steps = &mut self.row_steps[..n];
+        if c.count_ones() == 1 {
+            // The common case (8 px cells): a shift the compiler vectorises.
+            let k = c.trailing_zeros();
+            let m = c - 1;
+            for (s, p) in steps.iter_mut().zip(out.windows(2)) {
+                let d = [p[1][0].wrapping_sub(p[0][0]), p[1][1].wrapping_sub(p[0][1])];
+                *s = [
+                    d[0].wrapping_add((d[0] >> 31) & m) >> k,
+                    d[1].wrapping_add((d[1] >> 31) & m) >> k,
+                ];
+            }
+        } else {
+            for (s, p) in steps.iter_mut().zip(out.windows(2)) {
+                *s = [
+                    cell_step(p[1][0].wrapping_sub(p[0][0]), c),
+                    cell_step(p[1][1].wrapping_sub(p[0][1]), c),
+                ];
+            }
+        }
+    }
+
+    /// Marks the cells that provably sample only zero bytes, and returns the
+    /// union of the other cells within `b` (empty when there are none).
+    fn classify_cells(&mut self, src: &RgbaView<'_>, grid: &GridMap, b: [u32; 4]) -> [u32; 4] {
+        let (ccols, crows) = (grid.cols - 1, grid.rows - 1);
+        let c = grid.cell;
+        let (mut ink, mut any) = ([u32::MAX, u32::MAX, 0, 0], false);
+        let nodes = grid.nodes();
+        let n = grid.cols as usize;
+        for j in 0..crows {
+            let top = &nodes[j as usize * n..][..n];
+            let bot = &nodes[(j as usize + 1) * n..][..n];
+            let classes = &mut self.cells[(j * ccols) as usize..][..ccols as usize];
+            for (i, cl) in classes.iter_mut().enumerate() {
+                let corners = [top[i], top[i + 1], bot[i], bot[i + 1]];
+                let zero = cell_reads_only_zeros(&self.occupancy, src, &corners);
+                *cl = if zero { CELL_ZERO } else { CELL_UNKNOWN };
+                if !zero {
+                    let i = i as u32;
+                    let cx = (grid.x0 + (i * c) as i32).max(0) as u32;
+                    let cy = (grid.y0 + (j * c) as i32).max(0) as u32;
+                    any = true;
+                    // `+ 1`: the node row and column closing the grid belong
+                    // to the last cell.
+                    ink = [
+                        ink[0].min(cx),
+                        ink[1].min(cy),
+                        ink[2].max(cx + c + 1),
+                        ink[3].max(cy + c + 1),
+                    ];
+                }
+            }
+        }
+        // Pixels past the last node row or column are extrapolated and never
+        // skipped: keep them in the box.
+        let gx1 = grid.x0 + (ccols * c) as i32;
+        let gy1 = grid.y0 + (crows * c) as i32;
+        if (b[2] as i32) > gx1 || (b[3] as i32) > gy1 || (b[0] as i32) < grid.x0 {
+            return b;
+        }
+        if !any {
+            return [0; 4];
+        }
+        let r = [
+            ink[0].max(b[0]),
+            ink[1].max(b[1]),
+            ink[2].min(b[2]),
+            ink[3].min(b[3]),
+        ];
+        if r[0] >= r[2] || r[1] >= r[3] {
+            [0; 4]
+        } else {
+            r
+        }
+    }
+}
+
+/// True when every pixel of a cell with these corner values (crop pixels)
+/// samples only zero bytes. The fixed-point coordinates of the cell's pixels
+/// lie within the corners' hull up to 2^-14 px of rounding; one pixel of
+/// margin on each side and the `+1` tap make the test conservative.
+fn cell_reads_only_zeros(occ: &Occupancy, src: &RgbaView<'_>, corners: &[[f32; 2]; 4]) -> bool {
+    let xs = [corners[0][0], corners[1][0], corners[2][0], corners[3][0]];
+    let ys = [corners[0][1], corners[1][1], corners[2][1], corners[3][1]];
+    if !xs.iter().chain(&ys).all(|v| v.is_finite()) {
+        return false;
+    }
+    let lim = |v: f32| v.clamp(-COORD_LIMIT_PX, COORD_LIMIT_PX);
+    let lo = |v: [f32; 4]| lim(v[0].min(v[1]).min(v[2].min(v[3])));
+    let hi = |v: [f32; 4]| lim(v[0].max(v[1]).max(v[2].max(v[3])));
+    let x0 = floor_i32(lo(xs) - 1.0);
+    let y0 = floor_i32(lo(ys) - 1.0);
+    let x1 = floor_i32(hi(xs) + 1.0) + 1;
+    let y1 = floor_i32(hi(ys) + 1.0) + 1;
+    if x1 < 0 || y1 < 0 || x0 >= src.width as i32 || y0 >= src.height as i32 {
+        return true;
+    }
+    occ.is_empty(x0, y0, x1, y1)
+}
+
+/// `floor` of a value within the clamped coordinate range (`f32::floor`
+/// is a library call on the baseline target).
+#[inline]
+fn floor_i32(v: f32) -> i32 {
+    let t = v as i32;
+    if (t as f32) > v { t - 1 } else { t }
+}
+
+fn check_source(src: &RgbaView<'_>) {
+    assert!(
+        src.height == 0
+            || src.data.len() >= (src.height as usize - 1) * src.stride + src.width as usize * 4,
+        "source view smaller than its size"
+    );
+}
+
+/// Samples `out.len() / 4` pixels at the 16.16 coordinates
+/// `c + k * step`, `k = 0..`, exactly as [`sample_row`] would on those
+/// coordinates. `scratch` holds two values per pixel (used only when the
+/// run crosses the crop's edge).
+///
+/// Panics if `src` is smaller than its size or `scratch` is too short.
+pub fn sample_run(
+    level: SimdLevel,
+    src: &RgbaView<'_>,
+    c: [i32; 2],
+    step: [i32; 2],
+    out: &mut [u8],
+    scratch: &mut [i32],
+) {
+    let n = out.len() / 4;
+    if n == 0 {
+        return;
+    }
+    check_source(src);
+    // The coordinates are linear in k, so the two ends bound the run (in
+    // i64: a run whose end leaves the i32 range takes the checked path).
+    let last = n as i64 - 1;
+    let end = [
+        c[0] as i64 + step[0] as i64 * last,
+        c[1] as i64 + step[1] as i64 * last,
+    ];
+    let fits = end.iter().all(|&e| i32::try_from(e).is_ok());
+    let px = |v: i64| v >> COORD_FRAC_BITS;
+    let (xa, xb) = min_max(px(c[0] as i64), px(end[0]));
+    let (ya, yb) = min_max(px(c[1] as i64), px(end[1]));
+    let (w, h) = (src.width as i64, src.height as i64);
+    if fits && xa >= 0 && ya >= 0 && xb < w - 1 && yb < h - 1 {
+        let out = &mut out[..n * 4];
+        match level {
+            #[cfg(target_arch = "x86_64")]
+            SimdLevel::Avx2 if is_x86_feature_detected!("avx2") => {
+                // SAFETY: AVX2 is present; every tap of the run lies inside
+                // the view (checked on both ends just above), which is as
+                // large as its size (checked by `check_source`).
+                unsafe { avx2::sample_run_inside(src, c, step, out) }
+            }
+            #[cfg(target_arch = "x86_64")]
+            SimdLevel::Sse41 | SimdLevel::Avx2 if is_x86_feature_detected!("sse4.1") => {
+                // SAFETY: SSE4.1 and SSSE3 are present; the taps lie inside
+                // the view, as above.
+                unsafe { sse41::sample_run_inside(src, c, step, out) }
+            }
+            _ => scalar::sample_run_inside(src, c, step, out),
+        }
+    } else if fits && (xb < -1 || yb < -1 || xa >= w || ya >= h) {
+        out.fill(0);
+    } else {
+        let coords = &mut scratch[..n * 2];
+        let (mut x, mut y) = (c[0], c[1]);
+        for p in coords.chunks_exact_mut(2) {
+            p[0] = x;
+            p[1] = y;
+            x = x.wrapping_add(step[0]);
+            y = y.wrapping_add(step[1]);
+        }
+        sample_row(level, src, coords, &mut out[..n * 4]);
+    }
+}
+
+#[inline(always)]
+fn min_max(a: i64, b: i64) -> (i64, i64) {
+    if a <= b { (a, b) } else { (b, a) }
+}
+
+/// The per-pixel step across a cell side of `c` pixels spanning `d`
+/// (16.16): `d / c` truncated toward zero (exact integer division, so the
+/// shift form in `prepare_row` equals it).
+#[inline]
+fn cell_step(d: i32, c: i32) -> i32 {
+    d / c
 }
 
 #[inline]
@@ -121,10 +683,6 @@ fn to_fixed(v: f32, scale: f32) -> i32 {
 /// offset in the cell.
 fn fill_row_coords(nodes: &[[i32; 2]], gx0: i32, c: i32, out: &mut [i32]) {
     let n = out.len() / 2;
-    // A float reciprocal instead of two integer divisions per cell (the
-    // step's rounding differs by at most 1/65536 px, identically at every
-    // SIMD level since this code is shared).
-    let inv_c = 1.0 / c as f32;
     let last = nodes.len() as i32 - 2;
     let mut k = 0usize;
     while k < n {
@@ -133,17 +691,17 @@ fn fill_row_coords(nodes: &[[i32; 2]], gx0: i32, c: i32, out: &mut [i32]) {
         let t0 = gx - i * c;
         let (l, r) = (nodes[i as usize], nodes[i as usize + 1]);
         let step = [
-            ((r[0] - l[0]) as f32 * inv_c) as i32,
-            ((r[1] - l[1]) as f32 * inv_c) as i32,
+            cell_step(r[0].wrapping_sub(l[0]), c),
+            cell_step(r[1].wrapping_sub(l[1]), c),
         ];
-        let mut cx = l[0] + step[0] * t0;
-        let mut cy = l[1] + step[1] * t0;
+        let mut cx = l[0].wrapping_add(step[0].wrapping_mul(t0));
+        let mut cy = l[1].wrapping_add(step[1].wrapping_mul(t0));
         let run = ((c - t0).max(1) as usize).min(n - k);
         for px in out[k * 2..(k + run) * 2].chunks_exact_mut(2) {
             px[0] = cx;
             px[1] = cy;
-            cx += step[0];
-            cy += step[1];
+            cx = cx.wrapping_add(step[0]);
+            cy = cy.wrapping_add(step[1]);
         }
         k += run;
     }

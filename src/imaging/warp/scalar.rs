@@ -91,3 +91,44 @@ pub fn sample_row(src: &RgbaView<'_>, coords: &[i32], out: &mut [u8]) {
         o.copy_from_slice(&sample_px(src, c[0], c[1]));
     }
 }
+
+/// A run of pixels at 16.16 coordinates `c + k * step` whose taps all lie
+/// inside `src` (the caller checked both ends; see `super::sample_run`).
+pub fn sample_run_inside(src: &RgbaView<'_>, c: [i32; 2], step: [i32; 2], out: &mut [u8]) {
+    let (mut cx, mut cy) = (c[0], c[1]);
+    let word = |i: usize| {
+        u32::from_le_bytes([
+            src.data[i],
+            src.data[i + 1],
+            src.data[i + 2],
+            src.data[i + 3],
+        ])
+    };
+    for o in out.chunks_exact_mut(4) {
+        let (x, fx) = split(cx);
+        let (y, fy) = split(cy);
+        let i = y as usize * src.stride + x as usize * 4;
+        let j = i + src.stride;
+        let t = [word(i), word(i + 4), word(j), word(j + 4)];
+        o.copy_from_slice(&blend(t, weights(fx, fy)));
+        cx = cx.wrapping_add(step[0]);
+        cy = cy.wrapping_add(step[1]);
+    }
+}
+
+/// The reference row driver of `Resampler::resample` (see `drive_row!`).
+pub(crate) fn resample_row(
+    plan: &super::RowPlan<'_>,
+    src: &RgbaView<'_>,
+    out: &mut [u8],
+    scratch: &mut [i32],
+) {
+    drive_row!(
+        plan,
+        src,
+        out,
+        scratch,
+        crate::imaging::SimdLevel::Scalar,
+        sample_run_inside
+    )
+}

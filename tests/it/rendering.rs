@@ -1,0 +1,208 @@
+//! Rendering fast paths against their references: the skipping resampler
+//! against the dense one, run kernels against the checked row kernel, the
+//! ink box, layer reuse, and the fused composite + conversion.
+
+use fitmirror::imaging::mls::{ControlPoints, GridMap, MlsParams};
+use fitmirror::imaging::placement::Placement;
+use fitmirror::imaging::synth::{posed_joints, synth_garment};
+use fitmirror::imaging::warp::{self, Resampler, scalar as warp_scalar};
+use fitmirror::imaging::{GarmentLayer, GarmentRenderer, RenderParams, RgbaImage, SimdLevel};
+use fitmirror::skeleton::{JOINT_COUNT, JointState};
+
+const TRACKED: [JointState; JOINT_COUNT] = [JointState::Tracked; JOINT_COUNT];
+
+/// A small deterministic generator (xorshift64*).
+struct Rng(u64);
+impl Rng {
+    fn next(&mut self) -> u64 {
+        self.0 ^= self.0 >> 12;
+        self.0 ^= self.0 << 25;
+        self.0 ^= self.0 >> 27;
+        self.0.wrapping_mul(0x2545_F491_4F6C_DD1D)
+    }
+    fn below(&mut self, n: u32) -> u32 {
+        (self.next() >> 33) as u32 % n
+    }
+}
+
+/// Premultiplied noise with transparent holes (whole empty blocks, so that
+/// the occupancy skip has work to do) and isolated non-zero pixels inside
+/// them (so that a skip that is not conservative shows).
+fn holey_image(w: u32, h: u32, seed: u64) -> RgbaImage {
+    let mut r = Rng(seed);
+    let mut img = RgbaImage::new(w, h);
+    for y in 0..h {
+        for x in 0..w {
+            let hole = ((x / 11) + (y / 13)) % 3 == 0;
+            let a = if hole {
+                if r.below(97) == 0 {
+                    1 + r.below(255)
+                } else {
+                    0
+                }
+            } else {
+                r.below(256)
+            };
+            let px = [
+                (r.below(256) * a / 255) as u8,
+                (r.below(256) * a / 255) as u8,
+                (r.below(256) * a / 255) as u8,
+                a as u8,
+            ];
+            img.set_pixel(x, y, px);
+        }
+    }
+    img
+}
+
+fn grid_for(shift: [f32; 2], lift: f32, scale: f32, bbox: [u32; 4]) -> (GridMap, RgbaImage) {
+    let g = synth_garment(300, 400, [170, 40]);
+    let shopper = posed_joints(&g.joints_2d, scale, shift, lift);
+    let params = MlsParams::default();
+    let pl = Placement::fit(&g.joints_2d, &TRACKED, &shopper, &TRACKED).unwrap();
+    let cp = ControlPoints::from_joints(&shopper, &TRACKED, &g.joints_2d, &TRACKED, &pl, &params);
+    let mut grid = GridMap::new(640, 480, params.grid_px);
+    grid.build(bbox, &cp, &params, &pl, g.origin);
+    (grid, g.image)
+}
+
+#[test]
+fn skipping_resampler_equals_dense_at_every_level() {
+    let cases = [
+        ([0.0, 20.0], 0.4, 1.0, [101, 48, 534, 465]),
+        ([-150.0, -60.0], 0.9, 1.3, [0, 0, 640, 480]),
+        ([200.0, 100.0], -0.3, 0.7, [7, 3, 633, 477]),
+    ];
+    let holey = holey_image(300, 400, 5);
+    for (n, (shift, lift, scale, bbox)) in cases.into_iter().enumerate() {
+        let (grid, shirt) = grid_for(shift, lift, scale, bbox);
+        for src in [&shirt, &holey] {
+            let mut want = RgbaImage::filled(640, 480, [9, 9, 9, 9]);
+            let mut dense = Resampler::new(640, 82, SimdLevel::Scalar);
+            dense.resample_dense(&src.view(), &grid, bbox, &mut want.view_mut());
+            for &level in SimdLevel::available() {
+                let mut got = RgbaImage::filled(640, 480, [9, 9, 9, 9]);
+                let mut rs = Resampler::for_output(640, 480, 8, level);
+                let ink = rs.resample(&src.view(), &grid, bbox, &mut got.view_mut());
+                assert!(got == want, "case {n} {level:?} differs from dense");
+                // Inside the box, everything outside the ink box is zero.
+                for y in bbox[1]..bbox[3] {
+                    for x in bbox[0]..bbox[2] {
+                        let inside = x >= ink[0] && x < ink[2] && y >= ink[1] && y < ink[3];
+                        if !inside {
+                            assert_eq!(got.pixel(x, y), [0; 4], "case {n} ({x}, {y})");
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn skipping_resampler_draws_isolated_pixels_in_empty_crops() {
+    // One non-zero pixel in an otherwise empty crop: the skip must keep the
+    // cells that reach it, and the ink box must hold them.
+    let (grid, _) = grid_for([0.0, 20.0], 0.4, 1.0, [101, 48, 534, 465]);
+    let bbox = [101, 48, 534, 465];
+    for (x, y) in [(150u32, 200u32), (0, 0), (299, 399), (8, 7)] {
+        let mut src = RgbaImage::new(300, 400);
+        src.set_pixel(x, y, [255, 255, 255, 255]);
+        let mut want = RgbaImage::new(640, 480);
+        let mut dense = Resampler::new(640, 82, SimdLevel::Scalar);
+        dense.resample_dense(&src.view(), &grid, bbox, &mut want.view_mut());
+        for &level in SimdLevel::available() {
+            let mut got = RgbaImage::new(640, 480);
+            let mut rs = Resampler::for_output(640, 480, 8, level);
+            let ink = rs.resample(&src.view(), &grid, bbox, &mut got.view_mut());
+            assert!(got == want, "pixel ({x}, {y}) {level:?}");
+            // The ink box is conservative: it may hold cells that come out
+            // zero, never miss a drawn pixel.
+            for yy in 0..480 {
+                for xx in 0..640 {
+                    if got.pixel(xx, yy) != [0; 4] {
+                        assert!(
+                            xx >= ink[0] && xx < ink[2] && yy >= ink[1] && yy < ink[3],
+                            "pixel ({x}, {y}): ({xx}, {yy}) outside ink {ink:?}"
+                        );
+                    }
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn run_kernels_equal_the_checked_row_kernel() {
+    let src = holey_image(41, 29, 3);
+    let view = src.view();
+    let mut r = Rng(17);
+    for _ in 0..400 {
+        let n = 1 + r.below(20) as usize;
+        // Starts inside, on the edge and outside; steps up to +-2 px.
+        let c = [
+            r.below(50 << 16) as i32 - (5 << 16),
+            r.below(38 << 16) as i32 - (5 << 16),
+        ];
+        let step = [
+            r.below(4 << 16) as i32 - (2 << 16),
+            r.below(4 << 16) as i32 - (2 << 16),
+        ];
+        let coords: Vec<i32> = (0..n as i32)
+            .flat_map(|k| [c[0] + k * step[0], c[1] + k * step[1]])
+            .collect();
+        let mut want = vec![0u8; n * 4];
+        warp_scalar::sample_row(&view, &coords, &mut want);
+        for &level in SimdLevel::available() {
+            let mut got = vec![7u8; n * 4];
+            let mut scratch = vec![0i32; n * 2];
+            warp::sample_run(level, &view, c, step, &mut got, &mut scratch);
+            assert_eq!(got, want, "{level:?} c={c:?} step={step:?} n={n}");
+        }
+    }
+    // Coordinates whose run leaves the i32 range take the checked path.
+    let mut got = vec![7u8; 16];
+    let mut scratch = vec![0i32; 8];
+    warp::sample_run(
+        SimdLevel::detect(),
+        &view,
+        [i32::MAX - 10, 0],
+        [1 << 30, 0],
+        &mut got,
+        &mut scratch,
+    );
+}
+
+#[test]
+fn reused_layer_equals_a_fresh_render() {
+    let g = synth_garment(300, 400, [170, 40]);
+    let mut r = GarmentRenderer::new(640, 480, &RenderParams::default());
+    let mut reused = GarmentLayer::new(640, 480);
+    let poses = [
+        ([0.0, 20.0], 0.4, 1.0),
+        ([-120.0, 40.0], 0.1, 0.6),
+        ([90.0, -30.0], 0.8, 1.2),
+        ([0.0, 20.0], 0.4, 1.0),
+    ];
+    for (shift, lift, scale) in poses {
+        let shopper = posed_joints(&g.joints_2d, scale, shift, lift);
+        let a = r.render(&g.frame(), &shopper, &TRACKED, &mut reused);
+        let mut fresh = GarmentLayer::new(640, 480);
+        let b = r.render(&g.frame(), &shopper, &TRACKED, &mut fresh);
+        assert!(a.placed && b.placed);
+        assert_eq!(reused.bbox, fresh.bbox);
+        assert!(
+            reused.image == fresh.image,
+            "pose {shift:?} left stale pixels"
+        );
+        // The layer is transparent outside its box.
+        let bx = reused.bbox;
+        for y in 0..480 {
+            for x in 0..640 {
+                if x < bx[0] || x >= bx[2] || y < bx[1] || y >= bx[3] {
+                    assert_eq!(reused.image.pixel(x, y), [0; 4]);
+                }
+            }
+        }
+    }
+}
