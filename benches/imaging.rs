@@ -166,6 +166,34 @@ fn rendering(c: &mut Criterion<CpuTime>) {
             })
         });
     }
+    // What the frame loop needs from compositing and conversion: the
+    // two passes (composite onto a copy of the camera frame, convert it) and
+    // the fused pass that reads the camera frame and the layer and writes
+    // the framebuffer once.
+    let xrgb = FrameLayout::xrgb8888(640, 480);
+    for &level in SimdLevel::available() {
+        let conv = Converter::new(640, 480, &xrgb, &ConvertParams::default(), level).unwrap();
+        let mut fb = vec![0u8; xrgb.frame_bytes()];
+        let mut out = cam.clone();
+        grp.bench_function(format!("composite_then_xrgb8888/{}", level.name()), |b| {
+            b.iter(|| {
+                out.data.copy_from_slice(&cam.data);
+                blend::over(level, &mut out.view_mut(), &layer.image.view(), layer.bbox);
+                conv.convert(black_box(&out.view()), &mut fb).unwrap()
+            })
+        });
+        grp.bench_function(format!("composite_fused_xrgb8888/{}", level.name()), |b| {
+            b.iter(|| {
+                conv.convert_over(
+                    black_box(&cam.view()),
+                    &layer.image.view(),
+                    layer.bbox,
+                    &mut fb,
+                )
+                .unwrap()
+            })
+        });
+    }
     // The copy alone, to subtract from the composite figures.
     let mut out = cam.clone();
     grp.bench_function("composite/frame_copy_only", |b| {

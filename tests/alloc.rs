@@ -510,3 +510,44 @@ fn kiosk_pipeline_steady_state_allocates_nothing() {
         "{n} allocations in 200 steady-state frames ({transitions} in transition)"
     );
 }
+
+#[test]
+fn render_with_fused_composite_conversion_allocates_nothing() {
+    use fitmirror::imaging::convert::{ConvertParams, Converter, Fit};
+    use fitmirror::imaging::pixfmt::FrameLayout;
+    use fitmirror::imaging::synth::{posed_joints, synth_garment};
+    use fitmirror::imaging::{GarmentLayer, GarmentRenderer, RenderParams, RgbaImage};
+    use fitmirror::skeleton::JointState;
+
+    let g = synth_garment(300, 400, [170, 40]);
+    let mut r = GarmentRenderer::new(640, 480, &RenderParams::default());
+    let mut layer = GarmentLayer::new(640, 480);
+    let cam = RgbaImage::filled(640, 480, [90, 100, 110, 255]);
+    let states = [JointState::Tracked; 20];
+    let frame = g.frame();
+    // The unscaled SIMD path and the scaled, rotated gather path.
+    let straight = FrameLayout::xrgb8888(640, 480);
+    let rotated = FrameLayout::xrgb8888(720, 1280);
+    let p = ConvertParams::default();
+    let pr = ConvertParams {
+        rotation_deg: 90,
+        fit: Fit::Cover,
+        ..p
+    };
+    let c1 = Converter::new(640, 480, &straight, &p, r.level()).unwrap();
+    let c2 = Converter::new(640, 480, &rotated, &pr, r.level()).unwrap();
+    let mut fb1 = vec![0u8; straight.frame_bytes()];
+    let mut fb2 = vec![0u8; rotated.frame_bytes()];
+    let (_, n) = count_allocs(|| {
+        for i in 0..20 {
+            let shopper = posed_joints(&g.joints_2d, 1.0, [i as f32, 0.0], 0.02 * i as f32);
+            let info = r.render(&frame, &shopper, &states, &mut layer);
+            assert!(info.placed);
+            c1.convert_over(&cam.view(), &layer.image.view(), layer.bbox, &mut fb1)
+                .unwrap();
+            c2.convert_over(&cam.view(), &layer.image.view(), layer.bbox, &mut fb2)
+                .unwrap();
+        }
+    });
+    assert_eq!(n, 0);
+}

@@ -206,3 +206,120 @@ fn reused_layer_equals_a_fresh_render() {
         }
     }
 }
+
+fn noise(w: u32, h: u32, seed: u64, opaque: bool) -> RgbaImage {
+    let mut r = Rng(seed);
+    let mut img = RgbaImage::new(w, h);
+    for px in img.data.chunks_exact_mut(4) {
+        let a = if opaque {
+            255
+        } else {
+            match r.below(4) {
+                0 => 0,
+                1 => 255,
+                _ => r.below(256),
+            }
+        };
+        for c in &mut px[..3] {
+            *c = (r.below(256) * a / 255) as u8;
+        }
+        px[3] = a as u8;
+    }
+    img
+}
+
+#[test]
+fn fused_composite_and_conversion_equal_the_two_passes() {
+    use fitmirror::imaging::blend;
+    use fitmirror::imaging::convert::{ConvertParams, Converter, Fit};
+    use fitmirror::imaging::pixfmt::{Bitfield, FrameLayout};
+    let (w, h) = (37u32, 23u32);
+    let cam = noise(w, h, 1, true);
+    // Non-zero outside the box too: the box, not the content, limits it.
+    let layer = noise(w, h, 2, false);
+    let rgb565 = FrameLayout {
+        stride: 41 * 2,
+        bits_per_pixel: 16,
+        red: Bitfield {
+            offset: 11,
+            length: 5,
+        },
+        green: Bitfield {
+            offset: 5,
+            length: 6,
+        },
+        blue: Bitfield {
+            offset: 0,
+            length: 5,
+        },
+        transp: Bitfield::default(),
+        ..FrameLayout::xrgb8888(41, 29)
+    };
+    let layouts = [
+        FrameLayout::xrgb8888(w, h),
+        FrameLayout::rgba8888(w, h),
+        FrameLayout {
+            stride: w as usize * 4 + 12,
+            ..FrameLayout::xrgb8888(w, h)
+        },
+        FrameLayout::xrgb8888(h, w),
+        FrameLayout::xrgb8888(64, 40),
+        rgb565,
+    ];
+    let boxes = [
+        [0, 0, w, h],
+        [3, 2, 30, 21],
+        [5, 7, 6, 8],
+        [0, 0, 0, 0],
+        [30, 1, 99, 99],
+    ];
+    for layout in layouts {
+        for rot in [0u16, 90, 180, 270] {
+            for mirror in [false, true] {
+                for fit in [Fit::Cover, Fit::Contain] {
+                    let p = ConvertParams {
+                        rotation_deg: rot,
+                        mirror,
+                        fit,
+                        ..ConvertParams::default()
+                    };
+                    for &level in SimdLevel::available() {
+                        let conv = Converter::new(w, h, &layout, &p, level).unwrap();
+                        for bx in boxes {
+                            let mut comp = cam.clone();
+                            blend::over(SimdLevel::Scalar, &mut comp.view_mut(), &layer.view(), bx);
+                            let mut want = vec![0x5Au8; layout.frame_bytes()];
+                            conv.convert(&comp.view(), &mut want).unwrap();
+                            // Same fill: padding bytes are not written.
+                            let mut got = vec![0x5Au8; layout.frame_bytes()];
+                            conv.convert_over(&cam.view(), &layer.view(), bx, &mut got)
+                                .unwrap();
+                            let first = got.iter().zip(&want).position(|(a, b)| a != b);
+                            assert!(
+                                got == want,
+                                "first diff {first:?} {level:?} rot {rot} mirror {mirror} {fit:?} box {bx:?} {}x{} {} bpp",
+                                layout.width,
+                                layout.height,
+                                layout.bits_per_pixel
+                            );
+                        }
+                    }
+                }
+            }
+        }
+    }
+    let conv = Converter::new(
+        w,
+        h,
+        &FrameLayout::xrgb8888(w, h),
+        &ConvertParams::default(),
+        SimdLevel::Scalar,
+    )
+    .unwrap();
+    let mut out = vec![0u8; w as usize * h as usize * 4];
+    let small = RgbaImage::new(w - 1, h);
+    assert!(
+        conv.convert_over(&cam.view(), &small.view(), [0, 0, w, h], &mut out)
+            .is_err()
+    );
+}

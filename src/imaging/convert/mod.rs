@@ -125,6 +125,16 @@ pub enum ConvertError {
     },
     #[error("destination buffer has {got} bytes, the layout needs {need}")]
     Destination { got: usize, need: usize },
+    #[error(
+        "garment layer is {got_w}x{got_h} (stride {got_stride}), the camera frame {want_w}x{want_h}"
+    )]
+    Layer {
+        got_w: u32,
+        got_h: u32,
+        got_stride: usize,
+        want_w: u32,
+        want_h: u32,
+    },
 }
 
 /// How pixels are packed.
@@ -173,6 +183,9 @@ pub struct Converter {
     fixed: u32,
     /// Packed background value.
     background: u32,
+    /// `shuffle_mask(map, reverse)` for `reverse` false and true (zeros
+    /// unless the packing is `Bytes32`).
+    masks: [([i8; 16], [u8; 16]); 2],
     visible: [u32; 4],
 }
 
@@ -356,7 +369,12 @@ impl Converter {
                 }
             })
             .fold(fixed, |a, b| a | b);
+        let masks = match packing {
+            Packing::Bytes32 { map } => [shuffle_mask(map, false), shuffle_mask(map, true)],
+            Packing::Lut => [([0; 16], [0; 16]); 2],
+        };
         Ok(Converter {
+            masks,
             layout: *layout,
             params: *params,
             level: level.min(SimdLevel::detect()),
@@ -413,6 +431,52 @@ impl Converter {
     /// Converts one packed RGBA frame of the size given to `new` into `dst`
     /// (at least `layout.frame_bytes()` bytes). Allocates nothing.
     pub fn convert(&self, src: &RgbaView<'_>, dst: &mut [u8]) -> Result<(), ConvertError> {
+        self.run(src, None, dst)
+    }
+
+    /// Composites `layer` (premultiplied, the camera frame's size and
+    /// layout) over `cam` inside `bbox` and converts the result into `dst`
+    /// in one pass, without writing the composited frame anywhere: the same
+    /// bytes as `blend::over` on a copy of `cam` followed by
+    /// [`Converter::convert`]. Allocates nothing.
+    pub fn convert_over(
+        &self,
+        cam: &RgbaView<'_>,
+        layer: &RgbaView<'_>,
+        bbox: [u32; 4],
+        dst: &mut [u8],
+    ) -> Result<(), ConvertError> {
+        if layer.width != cam.width
+            || layer.height != cam.height
+            || layer.stride != cam.stride
+            || layer.data.len() < layer.stride * layer.height as usize
+        {
+            return Err(ConvertError::Layer {
+                got_w: layer.width,
+                got_h: layer.height,
+                got_stride: layer.stride,
+                want_w: cam.width,
+                want_h: cam.height,
+            });
+        }
+        let b = [
+            bbox[0],
+            bbox[1],
+            bbox[2].min(cam.width),
+            bbox[3].min(cam.height),
+        ];
+        if b[0] >= b[2] || b[1] >= b[3] {
+            return self.run(cam, None, dst);
+        }
+        self.run(cam, Some((layer, b)), dst)
+    }
+
+    fn run(
+        &self,
+        src: &RgbaView<'_>,
+        over: Option<(&RgbaView<'_>, [u32; 4])>,
+        dst: &mut [u8],
+    ) -> Result<(), ConvertError> {
         if src.width != self.src_w
             || src.height != self.src_h
             || src.stride != self.src_w as usize * 4
@@ -436,6 +500,7 @@ impl Converter {
         }
         let bpp = self.bytes_pp;
         let (dw, dstride) = (self.layout.width as usize, self.layout.stride);
+        let sstride = src.stride;
         for dy in 0..self.layout.height {
             let row = &mut dst[dy as usize * dstride..dy as usize * dstride + dw * bpp];
             if dy < self.dy0 || dy >= self.dy1 {
@@ -453,31 +518,147 @@ impl Converter {
                     let n = cols.len();
                     let first = base + cols[0].min(cols[n - 1]) as usize;
                     let s = &src.data[first..first + n * 4];
-                    shuffle_row(self.level, s, inner, map, reverse);
+                    // The camera row and the columns [x0, x0 + n) it shows.
+                    let (y, x0) = (first / sstride, (first % sstride) / 4);
+                    match over {
+                        Some((layer, bb)) if y >= bb[1] as usize && y < bb[3] as usize => {
+                            let l = &layer.data[first..first + n * 4];
+                            // Source pixels [p, q) of the row are in the box.
+                            let p = (bb[0] as usize).clamp(x0, x0 + n) - x0;
+                            let q = (bb[2] as usize).clamp(x0, x0 + n) - x0;
+                            let seg = |u: usize, v: usize| {
+                                if reverse {
+                                    (n - v) * 4..(n - u) * 4
+                                } else {
+                                    u * 4..v * 4
+                                }
+                            };
+                            if p > 0 {
+                                let d = &mut inner[seg(0, p)];
+                                self.shuffle(&s[..p * 4], d, map, reverse);
+                            }
+                            self.over_shuffle(
+                                &s[p * 4..q * 4],
+                                &l[p * 4..q * 4],
+                                &mut inner[seg(p, q)],
+                                map,
+                                reverse,
+                            );
+                            if q < n {
+                                let d = &mut inner[seg(q, n)];
+                                self.shuffle(&s[q * 4..], d, map, reverse);
+                            }
+                        }
+                        _ => self.shuffle(s, inner, map, reverse),
+                    }
                 }
-                (Packing::Bytes32 { map }, None) => {
-                    scalar::gather_bytes32(src.data, base, cols, inner, map)
-                }
+                (Packing::Bytes32 { map }, None) => match over {
+                    Some((layer, bb)) => {
+                        let m = scalar::ShiftMap::new(map);
+                        let px = |o: usize| self.over_px(src, layer, bb, o);
+                        scalar::gather_with(cols, inner, 4, |j| {
+                            m.apply(px(base + cols[j] as usize))
+                        })
+                    }
+                    None => scalar::gather_bytes32(src.data, base, cols, inner, map),
+                },
                 (Packing::Lut, _) => {
                     let ph = if self.phases == 16 {
                         Some((dy as usize & 3) * 4)
                     } else {
                         None
                     };
-                    scalar::gather_lut(
-                        src.data,
-                        base,
-                        cols,
-                        inner,
-                        &self.lut,
-                        ph.map(|p| (p, self.dx0 as usize)),
-                        self.fixed,
-                        bpp,
-                    )
+                    match over {
+                        Some((layer, bb)) => {
+                            let dither = ph.map(|p| (p, self.dx0 as usize));
+                            scalar::gather_with(cols, inner, bpp, |j| {
+                                let v = self.over_px(src, layer, bb, base + cols[j] as usize);
+                                scalar::lut_px(&self.lut, self.phases, dither, j, v, self.fixed)
+                            })
+                        }
+                        None => scalar::gather_lut(
+                            src.data,
+                            base,
+                            cols,
+                            inner,
+                            &self.lut,
+                            ph.map(|p| (p, self.dx0 as usize)),
+                            self.fixed,
+                            bpp,
+                        ),
+                    }
                 }
             }
         }
         Ok(())
+    }
+
+    /// `shuffle_row` at this converter's level with its precomputed mask.
+    fn shuffle(&self, src: &[u8], dst: &mut [u8], map: [u8; 4], reverse: bool) {
+        assert_eq!(src.len(), dst.len(), "rows of equal length");
+        let (m, or) = &self.masks[reverse as usize];
+        match self.level {
+            #[cfg(target_arch = "x86_64")]
+            SimdLevel::Avx2 if is_x86_feature_detected!("avx2") => {
+                // SAFETY: AVX2 present; equal lengths asserted; the mask is
+                // `shuffle_mask(map, reverse)` (made in `new`).
+                unsafe { avx2::shuffle_row_masked(src, dst, map, m, or, reverse) }
+            }
+            #[cfg(target_arch = "x86_64")]
+            SimdLevel::Sse41 | SimdLevel::Avx2 if is_x86_feature_detected!("sse4.1") => {
+                // SAFETY: SSE4.1/SSSE3 present; as above.
+                unsafe { sse41::shuffle_row_masked(src, dst, map, m, or, reverse) }
+            }
+            _ => scalar::shuffle_row(src, dst, map, reverse),
+        }
+    }
+
+    /// `over_shuffle_row` at this converter's level with its mask.
+    fn over_shuffle(&self, cam: &[u8], layer: &[u8], dst: &mut [u8], map: [u8; 4], reverse: bool) {
+        assert!(
+            cam.len() == dst.len() && layer.len() == dst.len(),
+            "rows of equal length"
+        );
+        let (m, or) = &self.masks[reverse as usize];
+        match self.level {
+            #[cfg(target_arch = "x86_64")]
+            SimdLevel::Avx2 if is_x86_feature_detected!("avx2") => {
+                // SAFETY: AVX2 present; equal lengths asserted; the mask is
+                // `shuffle_mask(map, reverse)`.
+                unsafe { avx2::over_shuffle_row_masked(cam, layer, dst, map, m, or, reverse) }
+            }
+            #[cfg(target_arch = "x86_64")]
+            SimdLevel::Sse41 | SimdLevel::Avx2 if is_x86_feature_detected!("sse4.1") => {
+                // SAFETY: SSE4.1/SSSE3 present; as above.
+                unsafe { sse41::over_shuffle_row_masked(cam, layer, dst, map, m, or, reverse) }
+            }
+            _ => scalar::over_shuffle_row(cam, layer, dst, map, reverse),
+        }
+    }
+
+    /// The composited camera pixel at byte offset `o` (the scaled and
+    /// rotated paths): the layer pixel at the same offset over the camera
+    /// one when inside `bb`, as a little-endian RGBA word.
+    #[inline]
+    fn over_px(&self, cam: &RgbaView<'_>, layer: &RgbaView<'_>, bb: [u32; 4], o: usize) -> u32 {
+        let mut c = [
+            cam.data[o],
+            cam.data[o + 1],
+            cam.data[o + 2],
+            cam.data[o + 3],
+        ];
+        let l = &layer.data[o..o + 4];
+        if l != [0, 0, 0, 0] {
+            let (y, x) = (o / cam.stride, (o % cam.stride) / 4);
+            if x >= bb[0] as usize
+                && x < bb[2] as usize
+                && y >= bb[1] as usize
+                && y < bb[3] as usize
+            {
+                crate::imaging::blend::scalar::over_row(&mut c, l);
+            }
+        }
+        u32::from_le_bytes(c)
     }
 }
 
@@ -544,7 +725,38 @@ pub fn shuffle_row(level: SimdLevel, src: &[u8], dst: &mut [u8], map: [u8; 4], r
     }
 }
 
+/// One unscaled row of 32-bit pixels with the garment composited first:
+/// `dst[j] = shuffle(over(cam[k], layer[k]))`, `k = j` or `n - 1 - j` when
+/// `reverse` (the same bytes as `blend::over_row` then `shuffle_row`).
+pub fn over_shuffle_row(
+    level: SimdLevel,
+    cam: &[u8],
+    layer: &[u8],
+    dst: &mut [u8],
+    map: [u8; 4],
+    reverse: bool,
+) {
+    assert!(
+        cam.len() == dst.len() && layer.len() == dst.len(),
+        "rows of equal length"
+    );
+    match level {
+        #[cfg(target_arch = "x86_64")]
+        SimdLevel::Avx2 if is_x86_feature_detected!("avx2") => {
+            // SAFETY: AVX2 present; equal lengths asserted.
+            unsafe { avx2::over_shuffle_row(cam, layer, dst, map, reverse) }
+        }
+        #[cfg(target_arch = "x86_64")]
+        SimdLevel::Sse41 | SimdLevel::Avx2 if is_x86_feature_detected!("sse4.1") => {
+            // SAFETY: SSE4.1/SSSE3 present; equal lengths asserted.
+            unsafe { sse41::over_shuffle_row(cam, layer, dst, map, reverse) }
+        }
+        _ => scalar::over_shuffle_row(cam, layer, dst, map, reverse),
+    }
+}
+
 /// The pshufb mask and OR constant that implement `map` on four pixels.
+#[inline]
 pub(crate) fn shuffle_mask(map: [u8; 4], reverse: bool) -> ([i8; 16], [u8; 16]) {
     let mut m = [0i8; 16];
     let mut or = [0u8; 16];

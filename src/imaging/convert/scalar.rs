@@ -13,6 +13,7 @@ pub struct ShiftMap {
 }
 
 impl ShiftMap {
+    #[inline]
     pub fn new(map: [u8; 4]) -> ShiftMap {
         let (mut src, mut dst, mut fill, mut n) = ([0; 3], [0; 3], 0u32, 0);
         for (j, &m) in map.iter().enumerate() {
@@ -125,4 +126,47 @@ pub fn fill(row: &mut [u8], v: u32, bytes_pp: usize) {
     for d in row.chunks_exact_mut(bytes_pp) {
         d.copy_from_slice(&b[..bytes_pp]);
     }
+}
+
+/// Reference for `super::over_shuffle_row`.
+pub fn over_shuffle_row(cam: &[u8], layer: &[u8], dst: &mut [u8], map: [u8; 4], reverse: bool) {
+    let m = ShiftMap::new(map);
+    let n = cam.len() / 4;
+    for (j, d) in dst.chunks_exact_mut(4).enumerate() {
+        let k = if reverse { n - 1 - j } else { j };
+        let mut px = [0u8; 4];
+        px.copy_from_slice(&cam[k * 4..k * 4 + 4]);
+        crate::imaging::blend::scalar::over_row(&mut px, &layer[k * 4..k * 4 + 4]);
+        d.copy_from_slice(&m.apply(u32::from_le_bytes(px)).to_le_bytes());
+    }
+}
+
+/// The scaled/rotated paths of the fused conversion: destination pixel `j`
+/// (of `bytes_pp` bytes) is the low bytes of `px(j)`.
+pub fn gather_with(cols: &[u32], dst: &mut [u8], bytes_pp: usize, px: impl Fn(usize) -> u32) {
+    for (j, d) in dst.chunks_exact_mut(bytes_pp).take(cols.len()).enumerate() {
+        d.copy_from_slice(&px(j).to_le_bytes()[..bytes_pp]);
+    }
+}
+
+/// One pixel through the per-channel tables (see `gather_lut`): `v` is the
+/// little-endian RGBA word, `j` the column within the row.
+#[inline]
+pub fn lut_px(
+    lut: &[u32],
+    phases: usize,
+    dither: Option<(usize, usize)>,
+    j: usize,
+    v: u32,
+    fixed: u32,
+) -> u32 {
+    let ph = match dither {
+        Some((row, dx0)) => (row + ((dx0 + j) & 3)) * 256,
+        None => 0,
+    };
+    let b = v.to_le_bytes();
+    lut[ph + b[0] as usize]
+        | lut[phases * 256 + ph + b[1] as usize]
+        | lut[2 * phases * 256 + ph + b[2] as usize]
+        | fixed
 }

@@ -54,20 +54,34 @@ macro_rules! drive_row {
         let (mut i, mut t0) = locate(plan.gx0);
         let mut k = 0usize;
         while k < w {
-            let run = ((c - t0).max(1) as usize).min(w - k);
+            let mut run = ((c - t0).max(1) as usize).min(w - k);
             let l = plan.nodes[i as usize];
             let st = plan.steps[i as usize];
-            let o = &mut out[k * 4..(k + run) * 4];
             let in_cell = t0 >= 0 && t0 + run as i32 <= c;
             let zero = match plan.cells {
                 Some(cl) => in_cell && cl[i as usize] == $crate::imaging::warp::CELL_ZERO,
                 None => false,
             };
             if zero {
-                o.fill(0);
+                // Whole zero cells following this one join its fill.
+                let mut end = k + run;
+                if let Some(cl) = plan.cells {
+                    while end < w
+                        && i < last
+                        && cl[i as usize + 1] == $crate::imaging::warp::CELL_ZERO
+                    {
+                        i += 1;
+                        t0 = 0;
+                        run = (c as usize).min(w - end);
+                        end += run;
+                    }
+                }
+                out[k * 4..end * 4].fill(0);
+                k = end - run;
             } else {
                 // Wrapping: far outside the grid (extrapolated) the values
                 // may leave the i32 range; the i64 ends below catch it.
+                let o = &mut out[k * 4..(k + run) * 4];
                 let cx = l[0].wrapping_add(st[0].wrapping_mul(t0));
                 let cy = l[1].wrapping_add(st[1].wrapping_mul(t0));
                 let n1 = run as i64 - 1;
@@ -229,10 +243,10 @@ impl Occupancy {
 }
 
 fn is_all_zero(b: &[u8]) -> bool {
-    let mut words = b.chunks_exact(8);
-    let mut acc = 0u64;
+    let mut words = b.chunks_exact(16);
+    let mut acc = 0u128;
     for w in &mut words {
-        acc |= u64::from_ne_bytes(w.try_into().unwrap_or([0; 8]));
+        acc |= u128::from_ne_bytes(w.try_into().unwrap_or([0; 16]));
     }
     acc == 0 && words.remainder().iter().all(|&v| v == 0)
 }
@@ -370,15 +384,24 @@ impl Resampler {
         let ink = self.classify_cells(src, grid, [x0, y0, x1, y1]);
         let c = grid.cell as i32;
         let ccols = grid.cols as usize - 1;
+        // Outside the ink box every pixel is zero: only its rows and
+        // columns go through the row driver.
+        let (ix0, ix1) = if ink[0] < ink[2] {
+            (ink[0], ink[2])
+        } else {
+            (x1, x1)
+        };
+        let (a, b) = ((ix0 - x0) as usize * 4, (ix1 - x0) as usize * 4);
         for y in y0..y1 {
             let gy = y as i32 - grid.y0;
             let s = y as usize * dst.stride + x0 as usize * 4;
             let out = &mut dst.data[s..s + w * 4];
-            if gy < 0 {
-                // Above the grid: nothing maps here.
+            if gy < 0 || y < ink[1] || y >= ink[3] || a >= b {
                 out.fill(0);
                 continue;
             }
+            out[..a].fill(0);
+            out[b..].fill(0);
             let j = ((gy / c) as u32).min(grid.rows - 2);
             let ty_px = gy - j as i32 * c;
             self.prepare_row(grid, j, ty_px);
@@ -389,10 +412,10 @@ impl Resampler {
                 nodes: &self.row_nodes[..n],
                 steps: &self.row_steps[..n],
                 cells: (ty_px <= c).then(|| &self.cells[j as usize * ccols..][..ccols]),
-                gx0: x0 as i32 - grid.x0,
+                gx0: ix0 as i32 - grid.x0,
                 cell: c,
             };
-            resample_row(self.level, &plan, src, out, &mut self.coords);
+            resample_row(self.level, &plan, src, &mut out[a..b], &mut self.coords);
         }
         ink
     }
