@@ -17,6 +17,9 @@
 //! Converter::convert(camera frame, framebuffer bytes)   (mirror, rotate, scale)
 //! ```
 //!
+//! Without text on the frame, `Converter::convert_over(camera frame, layer,
+//! layer.bbox, framebuffer bytes)` does the last three in one pass.
+//!
 //! Everything before `Converter` works in the camera's unmirrored view.
 //! SIMD kernels (`warp`, `blend`, `convert`, `flow`) keep a scalar reference
 //! and take their [`SimdLevel`] from the struct that owns them.

@@ -11,9 +11,12 @@
 //! Invariants: [`GarmentRenderer::new`] allocates the grid and the row
 //! scratch for the output size; [`GarmentRenderer::render`] allocates
 //! nothing (unless handed a layer of another size, which it resizes once).
-//! A layer is transparent everywhere outside its `bbox`; `render` clears
-//! the layer's previous box before drawing the new one, so a layer can be
-//! reused frame after frame. Bad joints (NaN, not tracked, no shoulders)
+//! A layer is transparent everywhere outside its `bbox`; `render` writes
+//! its whole resampling box ([`RenderInfo::sampled`]) and clears only the
+//! part of the previous box outside it, so a layer can be reused frame
+//! after frame. The layer's `bbox` is the resampler's ink box (the cells
+//! that can reach a non-zero garment byte), usually well inside the
+//! resampling box, so compositing touches fewer pixels. Bad joints (NaN, not tracked, no shoulders)
 //! never panic: the layer comes back empty and [`RenderInfo::placed`] is
 //! false.
 

@@ -16,11 +16,20 @@
 //! Rotation `r` shows the camera image turned clockwise by `r` degrees (a
 //! portrait screen mounted a quarter turn counter-clockwise uses 90).
 //!
+//! [`Converter::convert_over`] fuses the premultiplied "over" of the
+//! garment layer (`super::blend`) with the conversion: one pass reads the
+//! camera frame and the layer and writes the framebuffer, so the composited
+//! frame is never stored (the same bytes as `blend::over` on a copy of the
+//! frame, then `convert`). The camera frame stays unmodified, so a caller
+//! that draws text on the composited frame keeps the two-pass path.
+//!
 //! Invariant: [`Converter::new`] precomputes the per-row and per-column
-//! source offset tables and the per-channel lookup tables;
-//! [`Converter::convert`] allocates nothing. The scaled/rotated path is a
-//! scalar table gather (the same at every level); the unscaled 0/180 degree
-//! 32-bit path runs a SIMD byte shuffle, bit-identical to scalar.
+//! source offset tables, the per-channel lookup tables and the shuffle
+//! masks; [`Converter::convert`] and [`Converter::convert_over`] allocate
+//! nothing. The scaled/rotated path is a scalar table gather (the same at
+//! every level); the unscaled 0/180 degree 32-bit path runs a SIMD byte
+//! shuffle (with the SIMD "over" in front for the fused call),
+//! bit-identical to scalar.
 
 #[cfg(target_arch = "x86_64")]
 pub mod avx2;
