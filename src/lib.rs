@@ -23,4 +23,5 @@ pub mod kiosk;
 pub mod simd;
 pub mod skeleton;
 pub mod studio;
+pub mod tracker;
 pub mod transfer;

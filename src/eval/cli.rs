@@ -11,6 +11,9 @@ use super::report::{EvalReport, REGION, markdown_table, write_all};
 /// Arguments of `fitmirror eval`.
 #[derive(Debug, clap::Args)]
 pub struct EvalArgs {
+    /// A narrower evaluation instead of the garment one.
+    #[command(subcommand)]
+    pub what: Option<EvalWhat>,
     /// Print the JSON report (with its `ablations` rows) on stdout instead
     /// of the markdown table.
     #[arg(long)]
@@ -27,6 +30,13 @@ pub struct EvalArgs {
     /// documentation's figures: `--publish docs/evaluation`).
     #[arg(long)]
     pub publish: Option<PathBuf>,
+}
+
+/// Evaluations other than the garment one.
+#[derive(Debug, clap::Subcommand)]
+pub enum EvalWhat {
+    /// The depth skeleton tracker against the studio's ground truth.
+    Tracker(crate::tracker::eval::TrackerEvalArgs),
 }
 
 /// Runs the evaluation of `sc` into `out` with `settings`; returns the
@@ -71,6 +81,9 @@ pub fn evaluate(
 
 /// Entry point of `fitmirror eval`.
 pub fn run(a: &EvalArgs) -> anyhow::Result<()> {
+    if let Some(EvalWhat::Tracker(t)) = &a.what {
+        return crate::tracker::eval::run(t);
+    }
     let (sc, name) = if a.quick {
         (Scenario::quick(), "quick")
     } else {

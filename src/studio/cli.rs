@@ -29,6 +29,29 @@ pub enum SynthCommand {
     Shopper(ShopperArgs),
     /// Write a contact sheet of a capture or shopper folder.
     Sheet(SheetArgs),
+    /// Render a Kinect v1 depth recording of a shopper (16-bit PNG
+    /// millimetres, sensor noise, ground-truth joints) for the tracker.
+    Depth(DepthArgs),
+}
+
+/// Arguments of `fitmirror synth depth`.
+#[derive(Debug, clap::Args)]
+pub struct DepthArgs {
+    /// Body preset number.
+    #[arg(long, default_value_t = 1)]
+    pub body: u32,
+    /// Frames of the empty room before the shopper appears (the tracker
+    /// learns its background from them).
+    #[arg(long, default_value_t = 30)]
+    pub empty_frames: usize,
+    /// Exact depth: no quantisation, holes or noise.
+    #[arg(long)]
+    pub no_noise: bool,
+    /// Shift of the shopper from the standing spot, metres: X,Z.
+    #[arg(long, default_value = "0,0")]
+    pub offset: String,
+    #[command(flatten)]
+    pub common: CommonArgs,
 }
 
 /// Options shared by captures and shoppers.
@@ -265,6 +288,47 @@ pub fn run(a: &SynthArgs) -> anyhow::Result<()> {
             .map_err(studio_err)?;
             b.finish_and_clear();
             report(&s);
+            Ok(())
+        }
+        SynthCommand::Depth(d) => {
+            let (width, height) = parse_size(&d.common.size).map_err(usage)?;
+            let mut spec = super::depth::DepthSpec::new(motions(&d.common)?);
+            spec.body = BodyParams::shopper(d.body);
+            spec.frames = d.common.frames;
+            spec.seed = d.common.seed;
+            spec.width = width;
+            spec.height = height;
+            spec.empty_frames = d.empty_frames;
+            if d.no_noise {
+                spec.noise = super::depth::DepthNoise::none();
+            }
+            let off: Vec<f32> = d
+                .offset
+                .split(',')
+                .map(|v| v.trim().parse::<f32>())
+                .collect::<Result<_, _>>()
+                .map_err(|_| usage(format!("--offset `{}`: expected X,Z in metres", d.offset)))?;
+            let [x, z] = off[..] else {
+                return Err(usage(format!(
+                    "--offset `{}`: expected X,Z in metres",
+                    d.offset
+                )));
+            };
+            spec.offset_m = [x, z];
+            let b = bar(d.common.quiet);
+            let s = super::depth::render_depth(&spec, &d.common.out, &|done, n| {
+                b.set_length(n as u64);
+                b.set_position(done as u64);
+            })
+            .map_err(studio_err)?;
+            b.finish_and_clear();
+            println!(
+                "wrote {}: {} depth frames ({} empty) in {:.1} s",
+                d.common.out.display(),
+                s.frames,
+                s.empty_frames,
+                s.wall_s
+            );
             Ok(())
         }
         SynthCommand::Sheet(s) => {

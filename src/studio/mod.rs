@@ -20,6 +20,7 @@ pub mod bvh;
 pub mod capture;
 pub mod cli;
 pub mod cloth;
+pub mod depth;
 pub mod garments;
 pub mod math;
 pub mod mesh;

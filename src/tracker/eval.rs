@@ -1,0 +1,496 @@
+//! `fitmirror eval tracker`: the tracker against the studio's ground truth
+//! on held-out shoppers (body presets and seeds no test tunes on), each
+//! recording an empty room, the calibration gesture (arms raised), then
+//! turns, a wave, walking in place and a bow.
+//!
+//! Figures: mean joint error (cm) over the frames the tracker reports a
+//! skeleton, the share of joints within 10 cm, a per-joint breakdown, the
+//! share of motion frames with a skeleton, the time from the start of the
+//! calibration gesture to the first skeleton, natural losses and
+//! recoveries, and forced losses (the tracker's state thrown away every
+//! `force_loss_every_s` seconds) with the time each took to recover, and
+//! the tracker's CPU time per frame (one thread).
+
+use std::path::{Path, PathBuf};
+
+use serde::Serialize;
+
+use super::{DepthRecording, Tracker, TrackerParams, TrackerState};
+use crate::config::raw::EngagementSection;
+use crate::skeleton::{JOINT_COUNT, Joint, Track};
+use crate::studio::depth::{DepthSpec, render_depth};
+use crate::studio::motion::MotionSpec;
+use crate::studio::{StudioError, body::BodyParams};
+
+/// Arguments of `fitmirror eval tracker`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct TrackerEvalArgs {
+    /// Print the JSON report instead of the table.
+    #[arg(long)]
+    pub json: bool,
+    /// Output folder (recordings cached in `depth-*/`, `tracker.json`).
+    #[arg(long, default_value = "eval-out/tracker")]
+    pub out: PathBuf,
+    /// One short recording at 160x120: a smoke test, not a measurement.
+    #[arg(long)]
+    pub quick: bool,
+    /// Depth image size (320x240 or 640x480).
+    #[arg(long, default_value = "320x240")]
+    pub size: String,
+    /// Also write a picture every N frames into `pictures/` (depth in
+    /// grey, the shopper's blob tinted, the ground truth in green and the
+    /// tracker's skeleton in red); 0: none.
+    #[arg(long, default_value_t = 0)]
+    pub pictures: usize,
+}
+
+/// What can go wrong in the evaluation.
+#[derive(Debug, thiserror::Error)]
+pub enum TrackerEvalError {
+    #[error("rendering the depth recordings")]
+    Studio(#[source] StudioError),
+    #[error("reading a recording")]
+    Recording(#[source] super::recording::RecordingError),
+    #[error("{path}: reading the ground truth")]
+    Track {
+        path: PathBuf,
+        #[source]
+        source: crate::skeleton::TrackError,
+    },
+    #[error("tracking")]
+    Tracker(#[source] super::TrackerError),
+    #[error("{path}: writing the report")]
+    Io {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+}
+
+/// One recording of the evaluation.
+#[derive(Clone, Debug)]
+pub struct Case {
+    pub name: String,
+    pub body: u32,
+    pub seed: u64,
+    pub motions: Vec<String>,
+    pub offset_m: [f32; 2],
+}
+
+/// The evaluation set: held-out shoppers (presets 11..=13).
+pub fn cases(quick: bool) -> Vec<Case> {
+    let all = [
+        "arms-raise",
+        "turn-slow",
+        "wave",
+        "walk-in-place",
+        "bow",
+        "turn-fast",
+    ];
+    if quick {
+        return vec![Case {
+            name: "quick".into(),
+            body: 11,
+            seed: 11,
+            motions: vec!["arms-raise".into(), "wave".into()],
+            offset_m: [0.0, 0.0],
+        }];
+    }
+    vec![
+        Case {
+            name: "b11".into(),
+            body: 11,
+            seed: 101,
+            motions: all.iter().map(|s| s.to_string()).collect(),
+            offset_m: [0.0, 0.0],
+        },
+        Case {
+            name: "b12".into(),
+            body: 12,
+            seed: 102,
+            motions: all.iter().map(|s| s.to_string()).collect(),
+            offset_m: [-0.25, 0.3],
+        },
+        Case {
+            name: "b13".into(),
+            body: 13,
+            seed: 103,
+            motions: all.iter().map(|s| s.to_string()).collect(),
+            offset_m: [0.2, -0.4],
+        },
+    ]
+}
+
+/// Per-joint figures.
+#[derive(Clone, Debug, Serialize)]
+pub struct JointFigure {
+    pub joint: &'static str,
+    pub mean_cm: f64,
+    pub within_10cm: f64,
+}
+
+/// The evaluation's figures.
+#[derive(Clone, Debug, Serialize)]
+pub struct TrackerReport {
+    pub width: u32,
+    pub height: u32,
+    pub recordings: Vec<String>,
+    pub motion_frames: usize,
+    /// Share of motion frames (after the first lock) with a skeleton.
+    pub coverage: f64,
+    pub mean_cm: f64,
+    pub within_10cm: f64,
+    pub per_joint: Vec<JointFigure>,
+    /// Calibration gesture start to first skeleton, ms, per recording.
+    pub first_lock_ms: Vec<Option<f64>>,
+    pub losses: u32,
+    pub recoveries: u32,
+    pub forced_losses: u32,
+    pub forced_recovered: u32,
+    /// Recovery times of the forced losses, ms: mean and worst.
+    pub recovery_mean_ms: f64,
+    pub recovery_max_ms: f64,
+    /// Tracker CPU time per frame with a shopper, ms: mean and 95th percentile.
+    pub ms_per_frame_mean: f64,
+    pub ms_per_frame_p95: f64,
+    /// Calibrated bone length errors (upper arm, forearm, thigh, shank), cm, mean abs.
+    pub bone_error_cm: f64,
+}
+
+/// Seconds between forced losses.
+pub const FORCE_LOSS_EVERY_S: f64 = 5.0;
+
+/// Renders (or reuses) the recording of `c` under `out`.
+pub fn prepare(c: &Case, out: &Path, w: u32, h: u32) -> Result<PathBuf, TrackerEvalError> {
+    let dir = out.join(format!("depth-{}-{w}x{h}", c.name));
+    let marker = dir.join("truth_skeleton.csv");
+    if marker.is_file() && dir.join("depth.toml").is_file() {
+        return Ok(dir);
+    }
+    let motions = c
+        .motions
+        .iter()
+        .map(|m| {
+            MotionSpec::parse(m).map_err(|e| TrackerEvalError::Studio(StudioError::Invalid(e)))
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    let mut spec = DepthSpec::new(motions);
+    spec.body = BodyParams::shopper(c.body);
+    spec.seed = c.seed;
+    spec.width = w;
+    spec.height = h;
+    spec.offset_m = c.offset_m;
+    render_depth(&spec, &dir, &|_, _| {}).map_err(TrackerEvalError::Studio)?;
+    Ok(dir)
+}
+
+fn thread_ms() -> f64 {
+    crate::studio::sys::thread_cpu_s() * 1000.0
+}
+
+/// Runs the evaluation.
+pub fn evaluate(a: &TrackerEvalArgs) -> Result<TrackerReport, TrackerEvalError> {
+    let (w, h) = if a.quick {
+        (160, 120)
+    } else {
+        crate::studio::cli::parse_size(&a.size)
+            .map_err(|e| TrackerEvalError::Studio(StudioError::Invalid(e)))?
+    };
+    let mut err_sum = [0.0f64; JOINT_COUNT];
+    let mut within = [0u64; JOINT_COUNT];
+    let mut n_eval = 0u64;
+    let mut motion_frames = 0usize;
+    let mut covered = 0usize;
+    let mut after_lock = 0usize;
+    let mut first_lock = Vec::new();
+    let (mut losses, mut recoveries, mut forced, mut forced_ok) = (0, 0, 0, 0);
+    let mut rec_times = Vec::new();
+    let mut ms = Vec::new();
+    let mut bone_err = Vec::new();
+    let mut names = Vec::new();
+    for c in cases(a.quick) {
+        let dir = prepare(&c, &a.out, w, h)?;
+        names.push(c.name.clone());
+        let rec = DepthRecording::open(&dir).map_err(TrackerEvalError::Recording)?;
+        let tp = dir.join("truth_skeleton.csv");
+        let truth = Track::read(&tp).map_err(|source| TrackerEvalError::Track {
+            path: tp.clone(),
+            source,
+        })?;
+        let mut tr = Tracker::new(
+            rec.intrinsics,
+            TrackerParams::default(),
+            &EngagementSection::default(),
+        )
+        .map_err(TrackerEvalError::Tracker)?;
+        let mut buf = Vec::new();
+        let mut gesture_at: Option<f64> = None;
+        let mut locked_at: Option<f64> = None;
+        let mut forced_at: Option<f64> = None;
+        let mut next_force: Option<f64> = None;
+        let dt = 1000.0 / rec.fps;
+        for i in 0..rec.len().min(truth.len()) {
+            rec.read(i, &mut buf).map_err(TrackerEvalError::Recording)?;
+            let t = i as f64 * dt;
+            let gt = &truth.frames[i];
+            let present = gt.states.iter().all(|s| s.is_usable());
+            if present {
+                motion_frames += 1;
+                let (l, r, hd) = (
+                    gt.joint(Joint::HandLeft),
+                    gt.joint(Joint::HandRight),
+                    gt.joint(Joint::Head),
+                );
+                if gesture_at.is_none() && l[1] > hd[1] + 0.05 && r[1] > hd[1] + 0.05 {
+                    gesture_at = Some(t);
+                }
+            }
+            if let Some(nf) = next_force
+                && t >= nf
+                && tr.state() == TrackerState::Tracking
+            {
+                tr.force_loss();
+                forced += 1;
+                forced_at = Some(t);
+                next_force = Some(t + FORCE_LOSS_EVERY_S * 1000.0);
+            }
+            let t0 = thread_ms();
+            let o = *tr.process(&buf, t).map_err(TrackerEvalError::Tracker)?;
+            let spent = thread_ms() - t0;
+            if present {
+                ms.push(spent);
+            }
+            if o.recovered
+                && let Some(fa) = forced_at.take()
+            {
+                forced_ok += 1;
+                rec_times.push(t - fa);
+            }
+            if locked_at.is_none() && o.skeleton.is_some() {
+                locked_at = Some(t);
+                next_force = Some(t + FORCE_LOSS_EVERY_S * 1000.0);
+            }
+            if locked_at.is_some() && present {
+                after_lock += 1;
+            }
+            if a.pictures > 0 && i % a.pictures == 0 {
+                let pd = a.out.join("pictures");
+                std::fs::create_dir_all(&pd).map_err(|source| TrackerEvalError::Io {
+                    path: pd.clone(),
+                    source,
+                })?;
+                let p = pd.join(format!("{}-{i:05}.png", c.name));
+                overlay(&tr, &buf, present.then_some(gt), o.skeleton.as_ref())
+                    .save(&p)
+                    .map_err(|e| TrackerEvalError::Io {
+                        path: p.clone(),
+                        source: std::io::Error::other(e),
+                    })?;
+            }
+            if let (Some(s), true) = (o.skeleton, present) {
+                covered += 1;
+                n_eval += 1;
+                for j in 0..JOINT_COUNT {
+                    let (p, q) = (s.joints[j], gt.joints[j]);
+                    let e = ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2))
+                        .sqrt();
+                    err_sum[j] += f64::from(e);
+                    within[j] += u64::from(e < 0.10);
+                }
+            }
+        }
+        if forced_at.is_some() {
+            // Not recovered by the end of the recording: count it as the rest.
+            rec_times.push(f64::INFINITY);
+        }
+        first_lock.push(match (gesture_at, locked_at) {
+            (Some(g), Some(l)) => Some(l - g),
+            _ => None,
+        });
+        losses += tr.counters.losses;
+        recoveries += tr.counters.recoveries;
+        if let Some(s) = tr.shape() {
+            let rig = BodyParams::shopper(c.body).rig();
+            let e = [
+                (s.upper_arm - rig.upper_arm).abs(),
+                (s.forearm + s.hand - rig.forearm - rig.hand).abs(),
+                (s.thigh - rig.thigh).abs(),
+                (s.shank - rig.shank).abs(),
+            ];
+            bone_err.push(f64::from(e.iter().sum::<f32>() / 4.0) * 100.0);
+        }
+    }
+    losses -= forced.min(losses);
+    recoveries -= forced_ok.min(recoveries);
+    let n = n_eval.max(1) as f64;
+    let per_joint = Joint::ALL
+        .iter()
+        .map(|j| JointFigure {
+            joint: j.name(),
+            mean_cm: err_sum[j.index()] / n * 100.0,
+            within_10cm: within[j.index()] as f64 / n,
+        })
+        .collect::<Vec<_>>();
+    ms.sort_by(f64::total_cmp);
+    let finite: Vec<f64> = rec_times
+        .iter()
+        .copied()
+        .filter(|t| t.is_finite())
+        .collect();
+    Ok(TrackerReport {
+        width: w,
+        height: h,
+        recordings: names,
+        motion_frames,
+        coverage: covered as f64 / after_lock.max(1) as f64,
+        mean_cm: err_sum.iter().sum::<f64>() / (n * JOINT_COUNT as f64) * 100.0,
+        within_10cm: within.iter().sum::<u64>() as f64 / (n * JOINT_COUNT as f64),
+        per_joint,
+        first_lock_ms: first_lock,
+        losses,
+        recoveries,
+        forced_losses: forced,
+        forced_recovered: forced_ok,
+        recovery_mean_ms: finite.iter().sum::<f64>() / finite.len().max(1) as f64,
+        recovery_max_ms: rec_times.iter().copied().fold(0.0, f64::max),
+        ms_per_frame_mean: ms.iter().sum::<f64>() / ms.len().max(1) as f64,
+        ms_per_frame_p95: ms.get(ms.len() * 95 / 100).copied().unwrap_or(0.0),
+        bone_error_cm: bone_err.iter().sum::<f64>() / bone_err.len().max(1) as f64,
+    })
+}
+
+/// A picture of one frame: depth in grey (near is bright), the tracked
+/// blob tinted blue, the ground-truth bones in green, the tracker's in red
+/// (inferred joints in yellow).
+pub fn overlay(
+    tr: &Tracker,
+    depth_mm: &[u16],
+    truth: Option<&crate::skeleton::Skeleton>,
+    est: Option<&crate::skeleton::Skeleton>,
+) -> image::RgbImage {
+    let seg = tr.segmenter();
+    let k = *seg.intrinsics();
+    let (w, h) = (k.width, k.height);
+    let mut img = image::RgbImage::new(w, h);
+    let label = tr.last_label();
+    for (i, &d) in depth_mm.iter().enumerate().take((w * h) as usize) {
+        let g = if d == 0 {
+            0
+        } else {
+            (255.0 - (f32::from(d) - 500.0) / 4500.0 * 200.0).clamp(30.0, 255.0) as u8
+        };
+        let mut px = [g, g, g];
+        if label.is_some_and(|l| seg.labels[i] == l) {
+            px = [g / 2, g / 2, g];
+        }
+        img.put_pixel(i as u32 % w, i as u32 / w, image::Rgb(px));
+    }
+    let mut line = |a: [f32; 2], b: [f32; 2], c: [u8; 3]| {
+        let n = ((a[0] - b[0]).abs().max((a[1] - b[1]).abs()).ceil() as usize).max(1);
+        for s in 0..=n {
+            let t = s as f32 / n as f32;
+            let (x, y) = (a[0] + (b[0] - a[0]) * t, a[1] + (b[1] - a[1]) * t);
+            if x >= 0.0 && y >= 0.0 && (x as u32) < w && (y as u32) < h {
+                img.put_pixel(x as u32, y as u32, image::Rgb(c));
+            }
+        }
+    };
+    for (s, col) in [(truth, [40u8, 220, 40]), (est, [240, 40, 40])] {
+        let Some(s) = s else { continue };
+        for j in Joint::ALL {
+            let Some(p) = j.parent() else { continue };
+            if let (Some(a), Some(b)) = (k.project(s.joint(j)), k.project(s.joint(p))) {
+                let c = if s.state(j) == crate::skeleton::JointState::Inferred {
+                    [240, 220, 40]
+                } else {
+                    col
+                };
+                line(a, b, c);
+            }
+        }
+    }
+    img
+}
+
+/// The report as a markdown table.
+pub fn markdown(r: &TrackerReport) -> String {
+    let mut s = format!(
+        "tracker on {} ({}x{}, {} motion frames)\n\n| figure | value |\n|---|---|\n",
+        r.recordings.join(", "),
+        r.width,
+        r.height,
+        r.motion_frames
+    );
+    let lock: Vec<String> = r
+        .first_lock_ms
+        .iter()
+        .map(|v| v.map_or("never".into(), |v| format!("{v:.0} ms")))
+        .collect();
+    for (k, v) in [
+        ("mean joint error", format!("{:.2} cm", r.mean_cm)),
+        (
+            "joints within 10 cm",
+            format!("{:.1} %", r.within_10cm * 100.0),
+        ),
+        (
+            "frames with a skeleton after lock",
+            format!("{:.1} %", r.coverage * 100.0),
+        ),
+        ("first lock after the gesture", lock.join(", ")),
+        (
+            "losses / recoveries (natural)",
+            format!("{} / {}", r.losses, r.recoveries),
+        ),
+        (
+            "forced losses recovered",
+            format!("{} of {}", r.forced_recovered, r.forced_losses),
+        ),
+        (
+            "recovery time mean / worst",
+            format!("{:.0} / {:.0} ms", r.recovery_mean_ms, r.recovery_max_ms),
+        ),
+        (
+            "tracker CPU per frame mean / p95",
+            format!("{:.2} / {:.2} ms", r.ms_per_frame_mean, r.ms_per_frame_p95),
+        ),
+        (
+            "calibrated limb length error",
+            format!("{:.2} cm", r.bone_error_cm),
+        ),
+    ] {
+        s += &format!("| {k} | {v} |\n");
+    }
+    s += "\n| joint | mean cm | within 10 cm |\n|---|---|---|\n";
+    for j in &r.per_joint {
+        s += &format!(
+            "| {} | {:.2} | {:.1} % |\n",
+            j.joint,
+            j.mean_cm,
+            j.within_10cm * 100.0
+        );
+    }
+    s
+}
+
+/// Entry point of `fitmirror eval tracker`.
+pub fn run(a: &TrackerEvalArgs) -> anyhow::Result<()> {
+    std::fs::create_dir_all(&a.out).map_err(|source| TrackerEvalError::Io {
+        path: a.out.clone(),
+        source,
+    })?;
+    let r = evaluate(a)?;
+    let json = serde_json::to_string_pretty(&r)?;
+    let p = a.out.join("tracker.json");
+    crate::skeleton::track::write_atomic(&p, json.as_bytes()).map_err(|source| {
+        TrackerEvalError::Io {
+            path: p.clone(),
+            source,
+        }
+    })?;
+    if a.json {
+        println!("{json}");
+    } else {
+        print!("{}", markdown(&r));
+    }
+    Ok(())
+}

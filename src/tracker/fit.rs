@@ -1,0 +1,574 @@
+//! Levenberg-Marquardt fit of the articulated body to the shopper's point
+//! cloud.
+//!
+//! Energy (each term a sum of squared, scaled residuals):
+//! * data: the distance of each depth point from the nearest capsule
+//!   surface over `sigma_data_m`, Huber-weighted, points farther than
+//!   `outlier_m` from every capsule ignored (re-weighted every iteration);
+//! * silhouette: capsule axis samples that project outside the shopper's
+//!   silhouette, by their distance transform value (pixels, turned into
+//!   metres at the sample's depth), so limbs cannot wander into free space;
+//! * temporal prior: the distance from the predicted pose, per parameter;
+//! * joint limits: a steep penalty outside [`super::model::limits`];
+//! * when calibrating, the shape values join the unknowns with a weak prior
+//!   towards the average shape.
+//!
+//! The Jacobian is by forward differences, but sparse: a parameter only
+//! moves the capsules of [`param_capsules`], so each residual is differenced
+//! against the few perturbed capsule sets it depends on. The normal
+//! equations (at most [`NT`] unknowns) are solved by Cholesky in f64.
+//!
+//! Invariants: per-point scratch is sized in [`Fitter::new`]; fitting
+//! allocates nothing. Written by hand rather than with a solver crate
+//! (argmin, levenberg-marquardt): those allocate their vectors per
+//! iteration, which the per-frame allocation rule forbids.
+
+use super::model::*;
+use super::segment::Segmenter;
+use crate::skeleton::Vec3;
+
+/// Most unknowns: pose and shape.
+pub const NT: usize = NP + NS;
+/// Axis samples per capsule for the silhouette term.
+const SIL_SAMPLES: usize = 3;
+
+/// Fit parameters (part of [`super::TrackerParams`]).
+#[derive(Clone, Copy, Debug, PartialEq, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FitParams {
+    /// Levenberg-Marquardt iterations per frame (1..=50).
+    pub iterations: u32,
+    /// Depth points used per frame (50..=4000).
+    pub max_points: usize,
+    /// Expected distance of a point from the body surface, metres.
+    pub sigma_data_m: f32,
+    /// Points farther than this from every capsule are outliers, metres.
+    pub outlier_m: f32,
+    /// Weight of the silhouette term against the data term.
+    pub silhouette_weight: f32,
+    /// Temporal prior: expected frame-to-frame change of the root (metres)
+    /// and of the angles (radians) beyond the prediction.
+    pub prior_root_m: f32,
+    pub prior_angle_rad: f32,
+}
+
+impl Default for FitParams {
+    fn default() -> Self {
+        FitParams {
+            iterations: 8,
+            max_points: 500,
+            sigma_data_m: 0.02,
+            outlier_m: 0.15,
+            silhouette_weight: 6.0,
+            prior_root_m: 0.05,
+            prior_angle_rad: 0.35,
+        }
+    }
+}
+
+impl FitParams {
+    /// Checks the ranges; the message names the bad field.
+    pub fn validate(&self) -> Result<(), String> {
+        if !(1..=50).contains(&self.iterations) {
+            return Err("iterations must be 1..=50".into());
+        }
+        if !(50..=4000).contains(&self.max_points) {
+            return Err("max_points must be 50..=4000".into());
+        }
+        let pos = |v: f32| v.is_finite() && v > 0.0;
+        if !pos(self.sigma_data_m) || !pos(self.outlier_m) {
+            return Err("sigma_data_m and outlier_m must be > 0".into());
+        }
+        if !(self.silhouette_weight.is_finite() && self.silhouette_weight >= 0.0) {
+            return Err("silhouette_weight must be >= 0".into());
+        }
+        if !pos(self.prior_root_m) || !pos(self.prior_angle_rad) {
+            return Err("prior_root_m and prior_angle_rad must be > 0".into());
+        }
+        Ok(())
+    }
+}
+
+/// How well the last fit explains the frame.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct FitStats {
+    /// Final energy per point.
+    pub energy: f32,
+    /// Share of points within 5 cm of the body surface.
+    pub inlier_share: f32,
+    /// Mean absolute surface distance of the inliers, metres.
+    pub mean_abs_m: f32,
+    /// Share of the axis samples more than 3 px outside the silhouette.
+    pub outside_share: f32,
+    /// Points within 4 cm of each capsule.
+    pub support: [u16; NC],
+    pub iterations: u32,
+}
+
+/// What a fit may change and what holds it back.
+#[derive(Clone, Copy)]
+pub struct Problem<'a> {
+    pub points: &'a [Vec3],
+    pub seg: &'a Segmenter,
+    /// The predicted pose (temporal prior); `None`: no prior.
+    pub prior: Option<&'a Pose>,
+    /// Also fit the shape, held towards this one.
+    pub shape_prior: Option<&'a Shape>,
+}
+
+/// Scratch and statistics of the fitter.
+pub struct Fitter {
+    p: FitParams,
+    assign: Vec<u8>,
+    dist: Vec<f32>,
+    pub stats: FitStats,
+    limits: [(f32, f32); NP],
+}
+
+struct Model {
+    caps: [Capsule; NC],
+}
+
+impl Model {
+    fn new(p: &Pose, s: &Shape) -> Model {
+        let j = joints(p, s);
+        let mut caps = [Capsule::default(); NC];
+        capsules(p, &j, s, &mut caps);
+        Model { caps }
+    }
+}
+
+fn huber(r: f32, k: f32) -> (f32, f32) {
+    let a = r.abs();
+    if a <= k {
+        (0.5 * r * r, 1.0)
+    } else {
+        (k * (a - 0.5 * k), k / a)
+    }
+}
+
+impl Fitter {
+    /// Scratch for `p.max_points` points.
+    pub fn new(p: FitParams) -> Fitter {
+        Fitter {
+            p,
+            assign: vec![0; p.max_points],
+            dist: vec![0.0; p.max_points],
+            stats: FitStats::default(),
+            limits: limits(),
+        }
+    }
+
+    /// The parameters.
+    pub fn params(&self) -> &FitParams {
+        &self.p
+    }
+
+    fn sigma(&self, v: usize) -> f32 {
+        match v {
+            0..=2 => self.p.prior_root_m,
+            YAW => self.p.prior_angle_rad * 0.6,
+            _ => self.p.prior_angle_rad,
+        }
+    }
+
+    /// Energy of `pose`/`shape`; assigns every point to its nearest capsule.
+    fn energy(&mut self, pr: &Problem<'_>, pose: &Pose, shape: &Shape, m: &Model) -> f64 {
+        let k = 1.5;
+        let sd = self.p.sigma_data_m;
+        let mut e = 0.0f64;
+        for (i, p) in pr.points.iter().enumerate() {
+            let (mut best, mut bc) = (f32::INFINITY, 0u8);
+            for (c, cap) in m.caps.iter().enumerate() {
+                let d = cap.distance(*p).0;
+                if d.abs() < best.abs() {
+                    best = d;
+                    bc = c as u8;
+                }
+            }
+            self.assign[i] = bc;
+            self.dist[i] = best;
+            if best.abs() < self.p.outlier_m {
+                e += f64::from(huber(best / sd, k).0);
+            } else {
+                e += f64::from(huber(self.p.outlier_m / sd, k).0);
+            }
+        }
+        let ws = self.p.silhouette_weight * (pr.points.len() as f32 / 300.0).max(0.2);
+        let kk = pr.seg.intrinsics();
+        for cap in &m.caps {
+            for t in 0..SIL_SAMPLES {
+                let q =
+                    crate::studio::math::lerp(cap.a, cap.b, t as f32 / (SIL_SAMPLES - 1) as f32);
+                let r = self.sil_residual(pr.seg, kk, q);
+                e += f64::from(0.5 * ws * r * r);
+            }
+        }
+        if let Some(prior) = pr.prior {
+            for v in 0..NP {
+                let r = (pose[v] - prior[v]) / self.sigma(v);
+                e += f64::from(0.5 * r * r);
+            }
+        }
+        for (v, &(lo, hi)) in self.limits.iter().enumerate() {
+            let x = pose[v];
+            let r = (x - x.clamp(lo, hi)) / 0.01;
+            e += f64::from(0.5 * r * r);
+        }
+        if let Some(s0) = pr.shape_prior {
+            let (a, b, rg) = (shape.get(), s0.get(), s0.range());
+            for i in 0..NS {
+                let r = (a[i] - b[i]) / (0.2 * b[i]);
+                let out = (a[i] - a[i].clamp(rg[i].0, rg[i].1)) / 0.005;
+                e += f64::from(0.5 * (r * r + out * out));
+            }
+        }
+        e
+    }
+
+    #[inline]
+    fn sil_residual(&self, seg: &Segmenter, k: &crate::skeleton::Intrinsics, q: Vec3) -> f32 {
+        match k.project(q) {
+            Some(uv) => seg.silhouette_distance(uv) * q[2] / k.fx / 0.03,
+            None => 10.0,
+        }
+    }
+
+    // Index loops: the normal equations read as their formulas.
+    #[allow(clippy::needless_range_loop)]
+    /// Fits `pose` (and with `pr.shape_prior`, `shape`) to the problem;
+    /// returns the final energy per point and fills [`Fitter::stats`].
+    pub fn fit(
+        &mut self,
+        pr: &Problem<'_>,
+        pose: &mut Pose,
+        shape: &mut Shape,
+        iterations: u32,
+    ) -> f32 {
+        let n = pr.points.len().min(self.assign.len());
+        let pr = &Problem {
+            points: &pr.points[..n],
+            ..*pr
+        };
+        let nt = if pr.shape_prior.is_some() { NT } else { NP };
+        let mut m = Model::new(pose, shape);
+        let mut e = self.energy(pr, pose, shape, &m);
+        let mut lambda = 1e-2f64;
+        let mut it = 0;
+        let hstep = 1e-3f32;
+        let sd = self.p.sigma_data_m;
+        let ws = self.p.silhouette_weight * (pr.points.len() as f32 / 300.0).max(0.2);
+        let kk = *pr.seg.intrinsics();
+        let mut pert = [[Capsule::default(); NC]; NT];
+        let mut masks = [0u16; NT];
+        while it < iterations {
+            it += 1;
+            // Perturbed capsule sets.
+            for v in 0..nt {
+                let (mut pp, mut ss) = (*pose, *shape);
+                if v < NP {
+                    pp[v] += hstep;
+                    masks[v] = param_capsules(v);
+                } else {
+                    let mut sv = ss.get();
+                    sv[v - NP] += hstep;
+                    ss.set(&sv);
+                    masks[v] = shape_capsules(v - NP);
+                }
+                pert[v] = Model::new(&pp, &ss).caps;
+            }
+            let mut h = [[0.0f64; NT]; NT];
+            let mut g = [0.0f64; NT];
+            let mut row = [0.0f32; NT];
+            let mut idx = [0usize; NT];
+            let accumulate = |row: &[f32; NT],
+                              idx: &[usize; NT],
+                              nz: usize,
+                              r: f32,
+                              w: f32,
+                              h: &mut [[f64; NT]; NT],
+                              g: &mut [f64; NT]| {
+                for a in 0..nz {
+                    let ja = f64::from(row[a]) * f64::from(w);
+                    g[idx[a]] += ja * f64::from(r);
+                    for b in 0..=a {
+                        h[idx[a]][idx[b]] += ja * f64::from(row[b]);
+                    }
+                }
+            };
+            for (i, p) in pr.points.iter().enumerate() {
+                let d0 = self.dist[i];
+                if d0.abs() >= self.p.outlier_m {
+                    continue;
+                }
+                let c = self.assign[i] as usize;
+                let r = d0 / sd;
+                let w = huber(r, 1.5).1;
+                let mut nz = 0;
+                for v in 0..nt {
+                    if masks[v] & (1 << c) != 0 {
+                        let d1 = pert[v][c].distance(*p).0;
+                        row[nz] = (d1 - d0) / hstep / sd;
+                        idx[nz] = v;
+                        nz += 1;
+                    }
+                }
+                accumulate(&row, &idx, nz, r, w, &mut h, &mut g);
+            }
+            for c in 0..NC {
+                for t in 0..SIL_SAMPLES {
+                    let f = t as f32 / (SIL_SAMPLES - 1) as f32;
+                    let cap = m.caps[c];
+                    let q = crate::studio::math::lerp(cap.a, cap.b, f);
+                    let r = self.sil_residual(pr.seg, &kk, q);
+                    let mut nz = 0;
+                    for v in 0..nt {
+                        if masks[v] & (1 << c) != 0 {
+                            let pc = pert[v][c];
+                            let q1 = crate::studio::math::lerp(pc.a, pc.b, f);
+                            let r1 = self.sil_residual(pr.seg, &kk, q1);
+                            row[nz] = (r1 - r) / hstep;
+                            idx[nz] = v;
+                            nz += 1;
+                        }
+                    }
+                    if r > 0.0 || row[..nz].iter().any(|x| *x != 0.0) {
+                        accumulate(&row, &idx, nz, r, ws, &mut h, &mut g);
+                    }
+                }
+            }
+            if let Some(prior) = pr.prior {
+                for v in 0..NP {
+                    let s = self.sigma(v);
+                    let r = (pose[v] - prior[v]) / s;
+                    h[v][v] += f64::from(1.0 / (s * s));
+                    g[v] += f64::from(r / s);
+                }
+            }
+            for (v, &(lo, hi)) in self.limits.iter().enumerate() {
+                let x = pose[v];
+                if x < lo || x > hi {
+                    let r = (x - x.clamp(lo, hi)) / 0.01;
+                    h[v][v] += 1.0 / 1e-4;
+                    g[v] += f64::from(r / 0.01);
+                }
+            }
+            if let Some(s0) = pr.shape_prior {
+                let (a, b, rg) = (shape.get(), s0.get(), s0.range());
+                for i in 0..NS {
+                    let s = 0.2 * b[i];
+                    h[NP + i][NP + i] += f64::from(1.0 / (s * s));
+                    g[NP + i] += f64::from((a[i] - b[i]) / (s * s));
+                    if a[i] < rg[i].0 || a[i] > rg[i].1 {
+                        h[NP + i][NP + i] += 1.0 / 2.5e-5;
+                        g[NP + i] += f64::from((a[i] - a[i].clamp(rg[i].0, rg[i].1)) / 2.5e-5);
+                    }
+                }
+            }
+            for a in 0..nt {
+                for b in 0..a {
+                    h[b][a] = h[a][b];
+                }
+            }
+            // Damped steps until one lowers the energy (or we give up).
+            let mut accepted = false;
+            while it <= iterations {
+                let mut a = h;
+                for v in 0..nt {
+                    a[v][v] += lambda * h[v][v] + 1e-6;
+                }
+                let Some(step) = cholesky_solve(&mut a, &g, nt) else {
+                    lambda *= 10.0;
+                    it += 1;
+                    continue;
+                };
+                let (mut pp, mut ss) = (*pose, *shape);
+                for v in 0..nt.min(NP) {
+                    pp[v] -= step[v] as f32;
+                }
+                if nt > NP {
+                    let mut sv = ss.get();
+                    for i in 0..NS {
+                        sv[i] -= step[NP + i] as f32;
+                    }
+                    ss.set(&sv);
+                }
+                let m1 = Model::new(&pp, &ss);
+                let e1 = self.energy(pr, &pp, &ss, &m1);
+                if e1 < e {
+                    *pose = pp;
+                    *shape = ss;
+                    m = m1;
+                    e = e1;
+                    lambda = (lambda / 3.0).max(1e-6);
+                    accepted = true;
+                    break;
+                }
+                lambda *= 4.0;
+                it += 1;
+            }
+            // Restore the assignment of the accepted model.
+            let _ = self.energy(pr, pose, shape, &m);
+            if !accepted || lambda > 1e4 {
+                break;
+            }
+        }
+        self.finish_stats(pr, &m, e, it);
+        self.stats.energy
+    }
+
+    fn finish_stats(&mut self, pr: &Problem<'_>, m: &Model, e: f64, it: u32) {
+        let n = pr.points.len().max(1);
+        let mut inl = 0;
+        let mut sum = 0.0;
+        let mut support = [0u16; NC];
+        for i in 0..pr.points.len() {
+            let d = self.dist[i].abs();
+            if d < 0.05 {
+                inl += 1;
+                sum += d;
+            }
+            if d < 0.04 {
+                let c = self.assign[i] as usize;
+                support[c] = support[c].saturating_add(1);
+            }
+        }
+        let k = pr.seg.intrinsics();
+        let mut out = 0;
+        for cap in &m.caps {
+            for t in 0..SIL_SAMPLES {
+                let q =
+                    crate::studio::math::lerp(cap.a, cap.b, t as f32 / (SIL_SAMPLES - 1) as f32);
+                let far = k
+                    .project(q)
+                    .is_none_or(|uv| pr.seg.silhouette_distance(uv) > 3.0);
+                out += usize::from(far);
+            }
+        }
+        self.stats = FitStats {
+            energy: (e / n as f64) as f32,
+            inlier_share: inl as f32 / n as f32,
+            mean_abs_m: if inl > 0 { sum / inl as f32 } else { 0.0 },
+            outside_share: out as f32 / (NC * SIL_SAMPLES) as f32,
+            support,
+            iterations: it,
+        };
+    }
+}
+
+#[allow(clippy::needless_range_loop)]
+/// Solves `a x = b` for the leading `n x n` block of symmetric positive
+/// definite `a` (overwritten by its Cholesky factor). `None` if not SPD.
+fn cholesky_solve(a: &mut [[f64; NT]; NT], b: &[f64; NT], n: usize) -> Option<[f64; NT]> {
+    for j in 0..n {
+        let mut d = a[j][j];
+        for k in 0..j {
+            d -= a[j][k] * a[j][k];
+        }
+        if d <= 0.0 || !d.is_finite() {
+            return None;
+        }
+        let d = d.sqrt();
+        a[j][j] = d;
+        for i in j + 1..n {
+            let mut s = a[i][j];
+            for k in 0..j {
+                s -= a[i][k] * a[j][k];
+            }
+            a[i][j] = s / d;
+        }
+    }
+    let mut x = [0.0; NT];
+    for i in 0..n {
+        let mut s = b[i];
+        for k in 0..i {
+            s -= a[i][k] * x[k];
+        }
+        x[i] = s / a[i][i];
+    }
+    for i in (0..n).rev() {
+        let mut s = x[i];
+        for k in i + 1..n {
+            s -= a[k][i] * x[k];
+        }
+        x[i] = s / a[i][i];
+    }
+    Some(x)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn cholesky_solves_a_small_system() {
+        let mut a = [[0.0; NT]; NT];
+        a[0][0] = 4.0;
+        a[0][1] = 2.0;
+        a[1][0] = 2.0;
+        a[1][1] = 3.0;
+        let mut b = [0.0; NT];
+        b[0] = 2.0;
+        b[1] = 5.0;
+        let x = cholesky_solve(&mut a, &b, 2).unwrap();
+        assert!((4.0 * x[0] + 2.0 * x[1] - 2.0).abs() < 1e-9);
+        assert!((2.0 * x[0] + 3.0 * x[1] - 5.0).abs() < 1e-9);
+    }
+}
+
+#[cfg(test)]
+mod fit_tests {
+    use super::*;
+    use crate::config::raw::EngagementSection;
+    use crate::studio::body::BodyParams;
+    use crate::studio::depth::{DepthNoise, DepthRenderer, depth_camera};
+    use crate::studio::motion::Pose as StudioPose;
+    use crate::tracker::segment::{SegmentParams, Segmenter};
+
+    #[test]
+    fn fit_converges_on_rendered_pose() {
+        let k = depth_camera(320, 240);
+        let mut r = DepthRenderer::new(k);
+        let body = BodyParams::shopper(3);
+        let rig = body.rig();
+        let mut seg = Segmenter::new(k, SegmentParams::default());
+        r.frame(None, &body, &DepthNoise::default(), 1, 0);
+        seg.load(&r.mm);
+        seg.learn(None, 1.0);
+        seg.fit_floor();
+        let mut sp = StudioPose::neutral(&rig);
+        sp.upper_arm[0][0] = 0.9;
+        sp.forearm[0][0] = 1.2;
+        sp.upper_arm[1][1] = 0.5;
+        sp.forearm[1][1] = 1.0;
+        let j = sp.joints(&rig);
+        r.frame(Some(&j), &body, &DepthNoise::default(), 1, 1);
+        seg.load(&r.mm);
+        seg.segment();
+        let mut b = seg.choose(&EngagementSection::default(), None).unwrap();
+        seg.merge_near(&mut b, 1.2);
+        let mut pts = Vec::with_capacity(500);
+        seg.sample(&b, &mut pts);
+        seg.distance_transform(&b, 40);
+        let mut shape = Shape::average(body.height_m);
+        let mut geo = crate::tracker::detect::Geodesic::new(320, 240);
+        let ex = geo.extremities(&seg, &b);
+        let mut pose = crate::tracker::detect::initial_pose(&ex, &shape, 0.0, Some(-0.9));
+        let mut f = Fitter::new(FitParams::default());
+        let pr = Problem {
+            points: &pts,
+            seg: &seg,
+            prior: None,
+            shape_prior: None,
+        };
+        f.fit(&pr, &mut pose, &mut shape, 30);
+        let est = joints(&pose, &shape);
+        let mut worst = 0.0f32;
+        for i in 0..20 {
+            let e = crate::studio::math::dist(est[i], j[i]);
+            worst = worst.max(e);
+        }
+        assert!(worst < 0.10, "worst joint {worst} m");
+        assert!(f.stats.inlier_share > 0.95, "{:?}", f.stats);
+    }
+}

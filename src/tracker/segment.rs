@@ -1,0 +1,616 @@
+//! Shopper segmentation in a depth frame: a background model of the empty
+//! scene, foreground by depth difference, floor removal, connected
+//! components and the choice of the shopper's blob, then the blob's point
+//! cloud and the distance transform of its silhouette.
+//!
+//! The background holds, per pixel, the depth of the empty scene: learned
+//! from frames without anybody in the engagement zone (the farthest stable
+//! reading wins, readings average in), and updated slowly outside the
+//! shopper while tracking, so a moved chair fades in. The floor is a plane
+//! fitted to the background (deterministic RANSAC on a pixel grid) once the
+//! background is complete enough; foreground within `floor_margin_m` of it
+//! is dropped (shoes touching the floor do not differ from it in depth).
+//!
+//! Invariants: every buffer is sized in [`Segmenter::new`]; nothing
+//! allocates afterwards. Bad depth (zeros, out of range) is "no reading",
+//! never a panic.
+
+use crate::skeleton::{Intrinsics, Vec3};
+
+/// Most blobs considered per frame (smaller ones are merged away as noise).
+pub const MAX_BLOBS: usize = 64;
+
+/// One connected foreground region.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Blob {
+    /// Component label in [`Segmenter::labels`].
+    pub label: u32,
+    pub pixels: u32,
+    /// Mean of the blob's points, metres.
+    pub centroid: Vec3,
+    /// Highest and lowest point (y), metres.
+    pub top_y: f32,
+    pub bottom_y: f32,
+    /// Pixel bounding box [x0, y0, x1, y1] (inclusive).
+    pub bbox: [u32; 4],
+}
+
+/// Segmentation parameters (part of [`super::TrackerParams`]).
+#[derive(Clone, Copy, Debug, PartialEq, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SegmentParams {
+    /// Foreground: nearer than the background by this much, metres, or by
+    /// `min_steps` disparity-sized steps where that is more.
+    pub min_difference_m: f32,
+    /// Foreground pixels this close to the floor plane are floor, metres.
+    pub floor_margin_m: f32,
+    /// Neighbours further apart than this in depth are not connected, metres.
+    pub connect_m: f32,
+    /// Background update rate while somebody is tracked (0..1 per frame).
+    pub update_rate: f32,
+    /// Smallest shopper blob, as a share of the image's pixels.
+    pub min_blob_share: f32,
+}
+
+impl Default for SegmentParams {
+    fn default() -> Self {
+        SegmentParams {
+            min_difference_m: 0.10,
+            floor_margin_m: 0.035,
+            connect_m: 0.08,
+            update_rate: 0.01,
+            min_blob_share: 0.01,
+        }
+    }
+}
+
+impl SegmentParams {
+    /// Checks the ranges; the message names the bad field.
+    pub fn validate(&self) -> Result<(), String> {
+        if !(0.02..=1.0).contains(&self.min_difference_m) {
+            return Err("min_difference_m must be 0.02..=1".into());
+        }
+        if !(0.0..=0.2).contains(&self.floor_margin_m) {
+            return Err("floor_margin_m must be 0..=0.2".into());
+        }
+        if !(0.01..=0.5).contains(&self.connect_m) {
+            return Err("connect_m must be 0.01..=0.5".into());
+        }
+        if !(0.0..=1.0).contains(&self.update_rate) {
+            return Err("update_rate must be 0..=1".into());
+        }
+        if !(0.0001..=0.5).contains(&self.min_blob_share) {
+            return Err("min_blob_share must be 0.0001..=0.5".into());
+        }
+        Ok(())
+    }
+}
+
+/// Background model, foreground mask and components of one camera.
+pub struct Segmenter {
+    k: Intrinsics,
+    p: SegmentParams,
+    w: usize,
+    h: usize,
+    /// Background depth, metres (0: not seen yet).
+    pub bg: Vec<f32>,
+    /// The current frame, metres (0: no reading).
+    pub z: Vec<f32>,
+    /// Component label per pixel (u32::MAX: background).
+    pub labels: Vec<u32>,
+    parent: Vec<u32>,
+    blobs: [Blob; MAX_BLOBS],
+    blob_count: usize,
+    /// Floor plane (n, d): n . p + d = 0, n pointing up, metres.
+    pub floor: Option<[f32; 4]>,
+    floor_pts: Vec<Vec3>,
+    /// Frames learned into the background so far.
+    pub learned_frames: u32,
+    /// Chamfer distance (pixels) to the chosen blob's silhouette.
+    pub dt: Vec<f32>,
+    /// Ray direction (z = 1) of each pixel.
+    rays: Vec<[f32; 2]>,
+}
+
+const NONE: u32 = u32::MAX;
+
+impl Segmenter {
+    /// Buffers for camera `k`.
+    pub fn new(k: Intrinsics, p: SegmentParams) -> Segmenter {
+        let (w, h) = (k.width as usize, k.height as usize);
+        let mut rays = vec![[0.0; 2]; w * h];
+        for y in 0..h {
+            for x in 0..w {
+                let r = k.unproject([x as f32, y as f32], 1.0);
+                rays[y * w + x] = [r[0], r[1]];
+            }
+        }
+        Segmenter {
+            k,
+            p,
+            w,
+            h,
+            bg: vec![0.0; w * h],
+            z: vec![0.0; w * h],
+            labels: vec![NONE; w * h],
+            parent: vec![0; w * h],
+            blobs: [Blob::default(); MAX_BLOBS],
+            blob_count: 0,
+            floor: None,
+            floor_pts: Vec::with_capacity((w / 4 + 1) * (h / 4 + 1)),
+            learned_frames: 0,
+            dt: vec![0.0; w * h],
+            rays,
+        }
+    }
+
+    /// The camera.
+    pub fn intrinsics(&self) -> &Intrinsics {
+        &self.k
+    }
+
+    /// Loads a frame of millimetres (0 = no reading) into [`Segmenter::z`].
+    /// Returns false when the frame has the wrong size.
+    pub fn load(&mut self, depth_mm: &[u16]) -> bool {
+        if depth_mm.len() != self.z.len() {
+            return false;
+        }
+        for (z, &d) in self.z.iter_mut().zip(depth_mm) {
+            *z = if (300..=9000).contains(&d) {
+                f32::from(d) * 0.001
+            } else {
+                0.0
+            };
+        }
+        true
+    }
+
+    /// The point seen at pixel `i` (its depth must be non-zero).
+    #[inline]
+    pub fn point(&self, i: usize) -> Vec3 {
+        let z = self.z[i];
+        let r = self.rays[i];
+        [r[0] * z, r[1] * z, z]
+    }
+
+    fn tolerance(&self, z: f32) -> f32 {
+        // Four disparity steps (the step is about 3 mm * z^2 per metre^2).
+        self.p.min_difference_m.max(0.0125 * z * z)
+    }
+
+    /// Learns the loaded frame into the background; `mask_label` (a blob
+    /// label) is skipped, and `rate` is the averaging weight.
+    pub fn learn(&mut self, skip_label: Option<u32>, rate: f32) {
+        for i in 0..self.z.len() {
+            let z = self.z[i];
+            if z <= 0.0 || skip_label.is_some_and(|l| self.labels[i] == l) {
+                continue;
+            }
+            let b = self.bg[i];
+            if b <= 0.0 || z > b + self.tolerance(b) {
+                self.bg[i] = z;
+            } else if (z - b).abs() <= self.tolerance(b) {
+                self.bg[i] = b + (z - b) * rate;
+            }
+        }
+        self.learned_frames = self.learned_frames.saturating_add(1);
+    }
+
+    /// Fits the floor plane to the background; returns whether one was found.
+    pub fn fit_floor(&mut self) -> bool {
+        self.floor_pts.clear();
+        for y in (self.h / 2..self.h).step_by(4) {
+            for x in (0..self.w).step_by(4) {
+                let i = y * self.w + x;
+                let z = self.bg[i];
+                if z > 0.0 && self.floor_pts.len() < self.floor_pts.capacity() {
+                    let r = self.rays[i];
+                    self.floor_pts.push([r[0] * z, r[1] * z, z]);
+                }
+            }
+        }
+        let n = self.floor_pts.len();
+        if n < 20 {
+            return false;
+        }
+        let mut best: Option<([f32; 4], usize)> = None;
+        let mut seed = 0x9E37_79B9u32;
+        let mut next = |m: usize| {
+            seed ^= seed << 13;
+            seed ^= seed >> 17;
+            seed ^= seed << 5;
+            seed as usize % m
+        };
+        for _ in 0..96 {
+            let (a, b, c) = (
+                self.floor_pts[next(n)],
+                self.floor_pts[next(n)],
+                self.floor_pts[next(n)],
+            );
+            use crate::studio::math::*;
+            let nn = cross(sub(b, a), sub(c, a));
+            let l = len(nn);
+            if l < 1e-6 {
+                continue;
+            }
+            let mut nv = scale(nn, 1.0 / l);
+            if nv[1] < 0.0 {
+                nv = scale(nv, -1.0);
+            }
+            if nv[1] < 0.85 {
+                continue; // not within ~30 degrees of level
+            }
+            let d = -dot(nv, a);
+            let inl = self
+                .floor_pts
+                .iter()
+                .filter(|p| (dot(nv, **p) + d).abs() < 0.02)
+                .count();
+            // Prefer the lowest plane among equally supported ones.
+            if best.is_none_or(|(_, bi)| inl > bi) {
+                best = Some(([nv[0], nv[1], nv[2], d], inl));
+            }
+        }
+        match best {
+            Some((pl, inl)) if inl >= n / 10 => {
+                self.floor = Some(pl);
+                true
+            }
+            _ => false,
+        }
+    }
+
+    /// Labels the foreground of the loaded frame into connected components
+    /// and returns their count (at most [`MAX_BLOBS`], the largest kept).
+    pub fn segment(&mut self) -> usize {
+        let (w, h) = (self.w, self.h);
+        for i in 0..w * h {
+            let z = self.z[i];
+            let b = self.bg[i];
+            let mut fg = z > 0.0 && (b <= 0.0 || b - z > self.tolerance(b));
+            if fg && let Some(f) = self.floor {
+                let p = self.point(i);
+                fg = f[0] * p[0] + f[1] * p[1] + f[2] * p[2] + f[3] > self.p.floor_margin_m;
+            }
+            self.labels[i] = if fg { i as u32 } else { NONE };
+            self.parent[i] = i as u32;
+        }
+        let c = self.p.connect_m;
+        for y in 0..h {
+            for x in 0..w {
+                let i = y * w + x;
+                if self.labels[i] == NONE {
+                    continue;
+                }
+                let zi = self.z[i];
+                if x > 0 && self.labels[i - 1] != NONE && (self.z[i - 1] - zi).abs() < c {
+                    self.union(i, i - 1);
+                }
+                if y > 0 && self.labels[i - w] != NONE && (self.z[i - w] - zi).abs() < c {
+                    self.union(i, i - w);
+                }
+            }
+        }
+        // Resolve roots and gather statistics into the blob table.
+        self.blob_count = 0;
+        let mut sums = [[0.0f64; 3]; MAX_BLOBS];
+        for i in 0..w * h {
+            if self.labels[i] == NONE {
+                continue;
+            }
+            let r = self.find(i);
+            self.labels[i] = r;
+            let slot = match self.blobs[..self.blob_count]
+                .iter()
+                .position(|b| b.label == r)
+            {
+                Some(s) => s,
+                None if self.blob_count < MAX_BLOBS => {
+                    let (x, y) = ((i % w) as u32, (i / w) as u32);
+                    self.blobs[self.blob_count] = Blob {
+                        label: r,
+                        pixels: 0,
+                        centroid: [0.0; 3],
+                        top_y: f32::NEG_INFINITY,
+                        bottom_y: f32::INFINITY,
+                        bbox: [x, y, x, y],
+                    };
+                    sums[self.blob_count] = [0.0; 3];
+                    self.blob_count += 1;
+                    self.blob_count - 1
+                }
+                None => {
+                    self.labels[i] = NONE;
+                    continue;
+                }
+            };
+            let p = self.point(i);
+            let b = &mut self.blobs[slot];
+            b.pixels += 1;
+            for a in 0..3 {
+                sums[slot][a] += f64::from(p[a]);
+            }
+            b.top_y = b.top_y.max(p[1]);
+            b.bottom_y = b.bottom_y.min(p[1]);
+            let (x, y) = ((i % w) as u32, (i / w) as u32);
+            b.bbox = [
+                b.bbox[0].min(x),
+                b.bbox[1].min(y),
+                b.bbox[2].max(x),
+                b.bbox[3].max(y),
+            ];
+        }
+        for (b, s) in self.blobs[..self.blob_count].iter_mut().zip(&sums) {
+            let n = f64::from(b.pixels.max(1));
+            b.centroid = [(s[0] / n) as f32, (s[1] / n) as f32, (s[2] / n) as f32];
+        }
+        self.blob_count
+    }
+
+    fn find(&mut self, mut i: usize) -> u32 {
+        while self.parent[i] as usize != i {
+            let p = self.parent[i] as usize;
+            self.parent[i] = self.parent[p];
+            i = p;
+        }
+        i as u32
+    }
+
+    fn union(&mut self, a: usize, b: usize) {
+        let (ra, rb) = (self.find(a), self.find(b));
+        if ra != rb {
+            let (lo, hi) = (ra.min(rb), ra.max(rb));
+            self.parent[hi as usize] = lo;
+        }
+    }
+
+    /// The blobs of the last [`Segmenter::segment`].
+    pub fn blobs(&self) -> &[Blob] {
+        &self.blobs[..self.blob_count]
+    }
+
+    /// The shopper's blob by the engagement rules: big enough, centroid
+    /// inside the zone (distance range, lateral window; widened by
+    /// `hysteresis_m` for the blob nearest `previous`); the blob continuing
+    /// `previous` wins, otherwise the nearest to the sensor.
+    pub fn choose(
+        &self,
+        zone: &crate::config::raw::EngagementSection,
+        previous: Option<Vec3>,
+    ) -> Option<Blob> {
+        let min_px = (self.p.min_blob_share * (self.w * self.h) as f32) as u32;
+        let in_zone = |c: Vec3, m: f32| {
+            c[2] >= zone.min_distance_m - m
+                && c[2] <= zone.max_distance_m + m
+                && c[0].abs() <= zone.half_width_m + m
+        };
+        let big = self.blobs().iter().filter(|b| b.pixels >= min_px);
+        if let Some(prev) = previous {
+            let cont = big
+                .clone()
+                .filter(|b| in_zone(b.centroid, zone.hysteresis_m))
+                .map(|b| (b, crate::studio::math::dist(b.centroid, prev)))
+                .filter(|(_, d)| *d < 0.5)
+                .min_by(|a, b| a.1.total_cmp(&b.1));
+            if let Some((b, _)) = cont {
+                return Some(*b);
+            }
+        }
+        big.filter(|b| in_zone(b.centroid, 0.0))
+            .min_by(|a, b| a.centroid[2].total_cmp(&b.centroid[2]))
+            .copied()
+    }
+
+    /// Joins to `main` the smaller blobs that belong to the same person: a
+    /// limb cut off at a depth step or a row of missing readings (shoulder,
+    /// elbow). A blob joins when its pixel box touches `main`'s box grown
+    /// by a fifth of its width and its centre is within `reach_m` of
+    /// `main`'s centre (and within 0.6 m in depth). Relabels its pixels.
+    pub fn merge_near(&mut self, main: &mut Blob, reach_m: f32) {
+        let w = self.w;
+        let grow = (main.bbox[2] - main.bbox[0]) / 5 + 2;
+        let bb = [
+            main.bbox[0].saturating_sub(grow),
+            main.bbox[1].saturating_sub(grow),
+            main.bbox[2] + grow,
+            main.bbox[3] + grow,
+        ];
+        for k in 0..self.blob_count {
+            let b = self.blobs[k];
+            if b.label == main.label || b.pixels < 8 {
+                continue;
+            }
+            let touches = b.bbox[0] <= bb[2]
+                && b.bbox[2] >= bb[0]
+                && b.bbox[1] <= bb[3]
+                && b.bbox[3] >= bb[1];
+            let near = crate::studio::math::dist(b.centroid, main.centroid) < reach_m
+                && (b.centroid[2] - main.centroid[2]).abs() < 0.6;
+            if !(touches && near) {
+                continue;
+            }
+            for y in b.bbox[1] as usize..=b.bbox[3] as usize {
+                for x in b.bbox[0] as usize..=b.bbox[2] as usize {
+                    if self.labels[y * w + x] == b.label {
+                        self.labels[y * w + x] = main.label;
+                    }
+                }
+            }
+            let n = (main.pixels + b.pixels) as f32;
+            for a in 0..3 {
+                main.centroid[a] =
+                    (main.centroid[a] * main.pixels as f32 + b.centroid[a] * b.pixels as f32) / n;
+            }
+            main.pixels += b.pixels;
+            main.top_y = main.top_y.max(b.top_y);
+            main.bottom_y = main.bottom_y.min(b.bottom_y);
+            main.bbox = [
+                main.bbox[0].min(b.bbox[0]),
+                main.bbox[1].min(b.bbox[1]),
+                main.bbox[2].max(b.bbox[2]),
+                main.bbox[3].max(b.bbox[3]),
+            ];
+            self.blobs[k].pixels = 0;
+            self.blobs[k].label = main.label;
+        }
+    }
+
+    /// Writes up to `out.capacity()` points of blob `b` into `out`, spread
+    /// evenly (a pixel stride chosen from the blob's size).
+    pub fn sample(&self, b: &Blob, out: &mut Vec<Vec3>) {
+        out.clear();
+        let cap = out.capacity().max(1);
+        let stride = ((b.pixels as f32 / cap as f32).sqrt().ceil() as usize).max(1);
+        let [x0, y0, x1, y1] = b.bbox.map(|v| v as usize);
+        for y in (y0..=y1).step_by(stride) {
+            for x in (x0..=x1).step_by(stride) {
+                let i = y * self.w + x;
+                if self.labels[i] == b.label && out.len() < cap {
+                    out.push(self.point(i));
+                }
+            }
+        }
+    }
+
+    /// Chamfer (3-4) distance transform of blob `b`'s silhouette into
+    /// [`Segmenter::dt`], in pixels, within the blob's box grown by
+    /// `margin` pixels (outside it: the distance to the box).
+    pub fn distance_transform(&mut self, b: &Blob, margin: usize) {
+        let (w, h) = (self.w, self.h);
+        let x0 = (b.bbox[0] as usize).saturating_sub(margin);
+        let y0 = (b.bbox[1] as usize).saturating_sub(margin);
+        let x1 = (b.bbox[2] as usize + margin).min(w - 1);
+        let y1 = (b.bbox[3] as usize + margin).min(h - 1);
+        let big = 1e6f32;
+        for y in 0..h {
+            for x in 0..w {
+                let i = y * w + x;
+                self.dt[i] = if self.labels[i] == b.label { 0.0 } else { big };
+            }
+        }
+        for y in y0..=y1 {
+            for x in x0..=x1 {
+                let i = y * w + x;
+                let mut d = self.dt[i];
+                if x > x0 {
+                    d = d.min(self.dt[i - 1] + 3.0);
+                }
+                if y > y0 {
+                    d = d.min(self.dt[i - w] + 3.0);
+                    if x > x0 {
+                        d = d.min(self.dt[i - w - 1] + 4.0);
+                    }
+                    if x < x1 {
+                        d = d.min(self.dt[i - w + 1] + 4.0);
+                    }
+                }
+                self.dt[i] = d;
+            }
+        }
+        for y in (y0..=y1).rev() {
+            for x in (x0..=x1).rev() {
+                let i = y * w + x;
+                let mut d = self.dt[i];
+                if x < x1 {
+                    d = d.min(self.dt[i + 1] + 3.0);
+                }
+                if y < y1 {
+                    d = d.min(self.dt[i + w] + 3.0);
+                    if x < x1 {
+                        d = d.min(self.dt[i + w + 1] + 4.0);
+                    }
+                    if x > x0 {
+                        d = d.min(self.dt[i + w - 1] + 4.0);
+                    }
+                }
+                self.dt[i] = d;
+            }
+        }
+        for y in y0..=y1 {
+            for x in x0..=x1 {
+                self.dt[y * w + x] /= 3.0;
+            }
+        }
+    }
+
+    /// Distance (pixels) from pixel position `uv` to the blob's silhouette,
+    /// from [`Segmenter::dt`]; off-image positions count as inside (unseen).
+    #[inline]
+    pub fn silhouette_distance(&self, uv: [f32; 2]) -> f32 {
+        let (w, h) = (self.w as f32, self.h as f32);
+        if !(uv[0] >= 0.0 && uv[1] >= 0.0 && uv[0] < w - 1.0 && uv[1] < h - 1.0) {
+            // Outside the field of view nothing is known: no penalty.
+            return 0.0;
+        }
+        // Bilinear, so that the fit sees a slope between pixel centres.
+        let (x0, y0) = (uv[0].floor(), uv[1].floor());
+        let (fx, fy) = (uv[0] - x0, uv[1] - y0);
+        let i = y0 as usize * self.w + x0 as usize;
+        let d = |j: usize| self.dt[j].min(60.0);
+        let top = d(i) * (1.0 - fx) + d(i + 1) * fx;
+        let bot = d(i + self.w) * (1.0 - fx) + d(i + self.w + 1) * fx;
+        top * (1.0 - fy) + bot * fy
+    }
+
+    /// Changes the update parameters (live reload).
+    pub fn params(&self) -> &SegmentParams {
+        &self.p
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::raw::EngagementSection;
+    use crate::studio::body::BodyParams;
+    use crate::studio::depth::{DepthNoise, DepthRenderer, depth_camera};
+    use crate::studio::motion::Pose;
+
+    #[test]
+    fn rendered_shopper_is_one_blob_without_the_floor() {
+        let k = depth_camera(160, 120);
+        let mut r = DepthRenderer::new(k);
+        let body = BodyParams::shopper(2);
+        let rig = body.rig();
+        let mut s = Segmenter::new(k, SegmentParams::default());
+        for f in 0..5 {
+            r.frame(None, &body, &DepthNoise::default(), 3, f);
+            assert!(s.load(&r.mm));
+            s.learn(None, 0.2);
+        }
+        assert!(s.fit_floor());
+        let fl = s.floor.unwrap();
+        assert!((fl[3] - 0.9).abs() < 0.03, "floor {fl:?}");
+        let j = Pose::neutral(&rig).joints(&rig);
+        r.frame(Some(&j), &body, &DepthNoise::default(), 3, 9);
+        s.load(&r.mm);
+        s.segment();
+        let b = s
+            .choose(&EngagementSection::default(), None)
+            .expect("a shopper blob");
+        // The blob centre lies on the body, a little in front of HipCenter.
+        let hc = j[0];
+        assert!((b.centroid[0] - hc[0]).abs() < 0.08, "{:?}", b.centroid);
+        assert!((b.centroid[2] - hc[2]).abs() < 0.2, "{:?}", b.centroid);
+        // Head to shoes, minus the floor margin.
+        assert!(b.top_y > j[3][1], "top {} head {}", b.top_y, j[3][1]);
+        assert!(
+            b.bottom_y > -0.9 && b.bottom_y < -0.75,
+            "bottom {}",
+            b.bottom_y
+        );
+        // Almost every body pixel belongs to this blob, no wall pixel does.
+        let mut on = 0;
+        let mut body_px = 0;
+        for i in 0..160 * 120 {
+            let ideal = r.z[i];
+            if ideal < r.scene[i] - 0.1 && r.mm[i] != 0 && s.point(i)[1] > -0.82 {
+                body_px += 1;
+                on += usize::from(s.labels[i] == b.label);
+            } else if ideal >= r.scene[i] - 1e-4 {
+                assert_ne!(s.labels[i], b.label, "background pixel {i} in the blob");
+            }
+        }
+        assert!(on as f32 > 0.9 * body_px as f32, "{on} of {body_px}");
+    }
+}
