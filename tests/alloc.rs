@@ -215,6 +215,9 @@ fn render_composite_convert_allocate_nothing() {
 #[path = "alloc/kiosk.rs"]
 mod kiosk;
 
+#[path = "alloc/tracker.rs"]
+mod tracker;
+
 #[test]
 fn transition_allocates_nothing() {
     use fitmirror::imaging::synth::{posed_joints, synth_garment};

@@ -151,6 +151,13 @@ fn config_device_paths(cfg: &crate::config::Config) -> Vec<std::path::PathBuf> {
     if r.skeleton.source == SkeletonKind::Replay {
         v.push(r.skeleton.replay_track.clone());
     }
+    if r.skeleton.source == SkeletonKind::Tracker {
+        v.push(if r.skeleton.depth_dir.as_os_str().is_empty() {
+            r.skeleton.depth_device.clone()
+        } else {
+            r.skeleton.depth_dir.clone()
+        });
+    }
     if r.display.kind == DisplayKind::Fbdev {
         v.push(r.display.device.clone());
     }

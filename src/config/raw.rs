@@ -35,6 +35,8 @@ pub struct RawConfig {
     pub selector: SelectorSection,
     pub kinect: KinectMotorOptions,
     pub logging: LoggingSection,
+    /// The depth tracker (`[skeleton] source = "tracker"`).
+    pub tracker: crate::tracker::TrackerParams,
 }
 
 /// `[selector]`: what changes the garment.
@@ -206,6 +208,9 @@ pub enum SkeletonKind {
     Udp,
     /// A track file.
     Replay,
+    /// The built-in depth tracker (`[tracker]`) on a depth recording
+    /// (`depth_dir`) or a V4L2 depth camera (`depth_device`).
+    Tracker,
 }
 
 /// `[skeleton]`: where the skeletons come from.
@@ -218,6 +223,12 @@ pub struct SkeletonSection {
     /// Replay: a track file (the project's CSV or PRECOG).
     pub replay_track: PathBuf,
     pub replay_loop: bool,
+    /// Tracker: a depth recording folder (`fitmirror synth depth` layout);
+    /// empty: the live depth camera `depth_device`.
+    pub depth_dir: PathBuf,
+    /// Tracker: the V4L2 depth device (Kinect v1 through `gspca_kinect
+    /// depth_mode=1`, or a Z16 camera).
+    pub depth_device: PathBuf,
 }
 
 impl Default for SkeletonSection {
@@ -227,6 +238,8 @@ impl Default for SkeletonSection {
             udp_listen: "127.0.0.1:7001".into(),
             replay_track: PathBuf::new(),
             replay_loop: true,
+            depth_dir: PathBuf::new(),
+            depth_device: PathBuf::from("/dev/video1"),
         }
     }
 }
@@ -363,6 +376,7 @@ impl RawConfig {
         }
         resolve(base, &mut self.camera.replay_dir);
         resolve(base, &mut self.skeleton.replay_track);
+        resolve(base, &mut self.skeleton.depth_dir);
         resolve(base, &mut self.display.path);
     }
 
@@ -480,8 +494,24 @@ impl RawConfig {
                     ));
                 }
             }
+            SkeletonKind::Tracker => {
+                if !s.depth_dir.as_os_str().is_empty() {
+                    if !s.depth_dir.join("depth.toml").is_file() {
+                        out.push(Invalid::new(
+                            "skeleton.depth_dir",
+                            format!("{} holds no depth.toml", s.depth_dir.display()),
+                        ));
+                    }
+                } else if !s.depth_device.exists() {
+                    warn.push(Warning(format!(
+                        "skeleton.depth_device: {} does not exist (yet)",
+                        s.depth_device.display()
+                    )));
+                }
+            }
         }
-        let sections: [(&str, Result<(), String>); 9] = [
+        let sections: [(&str, Result<(), String>); 10] = [
+            ("tracker", self.tracker.validate()),
             ("camera.extrinsics", self.camera.extrinsics.validate()),
             ("filter", self.filter.validate().map_err(String::from)),
             ("transfer", self.transfer.validate().map_err(String::from)),

@@ -170,6 +170,23 @@ pub fn open_skeletons(cfg: &Config) -> Result<Box<dyn SkeletonSource>, DeviceErr
                 reason: e.to_string(),
             })?,
         ),
+        SkeletonKind::Tracker if !s.depth_dir.as_os_str().is_empty() => Box::new(
+            crate::tracker::TrackerSource::open(
+                &s.depth_dir,
+                cfg.raw.tracker.clone(),
+                &cfg.raw.engagement,
+                s.replay_loop,
+            )
+            .map_err(|e| DeviceError::Gone {
+                device: s.depth_dir.display().to_string(),
+                reason: e.to_string(),
+            })?,
+        ),
+        SkeletonKind::Tracker => Box::new(crate::tracker::recording::LiveTrackerSource::open(
+            &s.depth_device,
+            cfg.raw.tracker.clone(),
+            &cfg.raw.engagement,
+        )?),
     })
 }
 

@@ -24,8 +24,13 @@ pub struct ReplayArgs {
     #[arg(long)]
     pub config: PathBuf,
     /// Skeleton track (the project's CSV or a PRECOG recording).
+    #[arg(long, required_unless_present = "depth", conflicts_with = "depth")]
+    pub skeleton: Option<PathBuf>,
+    /// Instead of a track: a depth recording (`fitmirror synth depth`
+    /// layout) run through the built-in tracker (the configuration's
+    /// `[tracker]` and `[engagement]`).
     #[arg(long)]
-    pub skeleton: PathBuf,
+    pub depth: Option<PathBuf>,
     /// Colour frames (a recording folder or its frames/); without it, a neutral backdrop.
     #[arg(long)]
     pub video: Option<PathBuf>,
@@ -49,8 +54,19 @@ pub fn run(a: &ReplayArgs) -> anyhow::Result<()> {
     for w in warnings {
         tracing::debug!("{w}");
     }
-    if !a.skeleton.is_file() {
-        return Err(UsageError(format!("{}: no such track file", a.skeleton.display())).into());
+    if let Some(sk) = &a.skeleton
+        && !sk.is_file()
+    {
+        return Err(UsageError(format!("{}: no such track file", sk.display())).into());
+    }
+    if let Some(d) = &a.depth
+        && !d.join("depth.toml").is_file()
+    {
+        return Err(UsageError(format!(
+            "{}: not a depth recording (no depth.toml)",
+            d.display()
+        ))
+        .into());
     }
     cfg.raw.display.kind = DisplayKind::Png;
     cfg.raw.display.path = a.out.clone();
@@ -86,13 +102,22 @@ pub fn run(a: &ReplayArgs) -> anyhow::Result<()> {
             },
         )?),
     };
-    let mut skel = ReplaySkeleton::open(
-        &a.skeleton,
-        TrackReplayOptions {
-            paced: false,
-            ..TrackReplayOptions::default()
-        },
-    )?;
+    let mut skel: Box<dyn crate::hw::SkeletonSource> = match (&a.skeleton, &a.depth) {
+        (Some(sk), _) => Box::new(ReplaySkeleton::open(
+            sk,
+            TrackReplayOptions {
+                paced: false,
+                ..TrackReplayOptions::default()
+            },
+        )?),
+        (None, Some(d)) => Box::new(crate::tracker::TrackerSource::open(
+            d,
+            cfg.raw.tracker.clone(),
+            &cfg.raw.engagement,
+            false,
+        )?),
+        (None, None) => return Err(UsageError("give --skeleton or --depth".into()).into()),
+    };
     let garments = open_garments(&cfg);
     if garments.is_empty() {
         return Err(UsageError(format!(
@@ -110,7 +135,7 @@ pub fn run(a: &ReplayArgs) -> anyhow::Result<()> {
         &cfg,
         &mut pipeline,
         colour.as_mut(),
-        &mut skel,
+        skel.as_mut(),
         &mut outputs,
         trace,
         &[],

@@ -7,9 +7,10 @@
 //! skeleton, the share of joints within 10 cm, a per-joint breakdown, the
 //! share of motion frames with a skeleton, the time from the start of the
 //! calibration gesture to the first skeleton, natural losses and
-//! recoveries, and forced losses (the tracker's state thrown away every
-//! `force_loss_every_s` seconds) with the time each took to recover, and
-//! the tracker's CPU time per frame (one thread).
+//! recoveries, and forced losses (every [`FORCE_LOSS_EVERY_S`] seconds the
+//! depth stream goes dark for [`BLACKOUT_MS`] while the shopper moves on)
+//! with the time from the first frame back to the next skeleton, and the
+//! tracker's CPU time per frame (one thread).
 
 use std::path::{Path, PathBuf};
 
@@ -93,7 +94,7 @@ pub fn cases(quick: bool) -> Vec<Case> {
             body: 11,
             seed: 11,
             motions: vec!["arms-raise".into(), "wave".into()],
-            offset_m: [0.0, 0.0],
+            offset_m: [0.0, 0.5],
         }];
     }
     vec![
@@ -102,21 +103,21 @@ pub fn cases(quick: bool) -> Vec<Case> {
             body: 11,
             seed: 101,
             motions: all.iter().map(|s| s.to_string()).collect(),
-            offset_m: [0.0, 0.0],
+            offset_m: [0.0, 0.5],
         },
         Case {
             name: "b12".into(),
             body: 12,
             seed: 102,
             motions: all.iter().map(|s| s.to_string()).collect(),
-            offset_m: [-0.25, 0.3],
+            offset_m: [-0.25, 0.8],
         },
         Case {
             name: "b13".into(),
             body: 13,
             seed: 103,
             motions: all.iter().map(|s| s.to_string()).collect(),
-            offset_m: [0.2, -0.4],
+            offset_m: [0.2, 0.2],
         },
     ]
 }
@@ -159,10 +160,16 @@ pub struct TrackerReport {
 
 /// Seconds between forced losses.
 pub const FORCE_LOSS_EVERY_S: f64 = 5.0;
+/// Length of a forced loss (no depth at all), ms.
+pub const BLACKOUT_MS: f64 = 400.0;
 
 /// Renders (or reuses) the recording of `c` under `out`.
 pub fn prepare(c: &Case, out: &Path, w: u32, h: u32) -> Result<PathBuf, TrackerEvalError> {
-    let dir = out.join(format!("depth-{}-{w}x{h}", c.name));
+    let dir = out.join(format!(
+        "depth-{}-{w}x{h}-z{:.0}",
+        c.name,
+        c.offset_m[1] * 100.0
+    ));
     let marker = dir.join("truth_skeleton.csv");
     if marker.is_file() && dir.join("depth.toml").is_file() {
         return Ok(dir);
@@ -204,6 +211,8 @@ pub fn evaluate(a: &TrackerEvalArgs) -> Result<TrackerReport, TrackerEvalError> 
     let mut after_lock = 0usize;
     let mut first_lock = Vec::new();
     let (mut losses, mut recoveries, mut forced, mut forced_ok) = (0, 0, 0, 0);
+    // Blackouts begun (each is one loss to the tracker's counters).
+    let mut started = 0;
     let mut rec_times = Vec::new();
     let mut ms = Vec::new();
     let mut bone_err = Vec::new();
@@ -228,6 +237,8 @@ pub fn evaluate(a: &TrackerEvalArgs) -> Result<TrackerReport, TrackerEvalError> 
         let mut locked_at: Option<f64> = None;
         let mut forced_at: Option<f64> = None;
         let mut next_force: Option<f64> = None;
+        let mut blackout_until: Option<f64> = None;
+        let mut forced_pending = false;
         let dt = 1000.0 / rec.fps;
         for i in 0..rec.len().min(truth.len()) {
             rec.read(i, &mut buf).map_err(TrackerEvalError::Recording)?;
@@ -245,14 +256,24 @@ pub fn evaluate(a: &TrackerEvalArgs) -> Result<TrackerReport, TrackerEvalError> 
                     gesture_at = Some(t);
                 }
             }
+            // Forced loss: the sensor delivers nothing for BLACKOUT_MS (a
+            // cable glitch, somebody walking between), while the shopper
+            // moves on; recovery is timed from the first frame back.
             if let Some(nf) = next_force
                 && t >= nf
                 && tr.state() == TrackerState::Tracking
             {
-                tr.force_loss();
+                started += 1;
+                blackout_until = Some(t + BLACKOUT_MS);
+                next_force = Some(t + FORCE_LOSS_EVERY_S * 1000.0);
+            }
+            let dark = blackout_until.is_some_and(|b| t < b);
+            if dark {
+                buf.fill(0);
+            } else if blackout_until.take().is_some() {
                 forced += 1;
                 forced_at = Some(t);
-                next_force = Some(t + FORCE_LOSS_EVERY_S * 1000.0);
+                forced_pending = true;
             }
             let t0 = thread_ms();
             let o = *tr.process(&buf, t).map_err(TrackerEvalError::Tracker)?;
@@ -260,17 +281,19 @@ pub fn evaluate(a: &TrackerEvalArgs) -> Result<TrackerReport, TrackerEvalError> 
             if present {
                 ms.push(spent);
             }
-            if o.recovered
+            if forced_pending
+                && o.skeleton.is_some()
                 && let Some(fa) = forced_at.take()
             {
                 forced_ok += 1;
+                forced_pending = false;
                 rec_times.push(t - fa);
             }
             if locked_at.is_none() && o.skeleton.is_some() {
                 locked_at = Some(t);
                 next_force = Some(t + FORCE_LOSS_EVERY_S * 1000.0);
             }
-            if locked_at.is_some() && present {
+            if locked_at.is_some() && present && !dark {
                 after_lock += 1;
             }
             if a.pictures > 0 && i % a.pictures == 0 {
@@ -299,7 +322,7 @@ pub fn evaluate(a: &TrackerEvalArgs) -> Result<TrackerReport, TrackerEvalError> 
                 }
             }
         }
-        if forced_at.is_some() {
+        if forced_pending {
             // Not recovered by the end of the recording: count it as the rest.
             rec_times.push(f64::INFINITY);
         }
@@ -320,7 +343,8 @@ pub fn evaluate(a: &TrackerEvalArgs) -> Result<TrackerReport, TrackerEvalError> 
             bone_err.push(f64::from(e.iter().sum::<f32>() / 4.0) * 100.0);
         }
     }
-    losses -= forced.min(losses);
+    // Each blackout is one loss and (when recovered) one recovery.
+    losses -= started.min(losses);
     recoveries -= forced_ok.min(recoveries);
     let n = n_eval.max(1) as f64;
     let per_joint = Joint::ALL

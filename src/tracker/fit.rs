@@ -27,6 +27,17 @@ use super::model::*;
 use super::segment::Segmenter;
 use crate::skeleton::Vec3;
 
+/// Shape values whose split is not measurable from the calibration
+/// gesture (straight limbs show only their sum): upper arm and forearm,
+/// thigh and shank keep the average shape's ratio within [`SPLIT_SIGMA`].
+const SPLITS: [(usize, usize); 2] = [(3, 4), (6, 7)];
+const SPLIT_SIGMA: f64 = 0.03;
+
+#[inline]
+fn split_residual(a: &[f32; NS], b: &[f32; NS], i: usize, j: usize) -> f32 {
+    ((f64::from(a[i]) / f64::from(b[i]) - f64::from(a[j]) / f64::from(b[j])) / SPLIT_SIGMA) as f32
+}
+
 /// Most unknowns: pose and shape.
 pub const NT: usize = NP + NS;
 /// Axis samples per capsule for the silhouette term.
@@ -222,6 +233,10 @@ impl Fitter {
                 let out = (a[i] - a[i].clamp(rg[i].0, rg[i].1)) / 0.005;
                 e += f64::from(0.5 * (r * r + out * out));
             }
+            for (i, j) in SPLITS {
+                let r = split_residual(&a, &b, i, j);
+                e += f64::from(0.5 * r * r);
+            }
         }
         e
     }
@@ -363,6 +378,18 @@ impl Fitter {
                         h[NP + i][NP + i] += 1.0 / 2.5e-5;
                         g[NP + i] += f64::from((a[i] - a[i].clamp(rg[i].0, rg[i].1)) / 2.5e-5);
                     }
+                }
+                for (i, j) in SPLITS {
+                    let r = f64::from(split_residual(&a, &b, i, j));
+                    let ji = 1.0 / (f64::from(b[i]) * SPLIT_SIGMA);
+                    let jj = -1.0 / (f64::from(b[j]) * SPLIT_SIGMA);
+                    let (pi, pj) = (NP + i, NP + j);
+                    h[pi][pi] += ji * ji;
+                    h[pj][pj] += jj * jj;
+                    // Lower triangle only; mirrored below.
+                    h[pi.max(pj)][pi.min(pj)] += ji * jj;
+                    g[pi] += ji * r;
+                    g[pj] += jj * r;
                 }
             }
             for a in 0..nt {

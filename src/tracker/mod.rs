@@ -344,9 +344,14 @@ impl Tracker {
                 };
                 if !self.calibrated {
                     let ex = self.geo.extremities(&self.seg, &blob);
-                    if ex.is_calibration_pose() {
+                    // The whole gesture must be in view (hands not cut by the
+                    // image's top), or the arms' lengths are not measurable.
+                    let in_view = blob.bbox[1] > 1;
+                    if ex.is_calibration_pose() && in_view {
                         let floor = self.floor_y_under(blob.centroid).unwrap_or(-0.9);
-                        let height = (blob.top_y - floor).clamp(1.3, 2.2);
+                        // The head's top (the hands are above it now).
+                        let top = ex.head.map_or(blob.top_y, |h| h[1]);
+                        let height = (top - floor).clamp(1.3, 2.2);
                         self.shape = Shape::average(height);
                         self.pose = detect::initial_pose(&ex, &self.shape, 0.0, Some(floor));
                         self.calib_done = 0;
@@ -357,6 +362,8 @@ impl Tracker {
             _ => {}
         }
         match self.state {
+            // Frames where the raised hands leave the view measure nothing.
+            TrackerState::Calibrating if blob.bbox[1] <= 1 => {}
             TrackerState::Calibrating => {
                 let s0 = Shape::average(self.shape.height);
                 let pr = fit::Problem {

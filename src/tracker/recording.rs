@@ -264,3 +264,86 @@ impl SkeletonSource for TrackerSource {
         )
     }
 }
+
+/// The tracker on a live V4L2 depth camera (Kinect v1 `Y10B` or a `Z16`
+/// camera). Frames of 640 pixels or wider are subsampled 2x (every other
+/// pixel of every other row) so that the tracker works at 320x240; the
+/// intrinsics are the Kinect v1 depth camera's
+/// ([`crate::studio::depth::depth_camera`]).
+pub struct LiveTrackerSource {
+    cam: crate::hw::v4l2::V4l2Depth,
+    tracker: Tracker,
+    full: Vec<u16>,
+    half: Vec<u16>,
+    step: usize,
+    seq: u64,
+}
+
+impl LiveTrackerSource {
+    /// Opens `device` and a tracker for its frames.
+    pub fn open(
+        device: &Path,
+        params: TrackerParams,
+        zone: &EngagementSection,
+    ) -> Result<LiveTrackerSource, DeviceError> {
+        let cam = crate::hw::v4l2::V4l2Depth::open(&crate::hw::capture::DepthCaptureOptions {
+            device: device.to_path_buf(),
+            ..Default::default()
+        })?;
+        let (w, h) = cam.size();
+        let step = if w >= 640 { 2 } else { 1 };
+        let (tw, th) = (w / step as u32, h / step as u32);
+        let k = crate::studio::depth::depth_camera(tw, th);
+        let tracker = Tracker::new(k, params, zone).map_err(|e| DeviceError::Unsupported {
+            device: device.display().to_string(),
+            reason: e.to_string(),
+        })?;
+        Ok(LiveTrackerSource {
+            cam,
+            tracker,
+            full: vec![0; w as usize * h as usize],
+            half: vec![0; tw as usize * th as usize],
+            step,
+            seq: 0,
+        })
+    }
+}
+
+impl SkeletonSource for LiveTrackerSource {
+    fn poll(&mut self, out: &mut SkeletonFrame, timeout: Duration) -> Result<bool, DeviceError> {
+        let Some(meta) = self.cam.next_frame(&mut self.full, timeout)? else {
+            return Ok(false);
+        };
+        let (w, _) = self.cam.size();
+        let k = *self.tracker.segmenter().intrinsics();
+        let tw = k.width as usize;
+        for (y, row) in self.half.chunks_exact_mut(tw).enumerate() {
+            for (x, v) in row.iter_mut().enumerate() {
+                *v = self.full[y * self.step * w as usize + x * self.step];
+            }
+        }
+        let o = self
+            .tracker
+            .process(&self.half, meta.t_ms)
+            .map_err(|e| DeviceError::Data {
+                device: self.cam.describe(),
+                what: "depth frame",
+                source: Box::new(e),
+            })?;
+        out.t_ms = meta.t_ms;
+        out.seq = self.seq;
+        out.count = 0;
+        if let Some(s) = o.skeleton {
+            out.push(Body {
+                id: TRACKER_BODY_ID_BASE + o.id,
+                skeleton: s,
+            });
+        }
+        self.seq += 1;
+        Ok(true)
+    }
+
+    fn describe(&self) -> String {
+        format!("depth tracker on {}", self.cam.describe())
+    }
+}

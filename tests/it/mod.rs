@@ -11,5 +11,6 @@ mod kiosk_devices;
 mod kiosk_gestures;
 mod sensors;
 mod studio;
+mod tracker;
 mod tracks;
 mod transfer;
