@@ -17,8 +17,10 @@
 
 use crate::skeleton::{Intrinsics, Vec3};
 
-/// Most blobs considered per frame (smaller ones are merged away as noise).
+/// Most blobs considered per frame.
 pub const MAX_BLOBS: usize = 64;
+/// Components smaller than this are speckle and dropped, pixels.
+pub const MIN_COMPONENT_PIXELS: u32 = 8;
 
 /// One connected foreground region.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -99,6 +101,10 @@ pub struct Segmenter {
     /// Component label per pixel (u32::MAX: background).
     pub labels: Vec<u32>,
     parent: Vec<u32>,
+    /// Blob table slot of each component root (u16::MAX: none yet).
+    slot: Vec<u16>,
+    /// Pixels of each component root.
+    count: Vec<u32>,
     blobs: [Blob; MAX_BLOBS],
     blob_count: usize,
     /// Floor plane (n, d): n . p + d = 0, n pointing up, metres.
@@ -134,6 +140,8 @@ impl Segmenter {
             z: vec![0.0; w * h],
             labels: vec![NONE; w * h],
             parent: vec![0; w * h],
+            slot: vec![u16::MAX; w * h],
+            count: vec![0; w * h],
             blobs: [Blob::default(); MAX_BLOBS],
             blob_count: 0,
             floor: None,
@@ -274,6 +282,8 @@ impl Segmenter {
             }
             self.labels[i] = if fg { i as u32 } else { NONE };
             self.parent[i] = i as u32;
+            self.slot[i] = u16::MAX;
+            self.count[i] = 0;
         }
         let c = self.p.connect_m;
         for y in 0..h {
@@ -291,38 +301,47 @@ impl Segmenter {
                 }
             }
         }
-        // Resolve roots and gather statistics into the blob table.
+        // Resolve roots and count each component's pixels, then gather the
+        // statistics of the components big enough into the blob table
+        // (speckle never takes a slot from the shopper).
+        for i in 0..w * h {
+            if self.labels[i] != NONE {
+                let r = self.find(i);
+                self.labels[i] = r;
+                self.count[r as usize] += 1;
+            }
+        }
         self.blob_count = 0;
         let mut sums = [[0.0f64; 3]; MAX_BLOBS];
         for i in 0..w * h {
             if self.labels[i] == NONE {
                 continue;
             }
-            let r = self.find(i);
-            self.labels[i] = r;
-            let slot = match self.blobs[..self.blob_count]
-                .iter()
-                .position(|b| b.label == r)
-            {
-                Some(s) => s,
-                None if self.blob_count < MAX_BLOBS => {
-                    let (x, y) = ((i % w) as u32, (i / w) as u32);
-                    self.blobs[self.blob_count] = Blob {
-                        label: r,
-                        pixels: 0,
-                        centroid: [0.0; 3],
-                        top_y: f32::NEG_INFINITY,
-                        bottom_y: f32::INFINITY,
-                        bbox: [x, y, x, y],
-                    };
-                    sums[self.blob_count] = [0.0; 3];
-                    self.blob_count += 1;
-                    self.blob_count - 1
-                }
-                None => {
-                    self.labels[i] = NONE;
-                    continue;
-                }
+            let r = self.labels[i];
+            if self.count[r as usize] < MIN_COMPONENT_PIXELS {
+                self.labels[i] = NONE;
+                continue;
+            }
+            let known = self.slot[r as usize];
+            let slot = if known != u16::MAX {
+                known as usize
+            } else if self.blob_count < MAX_BLOBS {
+                self.slot[r as usize] = self.blob_count as u16;
+                let (x, y) = ((i % w) as u32, (i / w) as u32);
+                self.blobs[self.blob_count] = Blob {
+                    label: r,
+                    pixels: 0,
+                    centroid: [0.0; 3],
+                    top_y: f32::NEG_INFINITY,
+                    bottom_y: f32::INFINITY,
+                    bbox: [x, y, x, y],
+                };
+                sums[self.blob_count] = [0.0; 3];
+                self.blob_count += 1;
+                self.blob_count - 1
+            } else {
+                self.labels[i] = NONE;
+                continue;
             };
             let p = self.point(i);
             let b = &mut self.blobs[slot];
