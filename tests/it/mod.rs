@@ -12,5 +12,6 @@ mod kiosk_gestures;
 mod rendering;
 mod sensors;
 mod studio;
+mod tracker;
 mod tracks;
 mod transfer;
