@@ -12,10 +12,14 @@
 //! distance work.
 //!
 //! Ties are broken towards the lower candidate position (candidates are
-//! sorted best first), so results are deterministic. Allocates only in
+//! sorted best first), so results are deterministic. The sweep runs row by
+//! row through the min-plus kernel of the held [`SimdLevel`]
+//! ([`Kernels::min_plus_row`]; every level gives the scalar result bit for
+//! bit: one add and one ordered compare per element). Allocates only in
 //! [`WindowDp::new`]; [`WindowDp::solve`] allocates nothing.
 
 use super::DbView;
+use super::search::{Kernels, SimdLevel};
 
 /// True when `b` continues `a`'s run: the same clip and
 /// `0 <= index(b) - index(a) <= max_skip` (0 holds the frame; playing
@@ -32,6 +36,7 @@ pub fn is_continuation(db: &DbView<'_>, a: usize, b: usize, max_skip: u32) -> bo
 /// `max_candidates` candidates each.
 #[derive(Clone, Debug)]
 pub struct WindowDp {
+    kernels: Kernels,
     max_candidates: usize,
     max_frames: usize,
     cost: Vec<f32>,
@@ -40,16 +45,34 @@ pub struct WindowDp {
 }
 
 impl WindowDp {
-    /// Allocates the scratch. `max_candidates` must fit a `u16`.
+    /// Allocates the scratch, with the best kernel level of this CPU.
+    /// `max_candidates` must fit a `u16`.
     pub fn new(max_candidates: usize, max_frames: usize) -> WindowDp {
+        WindowDp::with_level(max_candidates, max_frames, SimdLevel::detect())
+    }
+
+    /// As [`WindowDp::new`] with the kernel level forced to `level` (or the
+    /// best supported level below it).
+    pub fn with_level(max_candidates: usize, max_frames: usize, level: SimdLevel) -> WindowDp {
         assert!(max_candidates <= u16::MAX as usize && max_frames > 0);
         WindowDp {
+            kernels: Kernels::new(level),
             max_candidates,
             max_frames,
             cost: vec![0.0; max_candidates],
             next: vec![0.0; max_candidates],
             back: vec![0; max_candidates * max_frames],
         }
+    }
+
+    /// Forces the kernel level (clamped to what the CPU supports).
+    pub fn set_level(&mut self, level: SimdLevel) {
+        self.kernels = Kernels::new(level);
+    }
+
+    /// The kernel level in use.
+    pub fn level(&self) -> SimdLevel {
+        self.kernels.level()
     }
 
     /// Minimises the window's cost. `counts[k]` is the number of candidates
@@ -93,15 +116,8 @@ impl WindowDp {
                 if row.len() < nb {
                     return None;
                 }
-                // Branch-free select on equal-width lanes (f32, u32) so the
-                // loop vectorises.
-                let au = a as u32;
-                for ((n, bk), &t) in next.iter_mut().zip(back.iter_mut()).zip(&row[..nb]) {
-                    let c = ca + t;
-                    let better = c < *n;
-                    *n = if better { c } else { *n };
-                    *bk = if better { au } else { *bk };
-                }
+                self.kernels
+                    .min_plus_row(ca, &row[..nb], next, back, a as u32);
             }
             for (b, n) in next.iter_mut().enumerate() {
                 *n += d(k, b);
@@ -181,6 +197,58 @@ mod tests {
                     break;
                 }
                 labels[k] = 0;
+            }
+        }
+    }
+
+    #[test]
+    fn every_level_gives_the_scalar_solution_bit_for_bit() {
+        // Widths that exercise 8-lane, 4-lane and scalar tails; coarse
+        // values so that ties (lowest `a` wins) are frequent.
+        let mut seed = 91;
+        for cap in [1usize, 3, 4, 7, 8, 13, 21, 80] {
+            let frames = 5;
+            let mut reference = WindowDp::with_level(cap, frames, SimdLevel::Scalar);
+            for instance in 0..20 {
+                let counts: Vec<usize> = (0..frames)
+                    .map(|_| 1 + (rnd(&mut seed) * cap as f32) as usize % cap)
+                    .collect();
+                let d: Vec<f32> = (0..frames * cap)
+                    .map(|_| (rnd(&mut seed) * 8.0).floor())
+                    .collect();
+                let tr: Vec<f32> = (0..frames * cap * cap)
+                    .map(|_| {
+                        let r = rnd(&mut seed);
+                        if r < 0.02 {
+                            f32::NAN
+                        } else {
+                            (r * 6.0).floor()
+                        }
+                    })
+                    .collect();
+                let mut want = [0u16; 5];
+                let solve = |dp: &mut WindowDp, path: &mut [u16]| {
+                    dp.solve(
+                        &counts,
+                        |k, b| d[k * cap + b],
+                        |_| 0.0,
+                        |k, a| &tr[(k * cap + a) * cap..(k * cap + a + 1) * cap],
+                        path,
+                    )
+                };
+                let cost = solve(&mut reference, &mut want).unwrap();
+                for level in SimdLevel::supported() {
+                    let mut dp = WindowDp::with_level(cap, frames, level);
+                    assert_eq!(dp.level(), level);
+                    let mut path = [0u16; 5];
+                    let got = solve(&mut dp, &mut path).unwrap();
+                    assert_eq!(
+                        got.to_bits(),
+                        cost.to_bits(),
+                        "{level:?} cap {cap} #{instance}"
+                    );
+                    assert_eq!(path, want, "{level:?} cap {cap} #{instance}");
+                }
             }
         }
     }

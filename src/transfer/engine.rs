@@ -39,14 +39,12 @@
 
 use super::DbView;
 use super::dp::{WindowDp, is_continuation};
-use super::features::{
-    MOTION_DIM, MOTION_FRAMES, MotionHistory, POSE_DIM, median_torso_mm, motion_source_frame,
-    pose_vector, torso_mm,
-};
+use super::features::{POSE_DIM, median_torso_mm, pose_vector, torso_mm};
 use super::kdtree::{KdError, KdSearcher, axes_needed, fit_pca};
 use super::params::{FeatureMode, SearchMethod, TransferParams};
 use super::pca::Pca;
 use super::search::{CandidateSet, ExactSearch, Kernels, SimdLevel, eligible_frames};
+use super::transitions::MotionTransitions;
 use crate::skeleton::{JOINT_COUNT, Joint, Skeleton};
 
 /// The label chosen for one shopper frame.
@@ -116,16 +114,8 @@ pub struct Engine {
     sets: Vec<CandidateSet>,
     /// Transition costs into set `k` (from set `k - 1`), `cap x cap` per slot.
     trans: Vec<f32>,
-    /// The query's motion window (the centre of the transition distances).
-    history: MotionHistory,
-    centre: Vec<f32>,
-    sqrt_motion_weights: Vec<f32>,
-    /// Centred, weighted motion vectors of the previous and newest sets.
-    centred_prev: Vec<f32>,
-    centred_cur: Vec<f32>,
-    norm_prev: Vec<f32>,
-    norm_cur: Vec<f32>,
-    dot_row: Vec<f32>,
+    /// Motion-mode transition costs (terms carried between tables).
+    motion: Option<Box<MotionTransitions>>,
     dp: WindowDp,
     path: Vec<u16>,
     counts: Vec<usize>,
@@ -200,7 +190,6 @@ impl Engine {
         check_db(&db)?;
         let n = db.len();
         let weights = params.joint_weights.per_dim();
-        let motion_weights: Vec<f32> = (0..MOTION_FRAMES).flat_map(|_| weights).collect();
         let eligible = eligible_frames(&db, params.exclude_dead_ends, params.dead_end_frames);
         let search = match params.search {
             SearchMethod::Exact => Search::Exact(Box::new(ExactSearch::new(
@@ -234,11 +223,6 @@ impl Engine {
         };
         let cap = params.set_capacity();
         let ring = params.lookahead_frames + 2;
-        let motion_len = if params.mode == FeatureMode::Motion {
-            cap * MOTION_DIM
-        } else {
-            0
-        };
         Ok(Engine {
             params: params.clone(),
             frames: n,
@@ -255,15 +239,9 @@ impl Engine {
                 .map(|_| CandidateSet::with_capacity(cap))
                 .collect(),
             trans: vec![0.0; ring * cap * cap],
-            history: MotionHistory::default(),
-            centre: vec![0.0; MOTION_DIM],
-            sqrt_motion_weights: motion_weights.iter().map(|w| w.sqrt()).collect(),
-            centred_prev: vec![0.0; motion_len],
-            centred_cur: vec![0.0; motion_len],
-            norm_prev: vec![0.0; cap],
-            norm_cur: vec![0.0; cap],
-            dot_row: vec![0.0; 2 * cap],
-            dp: WindowDp::new(cap, params.lookahead_frames + 1),
+            motion: (params.mode == FeatureMode::Motion)
+                .then(|| Box::new(MotionTransitions::new(n, cap, &weights))),
+            dp: WindowDp::with_level(cap, params.lookahead_frames + 1, level),
             path: vec![0; params.lookahead_frames + 1],
             counts: vec![0; params.lookahead_frames + 1],
             t: 0,
@@ -289,6 +267,7 @@ impl Engine {
     /// Forces the kernel level (clamped to what the CPU supports).
     pub fn set_simd_level(&mut self, level: SimdLevel) {
         self.kernels = Kernels::new(level);
+        self.dp.set_level(level);
         match &mut self.search {
             Search::Exact(s) => s.set_level(level),
             Search::Kd(s) => s.set_level(level),
@@ -322,7 +301,9 @@ impl Engine {
         self.provisional = None;
         self.shopper_torso_mm = None;
         self.have_raw = false;
-        self.history.reset();
+        if let Some(m) = &mut self.motion {
+            m.reset();
+        }
         match &mut self.search {
             Search::Exact(s) => s.reset(),
             Search::Kd(s) => s.reset(),
@@ -365,7 +346,6 @@ impl Engine {
         for (q, r) in self.query.iter_mut().zip(&raw) {
             *q = r * scale;
         }
-        self.history.push(&self.query);
     }
 
     /// Pushes the next shopper skeleton (filtered upstream). Returns the
@@ -420,9 +400,7 @@ impl Engine {
             }
         }
         self.sets[slot] = set;
-        if t > 0 {
-            self.compute_transitions(&db, t);
-        }
+        self.compute_transitions(&db, t);
         self.t += 1;
         let newest = t;
         if newest - self.next_decide >= self.params.lookahead_frames as u64 {
@@ -434,92 +412,40 @@ impl Engine {
         }
     }
 
-    /// Motion-mode transition distances between the previous and the newest
-    /// candidate set: `|u_a - u_b|^2 = |u_a|^2 + |u_b|^2 - 2 u_a . u_b` with
-    /// `u = sqrt(w) * (motion vector - query motion vector)`. Centring on the
-    /// query keeps the vectors short (every candidate is near the query), so
-    /// the expansion loses little to cancellation, and the N x N products
-    /// run as blocked dot products (one FMA per element instead of a
-    /// subtract, a multiply and an FMA).
-    fn centre_motion_sets(&mut self, db: &DbView<'_>, na: usize, nb: usize) {
-        self.history.motion_vector(&mut self.centre);
-        let (ps, cs) = (self.slot(self.t - 1), self.slot(self.t));
-        let sw = &self.sqrt_motion_weights;
-        let centre = &self.centre;
-        let centre_set = |frames: &[u32], out: &mut [f32], norms: &mut [f32], n: usize| {
-            for (c, &j) in frames.iter().take(n).enumerate() {
-                let j = j as usize;
-                let idx = db.index_in_clip[j];
-                let mut acc = 0f32;
-                for k in 0..MOTION_FRAMES {
-                    let src = db.pose_of(motion_source_frame(j, idx, k));
-                    let at = c * MOTION_DIM + k * POSE_DIM;
-                    let o = &mut out[at..at + POSE_DIM];
-                    let m = &centre[k * POSE_DIM..(k + 1) * POSE_DIM];
-                    let w = &sw[k * POSE_DIM..(k + 1) * POSE_DIM];
-                    for (((o, &x), &w), &m) in o.iter_mut().zip(src).zip(w).zip(m) {
-                        *o = (x - m) * w;
-                        acc += *o * *o;
-                    }
-                }
-                norms[c] = acc;
-            }
-        };
-        centre_set(
-            &self.sets[ps].frames,
-            &mut self.centred_prev,
-            &mut self.norm_prev,
-            na,
-        );
-        centre_set(
-            &self.sets[cs].frames,
-            &mut self.centred_cur,
-            &mut self.norm_cur,
-            nb,
-        );
-    }
-
     fn compute_transitions(&mut self, db: &DbView<'_>, t: u64) {
-        let (ps, cs) = (self.slot(t - 1), self.slot(t));
+        let cs = self.slot(t);
         let cap = self.cap;
         let lambda = self.params.lambda;
         let max_skip = self.params.max_skip_frames;
-        let (na, nb) = (self.sets[ps].len(), self.sets[cs].len());
         let base = cs * cap * cap;
-        let motion = self.params.mode == FeatureMode::Motion;
-        if motion {
-            self.centre_motion_sets(db, na, nb);
+        if let Some(m) = &mut self.motion {
+            // Every frame's set is registered (the first one too); a table
+            // exists from the second frame on.
+            m.push(
+                db,
+                &self.kernels,
+                &self.sets[cs].frames,
+                max_skip,
+                lambda,
+                &mut self.trans[base..base + cap * cap],
+            );
+            return;
         }
+        if t == 0 {
+            return;
+        }
+        let ps = self.slot(t - 1);
+        let (na, nb) = (self.sets[ps].len(), self.sets[cs].len());
         for a in 0..na {
             let fa = self.sets[ps].frames[a] as usize;
-            if motion {
-                // Rows two at a time: the even row computes both.
-                if a % 2 == 0 {
-                    let rows = &self.centred_cur[..nb * MOTION_DIM];
-                    let a0 = &self.centred_prev[a * MOTION_DIM..(a + 1) * MOTION_DIM];
-                    if a + 1 < na {
-                        let a1 = &self.centred_prev[(a + 1) * MOTION_DIM..(a + 2) * MOTION_DIM];
-                        let (r0, r1) = self.dot_row.split_at_mut(cap);
-                        self.kernels
-                            .dots2(a0, a1, rows, &mut r0[..nb], &mut r1[..nb]);
-                    } else {
-                        self.kernels.dots(a0, rows, &mut self.dot_row[..nb]);
-                    }
-                }
-            }
-            let row_off = if a % 2 == 0 { 0 } else { cap };
-            for b in 0..nb {
+            let row = &mut self.trans[base + a * cap..base + a * cap + nb];
+            for (b, o) in row.iter_mut().enumerate() {
                 let fb = self.sets[cs].frames[b] as usize;
-                let s = if is_continuation(db, fa, fb, max_skip) {
+                *o = if is_continuation(db, fa, fb, max_skip) {
                     0.0
-                } else if motion {
-                    (self.norm_prev[a] + self.norm_cur[b] - 2.0 * self.dot_row[row_off + b])
-                        .max(0.0)
-                        .sqrt()
                 } else {
-                    1.0
+                    lambda
                 };
-                self.trans[base + a * cap + b] = lambda * s;
             }
         }
     }

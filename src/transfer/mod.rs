@@ -18,6 +18,7 @@ pub mod params;
 pub mod pca;
 pub mod search;
 pub mod synthetic;
+pub mod transitions;
 
 pub use engine::{Decision, Engine, TransferError};
 pub use features::{MOTION_DIM, POSE_DIM, pose_vector};

@@ -234,3 +234,125 @@ pub unsafe fn dots2(a0: &[f32], a1: &[f32], rows: &[f32], out0: &mut [f32], out1
         r += 1;
     }
 }
+
+/// Unweighted squared distance over the common length, as
+/// [`super::scalar::sq_dist`]: two 8-lane accumulators, a 4-lane step and a
+/// scalar tail.
+///
+/// # Safety
+/// The CPU must support AVX2 and FMA.
+#[inline]
+#[target_feature(enable = "avx2,fma")]
+pub unsafe fn sq_dist(a: &[f32], b: &[f32]) -> f32 {
+    let n = a.len().min(b.len());
+    let mut acc0 = _mm256_setzero_ps();
+    let mut acc1 = _mm256_setzero_ps();
+    let mut i = 0;
+    while i + 16 <= n {
+        // SAFETY: i + 16 <= n, and both slices hold at least n values.
+        let (a0, b0, a1, b1) = unsafe {
+            (
+                _mm256_loadu_ps(a.as_ptr().add(i)),
+                _mm256_loadu_ps(b.as_ptr().add(i)),
+                _mm256_loadu_ps(a.as_ptr().add(i + 8)),
+                _mm256_loadu_ps(b.as_ptr().add(i + 8)),
+            )
+        };
+        let d0 = _mm256_sub_ps(a0, b0);
+        let d1 = _mm256_sub_ps(a1, b1);
+        acc0 = _mm256_fmadd_ps(d0, d0, acc0);
+        acc1 = _mm256_fmadd_ps(d1, d1, acc1);
+        i += 16;
+    }
+    if i + 8 <= n {
+        // SAFETY: i + 8 <= n, and both slices hold at least n values.
+        let (a0, b0) = unsafe {
+            (
+                _mm256_loadu_ps(a.as_ptr().add(i)),
+                _mm256_loadu_ps(b.as_ptr().add(i)),
+            )
+        };
+        let d0 = _mm256_sub_ps(a0, b0);
+        acc0 = _mm256_fmadd_ps(d0, d0, acc0);
+        i += 8;
+    }
+    let mut acc4 = _mm_add_ps(
+        _mm256_castps256_ps128(_mm256_add_ps(acc0, acc1)),
+        _mm256_extractf128_ps::<1>(_mm256_add_ps(acc0, acc1)),
+    );
+    if i + 4 <= n {
+        // SAFETY: i + 4 <= n, and both slices hold at least n values.
+        let (a0, b0) = unsafe {
+            (
+                _mm_loadu_ps(a.as_ptr().add(i)),
+                _mm_loadu_ps(b.as_ptr().add(i)),
+            )
+        };
+        let d0 = _mm_sub_ps(a0, b0);
+        acc4 = _mm_fmadd_ps(d0, d0, acc4);
+        i += 4;
+    }
+    let sh = _mm_movehdup_ps(acc4);
+    let s = _mm_add_ps(acc4, sh);
+    let hi = _mm_movehl_ps(sh, s);
+    let mut r = _mm_cvtss_f32(_mm_add_ss(s, hi));
+    while i < n {
+        let d = a[i] - b[i];
+        r += d * d;
+        i += 1;
+    }
+    r
+}
+
+/// One row of the DP's min-plus sweep, as [`super::scalar::min_plus_row`]
+/// (8 lanes, the SSE4.1 kernel for the tail).
+///
+/// # Safety
+/// The CPU must support AVX2 and FMA.
+#[target_feature(enable = "avx2,fma")]
+pub unsafe fn min_plus_row(ca: f32, row: &[f32], next: &mut [f32], back: &mut [u32], a: u32) {
+    let n = row.len().min(next.len()).min(back.len());
+    let vca = _mm256_set1_ps(ca);
+    let va = _mm256_castsi256_ps(_mm256_set1_epi32(a as i32));
+    let mut i = 0;
+    while i + 8 <= n {
+        // SAFETY: i + 8 <= n, and the three slices hold at least n values.
+        unsafe {
+            let c = _mm256_add_ps(vca, _mm256_loadu_ps(row.as_ptr().add(i)));
+            let cur = _mm256_loadu_ps(next.as_ptr().add(i));
+            let bk = _mm256_loadu_ps(back.as_ptr().add(i) as *const f32);
+            let m = _mm256_cmp_ps::<_CMP_LT_OQ>(c, cur);
+            _mm256_storeu_ps(next.as_mut_ptr().add(i), _mm256_blendv_ps(cur, c, m));
+            _mm256_storeu_ps(
+                back.as_mut_ptr().add(i) as *mut f32,
+                _mm256_blendv_ps(bk, va, m),
+            );
+        }
+        i += 8;
+    }
+    // SAFETY: AVX2 implies SSE4.1 (this function's contract).
+    unsafe { super::sse41::min_plus_row(ca, &row[i..n], &mut next[i..n], &mut back[i..n], a) };
+}
+
+/// Pairs of rows, as [`super::scalar::sq_dist_rows`] (the distance kernel
+/// inlined, so consecutive pairs overlap in the pipeline).
+///
+/// # Safety
+/// The CPU must support AVX2 and FMA.
+#[target_feature(enable = "avx2,fma")]
+pub unsafe fn sq_dist_rows(
+    a: &[f32],
+    b: &[f32],
+    dim: usize,
+    pairs: &[(u32, u32)],
+    out: &mut [f32],
+) {
+    for (o, &(i, j)) in out.iter_mut().zip(pairs) {
+        let (i, j) = (i as usize, j as usize);
+        *o = match (a.get(i..i + dim), b.get(j..j + dim)) {
+            // SAFETY: this function's own contract (AVX2 and FMA present).
+            (Some(x), Some(y)) => unsafe { sq_dist(x, y) },
+            _ => f32::NAN,
+        };
+    }
+}

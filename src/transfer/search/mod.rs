@@ -119,6 +119,67 @@ impl Kernels {
 }
 
 impl Kernels {
+    /// Unweighted squared distance `sum_d (a[d] - b[d])^2` over the common
+    /// length.
+    #[inline]
+    pub fn sq_dist(&self, a: &[f32], b: &[f32]) -> f32 {
+        match self.level {
+            SimdLevel::Scalar => scalar::sq_dist(a, b),
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: `Kernels::new` only stores levels the CPU supports.
+            SimdLevel::Sse41 => unsafe { sse41::sq_dist(a, b) },
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: `Kernels::new` only stores levels the CPU supports.
+            SimdLevel::Avx2 => unsafe { avx2::sq_dist(a, b) },
+            #[cfg(not(target_arch = "x86_64"))]
+            _ => scalar::sq_dist(a, b),
+        }
+    }
+}
+
+impl Kernels {
+    /// One row of the DP's min-plus sweep (see [`scalar::min_plus_row`]).
+    #[inline]
+    pub fn min_plus_row(&self, ca: f32, row: &[f32], next: &mut [f32], back: &mut [u32], a: u32) {
+        match self.level {
+            SimdLevel::Scalar => scalar::min_plus_row(ca, row, next, back, a),
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: `Kernels::new` only stores levels the CPU supports.
+            SimdLevel::Sse41 => unsafe { sse41::min_plus_row(ca, row, next, back, a) },
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: `Kernels::new` only stores levels the CPU supports.
+            SimdLevel::Avx2 => unsafe { avx2::min_plus_row(ca, row, next, back, a) },
+            #[cfg(not(target_arch = "x86_64"))]
+            _ => scalar::min_plus_row(ca, row, next, back, a),
+        }
+    }
+}
+
+impl Kernels {
+    /// Squared distances of row pairs (see [`scalar::sq_dist_rows`]).
+    pub fn sq_dist_rows(
+        &self,
+        a: &[f32],
+        b: &[f32],
+        dim: usize,
+        pairs: &[(u32, u32)],
+        out: &mut [f32],
+    ) {
+        match self.level {
+            SimdLevel::Scalar => scalar::sq_dist_rows(a, b, dim, pairs, out),
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: `Kernels::new` only stores levels the CPU supports.
+            SimdLevel::Sse41 => unsafe { sse41::sq_dist_rows(a, b, dim, pairs, out) },
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: `Kernels::new` only stores levels the CPU supports.
+            SimdLevel::Avx2 => unsafe { avx2::sq_dist_rows(a, b, dim, pairs, out) },
+            #[cfg(not(target_arch = "x86_64"))]
+            _ => scalar::sq_dist_rows(a, b, dim, pairs, out),
+        }
+    }
+}
+
+impl Kernels {
     /// Dot products of `a0` and of `a1` with each row of `rows`, into `out0`
     /// and `out1` (one pass over the rows on AVX2, two elsewhere).
     pub fn dots2(&self, a0: &[f32], a1: &[f32], rows: &[f32], out0: &mut [f32], out1: &mut [f32]) {
@@ -201,6 +262,18 @@ impl TopK {
                 self.heap.swap(i, big);
                 i = big;
             }
+        }
+    }
+
+    /// The distance an item must not exceed to have a chance of entering:
+    /// infinite while the selection is not full, its worst after (minus
+    /// infinity for `k = 0`).
+    #[inline]
+    pub fn bound(&self) -> f32 {
+        if self.heap.len() < self.k {
+            f32::INFINITY
+        } else {
+            self.heap.first().map_or(f32::NEG_INFINITY, |w| w.0)
         }
     }
 
@@ -388,16 +461,32 @@ impl ExactSearch {
 
     fn sum_motion(&mut self, db: &DbView<'_>, n: usize) {
         let len = self.frames_len;
-        let s0 = self.slot_back(0);
-        self.sums[..n].copy_from_slice(&self.ring[s0 * len..s0 * len + n]);
-        for k in 1..MOTION_FRAMES {
-            let s = self.slot_back(k);
-            let src = &self.ring[s * len..s * len + n];
-            if n > k {
-                for (o, &d) in self.sums[k..n].iter_mut().zip(&src[..n - k]) {
+        let mut slots = [0usize; MOTION_FRAMES];
+        for (k, s) in slots.iter_mut().enumerate() {
+            *s = self.slot_back(k);
+        }
+        // One pass in blocks that stay in L1: each ring array is read once
+        // and each sum written once; per frame the adds run in k order
+        // (the same order as the explicit sum, so scalar results are
+        // bit-identical to it).
+        const BLOCK: usize = 1024;
+        let mut start = 0;
+        while start < n {
+            let end = (start + BLOCK).min(n);
+            let s0 = slots[0] * len;
+            self.sums[start..end].copy_from_slice(&self.ring[s0 + start..s0 + end]);
+            for (k, &slot) in slots.iter().enumerate().skip(1) {
+                let from = start.max(k);
+                if from >= end {
+                    continue;
+                }
+                let base = slot * len;
+                let src = &self.ring[base + from - k..base + end - k];
+                for (o, &d) in self.sums[from..end].iter_mut().zip(src) {
                     *o += d;
                 }
             }
+            start = end;
         }
         // Frames whose window reaches their clip's start: the shifted adds
         // above read across the clip boundary, so sum them exactly.
@@ -434,9 +523,14 @@ impl ExactSearch {
             FeatureMode::Pose => &self.ring[..self.frames_len],
             FeatureMode::Motion => &self.sums[..],
         };
+        // Threshold pruning: once the selection is full only items not
+        // above its worst can enter (`offer` decides ties and NaN exactly).
+        let mut bound = self.topk.bound();
         for (j, (&d, &ok)) in dist.iter().zip(&self.eligible).enumerate() {
-            if ok {
+            // `d <= bound`, or unordered (NaN: `offer` places it).
+            if ok && d.partial_cmp(&bound) != Some(std::cmp::Ordering::Greater) {
                 self.topk.offer(d, j as u32);
+                bound = self.topk.bound();
             }
         }
         out.clear();
@@ -477,6 +571,47 @@ mod tests {
                         "{level:?} len {len}: {r} vs {v}"
                     );
                 }
+            }
+            for len in [0, 1, 3, 4, 5, 7, 8, 9, 15, 16, 17, 60, 64, 660] {
+                let (x, y) = (&a[1..1 + len], &b[2..2 + len]);
+                let r = scalar::sq_dist(x, y);
+                // Stated epsilon: relative 1e-5 (lane-wise summation order).
+                assert!(
+                    (r - k.sq_dist(x, y)).abs() <= 1e-5 * r.max(1.0),
+                    "{level:?} sq_dist {len}"
+                );
+            }
+            {
+                let pairs = [(0u32, 0u32), (64, 128), (3, 7), (600, 0), (690, 5)];
+                let (mut o1, mut o2) = ([0f32; 5], [0f32; 5]);
+                scalar::sq_dist_rows(&a, &b, 64, &pairs, &mut o1);
+                k.sq_dist_rows(&a, &b, 64, &pairs, &mut o2);
+                for (r, v) in o1[..4].iter().zip(&o2[..4]) {
+                    assert!((r - v).abs() <= 1e-5 * r.max(1.0), "{level:?} sq_dist_rows");
+                }
+                // A row past the end of its buffer gives NaN, not a panic.
+                assert!(o1[4].is_nan() && o2[4].is_nan());
+            }
+            for len in [0, 1, 3, 4, 5, 8, 11, 16, 77] {
+                // Coarse values: ties and NaN must be handled as in scalar.
+                let row: Vec<f32> = (0..len)
+                    .map(|i| {
+                        if i % 9 == 4 {
+                            f32::NAN
+                        } else {
+                            (a[i] / 200.0).round()
+                        }
+                    })
+                    .collect();
+                let mut n1: Vec<f32> = (0..len).map(|i| (b[i] / 200.0).round()).collect();
+                let mut n2 = n1.clone();
+                let mut b1: Vec<u32> = (0..len as u32).collect();
+                let mut b2 = b1.clone();
+                scalar::min_plus_row(1.0, &row, &mut n1, &mut b1, 99);
+                k.min_plus_row(1.0, &row, &mut n2, &mut b2, 99);
+                let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                assert_eq!(bits(&n1), bits(&n2), "{level:?} min_plus_row {len}");
+                assert_eq!(b1, b2, "{level:?} min_plus_row {len}");
             }
             for len in [0, 1, 5, 8, 13, 60, 660] {
                 let r = scalar::dot(&a[..len], &b[1..1 + len]);
