@@ -96,7 +96,7 @@ fn search(c: &mut C) {
             g.bench_function(BenchmarkId::new(format!("{tag}/exact"), n), |b| {
                 b.iter(|| {
                     ex.push_query(&db, black_box(&qs[i % qs.len()]));
-                    ex.top_n(&mut out);
+                    ex.top_n(&db, &mut out);
                     i += 1;
                     black_box(out.frames[0])
                 })
@@ -127,22 +127,26 @@ fn simd_levels(c: &mut C) {
         .measurement_time(Duration::from_secs(2))
         .warm_up_time(Duration::from_millis(500));
     for level in SimdLevel::supported() {
-        let mut ex = ExactSearch::new(
-            &db,
-            FeatureMode::Pose,
-            w,
-            eligible_frames(&db, false, 0),
-            75,
-            level,
-        );
-        let mut i = 0;
-        g.bench_function(format!("{level:?}").to_lowercase(), |b| {
-            b.iter(|| {
-                ex.push_query(&db, black_box(&qs[i % qs.len()]));
-                i += 1;
-                black_box(ex.sq_distance(0))
-            })
-        });
+        for compact in [false, true] {
+            let mut ex = ExactSearch::with_store(
+                &db,
+                FeatureMode::Pose,
+                w,
+                eligible_frames(&db, false, 0),
+                75,
+                level,
+                compact,
+            );
+            let mut i = 0;
+            let store = if compact { "i16" } else { "f32" };
+            g.bench_function(format!("{level:?}_{store}").to_lowercase(), |b| {
+                b.iter(|| {
+                    ex.push_query(&db, black_box(&qs[i % qs.len()]));
+                    i += 1;
+                    black_box(ex.sq_distance(&db, 0))
+                })
+            });
+        }
     }
     g.finish();
 }

@@ -510,3 +510,34 @@ fn kiosk_pipeline_steady_state_allocates_nothing() {
         "{n} allocations in 200 steady-state frames ({transitions} in transition)"
     );
 }
+
+#[test]
+fn transfer_compact_exact_search_allocates_nothing() {
+    use fitmirror::transfer::search::{CandidateSet, ExactSearch, SimdLevel, eligible_frames};
+    use fitmirror::transfer::synthetic::{Gesture, SyntheticDb, track};
+    use fitmirror::transfer::{FeatureMode, POSE_DIM, TransferParams, pose_vector};
+    let db = SyntheticDb::standard(2000, 4);
+    let view = db.view();
+    let w = TransferParams::default().joint_weights.per_dim();
+    let shopper = track(&Gesture::turn(), 1.3, 1.0, 40, 1.05);
+    for mode in [FeatureMode::Pose, FeatureMode::Motion] {
+        let elig = eligible_frames(&view, false, 0);
+        let mut s = ExactSearch::with_store(&view, mode, w, elig, 75, SimdLevel::detect(), true);
+        assert!(s.is_compact());
+        let mut out = CandidateSet::with_capacity(75);
+        let (found, n) = count_allocs(|| {
+            let mut found = 0;
+            for sk in &shopper {
+                let mut q = [0f32; POSE_DIM];
+                pose_vector(sk, &mut q);
+                s.push_query(&view, &q);
+                s.top_n(&view, &mut out);
+                found += out.len();
+                found += (s.sq_distance(&view, 0) >= 0.0) as usize;
+            }
+            found
+        });
+        assert!(found >= 75 * shopper.len());
+        assert_eq!(n, 0, "{mode:?}: {n} allocations");
+    }
+}

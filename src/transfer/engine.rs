@@ -5,7 +5,9 @@
 //! last value, optional body-size normalisation), the candidate search
 //! (exact or kd-tree, pose or motion), optional continuation candidates,
 //! the N x N transition costs from the previous candidate set (computed
-//! once, kept in a ring of `M + 2` sets for the windows that use them) and
+//! once, kept in a ring of `M + 2` sets for the windows that use them; in
+//! motion mode by [`super::transitions`], which carries each pair's pose
+//! terms along chains of consecutive candidates) and
 //! the DP over the window `[i-1, i+M]`, whose first label is committed as
 //! the decision for frame `i`.
 //!
@@ -364,7 +366,7 @@ impl Engine {
         match &mut self.search {
             Search::Exact(s) => {
                 s.push_query(&db, &self.query);
-                s.top_n(&mut set);
+                s.top_n(&db, &mut set);
             }
             Search::Kd(s) => {
                 s.push_query(&self.query);
@@ -389,7 +391,7 @@ impl Engine {
                     }
                     if set.len() < self.cap && !set.frames.contains(&(j as u32)) {
                         let d = match &self.search {
-                            Search::Exact(s) => s.sq_distance(j),
+                            Search::Exact(s) => s.sq_distance(&db, j),
                             Search::Kd(s) => s.sq_distance(&db, j),
                         };
                         if d <= limit_sq {

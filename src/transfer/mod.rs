@@ -5,9 +5,10 @@
 //! Entry point: [`Engine`] (owns parameters, searcher, DP scratch and rings;
 //! allocates in `new` only) with [`TransferParams`]. Modules, bottom up:
 //! [`features`] (pose and motion vectors), [`search`] (exact SIMD scan and
-//! its per-ISA kernels), [`kdtree`] (kiddo over a PCA projection), [`dp`]
-//! (the window DP), [`engine`], and [`synthetic`] (procedural motion for
-//! tests and benches). The engine never borrows the database: each call
+//! its per-ISA kernels, also those of the two modules after it), [`kdtree`]
+//! (kiddo over a PCA projection), [`transitions`] (motion-mode transition
+//! costs), [`dp`] (the window DP), [`engine`], and [`synthetic`]
+//! (procedural motion for tests and benches). The engine never borrows the database: each call
 //! takes a [`DbView`].
 
 pub mod dp;

@@ -73,15 +73,21 @@ fn exact_search_equals_naive_scan_pose_and_motion() {
     let n = 75;
     let w = weights();
     let qs = queries(&shopper(&sdb, 30, 5));
-    for mode in [FeatureMode::Pose, FeatureMode::Motion] {
+    for (mode, compact) in [
+        (FeatureMode::Pose, false),
+        (FeatureMode::Motion, false),
+        (FeatureMode::Pose, true),
+        (FeatureMode::Motion, true),
+    ] {
         let elig = eligible_frames(&db, false, 0);
-        let mut s = ExactSearch::new(&db, mode, w, elig, n, SimdLevel::Scalar);
+        let mut s = ExactSearch::with_store(&db, mode, w, elig, n, SimdLevel::Scalar, compact);
+        assert_eq!(s.is_compact(), compact);
         let mut hist = MotionHistory::default();
         let mut out = CandidateSet::with_capacity(n);
         for q in &qs {
             s.push_query(&db, q);
             hist.push(q);
-            s.top_n(&mut out);
+            s.top_n(&db, &mut out);
             let dist: Vec<f32> = (0..db.len())
                 .map(|j| match mode {
                     FeatureMode::Pose => scalar::weighted_sq_dist(q, db.pose_of(j), &w),
@@ -95,7 +101,9 @@ fn exact_search_equals_naive_scan_pose_and_motion() {
                 .copied()
                 .zip(out.frames.iter().copied())
                 .collect();
-            assert_eq!(got, want, "{mode:?}");
+            // Bit-identical at the scalar level, with either store: the
+            // compact store's candidates are re-ranked exactly.
+            assert_eq!(got, want, "{mode:?} compact {compact}");
         }
     }
 }
@@ -125,7 +133,7 @@ fn ring_motion_distance_equals_explicit_660d_distance() {
             for j in (0..db.len()).step_by(7).chain(0..40) {
                 db_motion_vector(&db, j, &mut pv);
                 let explicit = scalar::weighted_sq_dist(&qv, &pv, &wm);
-                let ring = s.sq_distance(j);
+                let ring = s.sq_distance(&db, j);
                 // Stated epsilon: 1e-5 relative (summation order differs).
                 assert!(
                     (explicit - ring).abs() <= 1e-5 * explicit.max(1.0),
@@ -151,25 +159,26 @@ fn every_simd_level_gives_the_scalar_candidates() {
             SimdLevel::Scalar,
         );
         let mut want = CandidateSet::with_capacity(75);
-        for level in SimdLevel::supported() {
-            let mut s = ExactSearch::new(
+        for (level, compact) in SimdLevel::supported().flat_map(|l| [(l, false), (l, true)]) {
+            let mut s = ExactSearch::with_store(
                 &db,
                 mode,
                 weights(),
                 eligible_frames(&db, false, 0),
                 75,
                 level,
+                compact,
             );
             assert_eq!(s.level(), level);
             reference.reset();
             let mut got = CandidateSet::with_capacity(75);
             for q in &qs {
                 reference.push_query(&db, q);
-                reference.top_n(&mut want);
+                reference.top_n(&db, &mut want);
                 s.push_query(&db, q);
-                s.top_n(&mut got);
+                s.top_n(&db, &mut got);
                 for j in 0..db.len() {
-                    let (a, b) = (reference.sq_distance(j), s.sq_distance(j));
+                    let (a, b) = (reference.sq_distance(&db, j), s.sq_distance(&db, j));
                     assert!(
                         (a - b).abs() <= 1e-5 * a.max(1.0),
                         "{level:?} {mode:?} frame {j}: {a} vs {b}"
@@ -203,7 +212,7 @@ fn dead_ends_are_never_searched() {
     for c in &sdb.clips {
         let q = queries(&sdb.skeletons[c.end - 1..c.end])[0];
         s.push_query(&db, &q);
-        s.top_n(&mut out);
+        s.top_n(&db, &mut out);
         assert_eq!(out.len(), 75);
         assert!(out.frames.iter().all(|&j| elig[j as usize]));
     }
@@ -238,7 +247,7 @@ fn kd_recall(mode: FeatureMode, dim: usize, over_fetch: usize) -> f32 {
         kd.push_query(&q);
         ex.push_query(&db, &q);
         kd.top_n(&db, &mut a);
-        ex.top_n(&mut b);
+        ex.top_n(&db, &mut b);
         hit += b.frames.iter().filter(|f| a.frames.contains(f)).count();
         total += b.len();
     }

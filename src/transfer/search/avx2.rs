@@ -356,3 +356,37 @@ pub unsafe fn sq_dist_rows(
         };
     }
 }
+
+/// Compact-store scan, as [`super::scalar::scan_i16`]: the query held in
+/// eight registers, 8 `i16` widened to `f32` per step (half the memory
+/// traffic of the `f32` rows, no weight loads).
+///
+/// # Safety
+/// The CPU must support AVX2 and FMA.
+#[target_feature(enable = "avx2,fma")]
+pub unsafe fn scan_i16(q: &[f32; super::scalar::COMPACT_STRIDE], rows: &[i16], out: &mut [f32]) {
+    const S: usize = super::scalar::COMPACT_STRIDE;
+    let mut qv = [_mm256_setzero_ps(); S / 8];
+    for (c, v) in qv.iter_mut().enumerate() {
+        // SAFETY: (c + 1) * 8 <= S values of `q`.
+        *v = unsafe { _mm256_loadu_ps(q.as_ptr().add(c * 8)) };
+    }
+    for (o, row) in out.iter_mut().zip(rows.chunks_exact(S)) {
+        let mut acc0 = _mm256_setzero_ps();
+        let mut acc1 = _mm256_setzero_ps();
+        for c in (0..S / 8).step_by(2) {
+            // SAFETY: (c + 2) * 8 <= S values of `row`.
+            let (x0, x1) = unsafe {
+                (
+                    _mm_loadu_si128(row.as_ptr().add(c * 8) as *const __m128i),
+                    _mm_loadu_si128(row.as_ptr().add(c * 8 + 8) as *const __m128i),
+                )
+            };
+            let d0 = _mm256_sub_ps(qv[c], _mm256_cvtepi32_ps(_mm256_cvtepi16_epi32(x0)));
+            let d1 = _mm256_sub_ps(qv[c + 1], _mm256_cvtepi32_ps(_mm256_cvtepi16_epi32(x1)));
+            acc0 = _mm256_fmadd_ps(d0, d0, acc0);
+            acc1 = _mm256_fmadd_ps(d1, d1, acc1);
+        }
+        *o = hsum256(_mm256_add_ps(acc0, acc1));
+    }
+}

@@ -5,21 +5,38 @@
 //! the reference and always compiled, `sse41.rs` and `avx2.rs` on x86_64),
 //! chosen by a [`SimdLevel`] value that the searcher holds: detected at run
 //! time, and forceable downwards by tests, benches and the configuration.
+//! The same files hold the kernels of the motion transitions
+//! ([`Kernels::sq_dist_rows`]) and of the DP ([`Kernels::min_plus_row`]).
 //!
 //! Motion distances use the ring of DESIGN.md section 2: the motion distance
 //! is a sum of per-pose distances, `D_t(j) = sum_k d_{t-k}(src(j, k))` with
 //! `src(j, k) = j - min(k, index_in_clip(j))`, so the searcher keeps the
 //! per-pose distance arrays of the last 11 query frames (one 60-D scan per
-//! frame) and adds 11 shifted arrays. Clip starts and the stream's start
-//! are clamped exactly as in [`super::features`], so the result is the
-//! explicit 660-D distance (up to float summation order).
+//! frame) and adds 11 shifted arrays, in one pass over L1-sized blocks.
+//! Clip starts and the stream's start are clamped exactly as in
+//! [`super::features`], so the result is the explicit 660-D distance (up to
+//! float summation order; bit for bit at the scalar level).
+//!
+//! Compact store (from [`COMPACT_MIN_FRAMES`] frames, or forced with
+//! [`ExactSearch::with_store`]): a large database is streamed from memory
+//! once per query (100k frames are 24 MB of `f32`), so the scan reads a
+//! copy with `sqrt(w) * scale` folded into each coordinate, rounded to
+//! `i16` (12.8 MB). Rounding moves every frame by at most `E` in the
+//! weighted space (the largest rounding error of any frame, measured when
+//! the copy is made; a fraction of a millimetre, the step being
+//! `max |sqrt(w) x| / 32000`), so by the triangle inequality every
+//! true top-N frame has `sqrt(approx) <= sqrt(approx N-th) + 2 E'`
+//! (`E' = sqrt(11) E` for motion, plus the query's own rounding): the
+//! frames within that bound are re-ranked with exact `f32` distances from
+//! the database. The result is the exact top N, ties included.
 //!
 //! Top-N selection is [`TopK`], a bounded max-heap with ties broken by the
-//! lower frame index. Everything allocates in `new`; `push_query`,
-//! `top_n` and `sq_distance` allocate nothing and never panic on odd
-//! lengths (kernels work on the common length of their inputs). A
-//! [`Kernels`] value never holds a level the CPU lacks: that is the whole
-//! safety argument of the SIMD calls.
+//! lower frame index; the scan offers only items not above its current
+//! worst ([`TopK::bound`]), which never drops an item it would take.
+//! Everything allocates in `new`; `push_query`, `top_n` and `sq_distance`
+//! allocate nothing and never panic on odd lengths (kernels work on the
+//! common length of their inputs). A [`Kernels`] value never holds a level
+//! the CPU lacks: that is the whole safety argument of the SIMD calls.
 
 #[cfg(target_arch = "x86_64")]
 mod avx2;
@@ -32,6 +49,7 @@ use super::features::{MOTION_FRAMES, POSE_DIM, motion_source_frame};
 use super::params::FeatureMode;
 
 pub use crate::simd::SimdLevel;
+pub use scalar::COMPACT_STRIDE;
 
 /// The distance kernels of one [`SimdLevel`]; a level the CPU lacks is never
 /// stored (construction clamps it), which is what makes the calls sound.
@@ -175,6 +193,23 @@ impl Kernels {
             SimdLevel::Avx2 => unsafe { avx2::sq_dist_rows(a, b, dim, pairs, out) },
             #[cfg(not(target_arch = "x86_64"))]
             _ => scalar::sq_dist_rows(a, b, dim, pairs, out),
+        }
+    }
+}
+
+impl Kernels {
+    /// Compact-store scan (see [`scalar::scan_i16`]).
+    pub fn scan_i16(&self, q: &[f32; COMPACT_STRIDE], rows: &[i16], out: &mut [f32]) {
+        match self.level {
+            SimdLevel::Scalar => scalar::scan_i16(q, rows, out),
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: `Kernels::new` only stores levels the CPU supports.
+            SimdLevel::Sse41 => unsafe { sse41::scan_i16(q, rows, out) },
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: `Kernels::new` only stores levels the CPU supports.
+            SimdLevel::Avx2 => unsafe { avx2::scan_i16(q, rows, out) },
+            #[cfg(not(target_arch = "x86_64"))]
+            _ => scalar::scan_i16(q, rows, out),
         }
     }
 }
@@ -370,6 +405,76 @@ pub struct ExactSearch {
     /// Query frames pushed since the last reset.
     t: u64,
     topk: TopK,
+    /// The query of each ring slot (exact distances on demand).
+    queries: Vec<[f32; POSE_DIM]>,
+    /// The compact store, when in use (the ring then holds bounded
+    /// approximations and the top N are re-ranked exactly).
+    compact: Option<Box<Compact>>,
+    exact_topk: TopK,
+}
+
+/// Database sizes from which [`ExactSearch::new`] scans the compact `i16`
+/// store: below, the `f32` rows (240 bytes a frame) stay in the caches
+/// and the re-ranking would cost more than the bandwidth saves.
+pub const COMPACT_MIN_FRAMES: usize = 16_384;
+
+/// The database poses, each coordinate multiplied by `sqrt(w) * scale`
+/// and rounded to `i16` (half the bytes of `f32`, weights folded in), and
+/// the bound on what the rounding can change in a pose distance.
+#[derive(Clone, Debug)]
+struct Compact {
+    rows: Vec<i16>,
+    /// Per coordinate `sqrt(w) * scale` (0 in the padding).
+    fold: [f32; COMPACT_STRIDE],
+    scale: f32,
+    /// Bound on `|sqrt(d~) - sqrt(d)|` of one pose distance from the rows'
+    /// rounding (mm): the largest weighted rounding error of any frame.
+    pose_err: f32,
+}
+
+impl Compact {
+    fn new(db: &DbView<'_>, weights: &[f32; POSE_DIM]) -> Compact {
+        let mut sw = [0f32; COMPACT_STRIDE];
+        for (o, &w) in sw.iter_mut().zip(weights) {
+            *o = w.max(0.0).sqrt();
+        }
+        let mut max = 0f32;
+        for j in 0..db.len() {
+            for (&x, &s) in db.pose_of(j).iter().zip(&sw) {
+                if (x * s).is_finite() {
+                    max = max.max((x * s).abs());
+                }
+            }
+        }
+        let scale = if max > 0.0 { 32_000.0 / max } else { 1.0 };
+        let mut fold = [0f32; COMPACT_STRIDE];
+        for (o, &s) in fold.iter_mut().zip(&sw) {
+            *o = s * scale;
+        }
+        let n = db.len();
+        let mut rows = vec![0i16; n * COMPACT_STRIDE];
+        let mut worst = 0f64;
+        for j in 0..n {
+            let mut e = 0f64;
+            for (d, (&x, &f)) in db.pose_of(j).iter().zip(&fold).enumerate() {
+                let exact = x as f64 * f as f64;
+                let v = exact.round().clamp(-32_767.0, 32_767.0);
+                // A NaN coordinate is 0 here and makes the bound infinite
+                // (every frame is then re-ranked exactly).
+                let v = if v.is_nan() { 0.0 } else { v };
+                rows[j * COMPACT_STRIDE + d] = v as i16;
+                let err = (exact - v) / scale as f64;
+                e += err * err;
+            }
+            worst = worst.max(if e.is_nan() { f64::INFINITY } else { e });
+        }
+        Compact {
+            rows,
+            fold,
+            scale,
+            pose_err: (worst.sqrt() * 1.001) as f32,
+        }
+    }
 }
 
 impl ExactSearch {
@@ -382,6 +487,20 @@ impl ExactSearch {
         eligible: Vec<bool>,
         n: usize,
         level: SimdLevel,
+    ) -> ExactSearch {
+        let compact = db.len() >= COMPACT_MIN_FRAMES;
+        ExactSearch::with_store(db, mode, weights, eligible, n, level, compact)
+    }
+
+    /// As [`ExactSearch::new`], with the compact store forced on or off.
+    pub fn with_store(
+        db: &DbView<'_>,
+        mode: FeatureMode,
+        weights: [f32; POSE_DIM],
+        eligible: Vec<bool>,
+        n: usize,
+        level: SimdLevel,
+        compact: bool,
     ) -> ExactSearch {
         let len = db.len();
         let slots = match mode {
@@ -410,6 +529,56 @@ impl ExactSearch {
             frames_len: len,
             t: 0,
             topk: TopK::new(n),
+            queries: vec![[0.0; POSE_DIM]; slots],
+            compact: compact.then(|| Box::new(Compact::new(db, &weights))),
+            exact_topk: TopK::new(n),
+        }
+    }
+
+    /// True when the compact store is scanned.
+    pub fn is_compact(&self) -> bool {
+        self.compact.is_some()
+    }
+
+    /// One pose distance scan of the query into `out` (exact rows or the
+    /// compact store).
+    fn scan_into(&mut self, db: &DbView<'_>, q: &[f32; POSE_DIM], slot: usize, n: usize) {
+        let len = self.frames_len;
+        let out = &mut self.ring[slot * len..slot * len + n];
+        match &self.compact {
+            Some(c) => {
+                let mut qs = [0f32; COMPACT_STRIDE];
+                for ((o, &v), &f) in qs.iter_mut().zip(q).zip(&c.fold) {
+                    *o = v * f;
+                }
+                let inv = 1.0 / (c.scale * c.scale);
+                self.kernels.scan_i16(&qs, &c.rows, out);
+                for d in out.iter_mut() {
+                    *d *= inv;
+                }
+            }
+            None => self.kernels.scan(q, &self.weights, db.pose, out),
+        }
+    }
+
+    /// The exact squared distance of frame `j` to the current query,
+    /// summed as the explicit definition (window order).
+    fn exact_sq(&self, db: &DbView<'_>, j: usize) -> f32 {
+        match self.mode {
+            FeatureMode::Pose => {
+                self.kernels
+                    .weighted_sq_dist(&self.queries[0], db.pose_of(j), &self.weights)
+            }
+            FeatureMode::Motion => {
+                let idx = db.index_in_clip[j];
+                let mut acc = 0f32;
+                for k in 0..MOTION_FRAMES {
+                    let q = &self.queries[self.slot_back(k)];
+                    let src = db.pose_of(motion_source_frame(j, idx, k));
+                    acc += self.kernels.weighted_sq_dist(q, src, &self.weights);
+                }
+                acc
+            }
         }
     }
 
@@ -440,19 +609,14 @@ impl ExactSearch {
         let n = self.frames_len.min(db.len());
         match self.mode {
             FeatureMode::Pose => {
-                self.kernels
-                    .scan(q, &self.weights, db.pose, &mut self.ring[..n]);
+                self.queries[0] = *q;
+                self.scan_into(db, q, 0, n);
                 self.t += 1;
             }
             FeatureMode::Motion => {
                 let slot = (self.t % MOTION_FRAMES as u64) as usize;
-                let len = self.frames_len;
-                self.kernels.scan(
-                    q,
-                    &self.weights,
-                    db.pose,
-                    &mut self.ring[slot * len..slot * len + n],
-                );
+                self.queries[slot] = *q;
+                self.scan_into(db, q, slot, n);
                 self.t += 1;
                 self.sum_motion(db, n);
             }
@@ -506,9 +670,13 @@ impl ExactSearch {
     }
 
     /// Squared weighted distance (pose or motion, per mode) of the current
-    /// query to frame `j`; needs a pushed query.
+    /// query to frame `j` (exact, also with the compact store); needs a
+    /// pushed query and `j` below the database length.
     #[inline]
-    pub fn sq_distance(&self, j: usize) -> f32 {
+    pub fn sq_distance(&self, db: &DbView<'_>, j: usize) -> f32 {
+        if self.compact.is_some() {
+            return self.exact_sq(db, j);
+        }
         match self.mode {
             FeatureMode::Pose => self.ring[j],
             FeatureMode::Motion => self.sums[j],
@@ -517,7 +685,7 @@ impl ExactSearch {
 
     /// The up-to-`n` nearest eligible frames to the current query, best
     /// first, into `out` (cleared first).
-    pub fn top_n(&mut self, out: &mut CandidateSet) {
+    pub fn top_n(&mut self, db: &DbView<'_>, out: &mut CandidateSet) {
         self.topk.clear();
         let dist = match self.mode {
             FeatureMode::Pose => &self.ring[..self.frames_len],
@@ -534,9 +702,44 @@ impl ExactSearch {
             }
         }
         out.clear();
-        for &(d, j) in self.topk.finish() {
+        let Some(c) = &self.compact else {
+            for &(d, j) in self.topk.finish() {
+                out.push(j, d);
+            }
+            return;
+        };
+        // Compact store: `bound` is the N-th smallest approximation. With
+        // `E` the bound on what the rounding changes in a (pose or motion)
+        // distance, every true top-N frame has sqrt(approx) <= sqrt(bound)
+        // + 2E: re-rank exactly everything within that.
+        let slots = self.queries.len() as f32;
+        let q_max = self
+            .queries
+            .iter()
+            .flatten()
+            .fold(0f32, |m, v| m.max(v.abs()));
+        // The query's own rounding when scaled (relative 2^-23 per value,
+        // twice for the weight and the scale).
+        let w_norm = c.fold.iter().map(|f| f * f).sum::<f32>().sqrt() / c.scale;
+        let per_pose = c.pose_err + w_norm * q_max * 2.4e-7;
+        let e = per_pose * slots.sqrt();
+        let limit = if bound.is_finite() {
+            let r = bound.max(0.0).sqrt() + 2.0 * e;
+            r * r * (1.0 + 1e-4) + 1e-3
+        } else {
+            f32::INFINITY
+        };
+        let mut exact = std::mem::replace(&mut self.exact_topk, TopK::new(0));
+        exact.clear();
+        for (j, (&d, &ok)) in dist.iter().zip(&self.eligible).enumerate() {
+            if ok && d.partial_cmp(&limit) != Some(std::cmp::Ordering::Greater) {
+                exact.offer(self.exact_sq(db, j), j as u32);
+            }
+        }
+        for &(d, j) in exact.finish() {
             out.push(j, d);
         }
+        self.exact_topk = exact;
     }
 }
 
@@ -591,6 +794,22 @@ mod tests {
                 }
                 // A row past the end of its buffer gives NaN, not a panic.
                 assert!(o1[4].is_nan() && o2[4].is_nan());
+            }
+            {
+                let rows: Vec<i16> = (0..COMPACT_STRIDE * 5)
+                    .map(|i| (a[i % 700] * 40.0) as i16)
+                    .collect();
+                let mut q = [0f32; COMPACT_STRIDE];
+                for d in 0..60 {
+                    q[d] = b[d] * 40.0;
+                }
+                let (mut o1, mut o2) = ([0f32; 5], [0f32; 5]);
+                scalar::scan_i16(&q, &rows, &mut o1);
+                k.scan_i16(&q, &rows, &mut o2);
+                for (r, v) in o1.iter().zip(&o2) {
+                    // Stated epsilon: relative 1e-5 (lane-wise summation order).
+                    assert!((r - v).abs() <= 1e-5 * r.max(1.0), "{level:?} scan_i16");
+                }
             }
             for len in [0, 1, 3, 4, 5, 8, 11, 16, 77] {
                 // Coarse values: ties and NaN must be handled as in scalar.

@@ -87,3 +87,20 @@ pub fn sq_dist_rows(a: &[f32], b: &[f32], dim: usize, pairs: &[(u32, u32)], out:
         };
     }
 }
+
+/// Values per row of the compact `i16` store (60 used, zero padded).
+pub const COMPACT_STRIDE: usize = 64;
+
+/// For each `COMPACT_STRIDE`-value `i16` row of `rows`, writes
+/// `sum_d (q[d] - row[d])^2` (in the rows' integer units; the weights are
+/// folded into both) into `out` (as many rows as `out` and `rows` hold).
+pub fn scan_i16(q: &[f32; COMPACT_STRIDE], rows: &[i16], out: &mut [f32]) {
+    for (o, row) in out.iter_mut().zip(rows.chunks_exact(COMPACT_STRIDE)) {
+        let mut acc = 0f32;
+        for (&x, &qd) in row.iter().zip(q) {
+            let d = qd - x as f32;
+            acc += d * d;
+        }
+        *o = acc;
+    }
+}

@@ -207,3 +207,31 @@ pub unsafe fn sq_dist_rows(
         };
     }
 }
+
+/// Compact-store scan, as [`super::scalar::scan_i16`] (4 lanes).
+///
+/// # Safety
+/// The CPU must support SSE4.1.
+#[target_feature(enable = "sse4.1")]
+pub unsafe fn scan_i16(q: &[f32; super::scalar::COMPACT_STRIDE], rows: &[i16], out: &mut [f32]) {
+    const S: usize = super::scalar::COMPACT_STRIDE;
+    for (o, row) in out.iter_mut().zip(rows.chunks_exact(S)) {
+        let mut acc0 = _mm_setzero_ps();
+        let mut acc1 = _mm_setzero_ps();
+        let mut i = 0;
+        while i < S {
+            // SAFETY: i + 8 <= S; `row` and `q` hold S values each.
+            unsafe {
+                let x16 = _mm_loadu_si128(row.as_ptr().add(i) as *const __m128i);
+                let x0 = _mm_cvtepi32_ps(_mm_cvtepi16_epi32(x16));
+                let x1 = _mm_cvtepi32_ps(_mm_cvtepi16_epi32(_mm_srli_si128::<8>(x16)));
+                let d0 = _mm_sub_ps(_mm_loadu_ps(q.as_ptr().add(i)), x0);
+                let d1 = _mm_sub_ps(_mm_loadu_ps(q.as_ptr().add(i + 4)), x1);
+                acc0 = _mm_add_ps(acc0, _mm_mul_ps(d0, d0));
+                acc1 = _mm_add_ps(acc1, _mm_mul_ps(d1, d1));
+            }
+            i += 8;
+        }
+        *o = hsum(_mm_add_ps(acc0, acc1));
+    }
+}
