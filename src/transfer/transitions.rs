@@ -403,7 +403,8 @@ impl MotionTransitions {
         let mut at = 0;
         for st in &self.steps {
             let base = st.base as usize;
-            let t = match st.kind {
+            let pair = st.pair as usize;
+            let (src, drop, add) = match st.kind {
                 StepKind::Full => {
                     let d = &dist[at..at + TERMS];
                     at += TERMS;
@@ -412,29 +413,31 @@ impl MotionTransitions {
                         let k = (base + SLOTS - i) % SLOTS;
                         *v = if k < TERMS { d[k] } else { 0.0 };
                     }
-                    Terms(t)
+                    let t = Terms(t);
+                    cur[pair] = t;
+                    self.sq[pair] = t.sum();
+                    continue;
                 }
                 // Drop offset 11 (the predecessor's oldest), add offset 0.
-                StepKind::Carry => {
-                    at += 1;
-                    old[st.src as usize].derive((base + SLOTS - TERMS) % SLOTS, base, dist[at - 1])
-                }
-                StepKind::Forward => {
-                    at += 1;
-                    cur[st.src as usize].derive((base + SLOTS - TERMS) % SLOTS, base, dist[at - 1])
-                }
+                StepKind::Carry => (old[st.src as usize], (base + SLOTS - TERMS) % SLOTS, base),
+                StepKind::Forward => (cur[st.src as usize], (base + SLOTS - TERMS) % SLOTS, base),
                 // Drop offset -1 (the successor's newest), add offset 10.
-                StepKind::Back => {
-                    at += 1;
-                    cur[st.src as usize].derive(
-                        (base + 1) % SLOTS,
-                        (base + SLOTS - (TERMS - 1)) % SLOTS,
-                        dist[at - 1],
-                    )
-                }
+                StepKind::Back => (
+                    cur[st.src as usize],
+                    (base + 1) % SLOTS,
+                    (base + SLOTS - (TERMS - 1)) % SLOTS,
+                ),
             };
-            cur[st.pair as usize] = t;
-            self.sq[st.pair as usize] = t.sum();
+            let d = dist[at];
+            at += 1;
+            // The whole ring is copied, then two slots are stored in place
+            // (no reload of a patched copy); the sum comes from the source
+            // ring, whose `add` slot is 0 (outside its window).
+            let dst = &mut cur[pair];
+            *dst = src;
+            dst.0[drop] = 0.0;
+            dst.0[add] = d;
+            self.sq[pair] = (src.sum() - src.0[drop]) + d;
         }
     }
 }
@@ -451,19 +454,6 @@ const SLOTS: usize = 16;
 struct Terms([f32; SLOTS]);
 
 impl Terms {
-    /// A copy with slot `drop` zeroed and slot `add` set to `d`, written
-    /// lane by lane (it stays in vector registers: no store-to-load
-    /// forwarding stall of a patched copy).
-    #[inline]
-    fn derive(&self, drop: usize, add: usize, d: f32) -> Terms {
-        let mut t = [0f32; SLOTS];
-        for (i, (o, &v)) in t.iter_mut().zip(&self.0).enumerate() {
-            let v = if i == add { d } else { v };
-            *o = if i == drop { 0.0 } else { v };
-        }
-        Terms(t)
-    }
-
     /// `S^2`: the sum of the terms (a fixed pairwise order).
     #[inline]
     fn sum(&self) -> f32 {
