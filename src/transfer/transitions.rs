@@ -240,13 +240,14 @@ impl MotionTransitions {
 
     /// Scaled motion windows of the newest set.
     fn build_windows(&mut self, db: &DbView<'_>) {
+        let cap = self.cap;
         let win = &mut self.win[1];
         for (c, &f) in self.set[1].iter().enumerate() {
             let j = f as usize;
             let idx = db.index_in_clip[j];
             for k in 0..TERMS {
                 let src = motion_source_frame(j, idx, k);
-                let at = (c * TERMS + k) * STRIDE;
+                let at = Self::row_at(cap, c, k) as usize;
                 let row = &mut win[at..at + POSE_DIM];
                 for ((o, &x), &s) in row.iter_mut().zip(db.pose_of(src)).zip(&self.sqrt_w) {
                     *o = x * s;
@@ -281,10 +282,12 @@ impl MotionTransitions {
         (self.set[0][x as usize] as usize % SLOTS) as u8
     }
 
-    /// Offset of the scaled pose row `k` of candidate `c` in a window buffer.
+    /// Offset of the scaled pose row `k` of candidate `c` in a window
+    /// buffer: offset-major, so that the rows the slid and carried pairs
+    /// read (offset 0) are one contiguous block.
     #[inline]
-    fn row_at(c: usize, k: usize) -> u32 {
-        ((c * TERMS + k) * STRIDE) as u32
+    fn row_at(cap: usize, c: usize, k: usize) -> u32 {
+        ((k * cap + c) * STRIDE) as u32
     }
 
     /// Plans the chain of pairs `(a, b), (succ a, succ b), ...` that starts
@@ -336,8 +339,10 @@ impl MotionTransitions {
                     kind: StepKind::Carry,
                     base: self.base(x),
                 });
-                self.req
-                    .push((Self::row_at(x as usize, 0), Self::row_at(y as usize, 0)));
+                self.req.push((
+                    Self::row_at(cap, x as usize, 0),
+                    Self::row_at(cap, y as usize, 0),
+                ));
                 self.stats.carried += 1;
                 i
             }
@@ -350,8 +355,10 @@ impl MotionTransitions {
                     base: self.base(x),
                 });
                 for k in 0..TERMS {
-                    self.req
-                        .push((Self::row_at(x as usize, k), Self::row_at(y as usize, k)));
+                    self.req.push((
+                        Self::row_at(cap, x as usize, k),
+                        Self::row_at(cap, y as usize, k),
+                    ));
                 }
                 self.stats.full += 1;
                 0
@@ -367,8 +374,8 @@ impl MotionTransitions {
                 base: self.base(x),
             });
             self.req.push((
-                Self::row_at(x as usize, TERMS - 1),
-                Self::row_at(y as usize, TERMS - 1),
+                Self::row_at(cap, x as usize, TERMS - 1),
+                Self::row_at(cap, y as usize, TERMS - 1),
             ));
         }
         // Forwards: shift, add the newest term.
@@ -380,8 +387,10 @@ impl MotionTransitions {
                 kind: StepKind::Forward,
                 base: self.base(x),
             });
-            self.req
-                .push((Self::row_at(x as usize, 0), Self::row_at(y as usize, 0)));
+            self.req.push((
+                Self::row_at(cap, x as usize, 0),
+                Self::row_at(cap, y as usize, 0),
+            ));
         }
         self.stats.slid += (self.chain.len() - 1) as u64;
     }
