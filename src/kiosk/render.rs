@@ -186,9 +186,9 @@ pub fn run(a: &RenderArgs) -> anyhow::Result<()> {
     let track = match (&a.skeleton, cfg.raw.skeleton.source) {
         (Some(t), _) => t.clone(),
         (None, SkeletonKind::Replay) => cfg.raw.skeleton.replay_track.clone(),
-        (None, SkeletonKind::Udp) => {
+        (None, kind @ (SkeletonKind::Udp | SkeletonKind::Tracker)) => {
             return Err(UsageError(format!(
-                "{}: skeleton.source is \"udp\": give a track with --skeleton",
+                "{}: skeleton.source is {kind:?}: give a track with --skeleton",
                 a.config.display()
             ))
             .into());
