@@ -258,10 +258,12 @@ pub fn run_shopper(
             seq: i as u64,
             ..SkeletonFrame::default()
         };
-        sf.push(Body {
-            id: 1,
-            skeleton: shopper.track.frames[i],
-        });
+        // A frame whose skeleton has no usable joint (a skeleton source
+        // that lost the shopper) reaches the pipeline as no body at all.
+        let skeleton = shopper.track.frames[i];
+        if skeleton.states.iter().any(|s| s.is_usable()) {
+            sf.push(Body { id: 1, skeleton });
+        }
         let rep = p.step(colour, &sf, i as f64 * dt, true);
         let (Some(d), Some(info)) = (rep.decision, rep.render) else {
             prev_shown = None;

@@ -193,6 +193,13 @@ pub fn run(a: &RenderArgs) -> anyhow::Result<()> {
             ))
             .into());
         }
+        (None, SkeletonKind::Tracker) => {
+            return Err(UsageError(format!(
+                "{}: skeleton.source is \"tracker\": give a track with --skeleton",
+                a.config.display()
+            ))
+            .into());
+        }
     };
     if !track.is_file() {
         return Err(UsageError(format!("{}: no such track file", track.display())).into());

@@ -43,6 +43,11 @@ pub struct TrackerEvalArgs {
     /// tracker's skeleton in red); 0: none.
     #[arg(long, default_value_t = 0)]
     pub pictures: usize,
+    /// Instead: the garment evaluation's default pipeline on its shoppers
+    /// that start with the calibration gesture, fed the exact, the
+    /// simulated-sensor and the tracker's skeletons (`mirror.json`).
+    #[arg(long)]
+    pub through_mirror: bool,
 }
 
 /// What can go wrong in the evaluation.
@@ -60,6 +65,8 @@ pub enum TrackerEvalError {
     },
     #[error("tracking")]
     Tracker(#[source] super::TrackerError),
+    #[error("the garment evaluation through the mirror")]
+    Eval(#[source] crate::eval::EvalError),
     #[error("{path}: writing the report")]
     Io {
         path: PathBuf,
@@ -502,6 +509,23 @@ pub fn run(a: &TrackerEvalArgs) -> anyhow::Result<()> {
         path: a.out.clone(),
         source,
     })?;
+    if a.through_mirror {
+        let r = super::mirror::evaluate(a.quick, &a.out.join("mirror"))?;
+        let json = serde_json::to_string_pretty(&r)?;
+        let p = a.out.join("mirror.json");
+        crate::skeleton::track::write_atomic(&p, json.as_bytes()).map_err(|source| {
+            TrackerEvalError::Io {
+                path: p.clone(),
+                source,
+            }
+        })?;
+        if a.json {
+            println!("{json}");
+        } else {
+            print!("{}", super::mirror::markdown(&r));
+        }
+        return Ok(());
+    }
     let r = evaluate(a)?;
     let json = serde_json::to_string_pretty(&r)?;
     let p = a.out.join("tracker.json");

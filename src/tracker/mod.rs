@@ -32,6 +32,7 @@
 pub mod detect;
 pub mod eval;
 pub mod fit;
+pub mod mirror;
 pub mod model;
 pub mod recording;
 pub mod segment;

@@ -173,3 +173,29 @@ fn tracker_source_needs_a_depth_recording() {
     let e = fitmirror::config::Config::load(&f).unwrap_err().to_string();
     assert!(e.contains("tracker"), "{e}");
 }
+
+#[test]
+fn garment_iou_through_the_mirror_with_tracker_skeletons() {
+    let dir = crate::util::tempdir();
+    let r = fitmirror::tracker::mirror::evaluate(true, dir.path()).unwrap();
+    assert_eq!(r.shoppers.len(), 1);
+    let s = &r.shoppers[0];
+    assert!(s.truth.frames_scored > 0, "truth run scored nothing");
+    assert!(s.tracker_skeleton_frames > 0, "the tracker never locked");
+    assert!(r.common_frames > 0, "no frame scored by both runs");
+    for v in [
+        r.truth_iou,
+        r.sensor_iou,
+        r.tracker_iou,
+        r.truth_iou_common,
+        r.tracker_iou_common,
+    ] {
+        assert!((0.0..=1.0).contains(&v), "IoU {v} outside [0, 1]");
+    }
+    assert!((r.iou_loss - (r.truth_iou_common - r.tracker_iou_common)).abs() < 1e-12);
+    // A tracker skeleton exists only after the calibration gesture, so the
+    // tracker run cannot show a garment on more frames than it has skeletons.
+    assert!(s.tracker.frames_scored <= s.tracker_skeleton_frames);
+    let md = fitmirror::tracker::mirror::markdown(&r);
+    assert!(md.contains("shopper-cal"), "{md}");
+}
