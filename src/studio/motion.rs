@@ -633,6 +633,17 @@ impl Performance {
         (j, s.clip + rep as u32 * self.clip_count())
     }
 
+    /// Index (into [`Performance::segment_names`]) of the segment playing
+    /// at time `t` seconds; past the end the performance repeats.
+    pub fn segment_at(&self, t: f64) -> usize {
+        let t = t.max(0.0);
+        let local = t - (t / self.duration).floor() * self.duration;
+        self.segments
+            .partition_point(|s| s.start <= local)
+            .saturating_sub(1)
+            .min(self.segments.len().saturating_sub(1))
+    }
+
     /// The names of the segments, in order (for summaries).
     pub fn segment_names(&self) -> Vec<String> {
         self.segments

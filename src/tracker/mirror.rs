@@ -35,7 +35,7 @@ use crate::eval::metrics::mean;
 use crate::skeleton::{Skeleton, Track};
 use crate::studio::StudioError;
 use crate::studio::depth::{DepthSpec, render_depth};
-use crate::studio::motion::{MotionSource, MotionSpec, Procedural};
+use crate::studio::motion::{MotionSource, MotionSpec, Performance, Procedural};
 
 /// IoU of one shopper with one skeleton source.
 #[derive(Clone, Debug, Serialize)]
@@ -43,6 +43,16 @@ pub struct SourceIou {
     /// Mean garment IoU over the frames this run scored.
     pub iou: f64,
     pub frames_scored: usize,
+}
+
+/// The frames of one motion segment both runs scored.
+#[derive(Clone, Debug, Serialize)]
+pub struct SegmentIou {
+    /// The studio's segment name (`motion@speed`).
+    pub segment: String,
+    pub common_frames: usize,
+    pub truth_iou: f64,
+    pub tracker_iou: f64,
 }
 
 /// One shopper through the mirror.
@@ -62,6 +72,8 @@ pub struct MirrorShopper {
     pub common_frames: usize,
     pub truth_iou_common: f64,
     pub tracker_iou_common: f64,
+    /// The common frames split by motion segment.
+    pub segments: Vec<SegmentIou>,
 }
 
 /// The through-the-mirror figures.
@@ -184,7 +196,9 @@ fn source(f: &[FrameScore]) -> SourceIou {
 }
 
 /// Runs the through-the-mirror evaluation into `out` (studio data cached
-/// in `out/data`, depth recordings in `out/depth-*`).
+/// in `out/data`, depth recordings in `out/depth-*` with the tracker's
+/// skeletons beside them in `tracker_skeleton.csv`, per-frame IoUs in
+/// `out/frames-<shopper>.csv`).
 pub fn evaluate(quick: bool, out: &Path) -> Result<MirrorReport, TrackerEvalError> {
     let sc = scenario(quick);
     let (dw, dh) = if quick { (160, 120) } else { (320, 240) };
@@ -207,6 +221,10 @@ pub fn evaluate(quick: bool, out: &Path) -> Result<MirrorReport, TrackerEvalErro
         let n = prep.shoppers[k].frames.len();
         let dir = depth_dir(out, name, spec, dw, dh)?;
         let tracked = tracker_track(&dir, n, sc.fps)?;
+        let tp = dir.join("tracker_skeleton.csv");
+        tracked
+            .write_csv(&tp)
+            .map_err(|source| TrackerEvalError::Track { path: tp, source })?;
         if tracked.len() != n {
             return Err(TrackerEvalError::Studio(StudioError::Invalid(format!(
                 "{}: {} depth motion frames for {n} colour frames",
@@ -229,16 +247,32 @@ pub fn evaluate(quick: bool, out: &Path) -> Result<MirrorReport, TrackerEvalErro
         let trk =
             run_shopper(&sc, &prep, &prep.shoppers[k], &setting).map_err(TrackerEvalError::Eval)?;
         prep.shoppers[k].track = sensor_track;
+        let perf = Performance::new(&spec.motions, &spec.body.rig(), spec.seed)
+            .map_err(TrackerEvalError::Studio)?;
+        let seg_names = perf.segment_names();
+        let mut seg: Vec<(Vec<f64>, Vec<f64>)> = vec![(Vec::new(), Vec::new()); seg_names.len()];
         let (mut g, mut t) = (Vec::new(), Vec::new());
+        let mut csv = String::from("frame,truth_iou,tracker_iou\n");
         for a in &gt {
             match trk.iter().find(|b| b.frame == a.frame) {
                 Some(b) => {
                     g.push(a.iou);
                     t.push(b.iou);
+                    let si = perf.segment_at(a.frame as f64 / f64::from(sc.fps));
+                    if let Some((sg, st)) = seg.get_mut(si) {
+                        sg.push(a.iou);
+                        st.push(b.iou);
+                    }
+                    csv += &format!("{},{:.4},{:.4}\n", a.frame, a.iou, b.iou);
                 }
-                None => missed += 1,
+                None => {
+                    missed += 1;
+                    csv += &format!("{},{:.4},\n", a.frame, a.iou);
+                }
             }
         }
+        let fp = out.join(format!("frames-{name}.csv"));
+        std::fs::write(&fp, csv).map_err(|source| TrackerEvalError::Io { path: fp, source })?;
         rows.push(MirrorShopper {
             shopper: name.clone(),
             frames: n,
@@ -249,6 +283,16 @@ pub fn evaluate(quick: bool, out: &Path) -> Result<MirrorReport, TrackerEvalErro
             common_frames: g.len(),
             truth_iou_common: mean(&g),
             tracker_iou_common: mean(&t),
+            segments: seg_names
+                .into_iter()
+                .zip(&seg)
+                .map(|(segment, (sg, st))| SegmentIou {
+                    segment,
+                    common_frames: sg.len(),
+                    truth_iou: mean(sg),
+                    tracker_iou: mean(st),
+                })
+                .collect(),
         });
         eprintln!(
             "eval: {name} through the mirror: truth {:.3}, sensor {:.3}, tracker {:.3} ({} common frames)",
@@ -302,6 +346,20 @@ pub fn markdown(r: &MirrorReport) -> String {
             x.tracker_iou_common,
             x.truth_iou_common - x.tracker_iou_common
         );
+    }
+    s += "\n| shopper | motion segment | common frames | truth IoU | tracker IoU | loss |\n|---|---|---|---|---|---|\n";
+    for x in &r.shoppers {
+        for g in &x.segments {
+            s += &format!(
+                "| {} | {} | {} | {:.3} | {:.3} | {:+.3} |\n",
+                x.shopper,
+                g.segment,
+                g.common_frames,
+                g.truth_iou,
+                g.tracker_iou,
+                g.truth_iou - g.tracker_iou
+            );
+        }
     }
     s += &format!(
         "\nall: truth {:.3}, tracker {:.3} on {} common frames, loss {:+.3} (budget 0.03); {} frames scored with the truth but not with the tracker.\n",

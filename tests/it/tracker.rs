@@ -196,6 +196,15 @@ fn garment_iou_through_the_mirror_with_tracker_skeletons() {
     // A tracker skeleton exists only after the calibration gesture, so the
     // tracker run cannot show a garment on more frames than it has skeletons.
     assert!(s.tracker.frames_scored <= s.tracker_skeleton_frames);
+    // The segments split the common frames: arms-raise, then turn-fast.
+    assert_eq!(s.segments.len(), 2);
+    assert_eq!(
+        s.segments.iter().map(|g| g.common_frames).sum::<usize>(),
+        s.common_frames
+    );
+    for g in &s.segments {
+        assert!((0.0..=1.0).contains(&g.truth_iou) && (0.0..=1.0).contains(&g.tracker_iou));
+    }
     let md = fitmirror::tracker::mirror::markdown(&r);
     assert!(md.contains("shopper-cal"), "{md}");
 }
