@@ -186,9 +186,9 @@ pub fn run(a: &RenderArgs) -> anyhow::Result<()> {
     let track = match (&a.skeleton, cfg.raw.skeleton.source) {
         (Some(t), _) => t.clone(),
         (None, SkeletonKind::Replay) => cfg.raw.skeleton.replay_track.clone(),
-        (None, kind @ (SkeletonKind::Udp | SkeletonKind::Tracker)) => {
+        (None, SkeletonKind::Udp) => {
             return Err(UsageError(format!(
-                "{}: skeleton.source is {kind:?}: give a track with --skeleton",
+                "{}: skeleton.source is \"udp\": give a track with --skeleton",
                 a.config.display()
             ))
             .into());
