@@ -1,5 +1,6 @@
 //! The depth tracker per frame at 320x240 (one thread): a tracking frame
-//! (segmentation + fit), its segmentation alone, and a re-detection frame.
+//! (segmentation + fit), its segmentation alone, a re-detection frame, and
+//! the re-detection's parts: the geodesic extremities and one recovery fit.
 
 use std::time::Duration;
 
@@ -8,7 +9,9 @@ use fitmirror::config::raw::EngagementSection;
 use fitmirror::studio::body::BodyParams;
 use fitmirror::studio::depth::{DepthNoise, DepthRenderer, depth_camera};
 use fitmirror::studio::motion::{MotionSpec, Performance};
-use fitmirror::tracker::{Segmenter, Tracker, TrackerParams, TrackerState};
+use fitmirror::tracker::detect::initial_pose;
+use fitmirror::tracker::fit::Problem;
+use fitmirror::tracker::{Fitter, Geodesic, Segmenter, Tracker, TrackerParams, TrackerState};
 
 fn bench(c: &mut Criterion) {
     let k = depth_camera(320, 240);
@@ -64,6 +67,36 @@ fn bench(c: &mut Criterion) {
         b.iter(|| {
             seg.load(black_box(&frames[101]));
             black_box(seg.segment())
+        })
+    });
+    // The re-detection's parts on the same frame, from the tracker's own
+    // segmentation of it (blob, points, distance transform).
+    t += 33.3;
+    tr.process(&frames[101], t).unwrap();
+    let seg = tr.segmenter();
+    let label = tr.last_label().expect("the shopper's blob");
+    let blob = *seg.blobs().iter().find(|b| b.label == label).unwrap();
+    let points = tr.points();
+    let mut geo = Geodesic::new(k.width, k.height);
+    g.bench_function("geodesic_only", |b| {
+        b.iter(|| black_box(geo.extremities(black_box(seg), &blob)))
+    });
+    let ex = geo.extremities(seg, &blob);
+    let shape = *tr.shape().expect("calibrated");
+    let mut fitter = Fitter::new(TrackerParams::default().fit);
+    let iters = TrackerParams::default().recovery_iterations;
+    g.bench_function("recovery_fit", |b| {
+        b.iter(|| {
+            let mut pose = initial_pose(&ex, &shape, 0.0, None);
+            let mut s = shape;
+            let pr = Problem {
+                points,
+                seg,
+                prior: None,
+                shape_prior: None,
+            };
+            black_box(fitter.fit(&pr, &mut pose, &mut s, iters));
+            black_box(fitter.stats.iterations)
         })
     });
     g.finish();

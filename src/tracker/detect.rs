@@ -158,7 +158,10 @@ impl Geodesic {
             ex.raw[ex.count] = self.pts[far.1];
             ex.raw_dist[ex.count] = far.0;
             ex.count += 1;
-            self.dijkstra(far.1);
+            // The last extremity needs no distances from it.
+            if ex.count < MAX_EXTREMITIES {
+                self.dijkstra(far.1);
+            }
         }
         label(&mut ex);
         ex

@@ -61,6 +61,11 @@ pub struct FitParams {
     /// and of the angles (radians) beyond the prediction.
     pub prior_root_m: f32,
     pub prior_angle_rad: f32,
+    /// Early stop: a pose fit ends once an accepted step lowers the energy
+    /// by less than this share of it (converged); 0 runs every iteration.
+    /// Fits with a free shape (calibration) always run every iteration: the
+    /// bone lengths move slowly and a small gain is still a gain.
+    pub converged_share: f32,
 }
 
 impl Default for FitParams {
@@ -73,6 +78,7 @@ impl Default for FitParams {
             silhouette_weight: 6.0,
             prior_root_m: 0.05,
             prior_angle_rad: 0.35,
+            converged_share: 1e-3,
         }
     }
 }
@@ -95,6 +101,9 @@ impl FitParams {
         }
         if !pos(self.prior_root_m) || !pos(self.prior_angle_rad) {
             return Err("prior_root_m and prior_angle_rad must be > 0".into());
+        }
+        if !(0.0..=0.1).contains(&self.converged_share) {
+            return Err("converged_share must be 0..=0.1".into());
         }
         Ok(())
     }
@@ -399,6 +408,7 @@ impl Fitter {
             }
             // Damped steps until one lowers the energy (or we give up).
             let mut accepted = false;
+            let mut converged = false;
             while it <= iterations {
                 let mut a = h;
                 for v in 0..nt {
@@ -423,6 +433,7 @@ impl Fitter {
                 let m1 = Model::new(&pp, &ss);
                 let e1 = self.energy(pr, &pp, &ss, &m1);
                 if e1 < e {
+                    converged = nt == NP && e - e1 < f64::from(self.p.converged_share) * e;
                     *pose = pp;
                     *shape = ss;
                     m = m1;
@@ -436,7 +447,7 @@ impl Fitter {
             }
             // Restore the assignment of the accepted model.
             let _ = self.energy(pr, pose, shape, &m);
-            if !accepted || lambda > 1e4 {
+            if !accepted || converged || lambda > 1e4 {
                 break;
             }
         }

@@ -18,7 +18,8 @@
 //!   inlier share or silhouette agreement is poor for `bad_frames_to_lose`
 //!   frames in a row is a loss;
 //! * `Lost`: every frame re-detects the extremities and fits from them
-//!   with the calibrated shape; a good fit is a recovery (no new
+//!   with the calibrated shape, first at the last heading, then facing the
+//!   sensor only if that fit is poor; a good fit is a recovery (no new
 //!   calibration). A shopper gone for `forget_after_ms` is forgotten.
 //!
 //! Output: a skeleton only while `Tracking`; a joint is `Tracked` when its
@@ -70,7 +71,8 @@ pub struct TrackerParams {
     pub max_outside_share: f32,
     /// A shopper unseen this long is forgotten (with their calibration), ms.
     pub forget_after_ms: f64,
-    /// Iterations of a re-detection fit.
+    /// Iterations of a re-detection fit at most (it stops early once
+    /// converged, see [`FitParams::converged_share`]).
     pub recovery_iterations: u32,
     pub segment: SegmentParams,
     pub fit: FitParams,
@@ -416,6 +418,11 @@ impl Tracker {
                 let floor = self.floor_y_under(blob.centroid);
                 let mut best: Option<(f32, Pose)> = None;
                 for yaw in [self.pose[model::YAW], 0.0] {
+                    // The facing-the-sensor hypothesis only when the last
+                    // heading's fit is poor (or the heading was that one).
+                    if best.is_some() || (yaw == 0.0 && self.pose[model::YAW].abs() < 1e-3) {
+                        break;
+                    }
                     let mut pose = detect::initial_pose(&ex, &self.shape, yaw, floor);
                     let pr = fit::Problem {
                         points: &self.points,
