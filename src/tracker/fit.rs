@@ -592,6 +592,7 @@ mod fit_tests {
         let mut geo = crate::tracker::detect::Geodesic::new(320, 240);
         let ex = geo.extremities(&seg, &b);
         let mut pose = crate::tracker::detect::initial_pose(&ex, &shape, 0.0, Some(-0.9));
+        let start = pose;
         let mut f = Fitter::new(FitParams::default());
         let pr = Problem {
             points: &pts,
@@ -599,7 +600,21 @@ mod fit_tests {
             prior: None,
             shape_prior: None,
         };
-        f.fit(&pr, &mut pose, &mut shape, 30);
+        let early = f.fit(&pr, &mut pose, &mut shape, 30);
+        let early_iterations = f.stats.iterations;
+        // Without the early stop: every iteration, hardly a lower energy.
+        let mut full = Fitter::new(FitParams {
+            converged_share: 0.0,
+            ..FitParams::default()
+        });
+        let (mut pose_full, mut shape_full) = (start, shape);
+        let e_full = full.fit(&pr, &mut pose_full, &mut shape_full, 30);
+        println!(
+            "early stop: {early} after {early_iterations} iterations; all: {e_full} after {}",
+            full.stats.iterations
+        );
+        assert!(early_iterations <= full.stats.iterations);
+        assert!(early <= e_full * 1.05 + 1e-3, "{early} vs {e_full}");
         let est = joints(&pose, &shape);
         let mut worst = 0.0f32;
         for i in 0..20 {
