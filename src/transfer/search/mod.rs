@@ -58,6 +58,24 @@ pub struct Kernels {
     level: SimdLevel,
 }
 
+/// Calls the kernel `$f` of the module for `$level` (`scalar`, `sse41` or
+/// `avx2`); only for a level held by a [`Kernels`].
+macro_rules! dispatch {
+    ($level:expr, $f:ident($($arg:expr),*)) => {
+        match $level {
+            SimdLevel::Scalar => scalar::$f($($arg),*),
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: `Kernels::new` only stores levels the CPU supports.
+            SimdLevel::Sse41 => unsafe { sse41::$f($($arg),*) },
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: `Kernels::new` only stores levels the CPU supports.
+            SimdLevel::Avx2 => unsafe { avx2::$f($($arg),*) },
+            #[cfg(not(target_arch = "x86_64"))]
+            _ => scalar::$f($($arg),*),
+        }
+    };
+}
+
 impl Kernels {
     /// Kernels at `level`, or the best supported level below it.
     pub fn new(level: SimdLevel) -> Kernels {
@@ -74,106 +92,27 @@ impl Kernels {
     /// `sum_d w[d] (a[d] - b[d])^2` over the common length.
     #[inline]
     pub fn weighted_sq_dist(&self, a: &[f32], b: &[f32], w: &[f32]) -> f32 {
-        match self.level {
-            SimdLevel::Scalar => scalar::weighted_sq_dist(a, b, w),
-            #[cfg(target_arch = "x86_64")]
-            // SAFETY: `Kernels::new` only stores levels the CPU supports.
-            SimdLevel::Sse41 => unsafe { sse41::weighted_sq_dist(a, b, w) },
-            #[cfg(target_arch = "x86_64")]
-            // SAFETY: `Kernels::new` only stores levels the CPU supports.
-            SimdLevel::Avx2 => unsafe { avx2::weighted_sq_dist(a, b, w) },
-            #[cfg(not(target_arch = "x86_64"))]
-            _ => scalar::weighted_sq_dist(a, b, w),
-        }
+        dispatch!(self.level, weighted_sq_dist(a, b, w))
     }
 
     /// Distance of `q` to each `q.len()`-value row of `rows`, into `out`.
     pub fn scan(&self, q: &[f32], w: &[f32], rows: &[f32], out: &mut [f32]) {
-        match self.level {
-            SimdLevel::Scalar => scalar::scan(q, w, rows, out),
-            #[cfg(target_arch = "x86_64")]
-            // SAFETY: `Kernels::new` only stores levels the CPU supports.
-            SimdLevel::Sse41 => unsafe { sse41::scan(q, w, rows, out) },
-            #[cfg(target_arch = "x86_64")]
-            // SAFETY: `Kernels::new` only stores levels the CPU supports.
-            SimdLevel::Avx2 => unsafe { avx2::scan(q, w, rows, out) },
-            #[cfg(not(target_arch = "x86_64"))]
-            _ => scalar::scan(q, w, rows, out),
-        }
-    }
-}
-
-impl Kernels {
-    /// Dot product over the common length.
-    #[inline]
-    pub fn dot(&self, a: &[f32], b: &[f32]) -> f32 {
-        match self.level {
-            SimdLevel::Scalar => scalar::dot(a, b),
-            #[cfg(target_arch = "x86_64")]
-            // SAFETY: `Kernels::new` only stores levels the CPU supports.
-            SimdLevel::Sse41 => unsafe { sse41::dot(a, b) },
-            #[cfg(target_arch = "x86_64")]
-            // SAFETY: `Kernels::new` only stores levels the CPU supports.
-            SimdLevel::Avx2 => unsafe { avx2::dot(a, b) },
-            #[cfg(not(target_arch = "x86_64"))]
-            _ => scalar::dot(a, b),
-        }
+        dispatch!(self.level, scan(q, w, rows, out))
     }
 
-    /// Dot product of `a` with each `a.len()`-value row of `rows`, into `out`.
-    pub fn dots(&self, a: &[f32], rows: &[f32], out: &mut [f32]) {
-        match self.level {
-            SimdLevel::Scalar => scalar::dots(a, rows, out),
-            #[cfg(target_arch = "x86_64")]
-            // SAFETY: `Kernels::new` only stores levels the CPU supports.
-            SimdLevel::Sse41 => unsafe { sse41::dots(a, rows, out) },
-            #[cfg(target_arch = "x86_64")]
-            // SAFETY: `Kernels::new` only stores levels the CPU supports.
-            SimdLevel::Avx2 => unsafe { avx2::dots(a, rows, out) },
-            #[cfg(not(target_arch = "x86_64"))]
-            _ => scalar::dots(a, rows, out),
-        }
-    }
-}
-
-impl Kernels {
     /// Unweighted squared distance `sum_d (a[d] - b[d])^2` over the common
     /// length.
     #[inline]
     pub fn sq_dist(&self, a: &[f32], b: &[f32]) -> f32 {
-        match self.level {
-            SimdLevel::Scalar => scalar::sq_dist(a, b),
-            #[cfg(target_arch = "x86_64")]
-            // SAFETY: `Kernels::new` only stores levels the CPU supports.
-            SimdLevel::Sse41 => unsafe { sse41::sq_dist(a, b) },
-            #[cfg(target_arch = "x86_64")]
-            // SAFETY: `Kernels::new` only stores levels the CPU supports.
-            SimdLevel::Avx2 => unsafe { avx2::sq_dist(a, b) },
-            #[cfg(not(target_arch = "x86_64"))]
-            _ => scalar::sq_dist(a, b),
-        }
+        dispatch!(self.level, sq_dist(a, b))
     }
-}
 
-impl Kernels {
     /// One row of the DP's min-plus sweep (see [`scalar::min_plus_row`]).
     #[inline]
     pub fn min_plus_row(&self, ca: f32, row: &[f32], next: &mut [f32], back: &mut [u32], a: u32) {
-        match self.level {
-            SimdLevel::Scalar => scalar::min_plus_row(ca, row, next, back, a),
-            #[cfg(target_arch = "x86_64")]
-            // SAFETY: `Kernels::new` only stores levels the CPU supports.
-            SimdLevel::Sse41 => unsafe { sse41::min_plus_row(ca, row, next, back, a) },
-            #[cfg(target_arch = "x86_64")]
-            // SAFETY: `Kernels::new` only stores levels the CPU supports.
-            SimdLevel::Avx2 => unsafe { avx2::min_plus_row(ca, row, next, back, a) },
-            #[cfg(not(target_arch = "x86_64"))]
-            _ => scalar::min_plus_row(ca, row, next, back, a),
-        }
+        dispatch!(self.level, min_plus_row(ca, row, next, back, a))
     }
-}
 
-impl Kernels {
     /// Squared distances of row pairs (see [`scalar::sq_dist_rows`]).
     pub fn sq_dist_rows(
         &self,
@@ -183,50 +122,12 @@ impl Kernels {
         pairs: &[(u32, u32)],
         out: &mut [f32],
     ) {
-        match self.level {
-            SimdLevel::Scalar => scalar::sq_dist_rows(a, b, dim, pairs, out),
-            #[cfg(target_arch = "x86_64")]
-            // SAFETY: `Kernels::new` only stores levels the CPU supports.
-            SimdLevel::Sse41 => unsafe { sse41::sq_dist_rows(a, b, dim, pairs, out) },
-            #[cfg(target_arch = "x86_64")]
-            // SAFETY: `Kernels::new` only stores levels the CPU supports.
-            SimdLevel::Avx2 => unsafe { avx2::sq_dist_rows(a, b, dim, pairs, out) },
-            #[cfg(not(target_arch = "x86_64"))]
-            _ => scalar::sq_dist_rows(a, b, dim, pairs, out),
-        }
+        dispatch!(self.level, sq_dist_rows(a, b, dim, pairs, out))
     }
-}
 
-impl Kernels {
     /// Compact-store scan (see [`scalar::scan_i16`]).
     pub fn scan_i16(&self, q: &[f32; COMPACT_STRIDE], rows: &[i16], out: &mut [f32]) {
-        match self.level {
-            SimdLevel::Scalar => scalar::scan_i16(q, rows, out),
-            #[cfg(target_arch = "x86_64")]
-            // SAFETY: `Kernels::new` only stores levels the CPU supports.
-            SimdLevel::Sse41 => unsafe { sse41::scan_i16(q, rows, out) },
-            #[cfg(target_arch = "x86_64")]
-            // SAFETY: `Kernels::new` only stores levels the CPU supports.
-            SimdLevel::Avx2 => unsafe { avx2::scan_i16(q, rows, out) },
-            #[cfg(not(target_arch = "x86_64"))]
-            _ => scalar::scan_i16(q, rows, out),
-        }
-    }
-}
-
-impl Kernels {
-    /// Dot products of `a0` and of `a1` with each row of `rows`, into `out0`
-    /// and `out1` (one pass over the rows on AVX2, two elsewhere).
-    pub fn dots2(&self, a0: &[f32], a1: &[f32], rows: &[f32], out0: &mut [f32], out1: &mut [f32]) {
-        match self.level {
-            #[cfg(target_arch = "x86_64")]
-            // SAFETY: `Kernels::new` only stores levels the CPU supports.
-            SimdLevel::Avx2 => unsafe { avx2::dots2(a0, a1, rows, out0, out1) },
-            _ => {
-                self.dots(a0, rows, out0);
-                self.dots(a1, rows, out1);
-            }
-        }
+        dispatch!(self.level, scan_i16(q, rows, out))
     }
 }
 
@@ -831,55 +732,6 @@ mod tests {
                 let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
                 assert_eq!(bits(&n1), bits(&n2), "{level:?} min_plus_row {len}");
                 assert_eq!(b1, b2, "{level:?} min_plus_row {len}");
-            }
-            for len in [0, 1, 5, 8, 13, 60, 660] {
-                let r = scalar::dot(&a[..len], &b[1..1 + len]);
-                let v = k.dot(&a[..len], &b[1..1 + len]);
-                // Stated epsilon: 1e-5 of the sum of |products| (cancellation).
-                let mag: f32 = a[..len]
-                    .iter()
-                    .zip(&b[1..1 + len])
-                    .map(|(x, y)| (x * y).abs())
-                    .sum();
-                assert!((r - v).abs() <= 1e-5 * mag.max(1.0), "{level:?} dot {len}");
-            }
-            for rows_n in [0, 1, 3, 4, 5, 9] {
-                let dim = 61;
-                let rows = &b[3..3 + dim * rows_n];
-                let mut o1 = [0f32; 9];
-                let mut o2 = [0f32; 9];
-                scalar::dots(&a[..dim], rows, &mut o1[..rows_n]);
-                k.dots(&a[..dim], rows, &mut o2[..rows_n]);
-                for (i, (r, v)) in o1.iter().zip(&o2).enumerate().take(rows_n) {
-                    let mag: f32 = a[..dim]
-                        .iter()
-                        .zip(&rows[i * dim..])
-                        .map(|(x, y)| (x * y).abs())
-                        .sum();
-                    assert!(
-                        (r - v).abs() <= 1e-5 * mag.max(1.0),
-                        "{level:?} dots {rows_n}"
-                    );
-                }
-            }
-            {
-                let dim = 661;
-                let big: Vec<f32> = (0..dim * 6).map(|_| rnd(&mut seed) * 800.0).collect();
-                let rows = &big[..];
-                let (a0, a1) = (&big[..dim], &big[dim + 3..2 * dim + 3]);
-                let (mut o0, mut o1) = ([0f32; 6], [0f32; 6]);
-                k.dots2(a0, a1, rows, &mut o0, &mut o1);
-                for r in 0..6 {
-                    let row = &rows[r * dim..(r + 1) * dim];
-                    for (x, o) in [(a0, o0[r]), (a1, o1[r])] {
-                        let want = scalar::dot(x, row);
-                        let mag: f32 = x.iter().zip(row).map(|(p, q)| (p * q).abs()).sum();
-                        assert!(
-                            (want - o).abs() <= 1e-5 * mag.max(1.0),
-                            "{level:?} dots2 row {r}"
-                        );
-                    }
-                }
             }
             let rows = &a[1..1 + 60 * 11];
             let mut o1 = [0f32; 11];

@@ -26,28 +26,6 @@ pub fn scan(q: &[f32], w: &[f32], rows: &[f32], out: &mut [f32]) {
     }
 }
 
-/// Dot product over the common length, summed in index order.
-#[inline]
-pub fn dot(a: &[f32], b: &[f32]) -> f32 {
-    let mut acc = 0f32;
-    for (&x, &y) in a.iter().zip(b) {
-        acc += x * y;
-    }
-    acc
-}
-
-/// Dot product of `a` with each `a.len()`-value row of `rows`, into `out`.
-pub fn dots(a: &[f32], rows: &[f32], out: &mut [f32]) {
-    let dim = a.len();
-    if dim == 0 {
-        out.iter_mut().for_each(|o| *o = 0.0);
-        return;
-    }
-    for (o, row) in out.iter_mut().zip(rows.chunks_exact(dim)) {
-        *o = dot(a, row);
-    }
-}
-
 /// Unweighted squared distance `sum_d (a[d] - b[d])^2` over the common
 /// length, summed in index order.
 #[inline]

@@ -63,52 +63,6 @@ pub unsafe fn scan(q: &[f32], w: &[f32], rows: &[f32], out: &mut [f32]) {
     }
 }
 
-/// Dot product over the common length.
-///
-/// # Safety
-/// The CPU must support SSE4.1.
-#[inline]
-#[target_feature(enable = "sse4.1")]
-pub unsafe fn dot(a: &[f32], b: &[f32]) -> f32 {
-    let n = a.len().min(b.len());
-    let mut acc = _mm_setzero_ps();
-    let mut i = 0;
-    while i + 4 <= n {
-        // SAFETY: i + 4 <= n, and both slices hold at least n values.
-        let (va, vb) = unsafe {
-            (
-                _mm_loadu_ps(a.as_ptr().add(i)),
-                _mm_loadu_ps(b.as_ptr().add(i)),
-            )
-        };
-        acc = _mm_add_ps(acc, _mm_mul_ps(va, vb));
-        i += 4;
-    }
-    let mut r = hsum(acc);
-    while i < n {
-        r += a[i] * b[i];
-        i += 1;
-    }
-    r
-}
-
-/// Dot products with each row, as [`super::scalar::dots`].
-///
-/// # Safety
-/// The CPU must support SSE4.1.
-#[target_feature(enable = "sse4.1")]
-pub unsafe fn dots(a: &[f32], rows: &[f32], out: &mut [f32]) {
-    let dim = a.len();
-    if dim == 0 {
-        out.iter_mut().for_each(|o| *o = 0.0);
-        return;
-    }
-    for (o, row) in out.iter_mut().zip(rows.chunks_exact(dim)) {
-        // SAFETY: this function's own contract (SSE4.1 present).
-        *o = unsafe { dot(a, row) };
-    }
-}
-
 /// Unweighted squared distance over the common length, as
 /// [`super::scalar::sq_dist`].
 ///
