@@ -4,59 +4,69 @@
 //! frames' 660-D motion vectors (0 for a continuation).
 //!
 //! `S^2(a, b)` is a sum of 11 per-pose terms,
-//! `T_k(a, b) = |W^(1/2) (pose(src(a, k)) - pose(src(b, k)))|^2` with
+//! `T_k(a, b) = sum_d w_d (pose(src(a, k))_d - pose(src(b, k))_d)^2` with
 //! `src(j, k) = j - min(k, index_in_clip(j))` (the clip-start clamp of
 //! [`super::features`]). Because `src(j, k) = src(j - 1, k - 1)` whenever
-//! `index_in_clip(j) >= 1`, the terms of a pair are its predecessor pair's
-//! terms shifted by one plus one new pose term:
-//! `T(a, b) = [T_0(a, b), T_0..=9(a - 1, b - 1)]`. Candidate sets are full of
-//! such pairs: consecutive frames of one clip sit in the same set (a
-//! diagonal chain `(a + i, b + i)` inside one N x N table), and a set's
-//! frames are mostly the previous set's frames advanced by one (the pair
-//! `(a - 1, b - 1)` is in the previous table). So every pair's 11 terms are
-//! stored, and a pair costs one 60-D pose distance when its predecessor
-//! (this table) or its successor (walking a chain backwards:
-//! `T(a, b) = [T_1..=10(a + 1, b + 1), T_10(a, b)]`) or its predecessor in
-//! the previous table is known; only the chains with none of these are
-//! summed in full (11 pose distances). On the benches' shopper over 5k
-//! database frames about 98 % of the pairs are slid or carried.
+//! `index_in_clip(j) >= 1`, a pair's terms are its predecessor pair's terms
+//! shifted by one plus one new pose term: `T_k(a, b) = T_(k-1)(a - 1, b - 1)`.
+//!
+//! Chains. Candidate sets are full of runs of consecutive frames of one
+//! clip, so the pairs of one N x N table form diagonal chains
+//! `(a + i, b + i)`, `i = 0..L`. All the terms of a chain's pairs are one
+//! sequence of `L + 10` pose distances, `E[j] = T_(10-j)(a, b)` for
+//! `j < 10` and `E[10 + i] = T_0(a + i, b + i)`, and
+//! `S^2(a + i, b + i) = E[i] + ... + E[i + 10]`: a chain costs at most
+//! `L + 10` pose distances instead of `11 L`.
+//!
+//! Carrying. The sets advance by about one frame per frame, so the newest
+//! table's chain is mostly the previous table's chain one frame on, and a
+//! pose distance depends only on the two database frames: when the
+//! predecessor `(a + i - 1, b + i - 1)` of a chain's pair is a pair of the
+//! previous table, its stored sequence gives that pair's 11 terms and, as
+//! far as the old chain goes on, the newer ones. Only the rest is computed.
+//! On the benches' shopper over 5k database frames a table needs a pose
+//! distance for about one pair in five.
 //!
 //! Continuation pairs (same clip, `0 <= b - a <= max_skip`) cost 0 and are
 //! never computed; a chain of a continuation pair is all continuations
-//! (same clips, same frame offset), so no stored terms are ever read from
-//! one.
+//! (same clips, same frame offset), and a continuation's predecessor is a
+//! continuation, so no stored terms are ever read from one.
 //!
 //! The result equals the explicit 660-D distance up to float summation
-//! order: each term is a 60-D distance of pose rows pre-multiplied by
-//! `sqrt(w)`, and `S^2` is the sum of the 11 stored terms in window order,
-//! so no error accumulates along a chain (nothing is subtracted).
+//! order: each term is a 60-D weighted distance of database pose rows, and
+//! `S^2` is the sum of the 11 stored terms in window order, so no error
+//! accumulates along a chain (nothing is subtracted, nothing updated in
+//! place).
 //!
 //! Allocates in [`MotionTransitions::new`] only (per database frame two
-//! `u16` set positions, and `N x N x 11` terms for two tables); `push` and
-//! `reset` allocate nothing and never panic on a set longer than the
-//! capacity (the excess is ignored).
+//! `u16` set positions; per table `N x N` sequence positions and at most
+//! `11 N x N` terms); `push` and `reset` allocate nothing and never panic
+//! on a set longer than the capacity (the excess is ignored).
 
 use super::DbView;
 use super::dp::is_continuation;
 use super::features::{MOTION_FRAMES, POSE_DIM, motion_source_frame};
 use super::search::Kernels;
 
-/// Padded length of one scaled pose row (zeros after `POSE_DIM`), so that
-/// every SIMD level runs whole vectors.
-const STRIDE: usize = 64;
 /// No position: the frame is not in the set.
 const NONE: u16 = u16::MAX;
+/// No sequence: a continuation pair.
+const NO_SEQ: u32 = u32::MAX;
 const TERMS: usize = MOTION_FRAMES;
+/// Terms of a chain's sequence before its first pair's newest term.
+const LEAD: usize = TERMS - 1;
 
-/// How the pairs of the tables so far were obtained.
+/// How the tables so far were obtained.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct TransitionStats {
-    /// Summed in full (11 pose distances).
-    pub full: u64,
-    /// Carried from the previous table's predecessor pair (1 pose distance).
-    pub carried: u64,
-    /// Slid along a chain inside the table (1 pose distance).
-    pub slid: u64,
+    /// Pairs with a cost (not continuations).
+    pub pairs: u64,
+    /// Pose distances computed (60-D each); `11 * pairs` without chains.
+    pub distances: u64,
+    /// Chains that took terms from the previous table.
+    pub carried_chains: u64,
+    /// Chains whose terms were all computed.
+    pub fresh_chains: u64,
     /// Continuations (cost 0, nothing computed).
     pub continuation: u64,
 }
@@ -82,6 +92,26 @@ impl Links {
     }
 }
 
+/// The terms of one table's chains.
+#[derive(Clone, Debug)]
+struct Table {
+    /// The chains' term sequences, one after the other.
+    seq: Vec<f32>,
+    /// Per pair `a * cap + b`: the index in `seq` of its newest term and
+    /// the end of its chain's sequence (`NO_SEQ` for a continuation).
+    at: Vec<(u32, u32)>,
+}
+
+/// One chain of the newest table.
+#[derive(Clone, Copy, Debug)]
+struct Chain {
+    /// First pair in `MotionTransitions::pairs`.
+    first: u32,
+    len: u32,
+    /// Start of its sequence in the newest table's `seq`.
+    seq: u32,
+}
+
 /// The motion transition state; see the module documentation. Index 0 of
 /// each pair of buffers is the previous set (or the table before), index 1
 /// the newest.
@@ -89,27 +119,27 @@ impl Links {
 pub struct MotionTransitions {
     cap: usize,
     frames: usize,
-    sqrt_w: [f32; POSE_DIM],
-    /// Scaled motion windows, `cap * TERMS * STRIDE` per set.
-    win: [Vec<f32>; 2],
+    weights: [f32; POSE_DIM],
     links: [Links; 2],
     /// The sets' frames (at most `cap`).
     set: [Vec<u32>; 2],
     /// Per database frame: its position in the set, or `NONE`.
     mark: [Vec<u16>; 2],
-    /// Per pair `a * cap + b`: its terms. Index 0 is the previous
-    /// table (sets t-2 -> t-1), index 1 the newest (t-1 -> t).
-    terms: [Vec<Terms>; 2],
+    /// Index 0 is the previous table (sets t-2 -> t-1), index 1 the newest
+    /// (t-1 -> t).
+    tables: [Table; 2],
     have_prev_set: bool,
     prev_table_valid: bool,
+    /// The chain being planned.
     chain: Vec<(u16, u16)>,
-    /// The newest table's planned pairs, in dependency order.
-    steps: Vec<Step>,
-    /// Pose distances the steps need: row offsets into `win[0]`, `win[1]`.
+    chains: Vec<Chain>,
+    /// The newest table's pairs, chain by chain.
+    pairs: Vec<u32>,
+    /// Pose distances to compute: row offsets into the database poses, and
+    /// where each result goes in the newest table's `seq`.
     req: Vec<(u32, u32)>,
+    req_at: Vec<u32>,
     dist: Vec<f32>,
-    /// `S^2` per pair of the newest table (0 for continuations).
-    sq: Vec<f32>,
     stats: TransitionStats,
 }
 
@@ -118,32 +148,32 @@ impl MotionTransitions {
     /// candidates (`cap < u16::MAX`) and the per-coordinate weights.
     pub fn new(frames: usize, cap: usize, weights: &[f32; POSE_DIM]) -> MotionTransitions {
         let cap = cap.min(NONE as usize - 1);
-        let mut sqrt_w = [0f32; POSE_DIM];
-        for (s, w) in sqrt_w.iter_mut().zip(weights) {
-            *s = w.max(0.0).sqrt();
+        let mut w = [0f32; POSE_DIM];
+        for (o, &x) in w.iter_mut().zip(weights) {
+            *o = x.max(0.0);
         }
+        // A chain of L pairs holds L + LEAD terms, at most TERMS * L.
+        let terms = cap * cap * TERMS;
+        let table = || Table {
+            seq: Vec::with_capacity(terms),
+            at: vec![(NO_SEQ, NO_SEQ); cap * cap],
+        };
         MotionTransitions {
             cap,
             frames,
-            sqrt_w,
-            win: [
-                vec![0.0; cap * TERMS * STRIDE],
-                vec![0.0; cap * TERMS * STRIDE],
-            ],
+            weights: w,
             links: [Links::new(cap), Links::new(cap)],
             set: [Vec::with_capacity(cap), Vec::with_capacity(cap)],
             mark: [vec![NONE; frames], vec![NONE; frames]],
-            terms: [
-                vec![Terms([0.0; SLOTS]); cap * cap],
-                vec![Terms([0.0; SLOTS]); cap * cap],
-            ],
-            sq: vec![0.0; cap * cap],
+            tables: [table(), table()],
             have_prev_set: false,
             prev_table_valid: false,
             chain: Vec::with_capacity(cap),
-            steps: Vec::with_capacity(cap * cap),
-            req: Vec::with_capacity(cap * cap * TERMS),
-            dist: vec![0.0; cap * cap * TERMS],
+            chains: Vec::with_capacity(cap * cap),
+            pairs: Vec::with_capacity(cap * cap),
+            req: Vec::with_capacity(terms),
+            req_at: Vec::with_capacity(terms),
+            dist: vec![0.0; terms],
             stats: TransitionStats::default(),
         }
     }
@@ -160,7 +190,7 @@ impl MotionTransitions {
         self.prev_table_valid = false;
     }
 
-    /// Counts of how pairs were obtained since construction.
+    /// Counts of how tables were obtained since construction.
     pub fn stats(&self) -> TransitionStats {
         self.stats
     }
@@ -191,7 +221,6 @@ impl MotionTransitions {
         }
         // The newest set becomes the previous one; slot 1 (the set before
         // it) is cleared and refilled.
-        self.win.swap(0, 1);
         self.links.swap(0, 1);
         self.set.swap(0, 1);
         self.mark.swap(0, 1);
@@ -204,7 +233,6 @@ impl MotionTransitions {
             self.set[1].push(f);
             self.mark[1][f as usize] = pos as u16;
         }
-        self.build_windows(db);
         self.link_newest(db);
         if !self.have_prev_set {
             self.have_prev_set = true;
@@ -216,44 +244,23 @@ impl MotionTransitions {
             self.prev_table_valid = false;
             return false;
         }
-        self.terms.swap(0, 1);
-        self.steps.clear();
+        self.tables.swap(0, 1);
+        self.tables[1].seq.clear();
+        self.chains.clear();
+        self.pairs.clear();
         self.req.clear();
+        self.req_at.clear();
         for a in 0..na {
             for b in 0..nb {
                 if self.links[0].pred[a] != NONE && self.links[1].pred[b] != NONE {
                     continue; // planned from its chain's root
                 }
-                self.plan_chain(db, a, b, max_skip);
+                self.plan_chain(db, a, b, max_skip, out);
             }
         }
-        self.assemble(kernels);
-        for a in 0..na {
-            let row = &mut out[a * cap..a * cap + nb];
-            for (o, &sq) in row.iter_mut().zip(&self.sq[a * cap..a * cap + nb]) {
-                *o = lambda * sq.max(0.0).sqrt();
-            }
-        }
+        self.assemble(db, kernels, lambda, out);
         self.prev_table_valid = true;
         true
-    }
-
-    /// Scaled motion windows of the newest set.
-    fn build_windows(&mut self, db: &DbView<'_>) {
-        let cap = self.cap;
-        let win = &mut self.win[1];
-        for (c, &f) in self.set[1].iter().enumerate() {
-            let j = f as usize;
-            let idx = db.index_in_clip[j];
-            for k in 0..TERMS {
-                let src = motion_source_frame(j, idx, k);
-                let at = Self::row_at(cap, c, k) as usize;
-                let row = &mut win[at..at + POSE_DIM];
-                for ((o, &x), &s) in row.iter_mut().zip(db.pose_of(src)).zip(&self.sqrt_w) {
-                    *o = x * s;
-                }
-            }
-        }
     }
 
     /// Predecessor, successor and back links of the newest set.
@@ -276,25 +283,11 @@ impl MotionTransitions {
         }
     }
 
-    /// Ring origin of a pair whose first candidate is `x` of the previous set.
-    #[inline]
-    fn base(&self, x: u16) -> u8 {
-        (self.set[0][x as usize] as usize % SLOTS) as u8
-    }
-
-    /// Offset of the scaled pose row `k` of candidate `c` in a window
-    /// buffer: offset-major, so that the rows the slid and carried pairs
-    /// read (offset 0) are one contiguous block.
-    #[inline]
-    fn row_at(cap: usize, c: usize, k: usize) -> u32 {
-        ((k * cap + c) * STRIDE) as u32
-    }
-
     /// Plans the chain of pairs `(a, b), (succ a, succ b), ...` that starts
-    /// at the root `(a, b)`: steps in an order where each step's source is
-    /// planned before it, and the pose distances they need. Continuation
-    /// chains are written (0) at once.
-    fn plan_chain(&mut self, db: &DbView<'_>, a: usize, b: usize, max_skip: u32) {
+    /// at the root `(a, b)`: lays out its sequence, copies what the
+    /// previous table knows, and requests the other pose distances.
+    /// Continuation chains are written (0) at once.
+    fn plan_chain(&mut self, db: &DbView<'_>, a: usize, b: usize, max_skip: u32, out: &mut [f32]) {
         let cap = self.cap;
         self.chain.clear();
         let (mut x, mut y) = (a as u16, b as u16);
@@ -309,193 +302,110 @@ impl MotionTransitions {
             }
             (x, y) = (sx, sy);
         }
+        let pair = |(x, y): (u16, u16)| x as usize * cap + y as usize;
+        let (old, cur) = self.tables.split_at_mut(1);
+        let (old, cur) = (&old[0], &mut cur[0]);
         let (fa, fb) = (self.set[0][a] as usize, self.set[1][b] as usize);
         if is_continuation(db, fa, fb, max_skip) {
-            for &(x, y) in &self.chain {
-                self.sq[x as usize * cap + y as usize] = 0.0;
+            for &p in &self.chain {
+                cur.at[pair(p)] = (NO_SEQ, NO_SEQ);
+                out[pair(p)] = 0.0;
             }
             self.stats.continuation += self.chain.len() as u64;
             return;
         }
-        let pair = |(x, y): (u16, u16)| x as u32 * cap as u32 + y as u32;
-        // An anchor: a pair whose predecessor is in the previous table.
-        let anchor = if self.prev_table_valid {
-            self.chain.iter().position(|&(x, y)| {
-                self.links[0].back[x as usize] != NONE && self.links[1].back[y as usize] != NONE
-            })
-        } else {
-            None
-        };
-        let start = match anchor {
-            Some(i) => {
-                let (x, y) = self.chain[i];
+        let len = self.chain.len();
+        let start = cur.seq.len();
+        let end = start + len + LEAD;
+        cur.seq.resize(end, 0.0);
+        self.chains.push(Chain {
+            first: self.pairs.len() as u32,
+            len: len as u32,
+            seq: start as u32,
+        });
+        for (i, &p) in self.chain.iter().enumerate() {
+            cur.at[pair(p)] = ((start + LEAD + i) as u32, end as u32);
+            self.pairs.push(pair(p) as u32);
+        }
+        // The sequence range [lo, hi) known from the previous table: the
+        // first pair `i` whose predecessor pair is there gives
+        // E[i - 1 ..= i + 9] (its predecessor's 11 terms, E[-1] dropped)
+        // and, while the old chain goes on, the terms after them.
+        let (mut lo, mut hi) = (0, 0);
+        if self.prev_table_valid {
+            let found = self.chain.iter().enumerate().find_map(|(i, &(x, y))| {
                 let (p, q) = (
                     self.links[0].back[x as usize],
                     self.links[1].back[y as usize],
                 );
-                self.steps.push(Step {
-                    pair: pair((x, y)),
-                    src: pair((p, q)),
-                    kind: StepKind::Carry,
-                    base: self.base(x),
-                });
-                self.req.push((
-                    Self::row_at(cap, x as usize, 0),
-                    Self::row_at(cap, y as usize, 0),
-                ));
-                self.stats.carried += 1;
-                i
-            }
-            None => {
-                let (x, y) = self.chain[0];
-                self.steps.push(Step {
-                    pair: pair((x, y)),
-                    src: 0,
-                    kind: StepKind::Full,
-                    base: self.base(x),
-                });
-                for k in 0..TERMS {
-                    self.req.push((
-                        Self::row_at(cap, x as usize, k),
-                        Self::row_at(cap, y as usize, k),
-                    ));
+                if p == NONE || q == NONE {
+                    return None;
                 }
-                self.stats.full += 1;
-                0
+                let (o, e) = old.at[pair((p, q))];
+                (o != NO_SEQ).then_some((i, o as usize, e as usize))
+            });
+            if let Some((i, o, e)) = found {
+                // E[j] = old E'[j + o + 1 - LEAD - i].
+                lo = i.saturating_sub(1);
+                let from = o + 1 + lo - (LEAD + i);
+                hi = (len + LEAD).min(lo + (e - from));
+                cur.seq[start + lo..start + hi].copy_from_slice(&old.seq[from..from + hi - lo]);
+                self.stats.carried_chains += 1;
+            } else {
+                self.stats.fresh_chains += 1;
             }
-        };
-        // Backwards from the start: drop the newest term, add the oldest.
-        for i in (0..start).rev() {
-            let (x, y) = self.chain[i];
-            self.steps.push(Step {
-                pair: pair((x, y)),
-                src: pair(self.chain[i + 1]),
-                kind: StepKind::Back,
-                base: self.base(x),
-            });
-            self.req.push((
-                Self::row_at(cap, x as usize, TERMS - 1),
-                Self::row_at(cap, y as usize, TERMS - 1),
-            ));
+        } else {
+            self.stats.fresh_chains += 1;
         }
-        // Forwards: shift, add the newest term.
-        for i in start + 1..self.chain.len() {
-            let (x, y) = self.chain[i];
-            self.steps.push(Step {
-                pair: pair((x, y)),
-                src: pair(self.chain[i - 1]),
-                kind: StepKind::Forward,
-                base: self.base(x),
-            });
-            self.req.push((
-                Self::row_at(cap, x as usize, 0),
-                Self::row_at(cap, y as usize, 0),
-            ));
+        let (x0, y0) = (fa, fb);
+        let (ix, iy) = (db.index_in_clip[x0], db.index_in_clip[y0]);
+        for j in (0..lo).chain(hi..len + LEAD) {
+            let (fx, fy) = if j < LEAD {
+                let k = LEAD - j;
+                (
+                    motion_source_frame(x0, ix, k),
+                    motion_source_frame(y0, iy, k),
+                )
+            } else {
+                let (x, y) = self.chain[j - LEAD];
+                (
+                    self.set[0][x as usize] as usize,
+                    self.set[1][y as usize] as usize,
+                )
+            };
+            self.req
+                .push(((fx * POSE_DIM) as u32, (fy * POSE_DIM) as u32));
+            self.req_at.push((start + j) as u32);
         }
-        self.stats.slid += (self.chain.len() - 1) as u64;
+        self.stats.pairs += len as u64;
+        self.stats.distances += (lo + len + LEAD - hi) as u64;
     }
 
-    /// Runs the planned pose distances in one kernel call, then assembles
-    /// every planned pair's terms and squared distance.
-    fn assemble(&mut self, kernels: &Kernels) {
+    /// Runs the requested pose distances in one kernel call, puts them in
+    /// place, and sums every chain pair's 11 terms.
+    fn assemble(&mut self, db: &DbView<'_>, kernels: &Kernels, lambda: f32, out: &mut [f32]) {
         let n = self.req.len();
-        kernels.sq_dist_rows(
-            &self.win[0],
-            &self.win[1],
-            STRIDE,
+        let rows = &db.pose[..self.frames * POSE_DIM];
+        kernels.weighted_sq_dist_rows(
+            rows,
+            POSE_DIM,
+            &self.weights,
             &self.req,
             &mut self.dist[..n],
         );
-        let (old, cur) = self.terms.split_at_mut(1);
-        let (old, cur) = (&old[0], &mut cur[0]);
-        let dist = &self.dist[..n];
-        let mut at = 0;
-        for st in &self.steps {
-            let base = st.base as usize;
-            let pair = st.pair as usize;
-            let (src, drop, add) = match st.kind {
-                StepKind::Full => {
-                    let d = &dist[at..at + TERMS];
-                    at += TERMS;
-                    let mut t = [0f32; SLOTS];
-                    for (i, v) in t.iter_mut().enumerate() {
-                        let k = (base + SLOTS - i) % SLOTS;
-                        *v = if k < TERMS { d[k] } else { 0.0 };
-                    }
-                    let t = Terms(t);
-                    cur[pair] = t;
-                    self.sq[pair] = t.sum();
-                    continue;
-                }
-                // Drop offset 11 (the predecessor's oldest), add offset 0.
-                StepKind::Carry => (old[st.src as usize], (base + SLOTS - TERMS) % SLOTS, base),
-                StepKind::Forward => (cur[st.src as usize], (base + SLOTS - TERMS) % SLOTS, base),
-                // Drop offset -1 (the successor's newest), add offset 10.
-                StepKind::Back => (
-                    cur[st.src as usize],
-                    (base + 1) % SLOTS,
-                    (base + SLOTS - (TERMS - 1)) % SLOTS,
-                ),
-            };
-            let d = dist[at];
-            at += 1;
-            // The whole ring is copied, then two slots are stored in place
-            // (no reload of a patched copy); the sum comes from the source
-            // ring, whose `add` slot is 0 (outside its window).
-            let dst = &mut cur[pair];
-            *dst = src;
-            dst.0[drop] = 0.0;
-            dst.0[add] = d;
-            self.sq[pair] = (src.sum() - src.0[drop]) + d;
+        let seq = &mut self.tables[1].seq;
+        for (&at, &d) in self.req_at.iter().zip(&self.dist[..n]) {
+            seq[at as usize] = d;
+        }
+        for c in &self.chains {
+            let (first, len, s) = (c.first as usize, c.len as usize, c.seq as usize);
+            let terms = &seq[s..s + len + LEAD];
+            for (i, &p) in self.pairs[first..first + len].iter().enumerate() {
+                let sq: f32 = terms[i..i + TERMS].iter().sum();
+                out[p as usize] = lambda * sq.max(0.0).sqrt();
+            }
         }
     }
-}
-
-/// Number of slots of a pair's term ring (a power of two above `TERMS`).
-const SLOTS: usize = 16;
-
-/// The 11 pose terms of one pair in a ring of 16 slots: window offset `k`
-/// of the pair `(a, b)` sits in slot `(a - k) mod 16`, so that a pair
-/// derived from its predecessor or successor copies the whole ring and
-/// changes two slots (the 5 slots outside the window hold 0).
-#[derive(Clone, Copy, Debug)]
-#[repr(C, align(64))]
-struct Terms([f32; SLOTS]);
-
-impl Terms {
-    /// `S^2`: the sum of the terms (a fixed pairwise order).
-    #[inline]
-    fn sum(&self) -> f32 {
-        let v = &self.0;
-        let mut h = [0f32; 8];
-        for i in 0..8 {
-            h[i] = v[i] + v[i + 8];
-        }
-        let q = [h[0] + h[4], h[1] + h[5], h[2] + h[6], h[3] + h[7]];
-        (q[0] + q[2]) + (q[1] + q[3])
-    }
-}
-
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-enum StepKind {
-    /// All 11 terms computed.
-    Full,
-    /// From the previous table's pair `src`, plus the newest term.
-    Carry,
-    /// From this table's predecessor pair `src`, plus the newest term.
-    Forward,
-    /// From this table's successor pair `src`, plus the oldest term.
-    Back,
-}
-
-/// One planned pair.
-#[derive(Clone, Copy, Debug)]
-struct Step {
-    pair: u32,
-    src: u32,
-    kind: StepKind,
-    /// The pair's first frame mod `SLOTS` (its ring origin).
-    base: u8,
 }
 
 #[cfg(test)]
@@ -584,9 +494,61 @@ mod tests {
             }
             let s = tr.stats();
             assert!(
-                s.full > 0 && s.carried > 0 && s.slid > 0 && s.continuation > 0,
+                s.fresh_chains > 0 && s.carried_chains > 0 && s.continuation > 0,
                 "{level:?}: every path must be exercised: {s:?}"
             );
+            // Even on these scattered sets chains and carrying save pose
+            // distances (11 per pair without them).
+            assert!(
+                s.distances * 3 < s.pairs * TERMS as u64 * 2,
+                "{level:?}: too many pose distances: {s:?}"
+            );
         }
+    }
+
+    #[test]
+    fn sets_advancing_by_one_cost_one_pose_distance_per_chain() {
+        // Four runs of six consecutive frames, far from clip starts and from
+        // each other (no continuations), every run one frame on per push:
+        // each new chain is an old chain one frame on, so only its last
+        // pair's newest term is new.
+        let sdb = SyntheticDb::standard(3000, 5);
+        let db = sdb.view();
+        let w = TransferParams::default().joint_weights.per_dim();
+        let kernels = Kernels::new(SimdLevel::Scalar);
+        let clip_ok = |f: usize| (0..40).all(|k| db.clip[f + k] == db.clip[f]);
+        let mut runs = Vec::new();
+        let mut j = 0;
+        while runs.len() < 4 {
+            if db.index_in_clip[j] >= 20 && clip_ok(j) {
+                runs.push(j as u32);
+                j += 500;
+            } else {
+                j += 1;
+            }
+        }
+        let set_at = |t: u32| -> Vec<u32> {
+            runs.iter()
+                .flat_map(|&r| (0..6).map(move |i| r + t + i))
+                .collect()
+        };
+        let cap = 24;
+        let mut tr = MotionTransitions::new(db.len(), cap, &w);
+        let mut out = vec![f32::NAN; cap * cap];
+        assert!(!tr.push(&db, &kernels, &set_at(0), 4, 100.0, &mut out));
+        assert!(tr.push(&db, &kernels, &set_at(1), 4, 100.0, &mut out));
+        let first = tr.stats();
+        for t in 2..12 {
+            let before = tr.stats();
+            assert!(tr.push(&db, &kernels, &set_at(t), 4, 100.0, &mut out));
+            let s = tr.stats();
+            let chains = s.carried_chains - before.carried_chains;
+            assert_eq!(s.fresh_chains, before.fresh_chains, "step {t}: {s:?}");
+            // 4 x 4 run pairs, 11 diagonals each; the run of a set paired
+            // with itself (same clip, same offset) has continuations.
+            assert_eq!(s.distances - before.distances, chains, "step {t}: {s:?}");
+            assert!(chains > 0);
+        }
+        assert!(first.distances > 0 && first.fresh_chains > 0, "{first:?}");
     }
 }

@@ -83,75 +83,6 @@ fn hsum256(v: __m256) -> f32 {
     _mm_cvtss_f32(_mm_add_ss(s, hi))
 }
 
-/// Unweighted squared distance over the common length, as
-/// [`super::scalar::sq_dist`]: two 8-lane accumulators, a 4-lane step and a
-/// scalar tail.
-///
-/// # Safety
-/// The CPU must support AVX2 and FMA.
-#[inline]
-#[target_feature(enable = "avx2,fma")]
-pub unsafe fn sq_dist(a: &[f32], b: &[f32]) -> f32 {
-    let n = a.len().min(b.len());
-    let mut acc0 = _mm256_setzero_ps();
-    let mut acc1 = _mm256_setzero_ps();
-    let mut i = 0;
-    while i + 16 <= n {
-        // SAFETY: i + 16 <= n, and both slices hold at least n values.
-        let (a0, b0, a1, b1) = unsafe {
-            (
-                _mm256_loadu_ps(a.as_ptr().add(i)),
-                _mm256_loadu_ps(b.as_ptr().add(i)),
-                _mm256_loadu_ps(a.as_ptr().add(i + 8)),
-                _mm256_loadu_ps(b.as_ptr().add(i + 8)),
-            )
-        };
-        let d0 = _mm256_sub_ps(a0, b0);
-        let d1 = _mm256_sub_ps(a1, b1);
-        acc0 = _mm256_fmadd_ps(d0, d0, acc0);
-        acc1 = _mm256_fmadd_ps(d1, d1, acc1);
-        i += 16;
-    }
-    if i + 8 <= n {
-        // SAFETY: i + 8 <= n, and both slices hold at least n values.
-        let (a0, b0) = unsafe {
-            (
-                _mm256_loadu_ps(a.as_ptr().add(i)),
-                _mm256_loadu_ps(b.as_ptr().add(i)),
-            )
-        };
-        let d0 = _mm256_sub_ps(a0, b0);
-        acc0 = _mm256_fmadd_ps(d0, d0, acc0);
-        i += 8;
-    }
-    let mut acc4 = _mm_add_ps(
-        _mm256_castps256_ps128(_mm256_add_ps(acc0, acc1)),
-        _mm256_extractf128_ps::<1>(_mm256_add_ps(acc0, acc1)),
-    );
-    if i + 4 <= n {
-        // SAFETY: i + 4 <= n, and both slices hold at least n values.
-        let (a0, b0) = unsafe {
-            (
-                _mm_loadu_ps(a.as_ptr().add(i)),
-                _mm_loadu_ps(b.as_ptr().add(i)),
-            )
-        };
-        let d0 = _mm_sub_ps(a0, b0);
-        acc4 = _mm_fmadd_ps(d0, d0, acc4);
-        i += 4;
-    }
-    let sh = _mm_movehdup_ps(acc4);
-    let s = _mm_add_ps(acc4, sh);
-    let hi = _mm_movehl_ps(sh, s);
-    let mut r = _mm_cvtss_f32(_mm_add_ss(s, hi));
-    while i < n {
-        let d = a[i] - b[i];
-        r += d * d;
-        i += 1;
-    }
-    r
-}
-
 /// One row of the DP's min-plus sweep, as [`super::scalar::min_plus_row`]
 /// (8 lanes, the SSE4.1 kernel for the tail).
 ///
@@ -182,24 +113,24 @@ pub unsafe fn min_plus_row(ca: f32, row: &[f32], next: &mut [f32], back: &mut [u
     unsafe { super::sse41::min_plus_row(ca, &row[i..n], &mut next[i..n], &mut back[i..n], a) };
 }
 
-/// Pairs of rows, as [`super::scalar::sq_dist_rows`] (the distance kernel
+/// Pairs of rows, as [`super::scalar::weighted_sq_dist_rows`] (the distance kernel
 /// inlined, so consecutive pairs overlap in the pipeline).
 ///
 /// # Safety
 /// The CPU must support AVX2 and FMA.
 #[target_feature(enable = "avx2,fma")]
-pub unsafe fn sq_dist_rows(
-    a: &[f32],
-    b: &[f32],
+pub unsafe fn weighted_sq_dist_rows(
+    rows: &[f32],
     dim: usize,
+    w: &[f32],
     pairs: &[(u32, u32)],
     out: &mut [f32],
 ) {
     for (o, &(i, j)) in out.iter_mut().zip(pairs) {
         let (i, j) = (i as usize, j as usize);
-        *o = match (a.get(i..i + dim), b.get(j..j + dim)) {
+        *o = match (rows.get(i..i + dim), rows.get(j..j + dim)) {
             // SAFETY: this function's own contract (AVX2 and FMA present).
-            (Some(x), Some(y)) => unsafe { sq_dist(x, y) },
+            (Some(x), Some(y)) => unsafe { weighted_sq_dist(x, y, w) },
             _ => f32::NAN,
         };
     }

@@ -6,7 +6,7 @@
 //! chosen by a [`SimdLevel`] value that the searcher holds: detected at run
 //! time, and forceable downwards by tests, benches and the configuration.
 //! The same files hold the kernels of the motion transitions
-//! ([`Kernels::sq_dist_rows`]) and of the DP ([`Kernels::min_plus_row`]).
+//! ([`Kernels::weighted_sq_dist_rows`]) and of the DP ([`Kernels::min_plus_row`]).
 //!
 //! Motion distances use the ring of DESIGN.md section 2: the motion distance
 //! is a sum of per-pose distances, `D_t(j) = sum_k d_{t-k}(src(j, k))` with
@@ -100,29 +100,23 @@ impl Kernels {
         dispatch!(self.level, scan(q, w, rows, out))
     }
 
-    /// Unweighted squared distance `sum_d (a[d] - b[d])^2` over the common
-    /// length.
-    #[inline]
-    pub fn sq_dist(&self, a: &[f32], b: &[f32]) -> f32 {
-        dispatch!(self.level, sq_dist(a, b))
-    }
-
     /// One row of the DP's min-plus sweep (see [`scalar::min_plus_row`]).
     #[inline]
     pub fn min_plus_row(&self, ca: f32, row: &[f32], next: &mut [f32], back: &mut [u32], a: u32) {
         dispatch!(self.level, min_plus_row(ca, row, next, back, a))
     }
 
-    /// Squared distances of row pairs (see [`scalar::sq_dist_rows`]).
-    pub fn sq_dist_rows(
+    /// Weighted squared distances of row pairs of one buffer (see
+    /// [`scalar::weighted_sq_dist_rows`]).
+    pub fn weighted_sq_dist_rows(
         &self,
-        a: &[f32],
-        b: &[f32],
+        rows: &[f32],
         dim: usize,
+        w: &[f32],
         pairs: &[(u32, u32)],
         out: &mut [f32],
     ) {
-        dispatch!(self.level, sq_dist_rows(a, b, dim, pairs, out))
+        dispatch!(self.level, weighted_sq_dist_rows(rows, dim, w, pairs, out))
     }
 
     /// Compact-store scan (see [`scalar::scan_i16`]).
@@ -676,22 +670,22 @@ mod tests {
                     );
                 }
             }
-            for len in [0, 1, 3, 4, 5, 7, 8, 9, 15, 16, 17, 60, 64, 660] {
-                let (x, y) = (&a[1..1 + len], &b[2..2 + len]);
-                let r = scalar::sq_dist(x, y);
-                // Stated epsilon: relative 1e-5 (lane-wise summation order).
-                assert!(
-                    (r - k.sq_dist(x, y)).abs() <= 1e-5 * r.max(1.0),
-                    "{level:?} sq_dist {len}"
-                );
-            }
             {
-                let pairs = [(0u32, 0u32), (64, 128), (3, 7), (600, 0), (690, 5)];
+                let pairs = [(0u32, 60u32), (60, 120), (3, 7), (600, 0), (0, 690)];
                 let (mut o1, mut o2) = ([0f32; 5], [0f32; 5]);
-                scalar::sq_dist_rows(&a, &b, 64, &pairs, &mut o1);
-                k.sq_dist_rows(&a, &b, 64, &pairs, &mut o2);
-                for (r, v) in o1[..4].iter().zip(&o2[..4]) {
-                    assert!((r - v).abs() <= 1e-5 * r.max(1.0), "{level:?} sq_dist_rows");
+                let w: Vec<f32> = b[..60].iter().map(|v| v.abs() / 800.0).collect();
+                let w = &w[..];
+                scalar::weighted_sq_dist_rows(&a, 60, w, &pairs, &mut o1);
+                k.weighted_sq_dist_rows(&a, 60, w, &pairs, &mut o2);
+                for (i, (r, v)) in o1[..4].iter().zip(&o2[..4]).enumerate() {
+                    let (x, y) = (pairs[i].0 as usize, pairs[i].1 as usize);
+                    let want = scalar::weighted_sq_dist(&a[x..x + 60], &a[y..y + 60], w);
+                    assert_eq!(*r, want, "scalar weighted_sq_dist_rows");
+                    // Stated epsilon: relative 1e-5 (lane-wise summation order).
+                    assert!(
+                        (r - v).abs() <= 1e-5 * r.max(1.0),
+                        "{level:?} weighted_sq_dist_rows"
+                    );
                 }
                 // A row past the end of its buffer gives NaN, not a panic.
                 assert!(o1[4].is_nan() && o2[4].is_nan());

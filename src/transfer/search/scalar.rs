@@ -26,18 +26,6 @@ pub fn scan(q: &[f32], w: &[f32], rows: &[f32], out: &mut [f32]) {
     }
 }
 
-/// Unweighted squared distance `sum_d (a[d] - b[d])^2` over the common
-/// length, summed in index order.
-#[inline]
-pub fn sq_dist(a: &[f32], b: &[f32]) -> f32 {
-    let mut acc = 0f32;
-    for (&x, &y) in a.iter().zip(b) {
-        let d = x - y;
-        acc += d * d;
-    }
-    acc
-}
-
 /// One row of the DP's min-plus sweep: for each `b` (over the common
 /// length), `c = ca + row[b]`; where `c < next[b]` (false for NaN),
 /// `next[b] = c` and `back[b] = a`. Rows offered in ascending `a` keep the
@@ -53,14 +41,20 @@ pub fn min_plus_row(ca: f32, row: &[f32], next: &mut [f32], back: &mut [u32], a:
     }
 }
 
-/// For each `(i, j)` of `pairs` (row start offsets), writes
-/// `sq_dist(a[i..i + dim], b[j..j + dim])` into `out` (as many as `out`
-/// holds); a row that does not fit its buffer gives NaN.
-pub fn sq_dist_rows(a: &[f32], b: &[f32], dim: usize, pairs: &[(u32, u32)], out: &mut [f32]) {
+/// For each `(i, j)` of `pairs` (row start offsets into `rows`), writes
+/// `weighted_sq_dist(rows[i..i + dim], rows[j..j + dim], w)` into `out` (as
+/// many as `out` holds); a row that does not fit gives NaN.
+pub fn weighted_sq_dist_rows(
+    rows: &[f32],
+    dim: usize,
+    w: &[f32],
+    pairs: &[(u32, u32)],
+    out: &mut [f32],
+) {
     for (o, &(i, j)) in out.iter_mut().zip(pairs) {
         let (i, j) = (i as usize, j as usize);
-        *o = match (a.get(i..i + dim), b.get(j..j + dim)) {
-            (Some(x), Some(y)) => sq_dist(x, y),
+        *o = match (rows.get(i..i + dim), rows.get(j..j + dim)) {
+            (Some(x), Some(y)) => weighted_sq_dist(x, y, w),
             _ => f32::NAN,
         };
     }

@@ -63,55 +63,6 @@ pub unsafe fn scan(q: &[f32], w: &[f32], rows: &[f32], out: &mut [f32]) {
     }
 }
 
-/// Unweighted squared distance over the common length, as
-/// [`super::scalar::sq_dist`].
-///
-/// # Safety
-/// The CPU must support SSE4.1.
-#[inline]
-#[target_feature(enable = "sse4.1")]
-pub unsafe fn sq_dist(a: &[f32], b: &[f32]) -> f32 {
-    let n = a.len().min(b.len());
-    let mut acc0 = _mm_setzero_ps();
-    let mut acc1 = _mm_setzero_ps();
-    let mut i = 0;
-    while i + 8 <= n {
-        // SAFETY: i + 8 <= n, and both slices hold at least n values.
-        let (a0, b0, a1, b1) = unsafe {
-            (
-                _mm_loadu_ps(a.as_ptr().add(i)),
-                _mm_loadu_ps(b.as_ptr().add(i)),
-                _mm_loadu_ps(a.as_ptr().add(i + 4)),
-                _mm_loadu_ps(b.as_ptr().add(i + 4)),
-            )
-        };
-        let d0 = _mm_sub_ps(a0, b0);
-        let d1 = _mm_sub_ps(a1, b1);
-        acc0 = _mm_add_ps(acc0, _mm_mul_ps(d0, d0));
-        acc1 = _mm_add_ps(acc1, _mm_mul_ps(d1, d1));
-        i += 8;
-    }
-    if i + 4 <= n {
-        // SAFETY: i + 4 <= n, and both slices hold at least n values.
-        let (a0, b0) = unsafe {
-            (
-                _mm_loadu_ps(a.as_ptr().add(i)),
-                _mm_loadu_ps(b.as_ptr().add(i)),
-            )
-        };
-        let d0 = _mm_sub_ps(a0, b0);
-        acc0 = _mm_add_ps(acc0, _mm_mul_ps(d0, d0));
-        i += 4;
-    }
-    let mut r = hsum(_mm_add_ps(acc0, acc1));
-    while i < n {
-        let d = a[i] - b[i];
-        r += d * d;
-        i += 1;
-    }
-    r
-}
-
 /// One row of the DP's min-plus sweep, as [`super::scalar::min_plus_row`].
 ///
 /// # Safety
@@ -140,23 +91,23 @@ pub unsafe fn min_plus_row(ca: f32, row: &[f32], next: &mut [f32], back: &mut [u
     super::scalar::min_plus_row(ca, &row[i..n], &mut next[i..n], &mut back[i..n], a);
 }
 
-/// Pairs of rows, as [`super::scalar::sq_dist_rows`].
+/// Pairs of rows, as [`super::scalar::weighted_sq_dist_rows`].
 ///
 /// # Safety
 /// The CPU must support SSE4.1.
 #[target_feature(enable = "sse4.1")]
-pub unsafe fn sq_dist_rows(
-    a: &[f32],
-    b: &[f32],
+pub unsafe fn weighted_sq_dist_rows(
+    rows: &[f32],
     dim: usize,
+    w: &[f32],
     pairs: &[(u32, u32)],
     out: &mut [f32],
 ) {
     for (o, &(i, j)) in out.iter_mut().zip(pairs) {
         let (i, j) = (i as usize, j as usize);
-        *o = match (a.get(i..i + dim), b.get(j..j + dim)) {
+        *o = match (rows.get(i..i + dim), rows.get(j..j + dim)) {
             // SAFETY: this function's own contract (SSE4.1 present).
-            (Some(x), Some(y)) => unsafe { sq_dist(x, y) },
+            (Some(x), Some(y)) => unsafe { weighted_sq_dist(x, y, w) },
             _ => f32::NAN,
         };
     }
