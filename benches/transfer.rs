@@ -175,7 +175,7 @@ fn dp(c: &mut C) {
                 black_box(&counts),
                 |k, j| d[k * cap + j],
                 |j| tr[j],
-                |k, a| &tr[(k * cap + a) * cap..(k * cap + a + 1) * cap],
+                |k| (&tr[k * cap * cap..(k + 1) * cap * cap], cap),
                 &mut path,
             )
         })

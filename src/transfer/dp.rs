@@ -6,16 +6,19 @@
 //! (candidate `b` of window frame `k`, in mm), `start(b)` (the smoothness
 //! cost from the already committed label of the frame before the window to
 //! candidate `b` of frame 0) and `trans(k, a, b)` (from candidate `a` of
-//! frame `k - 1` to candidate `b` of frame `k`). The engine keeps the
+//! frame `k - 1` to candidate `b` of frame `k`, handed in as one table per
+//! frame with a row stride). The engine keeps the
 //! N x N transition matrices in a ring, computed once when the newer frame
 //! arrives, and hands them in through `trans`; the solver itself does no
 //! distance work.
 //!
 //! Ties are broken towards the lower candidate position (candidates are
-//! sorted best first), so results are deterministic. The sweep runs row by
-//! row through the min-plus kernel of the held [`SimdLevel`]
-//! ([`Kernels::min_plus_row`]; every level gives the scalar result bit for
-//! bit: one add and one ordered compare per element). Allocates only in
+//! sorted best first), so results are deterministic. The sweep runs frame
+//! by frame through the min-plus kernel of the held [`SimdLevel`]
+//! ([`Kernels::min_plus_cols`]: blocks of columns held in registers over
+//! all rows, so nothing goes back to memory between rows; every level
+//! gives the scalar result bit for bit: one add and one ordered compare
+//! per element, rows in ascending order). Allocates only in
 //! [`WindowDp::new`]; [`WindowDp::solve`] allocates nothing.
 
 use super::DbView;
@@ -77,18 +80,19 @@ impl WindowDp {
 
     /// Minimises the window's cost. `counts[k]` is the number of candidates
     /// of window frame `k` (every count at least 1, at most
-    /// `max_candidates`; at most `max_frames` frames). `trans_row(k, a)` is
-    /// the row of transition costs from candidate `a` of frame `k - 1` to
-    /// every candidate of frame `k` (at least `counts[k]` values). Writes
+    /// `max_candidates`; at most `max_frames` frames). `trans(k)` is the
+    /// table of transition costs into frame `k` and its row stride: the cost
+    /// from candidate `a` of frame `k - 1` to candidate `b` of frame `k` at
+    /// `a * stride + b` (stride at least `counts[k]`). Writes
     /// the optimal candidate position per frame into `path` and returns the
     /// optimal cost; returns `None` (and leaves `path` alone) for an empty
-    /// window, an empty candidate set or a short row.
+    /// window, an empty candidate set or a short table.
     pub fn solve<'t>(
         &mut self,
         counts: &[usize],
         d: impl Fn(usize, usize) -> f32,
         start: impl Fn(usize) -> f32,
-        trans_row: impl Fn(usize, usize) -> &'t [f32],
+        trans: impl Fn(usize) -> (&'t [f32], usize),
         path: &mut [u16],
     ) -> Option<f32> {
         let frames = counts.len();
@@ -105,20 +109,14 @@ impl WindowDp {
         }
         for k in 1..frames {
             let (na, nb) = (counts[k - 1], counts[k]);
+            let (table, stride) = trans(k);
+            if stride < nb || table.len() < (na - 1) * stride + nb {
+                return None;
+            }
             let next = &mut self.next[..nb];
             let back = &mut self.back[k * cap..k * cap + nb];
-            next.fill(f32::INFINITY);
-            back.fill(0);
-            // Rows in ascending `a` with a strict `<`: ties keep the lowest a.
-            for a in 0..na {
-                let ca = self.cost[a];
-                let row = trans_row(k, a);
-                if row.len() < nb {
-                    return None;
-                }
-                self.kernels
-                    .min_plus_row(ca, &row[..nb], next, back, a as u32);
-            }
+            self.kernels
+                .min_plus_cols(&self.cost[..na], table, stride, next, back);
             for (b, n) in next.iter_mut().enumerate() {
                 *n += d(k, b);
             }
@@ -232,7 +230,7 @@ mod tests {
                         &counts,
                         |k, b| d[k * cap + b],
                         |_| 0.0,
-                        |k, a| &tr[(k * cap + a) * cap..(k * cap + a + 1) * cap],
+                        |k| (&tr[k * cap * cap..(k + 1) * cap * cap], cap),
                         path,
                     )
                 };
@@ -290,7 +288,7 @@ mod tests {
                     &counts,
                     |k, b| d[k][b],
                     |b| start[b],
-                    |k, a| &tr[k][a * cap..(a + 1) * cap],
+                    |k| (&tr[k][..], cap),
                     &mut path,
                 )
                 .unwrap();
@@ -319,7 +317,7 @@ mod tests {
         let mut dp = WindowDp::new(3, 2);
         let mut path = [0u16; 3];
         assert!(
-            dp.solve(&[], |_, _| 0.0, |_| 0.0, |_, _| &[0.0; 4][..], &mut path)
+            dp.solve(&[], |_, _| 0.0, |_| 0.0, |_| (&[0.0; 4][..], 4), &mut path)
                 .is_none()
         );
         assert!(
@@ -327,7 +325,7 @@ mod tests {
                 &[1, 0],
                 |_, _| 0.0,
                 |_| 0.0,
-                |_, _| &[0.0; 4][..],
+                |_| (&[0.0; 4][..], 4),
                 &mut path
             )
             .is_none()
@@ -337,13 +335,13 @@ mod tests {
                 &[1, 1, 1],
                 |_, _| 0.0,
                 |_| 0.0,
-                |_, _| &[0.0; 4][..],
+                |_| (&[0.0; 4][..], 4),
                 &mut path
             )
             .is_none()
         );
         assert!(
-            dp.solve(&[4], |_, _| 0.0, |_| 0.0, |_, _| &[0.0; 4][..], &mut path)
+            dp.solve(&[4], |_, _| 0.0, |_| 0.0, |_| (&[0.0; 4][..], 4), &mut path)
                 .is_none()
         );
     }

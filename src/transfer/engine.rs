@@ -473,9 +473,9 @@ impl Engine {
                 Some((_, pos)) => trans[s0 * cap * cap + pos as usize * cap + b],
                 None => 0.0,
             },
-            |k, a| {
-                let at = slot(first + k as u64) * cap * cap + a * cap;
-                &trans[at..at + cap]
+            |k| {
+                let at = slot(first + k as u64) * cap * cap;
+                (&trans[at..at + cap * cap], cap)
             },
             &mut self.path[..frames],
         )?;

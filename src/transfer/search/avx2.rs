@@ -83,34 +83,70 @@ fn hsum256(v: __m256) -> f32 {
     _mm_cvtss_f32(_mm_add_ss(s, hi))
 }
 
-/// One row of the DP's min-plus sweep, as [`super::scalar::min_plus_row`]
-/// (8 lanes, the SSE4.1 kernel for the tail).
+/// One frame of the DP's min-plus sweep, as
+/// [`super::scalar::min_plus_cols`]: blocks of 16 columns (two registers)
+/// kept in registers over all rows, then 8, then the SSE4.1 kernel.
 ///
 /// # Safety
 /// The CPU must support AVX2 and FMA.
 #[target_feature(enable = "avx2,fma")]
-pub unsafe fn min_plus_row(ca: f32, row: &[f32], next: &mut [f32], back: &mut [u32], a: u32) {
-    let n = row.len().min(next.len()).min(back.len());
-    let vca = _mm256_set1_ps(ca);
-    let va = _mm256_castsi256_ps(_mm256_set1_epi32(a as i32));
-    let mut i = 0;
-    while i + 8 <= n {
-        // SAFETY: i + 8 <= n, and the three slices hold at least n values.
-        unsafe {
-            let c = _mm256_add_ps(vca, _mm256_loadu_ps(row.as_ptr().add(i)));
-            let cur = _mm256_loadu_ps(next.as_ptr().add(i));
-            let bk = _mm256_loadu_ps(back.as_ptr().add(i) as *const f32);
-            let m = _mm256_cmp_ps::<_CMP_LT_OQ>(c, cur);
-            _mm256_storeu_ps(next.as_mut_ptr().add(i), _mm256_blendv_ps(cur, c, m));
-            _mm256_storeu_ps(
-                back.as_mut_ptr().add(i) as *mut f32,
-                _mm256_blendv_ps(bk, va, m),
-            );
-        }
-        i += 8;
+pub unsafe fn min_plus_cols(
+    cost: &[f32],
+    table: &[f32],
+    stride: usize,
+    next: &mut [f32],
+    back: &mut [u32],
+) {
+    let nb = next.len().min(back.len());
+    let na = super::scalar::min_plus_rows(cost, table, stride, nb);
+    if na == 0 {
+        super::scalar::min_plus_cols(cost, table, stride, next, back);
+        return;
     }
+    let one = _mm256_set1_epi32(1);
+    let mut b = 0;
+    while b + 8 <= nb {
+        let wide = b + 16 <= nb;
+        let mut m0 = _mm256_set1_ps(f32::INFINITY);
+        let mut m1 = m0;
+        let mut g0 = _mm256_setzero_ps();
+        let mut g1 = g0;
+        let mut va = _mm256_setzero_si256();
+        for (a, &ca) in cost[..na].iter().enumerate() {
+            let vc = _mm256_set1_ps(ca);
+            let vaf = _mm256_castsi256_ps(va);
+            // SAFETY: a < na rows of `stride` values from `table`, the last
+            // holding at least nb values (min_plus_rows), and b + 8 <= nb
+            // (b + 16 <= nb for the second block).
+            unsafe {
+                let row = table.as_ptr().add(a * stride + b);
+                let c0 = _mm256_add_ps(vc, _mm256_loadu_ps(row));
+                let k0 = _mm256_cmp_ps::<_CMP_LT_OQ>(c0, m0);
+                m0 = _mm256_blendv_ps(m0, c0, k0);
+                g0 = _mm256_blendv_ps(g0, vaf, k0);
+                if wide {
+                    let c1 = _mm256_add_ps(vc, _mm256_loadu_ps(row.add(8)));
+                    let k1 = _mm256_cmp_ps::<_CMP_LT_OQ>(c1, m1);
+                    m1 = _mm256_blendv_ps(m1, c1, k1);
+                    g1 = _mm256_blendv_ps(g1, vaf, k1);
+                }
+            }
+            va = _mm256_add_epi32(va, one);
+        }
+        // SAFETY: b + 8 <= nb (b + 16 for the second block) values of both.
+        unsafe {
+            _mm256_storeu_ps(next.as_mut_ptr().add(b), m0);
+            _mm256_storeu_ps(back.as_mut_ptr().add(b) as *mut f32, g0);
+            if wide {
+                _mm256_storeu_ps(next.as_mut_ptr().add(b + 8), m1);
+                _mm256_storeu_ps(back.as_mut_ptr().add(b + 8) as *mut f32, g1);
+            }
+        }
+        b += if wide { 16 } else { 8 };
+    }
+    let tail = &table[b.min(table.len())..];
     // SAFETY: AVX2 implies SSE4.1 (this function's contract).
-    unsafe { super::sse41::min_plus_row(ca, &row[i..n], &mut next[i..n], &mut back[i..n], a) };
+    unsafe { super::sse41::min_plus_cols(cost, tail, stride, &mut next[b..nb], &mut back[b..nb]) };
 }
 
 /// Pairs of rows, as [`super::scalar::weighted_sq_dist_rows`] (the distance kernel

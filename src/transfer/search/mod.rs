@@ -6,7 +6,7 @@
 //! chosen by a [`SimdLevel`] value that the searcher holds: detected at run
 //! time, and forceable downwards by tests, benches and the configuration.
 //! The same files hold the kernels of the motion transitions
-//! ([`Kernels::weighted_sq_dist_rows`]) and of the DP ([`Kernels::min_plus_row`]).
+//! ([`Kernels::weighted_sq_dist_rows`]) and of the DP ([`Kernels::min_plus_cols`]).
 //!
 //! Motion distances use the ring of DESIGN.md section 2: the motion distance
 //! is a sum of per-pose distances, `D_t(j) = sum_k d_{t-k}(src(j, k))` with
@@ -100,10 +100,17 @@ impl Kernels {
         dispatch!(self.level, scan(q, w, rows, out))
     }
 
-    /// One row of the DP's min-plus sweep (see [`scalar::min_plus_row`]).
+    /// One frame of the DP's min-plus sweep (see [`scalar::min_plus_cols`]).
     #[inline]
-    pub fn min_plus_row(&self, ca: f32, row: &[f32], next: &mut [f32], back: &mut [u32], a: u32) {
-        dispatch!(self.level, min_plus_row(ca, row, next, back, a))
+    pub fn min_plus_cols(
+        &self,
+        cost: &[f32],
+        table: &[f32],
+        stride: usize,
+        next: &mut [f32],
+        back: &mut [u32],
+    ) {
+        dispatch!(self.level, min_plus_cols(cost, table, stride, next, back))
     }
 
     /// Weighted squared distances of row pairs of one buffer (see
@@ -706,26 +713,54 @@ mod tests {
                     assert!((r - v).abs() <= 1e-5 * r.max(1.0), "{level:?} scan_i16");
                 }
             }
-            for len in [0, 1, 3, 4, 5, 8, 11, 16, 77] {
+            for (na, nb, stride) in [
+                (0, 5, 8),
+                (1, 1, 1),
+                (3, 4, 4),
+                (5, 7, 9),
+                (9, 8, 8),
+                (7, 11, 13),
+                (80, 80, 80),
+                (13, 77, 80),
+                (4, 21, 24),
+            ] {
                 // Coarse values: ties and NaN must be handled as in scalar.
-                let row: Vec<f32> = (0..len)
+                let table: Vec<f32> = (0..na * stride)
                     .map(|i| {
                         if i % 9 == 4 {
                             f32::NAN
                         } else {
-                            (a[i] / 200.0).round()
+                            (a[i % 700] / 200.0).round()
                         }
                     })
                     .collect();
-                let mut n1: Vec<f32> = (0..len).map(|i| (b[i] / 200.0).round()).collect();
-                let mut n2 = n1.clone();
-                let mut b1: Vec<u32> = (0..len as u32).collect();
-                let mut b2 = b1.clone();
-                scalar::min_plus_row(1.0, &row, &mut n1, &mut b1, 99);
-                k.min_plus_row(1.0, &row, &mut n2, &mut b2, 99);
+                let cost: Vec<f32> = (0..na).map(|i| (b[i] / 300.0).round()).collect();
+                let (mut n1, mut n2) = (vec![f32::NAN; nb], vec![f32::NAN; nb]);
+                let (mut b1, mut b2) = (vec![7u32; nb], vec![7u32; nb]);
+                scalar::min_plus_cols(&cost, &table, stride, &mut n1, &mut b1);
+                k.min_plus_cols(&cost, &table, stride, &mut n2, &mut b2);
                 let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-                assert_eq!(bits(&n1), bits(&n2), "{level:?} min_plus_row {len}");
-                assert_eq!(b1, b2, "{level:?} min_plus_row {len}");
+                assert_eq!(bits(&n1), bits(&n2), "{level:?} min_plus_cols {na}x{nb}");
+                assert_eq!(b1, b2, "{level:?} min_plus_cols {na}x{nb}");
+                // The scalar kernel against the definition.
+                for col in 0..nb {
+                    let (mut m, mut arg) = (f32::INFINITY, 0u32);
+                    for (row, &ca) in cost.iter().enumerate() {
+                        let c = ca + table[row * stride + col];
+                        if c < m {
+                            (m, arg) = (c, row as u32);
+                        }
+                    }
+                    assert_eq!((n1[col].to_bits(), b1[col]), (m.to_bits(), arg));
+                }
+            }
+            {
+                // A table too short for its rows: only the rows it holds.
+                let table = vec![1f32; 2 * 8 + 3];
+                let cost = [5.0, 4.0, 0.0, -1.0];
+                let (mut n1, mut b1) = ([0f32; 3], [0u32; 3]);
+                k.min_plus_cols(&cost, &table, 8, &mut n1, &mut b1);
+                assert_eq!((n1, b1), ([1.0; 3], [2; 3]), "{level:?} short table");
             }
             let rows = &a[1..1 + 60 * 11];
             let mut o1 = [0f32; 11];

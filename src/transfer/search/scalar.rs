@@ -26,18 +26,43 @@ pub fn scan(q: &[f32], w: &[f32], rows: &[f32], out: &mut [f32]) {
     }
 }
 
-/// One row of the DP's min-plus sweep: for each `b` (over the common
-/// length), `c = ca + row[b]`; where `c < next[b]` (false for NaN),
-/// `next[b] = c` and `back[b] = a`. Rows offered in ascending `a` keep the
-/// lowest `a` on ties.
+/// Rows of the table that `min_plus_cols` may read: `cost.len()` rows of
+/// `stride` values, the last needing only `nb`; fewer when `table` is
+/// shorter.
 #[inline]
-pub fn min_plus_row(ca: f32, row: &[f32], next: &mut [f32], back: &mut [u32], a: u32) {
-    for ((n, bk), &t) in next.iter_mut().zip(back.iter_mut()).zip(row) {
-        let c = ca + t;
-        if c < *n {
-            *n = c;
-            *bk = a;
+pub fn min_plus_rows(cost: &[f32], table: &[f32], stride: usize, nb: usize) -> usize {
+    if nb == 0 || table.len() < nb || stride < nb {
+        return 0;
+    }
+    cost.len().min((table.len() - nb) / stride + 1)
+}
+
+/// One frame of the DP's min-plus sweep: for each column `b < nb` (`nb` the
+/// common length of `next` and `back`), the minimum over rows `a` (of
+/// [`min_plus_rows`]) of `cost[a] + table[a * stride + b]` into `next[b]`
+/// and its `a` into `back[b]`. Rows are taken in ascending `a` with a
+/// strict `<` (false for NaN), from `next[b] = inf`, `back[b] = 0`: ties
+/// keep the lowest `a`.
+pub fn min_plus_cols(
+    cost: &[f32],
+    table: &[f32],
+    stride: usize,
+    next: &mut [f32],
+    back: &mut [u32],
+) {
+    let nb = next.len().min(back.len());
+    let na = min_plus_rows(cost, table, stride, nb);
+    for b in 0..nb {
+        let (mut m, mut arg) = (f32::INFINITY, 0u32);
+        for (a, &ca) in cost[..na].iter().enumerate() {
+            let c = ca + table[a * stride + b];
+            if c < m {
+                m = c;
+                arg = a as u32;
+            }
         }
+        next[b] = m;
+        back[b] = arg;
     }
 }
 

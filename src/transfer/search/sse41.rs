@@ -63,32 +63,69 @@ pub unsafe fn scan(q: &[f32], w: &[f32], rows: &[f32], out: &mut [f32]) {
     }
 }
 
-/// One row of the DP's min-plus sweep, as [`super::scalar::min_plus_row`].
+/// One frame of the DP's min-plus sweep, as
+/// [`super::scalar::min_plus_cols`]: blocks of 8 columns (two registers)
+/// kept in registers over all rows, then 4, then the scalar kernel.
 ///
 /// # Safety
 /// The CPU must support SSE4.1.
 #[target_feature(enable = "sse4.1")]
-pub unsafe fn min_plus_row(ca: f32, row: &[f32], next: &mut [f32], back: &mut [u32], a: u32) {
-    let n = row.len().min(next.len()).min(back.len());
-    let vca = _mm_set1_ps(ca);
-    let va = _mm_castsi128_ps(_mm_set1_epi32(a as i32));
-    let mut i = 0;
-    while i + 4 <= n {
-        // SAFETY: i + 4 <= n, and the three slices hold at least n values.
-        unsafe {
-            let c = _mm_add_ps(vca, _mm_loadu_ps(row.as_ptr().add(i)));
-            let cur = _mm_loadu_ps(next.as_ptr().add(i));
-            let bk = _mm_loadu_ps(back.as_ptr().add(i) as *const f32);
-            let m = _mm_cmplt_ps(c, cur);
-            _mm_storeu_ps(next.as_mut_ptr().add(i), _mm_blendv_ps(cur, c, m));
-            _mm_storeu_ps(
-                back.as_mut_ptr().add(i) as *mut f32,
-                _mm_blendv_ps(bk, va, m),
-            );
-        }
-        i += 4;
+pub unsafe fn min_plus_cols(
+    cost: &[f32],
+    table: &[f32],
+    stride: usize,
+    next: &mut [f32],
+    back: &mut [u32],
+) {
+    let nb = next.len().min(back.len());
+    let na = super::scalar::min_plus_rows(cost, table, stride, nb);
+    if na == 0 {
+        super::scalar::min_plus_cols(cost, table, stride, next, back);
+        return;
     }
-    super::scalar::min_plus_row(ca, &row[i..n], &mut next[i..n], &mut back[i..n], a);
+    let one = _mm_set1_epi32(1);
+    let mut b = 0;
+    while b + 4 <= nb {
+        let wide = b + 8 <= nb;
+        let mut m0 = _mm_set1_ps(f32::INFINITY);
+        let mut m1 = m0;
+        let mut g0 = _mm_setzero_ps();
+        let mut g1 = g0;
+        let mut va = _mm_setzero_si128();
+        for (a, &ca) in cost[..na].iter().enumerate() {
+            let vc = _mm_set1_ps(ca);
+            let vaf = _mm_castsi128_ps(va);
+            // SAFETY: a < na rows of `stride` values from `table`, the last
+            // holding at least nb values (min_plus_rows), and b + 4 <= nb
+            // (b + 8 <= nb for the second block).
+            unsafe {
+                let row = table.as_ptr().add(a * stride + b);
+                let c0 = _mm_add_ps(vc, _mm_loadu_ps(row));
+                let k0 = _mm_cmplt_ps(c0, m0);
+                m0 = _mm_blendv_ps(m0, c0, k0);
+                g0 = _mm_blendv_ps(g0, vaf, k0);
+                if wide {
+                    let c1 = _mm_add_ps(vc, _mm_loadu_ps(row.add(4)));
+                    let k1 = _mm_cmplt_ps(c1, m1);
+                    m1 = _mm_blendv_ps(m1, c1, k1);
+                    g1 = _mm_blendv_ps(g1, vaf, k1);
+                }
+            }
+            va = _mm_add_epi32(va, one);
+        }
+        // SAFETY: b + 4 <= nb (b + 8 for the second block) values of both.
+        unsafe {
+            _mm_storeu_ps(next.as_mut_ptr().add(b), m0);
+            _mm_storeu_ps(back.as_mut_ptr().add(b) as *mut f32, g0);
+            if wide {
+                _mm_storeu_ps(next.as_mut_ptr().add(b + 4), m1);
+                _mm_storeu_ps(back.as_mut_ptr().add(b + 4) as *mut f32, g1);
+            }
+        }
+        b += if wide { 8 } else { 4 };
+    }
+    let tail = &table[b.min(table.len())..];
+    super::scalar::min_plus_cols(cost, tail, stride, &mut next[b..nb], &mut back[b..nb]);
 }
 
 /// Pairs of rows, as [`super::scalar::weighted_sq_dist_rows`].
