@@ -72,17 +72,6 @@ pub unsafe fn scan(q: &[f32], w: &[f32], rows: &[f32], out: &mut [f32]) {
     }
 }
 
-/// Horizontal sum of eight lanes.
-#[inline]
-#[target_feature(enable = "avx2,fma")]
-fn hsum256(v: __m256) -> f32 {
-    let v4 = _mm_add_ps(_mm256_castps256_ps128(v), _mm256_extractf128_ps::<1>(v));
-    let sh = _mm_movehdup_ps(v4);
-    let s = _mm_add_ps(v4, sh);
-    let hi = _mm_movehl_ps(sh, s);
-    _mm_cvtss_f32(_mm_add_ss(s, hi))
-}
-
 /// One frame of the DP's min-plus sweep, as
 /// [`super::scalar::min_plus_cols`]: blocks of 16 columns (two registers)
 /// kept in registers over all rows, then 8, then the SSE4.1 kernel.
@@ -173,35 +162,40 @@ pub unsafe fn weighted_sq_dist_rows(
 }
 
 /// Compact-store scan, as [`super::scalar::scan_i16`]: the query held in
-/// eight registers, 8 `i16` widened to `f32` per step (half the memory
-/// traffic of the `f32` rows, no weight loads).
+/// four registers, 16 `i16` differences squared and pair-summed per
+/// `vpmaddwd` (a quarter of the memory traffic of the `f32` rows' values
+/// and weights, no conversions in the loop).
 ///
 /// # Safety
 /// The CPU must support AVX2 and FMA.
 #[target_feature(enable = "avx2,fma")]
-pub unsafe fn scan_i16(q: &[f32; super::scalar::COMPACT_STRIDE], rows: &[i16], out: &mut [f32]) {
+pub unsafe fn scan_i16(q: &[i16; super::scalar::COMPACT_STRIDE], rows: &[i16], out: &mut [f32]) {
     const S: usize = super::scalar::COMPACT_STRIDE;
-    let mut qv = [_mm256_setzero_ps(); S / 8];
+    let mut qv = [_mm256_setzero_si256(); S / 16];
     for (c, v) in qv.iter_mut().enumerate() {
-        // SAFETY: (c + 1) * 8 <= S values of `q`.
-        *v = unsafe { _mm256_loadu_ps(q.as_ptr().add(c * 8)) };
+        // SAFETY: (c + 1) * 16 <= S values of `q`.
+        *v = unsafe { _mm256_loadu_si256(q.as_ptr().add(c * 16) as *const __m256i) };
     }
     for (o, row) in out.iter_mut().zip(rows.chunks_exact(S)) {
-        let mut acc0 = _mm256_setzero_ps();
-        let mut acc1 = _mm256_setzero_ps();
-        for c in (0..S / 8).step_by(2) {
-            // SAFETY: (c + 2) * 8 <= S values of `row`.
+        let mut acc0 = _mm256_setzero_si256();
+        let mut acc1 = _mm256_setzero_si256();
+        for c in (0..S / 16).step_by(2) {
+            // SAFETY: (c + 2) * 16 <= S values of `row`.
             let (x0, x1) = unsafe {
                 (
-                    _mm_loadu_si128(row.as_ptr().add(c * 8) as *const __m128i),
-                    _mm_loadu_si128(row.as_ptr().add(c * 8 + 8) as *const __m128i),
+                    _mm256_loadu_si256(row.as_ptr().add(c * 16) as *const __m256i),
+                    _mm256_loadu_si256(row.as_ptr().add(c * 16 + 16) as *const __m256i),
                 )
             };
-            let d0 = _mm256_sub_ps(qv[c], _mm256_cvtepi32_ps(_mm256_cvtepi16_epi32(x0)));
-            let d1 = _mm256_sub_ps(qv[c + 1], _mm256_cvtepi32_ps(_mm256_cvtepi16_epi32(x1)));
-            acc0 = _mm256_fmadd_ps(d0, d0, acc0);
-            acc1 = _mm256_fmadd_ps(d1, d1, acc1);
+            let d0 = _mm256_sub_epi16(qv[c], x0);
+            let d1 = _mm256_sub_epi16(qv[c + 1], x1);
+            acc0 = _mm256_add_epi32(acc0, _mm256_madd_epi16(d0, d0));
+            acc1 = _mm256_add_epi32(acc1, _mm256_madd_epi16(d1, d1));
         }
-        *o = hsum256(_mm256_add_ps(acc0, acc1));
+        let s = _mm256_add_epi32(acc0, acc1);
+        let h = _mm_add_epi32(_mm256_castsi256_si128(s), _mm256_extracti128_si256::<1>(s));
+        let h = _mm_add_epi32(h, _mm_shuffle_epi32::<0b01_00_11_10>(h));
+        let h = _mm_add_epi32(h, _mm_shuffle_epi32::<0b10_11_00_01>(h));
+        *o = _mm_cvtsi128_si32(h) as f32;
     }
 }

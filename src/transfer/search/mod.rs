@@ -49,7 +49,7 @@ use super::features::{MOTION_FRAMES, POSE_DIM, motion_source_frame};
 use super::params::FeatureMode;
 
 pub use crate::simd::SimdLevel;
-pub use scalar::COMPACT_STRIDE;
+pub use scalar::{COMPACT_MAX, COMPACT_STRIDE};
 
 /// The distance kernels of one [`SimdLevel`]; a level the CPU lacks is never
 /// stored (construction clamps it), which is what makes the calls sound.
@@ -127,7 +127,7 @@ impl Kernels {
     }
 
     /// Compact-store scan (see [`scalar::scan_i16`]).
-    pub fn scan_i16(&self, q: &[f32; COMPACT_STRIDE], rows: &[i16], out: &mut [f32]) {
+    pub fn scan_i16(&self, q: &[i16; COMPACT_STRIDE], rows: &[i16], out: &mut [f32]) {
         dispatch!(self.level, scan_i16(q, rows, out))
     }
 }
@@ -309,6 +309,8 @@ pub struct ExactSearch {
     topk: TopK,
     /// The query of each ring slot (exact distances on demand).
     queries: Vec<[f32; POSE_DIM]>,
+    /// Per ring slot: the compact query's rounding error (mm).
+    query_err: Vec<f32>,
     /// The compact store, when in use (the ring then holds bounded
     /// approximations and the top N are re-ranked exactly).
     compact: Option<Box<Compact>>,
@@ -321,8 +323,9 @@ pub struct ExactSearch {
 pub const COMPACT_MIN_FRAMES: usize = 16_384;
 
 /// The database poses, each coordinate multiplied by `sqrt(w) * scale`
-/// and rounded to `i16` (half the bytes of `f32`, weights folded in), and
-/// the bound on what the rounding can change in a pose distance.
+/// and rounded to `i16` within [`COMPACT_MAX`] (half the bytes of `f32`,
+/// weights folded in, distances summed exactly in integers), and the bound
+/// on what the rounding can change in a pose distance.
 #[derive(Clone, Debug)]
 struct Compact {
     rows: Vec<i16>,
@@ -348,7 +351,8 @@ impl Compact {
                 }
             }
         }
-        let scale = if max > 0.0 { 32_000.0 / max } else { 1.0 };
+        let top = COMPACT_MAX as f32;
+        let scale = if max > 0.0 { top / max } else { 1.0 };
         let mut fold = [0f32; COMPACT_STRIDE];
         for (o, &s) in fold.iter_mut().zip(&sw) {
             *o = s * scale;
@@ -360,7 +364,7 @@ impl Compact {
             let mut e = 0f64;
             for (d, (&x, &f)) in db.pose_of(j).iter().zip(&fold).enumerate() {
                 let exact = x as f64 * f as f64;
-                let v = exact.round().clamp(-32_767.0, 32_767.0);
+                let v = exact.round().clamp(-(top as f64), top as f64);
                 // A NaN coordinate is 0 here and makes the bound infinite
                 // (every frame is then re-ranked exactly).
                 let v = if v.is_nan() { 0.0 } else { v };
@@ -432,6 +436,7 @@ impl ExactSearch {
             t: 0,
             topk: TopK::new(n),
             queries: vec![[0.0; POSE_DIM]; slots],
+            query_err: vec![0.0; slots],
             compact: compact.then(|| Box::new(Compact::new(db, &weights))),
             exact_topk: TopK::new(n),
         }
@@ -449,15 +454,23 @@ impl ExactSearch {
         let out = &mut self.ring[slot * len..slot * len + n];
         match &self.compact {
             Some(c) => {
-                let mut qs = [0f32; COMPACT_STRIDE];
+                // The query rounded like the rows; its own rounding (and any
+                // clamping, for a pose beyond the database's range) goes
+                // into the re-ranking bound.
+                let top = COMPACT_MAX as f64;
+                let mut qs = [0i16; COMPACT_STRIDE];
+                let mut e = 0f64;
                 for ((o, &v), &f) in qs.iter_mut().zip(q).zip(&c.fold) {
-                    *o = v * f;
+                    let exact = v as f64 * f as f64;
+                    let r = exact.round().clamp(-top, top);
+                    let r = if r.is_nan() { 0.0 } else { r };
+                    *o = r as i16;
+                    e += (exact - r) * (exact - r);
                 }
-                let inv = 1.0 / (c.scale * c.scale);
+                let e = (e.sqrt() / c.scale as f64) as f32;
+                self.query_err[slot] = if e.is_nan() { f32::INFINITY } else { e };
+                // Distances stay in the store's units (mm^2 * scale^2).
                 self.kernels.scan_i16(&qs, &c.rows, out);
-                for d in out.iter_mut() {
-                    *d *= inv;
-                }
             }
             None => self.kernels.scan(q, &self.weights, db.pose, out),
         }
@@ -610,24 +623,21 @@ impl ExactSearch {
             }
             return;
         };
-        // Compact store: `bound` is the N-th smallest approximation. With
-        // `E` the bound on what the rounding changes in a (pose or motion)
-        // distance, every true top-N frame has sqrt(approx) <= sqrt(bound)
-        // + 2E: re-rank exactly everything within that.
-        let slots = self.queries.len() as f32;
-        let q_max = self
-            .queries
+        // Compact store: `bound` is the N-th smallest approximation (in
+        // the store's units, `scale^2` per mm^2). With `E` the bound on
+        // what the rounding of rows and queries changes in a (pose or
+        // motion) distance, every true top-N frame has sqrt(approx) <=
+        // sqrt(bound) + 2E: re-rank exactly everything within that.
+        let e = self
+            .query_err
             .iter()
-            .flatten()
-            .fold(0f32, |m, v| m.max(v.abs()));
-        // The query's own rounding when scaled (relative 2^-23 per value,
-        // twice for the weight and the scale).
-        let w_norm = c.fold.iter().map(|f| f * f).sum::<f32>().sqrt() / c.scale;
-        let per_pose = c.pose_err + w_norm * q_max * 2.4e-7;
-        let e = per_pose * slots.sqrt();
-        let limit = if bound.is_finite() {
-            let r = bound.max(0.0).sqrt() + 2.0 * e;
-            r * r * (1.0 + 1e-4) + 1e-3
+            .map(|&q| (c.pose_err + q) * (c.pose_err + q))
+            .sum::<f32>()
+            .sqrt();
+        let scale = c.scale;
+        let limit = if bound.is_finite() && e.is_finite() {
+            let r = bound.max(0.0).sqrt() / scale + 2.0 * e;
+            (r * r * (1.0 + 1e-4) + 1e-3) * scale * scale
         } else {
             f32::INFINITY
         };
@@ -699,18 +709,29 @@ mod tests {
             }
             {
                 let rows: Vec<i16> = (0..COMPACT_STRIDE * 5)
-                    .map(|i| (a[i % 700] * 40.0) as i16)
+                    .map(|i| (a[i % 700] * 7.0) as i16)
                     .collect();
-                let mut q = [0f32; COMPACT_STRIDE];
+                let mut q = [0i16; COMPACT_STRIDE];
                 for d in 0..60 {
-                    q[d] = b[d] * 40.0;
+                    q[d] = (b[d] * 3.6) as i16;
                 }
+                q[7] = COMPACT_MAX;
+                let mut rows = rows;
+                rows[7] = -COMPACT_MAX;
                 let (mut o1, mut o2) = ([0f32; 5], [0f32; 5]);
                 scalar::scan_i16(&q, &rows, &mut o1);
                 k.scan_i16(&q, &rows, &mut o2);
-                for (r, v) in o1.iter().zip(&o2) {
-                    // Stated epsilon: relative 1e-5 (lane-wise summation order).
-                    assert!((r - v).abs() <= 1e-5 * r.max(1.0), "{level:?} scan_i16");
+                for (i, (r, v)) in o1.iter().zip(&o2).enumerate() {
+                    // Integer sums: every level equals scalar exactly, and
+                    // scalar equals the definition.
+                    let want: i64 = (0..COMPACT_STRIDE)
+                        .map(|d| {
+                            let x = q[d] as i64 - rows[i * COMPACT_STRIDE + d] as i64;
+                            x * x
+                        })
+                        .sum();
+                    assert_eq!(*r, want as f32, "scalar scan_i16");
+                    assert_eq!(r.to_bits(), v.to_bits(), "{level:?} scan_i16");
                 }
             }
             for (na, nb, stride) in [

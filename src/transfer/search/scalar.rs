@@ -88,16 +88,24 @@ pub fn weighted_sq_dist_rows(
 /// Values per row of the compact `i16` store (60 used, zero padded).
 pub const COMPACT_STRIDE: usize = 64;
 
+/// Largest magnitude of a compact store value (rows and query): the
+/// difference of two values fits an `i16` and a row's 60 squared
+/// differences sum to at most `60 * 5800^2 < 2^31`, so every level's
+/// integer sum is exact.
+pub const COMPACT_MAX: i16 = 2_900;
+
 /// For each `COMPACT_STRIDE`-value `i16` row of `rows`, writes
 /// `sum_d (q[d] - row[d])^2` (in the rows' integer units; the weights are
 /// folded into both) into `out` (as many rows as `out` and `rows` hold).
-pub fn scan_i16(q: &[f32; COMPACT_STRIDE], rows: &[i16], out: &mut [f32]) {
+/// Computed in integers, so every level gives the same value; exact for
+/// values within `COMPACT_MAX` (wrapping, the same on every level, beyond).
+pub fn scan_i16(q: &[i16; COMPACT_STRIDE], rows: &[i16], out: &mut [f32]) {
     for (o, row) in out.iter_mut().zip(rows.chunks_exact(COMPACT_STRIDE)) {
-        let mut acc = 0f32;
+        let mut acc = 0i32;
         for (&x, &qd) in row.iter().zip(q) {
-            let d = qd - x as f32;
-            acc += d * d;
+            let d = qd.wrapping_sub(x) as i32;
+            acc = acc.wrapping_add(d * d);
         }
-        *o = acc;
+        *o = acc as f32;
     }
 }

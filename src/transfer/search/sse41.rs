@@ -150,30 +150,38 @@ pub unsafe fn weighted_sq_dist_rows(
     }
 }
 
-/// Compact-store scan, as [`super::scalar::scan_i16`] (4 lanes).
+/// Compact-store scan, as [`super::scalar::scan_i16`]: 8 `i16`
+/// differences squared and pair-summed per `pmaddwd`.
 ///
 /// # Safety
 /// The CPU must support SSE4.1.
 #[target_feature(enable = "sse4.1")]
-pub unsafe fn scan_i16(q: &[f32; super::scalar::COMPACT_STRIDE], rows: &[i16], out: &mut [f32]) {
+pub unsafe fn scan_i16(q: &[i16; super::scalar::COMPACT_STRIDE], rows: &[i16], out: &mut [f32]) {
     const S: usize = super::scalar::COMPACT_STRIDE;
+    let mut qv = [_mm_setzero_si128(); S / 8];
+    for (c, v) in qv.iter_mut().enumerate() {
+        // SAFETY: (c + 1) * 8 <= S values of `q`.
+        *v = unsafe { _mm_loadu_si128(q.as_ptr().add(c * 8) as *const __m128i) };
+    }
     for (o, row) in out.iter_mut().zip(rows.chunks_exact(S)) {
-        let mut acc0 = _mm_setzero_ps();
-        let mut acc1 = _mm_setzero_ps();
-        let mut i = 0;
-        while i < S {
-            // SAFETY: i + 8 <= S; `row` and `q` hold S values each.
-            unsafe {
-                let x16 = _mm_loadu_si128(row.as_ptr().add(i) as *const __m128i);
-                let x0 = _mm_cvtepi32_ps(_mm_cvtepi16_epi32(x16));
-                let x1 = _mm_cvtepi32_ps(_mm_cvtepi16_epi32(_mm_srli_si128::<8>(x16)));
-                let d0 = _mm_sub_ps(_mm_loadu_ps(q.as_ptr().add(i)), x0);
-                let d1 = _mm_sub_ps(_mm_loadu_ps(q.as_ptr().add(i + 4)), x1);
-                acc0 = _mm_add_ps(acc0, _mm_mul_ps(d0, d0));
-                acc1 = _mm_add_ps(acc1, _mm_mul_ps(d1, d1));
-            }
-            i += 8;
+        let mut acc0 = _mm_setzero_si128();
+        let mut acc1 = _mm_setzero_si128();
+        for c in (0..S / 8).step_by(2) {
+            // SAFETY: (c + 2) * 8 <= S values of `row`.
+            let (x0, x1) = unsafe {
+                (
+                    _mm_loadu_si128(row.as_ptr().add(c * 8) as *const __m128i),
+                    _mm_loadu_si128(row.as_ptr().add(c * 8 + 8) as *const __m128i),
+                )
+            };
+            let d0 = _mm_sub_epi16(qv[c], x0);
+            let d1 = _mm_sub_epi16(qv[c + 1], x1);
+            acc0 = _mm_add_epi32(acc0, _mm_madd_epi16(d0, d0));
+            acc1 = _mm_add_epi32(acc1, _mm_madd_epi16(d1, d1));
         }
-        *o = hsum(_mm_add_ps(acc0, acc1));
+        let h = _mm_add_epi32(acc0, acc1);
+        let h = _mm_add_epi32(h, _mm_shuffle_epi32::<0b01_00_11_10>(h));
+        let h = _mm_add_epi32(h, _mm_shuffle_epi32::<0b10_11_00_01>(h));
+        *o = _mm_cvtsi128_si32(h) as f32;
     }
 }
