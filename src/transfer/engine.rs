@@ -290,6 +290,12 @@ impl Engine {
         &self.sets[self.slot(self.t - 1)].frames
     }
 
+    /// How the motion transition tables were obtained since construction
+    /// (`None` in pose mode).
+    pub fn transition_stats(&self) -> Option<super::transitions::TransitionStats> {
+        self.motion.as_ref().map(|m| m.stats())
+    }
+
     /// Frames pushed since the last reset.
     pub fn frames_pushed(&self) -> u64 {
         self.t

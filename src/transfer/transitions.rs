@@ -140,6 +140,8 @@ pub struct MotionTransitions {
     req: Vec<(u32, u32)>,
     req_at: Vec<u32>,
     dist: Vec<f32>,
+    /// `lambda * S` per pair of `pairs`.
+    sq: Vec<f32>,
     stats: TransitionStats,
 }
 
@@ -174,6 +176,7 @@ impl MotionTransitions {
             req: Vec::with_capacity(terms),
             req_at: Vec::with_capacity(terms),
             dist: vec![0.0; terms],
+            sq: vec![0.0; cap * cap],
             stats: TransitionStats::default(),
         }
     }
@@ -306,7 +309,10 @@ impl MotionTransitions {
         let (old, cur) = self.tables.split_at_mut(1);
         let (old, cur) = (&old[0], &mut cur[0]);
         let (fa, fb) = (self.set[0][a] as usize, self.set[1][b] as usize);
-        if is_continuation(db, fa, fb, max_skip) {
+        // Frames of a clip are contiguous: most pairs are too far apart to
+        // be a continuation, without reading the clip arrays.
+        let near = fb >= fa && fb - fa <= max_skip as usize;
+        if near && is_continuation(db, fa, fb, max_skip) {
             for &p in &self.chain {
                 cur.at[pair(p)] = (NO_SEQ, NO_SEQ);
                 out[pair(p)] = 0.0;
@@ -397,13 +403,21 @@ impl MotionTransitions {
         for (&at, &d) in self.req_at.iter().zip(&self.dist[..n]) {
             seq[at as usize] = d;
         }
+        // Sums in chain order, then `lambda * sqrt` over them in one
+        // vectorisable pass, then into the table.
+        let sq = &mut self.sq[..self.pairs.len()];
         for c in &self.chains {
             let (first, len, s) = (c.first as usize, c.len as usize, c.seq as usize);
             let terms = &seq[s..s + len + LEAD];
-            for (i, &p) in self.pairs[first..first + len].iter().enumerate() {
-                let sq: f32 = terms[i..i + TERMS].iter().sum();
-                out[p as usize] = lambda * sq.max(0.0).sqrt();
+            for (i, o) in sq[first..first + len].iter_mut().enumerate() {
+                *o = terms[i..i + TERMS].iter().sum();
             }
+        }
+        for v in sq.iter_mut() {
+            *v = lambda * v.max(0.0).sqrt();
+        }
+        for (&p, &v) in self.pairs.iter().zip(sq.iter()) {
+            out[p as usize] = v;
         }
     }
 }

@@ -645,3 +645,25 @@ fn continuation_sweep() {
         }
     }
 }
+
+#[test]
+fn motion_transitions_carry_their_terms_on_a_real_shopper_track() {
+    // A shopper on the benches' kind of database: the candidate sets drift
+    // a frame per frame, so most chains take their terms from the table
+    // before and a pair costs far less than its 11 pose distances.
+    let sdb = bench_db();
+    let db = sdb.view();
+    let track = shopper(&sdb, 200, 5);
+    let mut e = Engine::new(db, &TransferParams::default(), None).unwrap();
+    run(&mut e, db, &track);
+    let s = e.transition_stats().expect("motion mode has transitions");
+    assert!(s.pairs > 100_000, "{s:?}");
+    assert!(s.carried_chains > 2 * s.fresh_chains, "{s:?}");
+    assert!(s.distances < s.pairs, "{s:?}");
+    let pose = TransferParams {
+        mode: FeatureMode::Pose,
+        ..Default::default()
+    };
+    let e = Engine::new(db, &pose, None).unwrap();
+    assert!(e.transition_stats().is_none());
+}
