@@ -72,7 +72,7 @@ fn exact_search_equals_naive_scan_pose_and_motion() {
     let db = sdb.view();
     let n = 75;
     let w = weights();
-    let qs = queries(&shopper(&sdb, 30, 5));
+    let qs = queries(&shopper(&sdb, 40, 5));
     for (mode, compact) in [
         (FeatureMode::Pose, false),
         (FeatureMode::Motion, false),
@@ -84,7 +84,13 @@ fn exact_search_equals_naive_scan_pose_and_motion() {
         assert_eq!(s.is_compact(), compact);
         let mut hist = MotionHistory::default();
         let mut out = CandidateSet::with_capacity(n);
-        for q in &qs {
+        for (i, q) in qs.iter().enumerate() {
+            if i == 18 {
+                // A new shopper: the windows start again from one query
+                // (and the compact store's sliding sums from scratch).
+                s.reset();
+                hist = MotionHistory::default();
+            }
             s.push_query(&db, q);
             hist.push(q);
             s.top_n(&db, &mut out);
@@ -103,7 +109,7 @@ fn exact_search_equals_naive_scan_pose_and_motion() {
                 .collect();
             // Bit-identical at the scalar level, with either store: the
             // compact store's candidates are re-ranked exactly.
-            assert_eq!(got, want, "{mode:?} compact {compact}");
+            assert_eq!(got, want, "{mode:?} compact {compact} query {i}");
         }
     }
 }

@@ -127,7 +127,7 @@ impl Kernels {
     }
 
     /// Compact-store scan (see [`scalar::scan_i16`]).
-    pub fn scan_i16(&self, q: &[i16; COMPACT_STRIDE], rows: &[i16], out: &mut [f32]) {
+    pub fn scan_i16(&self, q: &[i16; COMPACT_STRIDE], rows: &[i16], out: &mut [i32]) {
         dispatch!(self.level, scan_i16(q, rows, out))
     }
 }
@@ -335,10 +335,24 @@ struct Compact {
     /// Bound on `|sqrt(d~) - sqrt(d)|` of one pose distance from the rows'
     /// rounding (mm): the largest weighted rounding error of any frame.
     pose_err: f32,
+    /// Integer pose distances of the last queries: [`COMPACT_SLOTS`]
+    /// arrays of one value per frame in motion mode (slot `query % 12`),
+    /// one in pose mode.
+    ring: Vec<i32>,
+    /// Motion mode: per frame `j` the unclamped diagonal sum
+    /// `D(j) = sum_(k <= min(10, j)) d_(t-k)(j - k)` of the newest query
+    /// (valid from the 11th query after a reset on), exact in integers, so
+    /// that the next query's sums are `D(j - 1) + d_t(j) - d_(t-11)(j - 11)`:
+    /// three arrays read per query instead of eleven.
+    run: Vec<i64>,
 }
 
+/// Compact-store ring slots in motion mode: the 11 window frames and the
+/// one that leaves the window.
+const COMPACT_SLOTS: usize = MOTION_FRAMES + 1;
+
 impl Compact {
-    fn new(db: &DbView<'_>, weights: &[f32; POSE_DIM]) -> Compact {
+    fn new(db: &DbView<'_>, weights: &[f32; POSE_DIM], mode: FeatureMode) -> Compact {
         let mut sw = [0f32; COMPACT_STRIDE];
         for (o, &w) in sw.iter_mut().zip(weights) {
             *o = w.max(0.0).sqrt();
@@ -374,11 +388,17 @@ impl Compact {
             }
             worst = worst.max(if e.is_nan() { f64::INFINITY } else { e });
         }
+        let (slots, run) = match mode {
+            FeatureMode::Pose => (1, 0),
+            FeatureMode::Motion => (COMPACT_SLOTS, n),
+        };
         Compact {
             rows,
             fold,
             scale,
             pose_err: (worst.sqrt() * 1.001) as f32,
+            ring: vec![0; slots * n],
+            run: vec![0; run],
         }
     }
 }
@@ -425,8 +445,14 @@ impl ExactSearch {
             mode,
             weights,
             eligible,
-            ring: vec![0.0; slots * len],
-            sums: if mode == FeatureMode::Motion {
+            // The compact store keeps its own integer ring and always
+            // fills `sums`.
+            ring: if compact {
+                Vec::new()
+            } else {
+                vec![0.0; slots * len]
+            },
+            sums: if mode == FeatureMode::Motion || compact {
                 vec![0.0; len]
             } else {
                 Vec::new()
@@ -437,7 +463,7 @@ impl ExactSearch {
             topk: TopK::new(n),
             queries: vec![[0.0; POSE_DIM]; slots],
             query_err: vec![0.0; slots],
-            compact: compact.then(|| Box::new(Compact::new(db, &weights))),
+            compact: compact.then(|| Box::new(Compact::new(db, &weights, mode))),
             exact_topk: TopK::new(n),
         }
     }
@@ -447,32 +473,108 @@ impl ExactSearch {
         self.compact.is_some()
     }
 
-    /// One pose distance scan of the query into `out` (exact rows or the
-    /// compact store).
-    fn scan_into(&mut self, db: &DbView<'_>, q: &[f32; POSE_DIM], slot: usize, n: usize) {
+    /// The compact store's query: rounded like the rows; its own rounding
+    /// (and any clamping, for a pose beyond the database's range) goes into
+    /// the re-ranking bound of its slot.
+    fn compact_query(&mut self, q: &[f32; POSE_DIM], slot: usize) -> [i16; COMPACT_STRIDE] {
+        let mut qs = [0i16; COMPACT_STRIDE];
+        let Some(c) = &self.compact else {
+            return qs;
+        };
+        let top = COMPACT_MAX as f64;
+        let mut e = 0f64;
+        for ((o, &v), &f) in qs.iter_mut().zip(q).zip(&c.fold) {
+            let exact = v as f64 * f as f64;
+            let r = exact.round().clamp(-top, top);
+            let r = if r.is_nan() { 0.0 } else { r };
+            *o = r as i16;
+            e += (exact - r) * (exact - r);
+        }
+        let e = (e.sqrt() / c.scale as f64) as f32;
+        self.query_err[slot] = if e.is_nan() { f32::INFINITY } else { e };
+        qs
+    }
+
+    /// The compact store's distances of the newest query (`self.t` queries
+    /// pushed) into `sums`, in the store's units (mm^2 * scale^2).
+    fn push_compact(&mut self, db: &DbView<'_>, qs: &[i16; COMPACT_STRIDE], n: usize) {
+        const S: usize = COMPACT_STRIDE;
+        let kernels = self.kernels;
         let len = self.frames_len;
-        let out = &mut self.ring[slot * len..slot * len + n];
-        match &self.compact {
-            Some(c) => {
-                // The query rounded like the rows; its own rounding (and any
-                // clamping, for a pose beyond the database's range) goes
-                // into the re-ranking bound.
-                let top = COMPACT_MAX as f64;
-                let mut qs = [0i16; COMPACT_STRIDE];
-                let mut e = 0f64;
-                for ((o, &v), &f) in qs.iter_mut().zip(q).zip(&c.fold) {
-                    let exact = v as f64 * f as f64;
-                    let r = exact.round().clamp(-top, top);
-                    let r = if r.is_nan() { 0.0 } else { r };
-                    *o = r as i16;
-                    e += (exact - r) * (exact - r);
-                }
-                let e = (e.sqrt() / c.scale as f64) as f32;
-                self.query_err[slot] = if e.is_nan() { f32::INFINITY } else { e };
-                // Distances stay in the store's units (mm^2 * scale^2).
-                self.kernels.scan_i16(&qs, &c.rows, out);
+        let Some(c) = self.compact.as_deref_mut() else {
+            return;
+        };
+        if self.mode == FeatureMode::Pose {
+            kernels.scan_i16(qs, &c.rows[..n * S], &mut c.ring[..n]);
+            for (o, &d) in self.sums[..n].iter_mut().zip(&c.ring[..n]) {
+                *o = d as f32;
             }
-            None => self.kernels.scan(q, &self.weights, db.pose, out),
+            return;
+        }
+        let count = self.t;
+        // Slot of the query `k` back (clamped at the first after a reset).
+        let back =
+            |k: usize| ((count - 1 - (k as u64).min(count - 1)) % COMPACT_SLOTS as u64) as usize;
+        let cur = back(0) * len;
+        const BLOCK: usize = 1024;
+        if count > MOTION_FRAMES as u64 {
+            // The window before was complete: slide every diagonal sum.
+            let old = back(MOTION_FRAMES) * len;
+            let mut carry = 0i64;
+            for s in (0..n).step_by(BLOCK) {
+                let e = (s + BLOCK).min(n);
+                kernels.scan_i16(qs, &c.rows[s * S..e * S], &mut c.ring[cur + s..cur + e]);
+                for j in s..e {
+                    let drop = if j >= MOTION_FRAMES {
+                        c.ring[old + j - MOTION_FRAMES] as i64
+                    } else {
+                        0
+                    };
+                    let v = carry + c.ring[cur + j] as i64 - drop;
+                    carry = c.run[j];
+                    c.run[j] = v;
+                    self.sums[j] = v as f32;
+                }
+            }
+        } else {
+            // The first 11 queries: summed in full (clamped to the first
+            // query, as the explicit definition); the 11th leaves `run`
+            // complete for the sliding sums.
+            kernels.scan_i16(qs, &c.rows[..n * S], &mut c.ring[cur..cur + n]);
+            for s in (0..n).step_by(BLOCK) {
+                let e = (s + BLOCK).min(n);
+                for (o, &d) in c.run[s..e].iter_mut().zip(&c.ring[cur + s..cur + e]) {
+                    *o = d as i64;
+                }
+                for k in 1..MOTION_FRAMES {
+                    let from = s.max(k);
+                    if from >= e {
+                        continue;
+                    }
+                    let b = back(k) * len;
+                    let src = &c.ring[b + from - k..b + e - k];
+                    for (o, &d) in c.run[from..e].iter_mut().zip(src) {
+                        *o += d as i64;
+                    }
+                }
+                for (o, &v) in self.sums[s..e].iter_mut().zip(&c.run[s..e]) {
+                    *o = v as f32;
+                }
+            }
+        }
+        // Frames whose window reaches their clip's start: the diagonal
+        // sums cross the clip boundary, so sum them exactly.
+        for &j in &self.clip_heads {
+            let j = j as usize;
+            if j >= n {
+                continue;
+            }
+            let idx = db.index_in_clip[j];
+            let mut acc = 0i64;
+            for k in 0..MOTION_FRAMES {
+                acc += c.ring[back(k) * len + motion_source_frame(j, idx, k)] as i64;
+            }
+            self.sums[j] = acc as f32;
         }
     }
 
@@ -522,19 +624,22 @@ impl ExactSearch {
     /// computes the distances of every database frame to the query.
     pub fn push_query(&mut self, db: &DbView<'_>, q: &[f32; POSE_DIM]) {
         let n = self.frames_len.min(db.len());
-        match self.mode {
-            FeatureMode::Pose => {
-                self.queries[0] = *q;
-                self.scan_into(db, q, 0, n);
-                self.t += 1;
-            }
-            FeatureMode::Motion => {
-                let slot = (self.t % MOTION_FRAMES as u64) as usize;
-                self.queries[slot] = *q;
-                self.scan_into(db, q, slot, n);
-                self.t += 1;
-                self.sum_motion(db, n);
-            }
+        let len = self.frames_len;
+        let slot = match self.mode {
+            FeatureMode::Pose => 0,
+            FeatureMode::Motion => (self.t % MOTION_FRAMES as u64) as usize,
+        };
+        self.queries[slot] = *q;
+        self.t += 1;
+        if self.compact.is_some() {
+            let qs = self.compact_query(q, slot);
+            self.push_compact(db, &qs, n);
+            return;
+        }
+        let out = &mut self.ring[slot * len..slot * len + n];
+        self.kernels.scan(q, &self.weights, db.pose, out);
+        if self.mode == FeatureMode::Motion {
+            self.sum_motion(db, n);
         }
     }
 
@@ -602,9 +707,9 @@ impl ExactSearch {
     /// first, into `out` (cleared first).
     pub fn top_n(&mut self, db: &DbView<'_>, out: &mut CandidateSet) {
         self.topk.clear();
-        let dist = match self.mode {
-            FeatureMode::Pose => &self.ring[..self.frames_len],
-            FeatureMode::Motion => &self.sums[..],
+        let dist = match (self.mode, &self.compact) {
+            (FeatureMode::Pose, None) => &self.ring[..self.frames_len],
+            _ => &self.sums[..],
         };
         // Threshold pruning: once the selection is full only items not
         // above its worst can enter (`offer` decides ties and NaN exactly).
@@ -718,7 +823,7 @@ mod tests {
                 q[7] = COMPACT_MAX;
                 let mut rows = rows;
                 rows[7] = -COMPACT_MAX;
-                let (mut o1, mut o2) = ([0f32; 5], [0f32; 5]);
+                let (mut o1, mut o2) = ([0i32; 5], [0i32; 5]);
                 scalar::scan_i16(&q, &rows, &mut o1);
                 k.scan_i16(&q, &rows, &mut o2);
                 for (i, (r, v)) in o1.iter().zip(&o2).enumerate() {
@@ -730,8 +835,8 @@ mod tests {
                             x * x
                         })
                         .sum();
-                    assert_eq!(*r, want as f32, "scalar scan_i16");
-                    assert_eq!(r.to_bits(), v.to_bits(), "{level:?} scan_i16");
+                    assert_eq!(*r as i64, want, "scalar scan_i16");
+                    assert_eq!(r, v, "{level:?} scan_i16");
                 }
             }
             for (na, nb, stride) in [

@@ -99,13 +99,13 @@ pub const COMPACT_MAX: i16 = 2_900;
 /// folded into both) into `out` (as many rows as `out` and `rows` hold).
 /// Computed in integers, so every level gives the same value; exact for
 /// values within `COMPACT_MAX` (wrapping, the same on every level, beyond).
-pub fn scan_i16(q: &[i16; COMPACT_STRIDE], rows: &[i16], out: &mut [f32]) {
+pub fn scan_i16(q: &[i16; COMPACT_STRIDE], rows: &[i16], out: &mut [i32]) {
     for (o, row) in out.iter_mut().zip(rows.chunks_exact(COMPACT_STRIDE)) {
         let mut acc = 0i32;
         for (&x, &qd) in row.iter().zip(q) {
             let d = qd.wrapping_sub(x) as i32;
             acc = acc.wrapping_add(d * d);
         }
-        *o = acc as f32;
+        *o = acc;
     }
 }
