@@ -13,12 +13,13 @@ use std::time::Duration;
 
 use criterion::measurement::{Measurement, ValueFormatter};
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
-use fitmirror::imaging::convert::{ConvertParams, Converter, Fit};
+use fitmirror::imaging::convert::{ConvertParams, Converter, Fit, Layer};
 use fitmirror::imaging::flow::{DisFlow, FlowParams};
 use fitmirror::imaging::mls::{ControlPoints, GridMap, MlsParams};
 use fitmirror::imaging::pixfmt::{Bitfield, FrameLayout};
 use fitmirror::imaging::placement::Placement;
 use fitmirror::imaging::synth::{posed_joints, synth_garment};
+use fitmirror::imaging::text::{Anchor, TextPainter, TextStyle};
 use fitmirror::imaging::transition::{Transition, TransitionParams};
 use fitmirror::imaging::warp::Resampler;
 use fitmirror::imaging::{
@@ -193,6 +194,45 @@ fn rendering(c: &mut Criterion<CpuTime>) {
                 .unwrap()
             })
         });
+    }
+    // The kiosk's steady state: the garment and the name block (text on a
+    // transparent layer, drawn once per garment), fused.
+    let painter = TextPainter::new(true);
+    let mut text = RgbaImage::new(640, 480);
+    let style = TextStyle {
+        scale: 2,
+        ..TextStyle::default()
+    };
+    let b = painter.draw_in(
+        &mut text,
+        "Blue summer dress",
+        [0, 0, 640, 460],
+        Anchor::BottomCenter,
+        &style,
+    );
+    let text_box = painter.frame_box(b, 640);
+    for &level in SimdLevel::available() {
+        let conv = Converter::new(640, 480, &xrgb, &ConvertParams::default(), level).unwrap();
+        let mut fb = vec![0u8; xrgb.frame_bytes()];
+        let layers = [
+            Layer {
+                image: layer.image.view(),
+                bbox: layer.bbox,
+            },
+            Layer {
+                image: text.view(),
+                bbox: text_box,
+            },
+        ];
+        grp.bench_function(
+            format!("composite_fused_text_xrgb8888/{}", level.name()),
+            |b| {
+                b.iter(|| {
+                    conv.convert_layers(black_box(&cam.view()), &layers, &mut fb)
+                        .unwrap()
+                })
+            },
+        );
     }
     // The copy alone, to subtract from the composite figures.
     let mut out = cam.clone();

@@ -475,6 +475,19 @@ fn kiosk_pipeline_steady_state_allocates_nothing() {
     );
     let (cfg, _) = Config::from_str(&text, &tmp.path().join("c.toml")).unwrap();
     let mut p = Pipeline::new(&cfg, open_garments(&cfg), 0.0).unwrap();
+    // The display end too: the steady state's fused composite + conversion
+    // (and the composed path's plain conversion) into a framebuffer.
+    let mut out = fitmirror::kiosk::output::Output::with_display(
+        Box::new(fitmirror::hw::display_file::NullDisplay::new(
+            fitmirror::imaging::pixfmt::FrameLayout::xrgb8888(w, h),
+        )),
+        &cfg,
+        w,
+        h,
+        fitmirror::imaging::SimdLevel::detect(),
+    )
+    .unwrap();
+    let mut fused = 0u32;
     // The clothing model's own motion, played back as a shopper, twice
     // (jumps and transitions happen at the loop point).
     let track = Track::read(&tmp.path().join("cap/skeleton.csv")).unwrap();
@@ -489,6 +502,9 @@ fn kiosk_pipeline_steady_state_allocates_nothing() {
         frame.bodies[0].skeleton = track.frames[i % track.len()];
         let r = p.step(&colour, &frame, t, true);
         p.overlay();
+        let screen = p.screen();
+        fused += (!screen.layers().is_empty()) as u32;
+        out.show_screen(&screen).unwrap();
         t += 33.3;
         r
     };
@@ -511,6 +527,10 @@ fn kiosk_pipeline_steady_state_allocates_nothing() {
     assert_eq!(
         n, 0,
         "{n} allocations in 200 steady-state frames ({transitions} in transition)"
+    );
+    assert!(
+        fused > 150,
+        "only {fused} of 260 frames took the fused path"
     );
 }
 

@@ -10,6 +10,16 @@
 //! Coordinates given here are always those of the screen as seen (before
 //! rotation, which the converter applies to text and image alike).
 //!
+//! Text can also be drawn onto a transparent layer and composited later
+//! (the kiosk's fused composite + conversion, `super::convert`): the
+//! result is the same bytes as drawing on the frame itself as long as every
+//! pixel receives at most one translucent colour followed only by opaque
+//! ones (a block's translucent box, then its opaque glyphs): "over" of a
+//! colour onto transparent is that colour, and an opaque colour hides
+//! whatever is below. Two translucent colours on one pixel (overlapping
+//! boxes) would round differently; the kiosk composites a single block
+//! this way.
+//!
 //! Drawing and word wrapping allocate nothing.
 
 use super::RgbaImage;
@@ -124,6 +134,16 @@ impl TextPainter {
     /// A painter; `mirrored` when the converter mirrors the frame.
     pub fn new(mirrored: bool) -> TextPainter {
         TextPainter { mirrored }
+    }
+
+    /// Where the screen box `b` (as `draw` returns it) lies in a frame
+    /// `width` pixels wide: mirrored when this painter mirrors.
+    pub fn frame_box(&self, b: [u32; 4], width: u32) -> [u32; 4] {
+        if self.mirrored {
+            [width - b[2].min(width), b[1], width - b[0].min(width), b[3]]
+        } else {
+            b
+        }
     }
 
     /// Size of a block (box included) of the given lines.

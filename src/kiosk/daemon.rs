@@ -436,12 +436,15 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
             k.set_light(light_of(state));
         }
         pipeline.overlay();
-        if let Err(e) = output.show(pipeline.composed()) {
+        let t_show = Instant::now();
+        if let Err(e) = output.show_screen(&pipeline.screen()) {
             display_errors += 1;
             if display_errors.is_power_of_two() {
                 tracing::error!(count = display_errors, "display: {e}");
             }
         }
+        let show_ms = t_show.elapsed().as_secs_f64() * 1000.0;
+        pipeline.stats.record(Stage::Display, show_ms);
         let _ = notifier.watchdog_tick(Instant::now());
         if last_status.elapsed() >= STATUS_PERIOD {
             last_status = Instant::now();
@@ -501,7 +504,7 @@ fn apply_action(a: SelectorAction, p: &mut Pipeline, cfg: &Config, now: f64) {
     }
 }
 
-fn snapshot(p: &Pipeline, dir: &Path) {
+fn snapshot(p: &mut Pipeline, dir: &Path) {
     let img = p.composed();
     let name = format!(
         "snapshot-{}.png",

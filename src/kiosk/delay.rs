@@ -12,6 +12,8 @@ pub struct DelayLine {
     meta: Vec<u64>,
     head: usize,
     filled: usize,
+    /// Slot of the frame the last `push` returned.
+    shown: usize,
 }
 
 impl DelayLine {
@@ -22,6 +24,7 @@ impl DelayLine {
             meta: vec![0; delay + 1],
             head: 0,
             filled: 0,
+            shown: 0,
         }
     }
 
@@ -50,7 +53,13 @@ impl DelayLine {
         self.head = (self.head + 1) % n;
         self.filled = (self.filled + 1).min(n);
         let oldest = (self.head + n - self.filled) % n;
+        self.shown = oldest;
         (&self.ring[oldest], self.meta[oldest])
+    }
+
+    /// The frame the last `push` returned (held until the next `push`).
+    pub fn shown(&self) -> &RgbaImage {
+        &self.ring[self.shown]
     }
 }
 
@@ -66,6 +75,7 @@ mod tests {
             let f = RgbaImage::filled(2, 2, [i, 0, 0, 255]);
             let (o, tag) = d.push(&f, i as u64);
             out.push((o.pixel(0, 0)[0], tag));
+            assert_eq!(d.shown().pixel(0, 0)[0] as u64, tag);
         }
         assert_eq!(
             out.iter().map(|p| p.0).collect::<Vec<_>>(),

@@ -172,8 +172,14 @@ pub fn run(
             tracing::info!(frame, "state={new} (was {old})");
         }
         pipeline.overlay();
+        let t_show = std::time::Instant::now();
         for o in outputs.iter_mut() {
-            o.show(pipeline.composed()).with_context(|| o.describe())?;
+            o.show_screen(&pipeline.screen())
+                .with_context(|| o.describe())?;
+        }
+        if !outputs.is_empty() {
+            let show_ms = t_show.elapsed().as_secs_f64() * 1000.0;
+            pipeline.stats.record(Stage::Display, show_ms);
         }
         if !pipeline.shown_layer().is_empty() {
             summary.frames_with_garment += 1;

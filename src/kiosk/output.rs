@@ -5,8 +5,12 @@
 //! Mirroring happens here and only here: everything before works in camera
 //! orientation (the garment is placed on the camera image as it was
 //! captured), and the converter flips the finished frame once. Text that must
-//! read correctly on screen is therefore drawn into the frame pre-flipped
-//! (see `Pipeline::overlay`).
+//! read correctly on screen is therefore drawn into the frame (or the text
+//! layer) pre-flipped (see `Pipeline::overlay`).
+//!
+//! In the steady state the converter also composites: [`Output::show_screen`]
+//! takes the pipeline's [`ScreenFrame`] (the delayed camera frame with the
+//! garment and text layers) and writes the back buffer in one pass.
 
 use crate::config::Config;
 use crate::config::raw::{DisplayKind, ScaleKind};
@@ -18,6 +22,7 @@ use crate::imaging::RgbaImage;
 use crate::imaging::convert::{ConvertError, ConvertParams, Converter, Fit};
 use crate::imaging::pixfmt::FrameLayout;
 use crate::imaging::simd::SimdLevel;
+use crate::kiosk::pipeline::ScreenFrame;
 
 /// Why the output could not be set up or used.
 #[derive(Debug, thiserror::Error)]
@@ -122,6 +127,19 @@ impl Output {
             .converter
             .convert(&frame.view(), self.display.back_buffer())
         {
+            return Err(OutputError::Convert {
+                device: self.display.describe(),
+                source,
+            });
+        }
+        self.display.present()?;
+        Ok(())
+    }
+
+    /// Converts the pipeline's screen frame (compositing its layers on the
+    /// way) into the display's back buffer and shows it. Allocates nothing.
+    pub fn show_screen(&mut self, frame: &ScreenFrame<'_>) -> Result<(), OutputError> {
+        if let Err(source) = frame.convert(&self.converter, self.display.back_buffer()) {
             return Err(OutputError::Convert {
                 device: self.display.describe(),
                 source,

@@ -10,6 +10,17 @@
 //!                                 -> composite over the delayed frame -> text
 //! ```
 //!
+//! The steady state (fitting or lost, the garment at full opacity, no
+//! garment switch fading) stores no composed frame: [`Pipeline::screen`]
+//! hands the delayed camera frame, the garment layer and a text layer (the
+//! garment's name, drawn once per garment) to the display converter, which
+//! composites them on the way into the framebuffer
+//! (`Converter::convert_layers`). Every other frame (fades, cross-fades,
+//! attract and fault screens) is composed into an RGBA frame with the text
+//! drawn on it, as before. Both give the same screen bytes;
+//! [`Pipeline::composed`] builds the RGBA frame on demand in the steady
+//! state (snapshots, `fitmirror render`'s settle test, evaluation).
+//!
 //! `Pipeline::new` allocates every buffer; `step` allocates nothing (the
 //! allocation test drives it for hundreds of frames). A garment switch
 //! builds a new transfer engine (allocation allowed then: it is not the
@@ -27,6 +38,7 @@ use crate::garment::{GarmentDb, OpenOptions};
 use crate::hw::SkeletonFrame;
 use crate::imaging::RgbaImage;
 use crate::imaging::blend;
+use crate::imaging::convert::{ConvertError, Converter, Layer, MAX_LAYERS};
 use crate::imaging::placement::project_joints;
 use crate::imaging::render::{GarmentLayer, GarmentRenderer, RenderInfo};
 use crate::imaging::simd::SimdLevel;
@@ -81,7 +93,6 @@ pub struct FrameReport {
 /// The pipeline.
 pub struct Pipeline {
     width: u32,
-    height: u32,
     cfg: Config,
     garments: Vec<LoadedGarment>,
     active: usize,
@@ -111,6 +122,17 @@ pub struct Pipeline {
     outgoing: GarmentLayer,
     switch_started_ms: Option<f64>,
     composed: RgbaImage,
+    /// This frame is the delayed camera frame with `shown` (when
+    /// `fused_garment`) and `text` (when `text_on`) on it, composited by the
+    /// converter; `composed` holds it only once `materialized`.
+    fused: bool,
+    fused_garment: bool,
+    text_on: bool,
+    materialized: bool,
+    /// The name block of garment `text_for` on a transparent layer (a
+    /// premultiplied layer with its box, like the garment's).
+    text: GarmentLayer,
+    text_for: Option<usize>,
     level: SimdLevel,
     last_decision: Option<Decision>,
     pub stats: Stats,
@@ -126,7 +148,6 @@ impl Pipeline {
         let level = SimdLevel::capped(simd_cap(&c.kiosk.simd));
         let mut p = Pipeline {
             width: w,
-            height: h,
             cfg: cfg.clone(),
             active: (c.garments.start as usize).min(garments.len().saturating_sub(1)),
             garments,
@@ -148,6 +169,12 @@ impl Pipeline {
             outgoing: GarmentLayer::new(w, h),
             switch_started_ms: None,
             composed: RgbaImage::new(w, h),
+            fused: false,
+            fused_garment: false,
+            text_on: false,
+            materialized: false,
+            text: GarmentLayer::new(w, h),
+            text_for: None,
             level,
             last_decision: None,
             stats: Stats::default(),
@@ -201,9 +228,64 @@ impl Pipeline {
         Ok(())
     }
 
-    /// Camera-size frame last composed.
-    pub fn composed(&self) -> &RgbaImage {
+    /// Camera-size frame last composed, text included once `overlay` ran.
+    /// In the steady state (see the module doc) it is built here, on the
+    /// first call after a `step` or `overlay`: the frame loop itself shows
+    /// [`Pipeline::screen`] and never needs it.
+    pub fn composed(&mut self) -> &RgbaImage {
+        if self.fused && !self.materialized {
+            self.composed.data.copy_from_slice(&self.delay.shown().data);
+            if self.fused_garment {
+                blend_layer(self.level, &mut self.composed, &self.shown, 1.0);
+            }
+            if self.text_on {
+                let painter = self.painter;
+                let name = garment_name(&self.garments, self.active);
+                draw_state_text(
+                    &painter,
+                    &mut self.composed,
+                    self.machine.state(),
+                    name,
+                    self.garments.is_empty(),
+                    &self.cfg,
+                );
+            }
+            self.materialized = true;
+        }
         &self.composed
+    }
+
+    /// What the screen shows this frame, for a converter: the composed
+    /// frame, or in the steady state the delayed camera frame with the
+    /// garment and text layers on it.
+    pub fn screen(&self) -> ScreenFrame<'_> {
+        let none = Layer {
+            image: self.text.image.view(),
+            bbox: [0; 4],
+        };
+        let mut f = ScreenFrame {
+            base: &self.composed,
+            layers: [none; MAX_LAYERS],
+            n: 0,
+        };
+        if self.fused {
+            f.base = self.delay.shown();
+            if self.fused_garment {
+                f.layers[f.n] = Layer {
+                    image: self.shown.image.view(),
+                    bbox: self.shown.bbox,
+                };
+                f.n += 1;
+            }
+            if self.text_on && !self.text.is_empty() {
+                f.layers[f.n] = Layer {
+                    image: self.text.image.view(),
+                    bbox: self.text.bbox,
+                };
+                f.n += 1;
+            }
+        }
+        f
     }
 
     /// The garment layer shown with the last composed frame (before fades).
@@ -364,9 +446,8 @@ impl Pipeline {
 
         // Colour: delayed by M frames so the decision for frame i lands on frame i.
         let t = Instant::now();
-        let (delayed, shown_frame) = self.delay.push(colour, self.frames);
+        let (_, shown_frame) = self.delay.push(colour, self.frames);
         rep.shown_frame = shown_frame;
-        self.composed.data.copy_from_slice(&delayed.data);
         self.frames += 1;
         rep.stage_ms[Stage::Capture as usize] = ms(t);
 
@@ -422,6 +503,7 @@ impl Pipeline {
         // Composite: the garment (fading when lost, cross-fading at a switch).
         let t = Instant::now();
         let mut opacity = self.machine.garment_opacity(now_ms);
+        let mut switch_k = None;
         if let Some(t0) = self.switch_started_ms {
             let fade = self.cfg.raw.kiosk.switch_fade_ms as f64;
             let k = if fade <= 0.0 {
@@ -433,6 +515,23 @@ impl Pipeline {
                 self.switch_started_ms = None;
                 self.outgoing.clear();
             } else {
+                switch_k = Some(k);
+            }
+        }
+        if state == State::Attract || state == State::Fault {
+            self.shown.clear();
+        }
+        let drawn = !self.shown.is_empty() && opacity > 0.0;
+        // The steady state: the converter composites (see the module doc).
+        self.fused = matches!(state, State::Fitting | State::Lost)
+            && switch_k.is_none()
+            && (!drawn || opacity >= 1.0);
+        self.fused_garment = self.fused && drawn;
+        self.text_on = false;
+        self.materialized = false;
+        if !self.fused {
+            self.composed.data.copy_from_slice(&self.delay.shown().data);
+            if let Some(k) = switch_k {
                 blend_layer(
                     self.level,
                     &mut self.composed,
@@ -441,11 +540,8 @@ impl Pipeline {
                 );
                 opacity *= k;
             }
+            blend_layer(self.level, &mut self.composed, &self.shown, opacity);
         }
-        if state == State::Attract || state == State::Fault {
-            self.shown.clear();
-        }
-        blend_layer(self.level, &mut self.composed, &self.shown, opacity);
         rep.stage_ms[Stage::Composite as usize] = ms(t);
         rep.stage_ms[Stage::Frame as usize] = ms(t_frame);
         self.stats.frames += 1;
@@ -503,70 +599,140 @@ fn fade_over(dst: &mut RgbaImage, layer: &RgbaImage, bbox: [u32; 4], opacity: f3
 }
 
 impl Pipeline {
-    /// Draws the state's text onto the composed frame: the invitation and the
-    /// garment's name while nobody is engaged, the garment's name while
-    /// fitting, the "please call staff" screen on a fault. Text is drawn
-    /// pre-flipped when the display mirrors, so it reads correctly on screen.
+    /// Draws the state's text: the invitation and the garment's name while
+    /// nobody is engaged, the garment's name while fitting, the "please
+    /// call staff" screen on a fault. Text is drawn pre-flipped when the
+    /// display mirrors, so it reads correctly on screen. In the steady
+    /// state the name goes onto the text layer, redrawn only when the
+    /// garment changes; otherwise onto the composed frame.
     pub fn overlay(&mut self) {
-        let (w, h) = (self.width, self.height);
-        let area = [0, 0, w, h];
-        let name = self
-            .garments
-            .get(self.active)
-            .map(|g| g.db.display_name())
-            .unwrap_or("");
-        let small = TextStyle {
-            scale: (h / 240).max(1),
-            ..TextStyle::default()
-        };
-        let big = TextStyle {
-            scale: (h / 160).max(2),
-            ..TextStyle::default()
-        };
-        match self.machine.state() {
-            State::Fault => {
-                let reason = if self.garments.is_empty() {
-                    "No garment database could be opened."
-                } else {
-                    self.cfg.raw.kiosk.fault_text.as_str()
-                };
-                if self.garments.is_empty() {
-                    self.painter
-                        .draw_screen(&mut self.composed, KioskScreen::Error(reason), area);
-                } else {
-                    self.painter
-                        .draw_screen(&mut self.composed, KioskScreen::CallStaff, area);
-                }
-            }
-            State::Attract => {
-                let margin = h / 12;
-                self.painter.draw_in(
-                    &mut self.composed,
-                    &self.cfg.raw.kiosk.attract_text,
-                    [0, margin, w, h],
-                    Anchor::TopCenter,
-                    &big,
+        self.text_on = true;
+        self.materialized = false;
+        if !self.fused {
+            let painter = self.painter;
+            let name = garment_name(&self.garments, self.active);
+            draw_state_text(
+                &painter,
+                &mut self.composed,
+                self.machine.state(),
+                name,
+                self.garments.is_empty(),
+                &self.cfg,
+            );
+            return;
+        }
+        if self.text_for == Some(self.active) {
+            return;
+        }
+        self.text.clear();
+        let painter = self.painter;
+        let name = garment_name(&self.garments, self.active);
+        let b = draw_state_text(
+            &painter,
+            &mut self.text.image,
+            self.machine.state(),
+            name,
+            self.garments.is_empty(),
+            &self.cfg,
+        );
+        self.text.bbox = painter.frame_box(b, self.width);
+        self.text_for = Some(self.active);
+    }
+}
+
+/// A screen frame for a converter: `base` with `layers[..n]` composited
+/// over it in order (none when `base` is the composed frame).
+#[derive(Clone, Copy, Debug)]
+pub struct ScreenFrame<'a> {
+    pub base: &'a RgbaImage,
+    layers: [Layer<'a>; MAX_LAYERS],
+    n: usize,
+}
+
+impl<'a> ScreenFrame<'a> {
+    /// The layers to composite over `base`, in order.
+    pub fn layers(&self) -> &[Layer<'a>] {
+        &self.layers[..self.n]
+    }
+
+    /// Converts the frame into `dst` with `conv` (the fused pass when
+    /// there are layers). Allocates nothing.
+    pub fn convert(&self, conv: &Converter, dst: &mut [u8]) -> Result<(), ConvertError> {
+        conv.convert_layers(&self.base.view(), self.layers(), dst)
+    }
+}
+
+/// The display name of garment `i` ("" when there is none).
+fn garment_name(garments: &[LoadedGarment], i: usize) -> &str {
+    garments.get(i).map(|g| g.db.display_name()).unwrap_or("")
+}
+
+/// Draws the text of `state` onto `img` (camera size); returns the screen
+/// box of the text while fitting or lost (the steady state's one block),
+/// an empty box otherwise.
+fn draw_state_text(
+    painter: &TextPainter,
+    img: &mut RgbaImage,
+    state: State,
+    name: &str,
+    no_garments: bool,
+    cfg: &Config,
+) -> [u32; 4] {
+    let (w, h) = (img.width, img.height);
+    let area = [0, 0, w, h];
+    let small = TextStyle {
+        scale: (h / 240).max(1),
+        ..TextStyle::default()
+    };
+    let big = TextStyle {
+        scale: (h / 160).max(2),
+        ..TextStyle::default()
+    };
+    match state {
+        State::Fault => {
+            // No garment is open, or a sensor is gone.
+            if no_garments {
+                painter.draw_screen(
+                    img,
+                    KioskScreen::Error("No garment database could be opened."),
+                    area,
                 );
-                if !name.is_empty() {
-                    self.painter.draw_in(
-                        &mut self.composed,
-                        name,
-                        [0, 0, w, h - margin],
-                        Anchor::BottomCenter,
-                        &small,
-                    );
-                }
+            } else {
+                painter.draw_screen(img, KioskScreen::CallStaff, area);
             }
-            State::Fitting | State::Lost => {
-                if !name.is_empty() {
-                    self.painter.draw_in(
-                        &mut self.composed,
-                        name,
-                        [0, 0, w, h - h / 24],
-                        Anchor::BottomCenter,
-                        &small,
-                    );
-                }
+            [0; 4]
+        }
+        State::Attract => {
+            let margin = h / 12;
+            painter.draw_in(
+                img,
+                &cfg.raw.kiosk.attract_text,
+                [0, margin, w, h],
+                Anchor::TopCenter,
+                &big,
+            );
+            if !name.is_empty() {
+                painter.draw_in(
+                    img,
+                    name,
+                    [0, 0, w, h - margin],
+                    Anchor::BottomCenter,
+                    &small,
+                );
+            }
+            [0; 4]
+        }
+        State::Fitting | State::Lost => {
+            if name.is_empty() {
+                [0; 4]
+            } else {
+                painter.draw_in(
+                    img,
+                    name,
+                    [0, 0, w, h - h / 24],
+                    Anchor::BottomCenter,
+                    &small,
+                )
             }
         }
     }

@@ -246,8 +246,10 @@ pub fn run(a: &RenderArgs) -> anyhow::Result<()> {
         );
     }
     let mut screen = vec![0u8; layout.frame_bytes()];
-    converter
-        .convert(&pipeline.composed().view(), &mut screen)
+    // The daemon's own path: the fused pass in the steady state.
+    pipeline
+        .screen()
+        .convert(&converter, &mut screen)
         .context("screen conversion")?;
     crate::hw::display_file::write_png_rgba(&a.out, sw, sh, &screen)
         .with_context(|| format!("{}: cannot write", a.out.display()))?;

@@ -372,3 +372,139 @@ fn render_writes_the_settled_screen_frame() {
     assert_eq!(st.status.code(), Some(1), "wrong picture size: exit 1");
     assert!(String::from_utf8_lossy(&st.stderr).contains("camera.width/height"));
 }
+
+/// The steady state's screen (the delayed camera frame with the garment and
+/// the name layers, composited by the converter) is byte for byte the
+/// composed frame with its text, converted; for every output layout,
+/// rotated, scaled, mirrored or not. Attract and the lost fade take the
+/// composed path and must show up too.
+#[test]
+fn fused_screen_equals_the_composed_frame_converted() {
+    use fitmirror::config::Config;
+    use fitmirror::hw::{Body, SkeletonFrame};
+    use fitmirror::imaging::convert::{Converter, Fit};
+    use fitmirror::imaging::pixfmt::{Bitfield, FrameLayout};
+    use fitmirror::imaging::{RgbaImage, SimdLevel};
+    use fitmirror::kiosk::output::convert_params;
+    use fitmirror::kiosk::pipeline::{Pipeline, open_garments};
+
+    let tmp = tempdir();
+    let (garments, shopper, _) = fixture(tmp.path());
+    let track = Track::read(&shopper.join("skeleton.csv")).unwrap();
+    let rgb565 = FrameLayout {
+        stride: W as usize * 2 + 8,
+        bits_per_pixel: 16,
+        red: Bitfield {
+            offset: 11,
+            length: 5,
+        },
+        green: Bitfield {
+            offset: 5,
+            length: 6,
+        },
+        blue: Bitfield {
+            offset: 0,
+            length: 5,
+        },
+        transp: Bitfield::default(),
+        ..FrameLayout::xrgb8888(W, H)
+    };
+    let bgr24 = FrameLayout {
+        stride: W as usize * 3,
+        bits_per_pixel: 24,
+        ..FrameLayout::xrgb8888(W, H)
+    };
+    // (layout, rotation, fit)
+    let outputs = [
+        (FrameLayout::xrgb8888(W, H), 0u16, Fit::Cover),
+        (FrameLayout::rgba8888(W, H), 180, Fit::Cover),
+        (rgb565, 0, Fit::Cover),
+        (bgr24, 0, Fit::Cover),
+        (FrameLayout::xrgb8888(H, W), 90, Fit::Cover),
+        (FrameLayout::xrgb8888(2 * W + 3, 2 * H), 0, Fit::Cover),
+        (FrameLayout::xrgb8888(200, 200), 270, Fit::Contain),
+    ];
+    let k = camera(W, H);
+    for mirror in [false, true] {
+        let text = format!(
+            "[garments]\ndir = \"{}\"\n[camera]\nsource = \"neutral\"\nwidth = {W}\nheight = {H}\n\
+             [camera.intrinsics]\nwidth = {W}\nheight = {H}\nfx = {}\nfy = {}\ncx = {}\ncy = {}\n\
+             [engagement]\nengage_after_ms = 100\n[transfer]\nlookahead_frames = 4\n\
+             [kiosk]\nlost_hold_ms = 200\nlost_fade_ms = 300\n[display]\nmirror = {mirror}\n",
+            garments.display(),
+            k.fx,
+            k.fy,
+            k.cx,
+            k.cy
+        );
+        let (cfg, _) = Config::from_str(&text, &tmp.path().join("c.toml")).unwrap();
+        let convs: Vec<Converter> = outputs
+            .iter()
+            .map(|(layout, rot, fit)| {
+                let mut p = convert_params(&cfg);
+                p.rotation_deg = *rot;
+                p.fit = *fit;
+                assert_eq!(p.mirror, mirror);
+                Converter::new(W, H, layout, &p, SimdLevel::detect()).unwrap()
+            })
+            .collect();
+        let mut got: Vec<Vec<u8>> = outputs
+            .iter()
+            .map(|o| vec![0u8; o.0.frame_bytes()])
+            .collect();
+        let mut want = got.clone();
+        let mut p = Pipeline::new(&cfg, open_garments(&cfg), 0.0).unwrap();
+        let (mut fused_text, mut composed_frames) = (0, 0);
+        // The recording, then nobody (lost, its fade, attract).
+        for i in 0..track.len() + 30 {
+            let t = i as f64 * 1000.0 / 30.0;
+            let mut frame = SkeletonFrame {
+                t_ms: t,
+                seq: i as u64,
+                ..SkeletonFrame::default()
+            };
+            if i < track.len() {
+                frame.push(Body {
+                    id: 1,
+                    skeleton: track.frames[i],
+                });
+            }
+            // A camera picture that changes from frame to frame.
+            let mut colour = RgbaImage::filled(W, H, [(i * 5 % 256) as u8, 120, 200, 255]);
+            for (j, px) in colour.data.chunks_exact_mut(4).enumerate() {
+                px[1] = ((j * 7 + i) % 256) as u8;
+            }
+            p.step(&colour, &frame, t, true);
+            p.overlay();
+            let screen = p.screen();
+            match screen.layers().len() {
+                0 => composed_frames += 1,
+                2 => fused_text += 1,
+                _ => {}
+            }
+            for (c, g) in convs.iter().zip(got.iter_mut()) {
+                screen.convert(c, g).unwrap();
+            }
+            let composed = p.composed();
+            for (c, w) in convs.iter().zip(want.iter_mut()) {
+                c.convert(&composed.view(), w).unwrap();
+            }
+            for (o, (g, w)) in outputs.iter().zip(got.iter().zip(&want)) {
+                let first = g.iter().zip(w).position(|(a, b)| a != b);
+                assert!(
+                    g == w,
+                    "frame {i} mirror {mirror} {:?}: fused screen differs from the composed frame at byte {first:?}",
+                    (o.0.width, o.0.height, o.0.bits_per_pixel, o.1, o.2)
+                );
+            }
+        }
+        assert!(
+            fused_text > 10,
+            "only {fused_text} frames took the fused path with the name"
+        );
+        assert!(
+            composed_frames > 5,
+            "only {composed_frames} composed frames"
+        );
+    }
+}

@@ -323,3 +323,202 @@ fn fused_composite_and_conversion_equal_the_two_passes() {
             .is_err()
     );
 }
+
+/// A layer of runs: transparent, opaque and translucent stretches of 1 to
+/// 24 pixels, so that whole SIMD blocks of each kind occur (random pixels
+/// almost never make an all-opaque block).
+fn runs(w: u32, h: u32, seed: u64) -> RgbaImage {
+    let mut r = Rng(seed);
+    let mut img = RgbaImage::new(w, h);
+    let (mut left, mut kind) = (0u32, 0u32);
+    for px in img.data.chunks_exact_mut(4) {
+        if left == 0 {
+            left = 1 + r.below(24);
+            kind = r.below(3);
+        }
+        left -= 1;
+        let a = match kind {
+            0 => 0,
+            1 => 255,
+            _ => r.below(256),
+        };
+        for c in &mut px[..3] {
+            *c = (r.below(256) * a / 255) as u8;
+        }
+        px[3] = a as u8;
+    }
+    img
+}
+
+/// Two layers (garment, then text) fused into the conversion equal two
+/// `blend::over` passes then the conversion, for every layout, rotation,
+/// mirror and fit, at every level, with boxes apart, overlapping, nested
+/// and empty; and the one-layer fast paths on layers of whole runs.
+#[test]
+fn fused_layers_equal_successive_overs() {
+    use fitmirror::imaging::blend;
+    use fitmirror::imaging::convert::{ConvertParams, Converter, Fit, Layer};
+    use fitmirror::imaging::pixfmt::{Bitfield, FrameLayout};
+    let (w, h) = (77u32, 21u32);
+    let cam = noise(w, h, 3, true);
+    let garment = runs(w, h, 4);
+    let text = runs(w, h, 5);
+    let rgb565 = FrameLayout {
+        stride: w as usize * 2 + 6,
+        bits_per_pixel: 16,
+        red: Bitfield {
+            offset: 11,
+            length: 5,
+        },
+        green: Bitfield {
+            offset: 5,
+            length: 6,
+        },
+        blue: Bitfield {
+            offset: 0,
+            length: 5,
+        },
+        transp: Bitfield::default(),
+        ..FrameLayout::xrgb8888(w, h)
+    };
+    let bgr24 = FrameLayout {
+        stride: w as usize * 3,
+        bits_per_pixel: 24,
+        ..FrameLayout::xrgb8888(w, h)
+    };
+    let layouts = [
+        FrameLayout::xrgb8888(w, h),
+        FrameLayout::rgba8888(w, h),
+        FrameLayout {
+            stride: w as usize * 4 + 20,
+            ..FrameLayout::xrgb8888(w, h)
+        },
+        FrameLayout::xrgb8888(h, w),
+        FrameLayout::xrgb8888(130, 40),
+        rgb565,
+        bgr24,
+    ];
+    let pairs: [([u32; 4], [u32; 4]); 6] = [
+        ([0, 0, w, h], [0, 0, w, h]),
+        ([3, 2, 60, 19], [20, 10, 70, 21]),
+        ([0, 0, 30, 21], [40, 0, 77, 21]),
+        ([5, 3, 70, 18], [9, 4, 11, 17]),
+        ([0, 0, 0, 0], [1, 1, 76, 20]),
+        ([2, 2, 75, 20], [50, 50, 99, 99]),
+    ];
+    let mut checked = 0;
+    for layout in layouts {
+        for rot in [0u16, 90, 180, 270] {
+            for mirror in [false, true] {
+                for fit in [Fit::Cover, Fit::Contain] {
+                    let p = ConvertParams {
+                        rotation_deg: rot,
+                        mirror,
+                        fit,
+                        ..ConvertParams::default()
+                    };
+                    for &level in SimdLevel::available() {
+                        let conv = Converter::new(w, h, &layout, &p, level).unwrap();
+                        for (gb, tb) in pairs {
+                            let mut comp = cam.clone();
+                            blend::over(
+                                SimdLevel::Scalar,
+                                &mut comp.view_mut(),
+                                &garment.view(),
+                                gb,
+                            );
+                            let mut one = vec![0x5Au8; layout.frame_bytes()];
+                            conv.convert(&comp.view(), &mut one).unwrap();
+                            blend::over(SimdLevel::Scalar, &mut comp.view_mut(), &text.view(), tb);
+                            let mut want = vec![0x5Au8; layout.frame_bytes()];
+                            conv.convert(&comp.view(), &mut want).unwrap();
+                            let g = Layer {
+                                image: garment.view(),
+                                bbox: gb,
+                            };
+                            let t = Layer {
+                                image: text.view(),
+                                bbox: tb,
+                            };
+                            let mut got = vec![0x5Au8; layout.frame_bytes()];
+                            conv.convert_layers(&cam.view(), &[g, t], &mut got).unwrap();
+                            let what = format!(
+                                "{level:?} rot {rot} mirror {mirror} {fit:?} boxes {gb:?} {tb:?} {}x{} {} bpp",
+                                layout.width, layout.height, layout.bits_per_pixel
+                            );
+                            assert!(got == want, "two layers: {what}");
+                            let mut got = vec![0x5Au8; layout.frame_bytes()];
+                            conv.convert_over(&cam.view(), &garment.view(), gb, &mut got)
+                                .unwrap();
+                            assert!(got == one, "one layer: {what}");
+                            checked += 1;
+                        }
+                    }
+                }
+            }
+        }
+    }
+    assert!(checked >= 7 * 4 * 2 * 2 * 6);
+    // More layers than the converter composites is an error, not a panic.
+    let conv = Converter::new(
+        w,
+        h,
+        &FrameLayout::xrgb8888(w, h),
+        &ConvertParams::default(),
+        SimdLevel::Scalar,
+    )
+    .unwrap();
+    let l = Layer {
+        image: text.view(),
+        bbox: [0, 0, w, h],
+    };
+    let mut out = vec![0u8; w as usize * h as usize * 4];
+    assert!(
+        conv.convert_layers(&cam.view(), &[l, l, l], &mut out)
+            .is_err()
+    );
+}
+
+/// The fused row kernels at every level equal their scalar references:
+/// lengths around the lane counts, unaligned starts, both directions.
+#[test]
+fn over_shuffle_row_kernels_equal_scalar() {
+    use fitmirror::imaging::convert::{self, scalar};
+    let cam = noise(203, 1, 6, true);
+    let layer = runs(203, 1, 7);
+    let top = runs(203, 1, 8);
+    for map in [[2u8, 1, 0, 0xFF], [0, 1, 2, 0xFE]] {
+        for (start, n) in [
+            (0usize, 0usize),
+            (1, 3),
+            (0, 8),
+            (3, 9),
+            (5, 16),
+            (2, 17),
+            (7, 64),
+            (1, 202),
+        ] {
+            for reverse in [false, true] {
+                let r = start * 4..(start + n) * 4;
+                let (c, l, t) = (&cam.data[r.clone()], &layer.data[r.clone()], &top.data[r]);
+                let mut want1 = vec![0u8; n * 4];
+                scalar::over_shuffle_row(c, l, &mut want1, map, reverse);
+                let mut want2 = vec![0u8; n * 4];
+                scalar::over2_shuffle_row(c, l, t, &mut want2, map, reverse);
+                for &level in SimdLevel::available() {
+                    let mut got = vec![9u8; n * 4];
+                    convert::over_shuffle_row(level, c, l, &mut got, map, reverse);
+                    assert_eq!(
+                        got, want1,
+                        "one layer {level:?} start {start} n {n} rev {reverse}"
+                    );
+                    convert::over2_shuffle_row(level, c, l, t, &mut got, map, reverse);
+                    assert_eq!(
+                        got, want2,
+                        "two layers {level:?} start {start} n {n} rev {reverse}"
+                    );
+                }
+            }
+        }
+    }
+}

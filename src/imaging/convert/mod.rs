@@ -20,8 +20,17 @@
 //! garment layer (`super::blend`) with the conversion: one pass reads the
 //! camera frame and the layer and writes the framebuffer, so the composited
 //! frame is never stored (the same bytes as `blend::over` on a copy of the
-//! frame, then `convert`). The camera frame stays unmodified, so a caller
-//! that draws text on the composited frame keeps the two-pass path.
+//! frame, then `convert`). [`Converter::convert_layers`] does the same for
+//! a second layer over the first: the kiosk's text, drawn pre-mirrored onto
+//! a transparent layer (`super::text` says when that equals drawing on the
+//! composited frame).
+//!
+//! Speed of the fused 0/180-degree 32-bit path (the kiosk's steady state):
+//! rows are cut at the layers' boxes, so pixels outside every box take the
+//! plain shuffle; inside, a block of 4 (SSE4.1) or 8 (AVX2) layer pixels
+//! that is all transparent reads the camera only, one that is all opaque
+//! never reads the camera, and only the garment's edges run the blend
+//! arithmetic.
 //!
 //! Invariant: [`Converter::new`] precomputes the per-row and per-column
 //! source offset tables, the per-channel lookup tables and the shuffle
@@ -134,6 +143,8 @@ pub enum ConvertError {
     },
     #[error("destination buffer has {got} bytes, the layout needs {need}")]
     Destination { got: usize, need: usize },
+    #[error("{count} layers given; a fused conversion composites at most {max}")]
+    Layers { count: usize, max: usize },
     #[error(
         "garment layer is {got_w}x{got_h} (stride {got_stride}), the camera frame {want_w}x{want_h}"
     )]
@@ -145,6 +156,18 @@ pub enum ConvertError {
         want_h: u32,
     },
 }
+
+/// A premultiplied RGBA layer for [`Converter::convert_layers`]: the camera
+/// frame's size and stride, in camera coordinates, transparent outside
+/// `bbox = [x0, y0, x1, y1)` (the box, not the content, limits the "over").
+#[derive(Clone, Copy, Debug)]
+pub struct Layer<'a> {
+    pub image: RgbaView<'a>,
+    pub bbox: [u32; 4],
+}
+
+/// Layers one fused conversion composites: the garment and the text.
+pub const MAX_LAYERS: usize = 2;
 
 /// How pixels are packed.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -440,7 +463,7 @@ impl Converter {
     /// Converts one packed RGBA frame of the size given to `new` into `dst`
     /// (at least `layout.frame_bytes()` bytes). Allocates nothing.
     pub fn convert(&self, src: &RgbaView<'_>, dst: &mut [u8]) -> Result<(), ConvertError> {
-        self.run(src, None, dst)
+        self.run(src, &Over::default(), dst)
     }
 
     /// Composites `layer` (premultiplied, the camera frame's size and
@@ -455,37 +478,64 @@ impl Converter {
         bbox: [u32; 4],
         dst: &mut [u8],
     ) -> Result<(), ConvertError> {
-        if layer.width != cam.width
-            || layer.height != cam.height
-            || layer.stride != cam.stride
-            || layer.data.len() < layer.stride * layer.height as usize
-        {
-            return Err(ConvertError::Layer {
-                got_w: layer.width,
-                got_h: layer.height,
-                got_stride: layer.stride,
-                want_w: cam.width,
-                want_h: cam.height,
-            });
-        }
-        let b = [
-            bbox[0],
-            bbox[1],
-            bbox[2].min(cam.width),
-            bbox[3].min(cam.height),
-        ];
-        if b[0] >= b[2] || b[1] >= b[3] {
-            return self.run(cam, None, dst);
-        }
-        self.run(cam, Some((layer, b)), dst)
+        self.convert_layers(
+            cam,
+            &[Layer {
+                image: *layer,
+                bbox,
+            }],
+            dst,
+        )
     }
 
-    fn run(
+    /// Composites up to [`MAX_LAYERS`] premultiplied layers over `cam`, in
+    /// order (the first over the camera, the next over that), and converts
+    /// the result into `dst` in one pass: the same bytes as `blend::over`
+    /// of each layer in turn on a copy of `cam`, then
+    /// [`Converter::convert`]. Allocates nothing.
+    pub fn convert_layers(
         &self,
-        src: &RgbaView<'_>,
-        over: Option<(&RgbaView<'_>, [u32; 4])>,
+        cam: &RgbaView<'_>,
+        layers: &[Layer<'_>],
         dst: &mut [u8],
     ) -> Result<(), ConvertError> {
+        if layers.len() > MAX_LAYERS {
+            return Err(ConvertError::Layers {
+                count: layers.len(),
+                max: MAX_LAYERS,
+            });
+        }
+        let mut over = Over::default();
+        for l in layers {
+            let v = &l.image;
+            if v.width != cam.width
+                || v.height != cam.height
+                || v.stride != cam.stride
+                || v.data.len() < v.stride * v.height as usize
+            {
+                return Err(ConvertError::Layer {
+                    got_w: v.width,
+                    got_h: v.height,
+                    got_stride: v.stride,
+                    want_w: cam.width,
+                    want_h: cam.height,
+                });
+            }
+            let b = [
+                l.bbox[0],
+                l.bbox[1],
+                l.bbox[2].min(cam.width),
+                l.bbox[3].min(cam.height),
+            ];
+            if b[0] < b[2] && b[1] < b[3] {
+                over.layers[over.n] = Layer { image: *v, bbox: b };
+                over.n += 1;
+            }
+        }
+        self.run(cam, &over, dst)
+    }
+
+    fn run(&self, src: &RgbaView<'_>, over: &Over<'_>, dst: &mut [u8]) -> Result<(), ConvertError> {
         if src.width != self.src_w
             || src.height != self.src_h
             || src.stride != self.src_w as usize * 4
@@ -510,6 +560,7 @@ impl Converter {
         let bpp = self.bytes_pp;
         let (dw, dstride) = (self.layout.width as usize, self.layout.stride);
         let sstride = src.stride;
+        let layers = over.active();
         for dy in 0..self.layout.height {
             let row = &mut dst[dy as usize * dstride..dy as usize * dstride + dw * bpp];
             if dy < self.dy0 || dy >= self.dy1 {
@@ -526,66 +577,29 @@ impl Converter {
                 (Packing::Bytes32 { map }, Some(reverse)) => {
                     let n = cols.len();
                     let first = base + cols[0].min(cols[n - 1]) as usize;
-                    let s = &src.data[first..first + n * 4];
                     // The camera row and the columns [x0, x0 + n) it shows.
                     let (y, x0) = (first / sstride, (first % sstride) / 4);
-                    match over {
-                        Some((layer, bb)) if y >= bb[1] as usize && y < bb[3] as usize => {
-                            let l = &layer.data[first..first + n * 4];
-                            // Source pixels [p, q) of the row are in the box.
-                            let p = (bb[0] as usize).clamp(x0, x0 + n) - x0;
-                            let q = (bb[2] as usize).clamp(x0, x0 + n) - x0;
-                            let seg = |u: usize, v: usize| {
-                                if reverse {
-                                    (n - v) * 4..(n - u) * 4
-                                } else {
-                                    u * 4..v * 4
-                                }
-                            };
-                            if p > 0 {
-                                let d = &mut inner[seg(0, p)];
-                                self.shuffle(&s[..p * 4], d, map, reverse);
-                            }
-                            self.over_shuffle(
-                                &s[p * 4..q * 4],
-                                &l[p * 4..q * 4],
-                                &mut inner[seg(p, q)],
-                                map,
-                                reverse,
-                            );
-                            if q < n {
-                                let d = &mut inner[seg(q, n)];
-                                self.shuffle(&s[q * 4..], d, map, reverse);
-                            }
-                        }
-                        _ => self.shuffle(s, inner, map, reverse),
-                    }
+                    self.straight_row(src, layers, first, y, x0, n, inner, map, reverse);
                 }
-                (Packing::Bytes32 { map }, None) => match over {
-                    Some((layer, bb)) => {
+                (Packing::Bytes32 { map }, None) => {
+                    if layers.is_empty() {
+                        scalar::gather_bytes32(src.data, base, cols, inner, map)
+                    } else {
                         let m = scalar::ShiftMap::new(map);
-                        let px = |o: usize| self.over_px(src, layer, bb, o);
+                        let px = |o: usize| over_px(src, layers, o);
                         scalar::gather_with(cols, inner, 4, |j| {
                             m.apply(px(base + cols[j] as usize))
                         })
                     }
-                    None => scalar::gather_bytes32(src.data, base, cols, inner, map),
-                },
+                }
                 (Packing::Lut, _) => {
                     let ph = if self.phases == 16 {
                         Some((dy as usize & 3) * 4)
                     } else {
                         None
                     };
-                    match over {
-                        Some((layer, bb)) => {
-                            let dither = ph.map(|p| (p, self.dx0 as usize));
-                            scalar::gather_with(cols, inner, bpp, |j| {
-                                let v = self.over_px(src, layer, bb, base + cols[j] as usize);
-                                scalar::lut_px(&self.lut, self.phases, dither, j, v, self.fixed)
-                            })
-                        }
-                        None => scalar::gather_lut(
+                    if layers.is_empty() {
+                        scalar::gather_lut(
                             src.data,
                             base,
                             cols,
@@ -594,12 +608,89 @@ impl Converter {
                             ph.map(|p| (p, self.dx0 as usize)),
                             self.fixed,
                             bpp,
-                        ),
+                        )
+                    } else {
+                        let dither = ph.map(|p| (p, self.dx0 as usize));
+                        scalar::gather_with(cols, inner, bpp, |j| {
+                            let v = over_px(src, layers, base + cols[j] as usize);
+                            scalar::lut_px(&self.lut, self.phases, dither, j, v, self.fixed)
+                        })
                     }
                 }
             }
         }
         Ok(())
+    }
+
+    /// One unscaled 0/180-degree 32-bit row: camera pixels `[x0, x0 + n)`
+    /// of row `y` (byte offset `first`) into `inner`, reversed when
+    /// `reverse`. The row is cut where a layer's box starts or ends; each
+    /// piece takes the kernel for the layers covering it (a plain shuffle
+    /// where none does).
+    #[allow(clippy::too_many_arguments)]
+    fn straight_row(
+        &self,
+        src: &RgbaView<'_>,
+        layers: &[Layer<'_>],
+        first: usize,
+        y: usize,
+        x0: usize,
+        n: usize,
+        inner: &mut [u8],
+        map: [u8; 4],
+        reverse: bool,
+    ) {
+        let s = &src.data[first..first + n * 4];
+        // Cut points (row-relative pixels) and, per layer, its span [p, q).
+        let mut cuts = [0usize; 2 + 2 * MAX_LAYERS];
+        let mut spans = [(0usize, 0usize); MAX_LAYERS];
+        let mut nc = 0;
+        for (i, l) in layers.iter().enumerate() {
+            let bb = l.bbox;
+            if y >= bb[1] as usize && y < bb[3] as usize {
+                let p = (bb[0] as usize).clamp(x0, x0 + n) - x0;
+                let q = (bb[2] as usize).clamp(x0, x0 + n) - x0;
+                spans[i] = (p, q);
+                cuts[nc] = p;
+                cuts[nc + 1] = q;
+                nc += 2;
+            }
+        }
+        if nc == 0 {
+            self.shuffle(s, inner, map, reverse);
+            return;
+        }
+        cuts[nc] = 0;
+        cuts[nc + 1] = n;
+        nc += 2;
+        let cuts = &mut cuts[..nc];
+        cuts.sort_unstable();
+        let seg = |u: usize, v: usize| {
+            if reverse {
+                (n - v) * 4..(n - u) * 4
+            } else {
+                u * 4..v * 4
+            }
+        };
+        for w in cuts.windows(2) {
+            let (u, v) = (w[0], w[1]);
+            if u >= v {
+                continue;
+            }
+            let d = &mut inner[seg(u, v)];
+            let c = &s[u * 4..v * 4];
+            let row = |i: usize| &layers[i].image.data[first + u * 4..first + v * 4];
+            let covers = |i: usize| spans[i].0 <= u && v <= spans[i].1;
+            match (
+                !layers.is_empty() && covers(0),
+                layers.len() > 1 && covers(1),
+            ) {
+                (false, false) => self.shuffle(c, d, map, reverse),
+                (true, false) => self.over_shuffle(c, row(0), None, d, map, reverse),
+                (false, true) => self.over_shuffle(c, row(1), None, d, map, reverse),
+                (true, true) => self.over_shuffle(c, row(0), Some(row(1)), d, map, reverse),
+            }
+        }
     }
 
     /// `shuffle_row` at this converter's level with its precomputed mask.
@@ -622,42 +713,102 @@ impl Converter {
         }
     }
 
-    /// `over_shuffle_row` at this converter's level with its mask.
-    fn over_shuffle(&self, cam: &[u8], layer: &[u8], dst: &mut [u8], map: [u8; 4], reverse: bool) {
+    /// `over_shuffle_row` (or, with `top`, `over2_shuffle_row`) at this
+    /// converter's level with its mask.
+    fn over_shuffle(
+        &self,
+        cam: &[u8],
+        layer: &[u8],
+        top: Option<&[u8]>,
+        dst: &mut [u8],
+        map: [u8; 4],
+        reverse: bool,
+    ) {
         assert!(
-            cam.len() == dst.len() && layer.len() == dst.len(),
+            cam.len() == dst.len()
+                && layer.len() == dst.len()
+                && top.is_none_or(|t| t.len() == dst.len()),
             "rows of equal length"
         );
         let (m, or) = &self.masks[reverse as usize];
-        match self.level {
+        match (self.level, top) {
             #[cfg(target_arch = "x86_64")]
-            SimdLevel::Avx2 if is_x86_feature_detected!("avx2") => {
+            (SimdLevel::Avx2, None) if is_x86_feature_detected!("avx2") => {
                 // SAFETY: AVX2 present; equal lengths asserted; the mask is
                 // `shuffle_mask(map, reverse)`.
                 unsafe { avx2::over_shuffle_row_masked(cam, layer, dst, map, m, or, reverse) }
             }
             #[cfg(target_arch = "x86_64")]
-            SimdLevel::Sse41 | SimdLevel::Avx2 if is_x86_feature_detected!("sse4.1") => {
+            (SimdLevel::Avx2, Some(top)) if is_x86_feature_detected!("avx2") => {
+                // SAFETY: as above.
+                unsafe { avx2::over2_shuffle_row_masked(cam, layer, top, dst, map, m, or, reverse) }
+            }
+            #[cfg(target_arch = "x86_64")]
+            (SimdLevel::Sse41 | SimdLevel::Avx2, None) if is_x86_feature_detected!("sse4.1") => {
                 // SAFETY: SSE4.1/SSSE3 present; as above.
                 unsafe { sse41::over_shuffle_row_masked(cam, layer, dst, map, m, or, reverse) }
             }
-            _ => scalar::over_shuffle_row(cam, layer, dst, map, reverse),
+            #[cfg(target_arch = "x86_64")]
+            (SimdLevel::Sse41 | SimdLevel::Avx2, Some(top))
+                if is_x86_feature_detected!("sse4.1") =>
+            {
+                // SAFETY: SSE4.1/SSSE3 present; as above.
+                unsafe {
+                    sse41::over2_shuffle_row_masked(cam, layer, top, dst, map, m, or, reverse)
+                }
+            }
+            (_, None) => scalar::over_shuffle_row(cam, layer, dst, map, reverse),
+            (_, Some(top)) => scalar::over2_shuffle_row(cam, layer, top, dst, map, reverse),
         }
     }
+}
 
-    /// The composited camera pixel at byte offset `o` (the scaled and
-    /// rotated paths): the layer pixel at the same offset over the camera
-    /// one when inside `bb`, as a little-endian RGBA word.
-    #[inline]
-    fn over_px(&self, cam: &RgbaView<'_>, layer: &RgbaView<'_>, bb: [u32; 4], o: usize) -> u32 {
-        let mut c = [
-            cam.data[o],
-            cam.data[o + 1],
-            cam.data[o + 2],
-            cam.data[o + 3],
-        ];
-        let l = &layer.data[o..o + 4];
+/// The layers of one fused conversion (boxes clipped, empty ones left
+/// out): `layers[..n]`, in compositing order.
+struct Over<'a> {
+    layers: [Layer<'a>; MAX_LAYERS],
+    n: usize,
+}
+
+impl Default for Over<'_> {
+    fn default() -> Self {
+        let none = Layer {
+            image: RgbaView {
+                width: 0,
+                height: 0,
+                stride: 0,
+                data: &[],
+            },
+            bbox: [0; 4],
+        };
+        Over {
+            layers: [none; MAX_LAYERS],
+            n: 0,
+        }
+    }
+}
+
+impl<'a> Over<'a> {
+    fn active(&self) -> &[Layer<'a>] {
+        &self.layers[..self.n]
+    }
+}
+
+/// The composited camera pixel at byte offset `o` (the scaled and rotated
+/// paths): each layer's pixel at the same offset over it in turn when
+/// inside the layer's box, as a little-endian RGBA word.
+#[inline]
+fn over_px(cam: &RgbaView<'_>, layers: &[Layer<'_>], o: usize) -> u32 {
+    let mut c = [
+        cam.data[o],
+        cam.data[o + 1],
+        cam.data[o + 2],
+        cam.data[o + 3],
+    ];
+    for layer in layers {
+        let l = &layer.image.data[o..o + 4];
         if l != [0, 0, 0, 0] {
+            let bb = layer.bbox;
             let (y, x) = (o / cam.stride, (o % cam.stride) / 4);
             if x >= bb[0] as usize
                 && x < bb[2] as usize
@@ -667,8 +818,8 @@ impl Converter {
                 crate::imaging::blend::scalar::over_row(&mut c, l);
             }
         }
-        u32::from_le_bytes(c)
     }
+    u32::from_le_bytes(c)
 }
 
 fn field_max(f: Bitfield) -> u32 {
@@ -761,6 +912,39 @@ pub fn over_shuffle_row(
             unsafe { sse41::over_shuffle_row(cam, layer, dst, map, reverse) }
         }
         _ => scalar::over_shuffle_row(cam, layer, dst, map, reverse),
+    }
+}
+
+/// One unscaled row of 32-bit pixels with two layers composited first:
+/// `dst[j] = shuffle(over(over(cam[k], layer[k]), top[k]))`, `k = j` or
+/// `n - 1 - j` when `reverse` (the garment, then the text over it).
+pub fn over2_shuffle_row(
+    level: SimdLevel,
+    cam: &[u8],
+    layer: &[u8],
+    top: &[u8],
+    dst: &mut [u8],
+    map: [u8; 4],
+    reverse: bool,
+) {
+    assert!(
+        cam.len() == dst.len() && layer.len() == dst.len() && top.len() == dst.len(),
+        "rows of equal length"
+    );
+    let (m, or) = shuffle_mask(map, reverse);
+    match level {
+        #[cfg(target_arch = "x86_64")]
+        SimdLevel::Avx2 if is_x86_feature_detected!("avx2") => {
+            // SAFETY: AVX2 present; equal lengths asserted; the mask is
+            // `shuffle_mask(map, reverse)`.
+            unsafe { avx2::over2_shuffle_row_masked(cam, layer, top, dst, map, &m, &or, reverse) }
+        }
+        #[cfg(target_arch = "x86_64")]
+        SimdLevel::Sse41 | SimdLevel::Avx2 if is_x86_feature_detected!("sse4.1") => {
+            // SAFETY: SSE4.1/SSSE3 present; as above.
+            unsafe { sse41::over2_shuffle_row_masked(cam, layer, top, dst, map, &m, &or, reverse) }
+        }
+        _ => scalar::over2_shuffle_row(cam, layer, top, dst, map, reverse),
     }
 }
 

@@ -141,6 +141,28 @@ pub fn over_shuffle_row(cam: &[u8], layer: &[u8], dst: &mut [u8], map: [u8; 4], 
     }
 }
 
+/// Reference for `super::over2_shuffle_row`: `layer` over the camera
+/// pixel, then `top` over that, then the shuffle.
+pub fn over2_shuffle_row(
+    cam: &[u8],
+    layer: &[u8],
+    top: &[u8],
+    dst: &mut [u8],
+    map: [u8; 4],
+    reverse: bool,
+) {
+    let m = ShiftMap::new(map);
+    let n = cam.len() / 4;
+    for (j, d) in dst.chunks_exact_mut(4).enumerate() {
+        let k = if reverse { n - 1 - j } else { j };
+        let mut px = [0u8; 4];
+        px.copy_from_slice(&cam[k * 4..k * 4 + 4]);
+        crate::imaging::blend::scalar::over_row(&mut px, &layer[k * 4..k * 4 + 4]);
+        crate::imaging::blend::scalar::over_row(&mut px, &top[k * 4..k * 4 + 4]);
+        d.copy_from_slice(&m.apply(u32::from_le_bytes(px)).to_le_bytes());
+    }
+}
+
 /// The scaled/rotated paths of the fused conversion: destination pixel `j`
 /// (of `bytes_pp` bytes) is the low bytes of `px(j)`.
 pub fn gather_with(cols: &[u32], dst: &mut [u8], bytes_pp: usize, px: impl Fn(usize) -> u32) {

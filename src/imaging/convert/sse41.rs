@@ -1,8 +1,37 @@
-//! SSE4.1 (SSSE3 `pshufb`) unscaled 32-bit row conversion.
+//! SSE4.1 (SSSE3 `pshufb`) unscaled 32-bit row conversion, with the
+//! garment (and text) composited on the way for the fused pass.
+//!
+//! The same shape as `avx2.rs` (see there): a forward source walk also
+//! when mirroring, an overlapping last block instead of a scalar tail.
+//! Rows shorter than one block take the scalar reference.
 
 use std::arch::x86_64::*;
 
 use super::scalar;
+
+/// Runs `$block` (an expression of the source pixel index `$s` giving the
+/// four converted pixels in destination order) over a row of `$n` pixels
+/// into `$dst` (`*mut u8`). Needs `$n >= 4`.
+macro_rules! row_blocks {
+    ($n:expr, $dst:expr, $reverse:expr, |$s:ident| $block:expr) => {{
+        let (n, dst, reverse): (usize, *mut u8, bool) = ($n, $dst, $reverse);
+        let mut $s = 0usize;
+        while $s + 4 <= n {
+            let v = $block;
+            let j = if reverse { n - $s - 4 } else { $s };
+            _mm_storeu_si128(dst.add(j * 4) as *mut __m128i, v);
+            $s += 4;
+        }
+        if $s < n {
+            // The last block, overlapping the one before: the same bytes
+            // twice instead of a scalar tail.
+            let $s = n - 4;
+            let v = $block;
+            let j = if reverse { 0 } else { n - 4 };
+            _mm_storeu_si128(dst.add(j * 4) as *mut __m128i, v);
+        }
+    }};
+}
 
 /// SSE4.1 version of `super::shuffle_row`.
 ///
@@ -17,7 +46,7 @@ pub unsafe fn shuffle_row(src: &[u8], dst: &mut [u8], map: [u8; 4], reverse: boo
 }
 
 /// `shuffle_row` with the mask of `super::shuffle_mask(map, reverse)`
-/// precomputed (`map` serves the scalar tail).
+/// precomputed (`map` serves rows under 4 pixels).
 ///
 /// # Safety
 /// As `shuffle_row`.
@@ -30,37 +59,27 @@ pub unsafe fn shuffle_row_masked(
     or: &[u8; 16],
     reverse: bool,
 ) {
-    // SAFETY: 16-byte arrays.
-    let (m, or) = unsafe {
-        (
-            _mm_loadu_si128(m.as_ptr() as *const __m128i),
-            _mm_loadu_si128(or.as_ptr() as *const __m128i),
-        )
-    };
     let n = src.len().min(dst.len()) / 4;
-    let mut j = 0;
-    while j + 4 <= n {
-        // Destination pixels j..j+4 come from source j..j+4, or reversed
-        // from n-j-4..n-j.
-        let s = if reverse { n - j - 4 } else { j };
-        // SAFETY: s + 4 <= n and j + 4 <= n pixels in both slices.
-        unsafe {
-            let v = _mm_loadu_si128(src.as_ptr().add(s * 4) as *const __m128i);
-            let v = _mm_or_si128(_mm_shuffle_epi8(v, m), or);
-            _mm_storeu_si128(dst.as_mut_ptr().add(j * 4) as *mut __m128i, v);
-        }
-        j += 4;
+    if n < 4 {
+        scalar::shuffle_row(&src[..n * 4], &mut dst[..n * 4], map, reverse);
+        return;
     }
-    if j < n {
-        // The pixels left over: at the end of dst; from the start of the
-        // source when reversed.
-        let (a, b) = if reverse { (0, n - j) } else { (j, n) };
-        scalar::shuffle_row(&src[a * 4..b * 4], &mut dst[j * 4..n * 4], map, reverse);
+    // SAFETY: 16-byte arrays; every block reads source pixels s..s+4 and
+    // writes destination pixels at(s)..at(s)+4 with s + 4 <= n, inside both
+    // slices; the CPU features are enabled for this function.
+    unsafe {
+        let m = _mm_loadu_si128(m.as_ptr() as *const __m128i);
+        let or = _mm_loadu_si128(or.as_ptr() as *const __m128i);
+        let sp = src.as_ptr();
+        row_blocks!(n, dst.as_mut_ptr(), reverse, |s| {
+            let v = _mm_loadu_si128(sp.add(s * 4) as *const __m128i);
+            _mm_or_si128(_mm_shuffle_epi8(v, m), or)
+        });
     }
 }
 
-/// SSE4.1 version of `super::over_shuffle_row`: four pixels per iteration,
-/// `blend::sse41::over4` then the byte shuffle.
+/// SSE4.1 version of `super::over_shuffle_row`: four pixels per block,
+/// `blend::sse41::over4` (where needed) then the byte shuffle.
 ///
 /// # Safety
 /// The CPU must support SSE4.1 and SSSE3; `cam`, `layer` and `dst` have
@@ -79,7 +98,7 @@ pub unsafe fn over_shuffle_row(
 }
 
 /// `over_shuffle_row` with the mask of `super::shuffle_mask(map, reverse)`
-/// precomputed (`map` serves the scalar tail).
+/// precomputed (`map` serves rows under 4 pixels).
 ///
 /// # Safety
 /// As `over_shuffle_row`.
@@ -93,40 +112,93 @@ pub unsafe fn over_shuffle_row_masked(
     or: &[u8; 16],
     reverse: bool,
 ) {
-    // SAFETY: 16-byte arrays.
-    let (m, or) = unsafe {
-        (
-            _mm_loadu_si128(m.as_ptr() as *const __m128i),
-            _mm_loadu_si128(or.as_ptr() as *const __m128i),
-        )
-    };
     let n = cam.len().min(layer.len()).min(dst.len()) / 4;
-    let mut j = 0;
-    while j + 4 <= n {
-        let s = if reverse { n - j - 4 } else { j };
-        // SAFETY: s + 4 <= n and j + 4 <= n pixels in all three slices; the
-        // CPU features are enabled for this function.
-        unsafe {
-            let mut v = _mm_loadu_si128(cam.as_ptr().add(s * 4) as *const __m128i);
-            let l = _mm_loadu_si128(layer.as_ptr().add(s * 4) as *const __m128i);
-            if _mm_testz_si128(l, l) == 0 {
-                v = crate::imaging::blend::sse41::over4(v, l);
-            }
-            let v = _mm_or_si128(_mm_shuffle_epi8(v, m), or);
-            _mm_storeu_si128(dst.as_mut_ptr().add(j * 4) as *mut __m128i, v);
-        }
-        j += 4;
+    if n < 4 {
+        let r = ..n * 4;
+        scalar::over_shuffle_row(&cam[r], &layer[r], &mut dst[r], map, reverse);
+        return;
     }
-    // The 0..3 pixels left over: at the end of dst; from the start of the
-    // source when reversed.
-    if j < n {
-        let (a, b) = if reverse { (0, n - j) } else { (j, n) };
-        scalar::over_shuffle_row(
-            &cam[a * 4..b * 4],
-            &layer[a * 4..b * 4],
-            &mut dst[j * 4..n * 4],
-            map,
-            reverse,
-        );
+    // SAFETY: as in `shuffle_row_masked`, for the three slices.
+    unsafe {
+        let m = _mm_loadu_si128(m.as_ptr() as *const __m128i);
+        let or = _mm_loadu_si128(or.as_ptr() as *const __m128i);
+        let (cp, lp) = (cam.as_ptr(), layer.as_ptr());
+        row_blocks!(n, dst.as_mut_ptr(), reverse, |s| {
+            let l = _mm_loadu_si128(lp.add(s * 4) as *const __m128i);
+            let v = over4_lazy(cp.add(s * 4), l);
+            _mm_or_si128(_mm_shuffle_epi8(v, m), or)
+        });
+    }
+}
+
+/// SSE4.1 version of `super::over2_shuffle_row` with the mask of
+/// `super::shuffle_mask(map, reverse)` precomputed: `layer` over the
+/// camera, `top` over that, then the byte shuffle.
+///
+/// # Safety
+/// The CPU must support SSE4.1 and SSSE3; `cam`, `layer`, `top` and `dst`
+/// have the same length, a multiple of 4.
+#[allow(clippy::too_many_arguments)]
+#[target_feature(enable = "sse4.1,ssse3")]
+pub unsafe fn over2_shuffle_row_masked(
+    cam: &[u8],
+    layer: &[u8],
+    top: &[u8],
+    dst: &mut [u8],
+    map: [u8; 4],
+    m: &[i8; 16],
+    or: &[u8; 16],
+    reverse: bool,
+) {
+    let n = cam.len().min(layer.len()).min(top.len()).min(dst.len()) / 4;
+    if n < 4 {
+        let r = ..n * 4;
+        scalar::over2_shuffle_row(&cam[r], &layer[r], &top[r], &mut dst[r], map, reverse);
+        return;
+    }
+    // SAFETY: as in `shuffle_row_masked`, for the four slices.
+    unsafe {
+        let m = _mm_loadu_si128(m.as_ptr() as *const __m128i);
+        let or = _mm_loadu_si128(or.as_ptr() as *const __m128i);
+        let opaque = _mm_set1_epi32(0xFF00_0000_u32 as i32);
+        let (cp, lp, tp) = (cam.as_ptr(), layer.as_ptr(), top.as_ptr());
+        row_blocks!(n, dst.as_mut_ptr(), reverse, |s| {
+            let t = _mm_loadu_si128(tp.add(s * 4) as *const __m128i);
+            let v = if _mm_testc_si128(t, opaque) != 0 {
+                t
+            } else {
+                let l = _mm_loadu_si128(lp.add(s * 4) as *const __m128i);
+                let v = over4_lazy(cp.add(s * 4), l);
+                if _mm_testz_si128(t, t) != 0 {
+                    v
+                } else {
+                    crate::imaging::blend::sse41::over4(v, t)
+                }
+            };
+            _mm_or_si128(_mm_shuffle_epi8(v, m), or)
+        });
+    }
+}
+
+/// Four layer pixels `l` over the four camera pixels at `cam`, reading the
+/// camera only when needed: a transparent block is the camera's, an opaque
+/// one (every alpha 255) the layer's, bit for bit what `over4` gives.
+///
+/// # Safety
+/// The CPU must support SSE4.1 and SSSE3; `cam` points at 16 readable
+/// bytes.
+#[inline]
+#[target_feature(enable = "sse4.1,ssse3")]
+unsafe fn over4_lazy(cam: *const u8, l: __m128i) -> __m128i {
+    let opaque = _mm_set1_epi32(0xFF00_0000_u32 as i32);
+    // SAFETY: the caller's contract; the CPU features are enabled.
+    unsafe {
+        if _mm_testz_si128(l, l) != 0 {
+            _mm_loadu_si128(cam as *const __m128i)
+        } else if _mm_testc_si128(l, opaque) != 0 {
+            l
+        } else {
+            crate::imaging::blend::sse41::over4(_mm_loadu_si128(cam as *const __m128i), l)
+        }
     }
 }
