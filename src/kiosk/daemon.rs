@@ -536,6 +536,8 @@ fn log_stats(p: &Pipeline, s: &Sources, now: f64) {
     let (t50, t99) = q(Stage::Transfer);
     let (r50, r99) = q(Stage::Render);
     let (c50, c99) = q(Stage::Composite);
+    // In the steady state the converter composites: "display" holds it.
+    let (d50, d99) = q(Stage::Display);
     let resident: u64 = p
         .garments()
         .iter()
@@ -552,7 +554,7 @@ fn log_stats(p: &Pipeline, s: &Sources, now: f64) {
         allocations = crate::alloc_count::allocations().unwrap_or(0),
         rss_bytes = crate::alloc_count::rss_bytes().unwrap_or(0),
         db_resident_bytes = resident,
-        "stats: {:.1} fps, frame {f50:.2}/{f99:.2} ms, transfer {t50:.2}/{t99:.2}, render {r50:.2}/{r99:.2}, composite {c50:.2}/{c99:.2} (p50/p99), dropped {}+{}, shopper {:.0}%, jumps {}, transitions {}, allocations {}, rss {} MB, garments resident {} MB",
+        "stats: {:.1} fps, frame {f50:.2}/{f99:.2} ms, transfer {t50:.2}/{t99:.2}, render {r50:.2}/{r99:.2}, composite {c50:.2}/{c99:.2}, display {d50:.2}/{d99:.2} (p50/p99), dropped {}+{}, shopper {:.0}%, jumps {}, transitions {}, allocations {}, rss {} MB, garments resident {} MB",
         st.fps(now),
         s.colour.dropped(),
         s.skeletons.dropped(),
