@@ -2,31 +2,33 @@
 //! through a [`GridMap`] into an output-size layer, within a bounding box.
 //!
 //! The grid is interpolated inside the sampling loop, one output row at a
-//! time: the node values are turned into 16.16 fixed point, stepped down
-//! each cell row and then across each cell in integers (the step of a cell
-//! side of `c` pixels is `(end - start) / c`, truncated; the map is off the
-//! exact bilinear one by at most `c / 65536` px). The
-//! per-pixel sampling is pure integer arithmetic (7-bit bilinear weights,
-//! exact rounding), so every SIMD level produces bit-identical output to
-//! `scalar.rs`. Pixels outside the source read as transparent, so the
-//! garment's border is anti-aliased rather than clamped or smeared.
+//! time: the node values are turned into 16.16 fixed point once per call,
+//! stepped down each cell row and then across each cell in integers (the
+//! step of a cell side of `c` pixels is `(end - start) / c`, truncated; the
+//! map is off the exact bilinear one by at most `c / 65536` px). The
+//! per-pixel sampling is pure 16-bit integer arithmetic (7-bit bilinear
+//! weights, defined in `scalar.rs`), so every SIMD level produces
+//! bit-identical output to `scalar.rs`. Pixels outside the source read as
+//! transparent, so the garment's border is anti-aliased rather than clamped
+//! or smeared.
 //!
 //! Work is skipped where it cannot change the result, so the output is the
 //! same as sampling every pixel ([`Resampler::resample_dense`], kept as the
 //! oracle):
 //! - an occupancy map of the crop (which 8x8 source blocks hold a non-zero
-//!   byte, as a summed-area table) is built once per call; an output cell
-//!   whose four grid corners, widened by one pixel plus the bilinear tap,
-//!   only reach empty blocks is written as zeros without sampling;
-//! - every run of pixels (one row of one cell, where the coordinates are
-//!   exactly linear) is checked at its two ends: a run whose taps all lie
-//!   inside the crop goes to a branch-free kernel that steps the
-//!   coordinates in registers, a run wholly outside is zeros, and only runs
-//!   crossing the crop's edge take the per-pixel checked kernel.
+//!   byte, as a summed-area table) is built once per call;
+//! - each grid cell is classified from its four corner values as used (in
+//!   16.16): every pixel of the cell samples within their hull, so a cell
+//!   whose taps can only reach empty blocks is written as zeros without
+//!   sampling, and a cell whose taps all lie inside the crop goes straight
+//!   to a branch-free kernel that steps the coordinates in registers;
+//! - the other runs (one row of one cell, where the coordinates are exactly
+//!   linear) are checked at their two ends: inside the crop they take the
+//!   same kernel, wholly outside they are zeros, and only runs crossing the
+//!   crop's edge take the per-pixel checked kernel.
 //!
-//! The run ends are checked in integers on the coordinates actually used,
-//! so memory safety never depends on the float reasoning behind the
-//! occupancy skip (that one only decides what is provably zero).
+//! Both decisions are made in integers on the coordinates actually used,
+//! so memory safety rests on integer bounds, not on float reasoning.
 //!
 //! Invariant: [`Resampler`] allocates its scratch (row coordinates, cell
 //! classes, occupancy table) in `new` and nothing afterwards.
@@ -39,12 +41,13 @@
 /// are zeros, the rest to the checked `sample_row` at `$level`.
 macro_rules! drive_row {
     ($plan:expr, $src:expr, $out:expr, $scratch:expr, $level:expr, $inside:path) => {{
+        use $crate::imaging::warp::{CELL_INSIDE, CELL_UNKNOWN, CELL_ZERO};
         let plan: &$crate::imaging::warp::RowPlan<'_> = $plan;
         let src: &$crate::imaging::RgbaView<'_> = $src;
         let out: &mut [u8] = $out;
         let scratch: &mut [i32] = $scratch;
         let c = plan.cell;
-        let last = (plan.nodes.len() as i32 - 2).max(0);
+        let last = (plan.top.len() as i32 - 2).max(0);
         let locate = |gx: i32| {
             let i = (gx.max(0) / c).min(last);
             (i, gx - i * c)
@@ -55,21 +58,16 @@ macro_rules! drive_row {
         let mut k = 0usize;
         while k < w {
             let mut run = ((c - t0).max(1) as usize).min(w - k);
-            let l = plan.nodes[i as usize];
-            let st = plan.steps[i as usize];
             let in_cell = t0 >= 0 && t0 + run as i32 <= c;
-            let zero = match plan.cells {
-                Some(cl) => in_cell && cl[i as usize] == $crate::imaging::warp::CELL_ZERO,
-                None => false,
+            let class = match plan.cells {
+                Some(cl) if in_cell => cl[i as usize],
+                _ => CELL_UNKNOWN,
             };
-            if zero {
+            if class == CELL_ZERO {
                 // Whole zero cells following this one join its fill.
                 let mut end = k + run;
                 if let Some(cl) = plan.cells {
-                    while end < w
-                        && i < last
-                        && cl[i as usize + 1] == $crate::imaging::warp::CELL_ZERO
-                    {
+                    while end < w && i < last && cl[i as usize + 1] == CELL_ZERO {
                         i += 1;
                         t0 = 0;
                         run = (c as usize).min(w - end);
@@ -79,46 +77,67 @@ macro_rules! drive_row {
                 out[k * 4..end * 4].fill(0);
                 k = end - run;
             } else {
+                let (l, st) = plan.cell_run(i as usize);
                 // Wrapping: far outside the grid (extrapolated) the values
                 // may leave the i32 range; the i64 ends below catch it.
                 let o = &mut out[k * 4..(k + run) * 4];
                 let cx = l[0].wrapping_add(st[0].wrapping_mul(t0));
                 let cy = l[1].wrapping_add(st[1].wrapping_mul(t0));
                 let n1 = run as i64 - 1;
-                let ex = cx as i64 + st[0] as i64 * n1;
-                let ey = cy as i64 + st[1] as i64 * n1;
-                let fits = i32::try_from(ex).is_ok() && i32::try_from(ey).is_ok();
-                let (xa, xb) = if ex < cx as i64 {
-                    (ex >> 16, (cx >> 16) as i64)
-                } else {
-                    ((cx >> 16) as i64, ex >> 16)
-                };
-                let (ya, yb) = if ey < cy as i64 {
-                    (ey >> 16, (cy >> 16) as i64)
-                } else {
-                    ((cy >> 16) as i64, ey >> 16)
-                };
-                if fits && xa >= 0 && ya >= 0 && xb < sw - 1 && yb < sh - 1 {
-                    // SAFETY: both ends of the (linear) run, hence all its
-                    // pixels, have their 2x2 taps inside the view, which
-                    // `check_source` verified is as large as its size; the
-                    // CPU feature of `$inside` is that of the caller.
+                if class == CELL_INSIDE {
+                    debug_assert!(
+                        cx >= 0
+                            && cy >= 0
+                            && (cx as i64 + st[0] as i64 * n1) >> 16 < sw - 1
+                            && (cy as i64 + st[1] as i64 * n1) >> 16 < sh - 1
+                    );
+                    // SAFETY: the cell's corner node values (16.16, as used
+                    // here) have their 2x2 taps inside the view, and every
+                    // pixel of the cell lies within their hull (see
+                    // `Resampler::classify_cells`); `check_source` verified
+                    // the view is as large as its size; the CPU feature of
+                    // `$inside` is that of the caller.
                     #[allow(unused_unsafe)]
                     unsafe {
                         $inside(src, [cx, cy], st, o)
                     }
-                } else if fits && (xb < -1 || yb < -1 || xa >= sw || ya >= sh) {
-                    o.fill(0);
                 } else {
-                    let coords = &mut scratch[..run * 2];
-                    let (mut x, mut y) = (cx, cy);
-                    for p in coords.chunks_exact_mut(2) {
-                        p[0] = x;
-                        p[1] = y;
-                        x = x.wrapping_add(st[0]);
-                        y = y.wrapping_add(st[1]);
+                    let ex = cx as i64 + st[0] as i64 * n1;
+                    let ey = cy as i64 + st[1] as i64 * n1;
+                    let fits = i32::try_from(ex).is_ok() && i32::try_from(ey).is_ok();
+                    let (xa, xb) = if ex < cx as i64 {
+                        (ex >> 16, (cx >> 16) as i64)
+                    } else {
+                        ((cx >> 16) as i64, ex >> 16)
+                    };
+                    let (ya, yb) = if ey < cy as i64 {
+                        (ey >> 16, (cy >> 16) as i64)
+                    } else {
+                        ((cy >> 16) as i64, ey >> 16)
+                    };
+                    if fits && xa >= 0 && ya >= 0 && xb < sw - 1 && yb < sh - 1 {
+                        // SAFETY: both ends of the (linear) run, hence all
+                        // its pixels, have their 2x2 taps inside the view,
+                        // which `check_source` verified is as large as its
+                        // size; the CPU feature of `$inside` is that of the
+                        // caller.
+                        #[allow(unused_unsafe)]
+                        unsafe {
+                            $inside(src, [cx, cy], st, o)
+                        }
+                    } else if fits && (xb < -1 || yb < -1 || xa >= sw || ya >= sh) {
+                        o.fill(0);
+                    } else {
+                        let coords = &mut scratch[..run * 2];
+                        let (mut x, mut y) = (cx, cy);
+                        for p in coords.chunks_exact_mut(2) {
+                            p[0] = x;
+                            p[1] = y;
+                            x = x.wrapping_add(st[0]);
+                            y = y.wrapping_add(st[1]);
+                        }
+                        $crate::imaging::warp::sample_row($level, src, coords, o);
                     }
-                    $crate::imaging::warp::sample_row($level, src, coords, o);
                 }
             }
             k += run;
@@ -251,19 +270,50 @@ fn is_all_zero(b: &[u8]) -> bool {
     acc == 0 && words.remainder().iter().all(|&v| v == 0)
 }
 
-/// Cell classes of the current grid.
-const CELL_UNKNOWN: u8 = 0;
+/// Cell classes of the current grid: not known to be either of the others,
+/// provably sampling only zero bytes, every tap provably inside the crop.
+pub(crate) const CELL_UNKNOWN: u8 = 0;
 pub(crate) const CELL_ZERO: u8 = 1;
+pub(crate) const CELL_INSIDE: u8 = 2;
 
-/// One output row as the row drivers see it: the row's node values and
-/// per-cell steps (16.16), the cell classes when they apply to this row,
-/// the grid column of the first pixel and the cell size.
+/// One output row as the row drivers see it: the node values (16.16) of
+/// the band's top node row and their per-row steps down to the next one,
+/// the row's offset `ty` below the top row, the cell classes when they
+/// apply to this row, the grid column of the first pixel and the cell size.
 pub(crate) struct RowPlan<'a> {
-    pub nodes: &'a [[i32; 2]],
-    pub steps: &'a [[i32; 2]],
+    pub top: &'a [[i32; 2]],
+    pub down: &'a [[i32; 2]],
+    pub ty: i32,
     pub cells: Option<&'a [u8]>,
     pub gx0: i32,
     pub cell: i32,
+}
+
+impl RowPlan<'_> {
+    /// The row's value at node column `i` (as `Resampler::prepare_row`).
+    #[inline(always)]
+    fn node(&self, i: usize) -> [i32; 2] {
+        let (t, v) = (self.top[i], self.down[i]);
+        [
+            t[0].wrapping_add(v[0].wrapping_mul(self.ty)),
+            t[1].wrapping_add(v[1].wrapping_mul(self.ty)),
+        ]
+    }
+
+    /// The row's value at the left node of cell `i` and the per-pixel step
+    /// across the cell.
+    #[inline(always)]
+    pub(crate) fn cell_run(&self, i: usize) -> ([i32; 2], [i32; 2]) {
+        let (l, r) = (self.node(i), self.node(i + 1));
+        let c = self.cell;
+        (
+            l,
+            [
+                cell_step(r[0].wrapping_sub(l[0]), c),
+                cell_step(r[1].wrapping_sub(l[1]), c),
+            ],
+        )
+    }
 }
 
 fn resample_row(
@@ -295,10 +345,10 @@ pub struct Resampler {
     level: SimdLevel,
     /// Interleaved (x, y) 16.16 source coordinates of one output row.
     coords: Vec<i32>,
-    /// Node values of the current row, 16.16.
+    /// Every node of the current grid, 16.16 (row-major).
+    fixed: Vec<[i32; 2]>,
+    /// Node values of the current row, 16.16 (the dense path).
     row_nodes: Vec<[i32; 2]>,
-    /// Per-pixel step across each cell of the current row, 16.16.
-    row_steps: Vec<[i32; 2]>,
     /// The node row `band` (if any) whose values and per-row steps down to
     /// the next node row are in `band_top` and `band_step`, 16.16.
     band: Option<u32>,
@@ -332,8 +382,8 @@ impl Resampler {
         Resampler {
             level: level.min(SimdLevel::detect()),
             coords: vec![0; max_w as usize * 2],
+            fixed: vec![[0; 2]; cols as usize * rows as usize],
             row_nodes: vec![[0; 2]; cols as usize + 1],
-            row_steps: vec![[0; 2]; cols as usize + 1],
             band: None,
             band_top: vec![[0; 2]; cols as usize + 1],
             band_step: vec![[0; 2]; cols as usize + 1],
@@ -374,16 +424,18 @@ impl Resampler {
         if w * 2 > self.coords.len() || grid.cols as usize > self.row_nodes.len() {
             return [0; 4];
         }
-        if ncells > self.cells.len() {
+        if ncells > self.cells.len() || grid.nodes().len() > self.fixed.len() {
             self.resample_dense(src, grid, bbox, dst);
             return [x0, y0, x1, y1];
         }
         check_source(src);
         self.band = None;
+        self.convert_nodes(grid);
         self.occupancy.build(src);
         let ink = self.classify_cells(src, grid, [x0, y0, x1, y1]);
         let c = grid.cell as i32;
-        let ccols = grid.cols as usize - 1;
+        let n = grid.cols as usize;
+        let ccols = n - 1;
         // Outside the ink box every pixel is zero: only its rows and
         // columns go through the row driver.
         let (ix0, ix1) = if ink[0] < ink[2] {
@@ -403,15 +455,15 @@ impl Resampler {
             out[..a].fill(0);
             out[b..].fill(0);
             let j = ((gy / c) as u32).min(grid.rows - 2);
-            let ty_px = gy - j as i32 * c;
-            self.prepare_row(grid, j, ty_px);
-            let n = grid.cols as usize;
+            let ty = gy - j as i32 * c;
+            self.prepare_band(grid, j);
             // Below the last node row the map is extrapolated: the cell
             // classes (made from the corners) do not apply.
             let plan = RowPlan {
-                nodes: &self.row_nodes[..n],
-                steps: &self.row_steps[..n],
-                cells: (ty_px <= c).then(|| &self.cells[j as usize * ccols..][..ccols]),
+                top: &self.band_top[..n],
+                down: &self.band_step[..n],
+                ty,
+                cells: (ty <= c).then(|| &self.cells[j as usize * ccols..][..ccols]),
                 gx0: ix0 as i32 - grid.x0,
                 cell: c,
             };
@@ -442,6 +494,7 @@ impl Resampler {
         }
         self.band = None;
         let c = grid.cell as i32;
+        let n = grid.cols as usize;
         for y in y0..y1 {
             let gy = y as i32 - grid.y0;
             if gy < 0 {
@@ -451,9 +504,20 @@ impl Resampler {
                 continue;
             }
             let j = ((gy / c) as u32).min(grid.rows - 2);
-            self.prepare_row(grid, j, gy - j as i32 * c);
+            let ty = gy - j as i32 * c;
+            self.prepare_band_from(grid, j);
+            for ((o, t), v) in self.row_nodes[..n]
+                .iter_mut()
+                .zip(&self.band_top[..n])
+                .zip(&self.band_step[..n])
+            {
+                *o = [
+                    t[0].wrapping_add(v[0].wrapping_mul(ty)),
+                    t[1].wrapping_add(v[1].wrapping_mul(ty)),
+                ];
+            }
             fill_row_coords(
-                &self.row_nodes[..grid.cols as usize],
+                &self.row_nodes[..n],
                 x0 as i32 - grid.x0,
                 c,
                 &mut self.coords[..w * 2],
@@ -465,78 +529,95 @@ impl Resampler {
         }
     }
 
-    /// The node values (16.16) of the row `ty_px` pixels below node row `j`
-    /// and the per-pixel step across each of its cells. Each node column
-    /// is stepped down a cell row in integers, as the columns of a cell are
-    /// stepped across it: `top + ((bottom - top) / c) * ty_px`.
-    fn prepare_row(&mut self, grid: &GridMap, j: u32, ty_px: i32) {
-        let n = grid.cols as usize;
-        let c = grid.cell as i32;
-        if self.band != Some(j) {
-            let scale = (1u32 << COORD_FRAC_BITS) as f32;
-            let nodes = grid.nodes();
-            let top = &nodes[j as usize * n..][..n];
-            let bot = &nodes[(j as usize + 1) * n..][..n];
-            let (bt, bv) = (&mut self.band_top[..n], &mut self.band_step[..n]);
-            for (((t, v), a), b) in bt.iter_mut().zip(bv.iter_mut()).zip(top).zip(bot) {
-                *t = [to_fixed(a[0], scale), to_fixed(a[1], scale)];
-                let e = [to_fixed(b[0], scale), to_fixed(b[1], scale)];
-                *v = [
-                    cell_step(e[0].wrapping_sub(t[0]), c),
-                    cell_step(e[1].wrapping_sub(t[1]), c),
-                ];
-            }
-            self.band = Some(j);
-        }
-        let out = &mut self.row_nodes[..n];
-        for ((o, t), v) in out
-            .iter_mut()
-            .zip(&self.band_top[..n])
-            .zip(&self.band_step[..n])
-        {
-            *o = [
-                t[0].wrapping_add(v[0].wrapping_mul(ty_px)),
-                t[1].wrapping_add(v[1].wrapping_mul(ty_px)),
-            ];
-        }
-        let steps = &mut self.row_steps[..n];
-        if c.count_ones() == 1 {
-            // The common case (8 px cells): a shift the compiler vectorises.
-            let k = c.trailing_zeros();
-            let m = c - 1;
-            for (s, p) in steps.iter_mut().zip(out.windows(2)) {
-                let d = [p[1][0].wrapping_sub(p[0][0]), p[1][1].wrapping_sub(p[0][1])];
-                *s = [
-                    d[0].wrapping_add((d[0] >> 31) & m) >> k,
-                    d[1].wrapping_add((d[1] >> 31) & m) >> k,
-                ];
-            }
-        } else {
-            for (s, p) in steps.iter_mut().zip(out.windows(2)) {
-                *s = [
-                    cell_step(p[1][0].wrapping_sub(p[0][0]), c),
-                    cell_step(p[1][1].wrapping_sub(p[0][1]), c),
-                ];
-            }
+    /// Converts every node of `grid` to 16.16 into `fixed`.
+    fn convert_nodes(&mut self, grid: &GridMap) {
+        let scale = (1u32 << COORD_FRAC_BITS) as f32;
+        let nodes = grid.nodes();
+        for (f, v) in self.fixed[..nodes.len()].iter_mut().zip(nodes) {
+            *f = [to_fixed(v[0], scale), to_fixed(v[1], scale)];
         }
     }
 
-    /// Marks the cells that provably sample only zero bytes, and returns the
-    /// union of the other cells within `b` (empty when there are none).
+    /// Band `j` from the converted nodes (see `prepare_band_from`).
+    fn prepare_band(&mut self, grid: &GridMap, j: u32) {
+        if self.band != Some(j) {
+            let n = grid.cols as usize;
+            let (top, bot) = self.fixed[j as usize * n..][..2 * n].split_at(n);
+            fill_band(
+                top,
+                bot,
+                grid.cell as i32,
+                &mut self.band_top[..n],
+                &mut self.band_step[..n],
+            );
+            self.band = Some(j);
+        }
+    }
+
+    /// The node values (16.16) of node row `j` and each node column's step
+    /// down one pixel row, converted from `grid` (the dense path, which
+    /// works without `fixed` for grids of any size). Each node column is
+    /// stepped down a cell row in integers, as the columns of a cell are
+    /// stepped across it: `top + ((bottom - top) / c) * ty`.
+    fn prepare_band_from(&mut self, grid: &GridMap, j: u32) {
+        if self.band == Some(j) {
+            return;
+        }
+        let n = grid.cols as usize;
+        let scale = (1u32 << COORD_FRAC_BITS) as f32;
+        let nodes = grid.nodes();
+        let top = &nodes[j as usize * n..][..n];
+        let bot = &nodes[(j as usize + 1) * n..][..n];
+        let c = grid.cell as i32;
+        let (bt, bv) = (&mut self.band_top[..n], &mut self.band_step[..n]);
+        for (((t, v), a), b) in bt.iter_mut().zip(bv.iter_mut()).zip(top).zip(bot) {
+            *t = [to_fixed(a[0], scale), to_fixed(a[1], scale)];
+            let e = [to_fixed(b[0], scale), to_fixed(b[1], scale)];
+            *v = [
+                cell_step(e[0].wrapping_sub(t[0]), c),
+                cell_step(e[1].wrapping_sub(t[1]), c),
+            ];
+        }
+        self.band = Some(j);
+    }
+
+    /// Classifies the cells from the converted nodes and returns the union
+    /// of the cells that are not provably zero, within `b` (empty when
+    /// there are none).
+    ///
+    /// Every pixel of a cell (rows `0..=c` below its top node row, columns
+    /// `0..c`) samples at a 16.16 coordinate within the hull of its four
+    /// corner values, per axis: the node columns are stepped down by
+    /// `(bottom - top) / c` truncated toward zero (so never past `bottom`
+    /// within `c` rows), the row across by `(right - left) / c` likewise,
+    /// and the values are clamped to `COORD_LIMIT_PX`, far from wrapping.
+    /// So the integer taps lie in `[min >> 16, (max >> 16) + 1]`: a cell
+    /// whose tap box holds only empty blocks is `CELL_ZERO`, one whose tap
+    /// box lies inside the crop is `CELL_INSIDE` (its runs need no check).
     fn classify_cells(&mut self, src: &RgbaView<'_>, grid: &GridMap, b: [u32; 4]) -> [u32; 4] {
         let (ccols, crows) = (grid.cols - 1, grid.rows - 1);
         let c = grid.cell;
         let (mut ink, mut any) = ([u32::MAX, u32::MAX, 0, 0], false);
-        let nodes = grid.nodes();
         let n = grid.cols as usize;
+        let (sw, sh) = (src.width as i32, src.height as i32);
         for j in 0..crows {
-            let top = &nodes[j as usize * n..][..n];
-            let bot = &nodes[(j as usize + 1) * n..][..n];
+            let (top, bot) = self.fixed[j as usize * n..][..2 * n].split_at(n);
             let classes = &mut self.cells[(j * ccols) as usize..][..ccols as usize];
+            // Per node column, the range over its top and bottom node.
+            let mut prev = span(top[0], bot[0]);
             for (i, cl) in classes.iter_mut().enumerate() {
-                let corners = [top[i], top[i + 1], bot[i], bot[i + 1]];
-                let zero = cell_reads_only_zeros(&self.occupancy, src, &corners);
-                *cl = if zero { CELL_ZERO } else { CELL_UNKNOWN };
+                let next = span(top[i + 1], bot[i + 1]);
+                let lo = [prev[0].min(next[0]) >> 16, prev[1].min(next[1]) >> 16];
+                let hi = [prev[2].max(next[2]) >> 16, prev[3].max(next[3]) >> 16];
+                prev = next;
+                let zero = self.occupancy.is_empty(lo[0], lo[1], hi[0] + 1, hi[1] + 1);
+                *cl = if zero {
+                    CELL_ZERO
+                } else if lo[0] >= 0 && lo[1] >= 0 && hi[0] < sw - 1 && hi[1] < sh - 1 {
+                    CELL_INSIDE
+                } else {
+                    CELL_UNKNOWN
+                };
                 if !zero {
                     let i = i as u32;
                     let cx = (grid.x0 + (i * c) as i32).max(0) as u32;
@@ -577,35 +658,27 @@ impl Resampler {
     }
 }
 
-/// True when every pixel of a cell with these corner values (crop pixels)
-/// samples only zero bytes. The fixed-point coordinates of the cell's pixels
-/// lie within the corners' hull up to 2^-14 px of rounding; one pixel of
-/// margin on each side and the `+1` tap make the test conservative.
-fn cell_reads_only_zeros(occ: &Occupancy, src: &RgbaView<'_>, corners: &[[f32; 2]; 4]) -> bool {
-    let xs = [corners[0][0], corners[1][0], corners[2][0], corners[3][0]];
-    let ys = [corners[0][1], corners[1][1], corners[2][1], corners[3][1]];
-    if !xs.iter().chain(&ys).all(|v| v.is_finite()) {
-        return false;
-    }
-    let lim = |v: f32| v.clamp(-COORD_LIMIT_PX, COORD_LIMIT_PX);
-    let lo = |v: [f32; 4]| lim(v[0].min(v[1]).min(v[2].min(v[3])));
-    let hi = |v: [f32; 4]| lim(v[0].max(v[1]).max(v[2].max(v[3])));
-    let x0 = floor_i32(lo(xs) - 1.0);
-    let y0 = floor_i32(lo(ys) - 1.0);
-    let x1 = floor_i32(hi(xs) + 1.0) + 1;
-    let y1 = floor_i32(hi(ys) + 1.0) + 1;
-    if x1 < 0 || y1 < 0 || x0 >= src.width as i32 || y0 >= src.height as i32 {
-        return true;
-    }
-    occ.is_empty(x0, y0, x1, y1)
+/// `[min x, min y, max x, max y]` of two 16.16 node values.
+#[inline(always)]
+fn span(a: [i32; 2], b: [i32; 2]) -> [i32; 4] {
+    [
+        a[0].min(b[0]),
+        a[1].min(b[1]),
+        a[0].max(b[0]),
+        a[1].max(b[1]),
+    ]
 }
 
-/// `floor` of a value within the clamped coordinate range (`f32::floor`
-/// is a library call on the baseline target).
-#[inline]
-fn floor_i32(v: f32) -> i32 {
-    let t = v as i32;
-    if (t as f32) > v { t - 1 } else { t }
+/// A band's top node values and per-row steps down (16.16) from its top
+/// and bottom node rows.
+fn fill_band(top: &[[i32; 2]], bot: &[[i32; 2]], c: i32, bt: &mut [[i32; 2]], bv: &mut [[i32; 2]]) {
+    for (((t, v), a), e) in bt.iter_mut().zip(bv.iter_mut()).zip(top).zip(bot) {
+        *t = *a;
+        *v = [
+            cell_step(e[0].wrapping_sub(a[0]), c),
+            cell_step(e[1].wrapping_sub(a[1]), c),
+        ];
+    }
 }
 
 fn check_source(src: &RgbaView<'_>) {
@@ -688,9 +761,14 @@ fn min_max(a: i64, b: i64) -> (i64, i64) {
 /// The per-pixel step across a cell side of `c` pixels spanning `d`
 /// (16.16): `d / c` truncated toward zero (exact integer division, so the
 /// shift form in `prepare_row` equals it).
-#[inline]
+/// For a power of two it is a shift (rounded toward zero), not a division.
+#[inline(always)]
 fn cell_step(d: i32, c: i32) -> i32 {
-    d / c
+    if c & (c - 1) == 0 {
+        d.wrapping_add((d >> 31) & (c - 1)) >> c.trailing_zeros()
+    } else {
+        d / c
+    }
 }
 
 #[inline]

@@ -1,11 +1,25 @@
 //! Scalar reference for bilinear sampling of premultiplied RGBA8. The SIMD
 //! kernels reproduce this arithmetic exactly.
+//!
+//! The blend is separable and stays within 16 bits, so that SSSE3's
+//! `pmaddubsw` and `pmulhrsw` compute it directly: with 7-bit fractions
+//! `fx`, `fy` (0..=127) and `gx = 128 - fx`, per channel
+//!
+//! ```text
+//! top = gx * p00 + fx * p10                    (0..=32640)
+//! bot = gx * p01 + fx * p11
+//! v   = top + (((bot - top) * fy + 64) >> 7)   (arithmetic shift)
+//! out = (v + 64) >> 7                          (0..=255)
+//! ```
+//!
+//! `v` lies between `top` and `bot`, so `out` never leaves a byte; the
+//! result is within one unit of the exact bilinear value.
 
 use super::{COORD_FRAC_BITS, WEIGHT_BITS};
 use crate::imaging::RgbaView;
 
 const ONE: i32 = 1 << WEIGHT_BITS;
-const ROUND: i32 = 1 << (2 * WEIGHT_BITS - 1);
+const HALF: i32 = 1 << (WEIGHT_BITS - 1);
 
 /// Splits a 16.16 coordinate into its integer pixel and 7-bit fraction.
 #[inline(always)]
@@ -14,17 +28,6 @@ pub fn split(c: i32) -> (i32, i32) {
         c >> COORD_FRAC_BITS,
         (c >> (COORD_FRAC_BITS - WEIGHT_BITS)) & (ONE - 1),
     )
-}
-
-/// The four bilinear weights `(w00, w10, w01, w11)`, summing to 2^14.
-#[inline(always)]
-pub fn weights(fx: i32, fy: i32) -> [i32; 4] {
-    [
-        (ONE - fx) * (ONE - fy),
-        fx * (ONE - fy),
-        (ONE - fx) * fy,
-        fx * fy,
-    ]
 }
 
 /// True when the 2x2 neighbourhood at `(x, y)` lies inside the image.
@@ -59,17 +62,19 @@ pub fn taps(src: &RgbaView<'_>, x: i32, y: i32) -> [u32; 4] {
     [get(x, y), get(x + 1, y), get(x, y + 1), get(x + 1, y + 1)]
 }
 
-/// Blends four taps with four weights, rounding to nearest.
+/// Blends the taps `(p00, p10, p01, p11)` at fractions `(fx, fy)` as the
+/// module doc defines.
 #[inline(always)]
-pub fn blend(t: [u32; 4], w: [i32; 4]) -> [u8; 4] {
+pub fn blend(t: [u32; 4], fx: i32, fy: i32) -> [u8; 4] {
+    let gx = ONE - fx;
     let mut out = [0u8; 4];
     for (ch, o) in out.iter_mut().enumerate() {
         let s = ch * 8;
-        let v = ((t[0] >> s) & 255) as i32 * w[0]
-            + ((t[1] >> s) & 255) as i32 * w[1]
-            + ((t[2] >> s) & 255) as i32 * w[2]
-            + ((t[3] >> s) & 255) as i32 * w[3];
-        *o = ((v + ROUND) >> (2 * WEIGHT_BITS)) as u8;
+        let c = |v: u32| ((v >> s) & 255) as i32;
+        let top = gx * c(t[0]) + fx * c(t[1]);
+        let bot = gx * c(t[2]) + fx * c(t[3]);
+        let v = top + (((bot - top) * fy + HALF) >> WEIGHT_BITS);
+        *o = ((v + HALF) >> WEIGHT_BITS) as u8;
     }
     out
 }
@@ -82,7 +87,7 @@ pub fn sample_px(src: &RgbaView<'_>, cx: i32, cy: i32) -> [u8; 4] {
     if is_outside(x, y, src.width, src.height) {
         return [0; 4];
     }
-    blend(taps(src, x, y), weights(fx, fy))
+    blend(taps(src, x, y), fx, fy)
 }
 
 /// The reference row kernel (see `super::sample_row`).
@@ -110,7 +115,7 @@ pub fn sample_run_inside(src: &RgbaView<'_>, c: [i32; 2], step: [i32; 2], out: &
         let i = y as usize * src.stride + x as usize * 4;
         let j = i + src.stride;
         let t = [word(i), word(i + 4), word(j), word(j + 4)];
-        o.copy_from_slice(&blend(t, weights(fx, fy)));
+        o.copy_from_slice(&blend(t, fx, fy));
         cx = cx.wrapping_add(step[0]);
         cy = cy.wrapping_add(step[1]);
     }

@@ -1,149 +1,202 @@
-//! SSE4.1 bilinear sampling: four output pixels per iteration, each pixel's
-//! two tap pairs widened to 16 bits and weighted with `pmaddwd`; identical
-//! arithmetic to `scalar.rs`.
+//! SSE4.1 bilinear sampling, four output pixels per iteration, in the
+//! 16-bit arithmetic `scalar.rs` defines: each pixel's tap pairs are loaded
+//! as 8 bytes per row (two pixels per register), their channels
+//! interleaved, biased by -128 and weighted horizontally with `pmaddubsw`
+//! (`gx * (p0 - 128) + fx * (p1 - 128) = top - 16384`, no saturation since
+//! the weights sum to 128); the vertical step is one `pmulhrsw` by
+//! `fy << 8`, which is exactly `((bot - top) * fy + 64) >> 7`. The bias
+//! cancels in the difference and is put back with the final rounding, so
+//! the output equals the scalar reference bit for bit.
 
 use std::arch::x86_64::*;
 
 use super::scalar;
 use crate::imaging::RgbaView;
 
-/// Interleaves `[p0 | p1]` (8 bytes) into `r0 r1 g0 g1 b0 b1 a0 a1` as u16.
-#[inline(always)]
-fn interleave_mask() -> [i8; 16] {
-    [
-        0, -128, 4, -128, 1, -128, 5, -128, 2, -128, 6, -128, 3, -128, 7, -128,
-    ]
+/// The per-call constants of the kernels.
+#[derive(Clone, Copy)]
+struct Consts {
+    /// Interleaves `[p0 | p1]` (8 bytes, twice) into `r0 r1 g0 g1 ...`.
+    interleave: __m128i,
+    /// Broadcasts the low 16 bits of i32 lanes 0 and 1 (2 and 3) over four
+    /// words each.
+    splat01: __m128i,
+    splat23: __m128i,
+    bias: __m128i,
+    /// `16384 + 64`: the bias put back and the final rounding.
+    round: __m128i,
+    m127: __m128i,
+    one: __m128i,
 }
 
-/// The two tap pairs `(top, bottom)` of the pixel at 16.16 `(cx, cy)` and its
-/// weight words, or `None` when the neighbourhood misses the image.
-///
 /// # Safety
-/// The CPU must support SSE4.1; `src` must satisfy `super::sample_row`'s
-/// length contract.
+/// The CPU must support SSE4.1 and SSSE3.
 #[inline]
 #[target_feature(enable = "sse4.1,ssse3")]
-unsafe fn pixel_acc(src: &RgbaView<'_>, cx: i32, cy: i32, mask: __m128i) -> __m128i {
-    let (x, fx) = scalar::split(cx);
-    let (y, fy) = scalar::split(cy);
-    let (top, bot) = if scalar::is_inside(x, y, src.width, src.height) {
+unsafe fn consts() -> Consts {
+    Consts {
+        interleave: _mm_setr_epi8(0, 4, 1, 5, 2, 6, 3, 7, 8, 12, 9, 13, 10, 14, 11, 15),
+        splat01: _mm_setr_epi8(0, 1, 0, 1, 0, 1, 0, 1, 4, 5, 4, 5, 4, 5, 4, 5),
+        splat23: _mm_setr_epi8(8, 9, 8, 9, 8, 9, 8, 9, 12, 13, 12, 13, 12, 13, 12, 13),
+        bias: _mm_set1_epi8(-128),
+        round: _mm_set1_epi16(16384 + 64),
+        m127: _mm_set1_epi32(127),
+        one: _mm_set1_epi32(128),
+    }
+}
+
+/// Horizontal weight words (`gx | fx << 8`) and vertical factors
+/// (`fy << 8`) of four pixels at 16.16 coordinates `vx`, `vy`, one per
+/// i32 lane.
+///
+/// # Safety
+/// The CPU must support SSE4.1 and SSSE3.
+#[inline]
+#[target_feature(enable = "sse4.1,ssse3")]
+unsafe fn weights(vx: __m128i, vy: __m128i, k: &Consts) -> (__m128i, __m128i) {
+    let fx = _mm_and_si128(_mm_srli_epi32(vx, 9), k.m127);
+    let fy = _mm_and_si128(_mm_srli_epi32(vy, 9), k.m127);
+    let wx = _mm_or_si128(_mm_sub_epi32(k.one, fx), _mm_slli_epi32(fx, 8));
+    (wx, _mm_slli_epi32(fy, 8))
+}
+
+/// Two pixels from their tap rows (`top`, `bot`: `[p00 p10]` of pixel 0 in
+/// the low 8 bytes, of pixel 1 in the high 8), weight bytes `w` and
+/// vertical factors `f` broadcast per pixel; the two RGBA results as eight
+/// u16 (0..=255).
+///
+/// # Safety
+/// The CPU must support SSE4.1 and SSSE3.
+#[inline]
+#[target_feature(enable = "sse4.1,ssse3")]
+unsafe fn blend2(top: __m128i, bot: __m128i, w: __m128i, f: __m128i, k: &Consts) -> __m128i {
+    let t = _mm_xor_si128(_mm_shuffle_epi8(top, k.interleave), k.bias);
+    let b = _mm_xor_si128(_mm_shuffle_epi8(bot, k.interleave), k.bias);
+    let ht = _mm_maddubs_epi16(w, t);
+    let hb = _mm_maddubs_epi16(w, b);
+    let v = _mm_add_epi16(ht, _mm_mulhrs_epi16(_mm_sub_epi16(hb, ht), f));
+    _mm_srli_epi16(_mm_add_epi16(v, k.round), 7)
+}
+
+/// Four pixels from their tap pairs (`top[i]`, `bot[i]`: 8 bytes each, as
+/// u64 words) and weights, stored as 16 bytes at `out`.
+///
+/// # Safety
+/// The CPU must support SSE4.1 and SSSE3; `out` must be writable for 16
+/// bytes.
+#[inline]
+#[target_feature(enable = "sse4.1,ssse3")]
+unsafe fn blend4(
+    top: [__m128i; 2],
+    bot: [__m128i; 2],
+    wx: __m128i,
+    fy: __m128i,
+    k: &Consts,
+    out: *mut u8,
+) {
+    let w01 = _mm_shuffle_epi8(wx, k.splat01);
+    let w23 = _mm_shuffle_epi8(wx, k.splat23);
+    let f01 = _mm_shuffle_epi8(fy, k.splat01);
+    let f23 = _mm_shuffle_epi8(fy, k.splat23);
+    // SAFETY: SSE4.1 and SSSE3 are enabled for this function.
+    let (r01, r23) = unsafe {
+        (
+            blend2(top[0], bot[0], w01, f01, k),
+            blend2(top[1], bot[1], w23, f23, k),
+        )
+    };
+    // SAFETY: the caller guarantees 16 writable bytes.
+    unsafe { _mm_storeu_si128(out as *mut __m128i, _mm_packus_epi16(r01, r23)) };
+}
+
+/// The 8 bytes at `a` in the low half and at `b` in the high half.
+///
+/// # Safety
+/// The CPU must support SSE4.1; `a` and `b` must each be readable for 8
+/// bytes.
+#[inline]
+#[target_feature(enable = "sse4.1,ssse3")]
+unsafe fn load_pair(a: *const u8, b: *const u8) -> __m128i {
+    // SAFETY: the caller guarantees both 8-byte reads (unaligned loads).
+    unsafe {
+        let lo = _mm_loadl_epi64(a as *const __m128i);
+        _mm_castpd_si128(_mm_loadh_pd(_mm_castsi128_pd(lo), b as *const f64))
+    }
+}
+
+/// The taps of one pixel at 16.16 `(cx, cy)` as `(top, bottom)` 8-byte
+/// words, zero outside the image.
+#[inline(always)]
+fn checked_taps(src: &RgbaView<'_>, cx: i32, cy: i32) -> (u64, u64) {
+    let x = cx >> 16;
+    let y = cy >> 16;
+    if scalar::is_inside(x, y, src.width, src.height) {
         let i = y as usize * src.stride + x as usize * 4;
-        debug_assert!(i + src.stride + 8 <= src.data.len());
-        // SAFETY: is_inside guarantees x + 1 < width and y + 1 < height, so
-        // both 8-byte loads lie within rows y and y + 1 of the view.
-        unsafe {
-            let p = src.data.as_ptr().add(i);
-            (
-                _mm_loadl_epi64(p as *const __m128i),
-                _mm_loadl_epi64(p.add(src.stride) as *const __m128i),
-            )
-        }
+        let j = i + src.stride;
+        let word = |a: usize| {
+            let mut b = [0u8; 8];
+            b.copy_from_slice(&src.data[a..a + 8]);
+            u64::from_le_bytes(b)
+        };
+        (word(i), word(j))
     } else if scalar::is_outside(x, y, src.width, src.height) {
-        return _mm_setzero_si128();
+        (0, 0)
     } else {
         let t = scalar::taps(src, x, y);
         (
-            _mm_set_epi32(0, 0, t[1] as i32, t[0] as i32),
-            _mm_set_epi32(0, 0, t[3] as i32, t[2] as i32),
+            t[0] as u64 | (t[1] as u64) << 32,
+            t[2] as u64 | (t[3] as u64) << 32,
         )
-    };
-    let w = scalar::weights(fx, fy);
-    let wt = _mm_set1_epi32(w[0] | (w[1] << 16));
-    let wb = _mm_set1_epi32(w[2] | (w[3] << 16));
-    let a = _mm_madd_epi16(_mm_shuffle_epi8(top, mask), wt);
-    let b = _mm_madd_epi16(_mm_shuffle_epi8(bot, mask), wb);
-    let r = _mm_add_epi32(_mm_add_epi32(a, b), _mm_set1_epi32(1 << 13));
-    _mm_srai_epi32(r, 14)
+    }
 }
 
-/// SSE4.1 row kernel (see `super::sample_row`).
+/// SSE4.1 row kernel (see `super::sample_row`): coordinates anywhere, taps
+/// outside the image read as zero.
 ///
 /// # Safety
-/// The CPU must support SSE4.1 and SSSE3; `out.len() == coords.len() * 2`
-/// and `src.data` covers `src.height` rows of `src.stride` bytes (the last
-/// row at least `src.width * 4`).
+/// The CPU must support SSE4.1 and SSSE3; `out.len() == coords.len() * 2`.
 #[target_feature(enable = "sse4.1,ssse3")]
 pub unsafe fn sample_row(src: &RgbaView<'_>, coords: &[i32], out: &mut [u8]) {
-    // SAFETY: plain load of a 16-byte array.
-    let mask = unsafe { _mm_loadu_si128(interleave_mask().as_ptr() as *const __m128i) };
+    // SAFETY: SSE4.1 and SSSE3 are enabled for this function.
+    let k = unsafe { consts() };
     let n = coords.len() / 2;
-    let mut k = 0;
-    while k + 4 <= n {
-        let c = &coords[k * 2..k * 2 + 8];
-        // SAFETY: SSE4.1 is enabled for this function; src meets the contract.
-        let (a0, a1, a2, a3) = unsafe {
-            (
-                pixel_acc(src, c[0], c[1], mask),
-                pixel_acc(src, c[2], c[3], mask),
-                pixel_acc(src, c[4], c[5], mask),
-                pixel_acc(src, c[6], c[7], mask),
-            )
-        };
-        let v = _mm_packus_epi16(_mm_packs_epi32(a0, a1), _mm_packs_epi32(a2, a3));
-        // SAFETY: out has 4 bytes per pixel, and pixels k..k+4 exist.
-        unsafe { _mm_storeu_si128(out.as_mut_ptr().add(k * 4) as *mut __m128i, v) };
-        k += 4;
+    assert!(out.len() >= n * 4, "one RGBA pixel per coordinate pair");
+    let mut i = 0;
+    while i + 4 <= n {
+        let c = &coords[i * 2..i * 2 + 8];
+        let t = [
+            checked_taps(src, c[0], c[1]),
+            checked_taps(src, c[2], c[3]),
+            checked_taps(src, c[4], c[5]),
+            checked_taps(src, c[6], c[7]),
+        ];
+        let pair = |a: u64, b: u64| _mm_set_epi64x(b as i64, a as i64);
+        let vx = _mm_setr_epi32(c[0], c[2], c[4], c[6]);
+        let vy = _mm_setr_epi32(c[1], c[3], c[5], c[7]);
+        // SAFETY: SSE4.1 and SSSE3 are enabled; out holds pixels i..i + 4
+        // (asserted above).
+        unsafe {
+            let (wx, fy) = weights(vx, vy, &k);
+            blend4(
+                [pair(t[0].0, t[1].0), pair(t[2].0, t[3].0)],
+                [pair(t[0].1, t[1].1), pair(t[2].1, t[3].1)],
+                wx,
+                fy,
+                &k,
+                out.as_mut_ptr().add(i * 4),
+            );
+        }
+        i += 4;
     }
-    while k < n {
-        let px = scalar::sample_px(src, coords[k * 2], coords[k * 2 + 1]);
-        out[k * 4..k * 4 + 4].copy_from_slice(&px);
-        k += 1;
+    while i < n {
+        let px = scalar::sample_px(src, coords[i * 2], coords[i * 2 + 1]);
+        out[i * 4..i * 4 + 4].copy_from_slice(&px);
+        i += 1;
     }
-}
-
-/// Weight words of four pixels at 16.16 coordinates `vx`, `vy`: per pixel
-/// `(w00 | w10 << 16, w01 | w11 << 16)` as in `scalar::weights`.
-///
-/// # Safety
-/// The CPU must support SSE4.1.
-#[inline]
-#[target_feature(enable = "sse4.1,ssse3")]
-unsafe fn weight_words(vx: __m128i, vy: __m128i) -> (__m128i, __m128i) {
-    let m127 = _mm_set1_epi32(127);
-    let one = _mm_set1_epi32(128);
-    let fx = _mm_and_si128(_mm_srai_epi32(vx, 9), m127);
-    let fy = _mm_and_si128(_mm_srai_epi32(vy, 9), m127);
-    let (gx, gy) = (_mm_sub_epi32(one, fx), _mm_sub_epi32(one, fy));
-    // Each factor is at most 128, each product at most 2^14: 16-bit
-    // multiplies of the low halves are exact.
-    let wt = _mm_or_si128(
-        _mm_mullo_epi16(gx, gy),
-        _mm_slli_epi32(_mm_mullo_epi16(fx, gy), 16),
-    );
-    let wb = _mm_or_si128(
-        _mm_mullo_epi16(gx, fy),
-        _mm_slli_epi32(_mm_mullo_epi16(fx, fy), 16),
-    );
-    (wt, wb)
-}
-
-/// One pixel whose 2x2 taps start at `p` (row pitch `stride`), weighted by
-/// the broadcast words `wt`, `wb`; the four channel sums, rounded, as i32.
-///
-/// # Safety
-/// The CPU must support SSE4.1; `p` and `p + stride` must each be readable
-/// for 8 bytes.
-#[inline]
-#[target_feature(enable = "sse4.1,ssse3")]
-unsafe fn tap_px(p: *const u8, stride: usize, wt: __m128i, wb: __m128i, mask: __m128i) -> __m128i {
-    // SAFETY: the caller guarantees both 8-byte reads.
-    let (top, bot) = unsafe {
-        (
-            _mm_loadl_epi64(p as *const __m128i),
-            _mm_loadl_epi64(p.add(stride) as *const __m128i),
-        )
-    };
-    let a = _mm_madd_epi16(_mm_shuffle_epi8(top, mask), wt);
-    let b = _mm_madd_epi16(_mm_shuffle_epi8(bot, mask), wb);
-    _mm_srai_epi32(
-        _mm_add_epi32(_mm_add_epi32(a, b), _mm_set1_epi32(1 << 13)),
-        14,
-    )
 }
 
 /// SSE4.1 version of `scalar::sample_run_inside`: four pixels per
-/// iteration, positions stepped in general registers, weights of four
-/// pixels computed in one pass, no per-pixel branch.
+/// iteration, positions stepped in general registers, no per-pixel branch.
 ///
 /// # Safety
 /// The CPU must support SSE4.1 and SSSE3; `src.data` covers `src.height`
@@ -152,8 +205,8 @@ unsafe fn tap_px(p: *const u8, stride: usize, wt: __m128i, wb: __m128i, mask: __
 /// [0, height - 2]` (no i32 overflow along the way).
 #[target_feature(enable = "sse4.1,ssse3")]
 pub unsafe fn sample_run_inside(src: &RgbaView<'_>, c: [i32; 2], step: [i32; 2], out: &mut [u8]) {
-    // SAFETY: plain load of a 16-byte array.
-    let mask = unsafe { _mm_loadu_si128(interleave_mask().as_ptr() as *const __m128i) };
+    // SAFETY: SSE4.1 and SSSE3 are enabled for this function.
+    let k = unsafe { consts() };
     let n = out.len() / 4;
     let base = src.data.as_ptr();
     let stride = src.stride;
@@ -162,59 +215,46 @@ pub unsafe fn sample_run_inside(src: &RgbaView<'_>, c: [i32; 2], step: [i32; 2],
     let off_y = _mm_mullo_epi32(lane, _mm_set1_epi32(step[1]));
     let (mut cx, mut cy) = (c[0], c[1]);
     let addr = |x: i32, y: i32| (y >> 16) as usize * stride + (x >> 16) as usize * 4;
-    let mut k = 0;
-    while k + 4 <= n {
+    let mut i = 0;
+    while i + 4 <= n {
         let vx = _mm_add_epi32(_mm_set1_epi32(cx), off_x);
         let vy = _mm_add_epi32(_mm_set1_epi32(cy), off_y);
-        // SAFETY: SSE4.1 is enabled for this function.
-        let (wt, wb) = unsafe { weight_words(vx, vy) };
-        let o = [
-            addr(cx, cy),
-            addr(cx.wrapping_add(step[0]), cy.wrapping_add(step[1])),
-            addr(cx.wrapping_add(2 * step[0]), cy.wrapping_add(2 * step[1])),
-            addr(cx.wrapping_add(3 * step[0]), cy.wrapping_add(3 * step[1])),
-        ];
+        let mut o = [0usize; 4];
+        let (mut x, mut y) = (cx, cy);
+        for a in o.iter_mut() {
+            *a = addr(x, y);
+            x = x.wrapping_add(step[0]);
+            y = y.wrapping_add(step[1]);
+        }
         // SAFETY: the caller guarantees each pixel's integer position is
         // inside [0, w - 2] x [0, h - 2], so both 8-byte reads of rows y and
-        // y + 1 lie within the view; the store writes pixels k..k + 4 of out.
+        // y + 1 lie within the view; the store writes pixels i..i + 4 of out.
         unsafe {
-            let a0 = tap_px(
+            let (wx, fy) = weights(vx, vy, &k);
+            let p = [
                 base.add(o[0]),
-                stride,
-                _mm_shuffle_epi32(wt, 0x00),
-                _mm_shuffle_epi32(wb, 0x00),
-                mask,
-            );
-            let a1 = tap_px(
                 base.add(o[1]),
-                stride,
-                _mm_shuffle_epi32(wt, 0x55),
-                _mm_shuffle_epi32(wb, 0x55),
-                mask,
-            );
-            let a2 = tap_px(
                 base.add(o[2]),
-                stride,
-                _mm_shuffle_epi32(wt, 0xAA),
-                _mm_shuffle_epi32(wb, 0xAA),
-                mask,
-            );
-            let a3 = tap_px(
                 base.add(o[3]),
-                stride,
-                _mm_shuffle_epi32(wt, 0xFF),
-                _mm_shuffle_epi32(wb, 0xFF),
-                mask,
+            ];
+            blend4(
+                [load_pair(p[0], p[1]), load_pair(p[2], p[3])],
+                [
+                    load_pair(p[0].add(stride), p[1].add(stride)),
+                    load_pair(p[2].add(stride), p[3].add(stride)),
+                ],
+                wx,
+                fy,
+                &k,
+                out.as_mut_ptr().add(i * 4),
             );
-            let v = _mm_packus_epi16(_mm_packs_epi32(a0, a1), _mm_packs_epi32(a2, a3));
-            _mm_storeu_si128(out.as_mut_ptr().add(k * 4) as *mut __m128i, v);
         }
-        cx = cx.wrapping_add(step[0].wrapping_mul(4));
-        cy = cy.wrapping_add(step[1].wrapping_mul(4));
-        k += 4;
+        cx = x;
+        cy = y;
+        i += 4;
     }
-    if k < n {
-        scalar::sample_run_inside(src, [cx, cy], step, &mut out[k * 4..n * 4]);
+    if i < n {
+        scalar::sample_run_inside(src, [cx, cy], step, &mut out[i * 4..n * 4]);
     }
 }
 
