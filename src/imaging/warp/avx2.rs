@@ -52,6 +52,7 @@ unsafe fn load_quad(a: *const u8, b: *const u8, c: *const u8, d: *const u8) -> _
 /// `src.stride` bytes; every coordinate `c + k * step`, `k < out.len() / 4`,
 /// has its integer part in `[0, width - 2] x [0, height - 2]` (no i32
 /// overflow along the way).
+#[inline]
 #[target_feature(enable = "avx2")]
 pub unsafe fn sample_run_inside(src: &RgbaView<'_>, c: [i32; 2], step: [i32; 2], out: &mut [u8]) {
     let interleave = _mm256_setr_epi8(
@@ -88,20 +89,53 @@ pub unsafe fn sample_run_inside(src: &RgbaView<'_>, c: [i32; 2], step: [i32; 2],
         let v = _mm256_add_epi16(ht, _mm256_mulhrs_epi16(_mm256_sub_epi16(hb, ht), f));
         _mm256_srli_epi16(_mm256_add_epi16(v, round), 7)
     };
+    // Byte offsets of eight pixels in one `pmaddwd` (`x * 4 + y * stride`
+    // on the 16-bit integer parts) when the stride and the row index fit
+    // i16.
+    let madd = stride < 1 << 15 && src.height <= 1 << 15;
+    let mw = _mm256_set1_epi32(4 | (stride as i32) << 16);
+    let mut vx = _mm256_add_epi32(_mm256_set1_epi32(cx), off_x);
+    let mut vy = _mm256_add_epi32(_mm256_set1_epi32(cy), off_y);
+    let (sx8, sy8) = (
+        _mm256_set1_epi32(step[0].wrapping_mul(8)),
+        _mm256_set1_epi32(step[1].wrapping_mul(8)),
+    );
     let mut i = 0;
     while i + 8 <= n {
-        let vx = _mm256_add_epi32(_mm256_set1_epi32(cx), off_x);
-        let vy = _mm256_add_epi32(_mm256_set1_epi32(cy), off_y);
         let fx = _mm256_and_si256(_mm256_srli_epi32(vx, 9), m127);
         let fy = _mm256_slli_epi32(_mm256_and_si256(_mm256_srli_epi32(vy, 9), m127), 8);
         let wx = _mm256_or_si256(_mm256_sub_epi32(one, fx), _mm256_slli_epi32(fx, 8));
-        let mut o = [0usize; 8];
-        let (mut x, mut y) = (cx, cy);
-        for a in o.iter_mut() {
-            *a = addr(x, y);
-            x = x.wrapping_add(step[0]);
-            y = y.wrapping_add(step[1]);
-        }
+        let o = if madd {
+            // Every coordinate is non-negative and below 2^31 (inside the
+            // view), so its high word is the row and `>> 16` the column.
+            let xy = _mm256_blend_epi16(_mm256_srli_epi32(vx, 16), vy, 0xAA);
+            let off = _mm256_madd_epi16(xy, mw);
+            let (l, h) = (
+                _mm256_castsi256_si128(off),
+                _mm256_extracti128_si256(off, 1),
+            );
+            let q = [
+                _mm_cvtsi128_si64(l) as u64,
+                _mm_extract_epi64(l, 1) as u64,
+                _mm_cvtsi128_si64(h) as u64,
+                _mm_extract_epi64(h, 1) as u64,
+            ];
+            let mut o = [0usize; 8];
+            for (pair, w) in o.chunks_exact_mut(2).zip(q) {
+                pair[0] = w as u32 as usize;
+                pair[1] = (w >> 32) as usize;
+            }
+            o
+        } else {
+            let mut o = [0usize; 8];
+            let (mut x, mut y) = (cx, cy);
+            for a in o.iter_mut() {
+                *a = addr(x, y);
+                x = x.wrapping_add(step[0]);
+                y = y.wrapping_add(step[1]);
+            }
+            o
+        };
         // SAFETY: the caller guarantees every pixel's integer position is
         // inside [0, w - 2] x [0, h - 2], so its 8-byte reads of rows y and
         // y + 1 lie within the view; the store writes pixels i..i + 8.
@@ -127,14 +161,52 @@ pub unsafe fn sample_run_inside(src: &RgbaView<'_>, c: [i32; 2], step: [i32; 2],
                 _mm256_packus_epi16(ra, rb),
             );
         }
-        cx = x;
-        cy = y;
+        vx = _mm256_add_epi32(vx, sx8);
+        vy = _mm256_add_epi32(vy, sy8);
+        cx = cx.wrapping_add(step[0].wrapping_mul(8));
+        cy = cy.wrapping_add(step[1].wrapping_mul(8));
         i += 8;
     }
     if i < n {
         // SAFETY: AVX2 implies SSE4.1 and SSSE3; the remaining pixels meet
         // the same contract.
         unsafe { sse41::sample_run_inside(src, [cx, cy], step, &mut out[i * 4..n * 4]) };
+    }
+}
+
+/// Samples consecutive cells of one row, from cell `i` at offset `t0`,
+/// `out.len() / 4` pixels in all, each cell's run through
+/// `sample_run_inside`.
+///
+/// # Safety
+/// The CPU must support AVX2; every cell the span touches is `CELL_INSIDE` in `plan.cells` for
+/// the classes of the grid `plan` comes from, `0 <= t0 < plan.cell`, and
+/// the span ends within its last cell; `src.data` covers `src.height` rows
+/// of `src.stride` bytes.
+#[target_feature(enable = "avx2")]
+pub(crate) unsafe fn sample_cells_inside(
+    src: &RgbaView<'_>,
+    plan: &super::RowPlan<'_>,
+    mut i: usize,
+    mut t0: i32,
+    out: &mut [u8],
+) {
+    let n = out.len() / 4;
+    let c = plan.cell;
+    let mut p = 0;
+    while p < n {
+        let run = ((c - t0).max(1) as usize).min(n - p);
+        let (l, st) = plan.cell_run(i);
+        let start = [
+            l[0].wrapping_add(st[0].wrapping_mul(t0)),
+            l[1].wrapping_add(st[1].wrapping_mul(t0)),
+        ];
+        // SAFETY: the pixels of this cell's run have their taps inside
+        // the view (the caller's contract); same CPU features.
+        unsafe { sample_run_inside(src, start, st, &mut out[p * 4..(p + run) * 4]) };
+        p += run;
+        i += 1;
+        t0 = 0;
     }
 }
 
@@ -156,6 +228,7 @@ pub(crate) unsafe fn resample_row(
         out,
         scratch,
         crate::imaging::SimdLevel::Avx2,
-        sample_run_inside
+        sample_run_inside,
+        sample_cells_inside
     )
 }

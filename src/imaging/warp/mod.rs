@@ -35,12 +35,15 @@
 
 /// The per-row driver of [`Resampler::resample`], expanded once per
 /// instruction set so that its run kernel `$inside` (an `unsafe fn(&RgbaView,
-/// [i32; 2], [i32; 2], &mut [u8])` whose taps must lie inside the view)
-/// inlines into it. Walks the row cell by cell: provably empty cells are
-/// zeros, runs wholly inside the crop go to `$inside`, runs wholly outside
-/// are zeros, the rest to the checked `sample_row` at `$level`.
+/// [i32; 2], [i32; 2], &mut [u8])` whose taps must lie inside the view) and
+/// its span kernel `$cells` (an `unsafe fn(&RgbaView, &RowPlan, usize, i32,
+/// &mut [u8])` sampling consecutive `CELL_INSIDE` cells from cell `i`,
+/// offset `t0`) inline into it. Walks the row cell by cell: provably empty
+/// cells are zeros, spans of inside cells go to `$cells`, other runs wholly
+/// inside the crop to `$inside`, runs wholly outside are zeros, the rest to
+/// the checked `sample_row` at `$level`.
 macro_rules! drive_row {
-    ($plan:expr, $src:expr, $out:expr, $scratch:expr, $level:expr, $inside:path) => {{
+    ($plan:expr, $src:expr, $out:expr, $scratch:expr, $level:expr, $inside:path, $cells:path) => {{
         use $crate::imaging::warp::{CELL_INSIDE, CELL_UNKNOWN, CELL_ZERO};
         let plan: &$crate::imaging::warp::RowPlan<'_> = $plan;
         let src: &$crate::imaging::RgbaView<'_> = $src;
@@ -77,31 +80,41 @@ macro_rules! drive_row {
                 out[k * 4..end * 4].fill(0);
                 k = end - run;
             } else {
-                let (l, st) = plan.cell_run(i as usize);
-                // Wrapping: far outside the grid (extrapolated) the values
-                // may leave the i32 range; the i64 ends below catch it.
-                let o = &mut out[k * 4..(k + run) * 4];
-                let cx = l[0].wrapping_add(st[0].wrapping_mul(t0));
-                let cy = l[1].wrapping_add(st[1].wrapping_mul(t0));
-                let n1 = run as i64 - 1;
                 if class == CELL_INSIDE {
-                    debug_assert!(
-                        cx >= 0
-                            && cy >= 0
-                            && (cx as i64 + st[0] as i64 * n1) >> 16 < sw - 1
-                            && (cy as i64 + st[1] as i64 * n1) >> 16 < sh - 1
-                    );
-                    // SAFETY: the cell's corner node values (16.16, as used
-                    // here) have their 2x2 taps inside the view, and every
-                    // pixel of the cell lies within their hull (see
-                    // `Resampler::classify_cells`); `check_source` verified
-                    // the view is as large as its size; the CPU feature of
-                    // `$inside` is that of the caller.
+                    // Whole inside cells following this one join its call.
+                    let (i_first, t_first) = (i as usize, t0);
+                    let mut end = k + run;
+                    if let Some(cl) = plan.cells {
+                        while end < w && i < last && cl[i as usize + 1] == CELL_INSIDE {
+                            i += 1;
+                            t0 = 0;
+                            run = (c as usize).min(w - end);
+                            end += run;
+                        }
+                    }
+                    // SAFETY: every cell of the span is `CELL_INSIDE` for
+                    // this row (its classes apply: `plan.cells` is set) and
+                    // is entered at `t_first` (the first) or 0 and left
+                    // within the cell: its corner node values (16.16, as
+                    // used by `RowPlan::cell_run`) have their 2x2 taps inside
+                    // the view and every pixel of the cell lies within their
+                    // hull (see `Resampler::classify_cells`); `check_source`
+                    // verified the view is as large as its size; the CPU
+                    // feature of `$cells` is that of the caller.
                     #[allow(unused_unsafe)]
                     unsafe {
-                        $inside(src, [cx, cy], st, o)
+                        $cells(src, plan, i_first, t_first, &mut out[k * 4..end * 4])
                     }
+                    k = end - run;
                 } else {
+                    let (l, st) = plan.cell_run(i as usize);
+                    // Wrapping: far outside the grid (extrapolated) the
+                    // values may leave the i32 range; the i64 ends below
+                    // catch it.
+                    let o = &mut out[k * 4..(k + run) * 4];
+                    let cx = l[0].wrapping_add(st[0].wrapping_mul(t0));
+                    let cy = l[1].wrapping_add(st[1].wrapping_mul(t0));
+                    let n1 = run as i64 - 1;
                     let ex = cx as i64 + st[0] as i64 * n1;
                     let ey = cy as i64 + st[1] as i64 * n1;
                     let fits = i32::try_from(ex).is_ok() && i32::try_from(ey).is_ok();

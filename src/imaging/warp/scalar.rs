@@ -121,6 +121,35 @@ pub fn sample_run_inside(src: &RgbaView<'_>, c: [i32; 2], step: [i32; 2], out: &
     }
 }
 
+/// Samples consecutive cells of one row, from cell `i` at offset `t0`,
+/// `out.len() / 4` pixels in all, each cell's run through
+/// `sample_run_inside` (the reference of the SIMD span kernels, whose
+/// callers guarantee that every cell of the span is `CELL_INSIDE`; here
+/// every read is bounds-checked).
+pub(crate) fn sample_cells_inside(
+    src: &RgbaView<'_>,
+    plan: &super::RowPlan<'_>,
+    mut i: usize,
+    mut t0: i32,
+    out: &mut [u8],
+) {
+    let n = out.len() / 4;
+    let c = plan.cell;
+    let mut p = 0;
+    while p < n {
+        let run = ((c - t0).max(1) as usize).min(n - p);
+        let (l, st) = plan.cell_run(i);
+        let start = [
+            l[0].wrapping_add(st[0].wrapping_mul(t0)),
+            l[1].wrapping_add(st[1].wrapping_mul(t0)),
+        ];
+        sample_run_inside(src, start, st, &mut out[p * 4..(p + run) * 4]);
+        p += run;
+        i += 1;
+        t0 = 0;
+    }
+}
+
 /// The reference row driver of `Resampler::resample` (see `drive_row!`).
 pub(crate) fn resample_row(
     plan: &super::RowPlan<'_>,
@@ -134,6 +163,7 @@ pub(crate) fn resample_row(
         out,
         scratch,
         crate::imaging::SimdLevel::Scalar,
-        sample_run_inside
+        sample_run_inside,
+        sample_cells_inside
     )
 }

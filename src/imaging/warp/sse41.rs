@@ -203,6 +203,7 @@ pub unsafe fn sample_row(src: &RgbaView<'_>, coords: &[i32], out: &mut [u8]) {
 /// rows of `src.stride` bytes; every coordinate `c + k * step`,
 /// `k < out.len() / 4`, has its integer part in `[0, width - 2] x
 /// [0, height - 2]` (no i32 overflow along the way).
+#[inline]
 #[target_feature(enable = "sse4.1,ssse3")]
 pub unsafe fn sample_run_inside(src: &RgbaView<'_>, c: [i32; 2], step: [i32; 2], out: &mut [u8]) {
     // SAFETY: SSE4.1 and SSSE3 are enabled for this function.
@@ -215,17 +216,41 @@ pub unsafe fn sample_run_inside(src: &RgbaView<'_>, c: [i32; 2], step: [i32; 2],
     let off_y = _mm_mullo_epi32(lane, _mm_set1_epi32(step[1]));
     let (mut cx, mut cy) = (c[0], c[1]);
     let addr = |x: i32, y: i32| (y >> 16) as usize * stride + (x >> 16) as usize * 4;
+    // Byte offsets of four pixels in one `pmaddwd` (`x * 4 + y * stride` on
+    // the 16-bit integer parts) when the stride and the row index fit i16.
+    let madd = stride < 1 << 15 && src.height <= 1 << 15;
+    let mw = _mm_set1_epi32(4 | (stride as i32) << 16);
+    let mut vx = _mm_add_epi32(_mm_set1_epi32(cx), off_x);
+    let mut vy = _mm_add_epi32(_mm_set1_epi32(cy), off_y);
+    let (sx4, sy4) = (
+        _mm_set1_epi32(step[0].wrapping_mul(4)),
+        _mm_set1_epi32(step[1].wrapping_mul(4)),
+    );
     let mut i = 0;
     while i + 4 <= n {
-        let vx = _mm_add_epi32(_mm_set1_epi32(cx), off_x);
-        let vy = _mm_add_epi32(_mm_set1_epi32(cy), off_y);
-        let mut o = [0usize; 4];
-        let (mut x, mut y) = (cx, cy);
-        for a in o.iter_mut() {
-            *a = addr(x, y);
-            x = x.wrapping_add(step[0]);
-            y = y.wrapping_add(step[1]);
-        }
+        let o = if madd {
+            // Every coordinate is non-negative and below 2^31 (inside the
+            // view), so its high word is the row and `>> 16` the column.
+            let xy = _mm_blend_epi16(_mm_srli_epi32(vx, 16), vy, 0xAA);
+            let off = _mm_madd_epi16(xy, mw);
+            let lo = _mm_cvtsi128_si64(off) as u64;
+            let hi = _mm_extract_epi64(off, 1) as u64;
+            [
+                lo as u32 as usize,
+                (lo >> 32) as usize,
+                hi as u32 as usize,
+                (hi >> 32) as usize,
+            ]
+        } else {
+            let mut o = [0usize; 4];
+            let (mut x, mut y) = (cx, cy);
+            for a in o.iter_mut() {
+                *a = addr(x, y);
+                x = x.wrapping_add(step[0]);
+                y = y.wrapping_add(step[1]);
+            }
+            o
+        };
         // SAFETY: the caller guarantees each pixel's integer position is
         // inside [0, w - 2] x [0, h - 2], so both 8-byte reads of rows y and
         // y + 1 lie within the view; the store writes pixels i..i + 4 of out.
@@ -249,12 +274,50 @@ pub unsafe fn sample_run_inside(src: &RgbaView<'_>, c: [i32; 2], step: [i32; 2],
                 out.as_mut_ptr().add(i * 4),
             );
         }
-        cx = x;
-        cy = y;
+        vx = _mm_add_epi32(vx, sx4);
+        vy = _mm_add_epi32(vy, sy4);
+        cx = cx.wrapping_add(step[0].wrapping_mul(4));
+        cy = cy.wrapping_add(step[1].wrapping_mul(4));
         i += 4;
     }
     if i < n {
         scalar::sample_run_inside(src, [cx, cy], step, &mut out[i * 4..n * 4]);
+    }
+}
+
+/// Samples consecutive cells of one row, from cell `i` at offset `t0`,
+/// `out.len() / 4` pixels in all, each cell's run through
+/// `sample_run_inside`.
+///
+/// # Safety
+/// The CPU must support SSE4.1 and SSSE3; every cell the span touches is `CELL_INSIDE` in `plan.cells` for
+/// the classes of the grid `plan` comes from, `0 <= t0 < plan.cell`, and
+/// the span ends within its last cell; `src.data` covers `src.height` rows
+/// of `src.stride` bytes.
+#[target_feature(enable = "sse4.1,ssse3")]
+pub(crate) unsafe fn sample_cells_inside(
+    src: &RgbaView<'_>,
+    plan: &super::RowPlan<'_>,
+    mut i: usize,
+    mut t0: i32,
+    out: &mut [u8],
+) {
+    let n = out.len() / 4;
+    let c = plan.cell;
+    let mut p = 0;
+    while p < n {
+        let run = ((c - t0).max(1) as usize).min(n - p);
+        let (l, st) = plan.cell_run(i);
+        let start = [
+            l[0].wrapping_add(st[0].wrapping_mul(t0)),
+            l[1].wrapping_add(st[1].wrapping_mul(t0)),
+        ];
+        // SAFETY: the pixels of this cell's run have their taps inside
+        // the view (the caller's contract); same CPU features.
+        unsafe { sample_run_inside(src, start, st, &mut out[p * 4..(p + run) * 4]) };
+        p += run;
+        i += 1;
+        t0 = 0;
     }
 }
 
@@ -276,6 +339,7 @@ pub(crate) unsafe fn resample_row(
         out,
         scratch,
         crate::imaging::SimdLevel::Sse41,
-        sample_run_inside
+        sample_run_inside,
+        sample_cells_inside
     )
 }
