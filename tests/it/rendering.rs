@@ -174,6 +174,35 @@ fn run_kernels_equal_the_checked_row_kernel() {
 }
 
 #[test]
+fn run_kernels_equal_scalar_on_a_crop_wider_than_an_i16_stride() {
+    // 8200 px = 32800 bytes a row: the SIMD run kernels cannot form the tap
+    // offsets with one 16-bit multiply-add and step them in general
+    // registers instead.
+    let src = holey_image(8200, 5, 11);
+    let view = src.view();
+    let mut r = Rng(23);
+    for _ in 0..200 {
+        let n = 1 + r.below(40) as usize;
+        let c = [
+            r.below(8150 << 16) as i32 + (10 << 16),
+            r.below(2 << 16) as i32 + (1 << 15),
+        ];
+        let step = [r.below(2 << 16) as i32 - (1 << 16), r.below(1 << 12) as i32];
+        let coords: Vec<i32> = (0..n as i32)
+            .flat_map(|k| [c[0] + k * step[0], c[1] + k * step[1]])
+            .collect();
+        let mut want = vec![0u8; n * 4];
+        warp_scalar::sample_row(&view, &coords, &mut want);
+        for &level in SimdLevel::available() {
+            let mut got = vec![7u8; n * 4];
+            let mut scratch = vec![0i32; n * 2];
+            warp::sample_run(level, &view, c, step, &mut got, &mut scratch);
+            assert_eq!(got, want, "{level:?} c={c:?} step={step:?} n={n}");
+        }
+    }
+}
+
+#[test]
 fn reused_layer_equals_a_fresh_render() {
     let g = synth_garment(300, 400, [170, 40]);
     let mut r = GarmentRenderer::new(640, 480, &RenderParams::default());

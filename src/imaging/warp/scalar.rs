@@ -167,3 +167,40 @@ pub(crate) fn resample_row(
         sample_cells_inside
     )
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn blend_is_within_one_of_exact_bilinear_and_keeps_constants() {
+        let mut seed = 0x9E37_79B9_7F4A_7C15u64;
+        let mut next = || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            seed
+        };
+        for _ in 0..20_000 {
+            let t = [next() as u32, next() as u32, next() as u32, next() as u32];
+            let (fx, fy) = ((next() % 128) as i32, (next() % 128) as i32);
+            let got = blend(t, fx, fy);
+            let (ax, ay) = (fx as f64 / 128.0, fy as f64 / 128.0);
+            for (ch, &g) in got.iter().enumerate() {
+                let c = |v: u32| ((v >> (ch * 8)) & 255) as f64;
+                let exact = (1.0 - ay) * ((1.0 - ax) * c(t[0]) + ax * c(t[1]))
+                    + ay * ((1.0 - ax) * c(t[2]) + ax * c(t[3]));
+                assert!(
+                    (g as f64 - exact).abs() <= 1.0,
+                    "{t:08x?} fx={fx} fy={fy} ch={ch}: {g} vs {exact}"
+                );
+            }
+            // A flat neighbourhood comes back unchanged at any fraction.
+            let v = t[0];
+            assert_eq!(blend([v; 4], fx, fy), v.to_le_bytes());
+        }
+        // Whole-pixel positions return the tap exactly.
+        let t = [0x0102_0304, 0xffee_ddcc, 0x8040_2010, 0x00ff_00ff];
+        assert_eq!(blend(t, 0, 0), t[0].to_le_bytes());
+    }
+}
