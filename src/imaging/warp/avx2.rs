@@ -15,7 +15,9 @@ use crate::imaging::RgbaView;
 /// AVX2 row kernel (see `super::sample_row`).
 ///
 /// # Safety
-/// The CPU must support AVX2; `out.len() == coords.len() * 2`.
+/// The CPU must support AVX2; `out.len() == coords.len() * 2` and `src.data`
+/// covers `src.height` rows of `src.stride` bytes (the last row at least
+/// `src.width * 4`).
 #[target_feature(enable = "avx2")]
 pub unsafe fn sample_row(src: &RgbaView<'_>, coords: &[i32], out: &mut [u8]) {
     // SAFETY: every AVX2 CPU has SSE4.1 and SSSE3; same contract.

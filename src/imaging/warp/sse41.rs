@@ -154,37 +154,60 @@ fn checked_taps(src: &RgbaView<'_>, cx: i32, cy: i32) -> (u64, u64) {
 /// outside the image read as zero.
 ///
 /// # Safety
-/// The CPU must support SSE4.1 and SSSE3; `out.len() == coords.len() * 2`.
+/// The CPU must support SSE4.1 and SSSE3; `out.len() == coords.len() * 2`
+/// and `src.data` covers `src.height` rows of `src.stride` bytes (the last
+/// row at least `src.width * 4`).
 #[target_feature(enable = "sse4.1,ssse3")]
 pub unsafe fn sample_row(src: &RgbaView<'_>, coords: &[i32], out: &mut [u8]) {
     // SAFETY: SSE4.1 and SSSE3 are enabled for this function.
     let k = unsafe { consts() };
     let n = coords.len() / 2;
     assert!(out.len() >= n * 4, "one RGBA pixel per coordinate pair");
+    let base = src.data.as_ptr();
+    let stride = src.stride;
     let mut i = 0;
     while i + 4 <= n {
         let c = &coords[i * 2..i * 2 + 8];
-        let t = [
-            checked_taps(src, c[0], c[1]),
-            checked_taps(src, c[2], c[3]),
-            checked_taps(src, c[4], c[5]),
-            checked_taps(src, c[6], c[7]),
-        ];
-        let pair = |a: u64, b: u64| _mm_set_epi64x(b as i64, a as i64);
         let vx = _mm_setr_epi32(c[0], c[2], c[4], c[6]);
         let vy = _mm_setr_epi32(c[1], c[3], c[5], c[7]);
+        let inside = (0..4)
+            .all(|p| scalar::is_inside(c[2 * p] >> 16, c[2 * p + 1] >> 16, src.width, src.height));
+        let (top, bot) = if inside {
+            let p = [0, 1, 2, 3].map(|p| {
+                let (x, y) = ((c[2 * p] >> 16) as usize, (c[2 * p + 1] >> 16) as usize);
+                // SAFETY: `is_inside` (checked above) puts the pixel's taps
+                // inside the view, whose data covers its size.
+                unsafe { base.add(y * stride + x * 4) }
+            });
+            // SAFETY: each pixel's 2x2 taps lie inside the view (checked
+            // above): both 8-byte reads of rows y and y + 1 are in bounds.
+            unsafe {
+                (
+                    [load_pair(p[0], p[1]), load_pair(p[2], p[3])],
+                    [
+                        load_pair(p[0].add(stride), p[1].add(stride)),
+                        load_pair(p[2].add(stride), p[3].add(stride)),
+                    ],
+                )
+            }
+        } else {
+            let t = [
+                checked_taps(src, c[0], c[1]),
+                checked_taps(src, c[2], c[3]),
+                checked_taps(src, c[4], c[5]),
+                checked_taps(src, c[6], c[7]),
+            ];
+            let pair = |a: u64, b: u64| _mm_set_epi64x(b as i64, a as i64);
+            (
+                [pair(t[0].0, t[1].0), pair(t[2].0, t[3].0)],
+                [pair(t[0].1, t[1].1), pair(t[2].1, t[3].1)],
+            )
+        };
         // SAFETY: SSE4.1 and SSSE3 are enabled; out holds pixels i..i + 4
         // (asserted above).
         unsafe {
             let (wx, fy) = weights(vx, vy, &k);
-            blend4(
-                [pair(t[0].0, t[1].0), pair(t[2].0, t[3].0)],
-                [pair(t[0].1, t[1].1), pair(t[2].1, t[3].1)],
-                wx,
-                fy,
-                &k,
-                out.as_mut_ptr().add(i * 4),
-            );
+            blend4(top, bot, wx, fy, &k, out.as_mut_ptr().add(i * 4));
         }
         i += 4;
     }
