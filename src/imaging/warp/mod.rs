@@ -275,12 +275,11 @@ impl Occupancy {
 }
 
 fn is_all_zero(b: &[u8]) -> bool {
-    let mut words = b.chunks_exact(16);
-    let mut acc = 0u128;
-    for w in &mut words {
-        acc |= u128::from_ne_bytes(w.try_into().unwrap_or([0; 16]));
-    }
-    acc == 0 && words.remainder().iter().all(|&v| v == 0)
+    // A branch-free OR over whole words (the compiler keeps it in vector
+    // registers), then the tail.
+    let (words, tail) = b.as_chunks::<8>();
+    let acc = words.iter().fold(0u64, |a, w| a | u64::from_ne_bytes(*w));
+    acc == 0 && tail.iter().all(|&v| v == 0)
 }
 
 /// Cell classes of the current grid: not known to be either of the others,
