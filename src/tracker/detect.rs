@@ -215,7 +215,8 @@ fn label(ex: &mut Extremities) {
 
 /// A pose to start fitting from: the root placed from the head (or the
 /// feet, or the centre), turned by `yaw`, limbs pointing at the
-/// extremities found; limbs without one hang in the neutral pose.
+/// extremities found (their sides swapped when `yaw` turns the shopper's
+/// back to the sensor); limbs without one hang in the neutral pose.
 pub fn initial_pose(ex: &Extremities, shape: &Shape, yaw: f32, floor_y: Option<f32>) -> Pose {
     let k = shape.height / 1.70;
     let above_root = shape.spine1 + shape.spine2 + shape.neck + 0.13 * k;
@@ -236,11 +237,15 @@ pub fn initial_pose(ex: &Extremities, shape: &Shape, yaw: f32, floor_y: Option<f
             m[0][2] * v[0] + m[1][2] * v[1] + m[2][2] * v[2],
         ]
     };
+    // The extremities are labelled as if the shopper faced the sensor; from
+    // behind, their left is on the image's other side.
+    let away = yaw.cos() < 0.0;
+    let side = |s: usize| if away { 1 - s } else { s };
     for (s, (sg, sh)) in [(1.0, Joint::ShoulderLeft), (-1.0, Joint::ShoulderRight)]
         .into_iter()
         .enumerate()
     {
-        if let Some(h) = ex.hands[s] {
+        if let Some(h) = ex.hands[side(s)] {
             let d = norm_or(sub(h, j[sh.index()]), [0.0, -1.0, 0.0]);
             let (a, f) = limb_angles(inv(&chest, d), sg);
             p[UPPER_ARM + 2 * s] = a;
@@ -253,7 +258,7 @@ pub fn initial_pose(ex: &Extremities, shape: &Shape, yaw: f32, floor_y: Option<f
         .into_iter()
         .enumerate()
     {
-        if let Some(f) = ex.feet[s] {
+        if let Some(f) = ex.feet[side(s)] {
             let d = norm_or(sub(f, j[hip.index()]), [0.0, -1.0, 0.0]);
             let (a, fl) = limb_angles(inv(&pel, d), sg);
             p[LEG + 3 * s] = fl.clamp(-0.6, 1.5);
@@ -262,4 +267,43 @@ pub fn initial_pose(ex: &Extremities, shape: &Shape, yaw: f32, floor_y: Option<f
         }
     }
     p
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn initial_pose_from_behind_swaps_the_sides() {
+        let shape = Shape::average(1.7);
+        let mut ex = Extremities {
+            centre: [0.0, 0.0, 2.5],
+            head: Some([0.0, 0.75, 2.5]),
+            ..Extremities::default()
+        };
+        // Image-left hand raised sideways (up and out), image-right down.
+        ex.hands = [Some([-0.7, 0.45, 2.5]), Some([0.25, -0.3, 2.5])];
+        for yaw in [0.0f32, std::f32::consts::PI, 3.0 * std::f32::consts::PI] {
+            let p = initial_pose(&ex, &shape, yaw, Some(-0.9));
+            let j = joints(&p, &shape);
+            // The raised hand hangs from the shoulder on the image's left
+            // (no arm reaches across the chest).
+            let (l, r) = (Joint::HandLeft.index(), Joint::HandRight.index());
+            let (hand, shoulder) = if j[l][1] > j[r][1] {
+                (l, Joint::ShoulderLeft.index())
+            } else {
+                (r, Joint::ShoulderRight.index())
+            };
+            assert!(
+                j[shoulder][0] < 0.0,
+                "yaw {yaw}: shoulder {:?}",
+                j[shoulder]
+            );
+            assert!(
+                j[hand][0] < -0.3 && j[hand][1] > 0.2,
+                "yaw {yaw}: {:?}",
+                j[hand]
+            );
+        }
+    }
 }

@@ -10,8 +10,12 @@
 //!   metres at the sample's depth), so limbs cannot wander into free space;
 //! * temporal prior: the distance from the predicted pose, per parameter;
 //! * joint limits: a steep penalty outside [`super::model::limits`];
-//! * when calibrating, the shape values join the unknowns with a weak prior
-//!   towards the average shape.
+//! * when calibrating, the shape values join the unknowns with a prior
+//!   towards the average shape of the measured height ([`SHAPE_SIGMA`]).
+//!
+//! After a tracking fit, [`Fitter::unfold_arms`] tests each arm straightened
+//! against the fitted pose by energy alone (no fit): a forearm folded over
+//! its upper arm is a minimum the descent cannot leave.
 //!
 //! The Jacobian is by forward differences, but sparse: a parameter only
 //! moves the capsules of [`param_capsules`], so each residual is differenced
@@ -37,6 +41,19 @@ const SPLIT_SIGMA: f64 = 0.03;
 fn split_residual(a: &[f32; NS], b: &[f32; NS], i: usize, j: usize) -> f32 {
     ((f64::from(a[i]) / f64::from(b[i]) - f64::from(a[j]) / f64::from(b[j])) / SPLIT_SIGMA) as f32
 }
+
+/// Relative standard deviation of each calibrated shape value
+/// ([`Shape::get`] order) around the average shape of the measured height.
+/// The shoulders and arms are held closest: with the arms raised, a wider
+/// shoulder and a longer, steeper arm explain the same points, and a free
+/// fit drifted to 25 % too wide and 30 % too long (studio shopper 3, held
+/// towards the average by 20 %); the garment placement scales by the
+/// shoulder width, so that drift was the largest loss through the mirror.
+const SHAPE_SIGMA: [f32; NS] = [0.08, 0.08, 0.03, 0.05, 0.05, 0.08, 0.08, 0.08, 0.2];
+
+/// [`Fitter::unfold_arms`] tries only forearms bent at least this far
+/// (sum of the two angle differences to the upper arm), radians.
+const UNFOLD_MIN_BEND_RAD: f32 = 1.2;
 
 /// Most unknowns: pose and shape.
 pub const NT: usize = NP + NS;
@@ -238,7 +255,7 @@ impl Fitter {
         if let Some(s0) = pr.shape_prior {
             let (a, b, rg) = (shape.get(), s0.get(), s0.range());
             for i in 0..NS {
-                let r = (a[i] - b[i]) / (0.2 * b[i]);
+                let r = (a[i] - b[i]) / (SHAPE_SIGMA[i] * b[i]);
                 let out = (a[i] - a[i].clamp(rg[i].0, rg[i].1)) / 0.005;
                 e += f64::from(0.5 * (r * r + out * out));
             }
@@ -380,7 +397,7 @@ impl Fitter {
             if let Some(s0) = pr.shape_prior {
                 let (a, b, rg) = (shape.get(), s0.get(), s0.range());
                 for i in 0..NS {
-                    let s = 0.2 * b[i];
+                    let s = SHAPE_SIGMA[i] * b[i];
                     h[NP + i][NP + i] += f64::from(1.0 / (s * s));
                     g[NP + i] += f64::from((a[i] - b[i]) / (s * s));
                     if a[i] < rg[i].0 || a[i] > rg[i].1 {
@@ -453,6 +470,50 @@ impl Fitter {
         }
         self.finish_stats(pr, &m, e, it);
         self.stats.energy
+    }
+
+    /// After a [`Fitter::fit`] of `pose` on the same problem: tries each
+    /// arm straightened (the forearm along the upper arm) and keeps the
+    /// change where it lowers the energy. A forearm folded back over its
+    /// upper arm is a local minimum of the fit: the folded capsule lies
+    /// inside the silhouette and the points of the real forearm are mere
+    /// outliers to it, so no step leaves it. Returns the arms changed (bit
+    /// 0 left, bit 1 right); updates [`Fitter::stats`] when one was.
+    pub fn unfold_arms(&mut self, pr: &Problem<'_>, pose: &mut Pose, shape: &Shape) -> u8 {
+        let n = pr.points.len().min(self.assign.len());
+        let pr = &Problem {
+            points: &pr.points[..n],
+            ..*pr
+        };
+        let mut e = f64::from(self.stats.energy) * n.max(1) as f64;
+        let mut changed = 0u8;
+        let mut best = Model::new(pose, shape);
+        for s in 0..2 {
+            let (ua, fa) = (UPPER_ARM + 2 * s, FOREARM + 2 * s);
+            // Only forearms bent well away from their upper arm.
+            let bend = (pose[ua] - pose[fa]).abs() + (pose[ua + 1] - pose[fa + 1]).abs();
+            if bend < UNFOLD_MIN_BEND_RAD {
+                continue;
+            }
+            let mut cand = *pose;
+            cand[fa] = pose[ua];
+            cand[fa + 1] = pose[ua + 1];
+            let m = Model::new(&cand, shape);
+            let e1 = self.energy(pr, &cand, shape, &m);
+            if e1 < e {
+                *pose = cand;
+                e = e1;
+                best = m;
+                changed |= 1 << s;
+            }
+        }
+        // Restore the assignment of the kept pose (the trials moved it).
+        let _ = self.energy(pr, pose, shape, &best);
+        if changed != 0 {
+            let it = self.stats.iterations;
+            self.finish_stats(pr, &best, e, it);
+        }
+        changed
     }
 
     fn finish_stats(&mut self, pr: &Problem<'_>, m: &Model, e: f64, it: u32) {
@@ -623,5 +684,133 @@ mod fit_tests {
         }
         assert!(worst < 0.10, "worst joint {worst} m");
         assert!(f.stats.inlier_share > 0.95, "{:?}", f.stats);
+    }
+}
+
+#[cfg(test)]
+mod turn_tests {
+    use super::*;
+    use crate::config::raw::EngagementSection;
+    use crate::skeleton::{JOINT_COUNT, Joint};
+    use crate::studio::body::BodyParams;
+    use crate::studio::depth::{DepthNoise, DepthRenderer, depth_camera};
+    use crate::studio::motion::Pose as StudioPose;
+    use crate::tracker::segment::{SegmentParams, Segmenter};
+
+    /// The studio's body 3 in `sp` rendered at 320x240: the segmentation,
+    /// the sampled points and the true joints.
+    fn rendered(
+        edit: impl Fn(&mut StudioPose),
+    ) -> (Segmenter, Vec<Vec3>, [Vec3; JOINT_COUNT], Shape) {
+        let k = depth_camera(320, 240);
+        let mut r = DepthRenderer::new(k);
+        let body = BodyParams::shopper(3);
+        let rig = body.rig();
+        let mut seg = Segmenter::new(k, SegmentParams::default());
+        r.frame(None, &body, &DepthNoise::default(), 1, 0);
+        seg.load(&r.mm);
+        seg.learn(None, 1.0);
+        seg.fit_floor();
+        let mut sp = StudioPose::neutral(&rig);
+        edit(&mut sp);
+        let j = sp.joints(&rig);
+        r.frame(Some(&j), &body, &DepthNoise::default(), 1, 1);
+        seg.load(&r.mm);
+        seg.segment();
+        let mut b = seg.choose(&EngagementSection::default(), None).unwrap();
+        seg.merge_near(&mut b, 1.2);
+        let mut pts = Vec::with_capacity(500);
+        seg.sample(&b, &mut pts);
+        seg.distance_transform(&b, 40);
+        let mut shape = Shape::average(body.height_m);
+        // The studio's own proportions where they matter here, so the test
+        // measures the pose and not the average shape's error.
+        shape.upper_arm = rig.upper_arm;
+        shape.forearm = rig.forearm;
+        shape.shoulder_lat = rig.shoulder_lat;
+        (seg, pts, j, shape)
+    }
+
+    /// The studio pose's angles as a tracker pose (same conventions).
+    fn start_from(j: &[Vec3; JOINT_COUNT], sp: &StudioPose) -> Pose {
+        let mut p = neutral(j[Joint::HipCenter.index()]);
+        p[YAW] = sp.yaw;
+        for s in 0..2 {
+            p[UPPER_ARM + 2 * s] = sp.upper_arm[s][0];
+            p[UPPER_ARM + 2 * s + 1] = sp.upper_arm[s][1];
+            p[FOREARM + 2 * s] = sp.forearm[s][0];
+            p[FOREARM + 2 * s + 1] = sp.forearm[s][1];
+        }
+        p
+    }
+
+    #[test]
+    fn fit_follows_a_turn_past_the_profile_to_the_back() {
+        let yaw = 165f32.to_radians();
+        let edit = |p: &mut StudioPose| p.yaw = yaw;
+        let (seg, pts, j, mut shape) = rendered(edit);
+        let rig = BodyParams::shopper(3).rig();
+        let mut sp = StudioPose::neutral(&rig);
+        edit(&mut sp);
+        // The pose a frame earlier in a spin (about 9 degrees a frame), as
+        // the prediction and the start.
+        let mut pose = start_from(&j, &sp);
+        pose[YAW] = 150f32.to_radians();
+        let pred = pose;
+        let pr = Problem {
+            points: &pts,
+            seg: &seg,
+            prior: Some(&pred),
+            shape_prior: None,
+        };
+        let mut f = Fitter::new(FitParams::default());
+        f.fit(&pr, &mut pose, &mut shape, 15);
+        let got = pose[YAW].to_degrees();
+        assert!((got - 165.0).abs() < 12.0, "yaw {got} degrees, truth 165");
+        let est = joints(&pose, &shape);
+        for k in [Joint::ShoulderLeft, Joint::ShoulderRight] {
+            let e = crate::studio::math::dist(est[k.index()], j[k.index()]);
+            assert!(e < 0.08, "{k:?} {e} m off");
+        }
+    }
+
+    #[test]
+    fn a_folded_forearm_is_unfolded() {
+        // Both arms out sideways and straight.
+        let edit = |p: &mut StudioPose| {
+            for s in 0..2 {
+                p.upper_arm[s][0] = 1.2;
+                p.forearm[s][0] = 1.2;
+            }
+        };
+        let (seg, pts, j, mut shape) = rendered(edit);
+        let rig = BodyParams::shopper(3).rig();
+        let mut sp = StudioPose::neutral(&rig);
+        edit(&mut sp);
+        let truth_start = start_from(&j, &sp);
+        // Left forearm folded back along the upper arm, towards the shoulder.
+        let mut pose = truth_start;
+        pose[FOREARM] = truth_start[UPPER_ARM] + 2.6;
+        let pr = Problem {
+            points: &pts,
+            seg: &seg,
+            prior: Some(&pose.clone()),
+            shape_prior: None,
+        };
+        let mut f = Fitter::new(FitParams::default());
+        f.fit(&pr, &mut pose, &mut shape, 8);
+        let hand = Joint::HandLeft.index();
+        let before = crate::studio::math::dist(joints(&pose, &shape)[hand], j[hand]);
+        let changed = f.unfold_arms(&pr, &mut pose, &shape);
+        let after = crate::studio::math::dist(joints(&pose, &shape)[hand], j[hand]);
+        assert_eq!(
+            changed & 1,
+            1,
+            "left arm not unfolded (hand {before} m off)"
+        );
+        assert!(after < 0.1 && after < before, "hand {before} -> {after} m");
+        // The right arm was straight already: nothing to try there.
+        assert_eq!(changed & 2, 0);
+        assert!(f.stats.inlier_share > 0.9, "{:?}", f.stats);
     }
 }

@@ -14,12 +14,17 @@
 //! * `Calibrating`: `calibration_frames` frames fit the pose and the bone
 //!   lengths together ([`fit`] with the [`model::Shape`] free);
 //! * `Tracking`: the pose is fitted to the frame starting from the
-//!   prediction (constant velocity), with the temporal prior; a fit whose
+//!   prediction (half the last change of each angle, the whole of the
+//!   yaw's: turns and spins keep their rate), with the temporal prior, then
+//!   each folded arm is tried straightened ([`Fitter::unfold_arms`]); the
+//!   yaw is continuous and unlimited, so a spin is followed through the
+//!   back view instead of being folded onto the mirrored facing; a fit whose
 //!   inlier share or silhouette agreement is poor for `bad_frames_to_lose`
 //!   frames in a row is a loss;
 //! * `Lost`: every frame re-detects the extremities and fits from them
-//!   with the calibrated shape, first at the last heading, then facing the
-//!   sensor only if that fit is poor; a good fit is a recovery (no new
+//!   with the calibrated shape, first at the last heading, then (each only
+//!   if the fits before were poor) facing the sensor and at the last
+//!   heading's mirror, half a turn on; a good fit is a recovery (no new
 //!   calibration). A shopper gone for `forget_after_ms` is forgotten.
 //!
 //! Output: a skeleton only while `Tracking`; a joint is `Tracked` when its
@@ -55,6 +60,12 @@ pub enum TrackerError {
     #[error("tracker parameter {0}")]
     Invalid(String),
 }
+
+/// Share of the last frame's yaw change the prediction carries on (the
+/// other angles carry half theirs): a shopper turning in front of the
+/// mirror keeps turning at an even rate, and a lagging prediction lets the
+/// fit settle on the mirrored facing at the profile views.
+const YAW_CARRY: f32 = 1.0;
 
 /// Tracker parameters: `[tracker]` in the configuration.
 #[derive(Clone, Debug, PartialEq, serde::Deserialize)]
@@ -389,7 +400,8 @@ impl Tracker {
             TrackerState::Tracking => {
                 let mut pred = self.pose;
                 for (v, x) in pred.iter_mut().enumerate() {
-                    *x += 0.5 * (self.pose[v] - self.prev_pose[v]);
+                    let carry = if v == model::YAW { YAW_CARRY } else { 0.5 };
+                    *x += carry * (self.pose[v] - self.prev_pose[v]);
                 }
                 self.prev_pose = self.pose;
                 let mut pose = pred;
@@ -401,6 +413,7 @@ impl Tracker {
                 };
                 self.fitter
                     .fit(&pr, &mut pose, &mut self.shape, self.p.fit.iterations);
+                self.fitter.unfold_arms(&pr, &mut pose, &self.shape);
                 self.pose = pose;
                 if self.is_good() {
                     self.bad = 0;
@@ -418,12 +431,12 @@ impl Tracker {
                 let ex = self.geo.extremities(&self.seg, &blob);
                 let floor = self.floor_y_under(blob.centroid);
                 let mut best: Option<(f32, Pose)> = None;
-                for yaw in [self.pose[model::YAW], 0.0] {
-                    // The facing-the-sensor hypothesis only when the last
-                    // heading's fit is poor (or the heading was that one).
-                    if best.is_some() || (yaw == 0.0 && self.pose[model::YAW].abs() < 1e-3) {
+                for yaw in self.recovery_headings() {
+                    // Later hypotheses only when the earlier ones fit poorly.
+                    if best.is_some() {
                         break;
                     }
+                    let Some(yaw) = yaw else { continue };
                     let mut pose = detect::initial_pose(&ex, &self.shape, yaw, floor);
                     let pr = fit::Problem {
                         points: &self.points,
@@ -437,7 +450,7 @@ impl Tracker {
                         &mut self.shape,
                         self.p.recovery_iterations,
                     );
-                    if self.is_good() && best.is_none_or(|(b, _)| e < b) {
+                    if self.is_good() {
                         best = Some((e, pose));
                     }
                 }
@@ -471,8 +484,63 @@ impl Tracker {
         Ok(&self.out)
     }
 
+    /// The headings a re-detection fits from, in order: the last one, the
+    /// one facing the sensor (the same number of whole turns as the last
+    /// heading, so the yaw stays continuous), and the last heading's
+    /// mirror (turned half a turn onwards in the direction of the last
+    /// turning). `None`: the same as an earlier one.
+    fn recovery_headings(&self) -> [Option<f32>; 3] {
+        use std::f32::consts::{PI, TAU};
+        let last = self.pose[model::YAW];
+        let front = (last / TAU).round() * TAU;
+        let turning = self.pose[model::YAW] - self.prev_pose[model::YAW];
+        let mirrored = last + if turning < 0.0 { -PI } else { PI };
+        let distinct = |y: f32| (y - last).abs() > 0.5;
+        [
+            Some(last),
+            distinct(front).then_some(front),
+            distinct(mirrored).then_some(mirrored),
+        ]
+    }
+
     fn is_good(&self) -> bool {
         let s = &self.fitter.stats;
         s.inlier_share >= self.p.min_inlier_share && s.outside_share <= self.p.max_outside_share
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::f32::consts::{PI, TAU};
+
+    fn tracker() -> Tracker {
+        let k = crate::studio::depth::depth_camera(160, 120);
+        Tracker::new(k, TrackerParams::default(), &EngagementSection::default()).unwrap()
+    }
+
+    #[test]
+    fn recovery_headings_keep_the_turns_and_try_the_mirror_onwards() {
+        let mut t = tracker();
+        // Two turns and a bit into a spin to the left.
+        t.prev_pose[model::YAW] = 2.0 * TAU + 0.3;
+        t.pose[model::YAW] = 2.0 * TAU + 0.45;
+        let h = t.recovery_headings();
+        assert_eq!(h[0], Some(2.0 * TAU + 0.45));
+        // Within 0.5 rad of the front: the same hypothesis as the last one.
+        assert_eq!(h[1], None);
+        assert!((h[2].unwrap() - (2.0 * TAU + 0.45 + PI)).abs() < 1e-5);
+        // Turning the other way, seen from the side.
+        t.prev_pose[model::YAW] = -TAU - 1.4;
+        t.pose[model::YAW] = -TAU - 1.6;
+        let h = t.recovery_headings();
+        assert!((h[1].unwrap() + TAU).abs() < 1e-5, "{h:?}");
+        assert!((h[2].unwrap() - (-TAU - 1.6 - PI)).abs() < 1e-5, "{h:?}");
+    }
+
+    #[test]
+    fn the_yaw_has_no_limit() {
+        let (lo, hi) = model::limits()[model::YAW];
+        assert!(lo.is_infinite() && hi.is_infinite(), "{lo} {hi}");
     }
 }

@@ -32,12 +32,15 @@ pub const LEG: usize = 16;
 /// A pose vector.
 pub type Pose = [f32; NP];
 
-/// Joint limits (lower, upper) of each angle; the root is unlimited.
+/// Joint limits (lower, upper) of each angle; the root and the yaw are
+/// unlimited.
 pub fn limits() -> [(f32, f32); NP] {
     let d = |a: f32| a.to_radians();
     let inf = (f32::NEG_INFINITY, f32::INFINITY);
     let mut l = [inf; NP];
-    l[YAW] = (d(-110.0), d(110.0));
+    // The yaw is unlimited and never wrapped: a shopper spinning in front
+    // of the mirror turns through whole turns, and the fit must follow them
+    // continuously (a limit would force the mirrored facing at the back).
     l[BOW] = (d(-25.0), d(95.0));
     l[SIDE] = (d(-35.0), d(35.0));
     l[TWIST] = (d(-60.0), d(60.0));
@@ -86,14 +89,18 @@ impl Shape {
     /// The average shape of a person `height` metres tall: segment lengths
     /// as fractions of the height from Drillis and Contini's anthropometric
     /// table (as reproduced in Winter, "Biomechanics and Motor Control of
-    /// Human Movement", fig. 4.1), girth 1.
+    /// Human Movement", fig. 4.1), girth 1, except the shoulders: the
+    /// table's shoulder breadth (0.259 h) is measured over the deltoids,
+    /// while the skeleton's shoulder joints are the joint centres, under the
+    /// acromion and about 0.024 h further in on each side, hence 0.105 h
+    /// (a start the calibration refines, within [`Shape::range`]).
     pub fn average(height: f32) -> Shape {
         let h = height;
         Shape {
             spine1: 0.10 * h,
             spine2: 0.17 * h,
             neck: 0.09 * h,
-            shoulder_lat: 0.129 * h,
+            shoulder_lat: 0.105 * h,
             upper_arm: 0.186 * h,
             forearm: 0.146 * h,
             hand: 0.04 * h,
