@@ -15,8 +15,9 @@
 //! colour frame they belong to (depth frame minus the empty-room frames).
 //! A depth frame without a tracker skeleton gives the pipeline no body.
 //!
-//! Only shoppers whose motions begin with the calibration gesture
-//! (`arms-raise`) are used: the tracker locks only after it. The headline
+//! The tracker locks only after the calibration gesture (`arms-raise`):
+//! the garment evaluation's shoppers whose motions begin with it are used
+//! as they are, the others with the gesture put in front (`<name>-cal`). The headline
 //! difference compares the frames both runs score (the pipeline shows a
 //! garment in both); the frames the tracker run never shows are counted
 //! separately. Nothing here is on the kiosk's frame path; it allocates freely
@@ -96,9 +97,10 @@ pub struct MirrorReport {
     pub tracker_missed_frames: usize,
 }
 
-/// The scenario: the garment evaluation's (quick or full) with only the
-/// shoppers that start with the calibration gesture; the quick one gets a
-/// short shopper of its own that does (the quick garment shopper does not).
+/// The scenario: the garment evaluation's (quick or full) with the
+/// shoppers that start with the calibration gesture, then the others with
+/// the gesture put first; the quick one gets a short shopper of its own
+/// that does (the quick garment shopper does not).
 pub fn scenario(quick: bool) -> Scenario {
     let starts_calibrated = |m: &[MotionSpec]| {
         m.first()
@@ -117,7 +119,21 @@ pub fn scenario(quick: bool) -> Scenario {
         return sc;
     }
     let mut sc = Scenario::full();
+    // The shoppers that do not start with the gesture come in a second
+    // time with it put first (same body, seed and length; their last
+    // motion is cut shorter), so more than one body and motion set is
+    // measured.
+    let mut extra = Vec::new();
+    for (name, s) in &sc.shoppers {
+        if !starts_calibrated(&s.motions) {
+            let mut s = s.clone();
+            let raise = MotionSpec::parse("arms-raise").expect("built-in motion names parse");
+            s.motions.insert(0, raise);
+            extra.push((format!("{name}-cal"), s));
+        }
+    }
     sc.shoppers.retain(|(_, s)| starts_calibrated(&s.motions));
+    sc.shoppers.extend(extra);
     sc
 }
 

@@ -22,10 +22,10 @@
 //!   inlier share or silhouette agreement is poor for `bad_frames_to_lose`
 //!   frames in a row is a loss;
 //! * `Lost`: every frame re-detects the extremities and fits from them
-//!   with the calibrated shape, first at the last heading, then (each only
-//!   if the fits before were poor) facing the sensor and at the last
-//!   heading's mirror, half a turn on; a good fit is a recovery (no new
-//!   calibration). A shopper gone for `forget_after_ms` is forgotten.
+//!   with the calibrated shape, first at the last heading, then, only if
+//!   that fit is poor, facing the sensor or at the last heading's mirror
+//!   (half a turn on) on alternate frames, so a frame fits twice at most;
+//!   a good fit is a recovery (no new calibration). A shopper gone for `forget_after_ms` is forgotten.
 //!
 //! Output: a skeleton only while `Tracking`; a joint is `Tracked` when its
 //! capsule is supported by depth points, `Inferred` otherwise (occluded or
@@ -201,6 +201,8 @@ pub struct Tracker {
     calibrated: bool,
     calib_done: u32,
     bad: u32,
+    /// Re-detection frames so far (alternates the second hypothesis).
+    redetections: u32,
     last_seen_ms: f64,
     last_centroid: Option<Vec3>,
     last_label: Option<u32>,
@@ -231,6 +233,7 @@ impl Tracker {
             calibrated: false,
             calib_done: 0,
             bad: 0,
+            redetections: 0,
             last_seen_ms: 0.0,
             last_centroid: None,
             last_label: None,
@@ -431,12 +434,21 @@ impl Tracker {
                 let ex = self.geo.extremities(&self.seg, &blob);
                 let floor = self.floor_y_under(blob.centroid);
                 let mut best: Option<(f32, Pose)> = None;
-                for yaw in self.recovery_headings() {
+                let mut headings = self.recovery_headings();
+                // At most two fits a frame (the frame budget): the last
+                // heading, then the front and the mirror on alternate frames.
+                if self.redetections % 2 == 1 && headings[1].is_some() && headings[2].is_some() {
+                    headings.swap(1, 2);
+                }
+                self.redetections = self.redetections.wrapping_add(1);
+                let mut fits = 0;
+                for yaw in headings {
                     // Later hypotheses only when the earlier ones fit poorly.
-                    if best.is_some() {
+                    if best.is_some() || fits == 2 {
                         break;
                     }
                     let Some(yaw) = yaw else { continue };
+                    fits += 1;
                     let mut pose = detect::initial_pose(&ex, &self.shape, yaw, floor);
                     let pr = fit::Problem {
                         points: &self.points,
