@@ -794,7 +794,7 @@ mod turn_tests {
         let pr = Problem {
             points: &pts,
             seg: &seg,
-            prior: Some(&pose.clone()),
+            prior: None,
             shape_prior: None,
         };
         let mut f = Fitter::new(FitParams::default());

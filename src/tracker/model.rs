@@ -300,6 +300,11 @@ pub fn joints(p: &Pose, s: &Shape) -> [Vec3; JOINT_COUNT] {
     j
 }
 
+/// Lateral offset of the chest end of each torso capsule as a share of
+/// the shoulder half-width (0.075 of the height over 1.70 at the average
+/// shape's 0.105 of the height).
+const CHEST_SHOULDER: f32 = 0.075 / 1.70 / 0.105;
+
 /// Number of capsules.
 pub const NC: usize = 13;
 
@@ -348,9 +353,15 @@ pub fn capsules(p: &Pose, j: &[Vec3; JOINT_COUNT], s: &Shape, out: &mut [Capsule
             g(Joint::HipCenter),
             mul_mv(&pel, [sg * 0.065 * k, 0.0, 0.0]),
         );
+        // The chest's width follows the shoulders, not the girth: with the
+        // girth alone a slim fit narrowed the chest, and the calibration
+        // moved the shoulder joints out to cover its edges.
         let hi = add(
             g(Joint::ShoulderCenter),
-            mul_mv(&chest, [sg * 0.075 * k, -0.075 * k, 0.0]),
+            mul_mv(
+                &chest,
+                [sg * CHEST_SHOULDER * s.shoulder_lat, -0.075 * k, 0.0],
+            ),
         );
         out[i] = Capsule {
             a: lo,
