@@ -474,7 +474,8 @@ impl Fitter {
 
     /// After a [`Fitter::fit`] of `pose` on the same problem: tries each
     /// arm straightened (the forearm along the upper arm) and keeps the
-    /// change where it lowers the energy. A forearm folded back over its
+    /// change where it lowers the energy (the forearm's own prior terms
+    /// left out of the comparison). A forearm folded back over its
     /// upper arm is a local minimum of the fit: the folded capsule lies
     /// inside the silhouette and the points of the real forearm are mere
     /// outliers to it, so no step leaves it. Returns the arms changed (bit
@@ -485,7 +486,6 @@ impl Fitter {
             points: &pr.points[..n],
             ..*pr
         };
-        let mut e = f64::from(self.stats.energy) * n.max(1) as f64;
         let mut changed = 0u8;
         let mut best = Model::new(pose, shape);
         for s in 0..2 {
@@ -498,17 +498,36 @@ impl Fitter {
             let mut cand = *pose;
             cand[fa] = pose[ua];
             cand[fa + 1] = pose[ua + 1];
+            // The prediction of a folded forearm is folded too: both poses
+            // are scored without its prior terms.
+            let free = |p: &Pose| {
+                pr.prior.map(|q| {
+                    let mut q = *q;
+                    q[fa] = p[fa];
+                    q[fa + 1] = p[fa + 1];
+                    q
+                })
+            };
+            let (q0, q1) = (free(pose), free(&cand));
+            let p0 = Problem {
+                prior: q0.as_ref(),
+                ..*pr
+            };
+            let p1 = Problem {
+                prior: q1.as_ref(),
+                ..*pr
+            };
+            let e0 = self.energy(&p0, pose, shape, &best);
             let m = Model::new(&cand, shape);
-            let e1 = self.energy(pr, &cand, shape, &m);
-            if e1 < e {
+            let e1 = self.energy(&p1, &cand, shape, &m);
+            if e1 < e0 {
                 *pose = cand;
-                e = e1;
                 best = m;
                 changed |= 1 << s;
             }
         }
         // Restore the assignment of the kept pose (the trials moved it).
-        let _ = self.energy(pr, pose, shape, &best);
+        let e = self.energy(pr, pose, shape, &best);
         if changed != 0 {
             let it = self.stats.iterations;
             self.finish_stats(pr, &best, e, it);
