@@ -40,6 +40,9 @@ fn main() -> anyhow::Result<()> {
                     "epsilon" => params.variational.epsilon = v.parse()?,
                     "zeta" => params.variational.zeta = v.parse()?,
                     "min_step" => params.min_step = v.parse()?,
+                    "step_fraction" => params.step_fraction = v.parse()?,
+                    "coarse_stride" => params.coarse_stride = v.parse()?,
+                    "smoothing" => params.smoothing = v.parse()?,
                     _ => bail!("unknown parameter {k}"),
                 }
             }

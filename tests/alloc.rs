@@ -518,8 +518,7 @@ fn kiosk_pipeline_steady_state_allocates_nothing() {
 fn flow_with_refinement_allocates_nothing() {
     use fitmirror::imaging::flow::{DisFlow, FlowParams, GrayView};
 
-    // Smaller than the size built for, odd sizes, refinement on (the
-    // default), at every SIMD level.
+    // Smaller than the size built for, odd sizes, at every SIMD level.
     let (w, h) = (101u32, 77u32);
     let img = |s: f32| -> Vec<u8> {
         (0..w * h)
@@ -538,17 +537,23 @@ fn flow_with_refinement_allocates_nothing() {
             data: d,
         }
     }
-    let params = FlowParams::default();
-    assert!(params.variational.outer > 0);
-    let mut dis = DisFlow::new(128, 96, &params);
-    for &level in fitmirror::imaging::SimdLevel::available() {
-        dis.set_level(level);
-        let (r, n) = count_allocs(|| {
-            dis.compute(&view(w, h, &ia), &view(w, h, &ib))
-                .map(|f| f.u[0])
-        });
-        assert!(r.is_ok());
-        assert_eq!(n, 0, "{n} allocations at {level:?}");
+    // The refined preset and the default (full-resolution finest level,
+    // whose output planes are exchanged rather than copied).
+    let refined = FlowParams::refined();
+    assert!(refined.variational.outer > 0);
+    for params in [refined, FlowParams::default()] {
+        let mut dis = DisFlow::new(128, 96, &params);
+        for &level in fitmirror::imaging::SimdLevel::available() {
+            dis.set_level(level);
+            for _ in 0..2 {
+                let (r, n) = count_allocs(|| {
+                    dis.compute(&view(w, h, &ia), &view(w, h, &ib))
+                        .map(|f| f.u[0])
+                });
+                assert!(r.is_ok());
+                assert_eq!(n, 0, "{n} allocations at {level:?} with {params:?}");
+            }
+        }
     }
 }
 

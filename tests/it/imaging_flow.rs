@@ -81,7 +81,11 @@ fn recovers_synthetic_translations_and_affine_warps() {
             [s, c, cy - s * cx - c * cy - 0.8],
         ],
     ];
-    for params in [FlowParams::default(), FlowParams::fast()] {
+    for params in [
+        FlowParams::default(),
+        FlowParams::fast(),
+        FlowParams::refined(),
+    ] {
         let mut dis = DisFlow::new(w, h, &params);
         for a in cases {
             let (ia, ib) = pair(w, h, a);
@@ -97,25 +101,27 @@ fn simd_levels_agree_with_scalar() {
     let (w, h) = (96u32, 80u32);
     let a = [[1.0, 0.0, 1.7], [0.0, 1.0, -0.9]];
     let (ia, ib) = pair(w, h, a);
-    let mut dis = DisFlow::new(w, h, &FlowParams::default());
-    dis.set_level(SimdLevel::Scalar);
-    let want = dis
-        .compute(&view(w, h, &ia), &view(w, h, &ib))
-        .unwrap()
-        .clone();
-    for &level in SimdLevel::available() {
-        dis.set_level(level);
-        let got = dis.compute(&view(w, h, &ia), &view(w, h, &ib)).unwrap();
-        // The same source compiled for wider vectors: equal up to float
-        // rounding (no FMA is enabled, sums keep their order).
-        let worst = got
-            .u
-            .iter()
-            .zip(&want.u)
-            .chain(got.v.iter().zip(&want.v))
-            .map(|(x, y)| (x - y).abs())
-            .fold(0.0f32, f32::max);
-        assert!(worst <= 1e-3, "{level:?} differs from scalar by {worst} px");
+    for params in [FlowParams::default(), FlowParams::refined()] {
+        let mut dis = DisFlow::new(w, h, &params);
+        dis.set_level(SimdLevel::Scalar);
+        let want = dis
+            .compute(&view(w, h, &ia), &view(w, h, &ib))
+            .unwrap()
+            .clone();
+        for &level in SimdLevel::available() {
+            dis.set_level(level);
+            let got = dis.compute(&view(w, h, &ia), &view(w, h, &ib)).unwrap();
+            // The same source compiled for wider vectors: equal up to float
+            // rounding (no FMA is enabled, sums keep their order).
+            let worst = got
+                .u
+                .iter()
+                .zip(&want.u)
+                .chain(got.v.iter().zip(&want.v))
+                .map(|(x, y)| (x - y).abs())
+                .fold(0.0f32, f32::max);
+            assert!(worst <= 1e-3, "{level:?} differs from scalar by {worst} px");
+        }
     }
 }
 
@@ -137,7 +143,7 @@ fn refuses_bad_inputs_without_panicking() {
         Err(FlowError::Buffer { .. })
     ));
     assert!(matches!(
-        dis.compute(&view(8, 8, &a), &view(8, 8, &a)),
+        dis.compute(&view(7, 7, &a), &view(7, 7, &a)),
         Err(FlowError::TooSmall { .. })
     ));
     // A flat image has no texture: the flow stays finite (zero).

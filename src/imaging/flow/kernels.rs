@@ -13,6 +13,10 @@ pub const BORDER: usize = 16;
 
 type Patch = [[f32; PS]; PS];
 
+/// A propagation candidate this close to the current start (pixels, each
+/// component) is not evaluated.
+const SAME_CANDIDATE: f32 = 0.05;
+
 /// Bilinear warp of an 8x8 patch whose top-left sits at `(ox, oy)` in the
 /// padded image (caller keeps it at least one pixel inside the padding).
 #[inline(always)]
@@ -64,43 +68,41 @@ fn clamp_origin(lv: &Level, px: usize, py: usize, u: f32, v: f32) -> (f32, f32) 
     (ox, oy)
 }
 
-/// Per-patch constants of the inverse-compositional search: the inverse of
-/// the mean-normalised template Hessian (`i11, i12, i22`, all zero when the
-/// patch has no usable texture) and the template gradient sums.
+/// Per-patch constants of the inverse-compositional search from the
+/// patch's template gradients: the inverse of the template Hessian scaled
+/// by the step fraction (`i11, i12, i22`, all zero when the patch has no
+/// usable texture) and the template gradient sums.
 #[inline(always)]
-fn patch_constants(lv: &mut Level) {
-    for j in 0..lv.npy {
-        let py = lv.patch_y(j);
-        for i in 0..lv.npx {
-            let px = lv.patch_x(i);
-            let gx = load(&lv.ix, lv.w, px, py);
-            let gy = load(&lv.iy, lv.w, px, py);
-            let mut hxx = [[0.0f32; PS]; PS];
-            let mut hxy = [[0.0f32; PS]; PS];
-            let mut hyy = [[0.0f32; PS]; PS];
-            for r in 0..PS {
-                for c in 0..PS {
-                    hxx[r][c] = gx[r][c] * gx[r][c];
-                    hxy[r][c] = gx[r][c] * gy[r][c];
-                    hyy[r][c] = gy[r][c] * gy[r][c];
-                }
-            }
-            let (sgx, sgy) = (hsum(&gx), hsum(&gy));
-            // The plain structure tensor, not the mean-normalised one: the
-            // reference code's choice, measured slightly more accurate here
-            // (its steps are shorter where the patch has a mean gradient).
-            let h11 = hsum(&hxx);
-            let h12 = hsum(&hxy);
-            let h22 = hsum(&hyy);
-            let det = h11 * h22 - h12 * h12;
-            let ok = det > 1e-6 * (h11 * h22).abs().max(1e-12);
-            let k = j * lv.npx + i;
-            lv.pgeo[k] = if ok {
-                [h22 / det, -h12 / det, h11 / det, sgx, sgy]
-            } else {
-                [0.0; 5]
-            };
+fn patch_constants(gx: &Patch, gy: &Patch, step: f32) -> [f32; 5] {
+    let mut hxx = [[0.0f32; PS]; PS];
+    let mut hxy = [[0.0f32; PS]; PS];
+    let mut hyy = [[0.0f32; PS]; PS];
+    for r in 0..PS {
+        for c in 0..PS {
+            hxx[r][c] = gx[r][c] * gx[r][c];
+            hxy[r][c] = gx[r][c] * gy[r][c];
+            hyy[r][c] = gy[r][c] * gy[r][c];
         }
+    }
+    let (sgx, sgy) = (hsum(gx), hsum(gy));
+    // The plain structure tensor, not the mean-normalised one: the
+    // reference code's choice, measured slightly more accurate here (its
+    // steps are shorter where the patch has a mean gradient).
+    let h11 = hsum(&hxx);
+    let h12 = hsum(&hxy);
+    let h22 = hsum(&hyy);
+    let det = h11 * h22 - h12 * h12;
+    let ok = det > 1e-6 * (h11 * h22).abs().max(1e-12);
+    if ok {
+        [
+            step * h22 / det,
+            -step * h12 / det,
+            step * h11 / det,
+            sgx,
+            sgy,
+        ]
+    } else {
+        [0.0; 5]
     }
 }
 
@@ -154,8 +156,7 @@ fn lanes(acc: &[f32; PS]) -> f32 {
 /// falling or the step is below `min_step`, and keeps its start if it
 /// wandered further than a patch size.
 #[inline(always)]
-pub fn search_level(lv: &mut Level, iterations: u32, min_step: f32) {
-    patch_constants(lv);
+pub fn search_level(lv: &mut Level, iterations: u32, min_step: f32, step: f32) {
     let n = (PS * PS) as f32;
     let (nx, ny) = (lv.npx, lv.npy);
     let first = iterations.div_ceil(2);
@@ -188,6 +189,11 @@ pub fn search_level(lv: &mut Level, iterations: u32, min_step: f32) {
                 };
                 for c in [hn, vn].into_iter().flatten() {
                     let cand = [lv.pu[c], lv.pv[c]];
+                    if (cand[0] - start[0]).abs() <= SAME_CANDIDATE
+                        && (cand[1] - start[1]).abs() <= SAME_CANDIDATE
+                    {
+                        continue;
+                    }
                     let cs = gn_eval(lv, &t, &gx, &gy, px, py, cand[0], cand[1]);
                     // A NaN start cost gives way to any candidate.
                     if start_cost.is_nan() || ssd(&cs) < start_cost {
@@ -195,6 +201,11 @@ pub fn search_level(lv: &mut Level, iterations: u32, min_step: f32) {
                         start = cand;
                         sums = cs;
                     }
+                }
+                if pass == 0 {
+                    // First visit: the constants from the gradients just
+                    // loaded (a separate pass would read them twice).
+                    lv.pgeo[k] = patch_constants(&gx, &gy, step);
                 }
                 let [i11, i12, i22, sgx, sgy] = lv.pgeo[k];
                 let mut best = start;
@@ -243,45 +254,144 @@ pub fn search_level(lv: &mut Level, iterations: u32, min_step: f32) {
 /// patches covering it, weighted by `1 / max(1, |I1(x + u_i) - I0(x)|)`.
 #[inline(always)]
 pub fn densify_level(lv: &mut Level) {
-    let npix = lv.w * lv.h;
-    lv.acc_u[..npix].fill(0.0);
-    lv.acc_v[..npix].fill(0.0);
-    lv.acc_w[..npix].fill(0.0);
-    let mut w = [[0.0f32; PS]; PS];
-    for j in 0..lv.npy {
-        let py = lv.patch_y(j);
-        for i in 0..lv.npx {
-            let px = lv.patch_x(i);
-            let k = j * lv.npx + i;
-            let (u, v) = (lv.pu[k], lv.pv[k]);
-            let (ox, oy) = clamp_origin(lv, px, py, u, v);
-            warp_patch(&lv.i1p, lv.pstride, ox, oy, &mut w);
-            for (r, wr) in w.iter().enumerate() {
-                let o = (py + r) * lv.w + px;
-                let t = &lv.i0[o..o + PS];
+    let (w, h, ps) = (lv.w, lv.h, lv.pstride);
+    // Pixel row by pixel row, each row taking the matching row of every
+    // patch over it: the sums of one row stay in cache, and the planes are
+    // walked in order (patch by patch, the rows 4 KiB apart at full width
+    // thrashed the cache and took three times as long per pixel). The
+    // search is done with the dense flow it started from, so the dense
+    // planes themselves hold the weighted sums.
+    let mut first = 0usize;
+    for y in 0..h {
+        let o = y * w;
+        lv.u[o..o + w].fill(0.0);
+        lv.v[o..o + w].fill(0.0);
+        lv.acc_w[o..o + w].fill(0.0);
+        while first < lv.npy && lv.patch_y(first) + PS <= y {
+            first += 1;
+        }
+        let mut j = first;
+        while j < lv.npy && lv.patch_y(j) <= y {
+            let r = y - lv.patch_y(j);
+            for i in 0..lv.npx {
+                let px = lv.patch_x(i);
+                let k = j * lv.npx + i;
+                let (u, v) = (lv.pu[k], lv.pv[k]);
+                let (ox, oy) = clamp_origin(lv, px, lv.patch_y(j), u, v);
+                let (x0, y0) = (ox.floor(), oy.floor());
+                let (fx, fy) = (ox - x0, oy - y0);
+                let w00 = (1.0 - fx) * (1.0 - fy);
+                let w10 = fx * (1.0 - fy);
+                let w01 = (1.0 - fx) * fy;
+                let w11 = fx * fy;
+                let base = (y0 as usize + r) * ps + x0 as usize;
+                let a = &lv.i1p[base..base + PS + 1];
+                let b = &lv.i1p[base + ps..base + ps + PS + 1];
+                let t = &lv.i0[o + px..o + px + PS];
                 let mut e = [0.0f32; PS];
                 for c in 0..PS {
-                    e[c] = 1.0 / (wr[c] - t[c]).abs().max(1.0);
+                    let wv = w00 * a[c] + w10 * a[c + 1] + w01 * b[c] + w11 * b[c + 1];
+                    e[c] = 1.0 / (wv - t[c]).abs().max(1.0);
                 }
-                let au = &mut lv.acc_u[o..o + PS];
+                let au = &mut lv.u[o + px..o + px + PS];
                 for c in 0..PS {
                     au[c] += e[c] * u;
                 }
-                let av = &mut lv.acc_v[o..o + PS];
+                let av = &mut lv.v[o + px..o + px + PS];
                 for c in 0..PS {
                     av[c] += e[c] * v;
                 }
-                let aw = &mut lv.acc_w[o..o + PS];
+                let aw = &mut lv.acc_w[o + px..o + px + PS];
                 for c in 0..PS {
                     aw[c] += e[c];
                 }
             }
+            j += 1;
+        }
+        let aw = &lv.acc_w[o..o + w];
+        for ((u, v), &a) in lv.u[o..o + w].iter_mut().zip(&mut lv.v[o..o + w]).zip(aw) {
+            *u /= a;
+            *v /= a;
         }
     }
-    for p in 0..npix {
-        let a = lv.acc_w[p];
-        lv.u[p] = lv.acc_u[p] / a;
-        lv.v[p] = lv.acc_v[p] / a;
+}
+
+/// Box filter of radius `r` over both dense flow planes, edges replicated:
+/// a horizontal pass of `2r + 1` shifted row sums into `acc_w` (free after
+/// densification), then a vertical pass of running column sums. Every
+/// output is the same element-wise sequence of additions at every SIMD
+/// level.
+#[inline(always)]
+pub fn smooth_level(lv: &mut Level, r: usize) {
+    let (w, h) = (lv.w, lv.h);
+    let npix = w * h;
+    let side = (2 * r + 1) as f32;
+    let inv = 1.0 / (side * side);
+    let Level {
+        u,
+        v,
+        acc_w,
+        box_row,
+        box_col,
+        ..
+    } = lv;
+    for plane in [&mut u[..npix], &mut v[..npix]] {
+        let pad = &mut box_row[..w + 2 * r];
+        for y in 0..h {
+            let row = &plane[y * w..(y + 1) * w];
+            pad[..r].fill(row[0]);
+            pad[r..r + w].copy_from_slice(row);
+            pad[r + w..].fill(row[w - 1]);
+            let out = &mut acc_w[y * w..(y + 1) * w];
+            match r {
+                1 => box_sum::<1>(pad, out),
+                2 => box_sum::<2>(pad, out),
+                3 => box_sum::<3>(pad, out),
+                4 => box_sum::<4>(pad, out),
+                5 => box_sum::<5>(pad, out),
+                6 => box_sum::<6>(pad, out),
+                7 => box_sum::<7>(pad, out),
+                _ => box_sum::<8>(pad, out),
+            }
+        }
+        let rows = &acc_w[..npix];
+        let row = |y: isize| {
+            let y = y.clamp(0, h as isize - 1) as usize;
+            &rows[y * w..(y + 1) * w]
+        };
+        let col = &mut box_col[..w];
+        col.copy_from_slice(row(-(r as isize)));
+        for k in 1..=2 * r as isize {
+            for (c, &p) in col.iter_mut().zip(row(k - r as isize)) {
+                *c += p;
+            }
+        }
+        for y in 0..h {
+            for (o, &c) in plane[y * w..(y + 1) * w].iter_mut().zip(col.iter()) {
+                *o = c * inv;
+            }
+            let (add, sub) = (row((y + r + 1) as isize), row(y as isize - r as isize));
+            for ((c, &a), &s) in col.iter_mut().zip(add).zip(sub) {
+                *c += a - s;
+            }
+        }
+    }
+}
+
+/// `out[x] = pad[x] + pad[x + 1] + ... + pad[x + 2R]`, summed in that
+/// order; `R` a constant so that the sum unrolls and the loop over `x`
+/// vectorises (`smooth_level` checks `R <= MAX_SMOOTHING`).
+#[inline(always)]
+fn box_sum<const R: usize>(pad: &[f32], out: &mut [f32]) {
+    let w = out.len();
+    let pad = &pad[..w + 2 * R];
+    for (x, o) in out.iter_mut().enumerate() {
+        let win = &pad[x..x + 2 * R + 1];
+        let mut s = win[0];
+        for &p in &win[1..] {
+            s += p;
+        }
+        *o = s;
     }
 }
 

@@ -1,8 +1,8 @@
 //! Dense optical flow in the manner of DIS (Kroeger, Timofte, Dai and Van
 //! Gool, "Fast Optical Flow using Dense Inverse Search", ECCV 2016):
 //! a coarse-to-fine image pyramid; at each level an inverse-compositional
-//! Gauss-Newton search of overlapping 8x8 patches (mean-normalised cost,
-//! Sobel template gradients, two sweeps with spatial propagation: forward
+//! Gauss-Newton search of 8x8 patches (mean-normalised cost, Sobel
+//! template gradients, damped steps, two sweeps with spatial propagation: forward
 //! from the left and upper neighbours, backward from the right and lower
 //! ones); densification by photometric-error-weighted averaging; and an
 //! optional variational refinement (brightness and gradient constancy, each
@@ -41,11 +41,15 @@ use super::RgbaView;
 use super::simd::SimdLevel;
 pub use kernels::{BORDER, PS};
 
+/// Largest box-filter radius of [`FlowParams::smoothing`].
+pub const MAX_SMOOTHING: u32 = 8;
+
 /// Variational refinement settings.
 #[derive(Clone, Copy, Debug, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct VariationalParams {
-    /// Fixed-point (outer) iterations; 0 turns the refinement off.
+    /// Fixed-point (outer) iterations; 0 (the default) turns the refinement
+    /// off.
     pub outer: u32,
     /// SOR sweeps per outer iteration.
     pub inner: u32,
@@ -67,7 +71,7 @@ pub struct VariationalParams {
 impl Default for VariationalParams {
     fn default() -> Self {
         VariationalParams {
-            outer: 1,
+            outer: 0,
             inner: 5,
             alpha: 20.0,
             delta: 5.0,
@@ -79,22 +83,45 @@ impl Default for VariationalParams {
     }
 }
 
-/// Flow settings.
+/// Flow settings. The default is the accuracy preset the Sintel comparison
+/// in `hardware-notes/benchmarks-x86_64.md` uses: full-resolution finest
+/// level, non-overlapping patches there, one damped Gauss-Newton step per
+/// sweep, no variational refinement.
 #[derive(Clone, Copy, Debug, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct FlowParams {
     /// Finest pyramid level searched (0 = full resolution; 1 = half, the
-    /// result then upsampled). Default 1.
+    /// result then upsampled). Default 0.
     pub finest_level: u32,
-    /// Patch grid stride in pixels (patch size is 8). Default 4.
+    /// Patch grid stride in pixels on the finest level (patch size is 8).
+    /// Default 8.
     pub patch_stride: u32,
+    /// Patch grid stride on the coarser levels (0: `patch_stride`).
+    /// Default 0.
+    pub coarse_stride: u32,
     /// Gauss-Newton iterations per patch, shared by the two sweeps (the
-    /// first gets the odd one). Default 12.
+    /// first gets the odd one). Default 2.
     pub iterations: u32,
     /// Stop a patch's iterations when its update is below this (pixels).
     pub min_step: f32,
-    /// Variational refinement, per level (default: one fixed-point
-    /// iteration of 5 sweeps; 5 of 5 is the most accurate preset measured).
+    /// Fraction of the Gauss-Newton step taken per iteration (0..=1).
+    /// Default 0.2. OpenCV's DIS takes its Sobel gradients unnormalised,
+    /// eight times the intensity derivative, which makes its step an eighth
+    /// of the Gauss-Newton one; measured on Sintel alley_1 a damped step is
+    /// markedly more accurate than the full one (half-resolution search
+    /// alone, 12 iterations: 0.48 px EPE at 1.0, 0.42 at 0.125; 2
+    /// iterations: 0.40 at 0.2), as the full step fits each 8x8 patch's
+    /// noise.
+    pub step_fraction: f32,
+    /// Radius of the box filter applied to the dense flow of the finest
+    /// level after densification (0: none). Default 4 (a 9x9 box). With
+    /// non-overlapping patches the densified field is constant over each
+    /// 8x8 patch; the box turns those steps into ramps (a linear field is
+    /// then recovered between patch centres), and on Sintel alley_1 it
+    /// lowers the default's EPE from 0.334 to 0.309 px for about 0.5 ms.
+    pub smoothing: u32,
+    /// Variational refinement, per level (default off: at the default
+    /// levels one pass gained 0.002 px EPE for four times the time).
     pub variational: VariationalParams,
     /// Highest SIMD level to use (`None`: what the CPU has). Can only lower.
     pub max_simd: Option<SimdLevel>,
@@ -103,10 +130,13 @@ pub struct FlowParams {
 impl Default for FlowParams {
     fn default() -> Self {
         FlowParams {
-            finest_level: 1,
-            patch_stride: 4,
-            iterations: 12,
+            finest_level: 0,
+            patch_stride: 8,
+            coarse_stride: 0,
+            iterations: 2,
             min_step: 0.01,
+            step_fraction: 0.2,
+            smoothing: 4,
             variational: VariationalParams::default(),
             max_simd: None,
         }
@@ -115,17 +145,43 @@ impl Default for FlowParams {
 
 impl FlowParams {
     /// A faster, coarser setting for small images at runtime (garment
-    /// transitions): quarter-resolution finest level, 8 iterations, no
+    /// transitions): quarter-resolution finest level, overlapping patches
+    /// (stride 4), two steps of half the Gauss-Newton step per sweep (one
+    /// fifth with one step, the default's, leaves sub-pixel motions short
+    /// at this coarse a level: 0.34 px EPE on a (0.4, 0.25) px shift), no
     /// variational refinement.
     pub fn fast() -> FlowParams {
         FlowParams {
             finest_level: 2,
-            iterations: 8,
+            patch_stride: 4,
+            iterations: 4,
+            step_fraction: 0.5,
+            ..FlowParams::default()
+        }
+    }
+
+    /// Half resolution with overlapping patches and five refinement passes
+    /// per level (OpenCV medium's refinement schedule): four times the
+    /// default's time for the same Sintel EPE, but a smoother field (the
+    /// refinement's smoothness term) without the default's 8x8 blocks.
+    pub fn refined() -> FlowParams {
+        FlowParams {
+            finest_level: 1,
+            patch_stride: 4,
             variational: VariationalParams {
-                outer: 0,
+                outer: 5,
                 ..VariationalParams::default()
             },
             ..FlowParams::default()
+        }
+    }
+
+    /// The patch grid stride at pyramid level `l`.
+    pub fn stride_at(&self, l: u32) -> u32 {
+        if l == self.finest_level || self.coarse_stride == 0 {
+            self.patch_stride
+        } else {
+            self.coarse_stride
         }
     }
 
@@ -137,10 +193,28 @@ impl FlowParams {
                 self.patch_stride
             ));
         }
-        if self.finest_level > 4 {
+        if self.finest_level > 6 {
             return Err(format!(
-                "flow.finest_level = {}: must be 0..=4",
+                "flow.finest_level = {}: must be 0..=6",
                 self.finest_level
+            ));
+        }
+        if self.coarse_stride > PS as u32 {
+            return Err(format!(
+                "flow.coarse_stride = {}: must be 0..=8",
+                self.coarse_stride
+            ));
+        }
+        if !(self.step_fraction > 0.0 && self.step_fraction <= 1.0) {
+            return Err(format!(
+                "flow.step_fraction = {}: must be in (0, 1]",
+                self.step_fraction
+            ));
+        }
+        if self.smoothing > MAX_SMOOTHING {
+            return Err(format!(
+                "flow.smoothing = {}: must be 0..={MAX_SMOOTHING}",
+                self.smoothing
             ));
         }
         if self.iterations > 200 {
@@ -219,8 +293,6 @@ pub struct Level {
     pub(crate) stride: usize,
     pub(crate) pu: Vec<f32>,
     pub(crate) pv: Vec<f32>,
-    pub(crate) acc_u: Vec<f32>,
-    pub(crate) acc_v: Vec<f32>,
     pub(crate) acc_w: Vec<f32>,
     /// Per patch: inverse Hessian `(i11, i12, i22)` and gradient sums.
     pub(crate) pgeo: Vec<[f32; 5]>,
@@ -248,6 +320,10 @@ pub struct Level {
     /// One row of SOR results (red-black half-sweeps).
     pub(crate) row_u: Vec<f32>,
     pub(crate) row_v: Vec<f32>,
+    /// Box-filter scratch: one row with its replicated ends, and the
+    /// running column sums.
+    pub(crate) box_row: Vec<f32>,
+    pub(crate) box_col: Vec<f32>,
 }
 
 fn patch_count(n: usize, stride: usize) -> usize {
@@ -274,8 +350,6 @@ impl Level {
             pu: vec![0.0; np],
             pv: vec![0.0; np],
             pgeo: vec![[0.0; 5]; np],
-            acc_u: vec![0.0; n],
-            acc_v: vec![0.0; n],
             acc_w: vec![0.0; n],
             warped: vec![0.0; r],
             rx: vec![0.0; r],
@@ -297,6 +371,8 @@ impl Level {
             ed: vec![0.0; r],
             row_u: vec![0.0; if refine { w } else { 0 }],
             row_v: vec![0.0; if refine { w } else { 0 }],
+            box_row: vec![0.0; w + 2 * MAX_SMOOTHING as usize],
+            box_col: vec![0.0; w],
             ..Level::default()
         }
     }
@@ -396,7 +472,7 @@ impl DisFlow {
                     lv.i1p = vec![0.0; (w + 2 * BORDER) * (h + 2 * BORDER)];
                     lv
                 } else {
-                    Level::with_capacity(w, h, params.patch_stride as usize, refine)
+                    Level::with_capacity(w, h, params.stride_at(l) as usize, refine)
                 }
             })
             .collect();
@@ -530,8 +606,9 @@ impl DisFlow {
             l0.w = w;
             l0.h = h;
             for y in 0..h {
-                for x in 0..w {
-                    l0.i0[y * w + x] = a.data[y * a.stride + x] as f32;
+                let src = &a.data[y * a.stride..y * a.stride + w];
+                for (o, &s) in l0.i0[y * w..(y + 1) * w].iter_mut().zip(src) {
+                    *o = s as f32;
                 }
             }
             fill_padded(&mut l0.i1p, b, w, h);
@@ -551,7 +628,7 @@ impl DisFlow {
         for l in fin..=top {
             let lv = &mut self.levels[l];
             let (lw, lh) = (lv.w, lv.h);
-            lv.set_size(lw, lh, self.params.patch_stride as usize);
+            lv.set_size(lw, lh, self.params.stride_at(l as u32) as usize);
             gradients(&lv.i0, lw, lh, &mut lv.ix, &mut lv.iy);
         }
         // Coarse to fine.
@@ -569,15 +646,17 @@ impl DisFlow {
             if lv.npx == 0 || lv.npy == 0 {
                 continue;
             }
-            run_level(self.level, lv, &self.params);
+            run_level(self.level, lv, &self.params, l == fin);
         }
         // To input resolution.
         self.out.width = a.width;
         self.out.height = a.height;
-        let n = w * h;
         if fin == 0 {
-            self.out.u[..n].copy_from_slice(&self.levels[0].u[..n]);
-            self.out.v[..n].copy_from_slice(&self.levels[0].v[..n]);
+            // Level 0 and the output have the same capacity: exchange them
+            // rather than copy (level 0's planes are scratch until the
+            // next call overwrites them).
+            std::mem::swap(&mut self.out.u, &mut self.levels[0].u);
+            std::mem::swap(&mut self.out.v, &mut self.levels[0].v);
         } else {
             let f = &self.levels[fin];
             upsample_by(&f.u, f.w, f.h, &mut self.out.u, w, h, &mut self.up);
@@ -587,19 +666,19 @@ impl DisFlow {
     }
 }
 
-fn run_level(level: SimdLevel, lv: &mut Level, p: &FlowParams) {
+fn run_level(level: SimdLevel, lv: &mut Level, p: &FlowParams, finest: bool) {
     match level {
         #[cfg(target_arch = "x86_64")]
         SimdLevel::Avx2 if is_x86_feature_detected!("avx2") => {
             // SAFETY: AVX2 is present (checked).
-            unsafe { avx2::run_level(lv, p) }
+            unsafe { avx2::run_level(lv, p, finest) }
         }
         #[cfg(target_arch = "x86_64")]
         SimdLevel::Sse41 | SimdLevel::Avx2 if is_x86_feature_detected!("sse4.1") => {
             // SAFETY: SSE4.1 is present (checked).
-            unsafe { sse41::run_level(lv, p) }
+            unsafe { sse41::run_level(lv, p, finest) }
         }
-        _ => scalar::run_level(lv, p),
+        _ => scalar::run_level(lv, p, finest),
     }
 }
 
@@ -677,7 +756,8 @@ fn gradients(img: &[f32], w: usize, h: usize, gx: &mut [f32], gy: &mut [f32]) {
         let r = y * w;
         let (a, b, c) = (&img[ym..ym + w], &img[r..r + w], &img[yp..yp + w]);
         let (ox, oy) = (&mut gx[r..r + w], &mut gy[r..r + w]);
-        for x in 0..w {
+        // The two edge columns, with the neighbour replicated.
+        for x in [0, w - 1] {
             let (xm, xp) = (x.saturating_sub(1), (x + 1).min(w - 1));
             let right = a[xp] + 2.0 * b[xp] + c[xp];
             let left = a[xm] + 2.0 * b[xm] + c[xm];
@@ -685,6 +765,24 @@ fn gradients(img: &[f32], w: usize, h: usize, gx: &mut [f32], gy: &mut [f32]) {
             let up = a[xm] + 2.0 * a[x] + a[xp];
             ox[x] = 0.125 * (right - left);
             oy[x] = 0.125 * (down - up);
+        }
+        if w < 3 {
+            continue;
+        }
+        // The interior as plain slice arithmetic the compiler vectorises:
+        // the same sums in the same order as the edge columns.
+        let n = w - 2;
+        let (al, ac, ar) = (&a[..n], &a[1..n + 1], &a[2..]);
+        let (bl, br) = (&b[..n], &b[2..]);
+        let (cl, cc, cr) = (&c[..n], &c[1..n + 1], &c[2..]);
+        let (ox, oy) = (&mut ox[1..n + 1], &mut oy[1..n + 1]);
+        for i in 0..n {
+            let right = ar[i] + 2.0 * br[i] + cr[i];
+            let left = al[i] + 2.0 * bl[i] + cl[i];
+            let down = cl[i] + 2.0 * cc[i] + cr[i];
+            let up = al[i] + 2.0 * ac[i] + ar[i];
+            ox[i] = 0.125 * (right - left);
+            oy[i] = 0.125 * (down - up);
         }
     }
 }
@@ -765,5 +863,118 @@ fn upsample_2x(src: &[f32], sw: usize, sh: usize, dst: &mut [f32], row: &mut [f3
             out[2 * x] = a + 0.75 * (b - a);
         }
         out[dw - 1] = t[sw - 1];
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The Sobel formula with every neighbour index clamped, pixel by pixel.
+    fn gradients_reference(img: &[f32], w: usize, h: usize) -> (Vec<f32>, Vec<f32>) {
+        let at = |x: isize, y: isize| {
+            let x = x.clamp(0, w as isize - 1) as usize;
+            let y = y.clamp(0, h as isize - 1) as usize;
+            img[y * w + x]
+        };
+        let (mut gx, mut gy) = (vec![0.0; w * h], vec![0.0; w * h]);
+        for y in 0..h as isize {
+            for x in 0..w as isize {
+                let right = at(x + 1, y - 1) + 2.0 * at(x + 1, y) + at(x + 1, y + 1);
+                let left = at(x - 1, y - 1) + 2.0 * at(x - 1, y) + at(x - 1, y + 1);
+                let down = at(x - 1, y + 1) + 2.0 * at(x, y + 1) + at(x + 1, y + 1);
+                let up = at(x - 1, y - 1) + 2.0 * at(x, y - 1) + at(x + 1, y - 1);
+                gx[y as usize * w + x as usize] = 0.125 * (right - left);
+                gy[y as usize * w + x as usize] = 0.125 * (down - up);
+            }
+        }
+        (gx, gy)
+    }
+
+    #[test]
+    fn gradients_equal_the_clamped_reference() {
+        for (w, h) in [(1, 1), (2, 3), (3, 2), (17, 9), (64, 5)] {
+            let img: Vec<f32> = (0..w * h)
+                .map(|i| ((i * 7919) % 251) as f32 * 0.9)
+                .collect();
+            let (mut gx, mut gy) = (vec![0.0; w * h], vec![0.0; w * h]);
+            gradients(&img, w, h, &mut gx, &mut gy);
+            let (rx, ry) = gradients_reference(&img, w, h);
+            assert_eq!(gx, rx, "x gradient at {w}x{h}");
+            assert_eq!(gy, ry, "y gradient at {w}x{h}");
+        }
+    }
+
+    #[test]
+    fn a_linear_ramp_has_its_slope_as_gradient() {
+        let (w, h) = (12, 6);
+        let img: Vec<f32> = (0..w * h)
+            .map(|i| 3.0 * (i % w) as f32 - 2.0 * (i / w) as f32)
+            .collect();
+        let (mut gx, mut gy) = (vec![0.0; w * h], vec![0.0; w * h]);
+        gradients(&img, w, h, &mut gx, &mut gy);
+        for y in 1..h - 1 {
+            for x in 1..w - 1 {
+                assert_eq!(gx[y * w + x], 3.0);
+                assert_eq!(gy[y * w + x], -2.0);
+            }
+        }
+    }
+
+    #[test]
+    fn validate_names_the_bad_field() {
+        assert!(FlowParams::default().validate().is_ok());
+        assert!(FlowParams::fast().validate().is_ok());
+        assert!(FlowParams::refined().validate().is_ok());
+        let bad = |p: FlowParams, field: &str| {
+            let e = p.validate().unwrap_err();
+            assert!(e.contains(field), "{e:?} does not name {field}");
+        };
+        bad(
+            FlowParams {
+                step_fraction: 0.0,
+                ..FlowParams::default()
+            },
+            "step_fraction",
+        );
+        bad(
+            FlowParams {
+                step_fraction: 1.5,
+                ..FlowParams::default()
+            },
+            "step_fraction",
+        );
+        bad(
+            FlowParams {
+                coarse_stride: 9,
+                ..FlowParams::default()
+            },
+            "coarse_stride",
+        );
+        bad(
+            FlowParams {
+                patch_stride: 0,
+                ..FlowParams::default()
+            },
+            "patch_stride",
+        );
+    }
+
+    #[test]
+    fn the_coarse_stride_applies_above_the_finest_level_only() {
+        let p = FlowParams {
+            finest_level: 1,
+            patch_stride: 8,
+            coarse_stride: 4,
+            ..FlowParams::default()
+        };
+        assert_eq!(p.stride_at(1), 8);
+        assert_eq!(p.stride_at(2), 4);
+        assert_eq!(p.stride_at(5), 4);
+        let same = FlowParams {
+            coarse_stride: 0,
+            ..p
+        };
+        assert_eq!(same.stride_at(3), 8);
     }
 }
