@@ -172,11 +172,9 @@ pub fn search_level(lv: &mut Level, iterations: u32, min_step: f32, step: f32) {
                 let t = load(&lv.i0, lv.w, px, py);
                 let gx = load(&lv.ix, lv.w, px, py);
                 let gy = load(&lv.iy, lv.w, px, py);
-                let mut start = if pass == 0 {
-                    lv.dense_at(px + PS / 2, py + PS / 2)
-                } else {
-                    [lv.pu[k], lv.pv[k]]
-                };
+                // The coarser level's flow (first sweep) or this level's
+                // first result (second sweep).
+                let mut start = [lv.pu[k], lv.pv[k]];
                 let mut sums = gn_eval(lv, &t, &gx, &gy, px, py, start[0], start[1]);
                 let ssd = |s: &[f32; 4]| s[1] - s[0] * s[0] / n;
                 let mut start_cost = ssd(&sums);
@@ -256,28 +254,49 @@ pub fn search_level(lv: &mut Level, iterations: u32, min_step: f32, step: f32) {
 pub fn densify_level(lv: &mut Level) {
     let (w, h, ps) = (lv.w, lv.h, lv.pstride);
     // Pixel row by pixel row, each row taking the matching row of every
-    // patch over it: the sums of one row stay in cache, and the planes are
-    // walked in order (patch by patch, the rows 4 KiB apart at full width
-    // thrashed the cache and took three times as long per pixel). The
-    // search is done with the dense flow it started from, so the dense
-    // planes themselves hold the weighted sums.
+    // patch over it, summed in three row buffers that stay in cache, and
+    // the dense planes written once (patch by patch, with whole-plane
+    // sums, the rows 4 KiB apart at full width thrashed the cache and took
+    // three times as long per pixel).
+    let Level {
+        u: du,
+        v: dv,
+        dense_rows,
+        i0,
+        i1p,
+        pu,
+        pv,
+        ..
+    } = lv;
+    let (su, rest) = dense_rows[..3 * w].split_at_mut(w);
+    let (sv, sw) = rest.split_at_mut(w);
+    let (npx, npy) = (lv.npx, lv.npy);
+    let patch_x = |i: usize| (i * lv.stride).min(w - PS);
+    let patch_y = |j: usize| (j * lv.stride).min(h - PS);
+    let (maxx, maxy) = (
+        (w + 2 * BORDER - PS - 2) as f32,
+        (h + 2 * BORDER - PS - 2) as f32,
+    );
     let mut first = 0usize;
     for y in 0..h {
         let o = y * w;
-        lv.u[o..o + w].fill(0.0);
-        lv.v[o..o + w].fill(0.0);
-        lv.acc_w[o..o + w].fill(0.0);
-        while first < lv.npy && lv.patch_y(first) + PS <= y {
+        su.fill(0.0);
+        sv.fill(0.0);
+        sw.fill(0.0);
+        while first < npy && patch_y(first) + PS <= y {
             first += 1;
         }
         let mut j = first;
-        while j < lv.npy && lv.patch_y(j) <= y {
-            let r = y - lv.patch_y(j);
-            for i in 0..lv.npx {
-                let px = lv.patch_x(i);
-                let k = j * lv.npx + i;
-                let (u, v) = (lv.pu[k], lv.pv[k]);
-                let (ox, oy) = clamp_origin(lv, px, lv.patch_y(j), u, v);
+        while j < npy && patch_y(j) <= y {
+            let py = patch_y(j);
+            let r = y - py;
+            for i in 0..npx {
+                let px = patch_x(i);
+                let k = j * npx + i;
+                let (u, v) = (pu[k], pv[k]);
+                // As `clamp_origin`.
+                let ox = (px as f32 + BORDER as f32 + u).clamp(1.0, maxx);
+                let oy = (py as f32 + BORDER as f32 + v).clamp(1.0, maxy);
                 let (x0, y0) = (ox.floor(), oy.floor());
                 let (fx, fy) = (ox - x0, oy - y0);
                 let w00 = (1.0 - fx) * (1.0 - fy);
@@ -285,64 +304,71 @@ pub fn densify_level(lv: &mut Level) {
                 let w01 = (1.0 - fx) * fy;
                 let w11 = fx * fy;
                 let base = (y0 as usize + r) * ps + x0 as usize;
-                let a = &lv.i1p[base..base + PS + 1];
-                let b = &lv.i1p[base + ps..base + ps + PS + 1];
-                let t = &lv.i0[o + px..o + px + PS];
+                let a = &i1p[base..base + PS + 1];
+                let b = &i1p[base + ps..base + ps + PS + 1];
+                let t = &i0[o + px..o + px + PS];
                 let mut e = [0.0f32; PS];
                 for c in 0..PS {
                     let wv = w00 * a[c] + w10 * a[c + 1] + w01 * b[c] + w11 * b[c + 1];
                     e[c] = 1.0 / (wv - t[c]).abs().max(1.0);
                 }
-                let au = &mut lv.u[o + px..o + px + PS];
+                let au = &mut su[px..px + PS];
                 for c in 0..PS {
                     au[c] += e[c] * u;
                 }
-                let av = &mut lv.v[o + px..o + px + PS];
+                let av = &mut sv[px..px + PS];
                 for c in 0..PS {
                     av[c] += e[c] * v;
                 }
-                let aw = &mut lv.acc_w[o + px..o + px + PS];
+                let aw = &mut sw[px..px + PS];
                 for c in 0..PS {
                     aw[c] += e[c];
                 }
             }
             j += 1;
         }
-        let aw = &lv.acc_w[o..o + w];
-        for ((u, v), &a) in lv.u[o..o + w].iter_mut().zip(&mut lv.v[o..o + w]).zip(aw) {
-            *u /= a;
-            *v /= a;
+        let (ru, rv) = (&mut du[o..o + w], &mut dv[o..o + w]);
+        for x in 0..w {
+            ru[x] = su[x] / sw[x];
+            rv[x] = sv[x] / sw[x];
         }
     }
 }
 
-/// Box filter of radius `r` over both dense flow planes, edges replicated:
-/// a horizontal pass of `2r + 1` shifted row sums into `acc_w` (free after
-/// densification), then a vertical pass of running column sums. Every
-/// output is the same element-wise sequence of additions at every SIMD
-/// level.
+/// Box filter of radius `r` over both dense flow planes, edges replicated,
+/// in place: each source row's horizontal sum of `2r + 1` (`box_sum`) goes
+/// into a ring of `2r + 2` rows as the vertical window reaches it, and a
+/// running column sum adds the row entering the window and drops the one
+/// leaving it. The window only ever reads rows below the one written, so
+/// the plane can be overwritten as it goes; the ring (rows padded off the
+/// 4 KiB pitch) and the column sums stay in cache. Every output is the
+/// same element-wise sequence of additions at every SIMD level.
 #[inline(always)]
 pub fn smooth_level(lv: &mut Level, r: usize) {
     let (w, h) = (lv.w, lv.h);
-    let npix = w * h;
     let side = (2 * r + 1) as f32;
     let inv = 1.0 / (side * side);
+    let slots = 2 * r + 2;
+    let pitch = w + RING_PAD;
     let Level {
         u,
         v,
-        acc_w,
+        box_ring,
         box_row,
         box_col,
         ..
     } = lv;
-    for plane in [&mut u[..npix], &mut v[..npix]] {
+    for plane in [&mut u[..w * h], &mut v[..w * h]] {
         let pad = &mut box_row[..w + 2 * r];
-        for y in 0..h {
+        let ring = &mut box_ring[..slots * pitch];
+        // The horizontal sum of source row `y` into its ring slot.
+        let mut fill = |plane: &[f32], ring: &mut [f32], y: usize| {
             let row = &plane[y * w..(y + 1) * w];
             pad[..r].fill(row[0]);
             pad[r..r + w].copy_from_slice(row);
             pad[r + w..].fill(row[w - 1]);
-            let out = &mut acc_w[y * w..(y + 1) * w];
+            let o = (y % slots) * pitch;
+            let out = &mut ring[o..o + w];
             match r {
                 1 => box_sum::<1>(pad, out),
                 2 => box_sum::<2>(pad, out),
@@ -353,16 +379,17 @@ pub fn smooth_level(lv: &mut Level, r: usize) {
                 7 => box_sum::<7>(pad, out),
                 _ => box_sum::<8>(pad, out),
             }
-        }
-        let rows = &acc_w[..npix];
-        let row = |y: isize| {
-            let y = y.clamp(0, h as isize - 1) as usize;
-            &rows[y * w..(y + 1) * w]
         };
+        let clamp = |y: isize| y.clamp(0, h as isize - 1) as usize;
+        for y in 0..=r.min(h - 1) {
+            fill(plane, ring, y);
+        }
         let col = &mut box_col[..w];
-        col.copy_from_slice(row(-(r as isize)));
+        let first = (clamp(-(r as isize)) % slots) * pitch;
+        col.copy_from_slice(&ring[first..first + w]);
         for k in 1..=2 * r as isize {
-            for (c, &p) in col.iter_mut().zip(row(k - r as isize)) {
+            let o = (clamp(k - r as isize) % slots) * pitch;
+            for (c, &p) in col.iter_mut().zip(&ring[o..o + w]) {
                 *c += p;
             }
         }
@@ -370,13 +397,22 @@ pub fn smooth_level(lv: &mut Level, r: usize) {
             for (o, &c) in plane[y * w..(y + 1) * w].iter_mut().zip(col.iter()) {
                 *o = c * inv;
             }
-            let (add, sub) = (row((y + r + 1) as isize), row(y as isize - r as isize));
-            for ((c, &a), &s) in col.iter_mut().zip(add).zip(sub) {
-                *c += a - s;
+            let enter = y + r + 1;
+            if enter < h {
+                fill(plane, ring, enter);
+            }
+            let a = (clamp(enter as isize) % slots) * pitch;
+            let b = (clamp(y as isize - r as isize) % slots) * pitch;
+            for ((c, &add), &sub) in col.iter_mut().zip(&ring[a..a + w]).zip(&ring[b..b + w]) {
+                *c += add - sub;
             }
         }
     }
 }
+
+/// Extra floats per ring row of [`smooth_level`], so that consecutive rows
+/// of a power-of-two width do not share cache sets.
+pub const RING_PAD: usize = 16;
 
 /// `out[x] = pad[x] + pad[x + 1] + ... + pad[x + 2R]`, summed in that
 /// order; `R` a constant so that the sum unrolls and the loop over `x`

@@ -293,7 +293,8 @@ pub struct Level {
     pub(crate) stride: usize,
     pub(crate) pu: Vec<f32>,
     pub(crate) pv: Vec<f32>,
-    pub(crate) acc_w: Vec<f32>,
+    /// Densification's weighted sums of one row: u, v, weights.
+    pub(crate) dense_rows: Vec<f32>,
     /// Per patch: inverse Hessian `(i11, i12, i22)` and gradient sums.
     pub(crate) pgeo: Vec<[f32; 5]>,
     // Variational refinement scratch: derivatives of the averaged images
@@ -320,9 +321,10 @@ pub struct Level {
     /// One row of SOR results (red-black half-sweeps).
     pub(crate) row_u: Vec<f32>,
     pub(crate) row_v: Vec<f32>,
-    /// Box-filter scratch: one row with its replicated ends, and the
-    /// running column sums.
+    /// Box-filter scratch: one row with its replicated ends, the ring of
+    /// horizontal sums and the running column sums.
     pub(crate) box_row: Vec<f32>,
+    pub(crate) box_ring: Vec<f32>,
     pub(crate) box_col: Vec<f32>,
 }
 
@@ -350,7 +352,7 @@ impl Level {
             pu: vec![0.0; np],
             pv: vec![0.0; np],
             pgeo: vec![[0.0; 5]; np],
-            acc_w: vec![0.0; n],
+            dense_rows: vec![0.0; 3 * w],
             warped: vec![0.0; r],
             rx: vec![0.0; r],
             ry: vec![0.0; r],
@@ -372,6 +374,7 @@ impl Level {
             row_u: vec![0.0; if refine { w } else { 0 }],
             row_v: vec![0.0; if refine { w } else { 0 }],
             box_row: vec![0.0; w + 2 * MAX_SMOOTHING as usize],
+            box_ring: vec![0.0; (2 * MAX_SMOOTHING as usize + 2) * (w + kernels::RING_PAD)],
             box_col: vec![0.0; w],
             ..Level::default()
         }
@@ -395,12 +398,6 @@ impl Level {
     #[inline(always)]
     pub(crate) fn patch_y(&self, j: usize) -> usize {
         (j * self.stride).min(self.h - PS)
-    }
-
-    #[inline(always)]
-    pub(crate) fn dense_at(&self, x: usize, y: usize) -> [f32; 2] {
-        let q = y.min(self.h - 1) * self.w + x.min(self.w - 1);
-        [self.u[q], self.v[q]]
     }
 }
 
@@ -631,19 +628,23 @@ impl DisFlow {
             lv.set_size(lw, lh, self.params.stride_at(l as u32) as usize);
             gradients(&lv.i0, lw, lh, &mut lv.ix, &mut lv.iy);
         }
-        // Coarse to fine.
-        let n_top = self.levels[top].w * self.levels[top].h;
-        self.levels[top].u[..n_top].fill(0.0);
-        self.levels[top].v[..n_top].fill(0.0);
+        // Coarse to fine: the patches start from the coarser level's flow
+        // (zero at the top).
         for l in (fin..=top).rev() {
             if l < top {
                 let (lo, hi) = self.levels.split_at_mut(l + 1);
-                let (c, f) = (&hi[0], &mut lo[l]);
-                upsample_by(&c.u, c.w, c.h, &mut f.u, f.w, f.h, &mut self.up);
-                upsample_by(&c.v, c.w, c.h, &mut f.v, f.w, f.h, &mut self.up);
+                init_patches(&hi[0], &mut lo[l]);
+            } else {
+                let lv = &mut self.levels[l];
+                let np = lv.npx * lv.npy;
+                lv.pu[..np].fill(0.0);
+                lv.pv[..np].fill(0.0);
             }
             let lv = &mut self.levels[l];
             if lv.npx == 0 || lv.npy == 0 {
+                let n = lv.w * lv.h;
+                lv.u[..n].fill(0.0);
+                lv.v[..n].fill(0.0);
                 continue;
             }
             run_level(self.level, lv, &self.params, l == fin);
@@ -679,6 +680,36 @@ fn run_level(level: SimdLevel, lv: &mut Level, p: &FlowParams, finest: bool) {
             unsafe { sse41::run_level(lv, p, finest) }
         }
         _ => scalar::run_level(lv, p, finest),
+    }
+}
+
+/// The starting flow of each of `f`'s patches: the coarser level's dense
+/// flow bilinearly sampled at the patch centre and doubled. Only these
+/// samples of an upsampled field are ever read (densification rewrites the
+/// dense planes), so the field itself is not built. The pyramid halves
+/// each side exactly (odd rows and columns dropped), so fine pixel `x`
+/// sits at coarse `(x + 0.5) / 2 - 0.5`.
+fn init_patches(c: &Level, f: &mut Level) {
+    let tap = |x: usize, n: usize| {
+        let p = ((x as f32 + 0.5) * 0.5 - 0.5).clamp(0.0, (n - 1) as f32);
+        let i0 = (p as usize).min(n.saturating_sub(2));
+        (i0, (i0 + 1).min(n - 1), p - i0 as f32)
+    };
+    let cw = c.w;
+    for j in 0..f.npy {
+        let (y0, y1, ty) = tap(f.patch_y(j) + PS / 2, c.h);
+        for i in 0..f.npx {
+            let (x0, x1, tx) = tap(f.patch_x(i) + PS / 2, cw);
+            let sample = |p: &[f32]| {
+                let (r0, r1) = (&p[y0 * cw..], &p[y1 * cw..]);
+                let a = r0[x0] + tx * (r0[x1] - r0[x0]);
+                let b = r1[x0] + tx * (r1[x1] - r1[x0]);
+                2.0 * (a + ty * (b - a))
+            };
+            let k = j * f.npx + i;
+            f.pu[k] = sample(&c.u);
+            f.pv[k] = sample(&c.v);
+        }
     }
 }
 
@@ -917,6 +948,46 @@ mod tests {
             for x in 1..w - 1 {
                 assert_eq!(gx[y * w + x], 3.0);
                 assert_eq!(gy[y * w + x], -2.0);
+            }
+        }
+    }
+
+    #[test]
+    fn box_filter_equals_the_clamped_window_mean() {
+        for (w, h, r) in [(8, 8, 1), (13, 9, 4), (9, 20, 8), (30, 8, 3)] {
+            let mut lv = Level::with_capacity(w, h, 4, false);
+            lv.set_size(w, h, 4);
+            let f = |i: usize, k: usize| ((i * 37 + k * 11) % 29) as f32 * 0.25 - 3.0;
+            for i in 0..w * h {
+                lv.u[i] = f(i, 0);
+                lv.v[i] = f(i, 1);
+            }
+            let (u0, v0) = (lv.u.clone(), lv.v.clone());
+            kernels::smooth_level(&mut lv, r);
+            let ri = r as isize;
+            for y in 0..h as isize {
+                for x in 0..w as isize {
+                    let (mut su, mut sv) = (0.0f64, 0.0f64);
+                    for dy in -ri..=ri {
+                        for dx in -ri..=ri {
+                            let xx = (x + dx).clamp(0, w as isize - 1) as usize;
+                            let yy = (y + dy).clamp(0, h as isize - 1) as usize;
+                            su += u0[yy * w + xx] as f64;
+                            sv += v0[yy * w + xx] as f64;
+                        }
+                    }
+                    let n = ((2 * r + 1) * (2 * r + 1)) as f64;
+                    let q = y as usize * w + x as usize;
+                    assert!(
+                        (lv.u[q] as f64 - su / n).abs() < 1e-4
+                            && (lv.v[q] as f64 - sv / n).abs() < 1e-4,
+                        "{w}x{h} r {r} at ({x}, {y}): {} {} against {} {}",
+                        lv.u[q],
+                        lv.v[q],
+                        su / n,
+                        sv / n
+                    );
+                }
             }
         }
     }
