@@ -280,14 +280,30 @@ pub fn densify_level(lv: &mut Level) {
     let mut first = 0usize;
     for y in 0..h {
         let o = y * w;
-        su.fill(0.0);
-        sv.fill(0.0);
-        sw.fill(0.0);
         while first < npy && patch_y(first) + PS <= y {
             first += 1;
         }
-        let mut j = first;
-        while j < npy && patch_y(j) <= y {
+        let mut last = first;
+        while last < npy && patch_y(last) <= y {
+            last += 1;
+        }
+        if last == first + 1 && lv.stride >= PS {
+            // One patch row over this row and patches side by side: every
+            // pixel has a single patch, whose weight cancels. (The flush
+            // last patch overwrites the columns it shares with its
+            // neighbour instead of averaging with it.)
+            let (ru, rv) = (&mut du[o..o + w], &mut dv[o..o + w]);
+            for i in 0..npx {
+                let (px, k) = (patch_x(i), first * npx + i);
+                ru[px..px + PS].fill(pu[k]);
+                rv[px..px + PS].fill(pv[k]);
+            }
+            continue;
+        }
+        su.fill(0.0);
+        sv.fill(0.0);
+        sw.fill(0.0);
+        for j in first..last {
             let py = patch_y(j);
             let r = y - py;
             for i in 0..npx {
@@ -325,12 +341,12 @@ pub fn densify_level(lv: &mut Level) {
                     aw[c] += e[c];
                 }
             }
-            j += 1;
         }
         let (ru, rv) = (&mut du[o..o + w], &mut dv[o..o + w]);
         for x in 0..w {
-            ru[x] = su[x] / sw[x];
-            rv[x] = sv[x] / sw[x];
+            let inv = 1.0 / sw[x];
+            ru[x] = su[x] * inv;
+            rv[x] = sv[x] * inv;
         }
     }
 }
