@@ -118,7 +118,7 @@ pub struct FlowParams {
     /// non-overlapping patches the densified field is constant over each
     /// 8x8 patch; the box turns those steps into ramps (a linear field is
     /// then recovered between patch centres), and on Sintel alley_1 it
-    /// lowers the default's EPE from 0.334 to 0.309 px for about 0.5 ms.
+    /// lowers the default's EPE from 0.333 to 0.308 px for about 1 ms.
     pub smoothing: u32,
     /// Variational refinement, per level (default off: at the default
     /// levels one pass gained 0.002 px EPE for four times the time).
@@ -162,8 +162,9 @@ impl FlowParams {
 
     /// Half resolution with overlapping patches and five refinement passes
     /// per level (OpenCV medium's refinement schedule): four times the
-    /// default's time for the same Sintel EPE, but a smoother field (the
-    /// refinement's smoothness term) without the default's 8x8 blocks.
+    /// default's time and 0.02 px less accurate on Sintel alley_1 (0.328
+    /// against 0.308 px), but its smoothness comes from the refinement's
+    /// total-variation term rather than a box over 8x8 blocks.
     pub fn refined() -> FlowParams {
         FlowParams {
             finest_level: 1,
