@@ -146,15 +146,14 @@ impl Default for FlowParams {
 impl FlowParams {
     /// A faster, coarser setting for small images at runtime (garment
     /// transitions): quarter-resolution finest level, overlapping patches
-    /// (stride 4), two steps of half the Gauss-Newton step per sweep (one
-    /// fifth with one step, the default's, leaves sub-pixel motions short
-    /// at this coarse a level: 0.34 px EPE on a (0.4, 0.25) px shift), no
-    /// variational refinement.
+    /// (stride 4), one step of half the Gauss-Newton step per sweep (the
+    /// default's fifth leaves sub-pixel motions short at this coarse a
+    /// level: 0.34 px EPE on a (0.4, 0.25) px shift), no variational
+    /// refinement.
     pub fn fast() -> FlowParams {
         FlowParams {
             finest_level: 2,
             patch_stride: 4,
-            iterations: 4,
             step_fraction: 0.5,
             ..FlowParams::default()
         }
