@@ -169,7 +169,7 @@ pub unsafe fn weighted_sq_dist_rows(
 /// # Safety
 /// The CPU must support AVX2 and FMA.
 #[target_feature(enable = "avx2,fma")]
-pub unsafe fn scan_i16(q: &[i16; super::scalar::COMPACT_STRIDE], rows: &[i16], out: &mut [i32]) {
+pub unsafe fn scan_i16(q: &[i16; super::scalar::COMPACT_STRIDE], rows: &[i16], out: &mut [u32]) {
     const S: usize = super::scalar::COMPACT_STRIDE;
     let mut qv = [_mm256_setzero_si256(); S / 16];
     for (c, v) in qv.iter_mut().enumerate() {
@@ -196,6 +196,6 @@ pub unsafe fn scan_i16(q: &[i16; super::scalar::COMPACT_STRIDE], rows: &[i16], o
         let h = _mm_add_epi32(_mm256_castsi256_si128(s), _mm256_extracti128_si256::<1>(s));
         let h = _mm_add_epi32(h, _mm_shuffle_epi32::<0b01_00_11_10>(h));
         let h = _mm_add_epi32(h, _mm_shuffle_epi32::<0b10_11_00_01>(h));
-        *o = _mm_cvtsi128_si32(h);
+        *o = _mm_cvtsi128_si32(h) as u32;
     }
 }

@@ -127,7 +127,7 @@ impl Kernels {
     }
 
     /// Compact-store scan (see [`scalar::scan_i16`]).
-    pub fn scan_i16(&self, q: &[i16; COMPACT_STRIDE], rows: &[i16], out: &mut [i32]) {
+    pub fn scan_i16(&self, q: &[i16; COMPACT_STRIDE], rows: &[i16], out: &mut [u32]) {
         dispatch!(self.level, scan_i16(q, rows, out))
     }
 }
@@ -331,6 +331,9 @@ struct Compact {
     rows: Vec<i16>,
     /// Per coordinate `sqrt(w) * scale` (0 in the padding).
     fold: [f32; COMPACT_STRIDE],
+    /// Per coordinate the middle of its range, in the store's units
+    /// (subtracted from rows and queries alike).
+    center: [f64; COMPACT_STRIDE],
     scale: f32,
     /// Bound on `|sqrt(d~) - sqrt(d)|` of one pose distance from the rows'
     /// rounding (mm): the largest weighted rounding error of any frame.
@@ -338,7 +341,7 @@ struct Compact {
     /// Integer pose distances of the last queries: [`COMPACT_SLOTS`]
     /// arrays of one value per frame in motion mode (slot `query % 12`),
     /// one in pose mode.
-    ring: Vec<i32>,
+    ring: Vec<u32>,
     /// Motion mode: per frame `j` the unclamped diagonal sum
     /// `D(j) = sum_(k <= min(10, j)) d_(t-k)(j - k)` of the newest query
     /// (valid from the 11th query after a reset on), exact in integers, so
@@ -357,19 +360,42 @@ impl Compact {
         for (o, &w) in sw.iter_mut().zip(weights) {
             *o = w.max(0.0).sqrt();
         }
-        let mut max = 0f32;
+        // Per coordinate the range of `x * sqrt(w)`; values are stored
+        // relative to the range's middle (distances do not change), so the
+        // common scale fills [-COMPACT_MAX, COMPACT_MAX] with the widest
+        // half-range.
+        let (mut lo, mut hi) = (
+            [f32::INFINITY; COMPACT_STRIDE],
+            [f32::NEG_INFINITY; COMPACT_STRIDE],
+        );
         for j in 0..db.len() {
-            for (&x, &s) in db.pose_of(j).iter().zip(&sw) {
-                if (x * s).is_finite() {
-                    max = max.max((x * s).abs());
+            for (d, (&x, &s)) in db.pose_of(j).iter().zip(&sw).enumerate() {
+                let v = x * s;
+                if v.is_finite() {
+                    lo[d] = lo[d].min(v);
+                    hi[d] = hi[d].max(v);
                 }
             }
         }
+        let mut half = 0f32;
+        let mut mid = [0f64; COMPACT_STRIDE];
+        for d in 0..COMPACT_STRIDE {
+            if lo[d] <= hi[d] {
+                half = half.max((hi[d] - lo[d]) * 0.5);
+                mid[d] = (lo[d] as f64 + hi[d] as f64) * 0.5;
+            }
+        }
         let top = COMPACT_MAX as f32;
-        let scale = if max > 0.0 { top / max } else { 1.0 };
+        // A little below the full range, for the rounding of the scaled
+        // middle.
+        let scale = if half > 0.0 { top * 0.999 / half } else { 1.0 };
         let mut fold = [0f32; COMPACT_STRIDE];
         for (o, &s) in fold.iter_mut().zip(&sw) {
             *o = s * scale;
+        }
+        let mut center = [0f64; COMPACT_STRIDE];
+        for (c, &m) in center.iter_mut().zip(&mid) {
+            *c = m * scale as f64;
         }
         let n = db.len();
         let mut rows = vec![0i16; n * COMPACT_STRIDE];
@@ -377,7 +403,7 @@ impl Compact {
         for j in 0..n {
             let mut e = 0f64;
             for (d, (&x, &f)) in db.pose_of(j).iter().zip(&fold).enumerate() {
-                let exact = x as f64 * f as f64;
+                let exact = x as f64 * f as f64 - center[d];
                 let v = exact.round().clamp(-(top as f64), top as f64);
                 // A NaN coordinate is 0 here and makes the bound infinite
                 // (every frame is then re-ranked exactly).
@@ -395,6 +421,7 @@ impl Compact {
         Compact {
             rows,
             fold,
+            center,
             scale,
             pose_err: (worst.sqrt() * 1.001) as f32,
             ring: vec![0; slots * n],
@@ -483,8 +510,8 @@ impl ExactSearch {
         };
         let top = COMPACT_MAX as f64;
         let mut e = 0f64;
-        for ((o, &v), &f) in qs.iter_mut().zip(q).zip(&c.fold) {
-            let exact = v as f64 * f as f64;
+        for (((o, &v), &f), &m) in qs.iter_mut().zip(q).zip(&c.fold).zip(&c.center) {
+            let exact = v as f64 * f as f64 - m;
             let r = exact.round().clamp(-top, top);
             let r = if r.is_nan() { 0.0 } else { r };
             *o = r as i16;
@@ -814,16 +841,16 @@ mod tests {
             }
             {
                 let rows: Vec<i16> = (0..COMPACT_STRIDE * 5)
-                    .map(|i| (a[i % 700] * 7.0) as i16)
+                    .map(|i| (a[i % 700] * 10.0) as i16)
                     .collect();
                 let mut q = [0i16; COMPACT_STRIDE];
                 for d in 0..60 {
-                    q[d] = (b[d] * 3.6) as i16;
+                    q[d] = (b[d] * 10.0) as i16;
                 }
                 q[7] = COMPACT_MAX;
                 let mut rows = rows;
                 rows[7] = -COMPACT_MAX;
-                let (mut o1, mut o2) = ([0i32; 5], [0i32; 5]);
+                let (mut o1, mut o2) = ([0u32; 5], [0u32; 5]);
                 scalar::scan_i16(&q, &rows, &mut o1);
                 k.scan_i16(&q, &rows, &mut o2);
                 for (i, (r, v)) in o1.iter().zip(&o2).enumerate() {

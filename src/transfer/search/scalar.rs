@@ -89,22 +89,23 @@ pub fn weighted_sq_dist_rows(
 pub const COMPACT_STRIDE: usize = 64;
 
 /// Largest magnitude of a compact store value (rows and query): the
-/// difference of two values fits an `i16` and a row's 60 squared
-/// differences sum to at most `60 * 5800^2 < 2^31`, so every level's
-/// integer sum is exact.
-pub const COMPACT_MAX: i16 = 2_900;
+/// difference of two values fits an `i16`, a pair of squared differences
+/// (`pmaddwd`) an `i32`, and a row's 60 squared differences sum to at most
+/// `60 * 8190^2 < 2^32`: every level's sum is exact as a `u32`, whatever
+/// its order (integer adds modulo `2^32`).
+pub const COMPACT_MAX: i16 = 4_095;
 
 /// For each `COMPACT_STRIDE`-value `i16` row of `rows`, writes
 /// `sum_d (q[d] - row[d])^2` (in the rows' integer units; the weights are
 /// folded into both) into `out` (as many rows as `out` and `rows` hold).
 /// Computed in integers, so every level gives the same value; exact for
 /// values within `COMPACT_MAX` (wrapping, the same on every level, beyond).
-pub fn scan_i16(q: &[i16; COMPACT_STRIDE], rows: &[i16], out: &mut [i32]) {
+pub fn scan_i16(q: &[i16; COMPACT_STRIDE], rows: &[i16], out: &mut [u32]) {
     for (o, row) in out.iter_mut().zip(rows.chunks_exact(COMPACT_STRIDE)) {
-        let mut acc = 0i32;
+        let mut acc = 0u32;
         for (&x, &qd) in row.iter().zip(q) {
             let d = qd.wrapping_sub(x) as i32;
-            acc = acc.wrapping_add(d * d);
+            acc = acc.wrapping_add((d * d) as u32);
         }
         *o = acc;
     }

@@ -156,7 +156,7 @@ pub unsafe fn weighted_sq_dist_rows(
 /// # Safety
 /// The CPU must support SSE4.1.
 #[target_feature(enable = "sse4.1")]
-pub unsafe fn scan_i16(q: &[i16; super::scalar::COMPACT_STRIDE], rows: &[i16], out: &mut [i32]) {
+pub unsafe fn scan_i16(q: &[i16; super::scalar::COMPACT_STRIDE], rows: &[i16], out: &mut [u32]) {
     const S: usize = super::scalar::COMPACT_STRIDE;
     let mut qv = [_mm_setzero_si128(); S / 8];
     for (c, v) in qv.iter_mut().enumerate() {
@@ -182,6 +182,6 @@ pub unsafe fn scan_i16(q: &[i16; super::scalar::COMPACT_STRIDE], rows: &[i16], o
         let h = _mm_add_epi32(acc0, acc1);
         let h = _mm_add_epi32(h, _mm_shuffle_epi32::<0b01_00_11_10>(h));
         let h = _mm_add_epi32(h, _mm_shuffle_epi32::<0b10_11_00_01>(h));
-        *o = _mm_cvtsi128_si32(h);
+        *o = _mm_cvtsi128_si32(h) as u32;
     }
 }
