@@ -20,15 +20,19 @@
 //! Compact store (from [`COMPACT_MIN_FRAMES`] frames, or forced with
 //! [`ExactSearch::with_store`]): a large database is streamed from memory
 //! once per query (100k frames are 24 MB of `f32`), so the scan reads a
-//! copy with `sqrt(w) * scale` folded into each coordinate, rounded to
-//! `i16` (12.8 MB). Rounding moves every frame by at most `E` in the
-//! weighted space (the largest rounding error of any frame, measured when
-//! the copy is made; a fraction of a millimetre, the step being
-//! `max |sqrt(w) x| / 32000`), so by the triangle inequality every
-//! true top-N frame has `sqrt(approx) <= sqrt(approx N-th) + 2 E'`
-//! (`E' = sqrt(11) E` for motion, plus the query's own rounding): the
-//! frames within that bound are re-ranked with exact `f32` distances from
-//! the database. The result is the exact top N, ties included.
+//! copy with `sqrt(w) * scale` folded into each coordinate, taken relative
+//! to the coordinate's mid-range and rounded to `i16` within
+//! [`COMPACT_MAX`] (12.8 MB). Its distances are integers, summed exactly
+//! (`pmaddwd`), so every level gives the same values and the motion sums
+//! slide along the diagonals exactly (three arrays read per query, not
+//! eleven). Rounding moves every frame by at most `E` in the weighted
+//! space (the largest rounding error of any frame, measured when the copy
+//! is made; about a millimetre, the step being the widest half-range over
+//! 4,095), so by the triangle inequality every true top-N frame has
+//! `sqrt(approx) <= sqrt(approx N-th) + 2 E'` (`E'` summed over the 11
+//! window frames for motion, with each query's own rounding): the frames
+//! within that bound are re-ranked with exact `f32` distances from the
+//! database. The result is the exact top N, ties included.
 //!
 //! Top-N selection is [`TopK`], a bounded max-heap with ties broken by the
 //! lower frame index; the scan offers only items not above its current
@@ -318,9 +322,10 @@ pub struct ExactSearch {
 }
 
 /// Database sizes from which [`ExactSearch::new`] scans the compact `i16`
-/// store: below, the `f32` rows (240 bytes a frame) stay in the caches
-/// and the re-ranking would cost more than the bandwidth saves.
-pub const COMPACT_MIN_FRAMES: usize = 16_384;
+/// store (measured on this project's benches: at 5k frames it already
+/// takes the motion step from 295 to 281 us and the pose search from 88
+/// to 65 us; smaller databases keep the `f32` rows, not measured below).
+pub const COMPACT_MIN_FRAMES: usize = 4_096;
 
 /// The database poses, each coordinate multiplied by `sqrt(w) * scale`
 /// and rounded to `i16` within [`COMPACT_MAX`] (half the bytes of `f32`,
