@@ -16,7 +16,7 @@ use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use fitmirror::imaging::convert::{ConvertParams, Converter, Fit, Layer};
 use fitmirror::imaging::flow::{DisFlow, FlowParams};
 use fitmirror::imaging::mls::{ControlPoints, GridMap, MlsParams};
-use fitmirror::imaging::pixfmt::{Bitfield, FrameLayout};
+use fitmirror::imaging::pixfmt::FrameLayout;
 use fitmirror::imaging::placement::Placement;
 use fitmirror::imaging::synth::{posed_joints, synth_garment};
 use fitmirror::imaging::text::{Anchor, TextPainter, TextStyle};
@@ -240,24 +240,7 @@ fn rendering(c: &mut Criterion<CpuTime>) {
         b.iter(|| out.data.copy_from_slice(black_box(&cam.data)))
     });
 
-    let rgb565 = FrameLayout {
-        stride: 640 * 2,
-        bits_per_pixel: 16,
-        red: Bitfield {
-            offset: 11,
-            length: 5,
-        },
-        green: Bitfield {
-            offset: 5,
-            length: 6,
-        },
-        blue: Bitfield {
-            offset: 0,
-            length: 5,
-        },
-        transp: Bitfield::default(),
-        ..FrameLayout::xrgb8888(640, 480)
-    };
+    let rgb565 = FrameLayout::rgb565(640, 480);
     let bgr24 = FrameLayout {
         stride: 640 * 3,
         bits_per_pixel: 24,

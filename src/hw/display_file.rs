@@ -572,25 +572,7 @@ mod tests {
         assert_eq!(decode_pixel(&l, &buf, 0, 0), Some([0x10, 0x20, 0x30, 255]));
         assert_eq!(decode_pixel(&l, &buf, 1, 0), Some([0, 0, 255, 255]));
         assert_eq!(decode_pixel(&l, &buf, 2, 0), None);
-        let l = FrameLayout {
-            width: 1,
-            height: 1,
-            stride: 2,
-            bits_per_pixel: 16,
-            red: Bitfield {
-                offset: 11,
-                length: 5,
-            },
-            green: Bitfield {
-                offset: 5,
-                length: 6,
-            },
-            blue: Bitfield {
-                offset: 0,
-                length: 5,
-            },
-            transp: Bitfield::default(),
-        };
+        let l = FrameLayout::rgb565(1, 1);
         // pure red in RGB565 = 0xF800
         assert_eq!(
             decode_pixel(&l, &[0x00, 0xf8], 0, 0),

@@ -74,6 +74,30 @@ impl FrameLayout {
         }
     }
 
+    /// 16-bit RGB565 (red in the top five bits), the usual small-panel
+    /// framebuffer.
+    pub fn rgb565(width: u32, height: u32) -> Self {
+        FrameLayout {
+            width,
+            height,
+            stride: width as usize * 2,
+            bits_per_pixel: 16,
+            red: Bitfield {
+                offset: 11,
+                length: 5,
+            },
+            green: Bitfield {
+                offset: 5,
+                length: 6,
+            },
+            blue: Bitfield {
+                offset: 0,
+                length: 5,
+            },
+            transp: Bitfield::default(),
+        }
+    }
+
     /// Size in bytes of one frame.
     pub fn frame_bytes(&self) -> usize {
         self.stride * self.height as usize

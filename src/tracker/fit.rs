@@ -11,7 +11,7 @@
 //! * temporal prior: the distance from the predicted pose, per parameter;
 //! * joint limits: a steep penalty outside [`super::model::limits`];
 //! * when calibrating, the shape values join the unknowns with a prior
-//!   towards the average shape of the measured height ([`SHAPE_SIGMA`]).
+//!   towards the average shape of the measured height (`SHAPE_SIGMA`).
 //!
 //! After a tracking fit, [`Fitter::unfold_arms`] tests each arm straightened
 //! against the fitted pose by energy alone (no fit): a forearm folded over

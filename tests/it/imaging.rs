@@ -303,28 +303,6 @@ fn composite_levels_equal_scalar_and_known_values() {
     assert_eq!(cam.pixel(15, 5), [1, 2, 3, 255]);
 }
 
-fn rgb565(w: u32, h: u32) -> FrameLayout {
-    FrameLayout {
-        width: w,
-        height: h,
-        stride: w as usize * 2,
-        bits_per_pixel: 16,
-        red: Bitfield {
-            offset: 11,
-            length: 5,
-        },
-        green: Bitfield {
-            offset: 5,
-            length: 6,
-        },
-        blue: Bitfield {
-            offset: 0,
-            length: 5,
-        },
-        transp: Bitfield::default(),
-    }
-}
-
 fn bgr24(w: u32, h: u32) -> FrameLayout {
     FrameLayout {
         width: w,
@@ -399,7 +377,7 @@ fn pixel_formats_known_values() {
         ),
         (bgr24(2, 1), vec![0x56, 0x34, 0x12, 0, 128, 255]),
         // 565: r 0x12 -> 2, g 0x34 -> 13, b 0x56 -> 10: 0x11aa; (31, 32, 0): 0xfc00.
-        (rgb565(2, 1), vec![0xaa, 0x11, 0x00, 0xfc]),
+        (FrameLayout::rgb565(2, 1), vec![0xaa, 0x11, 0x00, 0xfc]),
     ];
     for (layout, want) in cases {
         for &level in SimdLevel::available() {
@@ -438,7 +416,7 @@ fn pixel_formats_round_trip() {
         }
     }
     // 565 round trip: within one quantisation step without dither.
-    let l = rgb565(33, 7);
+    let l = FrameLayout::rgb565(33, 7);
     let c = Converter::new(33, 7, &l, &plain(), SimdLevel::detect()).unwrap();
     let mut out = vec![0u8; l.frame_bytes()];
     c.convert(&opaque.view(), &mut out).unwrap();
@@ -456,7 +434,7 @@ fn pixel_formats_round_trip() {
 #[test]
 fn dithered_565_keeps_the_mean_of_a_flat_grey() {
     let src = RgbaImage::filled(32, 32, [100, 100, 100, 255]);
-    let l = rgb565(32, 32);
+    let l = FrameLayout::rgb565(32, 32);
     let p = ConvertParams {
         mirror: false,
         ..ConvertParams::default()
@@ -508,7 +486,7 @@ fn rotations_mirroring_odd_sizes_and_strides() {
                     let mut layout = match mk {
                         0 => FrameLayout::xrgb8888(dw, dh),
                         1 => bgr24(dw, dh),
-                        _ => rgb565(dw, dh),
+                        _ => FrameLayout::rgb565(dw, dh),
                     };
                     layout.stride += extra;
                     let p = ConvertParams {

@@ -383,7 +383,7 @@ fn fused_screen_equals_the_composed_frame_converted() {
     use fitmirror::config::Config;
     use fitmirror::hw::{Body, SkeletonFrame};
     use fitmirror::imaging::convert::{Converter, Fit};
-    use fitmirror::imaging::pixfmt::{Bitfield, FrameLayout};
+    use fitmirror::imaging::pixfmt::FrameLayout;
     use fitmirror::imaging::{RgbaImage, SimdLevel};
     use fitmirror::kiosk::output::convert_params;
     use fitmirror::kiosk::pipeline::{Pipeline, open_garments};
@@ -393,21 +393,7 @@ fn fused_screen_equals_the_composed_frame_converted() {
     let track = Track::read(&shopper.join("skeleton.csv")).unwrap();
     let rgb565 = FrameLayout {
         stride: W as usize * 2 + 8,
-        bits_per_pixel: 16,
-        red: Bitfield {
-            offset: 11,
-            length: 5,
-        },
-        green: Bitfield {
-            offset: 5,
-            length: 6,
-        },
-        blue: Bitfield {
-            offset: 0,
-            length: 5,
-        },
-        transp: Bitfield::default(),
-        ..FrameLayout::xrgb8888(W, H)
+        ..FrameLayout::rgb565(W, H)
     };
     let bgr24 = FrameLayout {
         stride: W as usize * 3,

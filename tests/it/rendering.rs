@@ -261,29 +261,12 @@ fn noise(w: u32, h: u32, seed: u64, opaque: bool) -> RgbaImage {
 fn fused_composite_and_conversion_equal_the_two_passes() {
     use fitmirror::imaging::blend;
     use fitmirror::imaging::convert::{ConvertParams, Converter, Fit};
-    use fitmirror::imaging::pixfmt::{Bitfield, FrameLayout};
+    use fitmirror::imaging::pixfmt::FrameLayout;
     let (w, h) = (37u32, 23u32);
     let cam = noise(w, h, 1, true);
     // Non-zero outside the box too: the box, not the content, limits it.
     let layer = noise(w, h, 2, false);
-    let rgb565 = FrameLayout {
-        stride: 41 * 2,
-        bits_per_pixel: 16,
-        red: Bitfield {
-            offset: 11,
-            length: 5,
-        },
-        green: Bitfield {
-            offset: 5,
-            length: 6,
-        },
-        blue: Bitfield {
-            offset: 0,
-            length: 5,
-        },
-        transp: Bitfield::default(),
-        ..FrameLayout::xrgb8888(41, 29)
-    };
+    let rgb565 = FrameLayout::rgb565(41, 29);
     let layouts = [
         FrameLayout::xrgb8888(w, h),
         FrameLayout::rgba8888(w, h),
@@ -387,28 +370,14 @@ fn runs(w: u32, h: u32, seed: u64) -> RgbaImage {
 fn fused_layers_equal_successive_overs() {
     use fitmirror::imaging::blend;
     use fitmirror::imaging::convert::{ConvertParams, Converter, Fit, Layer};
-    use fitmirror::imaging::pixfmt::{Bitfield, FrameLayout};
+    use fitmirror::imaging::pixfmt::FrameLayout;
     let (w, h) = (77u32, 21u32);
     let cam = noise(w, h, 3, true);
     let garment = runs(w, h, 4);
     let text = runs(w, h, 5);
     let rgb565 = FrameLayout {
         stride: w as usize * 2 + 6,
-        bits_per_pixel: 16,
-        red: Bitfield {
-            offset: 11,
-            length: 5,
-        },
-        green: Bitfield {
-            offset: 5,
-            length: 6,
-        },
-        blue: Bitfield {
-            offset: 0,
-            length: 5,
-        },
-        transp: Bitfield::default(),
-        ..FrameLayout::xrgb8888(w, h)
+        ..FrameLayout::rgb565(w, h)
     };
     let bgr24 = FrameLayout {
         stride: w as usize * 3,
