@@ -239,16 +239,7 @@ impl Pipeline {
                 blend_layer(self.level, &mut self.composed, &self.shown, 1.0);
             }
             if self.text_on {
-                let painter = self.painter;
-                let name = garment_name(&self.garments, self.active);
-                draw_state_text(
-                    &painter,
-                    &mut self.composed,
-                    self.machine.state(),
-                    name,
-                    self.garments.is_empty(),
-                    &self.cfg,
-                );
+                self.draw_text_on_composed();
             }
             self.materialized = true;
         }
@@ -609,16 +600,7 @@ impl Pipeline {
         self.text_on = true;
         self.materialized = false;
         if !self.fused {
-            let painter = self.painter;
-            let name = garment_name(&self.garments, self.active);
-            draw_state_text(
-                &painter,
-                &mut self.composed,
-                self.machine.state(),
-                name,
-                self.garments.is_empty(),
-                &self.cfg,
-            );
+            self.draw_text_on_composed();
             return;
         }
         if self.text_for == Some(self.active) {
@@ -637,6 +619,20 @@ impl Pipeline {
         );
         self.text.bbox = painter.frame_box(b, self.width);
         self.text_for = Some(self.active);
+    }
+
+    /// The state's text drawn straight onto the composed frame.
+    fn draw_text_on_composed(&mut self) {
+        let painter = self.painter;
+        let name = garment_name(&self.garments, self.active);
+        draw_state_text(
+            &painter,
+            &mut self.composed,
+            self.machine.state(),
+            name,
+            self.garments.is_empty(),
+            &self.cfg,
+        );
     }
 }
 
