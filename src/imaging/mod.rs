@@ -17,8 +17,10 @@
 //! Converter::convert(camera frame, framebuffer bytes)   (mirror, rotate, scale)
 //! ```
 //!
-//! Without text on the frame, `Converter::convert_over(camera frame, layer,
-//! layer.bbox, framebuffer bytes)` does the last three in one pass.
+//! The kiosk's steady state does the last three in one pass:
+//! `Converter::convert_layers(camera frame, [garment layer, text layer],
+//! framebuffer bytes)`, the text drawn once per garment onto its own
+//! transparent layer.
 //!
 //! Everything before `Converter` works in the camera's unmirrored view.
 //! SIMD kernels (`warp`, `blend`, `convert`, `flow`) keep a scalar reference

@@ -503,6 +503,26 @@ pub fn markdown(r: &TrackerReport) -> String {
     s
 }
 
+/// Writes `r` as JSON to `name` in the output folder, then prints the JSON
+/// (`--json`) or the Markdown summary.
+fn report<R: serde::Serialize>(
+    a: &TrackerEvalArgs,
+    name: &str,
+    r: &R,
+    markdown: impl FnOnce() -> String,
+) -> anyhow::Result<()> {
+    let json = serde_json::to_string_pretty(r)?;
+    let p = a.out.join(name);
+    crate::skeleton::track::write_atomic(&p, json.as_bytes())
+        .map_err(|source| TrackerEvalError::Io { path: p, source })?;
+    if a.json {
+        println!("{json}");
+    } else {
+        print!("{}", markdown());
+    }
+    Ok(())
+}
+
 /// Entry point of `fitmirror eval tracker`.
 pub fn run(a: &TrackerEvalArgs) -> anyhow::Result<()> {
     std::fs::create_dir_all(&a.out).map_err(|source| TrackerEvalError::Io {
@@ -511,34 +531,8 @@ pub fn run(a: &TrackerEvalArgs) -> anyhow::Result<()> {
     })?;
     if a.through_mirror {
         let r = super::mirror::evaluate(a.quick, &a.out.join("mirror"))?;
-        let json = serde_json::to_string_pretty(&r)?;
-        let p = a.out.join("mirror.json");
-        crate::skeleton::track::write_atomic(&p, json.as_bytes()).map_err(|source| {
-            TrackerEvalError::Io {
-                path: p.clone(),
-                source,
-            }
-        })?;
-        if a.json {
-            println!("{json}");
-        } else {
-            print!("{}", super::mirror::markdown(&r));
-        }
-        return Ok(());
+        return report(a, "mirror.json", &r, || super::mirror::markdown(&r));
     }
     let r = evaluate(a)?;
-    let json = serde_json::to_string_pretty(&r)?;
-    let p = a.out.join("tracker.json");
-    crate::skeleton::track::write_atomic(&p, json.as_bytes()).map_err(|source| {
-        TrackerEvalError::Io {
-            path: p.clone(),
-            source,
-        }
-    })?;
-    if a.json {
-        println!("{json}");
-    } else {
-        print!("{}", markdown(&r));
-    }
-    Ok(())
+    report(a, "tracker.json", &r, || markdown(&r))
 }

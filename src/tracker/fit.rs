@@ -638,13 +638,19 @@ mod tests {
 mod fit_tests {
     use super::*;
     use crate::config::raw::EngagementSection;
+    use crate::skeleton::JOINT_COUNT;
     use crate::studio::body::BodyParams;
     use crate::studio::depth::{DepthNoise, DepthRenderer, depth_camera};
     use crate::studio::motion::Pose as StudioPose;
-    use crate::tracker::segment::{SegmentParams, Segmenter};
+    use crate::tracker::segment::{Blob, SegmentParams, Segmenter};
 
-    #[test]
-    fn fit_converges_on_rendered_pose() {
+    /// The studio's body 3 in the neutral pose changed by `edit`, rendered
+    /// at 320x240 over its learnt empty scene: the segmentation (distance
+    /// transform done), the shopper's blob, the sampled points, the true
+    /// joints and the body.
+    pub(super) fn rendered_scene(
+        edit: impl Fn(&mut StudioPose),
+    ) -> (Segmenter, Blob, Vec<Vec3>, [Vec3; JOINT_COUNT], BodyParams) {
         let k = depth_camera(320, 240);
         let mut r = DepthRenderer::new(k);
         let body = BodyParams::shopper(3);
@@ -655,10 +661,7 @@ mod fit_tests {
         seg.learn(None, 1.0);
         seg.fit_floor();
         let mut sp = StudioPose::neutral(&rig);
-        sp.upper_arm[0][0] = 0.9;
-        sp.forearm[0][0] = 1.2;
-        sp.upper_arm[1][1] = 0.5;
-        sp.forearm[1][1] = 1.0;
+        edit(&mut sp);
         let j = sp.joints(&rig);
         r.frame(Some(&j), &body, &DepthNoise::default(), 1, 1);
         seg.load(&r.mm);
@@ -668,6 +671,17 @@ mod fit_tests {
         let mut pts = Vec::with_capacity(500);
         seg.sample(&b, &mut pts);
         seg.distance_transform(&b, 40);
+        (seg, b, pts, j, body)
+    }
+
+    #[test]
+    fn fit_converges_on_rendered_pose() {
+        let (seg, b, pts, j, body) = rendered_scene(|sp| {
+            sp.upper_arm[0][0] = 0.9;
+            sp.forearm[0][0] = 1.2;
+            sp.upper_arm[1][1] = 0.5;
+            sp.forearm[1][1] = 1.0;
+        });
         let mut shape = Shape::average(body.height_m);
         let mut geo = crate::tracker::detect::Geodesic::new(320, 240);
         let ex = geo.extremities(&seg, &b);
@@ -709,41 +723,19 @@ mod fit_tests {
 #[cfg(test)]
 mod turn_tests {
     use super::*;
-    use crate::config::raw::EngagementSection;
     use crate::skeleton::{JOINT_COUNT, Joint};
     use crate::studio::body::BodyParams;
-    use crate::studio::depth::{DepthNoise, DepthRenderer, depth_camera};
     use crate::studio::motion::Pose as StudioPose;
-    use crate::tracker::segment::{SegmentParams, Segmenter};
 
-    /// The studio's body 3 in `sp` rendered at 320x240: the segmentation,
-    /// the sampled points and the true joints.
+    /// The scene of [`super::fit_tests::rendered_scene`] with the studio's
+    /// own proportions in the shape where they matter here, so the tests
+    /// measure the pose and not the average shape's error.
     fn rendered(
         edit: impl Fn(&mut StudioPose),
     ) -> (Segmenter, Vec<Vec3>, [Vec3; JOINT_COUNT], Shape) {
-        let k = depth_camera(320, 240);
-        let mut r = DepthRenderer::new(k);
-        let body = BodyParams::shopper(3);
+        let (seg, _, pts, j, body) = super::fit_tests::rendered_scene(edit);
         let rig = body.rig();
-        let mut seg = Segmenter::new(k, SegmentParams::default());
-        r.frame(None, &body, &DepthNoise::default(), 1, 0);
-        seg.load(&r.mm);
-        seg.learn(None, 1.0);
-        seg.fit_floor();
-        let mut sp = StudioPose::neutral(&rig);
-        edit(&mut sp);
-        let j = sp.joints(&rig);
-        r.frame(Some(&j), &body, &DepthNoise::default(), 1, 1);
-        seg.load(&r.mm);
-        seg.segment();
-        let mut b = seg.choose(&EngagementSection::default(), None).unwrap();
-        seg.merge_near(&mut b, 1.2);
-        let mut pts = Vec::with_capacity(500);
-        seg.sample(&b, &mut pts);
-        seg.distance_transform(&b, 40);
         let mut shape = Shape::average(body.height_m);
-        // The studio's own proportions where they matter here, so the test
-        // measures the pose and not the average shape's error.
         shape.upper_arm = rig.upper_arm;
         shape.forearm = rig.forearm;
         shape.shoulder_lat = rig.shoulder_lat;

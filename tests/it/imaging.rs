@@ -1,5 +1,6 @@
 //! Rendering stages: placement, MLS, resampling, compositing, pixel formats.
 
+use super::images::{Rng, noise};
 use fitmirror::imaging::blend;
 use fitmirror::imaging::convert::{self, ConvertParams, Converter, Fit};
 use fitmirror::imaging::mls::{ControlPoints, GridMap, MlsMode, MlsParams, deform};
@@ -9,37 +10,6 @@ use fitmirror::imaging::synth::{posed_joints, synth_garment};
 use fitmirror::imaging::warp::{self, scalar as warp_scalar};
 use fitmirror::imaging::{GarmentLayer, GarmentRenderer, RenderParams, RgbaImage, SimdLevel};
 use fitmirror::skeleton::{JOINT_COUNT, Joint, JointState};
-
-/// A small deterministic generator (xorshift64*).
-struct Rng(u64);
-impl Rng {
-    fn next(&mut self) -> u64 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        self.0.wrapping_mul(0x2545_F491_4F6C_DD1D)
-    }
-    fn below(&mut self, n: u32) -> u32 {
-        (self.next() >> 33) as u32 % n
-    }
-}
-
-fn random_premultiplied(w: u32, h: u32, seed: u64) -> RgbaImage {
-    let mut r = Rng(seed);
-    let mut img = RgbaImage::new(w, h);
-    for px in img.data.chunks_exact_mut(4) {
-        let a = match r.below(4) {
-            0 => 0,
-            1 => 255,
-            _ => r.below(256),
-        };
-        for c in &mut px[..3] {
-            *c = (r.below(256) * a / 255) as u8;
-        }
-        px[3] = a as u8;
-    }
-    img
-}
 
 const TRACKED: [JointState; JOINT_COUNT] = [JointState::Tracked; JOINT_COUNT];
 
@@ -212,7 +182,7 @@ fn rigid_mls_preserves_local_lengths() {
 
 #[test]
 fn warp_row_kernels_equal_scalar_bit_exactly() {
-    let src = random_premultiplied(37, 23, 7);
+    let src = noise(37, 23, 7, false);
     let view = src.view();
     let mut r = Rng(99);
     for n in [0usize, 1, 3, 4, 5, 7, 8, 9, 16, 31, 67] {
@@ -282,8 +252,8 @@ fn composite_levels_equal_scalar_and_known_values() {
     // 64 + 100 * 127 / 255 = 64 + 49.8 -> 114; red 200 * 127/255 = 99.6 -> 100.
     assert_eq!(px, [100, 114, 25, 255]);
     for n in [1usize, 3, 4, 5, 8, 9, 17, 33, 640] {
-        let src = random_premultiplied(n as u32, 1, n as u64 + 1);
-        let dst0 = random_premultiplied(n as u32, 1, n as u64 + 1000);
+        let src = noise(n as u32, 1, n as u64 + 1, false);
+        let dst0 = noise(n as u32, 1, n as u64 + 1000, false);
         let mut want = dst0.data.clone();
         blend::scalar::over_row(&mut want, &src.data);
         for &level in SimdLevel::available() {
@@ -391,7 +361,7 @@ fn pixel_formats_known_values() {
 
 #[test]
 fn pixel_formats_round_trip() {
-    let src = random_premultiplied(33, 7, 5);
+    let src = noise(33, 7, 5, false);
     let mut opaque = src.clone();
     for p in opaque.data.chunks_exact_mut(4) {
         p[3] = 255;
@@ -562,7 +532,7 @@ fn scaling_cover_and_contain() {
 
 #[test]
 fn shuffle_rows_equal_scalar() {
-    let src = random_premultiplied(67, 1, 3);
+    let src = noise(67, 1, 3, false);
     for map in [[2u8, 1, 0, 0xFF], [0, 1, 2, 0xFE], [2, 1, 0, 0xFE]] {
         for n in [0usize, 1, 3, 4, 7, 8, 9, 16, 67] {
             for reverse in [false, true] {

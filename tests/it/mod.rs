@@ -3,6 +3,7 @@
 mod config;
 mod eval;
 mod garment;
+mod images;
 mod imaging;
 mod imaging_flow;
 mod imaging_transition;

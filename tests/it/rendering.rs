@@ -2,6 +2,7 @@
 //! against the dense one, run kernels against the checked row kernel, the
 //! ink box, layer reuse, and the fused composite + conversion.
 
+use super::images::{Rng, noise};
 use fitmirror::imaging::mls::{ControlPoints, GridMap, MlsParams};
 use fitmirror::imaging::placement::Placement;
 use fitmirror::imaging::synth::{posed_joints, synth_garment};
@@ -10,20 +11,6 @@ use fitmirror::imaging::{GarmentLayer, GarmentRenderer, RenderParams, RgbaImage,
 use fitmirror::skeleton::{JOINT_COUNT, JointState};
 
 const TRACKED: [JointState; JOINT_COUNT] = [JointState::Tracked; JOINT_COUNT];
-
-/// A small deterministic generator (xorshift64*).
-struct Rng(u64);
-impl Rng {
-    fn next(&mut self) -> u64 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        self.0.wrapping_mul(0x2545_F491_4F6C_DD1D)
-    }
-    fn below(&mut self, n: u32) -> u32 {
-        (self.next() >> 33) as u32 % n
-    }
-}
 
 /// Premultiplied noise with transparent holes (whole empty blocks, so that
 /// the occupancy skip has work to do) and isolated non-zero pixels inside
@@ -234,27 +221,6 @@ fn reused_layer_equals_a_fresh_render() {
             }
         }
     }
-}
-
-fn noise(w: u32, h: u32, seed: u64, opaque: bool) -> RgbaImage {
-    let mut r = Rng(seed);
-    let mut img = RgbaImage::new(w, h);
-    for px in img.data.chunks_exact_mut(4) {
-        let a = if opaque {
-            255
-        } else {
-            match r.below(4) {
-                0 => 0,
-                1 => 255,
-                _ => r.below(256),
-            }
-        };
-        for c in &mut px[..3] {
-            *c = (r.below(256) * a / 255) as u8;
-        }
-        px[3] = a as u8;
-    }
-    img
 }
 
 #[test]

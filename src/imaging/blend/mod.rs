@@ -5,7 +5,7 @@
 //! level is bit-identical to `scalar.rs`.
 //!
 //! The 4- and 8-pixel kernels (`sse41::over4`, `avx2::over8`) are also
-//! used by `convert::Converter::convert_over`, which composites on the way
+//! used by `convert::Converter::convert_layers`, which composites on the way
 //! into the framebuffer.
 //!
 //! Pure row kernels over borrowed buffers: nothing here allocates.
