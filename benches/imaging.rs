@@ -241,11 +241,7 @@ fn rendering(c: &mut Criterion<CpuTime>) {
     });
 
     let rgb565 = FrameLayout::rgb565(640, 480);
-    let bgr24 = FrameLayout {
-        stride: 640 * 3,
-        bits_per_pixel: 24,
-        ..FrameLayout::xrgb8888(640, 480)
-    };
+    let bgr24 = FrameLayout::bgr24(640, 480);
     let mirror = ConvertParams::default();
     let cases: [(&str, FrameLayout, ConvertParams); 6] = [
         ("xrgb8888_mirror", FrameLayout::xrgb8888(640, 480), mirror),

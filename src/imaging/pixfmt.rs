@@ -98,6 +98,15 @@ impl FrameLayout {
         }
     }
 
+    /// 24-bit B,G,R in byte order (red in the third byte).
+    pub fn bgr24(width: u32, height: u32) -> Self {
+        FrameLayout {
+            stride: width as usize * 3,
+            bits_per_pixel: 24,
+            ..FrameLayout::xrgb8888(width, height)
+        }
+    }
+
     /// Size in bytes of one frame.
     pub fn frame_bytes(&self) -> usize {
         self.stride * self.height as usize

@@ -273,28 +273,6 @@ fn composite_levels_equal_scalar_and_known_values() {
     assert_eq!(cam.pixel(15, 5), [1, 2, 3, 255]);
 }
 
-fn bgr24(w: u32, h: u32) -> FrameLayout {
-    FrameLayout {
-        width: w,
-        height: h,
-        stride: w as usize * 3,
-        bits_per_pixel: 24,
-        red: Bitfield {
-            offset: 16,
-            length: 8,
-        },
-        green: Bitfield {
-            offset: 8,
-            length: 8,
-        },
-        blue: Bitfield {
-            offset: 0,
-            length: 8,
-        },
-        transp: Bitfield::default(),
-    }
-}
-
 fn argb8888(w: u32, h: u32) -> FrameLayout {
     FrameLayout {
         transp: Bitfield {
@@ -345,7 +323,10 @@ fn pixel_formats_known_values() {
             FrameLayout::rgba8888(2, 1),
             vec![0x12, 0x34, 0x56, 255, 255, 128, 0, 255],
         ),
-        (bgr24(2, 1), vec![0x56, 0x34, 0x12, 0, 128, 255]),
+        (
+            FrameLayout::bgr24(2, 1),
+            vec![0x56, 0x34, 0x12, 0, 128, 255],
+        ),
         // 565: r 0x12 -> 2, g 0x34 -> 13, b 0x56 -> 10: 0x11aa; (31, 32, 0): 0xfc00.
         (FrameLayout::rgb565(2, 1), vec![0xaa, 0x11, 0x00, 0xfc]),
     ];
@@ -370,7 +351,7 @@ fn pixel_formats_round_trip() {
         FrameLayout::xrgb8888(33, 7),
         FrameLayout::rgba8888(33, 7),
         argb8888(33, 7),
-        bgr24(33, 7),
+        FrameLayout::bgr24(33, 7),
     ] {
         let c = Converter::new(33, 7, &layout, &plain(), SimdLevel::detect()).unwrap();
         let mut out = vec![0u8; layout.frame_bytes()];
@@ -455,7 +436,7 @@ fn rotations_mirroring_odd_sizes_and_strides() {
                 for mk in [0, 1, 2] {
                     let mut layout = match mk {
                         0 => FrameLayout::xrgb8888(dw, dh),
-                        1 => bgr24(dw, dh),
+                        1 => FrameLayout::bgr24(dw, dh),
                         _ => FrameLayout::rgb565(dw, dh),
                     };
                     layout.stride += extra;

@@ -395,11 +395,7 @@ fn fused_screen_equals_the_composed_frame_converted() {
         stride: W as usize * 2 + 8,
         ..FrameLayout::rgb565(W, H)
     };
-    let bgr24 = FrameLayout {
-        stride: W as usize * 3,
-        bits_per_pixel: 24,
-        ..FrameLayout::xrgb8888(W, H)
-    };
+    let bgr24 = FrameLayout::bgr24(W, H);
     // (layout, rotation, fit)
     let outputs = [
         (FrameLayout::xrgb8888(W, H), 0u16, Fit::Cover),

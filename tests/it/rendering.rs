@@ -345,11 +345,7 @@ fn fused_layers_equal_successive_overs() {
         stride: w as usize * 2 + 6,
         ..FrameLayout::rgb565(w, h)
     };
-    let bgr24 = FrameLayout {
-        stride: w as usize * 3,
-        bits_per_pixel: 24,
-        ..FrameLayout::xrgb8888(w, h)
-    };
+    let bgr24 = FrameLayout::bgr24(w, h);
     let layouts = [
         FrameLayout::xrgb8888(w, h),
         FrameLayout::rgba8888(w, h),
