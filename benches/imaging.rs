@@ -211,19 +211,19 @@ fn rendering(c: &mut Criterion<CpuTime>) {
         &style,
     );
     let text_box = painter.frame_box(b, 640);
+    let layers = [
+        Layer {
+            image: layer.image.view(),
+            bbox: layer.bbox,
+        },
+        Layer {
+            image: text.view(),
+            bbox: text_box,
+        },
+    ];
     for &level in SimdLevel::available() {
         let conv = Converter::new(640, 480, &xrgb, &ConvertParams::default(), level).unwrap();
         let mut fb = vec![0u8; xrgb.frame_bytes()];
-        let layers = [
-            Layer {
-                image: layer.image.view(),
-                bbox: layer.bbox,
-            },
-            Layer {
-                image: text.view(),
-                bbox: text_box,
-            },
-        ];
         grp.bench_function(
             format!("composite_fused_text_xrgb8888/{}", level.name()),
             |b| {
@@ -277,6 +277,34 @@ fn rendering(c: &mut Criterion<CpuTime>) {
                 b.iter(|| conv.convert(black_box(&cam.view()), &mut fb).unwrap())
             });
         }
+        let conv = Converter::new(640, 480, &layout, &p, SimdLevel::detect()).unwrap();
+        let mut fb = vec![0u8; layout.frame_bytes()];
+        grp.bench_function(format!("convert_{name}/reference"), |b| {
+            b.iter(|| {
+                conv.convert_layers_reference(black_box(&cam.view()), &[], &mut fb)
+                    .unwrap()
+            })
+        });
+        // The same screen with the garment and the name text fused in (the
+        // kiosk's steady state on that screen), and its per-pixel reference.
+        for &level in SimdLevel::available() {
+            let conv = Converter::new(640, 480, &layout, &p, level).unwrap();
+            let mut fb = vec![0u8; layout.frame_bytes()];
+            grp.bench_function(format!("fused_text_{name}/{}", level.name()), |b| {
+                b.iter(|| {
+                    conv.convert_layers(black_box(&cam.view()), &layers, &mut fb)
+                        .unwrap()
+                })
+            });
+        }
+        let conv = Converter::new(640, 480, &layout, &p, SimdLevel::detect()).unwrap();
+        let mut fb = vec![0u8; layout.frame_bytes()];
+        grp.bench_function(format!("fused_text_{name}/reference"), |b| {
+            b.iter(|| {
+                conv.convert_layers_reference(black_box(&cam.view()), &layers, &mut fb)
+                    .unwrap()
+            })
+        });
     }
     grp.finish();
 }

@@ -439,6 +439,89 @@ fn fused_layers_equal_successive_overs() {
     );
 }
 
+/// The line and band paths (scaled, rotated and table-packed outputs)
+/// equal the per-pixel reference at every level, with and without layers,
+/// on frames large enough to cross several chunks and bands, up- and
+/// downscaled, for every rotation, mirror and fit.
+#[test]
+fn line_and_band_paths_equal_the_per_pixel_reference() {
+    use fitmirror::imaging::convert::{ConvertParams, Converter, Fit, Layer};
+    use fitmirror::imaging::pixfmt::FrameLayout;
+    let (w, h) = (203u32, 97u32);
+    let cam = noise(w, h, 7, true);
+    let garment = runs(w, h, 8);
+    let text = runs(w, h, 9);
+    let rgb565 = FrameLayout {
+        stride: 170 * 2 + 10,
+        ..FrameLayout::rgb565(170, 230)
+    };
+    let layouts = [
+        FrameLayout::xrgb8888(w, h),
+        FrameLayout::rgba8888(h, w),
+        FrameLayout::xrgb8888(400, 190),
+        FrameLayout::xrgb8888(61, 45),
+        FrameLayout::bgr24(w, h),
+        FrameLayout::bgr24(150, 260),
+        rgb565,
+        FrameLayout::rgb565(w, h),
+    ];
+    let layer_sets: [&[([u32; 4], bool)]; 3] = [
+        &[],
+        &[([20, 10, 180, 90], false)],
+        &[([0, 0, w, h], false), ([60, 40, 200, 70], true)],
+    ];
+    let mut checked = 0;
+    for layout in layouts {
+        for rot in [0u16, 90, 180, 270] {
+            for mirror in [false, true] {
+                for (fit, dither) in [
+                    (Fit::Cover, true),
+                    (Fit::Contain, false),
+                    (Fit::Stretch, true),
+                ] {
+                    let p = ConvertParams {
+                        rotation_deg: rot,
+                        mirror,
+                        fit,
+                        dither,
+                        background: [10, 200, 30],
+                    };
+                    let reference = Converter::new(w, h, &layout, &p, SimdLevel::Scalar).unwrap();
+                    for set in layer_sets {
+                        let layers: Vec<Layer> = set
+                            .iter()
+                            .map(|&(bbox, top)| Layer {
+                                image: if top { text.view() } else { garment.view() },
+                                bbox,
+                            })
+                            .collect();
+                        let mut want = vec![0x5Au8; layout.frame_bytes()];
+                        reference
+                            .convert_layers_reference(&cam.view(), &layers, &mut want)
+                            .unwrap();
+                        for &level in SimdLevel::available() {
+                            let conv = Converter::new(w, h, &layout, &p, level).unwrap();
+                            let mut got = vec![0x5Au8; layout.frame_bytes()];
+                            conv.convert_layers(&cam.view(), &layers, &mut got).unwrap();
+                            let first = got.iter().zip(&want).position(|(a, b)| a != b);
+                            assert!(
+                                first.is_none(),
+                                "first diff at byte {first:?}: {level:?} rot {rot} mirror {mirror} {fit:?} dither {dither} {} layers {}x{} {} bpp",
+                                layers.len(),
+                                layout.width,
+                                layout.height,
+                                layout.bits_per_pixel
+                            );
+                            checked += 1;
+                        }
+                    }
+                }
+            }
+        }
+    }
+    assert!(checked >= 8 * 4 * 2 * 3 * 3);
+}
+
 /// The fused row kernels at every level equal their scalar references:
 /// lengths around the lane counts, unaligned starts, both directions.
 #[test]

@@ -32,13 +32,24 @@
 //! never reads the camera, and only the garment's edges run the blend
 //! arithmetic.
 //!
+//! Every other output (scaled, rotated, or packed through tables such as
+//! RGB565 and BGR24) takes the line paths: at 0/180 degrees a destination
+//! row is built from chunks of 64 camera pixels, composited with the
+//! level's "over" and converted with its shuffle on a stack buffer, then
+//! copied word by word to the columns that show them (a row that shows the
+//! same camera row as the one above it, without dither, is a copy of that
+//! row); at 90/270 degrees destination rows go in bands of 16 whose camera
+//! columns share one 64-pixel chunk, so each camera row is read one cache
+//! line at a time instead of one pixel per line, and the band is written
+//! 16 columns at a time. Table rows that no layer covers read the camera
+//! directly. [`Converter::convert_layers_reference`] is the per-pixel
+//! reference of these paths.
+//!
 //! Invariant: [`Converter::new`] precomputes the per-row and per-column
 //! source offset tables, the per-channel lookup tables and the shuffle
 //! masks; [`Converter::convert`] and [`Converter::convert_over`] allocate
-//! nothing. The scaled/rotated path is a scalar table gather (the same at
-//! every level); the unscaled 0/180 degree 32-bit path runs a SIMD byte
-//! shuffle (with the SIMD "over" in front for the fused call),
-//! bit-identical to scalar.
+//! nothing (the line paths' buffers are on the stack). Every path is
+//! bit-identical to the scalar reference.
 
 #[cfg(target_arch = "x86_64")]
 pub mod avx2;
@@ -169,6 +180,92 @@ pub struct Layer<'a> {
 /// Layers one fused conversion composites: the garment and the text.
 pub const MAX_LAYERS: usize = 2;
 
+/// Camera pixels composited and converted at once on the line and band
+/// paths (a stack buffer of 256 bytes each).
+const LINE_CHUNK: usize = 64;
+
+/// Destination rows written per band at 90/270 degrees: a full-size band
+/// reads one 64-byte line of each camera row it crosses.
+const BAND_ROWS: usize = 16;
+
+/// Destination columns a band gathers before writing them out, one
+/// contiguous stretch per band row.
+const TILE_COLS: usize = 16;
+
+/// Which implementation `run` takes for rotated, scaled and table-packed
+/// rows.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Path {
+    /// Chunks of camera lines composited and converted at the converter's
+    /// level (`line_row`, `quarter_bands`).
+    Fast,
+    /// One pixel at a time through the offset tables.
+    Reference,
+}
+
+#[inline(always)]
+fn word(s: &[u8], o: usize) -> u32 {
+    let mut b = [0u8; 4];
+    b.copy_from_slice(&s[o..o + 4]);
+    u32::from_le_bytes(b)
+}
+
+/// The low `B` bytes of `v` at `d[o..o + B]`, little-endian.
+#[inline(always)]
+fn put<const B: usize>(d: &mut [u8], o: usize, v: u32) {
+    let b = v.to_le_bytes();
+    d[o..o + B].copy_from_slice(&b[..B]);
+}
+
+/// The per-channel tables of one destination row (its dither phase row
+/// chosen), for the line and band paths.
+#[derive(Clone, Copy)]
+struct Tables<'a> {
+    r: &'a [u32],
+    g: &'a [u32],
+    b: &'a [u32],
+    /// Dithering: phase-row offset and the first column's phase.
+    dither: bool,
+    dx0: usize,
+    fixed: u32,
+}
+
+impl<'a> Tables<'a> {
+    fn new(c: &'a Converter, dy: usize) -> Tables<'a> {
+        let n = c.phases * 256;
+        let (r, rest) = c.lut.split_at(n);
+        let (g, b) = rest.split_at(n);
+        let dither = c.phases == 16;
+        let row = if dither { (dy & 3) * 4 * 256 } else { 0 };
+        // Each channel keeps the four phases of its row (4 x 256 entries).
+        let len = if dither { 4 * 256 } else { 256 };
+        Tables {
+            r: &r[row..row + len],
+            g: &g[row..row + len],
+            b: &b[row..row + len],
+            dither,
+            dx0: c.dx0 as usize,
+            fixed: c.fixed,
+        }
+    }
+
+    /// RGBA word `v` at inner column `j` through the tables (the same value
+    /// as `scalar::lut_px`).
+    #[inline(always)]
+    fn pack(&self, v: u32, j: usize) -> u32 {
+        let ph = if self.dither {
+            ((self.dx0 + j) & 3) * 256
+        } else {
+            0
+        };
+        let c = v.to_le_bytes();
+        self.r[ph + c[0] as usize]
+            | self.g[ph + c[1] as usize]
+            | self.b[ph + c[2] as usize]
+            | self.fixed
+    }
+}
+
 /// How pixels are packed.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 enum Packing {
@@ -207,6 +304,13 @@ pub struct Converter {
     /// `Some(reverse)` when every row is a straight (or reversed) unscaled
     /// copy of one source row.
     straight: Option<bool>,
+    /// The camera line each destination row shows (a camera row at 0/180
+    /// degrees, a camera column at 90/270) and, per destination column,
+    /// the pixel along that line (a camera column, resp. row).
+    row_line: Vec<u32>,
+    col_line: Vec<u32>,
+    /// True when `col_line` decreases along the row (0/180 degrees).
+    descending: bool,
     /// Per channel (R, G, B) 16 dither phases x 256 entries, already shifted
     /// into place; phase 0 only when not dithering.
     lut: Vec<u32>,
@@ -364,6 +468,17 @@ impl Converter {
         } else {
             None
         };
+        let quarter = !rot.is_multiple_of(180);
+        let row_line: Vec<u32> = row_off
+            .iter()
+            .map(|&o| if quarter { o / 4 } else { o / stride as u32 })
+            .collect();
+        let col_line: Vec<u32> = col_off
+            .iter()
+            .map(|&o| if quarter { o / stride as u32 } else { o / 4 })
+            .collect();
+        let descending =
+            dx1 > dx0 + 1 && col_line[dx0 as usize] > col_line[dx1 as usize - 1] && !quarter;
         let packing = bytes32_map(layout).map_or(Packing::Lut, |map| Packing::Bytes32 { map });
         let phases = if params.dither
             && [layout.red, layout.green, layout.blue]
@@ -421,6 +536,9 @@ impl Converter {
             dy0,
             dy1,
             straight,
+            row_line,
+            col_line,
+            descending,
             lut,
             phases,
             fixed,
@@ -463,7 +581,7 @@ impl Converter {
     /// Converts one packed RGBA frame of the size given to `new` into `dst`
     /// (at least `layout.frame_bytes()` bytes). Allocates nothing.
     pub fn convert(&self, src: &RgbaView<'_>, dst: &mut [u8]) -> Result<(), ConvertError> {
-        self.run(src, &Over::default(), dst)
+        self.run(src, &Over::default(), dst, Path::Fast)
     }
 
     /// Composites `layer` (premultiplied, the camera frame's size and
@@ -499,6 +617,30 @@ impl Converter {
         layers: &[Layer<'_>],
         dst: &mut [u8],
     ) -> Result<(), ConvertError> {
+        self.layers_with(cam, layers, dst, Path::Fast)
+    }
+
+    /// [`Converter::convert_layers`] one pixel at a time through the
+    /// offset tables (unscaled 0/180-degree 32-bit rows excepted, which
+    /// have their own references): the reference the line and band paths
+    /// are tested against, and the "before" of their benchmarks. Slow on
+    /// rotated and scaled outputs; allocates nothing.
+    pub fn convert_layers_reference(
+        &self,
+        cam: &RgbaView<'_>,
+        layers: &[Layer<'_>],
+        dst: &mut [u8],
+    ) -> Result<(), ConvertError> {
+        self.layers_with(cam, layers, dst, Path::Reference)
+    }
+
+    fn layers_with(
+        &self,
+        cam: &RgbaView<'_>,
+        layers: &[Layer<'_>],
+        dst: &mut [u8],
+        path: Path,
+    ) -> Result<(), ConvertError> {
         if layers.len() > MAX_LAYERS {
             return Err(ConvertError::Layers {
                 count: layers.len(),
@@ -532,10 +674,16 @@ impl Converter {
                 over.n += 1;
             }
         }
-        self.run(cam, &over, dst)
+        self.run(cam, &over, dst, path)
     }
 
-    fn run(&self, src: &RgbaView<'_>, over: &Over<'_>, dst: &mut [u8]) -> Result<(), ConvertError> {
+    fn run(
+        &self,
+        src: &RgbaView<'_>,
+        over: &Over<'_>,
+        dst: &mut [u8],
+        path: Path,
+    ) -> Result<(), ConvertError> {
         if src.width != self.src_w
             || src.height != self.src_h
             || src.stride != self.src_w as usize * 4
@@ -561,8 +709,10 @@ impl Converter {
         let (dw, dstride) = (self.layout.width as usize, self.layout.stride);
         let sstride = src.stride;
         let layers = over.active();
+        let bands = path == Path::Fast && !self.params.rotation_deg.is_multiple_of(180);
         for dy in 0..self.layout.height {
-            let row = &mut dst[dy as usize * dstride..dy as usize * dstride + dw * bpp];
+            let start = dy as usize * dstride;
+            let row = &mut dst[start..start + dw * bpp];
             if dy < self.dy0 || dy >= self.dy1 {
                 scalar::fill(row, self.background, bpp);
                 continue;
@@ -570,6 +720,10 @@ impl Converter {
             let (a, b) = (self.dx0 as usize * bpp, self.dx1 as usize * bpp);
             scalar::fill(&mut row[..a], self.background, bpp);
             scalar::fill(&mut row[b..], self.background, bpp);
+            if bands {
+                // Written band by band after this loop.
+                continue;
+            }
             let inner = &mut row[a..b];
             let base = self.row_off[dy as usize] as usize;
             let cols = &self.col_off[self.dx0 as usize..self.dx1 as usize];
@@ -580,6 +734,26 @@ impl Converter {
                     // The camera row and the columns [x0, x0 + n) it shows.
                     let (y, x0) = (first / sstride, (first % sstride) / 4);
                     self.straight_row(src, layers, first, y, x0, n, inner, map, reverse);
+                }
+                _ if path == Path::Fast => {
+                    let line = self.row_line[dy as usize];
+                    if dy > self.dy0 && self.phases == 1 && line == self.row_line[dy as usize - 1] {
+                        // The row above shows the same camera row: copy it.
+                        let prev = start - dstride;
+                        dst.copy_within(prev + a..prev + b, start + a);
+                    } else if self.packing == Packing::Lut
+                        && !layers.iter().any(|l| l.bbox[1] <= line && line < l.bbox[3])
+                    {
+                        // Nothing to composite: the tables straight from
+                        // the camera row (the chunks would only add a copy).
+                        let ph =
+                            (self.phases == 16).then(|| ((dy as usize & 3) * 4, self.dx0 as usize));
+                        scalar::gather_lut(
+                            src.data, base, cols, inner, &self.lut, ph, self.fixed, bpp,
+                        );
+                    } else {
+                        self.line_row(src, layers, line as usize, dy, inner);
+                    }
                 }
                 (Packing::Bytes32 { map }, None) => {
                     if layers.is_empty() {
@@ -619,7 +793,209 @@ impl Converter {
                 }
             }
         }
+        if bands {
+            self.quarter_bands(src, layers, dst);
+        }
         Ok(())
+    }
+
+    /// Camera pixels `[c0, c1)` of camera row `y` into `buf` with the
+    /// layers composited over them (`blend::over_row` at this level, only
+    /// where a layer's box covers them); `c1 - c0 <= LINE_CHUNK`. Returns
+    /// the bytes written.
+    #[inline]
+    fn composite_chunk(
+        &self,
+        src: &RgbaView<'_>,
+        layers: &[Layer<'_>],
+        y: usize,
+        c0: usize,
+        c1: usize,
+        buf: &mut [u8; LINE_CHUNK * 4],
+    ) -> usize {
+        let o = y * src.stride + c0 * 4;
+        let k = (c1 - c0) * 4;
+        buf[..k].copy_from_slice(&src.data[o..o + k]);
+        for l in layers {
+            let bb = l.bbox;
+            if y < bb[1] as usize || y >= bb[3] as usize {
+                continue;
+            }
+            let (x0, x1) = (c0.max(bb[0] as usize), c1.min(bb[2] as usize));
+            if x0 < x1 {
+                let lo = y * src.stride + x0 * 4;
+                crate::imaging::blend::over_row(
+                    self.level,
+                    &mut buf[(x0 - c0) * 4..(x1 - c0) * 4],
+                    &l.image.data[lo..lo + (x1 - x0) * 4],
+                );
+            }
+        }
+        k
+    }
+
+    /// `composite_chunk`, then into the destination format when it is a
+    /// byte shuffle (`conv`); returns the pixels as RGBA words (`buf`,
+    /// table layouts) or finished words (`conv`).
+    #[inline]
+    #[allow(clippy::too_many_arguments)]
+    fn chunk<'b>(
+        &self,
+        src: &RgbaView<'_>,
+        layers: &[Layer<'_>],
+        y: usize,
+        c0: usize,
+        c1: usize,
+        buf: &'b mut [u8; LINE_CHUNK * 4],
+        conv: &'b mut [u8; LINE_CHUNK * 4],
+    ) -> &'b [u8] {
+        let k = self.composite_chunk(src, layers, y, c0, c1, buf);
+        match self.packing {
+            Packing::Bytes32 { map } => {
+                self.shuffle(&buf[..k], &mut conv[..k], map, false);
+                &conv[..k]
+            }
+            Packing::Lut => &buf[..k],
+        }
+    }
+
+    /// A scaled or table-converted 0/180-degree row: camera row `y`,
+    /// destination row `dy` (its inner part `inner`). The camera row is
+    /// composited and converted in chunks of `LINE_CHUNK` pixels at this
+    /// level, each destination pixel then copies its word.
+    fn line_row(
+        &self,
+        src: &RgbaView<'_>,
+        layers: &[Layer<'_>],
+        y: usize,
+        dy: u32,
+        inner: &mut [u8],
+    ) {
+        match (self.packing, self.bytes_pp) {
+            (Packing::Bytes32 { .. }, _) => self.line_row_n::<4, false>(src, layers, y, dy, inner),
+            (Packing::Lut, 1) => self.line_row_n::<1, true>(src, layers, y, dy, inner),
+            (Packing::Lut, 2) => self.line_row_n::<2, true>(src, layers, y, dy, inner),
+            (Packing::Lut, 3) => self.line_row_n::<3, true>(src, layers, y, dy, inner),
+            (Packing::Lut, _) => self.line_row_n::<4, true>(src, layers, y, dy, inner),
+        }
+    }
+
+    /// `line_row` for `B`-byte pixels, through the tables when `LUT`.
+    fn line_row_n<const B: usize, const LUT: bool>(
+        &self,
+        src: &RgbaView<'_>,
+        layers: &[Layer<'_>],
+        y: usize,
+        dy: u32,
+        inner: &mut [u8],
+    ) {
+        let cols = &self.col_line[self.dx0 as usize..self.dx1 as usize];
+        let w = self.src_w as usize;
+        let tables = Tables::new(self, dy as usize);
+        let mut buf = [0u8; LINE_CHUNK * 4];
+        let mut conv = [0u8; LINE_CHUNK * 4];
+        let mut j = 0;
+        let n = cols.len().min(inner.len() / B);
+        while j < n {
+            let sx = cols[j] as usize;
+            let (c0, c1) = if self.descending {
+                ((sx + 1).saturating_sub(LINE_CHUNK), sx + 1)
+            } else {
+                (sx, (sx + LINE_CHUNK).min(w))
+            };
+            let px = self.chunk(src, layers, y, c0, c1, &mut buf, &mut conv);
+            while j < n {
+                let sx = cols[j] as usize;
+                if sx < c0 || sx >= c1 {
+                    break;
+                }
+                let v = word(px, (sx - c0) * 4);
+                let v = if LUT { tables.pack(v, j) } else { v };
+                put::<B>(inner, j * B, v);
+                j += 1;
+            }
+        }
+    }
+
+    /// The 90/270-degree outputs, where each destination row shows a camera
+    /// column: destination rows are taken in bands of at most `BAND_ROWS`
+    /// whose camera columns lie within one `LINE_CHUNK`; for each
+    /// destination column the band's stretch of the camera row is
+    /// composited and converted once (one cache line at full size) and
+    /// written down the band. Reading the camera column by column instead
+    /// misses the cache on every pixel.
+    fn quarter_bands(&self, src: &RgbaView<'_>, layers: &[Layer<'_>], dst: &mut [u8]) {
+        match (self.packing, self.bytes_pp) {
+            (Packing::Bytes32 { .. }, _) => self.quarter_bands_n::<4, false>(src, layers, dst),
+            (Packing::Lut, 1) => self.quarter_bands_n::<1, true>(src, layers, dst),
+            (Packing::Lut, 2) => self.quarter_bands_n::<2, true>(src, layers, dst),
+            (Packing::Lut, 3) => self.quarter_bands_n::<3, true>(src, layers, dst),
+            (Packing::Lut, _) => self.quarter_bands_n::<4, true>(src, layers, dst),
+        }
+    }
+
+    /// `quarter_bands` for `B`-byte pixels, through the tables when `LUT`.
+    fn quarter_bands_n<const B: usize, const LUT: bool>(
+        &self,
+        src: &RgbaView<'_>,
+        layers: &[Layer<'_>],
+        dst: &mut [u8],
+    ) {
+        let dstride = self.layout.stride;
+        let (dx0, dx1) = (self.dx0 as usize, self.dx1 as usize);
+        let lines = &self.row_line;
+        let cols = &self.col_line[dx0..dx1];
+        let mut buf = [0u8; LINE_CHUNK * 4];
+        let mut conv = [0u8; LINE_CHUNK * 4];
+        let mut tile = [[0u8; TILE_COLS * 4]; BAND_ROWS];
+        let mut r = self.dy0 as usize;
+        while r < self.dy1 as usize {
+            let (mut lo, mut hi) = (lines[r] as usize, lines[r] as usize);
+            let mut e = r + 1;
+            while e < self.dy1 as usize && e - r < BAND_ROWS {
+                let x = lines[e] as usize;
+                let (l2, h2) = (lo.min(x), hi.max(x));
+                if h2 - l2 >= LINE_CHUNK {
+                    break;
+                }
+                (lo, hi) = (l2, h2);
+                e += 1;
+            }
+            // Per band row: its offset in the chunk and its dither tables.
+            let mut at = [0usize; BAND_ROWS];
+            let mut tables = [Tables::new(self, r); BAND_ROWS];
+            for t in 0..e - r {
+                at[t] = (lines[r + t] as usize - lo) * 4;
+                tables[t] = Tables::new(self, r + t);
+            }
+            let mut prev_y = usize::MAX;
+            let mut px: &[u8] = &[];
+            // `TILE_COLS` destination columns at a time into `tile`, then
+            // one contiguous copy per band row.
+            let mut j0 = 0;
+            while j0 < cols.len() {
+                let m = (cols.len() - j0).min(TILE_COLS);
+                for jj in 0..m {
+                    let j = j0 + jj;
+                    let y = cols[j] as usize;
+                    if y != prev_y {
+                        px = self.chunk(src, layers, y, lo, hi + 1, &mut buf, &mut conv);
+                        prev_y = y;
+                    }
+                    for t in 0..e - r {
+                        let v = word(px, at[t]);
+                        let v = if LUT { tables[t].pack(v, j) } else { v };
+                        put::<B>(&mut tile[t], jj * B, v);
+                    }
+                }
+                for (t, row) in tile[..e - r].iter().enumerate() {
+                    let d = (r + t) * dstride + (dx0 + j0) * B;
+                    dst[d..d + m * B].copy_from_slice(&row[..m * B]);
+                }
+                j0 += m;
+            }
+            r = e;
+        }
     }
 
     /// One unscaled 0/180-degree 32-bit row: camera pixels `[x0, x0 + n)`
