@@ -231,3 +231,62 @@ unsafe fn load8(p: *const u8, reverse: bool) -> __m256i {
         }
     }
 }
+
+/// AVX2 version of `scalar::pack16_row`: eight pixels per block (the
+/// four-lane dither pattern twice), the same `f32` operations as
+/// `scalar::pack16_channel`, the tail in scalar.
+///
+/// # Safety
+/// The CPU must support AVX2.
+#[target_feature(enable = "avx2")]
+pub unsafe fn pack16_row(src: &[u8], dst: &mut [u8], k: &super::Pack16Lanes, reverse: bool) {
+    let n = (src.len() / 4).min(dst.len() / 2);
+    let blocks = n / 8;
+    // SAFETY: block `b` reads source pixels 8b..8b+8 and writes destination
+    // pixels j..j+8 with j = 8b or n - 8b - 8, all below `n`; AVX2 is
+    // enabled for this function.
+    unsafe {
+        let byte = _mm256_set1_epi32(0xFF);
+        let fixed = _mm256_set1_epi32(k.fixed as i32);
+        let mul = k.mul.map(|m| _mm256_set1_ps(m));
+        let inv = k.inv.map(|m| _mm256_set1_ps(m));
+        let max = k.max.map(|m| _mm256_set1_epi32(m));
+        let shift = k.shift.map(|s| _mm_cvtsi32_si128(s as i32));
+        let add = k.add.map(|a| {
+            let h = _mm_loadu_ps(a.as_ptr());
+            _mm256_set_m128(h, h)
+        });
+        // Eight 16-bit values reversed.
+        let rev = _mm_setr_epi8(14, 15, 12, 13, 10, 11, 8, 9, 6, 7, 4, 5, 2, 3, 0, 1);
+        for b in 0..blocks {
+            let s = b * 8;
+            let v = _mm256_loadu_si256(src.as_ptr().add(s * 4) as *const __m256i);
+            let chans = [
+                _mm256_and_si256(v, byte),
+                _mm256_and_si256(_mm256_srli_epi32::<8>(v), byte),
+                _mm256_and_si256(_mm256_srli_epi32::<16>(v), byte),
+            ];
+            let mut out = fixed;
+            for (ch, c) in chans.into_iter().enumerate() {
+                let u = _mm256_add_ps(_mm256_mul_ps(_mm256_cvtepi32_ps(c), mul[ch]), add[ch]);
+                let q = _mm256_min_epi32(_mm256_cvttps_epi32(_mm256_mul_ps(u, inv[ch])), max[ch]);
+                out = _mm256_or_si256(out, _mm256_sll_epi32(q, shift[ch]));
+            }
+            let p = _mm_packus_epi32(
+                _mm256_castsi256_si128(out),
+                _mm256_extracti128_si256::<1>(out),
+            );
+            let (p, j) = if reverse {
+                (_mm_shuffle_epi8(p, rev), n - s - 8)
+            } else {
+                (p, s)
+            };
+            _mm_storeu_si128(dst.as_mut_ptr().add(j * 2) as *mut __m128i, p);
+        }
+    }
+    for i in blocks * 8..n {
+        let v = u32::from_le_bytes([src[i * 4], src[i * 4 + 1], src[i * 4 + 2], src[i * 4 + 3]]);
+        let j = if reverse { n - 1 - i } else { i };
+        dst[j * 2..j * 2 + 2].copy_from_slice(&scalar::pack16_px(v, i & 3, k).to_le_bytes());
+    }
+}

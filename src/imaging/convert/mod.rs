@@ -322,6 +322,9 @@ pub struct Converter {
     /// `shuffle_mask(map, reverse)` for `reverse` false and true (zeros
     /// unless the packing is `Bytes32`).
     masks: [([i8; 16], [u8; 16]); 2],
+    /// The arithmetic form of the tables for 16-bit layouts (RGB565 and
+    /// kin), which the SIMD levels pack with.
+    pack16: Option<Pack16>,
     visible: [u32; 4],
 }
 
@@ -516,12 +519,16 @@ impl Converter {
                 }
             })
             .fold(fixed, |a, b| a | b);
+        let pack16 = (bpp == 16 && packing == Packing::Lut)
+            .then(|| Pack16::new(layout, phases == 16))
+            .flatten();
         let masks = match packing {
             Packing::Bytes32 { map } => [shuffle_mask(map, false), shuffle_mask(map, true)],
             Packing::Lut => [([0; 16], [0; 16]); 2],
         };
         Ok(Converter {
             masks,
+            pack16,
             layout: *layout,
             params: *params,
             level: level.min(SimdLevel::detect()),
@@ -735,6 +742,16 @@ impl Converter {
                     let (y, x0) = (first / sstride, (first % sstride) / 4);
                     self.straight_row(src, layers, first, y, x0, n, inner, map, reverse);
                 }
+                (Packing::Lut, Some(reverse))
+                    if path == Path::Fast
+                        && self.pack16.is_some()
+                        && self.level != SimdLevel::Scalar =>
+                {
+                    let n = cols.len();
+                    let first = base + cols[0].min(cols[n - 1]) as usize;
+                    let (y, x0) = (first / sstride, (first % sstride) / 4);
+                    self.pack16_row(src, layers, y, x0, n, dy, inner, reverse);
+                }
                 _ if path == Path::Fast => {
                     let line = self.row_line[dy as usize];
                     if dy > self.dy0 && self.phases == 1 && line == self.row_line[dy as usize - 1] {
@@ -799,49 +816,53 @@ impl Converter {
         Ok(())
     }
 
-    /// Camera pixels `[c0, c1)` of camera row `y` into `buf` with the
-    /// layers composited over them (`blend::over_row` at this level, only
-    /// where a layer's box covers them); `c1 - c0 <= LINE_CHUNK`. Returns
-    /// the bytes written.
+    /// Camera pixels `[c0, c1)` of camera row `y` with the layers
+    /// composited over them (`blend::over_row` at this level into `buf`,
+    /// only where a layer's box covers them; the camera's own bytes when
+    /// none does); `c1 - c0 <= LINE_CHUNK`.
     #[inline]
-    fn composite_chunk(
+    fn composite_chunk<'b>(
         &self,
-        src: &RgbaView<'_>,
+        src: &RgbaView<'b>,
         layers: &[Layer<'_>],
         y: usize,
         c0: usize,
         c1: usize,
-        buf: &mut [u8; LINE_CHUNK * 4],
-    ) -> usize {
+        buf: &'b mut [u8; LINE_CHUNK * 4],
+    ) -> &'b [u8] {
         let o = y * src.stride + c0 * 4;
         let k = (c1 - c0) * 4;
-        buf[..k].copy_from_slice(&src.data[o..o + k]);
-        for l in layers {
+        let covered = |l: &Layer<'_>| {
             let bb = l.bbox;
-            if y < bb[1] as usize || y >= bb[3] as usize {
-                continue;
-            }
-            let (x0, x1) = (c0.max(bb[0] as usize), c1.min(bb[2] as usize));
-            if x0 < x1 {
-                let lo = y * src.stride + x0 * 4;
-                crate::imaging::blend::over_row(
-                    self.level,
-                    &mut buf[(x0 - c0) * 4..(x1 - c0) * 4],
-                    &l.image.data[lo..lo + (x1 - x0) * 4],
-                );
-            }
+            y >= bb[1] as usize
+                && y < bb[3] as usize
+                && c0.max(bb[0] as usize) < c1.min(bb[2] as usize)
+        };
+        if !layers.iter().any(covered) {
+            return &src.data[o..o + k];
         }
-        k
+        buf[..k].copy_from_slice(&src.data[o..o + k]);
+        for l in layers.iter().filter(|l| covered(l)) {
+            let bb = l.bbox;
+            let (x0, x1) = (c0.max(bb[0] as usize), c1.min(bb[2] as usize));
+            let lo = y * src.stride + x0 * 4;
+            crate::imaging::blend::over_row(
+                self.level,
+                &mut buf[(x0 - c0) * 4..(x1 - c0) * 4],
+                &l.image.data[lo..lo + (x1 - x0) * 4],
+            );
+        }
+        &buf[..k]
     }
 
     /// `composite_chunk`, then into the destination format when it is a
-    /// byte shuffle (`conv`); returns the pixels as RGBA words (`buf`,
-    /// table layouts) or finished words (`conv`).
+    /// byte shuffle (`conv`); returns the pixels as RGBA words (table
+    /// layouts) or finished words (shuffle layouts).
     #[inline]
     #[allow(clippy::too_many_arguments)]
     fn chunk<'b>(
         &self,
-        src: &RgbaView<'_>,
+        src: &RgbaView<'b>,
         layers: &[Layer<'_>],
         y: usize,
         c0: usize,
@@ -849,13 +870,70 @@ impl Converter {
         buf: &'b mut [u8; LINE_CHUNK * 4],
         conv: &'b mut [u8; LINE_CHUNK * 4],
     ) -> &'b [u8] {
-        let k = self.composite_chunk(src, layers, y, c0, c1, buf);
+        let px = self.composite_chunk(src, layers, y, c0, c1, buf);
         match self.packing {
             Packing::Bytes32 { map } => {
-                self.shuffle(&buf[..k], &mut conv[..k], map, false);
+                let k = px.len();
+                self.shuffle(px, &mut conv[..k], map, false);
                 &conv[..k]
             }
-            Packing::Lut => &buf[..k],
+            Packing::Lut => px,
+        }
+    }
+
+    /// An unscaled 0/180-degree row of a 16-bit layout at a SIMD level:
+    /// camera pixels `[x0, x0 + n)` of row `y`, composited in chunks, then
+    /// packed arithmetically (`Pack16`, the same values as the tables).
+    #[allow(clippy::too_many_arguments)]
+    fn pack16_row(
+        &self,
+        src: &RgbaView<'_>,
+        layers: &[Layer<'_>],
+        y: usize,
+        x0: usize,
+        n: usize,
+        dy: u32,
+        inner: &mut [u8],
+        reverse: bool,
+    ) {
+        let Some(p) = &self.pack16 else { return };
+        let mut buf = [0u8; LINE_CHUNK * 4];
+        // The lanes of the row's first camera pixel; every chunk starts a
+        // multiple of four pixels later, so the same lanes serve them all.
+        let first = if reverse { n - 1 } else { 0 };
+        let lanes = p.lanes(dy as usize, self.dx0 as usize + first, reverse);
+        let covered = layers.iter().any(|l| {
+            let bb = l.bbox;
+            y >= bb[1] as usize && y < bb[3] as usize && bb[0] < bb[2]
+        });
+        // Without a layer on the row the camera row is packed in one call.
+        let step = if covered { LINE_CHUNK } else { n };
+        let mut c = 0;
+        while c < n {
+            let e = (c + step).min(n);
+            let px = if covered {
+                self.composite_chunk(src, layers, y, x0 + c, x0 + e, &mut buf)
+            } else {
+                let o = y * src.stride + (x0 + c) * 4;
+                &src.data[o..o + (e - c) * 4]
+            };
+            // Destination pixels of the chunk.
+            let j0 = if reverse { n - e } else { c };
+            let d = &mut inner[j0 * 2..(j0 + e - c) * 2];
+            match self.level {
+                #[cfg(target_arch = "x86_64")]
+                SimdLevel::Avx2 if is_x86_feature_detected!("avx2") => {
+                    // SAFETY: AVX2 present; `d` holds two bytes per pixel of `px`.
+                    unsafe { avx2::pack16_row(px, d, &lanes, reverse) }
+                }
+                #[cfg(target_arch = "x86_64")]
+                SimdLevel::Sse41 | SimdLevel::Avx2 if is_x86_feature_detected!("sse4.1") => {
+                    // SAFETY: SSE4.1 present; as above.
+                    unsafe { sse41::pack16_row(px, d, &lanes, reverse) }
+                }
+                _ => scalar::pack16_row(px, d, &lanes, reverse),
+            }
+            c = e;
         }
     }
 
@@ -1198,6 +1276,107 @@ fn over_px(cam: &RgbaView<'_>, layers: &[Layer<'_>], o: usize) -> u32 {
     u32::from_le_bytes(c)
 }
 
+/// The tables of a 16-bit layout as arithmetic, for SIMD packing: channel
+/// `c` of a pixel becomes `min(floor((c * mul + add) * inv), max) << shift`
+/// with `add = D + 0.5`, where `quantize` computes
+/// `floor((c * mul + D) / div)` (`mul = 32 max`, `D = (2b + 1) 255`,
+/// `div = 8160` when dithering with Bayer value `b`; `mul = max`,
+/// `D = 127`, `div = 255` otherwise) and `inv = 1 / div` in `f32`. Exact:
+/// every operand up to the product is an integer or half-integer below
+/// 2^24, and the product's rounding error (under 3.1e-5 at channel value
+/// 256) is below the 0.5 / div that separates `(u + 0.5) / div` from the
+/// next integer; `pack16_equals_quantize` checks all inputs.
+#[derive(Clone, Copy, Debug)]
+struct Pack16 {
+    mul: [f32; 3],
+    inv: [f32; 3],
+    max: [i32; 3],
+    shift: [u32; 3],
+    /// `D + 0.5` per channel and dither phase (row * 4 + column).
+    add: [[f32; 16]; 3],
+    fixed: u32,
+}
+
+/// `Pack16` for one row and one lane order: the per-lane `add` of four
+/// consecutive camera pixels (the dither phase pattern repeats every four).
+#[derive(Clone, Copy, Debug)]
+pub struct Pack16Lanes {
+    pub mul: [f32; 3],
+    pub inv: [f32; 3],
+    pub max: [i32; 3],
+    pub shift: [u32; 3],
+    pub add: [[f32; 4]; 3],
+    pub fixed: u32,
+}
+
+impl Pack16 {
+    /// `None` when a channel is wider than 8 bits or the layout is not a
+    /// plain 16-bit one (the tables then stay).
+    fn new(layout: &FrameLayout, dither: bool) -> Option<Pack16> {
+        let chans = [layout.red, layout.green, layout.blue];
+        if chans
+            .iter()
+            .any(|f| f.length > 8 || f.offset + f.length > 16)
+        {
+            return None;
+        }
+        let mut p = Pack16 {
+            mul: [0.0; 3],
+            inv: [0.0; 3],
+            max: [0; 3],
+            shift: [0; 3],
+            add: [[0.5; 16]; 3],
+            fixed: field_max(layout.transp),
+        };
+        for (ch, f) in chans.iter().enumerate() {
+            if f.length == 0 {
+                continue;
+            }
+            let max = (1u32 << f.length) - 1;
+            // `quantize` dithers only channels under 8 bits.
+            let dith = dither && f.length < 8;
+            p.max[ch] = max as i32;
+            p.shift[ch] = f.offset;
+            p.mul[ch] = if dith { (max * 32) as f32 } else { max as f32 };
+            p.inv[ch] = if dith { 1.0 / 8160.0 } else { 1.0 / 255.0 };
+            for ph in 0..16 {
+                let d = if dith {
+                    (2 * BAYER4[ph / 4][ph % 4] + 1) * 255
+                } else {
+                    127
+                };
+                p.add[ch][ph] = d as f32 + 0.5;
+            }
+        }
+        Some(p)
+    }
+
+    /// The lanes of destination row `dy` for a run of camera pixels whose
+    /// first lands on absolute destination column `dx` (the following ones
+    /// on `dx - 1, dx - 2, ...` when `reverse`).
+    fn lanes(&self, dy: usize, dx: usize, reverse: bool) -> Pack16Lanes {
+        let mut add = [[0.0; 4]; 3];
+        for (ch, a) in add.iter_mut().enumerate() {
+            for (i, v) in a.iter_mut().enumerate() {
+                let col = if reverse {
+                    (dx + 4 - i) & 3
+                } else {
+                    (dx + i) & 3
+                };
+                *v = self.add[ch][(dy & 3) * 4 + col];
+            }
+        }
+        Pack16Lanes {
+            mul: self.mul,
+            inv: self.inv,
+            max: self.max,
+            shift: self.shift,
+            add,
+            fixed: self.fixed,
+        }
+    }
+}
+
 fn field_max(f: Bitfield) -> u32 {
     if f.length == 0 {
         0
@@ -1361,6 +1540,38 @@ mod tests {
         let mut l = FrameLayout::xrgb8888(4, 4);
         l.bits_per_pixel = 16;
         assert_eq!(bytes32_map(&l), None);
+    }
+
+    /// The arithmetic packing equals the tables for every channel value,
+    /// channel width, dither phase and lane.
+    #[test]
+    fn pack16_equals_quantize() {
+        for dither in [false, true] {
+            for len in 1..=8u32 {
+                let layout = FrameLayout {
+                    red: Bitfield {
+                        offset: 16 - len,
+                        length: len,
+                    },
+                    ..FrameLayout::rgb565(8, 1)
+                };
+                let p = Pack16::new(&layout, dither).unwrap();
+                for (row, bayer) in BAYER4.iter().enumerate() {
+                    for (dx, &bv) in bayer.iter().enumerate() {
+                        let lanes = p.lanes(row, dx, false);
+                        for c in 0..256u32 {
+                            let b = (dither && len < 8).then_some(bv);
+                            let want = quantize(c, len, b);
+                            let got = scalar::pack16_channel(c, 0, 0, &lanes);
+                            assert_eq!(
+                                got, want,
+                                "len {len} dither {dither} phase {row},{dx} c {c}"
+                            );
+                        }
+                    }
+                }
+            }
+        }
     }
 
     #[test]

@@ -192,3 +192,34 @@ pub fn lut_px(
         | lut[2 * phases * 256 + ph + b[2] as usize]
         | fixed
 }
+
+/// Channel `ch` of value `c` at lane `lane` through `super::Pack16Lanes`,
+/// unshifted: the reference of the SIMD packers (and their tails).
+#[inline(always)]
+pub fn pack16_channel(c: u32, ch: usize, lane: usize, k: &super::Pack16Lanes) -> u32 {
+    let u = c as f32 * k.mul[ch] + k.add[ch][lane];
+    ((u * k.inv[ch]) as i32).min(k.max[ch]) as u32
+}
+
+/// One RGBA word at lane `lane` (`i & 3` of its position in the run)
+/// through `super::Pack16Lanes`.
+#[inline(always)]
+pub fn pack16_px(v: u32, lane: usize, k: &super::Pack16Lanes) -> u16 {
+    let b = v.to_le_bytes();
+    let mut out = k.fixed;
+    for (ch, &c) in b[..3].iter().enumerate() {
+        out |= pack16_channel(c as u32, ch, lane, k) << k.shift[ch];
+    }
+    out as u16
+}
+
+/// Packs the RGBA pixels of `src` into 16-bit little-endian pixels in
+/// `dst` (reversed when `reverse`): the reference of the SIMD packers.
+pub fn pack16_row(src: &[u8], dst: &mut [u8], k: &super::Pack16Lanes, reverse: bool) {
+    let n = (src.len() / 4).min(dst.len() / 2);
+    for i in 0..n {
+        let v = u32::from_le_bytes([src[i * 4], src[i * 4 + 1], src[i * 4 + 2], src[i * 4 + 3]]);
+        let j = if reverse { n - 1 - i } else { i };
+        dst[j * 2..j * 2 + 2].copy_from_slice(&pack16_px(v, i & 3, k).to_le_bytes());
+    }
+}

@@ -202,3 +202,55 @@ unsafe fn over4_lazy(cam: *const u8, l: __m128i) -> __m128i {
         }
     }
 }
+
+/// SSE4.1 version of `scalar::pack16_row`: four pixels per block, the
+/// channel arithmetic of `super::Pack16Lanes` in `f32` lanes (the same
+/// operations in the same order as `scalar::pack16_channel`, so the same
+/// values), the tail in scalar.
+///
+/// # Safety
+/// The CPU must support SSE4.1.
+#[target_feature(enable = "sse4.1")]
+pub unsafe fn pack16_row(src: &[u8], dst: &mut [u8], k: &super::Pack16Lanes, reverse: bool) {
+    let n = (src.len() / 4).min(dst.len() / 2);
+    let blocks = n / 4;
+    // SAFETY: block `b` reads source pixels 4b..4b+4 and writes destination
+    // pixels j..j+4 with j = 4b or n - 4b - 4, all below `n`; SSE4.1 is
+    // enabled for this function.
+    unsafe {
+        let byte = _mm_set1_epi32(0xFF);
+        let fixed = _mm_set1_epi32(k.fixed as i32);
+        let mul = k.mul.map(|m| _mm_set1_ps(m));
+        let inv = k.inv.map(|m| _mm_set1_ps(m));
+        let max = k.max.map(|m| _mm_set1_epi32(m));
+        let shift = k.shift.map(|s| _mm_cvtsi32_si128(s as i32));
+        let add = k.add.map(|a| _mm_loadu_ps(a.as_ptr()));
+        for b in 0..blocks {
+            let s = b * 4;
+            let v = _mm_loadu_si128(src.as_ptr().add(s * 4) as *const __m128i);
+            let chans = [
+                _mm_and_si128(v, byte),
+                _mm_and_si128(_mm_srli_epi32::<8>(v), byte),
+                _mm_and_si128(_mm_srli_epi32::<16>(v), byte),
+            ];
+            let mut out = fixed;
+            for (ch, c) in chans.into_iter().enumerate() {
+                let u = _mm_add_ps(_mm_mul_ps(_mm_cvtepi32_ps(c), mul[ch]), add[ch]);
+                let q = _mm_min_epi32(_mm_cvttps_epi32(_mm_mul_ps(u, inv[ch])), max[ch]);
+                out = _mm_or_si128(out, _mm_sll_epi32(q, shift[ch]));
+            }
+            let p = _mm_packus_epi32(out, out);
+            let (p, j) = if reverse {
+                (_mm_shufflelo_epi16::<0x1B>(p), n - s - 4)
+            } else {
+                (p, s)
+            };
+            _mm_storel_epi64(dst.as_mut_ptr().add(j * 2) as *mut __m128i, p);
+        }
+    }
+    for i in blocks * 4..n {
+        let v = u32::from_le_bytes([src[i * 4], src[i * 4 + 1], src[i * 4 + 2], src[i * 4 + 3]]);
+        let j = if reverse { n - 1 - i } else { i };
+        dst[j * 2..j * 2 + 2].copy_from_slice(&scalar::pack16_px(v, i & 3, k).to_le_bytes());
+    }
+}
