@@ -116,13 +116,27 @@ fn rendering(c: &mut Criterion<CpuTime>) {
     });
     grid.build(bbox, &cp, &mls, &pl, g.origin);
 
-    // `resample` is what the renderer runs (occupancy map, skipping of
-    // empty cells, run kernels); `resample_dense` samples every pixel of the
-    // box through the checked row kernel (the reference it must equal).
+    // `resample` is what the renderer runs (the frame's occupancy map,
+    // skipping of empty cells, run kernels, only the ink box written);
+    // `resample_scan` also scans the crop for its occupancy and writes the
+    // zeros of the whole box (`Resampler::resample`, a frame without a
+    // map); `resample_dense` samples every pixel of the box through the
+    // checked row kernel (the reference both must equal).
     for &level in SimdLevel::available() {
         let mut rs = Resampler::for_output(640, 480, mls.grid_px, level);
         let src = g.image.view();
+        let occ = g.occupancy.view();
         grp.bench_function(format!("resample/{}", level.name()), |b| {
+            b.iter(|| {
+                let mut v = layer.image.view_mut();
+                black_box(rs.resample_ink(black_box(&src), Some(occ), &grid, bbox, &mut v));
+            })
+        });
+    }
+    for &level in SimdLevel::available() {
+        let mut rs = Resampler::for_output(640, 480, mls.grid_px, level);
+        let src = g.image.view();
+        grp.bench_function(format!("resample_scan/{}", level.name()), |b| {
             b.iter(|| {
                 let mut v = layer.image.view_mut();
                 black_box(rs.resample(black_box(&src), &grid, bbox, &mut v));

@@ -2,6 +2,7 @@
 //! database (zero-copy from the mapping) or from memory.
 
 use crate::imaging::RgbaView;
+use crate::imaging::warp::CropOccupancy;
 use crate::skeleton::{JOINT_COUNT, Skeleton};
 
 /// One database frame: the garment's premultiplied crop, where the crop sits
@@ -19,4 +20,9 @@ pub struct GarmentFrame<'a> {
     /// Clip id and index within the clip.
     pub clip: u32,
     pub index_in_clip: u32,
+    /// Which 8x8 blocks of `pixels` hold a non-zero byte, computed once by
+    /// the frame's owner (the database at the frame's first use), so that
+    /// rendering does not scan the crop every frame; `None` makes the
+    /// renderer scan it.
+    pub occupancy: Option<CropOccupancy<'a>>,
 }

@@ -40,7 +40,7 @@
 use std::fs::File;
 use std::ops::Range;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicU8, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU8, AtomicU64, Ordering};
 
 use memmap2::Mmap;
 use xxhash_rust::xxh3::xxh3_64;
@@ -52,6 +52,7 @@ use super::format::{
 };
 use super::{DbError, GarmentFrame, sys};
 use crate::imaging::RgbaView;
+use crate::imaging::warp::{CropOccupancy, OccupancyLayout, scan_occupancy};
 use crate::skeleton::{Intrinsics, JOINT_COUNT, JointState, Skeleton};
 use crate::transfer::pca::Pca;
 use crate::transfer::{DbView, POSE_DIM};
@@ -118,6 +119,13 @@ pub struct GarmentDb {
     pca: Option<Pca>,
     checked: Vec<AtomicU8>,
     check_pixels: bool,
+    /// Per frame, the block occupancy of its crop (see
+    /// `imaging::warp::CropOccupancy`): frame `i`'s words start at
+    /// `occupancy_at[i]` and are valid once `occupancy_ready[i]` is set
+    /// (Release after the words, Acquire before reading them).
+    occupancy: Box<[AtomicU64]>,
+    occupancy_at: Box<[usize]>,
+    occupancy_ready: Box<[AtomicBool]>,
 }
 
 impl std::fmt::Debug for GarmentDb {
@@ -452,7 +460,7 @@ impl GarmentDb {
             .unwrap_or_default()
             .to_string();
         let checked = (0..n).map(|_| AtomicU8::new(UNCHECKED)).collect();
-        let db = GarmentDb {
+        let mut db = GarmentDb {
             path: p(),
             file,
             map,
@@ -469,8 +477,12 @@ impl GarmentDb {
             pca,
             checked,
             check_pixels: opts.check_pixels,
+            occupancy: Box::default(),
+            occupancy_at: Box::default(),
+            occupancy_ready: Box::default(),
         };
         db.check_records()?;
+        db.alloc_occupancy();
         if opts.preload != Preload::None {
             db.preload(opts.preload)?;
         }
@@ -547,6 +559,37 @@ impl GarmentDb {
             ));
         }
         Ok(())
+    }
+
+    /// Allocates the per-frame occupancy maps (after `check_records`, so
+    /// the crop sizes are valid): one bit per 8x8 block, about 240 bytes
+    /// for a 300x400 crop.
+    fn alloc_occupancy(&mut self) {
+        let n = self.len();
+        let mut at = Vec::with_capacity(n);
+        let mut words = 0usize;
+        for i in 0..n {
+            let [w, h] = self.record(i).size;
+            at.push(words);
+            words += OccupancyLayout::for_crop(w, h).words();
+        }
+        self.occupancy = (0..words).map(|_| AtomicU64::new(0)).collect();
+        self.occupancy_at = at.into_boxed_slice();
+        self.occupancy_ready = (0..n).map(|_| AtomicBool::new(false)).collect();
+    }
+
+    /// Frame `i`'s block occupancy, scanned from `pixels` at its first use
+    /// (two threads racing on a first use both scan and store the same
+    /// bits). Allocates nothing.
+    fn occupancy_of(&self, i: usize, pixels: &RgbaView<'_>) -> Option<CropOccupancy<'_>> {
+        let layout = OccupancyLayout::for_crop(pixels.width, pixels.height);
+        let bits = self.occupancy.get(self.occupancy_at[i]..)?;
+        if self.occupancy_ready[i].load(Ordering::Acquire) {
+            return CropOccupancy::new(layout, bits);
+        }
+        let occ = scan_occupancy(pixels, bits)?;
+        self.occupancy_ready[i].store(true, Ordering::Release);
+        Some(occ)
     }
 
     fn bad_frame(&self, frame: u32, what: &'static str) -> DbError {
@@ -745,13 +788,15 @@ impl GarmentDb {
         for (s, &v) in states.iter_mut().zip(&r.states) {
             *s = JointState::from_u8(v).unwrap_or_default();
         }
+        let pixels = RgbaView {
+            width: r.size[0],
+            height: r.size[1],
+            stride: r.size[0] as usize * 4,
+            data,
+        };
         Ok(GarmentFrame {
-            pixels: RgbaView {
-                width: r.size[0],
-                height: r.size[1],
-                stride: r.size[0] as usize * 4,
-                data,
-            },
+            occupancy: self.occupancy_of(idx, &pixels),
+            pixels,
             origin: r.origin,
             joints_2d: r.joints_2d,
             skeleton: Skeleton {

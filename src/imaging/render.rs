@@ -11,12 +11,16 @@
 //! Invariants: [`GarmentRenderer::new`] allocates the grid and the row
 //! scratch for the output size; [`GarmentRenderer::render`] allocates
 //! nothing (unless handed a layer of another size, which it resizes once).
-//! A layer is transparent everywhere outside its `bbox`; `render` writes
-//! its whole resampling box ([`RenderInfo::sampled`]) and clears only the
-//! part of the previous box outside it, so a layer can be reused frame
-//! after frame. The layer's `bbox` is the resampler's ink box (the cells
-//! that can reach a non-zero garment byte), usually well inside the
-//! resampling box, so compositing touches fewer pixels. Bad joints (NaN, not tracked, no shoulders)
+//! A layer is transparent everywhere outside its `bbox`, which is the
+//! resampler's ink box (the grid cells that can reach a non-zero garment
+//! byte), usually well inside the resampling box ([`RenderInfo::sampled`]),
+//! so compositing touches fewer pixels. `render` writes only the new ink
+//! box ([`Resampler::resample_ink`]) and clears the part of the previous
+//! one outside it, so a layer can be reused frame after frame and the
+//! zeros around the garment are not rewritten every frame. The crop's
+//! block occupancy comes with the frame (`GarmentFrame::occupancy`, kept
+//! by the database per frame) instead of a scan of the crop per render.
+//! Bad joints (NaN, not tracked, no shoulders)
 //! never panic: the layer comes back empty and [`RenderInfo::placed`] is
 //! false.
 
@@ -25,7 +29,7 @@ use serde::Deserialize;
 use super::mls::{ControlPoints, GridMap, MlsParams, deform};
 use super::placement::Placement;
 use super::simd::SimdLevel;
-use super::warp::Resampler;
+use super::warp::{Resampler, preferred_level};
 use super::{RgbaImage, RgbaView};
 use crate::garment::GarmentFrame;
 use crate::skeleton::{JOINT_COUNT, JointState};
@@ -179,7 +183,7 @@ impl GarmentRenderer {
                 out_w,
                 out_h,
                 params.mls.grid_px,
-                SimdLevel::capped(params.max_simd),
+                preferred_level(SimdLevel::capped(params.max_simd)),
             ),
         }
     }
@@ -189,12 +193,15 @@ impl GarmentRenderer {
         (self.width, self.height)
     }
 
-    /// The SIMD level of the resampling pass.
+    /// The SIMD level of the resampling pass: the detected one lowered by
+    /// `max_simd`, then by [`preferred_level`] (SSE4.1 rather than AVX2 on
+    /// CPUs with 128-bit vector units), unless forced with `set_level`.
     pub fn level(&self) -> SimdLevel {
         self.resampler.level()
     }
 
-    /// Forces a SIMD level (tests and benches); lowered to what the CPU has.
+    /// Forces a SIMD level (tests and benches); lowered to what the CPU has,
+    /// not to [`preferred_level`].
     pub fn set_level(&mut self, level: SimdLevel) {
         self.resampler =
             Resampler::for_output(self.width, self.height, self.params.mls.grid_px, level);
@@ -288,8 +295,11 @@ impl GarmentRenderer {
         }
         if bbox[0] < bbox[2] && bbox[1] < bbox[3] {
             let mut dst = layer.image.view_mut();
-            let ink = self.resampler.resample(src, &self.grid, bbox, &mut dst);
-            clear_outside(&mut layer.image, old, bbox);
+            let ink = self
+                .resampler
+                .resample_ink(src, frame.occupancy, &self.grid, bbox, &mut dst);
+            // Outside the old ink box the layer is transparent already.
+            clear_outside(&mut layer.image, old, ink);
             sampled = bbox;
             // Inside `bbox` but outside `ink` every pixel is transparent.
             bbox = ink;

@@ -4,6 +4,7 @@
 
 use super::RgbaImage;
 use super::buffer::premultiply_in_place;
+use super::warp::OccupancyMap;
 use crate::garment::GarmentFrame;
 use crate::skeleton::{JOINT_COUNT, Joint, JointState, Skeleton};
 
@@ -16,6 +17,9 @@ pub struct SynthGarment {
     /// Model joints in capture pixels.
     pub joints_2d: [[f32; 2]; JOINT_COUNT],
     pub skeleton: Skeleton,
+    /// The block occupancy of `image`, scanned at construction (call
+    /// [`SynthGarment::rescan`] after editing `image`).
+    pub occupancy: OccupancyMap,
 }
 
 impl SynthGarment {
@@ -28,7 +32,13 @@ impl SynthGarment {
             skeleton: self.skeleton,
             clip: 0,
             index_in_clip: 0,
+            occupancy: Some(self.occupancy.view()),
         }
+    }
+
+    /// Recomputes `occupancy` from `image`.
+    pub fn rescan(&mut self) {
+        self.occupancy = OccupancyMap::scan(&self.image.view());
     }
 }
 
@@ -108,12 +118,14 @@ pub fn synth_garment(w: u32, h: u32, origin: [i32; 2]) -> SynthGarment {
         p[0] += origin[0] as f32;
         p[1] += origin[1] as f32;
     }
+    let image = RgbaImage {
+        width: w,
+        height: h,
+        data,
+    };
     SynthGarment {
-        image: RgbaImage {
-            width: w,
-            height: h,
-            data,
-        },
+        occupancy: OccupancyMap::scan(&image.view()),
+        image,
         origin,
         joints_2d,
         skeleton: Skeleton {

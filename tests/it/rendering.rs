@@ -6,7 +6,7 @@ use super::images::{Rng, noise};
 use fitmirror::imaging::mls::{ControlPoints, GridMap, MlsParams};
 use fitmirror::imaging::placement::Placement;
 use fitmirror::imaging::synth::{posed_joints, synth_garment};
-use fitmirror::imaging::warp::{self, Resampler, scalar as warp_scalar};
+use fitmirror::imaging::warp::{self, OccupancyMap, Resampler, scalar as warp_scalar};
 use fitmirror::imaging::{GarmentLayer, GarmentRenderer, RenderParams, RgbaImage, SimdLevel};
 use fitmirror::skeleton::{JOINT_COUNT, JointState};
 
@@ -67,11 +67,42 @@ fn skipping_resampler_equals_dense_at_every_level() {
             let mut want = RgbaImage::filled(640, 480, [9, 9, 9, 9]);
             let mut dense = Resampler::new(640, 82, SimdLevel::Scalar);
             dense.resample_dense(&src.view(), &grid, bbox, &mut want.view_mut());
+            let occ = OccupancyMap::scan(&src.view());
+            // A map of another crop size is ignored (the crop is scanned).
+            let other = OccupancyMap::scan(&RgbaImage::new(8, 8).view());
             for &level in SimdLevel::available() {
                 let mut got = RgbaImage::filled(640, 480, [9, 9, 9, 9]);
                 let mut rs = Resampler::for_output(640, 480, 8, level);
                 let ink = rs.resample(&src.view(), &grid, bbox, &mut got.view_mut());
                 assert!(got == want, "case {n} {level:?} differs from dense");
+                for given in [occ.view(), other.view()] {
+                    let mut with = RgbaImage::filled(640, 480, [9, 9, 9, 9]);
+                    let ink_with = rs.resample_with(
+                        &src.view(),
+                        Some(given),
+                        &grid,
+                        bbox,
+                        &mut with.view_mut(),
+                    );
+                    assert_eq!(ink_with, ink, "case {n} {level:?}");
+                    assert!(with == want, "case {n} {level:?} with a map differs");
+                }
+                // Writing only the ink box into a box already transparent.
+                let mut only = RgbaImage::filled(640, 480, [9, 9, 9, 9]);
+                for y in bbox[1]..bbox[3] {
+                    for x in bbox[0]..bbox[2] {
+                        only.set_pixel(x, y, [0; 4]);
+                    }
+                }
+                let ink_only = rs.resample_ink(
+                    &src.view(),
+                    Some(occ.view()),
+                    &grid,
+                    bbox,
+                    &mut only.view_mut(),
+                );
+                assert_eq!(ink_only, ink, "case {n} {level:?}");
+                assert!(only == want, "case {n} {level:?} ink-only differs");
                 // Inside the box, everything outside the ink box is zero.
                 for y in bbox[1]..bbox[3] {
                     for x in bbox[0]..bbox[2] {
@@ -478,6 +509,74 @@ fn over_shuffle_row_kernels_equal_scalar() {
                         "two layers {level:?} start {start} n {n} rev {reverse}"
                     );
                 }
+            }
+        }
+    }
+}
+
+#[test]
+fn database_frames_carry_their_occupancy_and_render_as_without_it() {
+    use fitmirror::garment::{
+        FrameMeta, GarmentDb, GarmentMeta, GarmentWriter, Matte, OpenOptions, WriteOptions,
+    };
+    use fitmirror::skeleton::{Intrinsics, Skeleton};
+    let g = synth_garment(300, 400, [170, 40]);
+    let holey = holey_image(300, 400, 9);
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("occ.garment");
+    let meta = GarmentMeta {
+        name: "occ".into(),
+        display_name: "Occ".into(),
+        intrinsics: Intrinsics::default(),
+        matte: Matte::Blue,
+        created_unix_s: 0,
+    };
+    let mut w = GarmentWriter::create(&path, meta, WriteOptions::default(), 2).unwrap();
+    for (i, img) in [&g.image, &holey].into_iter().enumerate() {
+        let m = FrameMeta {
+            clip: 0,
+            index_in_clip: i as u32,
+            skeleton: Skeleton::tracked(i as f64, [[0.1, 0.2, 2.0]; 20]),
+            joints_2d: g.joints_2d,
+            origin: g.origin,
+            source_frame: i as u32,
+        };
+        w.push(&m, img.view()).unwrap();
+    }
+    w.finish().unwrap();
+    for check_pixels in [true, false] {
+        let opts = OpenOptions {
+            check_pixels,
+            ..OpenOptions::default()
+        };
+        let db = GarmentDb::open(&path, &opts).unwrap();
+        let shopper = posed_joints(&g.joints_2d, 1.0, [0.0, 20.0], 0.4);
+        let mut r = GarmentRenderer::new(640, 480, &RenderParams::default());
+        // Twice: the first use scans, the second reuses the stored map.
+        for _ in 0..2 {
+            for i in 0..2 {
+                let f = db.frame(i).unwrap();
+                let occ = f.occupancy.expect("database frames carry their occupancy");
+                let want = OccupancyMap::scan(&f.pixels);
+                let l = occ.layout();
+                assert_eq!(l, want.view().layout());
+                for by in 0..l.rows {
+                    for bx in 0..l.cols {
+                        assert_eq!(
+                            occ.is_occupied(bx, by),
+                            want.view().is_occupied(bx, by),
+                            "frame {i} block ({bx}, {by})"
+                        );
+                    }
+                }
+                let mut with = GarmentLayer::new(640, 480);
+                let mut without = GarmentLayer::new(640, 480);
+                let a = r.render(&f, &shopper, &TRACKED, &mut with);
+                let mut bare = f;
+                bare.occupancy = None;
+                let b = r.render(&bare, &shopper, &TRACKED, &mut without);
+                assert!(a.placed && a == b);
+                assert!(with == without, "frame {i}");
             }
         }
     }

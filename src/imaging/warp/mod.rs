@@ -16,7 +16,9 @@
 //! same as sampling every pixel ([`Resampler::resample_dense`], kept as the
 //! oracle):
 //! - an occupancy map of the crop (which 8x8 source blocks hold a non-zero
-//!   byte, as a summed-area table) is built once per call;
+//!   byte) is taken from the caller ([`CropOccupancy`], computed once per
+//!   garment frame by its owner) or else scanned, and turned into a
+//!   summed-area table once per call;
 //! - each grid cell is classified from its four corner values as used (in
 //!   16.16): every pixel of the cell samples within their hull, so a cell
 //!   whose taps can only reach empty blocks is written as zeros without
@@ -173,6 +175,8 @@ pub mod scalar;
 #[cfg(target_arch = "x86_64")]
 pub mod sse41;
 
+use std::sync::atomic::{AtomicU64, Ordering};
+
 use super::mls::GridMap;
 use super::simd::SimdLevel;
 use super::{RgbaView, RgbaViewMut};
@@ -190,8 +194,152 @@ const OCC_MIN_SHIFT: u32 = 3;
 /// blocks (still exact: a block is empty only if all its bytes are zero).
 const OCC_MAX_BLOCKS: u32 = 128;
 
-/// Which 8x8 (or larger) blocks of a crop hold any non-zero byte, as a
-/// summed-area table so that any block rectangle is tested in four reads.
+/// How a crop is cut into occupancy blocks: squares of `1 << shift` source
+/// pixels, `cols x rows` of them (the last column and row may be partial).
+/// The block side is 8 px unless the crop is wider or taller than
+/// `OCC_MAX_BLOCKS` such blocks, then the smallest power of two that fits.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct OccupancyLayout {
+    pub shift: u32,
+    pub cols: u32,
+    pub rows: u32,
+}
+
+impl OccupancyLayout {
+    /// The layout of a `width x height` crop.
+    pub fn for_crop(width: u32, height: u32) -> OccupancyLayout {
+        let mut shift = OCC_MIN_SHIFT;
+        while width.div_ceil(1 << shift) > OCC_MAX_BLOCKS
+            || height.div_ceil(1 << shift) > OCC_MAX_BLOCKS
+        {
+            shift += 1;
+        }
+        OccupancyLayout {
+            shift,
+            cols: width.div_ceil(1 << shift),
+            rows: height.div_ceil(1 << shift),
+        }
+    }
+
+    /// 64-bit words of its bit map (one bit per block, row-major).
+    pub fn words(&self) -> usize {
+        (self.cols as usize * self.rows as usize).div_ceil(64)
+    }
+}
+
+/// Which blocks of one crop hold a non-zero byte (bit `by * cols + bx` of
+/// the words), borrowed from whoever computed it with [`scan_occupancy`]:
+/// the garment database keeps one per frame, filled at the frame's first
+/// use, so the renderer does not read the whole crop on every frame.
+///
+/// Invariant: the bits are those of the crop's current bytes. A map of
+/// another crop of the same size gives wrong pixels (never unsafe memory
+/// access: the kernels' bounds come from integer coordinate checks); a map
+/// of another size is ignored by [`Resampler::resample_with`].
+#[derive(Clone, Copy, Debug)]
+pub struct CropOccupancy<'a> {
+    layout: OccupancyLayout,
+    bits: &'a [AtomicU64],
+}
+
+impl<'a> CropOccupancy<'a> {
+    /// The map in `bits` for a crop of `layout`; `None` when `bits` is too
+    /// short.
+    pub fn new(layout: OccupancyLayout, bits: &'a [AtomicU64]) -> Option<CropOccupancy<'a>> {
+        (bits.len() >= layout.words()).then_some(CropOccupancy { layout, bits })
+    }
+
+    /// Its layout.
+    pub fn layout(&self) -> OccupancyLayout {
+        self.layout
+    }
+
+    /// True when block `(bx, by)` holds a non-zero byte.
+    #[inline]
+    pub fn is_occupied(&self, bx: u32, by: u32) -> bool {
+        let k = (by * self.layout.cols + bx) as usize;
+        self.bits[k / 64].load(Ordering::Relaxed) >> (k % 64) & 1 != 0
+    }
+}
+
+/// Computes the block occupancy of `src` into `bits`, which must hold at
+/// least `OccupancyLayout::for_crop(..).words()` words (else `None`) and
+/// start zeroed: bits are only ever set, so scans of one crop racing on
+/// the same words (two threads at a frame's first use) store the same map.
+/// Reads every byte of an empty block, and of a non-empty one up to the
+/// first pixel row holding a non-zero byte. Allocates nothing.
+pub fn scan_occupancy<'a>(src: &RgbaView<'_>, bits: &'a [AtomicU64]) -> Option<CropOccupancy<'a>> {
+    let layout = OccupancyLayout::for_crop(src.width, src.height);
+    let occ = CropOccupancy::new(layout, bits)?;
+    check_source(src);
+    let words = &bits[..layout.words()];
+    let shift = layout.shift;
+    let block_bytes = 4usize << shift;
+    let row_bytes = src.width as usize * 4;
+    let mut unknown = 0;
+    for y in 0..src.height as usize {
+        if y & ((1 << shift) - 1) == 0 {
+            unknown = layout.cols;
+        }
+        if unknown == 0 {
+            // Every block of this block row is already non-empty.
+            continue;
+        }
+        let by = (y >> shift) as u32;
+        let row = &src.data[y * src.stride..y * src.stride + row_bytes];
+        for (bx, chunk) in row.chunks(block_bytes).enumerate() {
+            let k = (by * layout.cols) as usize + bx;
+            let (w, b) = (&words[k / 64], 1u64 << (k % 64));
+            if w.load(Ordering::Relaxed) & b == 0 && !is_all_zero(chunk) {
+                w.fetch_or(b, Ordering::Relaxed);
+                unknown -= 1;
+            }
+        }
+    }
+    Some(occ)
+}
+
+/// An owned [`CropOccupancy`] (for crops held in memory, such as the
+/// synthetic garment): scanned once, at [`OccupancyMap::scan`].
+#[derive(Debug)]
+pub struct OccupancyMap {
+    layout: OccupancyLayout,
+    bits: Box<[AtomicU64]>,
+}
+
+impl OccupancyMap {
+    /// Scans `src` (allocates the bit map).
+    pub fn scan(src: &RgbaView<'_>) -> OccupancyMap {
+        let layout = OccupancyLayout::for_crop(src.width, src.height);
+        let bits: Box<[AtomicU64]> = (0..layout.words()).map(|_| AtomicU64::new(0)).collect();
+        scan_occupancy(src, &bits);
+        OccupancyMap { layout, bits }
+    }
+
+    /// The borrowed view the renderer takes.
+    pub fn view(&self) -> CropOccupancy<'_> {
+        CropOccupancy {
+            layout: self.layout,
+            bits: &self.bits,
+        }
+    }
+}
+
+impl Clone for OccupancyMap {
+    fn clone(&self) -> OccupancyMap {
+        OccupancyMap {
+            layout: self.layout,
+            bits: self
+                .bits
+                .iter()
+                .map(|w| AtomicU64::new(w.load(Ordering::Relaxed)))
+                .collect(),
+        }
+    }
+}
+
+/// The resampler's form of a crop's occupancy: a summed-area table of the
+/// non-empty blocks, so that any block rectangle is tested in four reads.
 #[derive(Clone, Debug)]
 struct Occupancy {
     shift: u32,
@@ -200,63 +348,64 @@ struct Occupancy {
     bh: u32,
     /// `(bw + 1) x (bh + 1)` prefix counts of non-empty blocks.
     sat: Vec<u32>,
+    /// Bit map scratch for crops that come without a [`CropOccupancy`]
+    /// (sized for the largest layout).
+    scratch: OccupancyMap,
 }
 
 impl Occupancy {
     fn new() -> Occupancy {
         let n = OCC_MAX_BLOCKS as usize + 1;
+        let words = (OCC_MAX_BLOCKS as usize).pow(2).div_ceil(64);
         Occupancy {
             shift: OCC_MIN_SHIFT,
             bw: 0,
             bh: 0,
             sat: vec![0; n * n],
+            scratch: OccupancyMap {
+                layout: OccupancyLayout::for_crop(0, 0),
+                bits: (0..words).map(|_| AtomicU64::new(0)).collect(),
+            },
         }
     }
 
-    fn build(&mut self, src: &RgbaView<'_>) {
-        let mut shift = OCC_MIN_SHIFT;
-        while src.width.div_ceil(1 << shift) > OCC_MAX_BLOCKS
-            || src.height.div_ceil(1 << shift) > OCC_MAX_BLOCKS
-        {
-            shift += 1;
+    /// The table for `src`, from `given` when it is a map of that crop's
+    /// size, else from a scan of the crop.
+    fn build(&mut self, src: &RgbaView<'_>, given: Option<CropOccupancy<'_>>) {
+        let layout = OccupancyLayout::for_crop(src.width, src.height);
+        let scratch = std::mem::take(&mut self.scratch.bits);
+        match given.filter(|g| g.layout == layout) {
+            Some(g) => self.build_from(&g),
+            None => {
+                for w in &scratch[..layout.words()] {
+                    w.store(0, Ordering::Relaxed);
+                }
+                let occ =
+                    scan_occupancy(src, &scratch).expect("scratch sized for the largest layout");
+                self.build_from(&occ);
+            }
         }
-        self.shift = shift;
-        self.bw = src.width.div_ceil(1 << shift);
-        self.bh = src.height.div_ceil(1 << shift);
+        self.scratch.bits = scratch;
+    }
+
+    fn build_from(&mut self, occ: &CropOccupancy<'_>) {
+        let l = occ.layout;
+        self.shift = l.shift;
+        self.bw = l.cols;
+        self.bh = l.rows;
         let sw = self.bw as usize + 1;
         let sat = &mut self.sat[..sw * (self.bh as usize + 1)];
-        sat.fill(0);
-        let block_bytes = 4usize << shift;
-        let row_bytes = src.width as usize * 4;
-        // Flags first (1 at `[by + 1][bx + 1]` for a non-empty block): a block
-        // known non-empty is not read again in its later rows.
-        let mut unknown = 0;
-        for y in 0..src.height as usize {
-            if y & ((1 << shift) - 1) == 0 {
-                unknown = self.bw;
-            }
-            if unknown == 0 {
-                // Every block of this block row is already non-empty.
-                continue;
-            }
-            let row = &src.data[y * src.stride..y * src.stride + row_bytes];
-            let flags = &mut sat[((y >> shift) + 1) * sw + 1..((y >> shift) + 2) * sw];
-            for (f, chunk) in flags.iter_mut().zip(row.chunks(block_bytes)) {
-                if *f == 0 && !is_all_zero(chunk) {
-                    *f = 1;
-                    unknown -= 1;
-                }
-            }
-        }
-        for by in 1..=self.bh as usize {
+        sat[..sw].fill(0);
+        for by in 0..l.rows as usize {
+            let (prev, cur) = sat[by * sw..(by + 2) * sw].split_at_mut(sw);
+            cur[0] = 0;
             let mut run = 0;
-            for bx in 1..sw {
-                run += sat[by * sw + bx];
-                sat[by * sw + bx] = run + sat[(by - 1) * sw + bx];
+            for bx in 0..l.cols as usize {
+                run += occ.is_occupied(bx as u32, by as u32) as u32;
+                cur[bx + 1] = run + prev[bx + 1];
             }
         }
     }
-
     /// True when no byte of the source pixels `[x0, x1] x [y0, y1]`
     /// (inclusive, clipped to the crop) is non-zero.
     fn is_empty(&self, x0: i32, y0: i32, x1: i32, y1: i32) -> bool {
@@ -350,6 +499,70 @@ fn resample_row(
     }
 }
 
+/// The level the resampler should run at when `allowed` is the highest one
+/// permitted (detected, possibly lowered by `[render] max_simd`): `allowed`
+/// itself, except AVX2 on a CPU whose vector units are 128 bits wide, where
+/// the SSE4.1 kernels are used. Never raises the level.
+///
+/// These kernels are shuffle- and gather-bound; on such a CPU every 256-bit
+/// shuffle and multiply is two micro-ops and the eight-pixel gathers need
+/// lane inserts, so AVX2 measured slower than SSE4.1 on AMD family 17h
+/// model 01h (451 against 401 µs, `hardware-notes/benchmarks-x86_64.md`).
+/// The choice is this kernel's alone: the compositing and conversion
+/// kernels gain from AVX2 on the same CPU.
+pub fn preferred_level(allowed: SimdLevel) -> SimdLevel {
+    if allowed == SimdLevel::Avx2 && has_128bit_vector_units() {
+        SimdLevel::Sse41
+    } else {
+        allowed
+    }
+}
+
+/// True on AMD CPUs that execute 256-bit AVX operations as two 128-bit
+/// halves: every family before 17h (Bulldozer to Excavator, Jaguar) and
+/// family 17h below model 30h (Zen and Zen+: Naples, Summit and Pinnacle
+/// Ridge, Raven Ridge, Picasso, Dali). Zen 2 (family 17h from model 30h)
+/// and later have full-width units. Sources: AMD "Software Optimization
+/// Guide for AMD Family 17h Processors" (pub. 55723: 256-bit AVX
+/// instructions are split into two 128-bit macro-ops); AMD64 Architecture
+/// Programmer's Manual vol. 3 (pub. 24594), CPUID Fn0000_0001_EAX, for the
+/// family and model encoding (family = base + extended when the base is
+/// 0Fh; model = extended << 4 | base likewise). This machine's
+/// `/proc/cpuinfo`: "cpu family 23, model 1".
+pub fn has_128bit_vector_units() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::__cpuid;
+        let v = __cpuid(0);
+        // "AuthenticAMD" in EBX, EDX, ECX.
+        let amd = v.ebx == 0x6874_7541 && v.edx == 0x6974_6e65 && v.ecx == 0x444d_4163;
+        if !amd || v.eax < 1 {
+            return false;
+        }
+        let (family, model) = amd_family_model(__cpuid(1).eax);
+        family < 0x17 || (family == 0x17 && model < 0x30)
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+/// AMD display family and model from CPUID leaf 1 EAX (the extended
+/// fields count only when the base family is 0Fh).
+fn amd_family_model(eax: u32) -> (u32, u32) {
+    let base_family = (eax >> 8) & 0xF;
+    let base_model = (eax >> 4) & 0xF;
+    if base_family == 0xF {
+        (
+            base_family + ((eax >> 20) & 0xFF),
+            ((eax >> 16) & 0xF) << 4 | base_model,
+        )
+    } else {
+        (base_family, base_model)
+    }
+}
+
 /// Resamples garment crops through grid maps; holds the SIMD level and the
 /// per-row scratch.
 #[derive(Clone, Debug)]
@@ -425,6 +638,52 @@ impl Resampler {
         bbox: [u32; 4],
         dst: &mut RgbaViewMut<'_>,
     ) -> [u32; 4] {
+        self.resample_with(src, None, grid, bbox, dst)
+    }
+
+    /// [`Self::resample`] with the crop's block occupancy computed ahead
+    /// (the database's, see [`CropOccupancy`]), so that the crop is not
+    /// scanned here; `None`, or a map of another crop size, scans it.
+    /// The output is the same either way.
+    pub fn resample_with(
+        &mut self,
+        src: &RgbaView<'_>,
+        occupancy: Option<CropOccupancy<'_>>,
+        grid: &GridMap,
+        bbox: [u32; 4],
+        dst: &mut RgbaViewMut<'_>,
+    ) -> [u32; 4] {
+        self.run(src, occupancy, grid, bbox, dst, true)
+    }
+
+    /// [`Self::resample_with`] writing only the returned ink box: the
+    /// pixels of `bbox` outside it, transparent in the output of
+    /// `resample_with`, are left as they are, so the caller must know them
+    /// transparent already (a layer cleared outside its previous ink box,
+    /// as `GarmentRenderer::render` keeps it). Saves writing the zeros
+    /// around the garment every frame.
+    pub fn resample_ink(
+        &mut self,
+        src: &RgbaView<'_>,
+        occupancy: Option<CropOccupancy<'_>>,
+        grid: &GridMap,
+        bbox: [u32; 4],
+        dst: &mut RgbaViewMut<'_>,
+    ) -> [u32; 4] {
+        self.run(src, occupancy, grid, bbox, dst, false)
+    }
+
+    /// The body of the `resample*` calls; `zero_outside_ink`: write the
+    /// zeros of `bbox` outside the ink box too.
+    fn run(
+        &mut self,
+        src: &RgbaView<'_>,
+        occupancy: Option<CropOccupancy<'_>>,
+        grid: &GridMap,
+        bbox: [u32; 4],
+        dst: &mut RgbaViewMut<'_>,
+        zero_outside_ink: bool,
+    ) -> [u32; 4] {
         let x1 = bbox[2].min(dst.width);
         let y1 = bbox[3].min(dst.height);
         let (x0, y0) = (bbox[0], bbox[1]);
@@ -443,7 +702,7 @@ impl Resampler {
         check_source(src);
         self.band = None;
         self.convert_nodes(grid);
-        self.occupancy.build(src);
+        self.occupancy.build(src, occupancy);
         let ink = self.classify_cells(src, grid, [x0, y0, x1, y1]);
         let c = grid.cell as i32;
         let n = grid.cols as usize;
@@ -460,12 +719,22 @@ impl Resampler {
             let gy = y as i32 - grid.y0;
             let s = y as usize * dst.stride + x0 as usize * 4;
             let out = &mut dst.data[s..s + w * 4];
-            if gy < 0 || y < ink[1] || y >= ink[3] || a >= b {
-                out.fill(0);
+            if y < ink[1] || y >= ink[3] || a >= b {
+                if zero_outside_ink {
+                    out.fill(0);
+                }
                 continue;
             }
-            out[..a].fill(0);
-            out[b..].fill(0);
+            if zero_outside_ink {
+                out[..a].fill(0);
+                out[b..].fill(0);
+            }
+            if gy < 0 {
+                // Above the grid (inside an ink box that kept the whole
+                // box): nothing maps here.
+                out[a..b].fill(0);
+                continue;
+            }
             let j = ((gy / c) as u32).min(grid.rows - 2);
             let ty = gy - j as i32 * c;
             self.prepare_band(grid, j);
@@ -847,5 +1116,67 @@ pub fn sample_row(level: SimdLevel, src: &RgbaView<'_>, coords: &[i32], out: &mu
             unsafe { sse41::sample_row(src, coords, out) }
         }
         _ => scalar::sample_row(src, coords, out),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn amd_family_model_decodes_cpuid() {
+        // EPYC 7001 (Naples, Zen), as on the benchmark machine.
+        assert_eq!(amd_family_model(0x0080_0F12), (0x17, 0x01));
+        // EPYC 7002 (Rome, Zen 2).
+        assert_eq!(amd_family_model(0x0083_0F10), (0x17, 0x31));
+        // Ryzen 5000 (Vermeer, Zen 3).
+        assert_eq!(amd_family_model(0x00A2_0F10), (0x19, 0x21));
+        // Below base family 0Fh the extended fields do not count.
+        assert_eq!(amd_family_model(0x00F0_0562), (0x05, 0x06));
+    }
+
+    #[test]
+    fn preferred_level_never_raises() {
+        for l in [SimdLevel::Scalar, SimdLevel::Sse41, SimdLevel::Avx2] {
+            assert!(preferred_level(l) <= l);
+        }
+        assert_eq!(preferred_level(SimdLevel::Sse41), SimdLevel::Sse41);
+        assert_eq!(
+            preferred_level(SimdLevel::Avx2) == SimdLevel::Sse41,
+            has_128bit_vector_units()
+        );
+    }
+
+    #[test]
+    fn occupancy_marks_exactly_the_non_zero_blocks() {
+        // 21x13 crop: blocks of 8 px, a partial last column and row.
+        let (w, h) = (21u32, 13u32);
+        let mut data = vec![0u8; (w * h * 4) as usize];
+        for &(x, y, ch) in &[(0u32, 0u32, 3usize), (20, 12, 0), (9, 3, 2)] {
+            data[((y * w + x) * 4) as usize + ch] = 1;
+        }
+        let src = RgbaView {
+            width: w,
+            height: h,
+            stride: w as usize * 4,
+            data: &data,
+        };
+        let map = OccupancyMap::scan(&src);
+        let occ = map.view();
+        assert_eq!(
+            occ.layout(),
+            OccupancyLayout {
+                shift: 3,
+                cols: 3,
+                rows: 2
+            }
+        );
+        let set: Vec<(u32, u32)> = (0..2)
+            .flat_map(|by| (0..3).map(move |bx| (bx, by)))
+            .filter(|&(bx, by)| occ.is_occupied(bx, by))
+            .collect();
+        assert_eq!(set, vec![(0, 0), (1, 0), (2, 1)]);
+        // A map of another size is refused.
+        assert!(CropOccupancy::new(OccupancyLayout::for_crop(800, 600), &map.bits).is_none());
     }
 }
