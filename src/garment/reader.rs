@@ -34,6 +34,12 @@
 //! into the features) ends the process with SIGBUS; systemd restarts the
 //! daemon, which then refuses the file at open.
 //!
+//! Each frame also carries its crop's block occupancy for the renderer
+//! (`imaging::warp::CropOccupancy`): the maps are allocated at open (one
+//! bit per 8x8 block) and filled at the frame's first use, by
+//! [`GarmentDb::verify`] or by `preload(Preload::All)`; the pixels never
+//! change under a mapping (above), so a map stays valid.
+//!
 //! Per-frame calls ([`GarmentDb::frame`], [`GarmentDb::advise`],
 //! [`GarmentDb::view`]) allocate nothing.
 
@@ -835,7 +841,9 @@ impl GarmentDb {
         }
     }
 
-    /// Faults pages in now: the metadata and features, or the whole file.
+    /// Faults pages in now: the metadata and features, or the whole file
+    /// (then also every frame's block occupancy, see
+    /// [`GarmentDb::scan_all_occupancy`]).
     pub fn preload(&self, what: Preload) -> Result<(), DbError> {
         let ranges: [Range<usize>; 6] = match what {
             Preload::None => return Ok(()),
@@ -858,6 +866,30 @@ impl GarmentDb {
                 acc ^= self.map[off];
             }
             std::hint::black_box(acc);
+        }
+        if what == Preload::All {
+            self.scan_all_occupancy()?;
+        }
+        Ok(())
+    }
+
+    /// Computes the block occupancy of every frame not yet used (reads
+    /// their pixels), so that no frame pays it at its first
+    /// [`GarmentDb::frame`]; done by `verify` and by `preload(Preload::All)`.
+    pub fn scan_all_occupancy(&self) -> Result<(), DbError> {
+        self.check_length()?;
+        for i in 0..self.len() {
+            if self.occupancy_ready[i].load(Ordering::Acquire) {
+                continue;
+            }
+            let r = self.record(i);
+            let pixels = RgbaView {
+                width: r.size[0],
+                height: r.size[1],
+                stride: r.size[0] as usize * 4,
+                data: self.pixel_bytes_of(i, &r)?,
+            };
+            self.occupancy_of(i, &pixels);
         }
         Ok(())
     }
@@ -913,6 +945,6 @@ impl GarmentDb {
             self.checked[i].store(UNCHECKED, Ordering::Release);
             self.check_frame(i, &r)?;
         }
-        Ok(())
+        self.scan_all_occupancy()
     }
 }

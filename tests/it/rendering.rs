@@ -550,9 +550,14 @@ fn database_frames_carry_their_occupancy_and_render_as_without_it() {
             ..OpenOptions::default()
         };
         let db = GarmentDb::open(&path, &opts).unwrap();
+        if !check_pixels {
+            // The maps made ahead of the first use.
+            db.verify().unwrap();
+        }
         let shopper = posed_joints(&g.joints_2d, 1.0, [0.0, 20.0], 0.4);
         let mut r = GarmentRenderer::new(640, 480, &RenderParams::default());
-        // Twice: the first use scans, the second reuses the stored map.
+        // Twice: the first use scans (unless verified), the second reuses
+        // the stored map.
         for _ in 0..2 {
             for i in 0..2 {
                 let f = db.frame(i).unwrap();
