@@ -586,3 +586,25 @@ fn database_frames_carry_their_occupancy_and_render_as_without_it() {
         }
     }
 }
+
+#[test]
+fn renderer_takes_the_preferred_level_and_the_config_only_lowers_it() {
+    let d = SimdLevel::detect();
+    let r = GarmentRenderer::new(64, 48, &RenderParams::default());
+    assert_eq!(r.level(), warp::preferred_level(d));
+    for max in [SimdLevel::Scalar, SimdLevel::Sse41, SimdLevel::Avx2] {
+        let p = RenderParams {
+            max_simd: Some(max),
+            ..RenderParams::default()
+        };
+        let r = GarmentRenderer::new(64, 48, &p);
+        assert!(r.level() <= max && r.level() <= d, "max {max:?}");
+        assert_eq!(r.level(), warp::preferred_level(max.min(d)));
+    }
+    // Tests and benches can still force every level the CPU has.
+    let mut r = GarmentRenderer::new(64, 48, &RenderParams::default());
+    for &level in SimdLevel::available() {
+        r.set_level(level);
+        assert_eq!(r.level(), level);
+    }
+}
