@@ -34,13 +34,19 @@
 //! into the features) ends the process with SIGBUS; systemd restarts the
 //! daemon, which then refuses the file at open.
 //!
+//! Each frame also carries its crop's block occupancy for the renderer
+//! (`imaging::warp::CropOccupancy`): the maps are allocated at open (one
+//! bit per 8x8 block) and filled at the frame's first use, by
+//! [`GarmentDb::verify`] or by `preload(Preload::All)`; the pixels never
+//! change under a mapping (above), so a map stays valid.
+//!
 //! Per-frame calls ([`GarmentDb::frame`], [`GarmentDb::advise`],
 //! [`GarmentDb::view`]) allocate nothing.
 
 use std::fs::File;
 use std::ops::Range;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicU8, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU8, AtomicU64, Ordering};
 
 use memmap2::Mmap;
 use xxhash_rust::xxh3::xxh3_64;
@@ -52,6 +58,7 @@ use super::format::{
 };
 use super::{DbError, GarmentFrame, sys};
 use crate::imaging::RgbaView;
+use crate::imaging::warp::{CropOccupancy, OccupancyLayout, scan_occupancy};
 use crate::skeleton::{Intrinsics, JOINT_COUNT, JointState, Skeleton};
 use crate::transfer::pca::Pca;
 use crate::transfer::{DbView, POSE_DIM};
@@ -118,6 +125,13 @@ pub struct GarmentDb {
     pca: Option<Pca>,
     checked: Vec<AtomicU8>,
     check_pixels: bool,
+    /// Per frame, the block occupancy of its crop (see
+    /// `imaging::warp::CropOccupancy`): frame `i`'s words start at
+    /// `occupancy_at[i]` and are valid once `occupancy_ready[i]` is set
+    /// (Release after the words, Acquire before reading them).
+    occupancy: Box<[AtomicU64]>,
+    occupancy_at: Box<[usize]>,
+    occupancy_ready: Box<[AtomicBool]>,
 }
 
 impl std::fmt::Debug for GarmentDb {
@@ -452,7 +466,7 @@ impl GarmentDb {
             .unwrap_or_default()
             .to_string();
         let checked = (0..n).map(|_| AtomicU8::new(UNCHECKED)).collect();
-        let db = GarmentDb {
+        let mut db = GarmentDb {
             path: p(),
             file,
             map,
@@ -469,8 +483,12 @@ impl GarmentDb {
             pca,
             checked,
             check_pixels: opts.check_pixels,
+            occupancy: Box::default(),
+            occupancy_at: Box::default(),
+            occupancy_ready: Box::default(),
         };
         db.check_records()?;
+        db.alloc_occupancy();
         if opts.preload != Preload::None {
             db.preload(opts.preload)?;
         }
@@ -547,6 +565,37 @@ impl GarmentDb {
             ));
         }
         Ok(())
+    }
+
+    /// Allocates the per-frame occupancy maps (after `check_records`, so
+    /// the crop sizes are valid): one bit per 8x8 block, about 240 bytes
+    /// for a 300x400 crop.
+    fn alloc_occupancy(&mut self) {
+        let n = self.len();
+        let mut at = Vec::with_capacity(n);
+        let mut words = 0usize;
+        for i in 0..n {
+            let [w, h] = self.record(i).size;
+            at.push(words);
+            words += OccupancyLayout::for_crop(w, h).words();
+        }
+        self.occupancy = (0..words).map(|_| AtomicU64::new(0)).collect();
+        self.occupancy_at = at.into_boxed_slice();
+        self.occupancy_ready = (0..n).map(|_| AtomicBool::new(false)).collect();
+    }
+
+    /// Frame `i`'s block occupancy, scanned from `pixels` at its first use
+    /// (two threads racing on a first use both scan and store the same
+    /// bits). Allocates nothing.
+    fn occupancy_of(&self, i: usize, pixels: &RgbaView<'_>) -> Option<CropOccupancy<'_>> {
+        let layout = OccupancyLayout::for_crop(pixels.width, pixels.height);
+        let bits = self.occupancy.get(self.occupancy_at[i]..)?;
+        if self.occupancy_ready[i].load(Ordering::Acquire) {
+            return CropOccupancy::new(layout, bits);
+        }
+        let occ = scan_occupancy(pixels, bits)?;
+        self.occupancy_ready[i].store(true, Ordering::Release);
+        Some(occ)
     }
 
     fn bad_frame(&self, frame: u32, what: &'static str) -> DbError {
@@ -745,13 +794,15 @@ impl GarmentDb {
         for (s, &v) in states.iter_mut().zip(&r.states) {
             *s = JointState::from_u8(v).unwrap_or_default();
         }
+        let pixels = RgbaView {
+            width: r.size[0],
+            height: r.size[1],
+            stride: r.size[0] as usize * 4,
+            data,
+        };
         Ok(GarmentFrame {
-            pixels: RgbaView {
-                width: r.size[0],
-                height: r.size[1],
-                stride: r.size[0] as usize * 4,
-                data,
-            },
+            occupancy: self.occupancy_of(idx, &pixels),
+            pixels,
             origin: r.origin,
             joints_2d: r.joints_2d,
             skeleton: Skeleton {
@@ -790,7 +841,9 @@ impl GarmentDb {
         }
     }
 
-    /// Faults pages in now: the metadata and features, or the whole file.
+    /// Faults pages in now: the metadata and features, or the whole file
+    /// (then also every frame's block occupancy, see
+    /// [`GarmentDb::scan_all_occupancy`]).
     pub fn preload(&self, what: Preload) -> Result<(), DbError> {
         let ranges: [Range<usize>; 6] = match what {
             Preload::None => return Ok(()),
@@ -813,6 +866,30 @@ impl GarmentDb {
                 acc ^= self.map[off];
             }
             std::hint::black_box(acc);
+        }
+        if what == Preload::All {
+            self.scan_all_occupancy()?;
+        }
+        Ok(())
+    }
+
+    /// Computes the block occupancy of every frame not yet used (reads
+    /// their pixels), so that no frame pays it at its first
+    /// [`GarmentDb::frame`]; done by `verify` and by `preload(Preload::All)`.
+    pub fn scan_all_occupancy(&self) -> Result<(), DbError> {
+        self.check_length()?;
+        for i in 0..self.len() {
+            if self.occupancy_ready[i].load(Ordering::Acquire) {
+                continue;
+            }
+            let r = self.record(i);
+            let pixels = RgbaView {
+                width: r.size[0],
+                height: r.size[1],
+                stride: r.size[0] as usize * 4,
+                data: self.pixel_bytes_of(i, &r)?,
+            };
+            self.occupancy_of(i, &pixels);
         }
         Ok(())
     }
@@ -868,6 +945,6 @@ impl GarmentDb {
             self.checked[i].store(UNCHECKED, Ordering::Release);
             self.check_frame(i, &r)?;
         }
-        Ok(())
+        self.scan_all_occupancy()
     }
 }
