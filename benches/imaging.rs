@@ -111,9 +111,33 @@ fn rendering(c: &mut Criterion<CpuTime>) {
     let mls = MlsParams::default();
     let cp = ControlPoints::from_joints(&shopper, &TRACKED, &g.joints_2d, &TRACKED, &pl, &mls);
     let mut grid = GridMap::new(640, 480, mls.grid_px);
-    grp.bench_function("mls_grid_8px", |b| {
-        b.iter(|| grid.build(black_box(bbox), &cp, &mls, &pl, g.origin))
-    });
+    let rg = r.grid();
+    let est = [
+        rg.x0 as u32,
+        rg.y0 as u32,
+        rg.x0 as u32 + (rg.cols - 1) * rg.cell,
+        rg.y0 as u32 + (rg.rows - 1) * rg.cell,
+    ];
+    eprintln!(
+        "grid box of the renderer {est:?}, builds {}",
+        info.grid_builds
+    );
+    // Three boxes: the one the renderer resamples (`sampled`), the one it
+    // evaluates the grid on (its forward estimate, `render_box`), and the
+    // whole frame.
+    for (name, b0) in [
+        ("sampled", bbox),
+        ("render_box", est),
+        ("full", [0, 0, 640, 480]),
+    ] {
+        for &level in SimdLevel::available() {
+            grid.set_level(level);
+            grp.bench_function(format!("mls_grid_8px_{name}/{}", level.name()), |b| {
+                b.iter(|| grid.build(black_box(b0), &cp, &mls, &pl, g.origin))
+            });
+        }
+    }
+    grid.set_level(SimdLevel::detect());
     grid.build(bbox, &cp, &mls, &pl, g.origin);
 
     // `resample` is what the renderer runs (occupancy map, skipping of

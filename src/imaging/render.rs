@@ -169,7 +169,12 @@ const OUTLINE_SAMPLES: u32 = 8;
 impl GarmentRenderer {
     /// A renderer for `out_w x out_h` layers. Allocates all scratch.
     pub fn new(out_w: u32, out_h: u32, params: &RenderParams) -> GarmentRenderer {
-        let grid = GridMap::new(out_w, out_h, params.mls.grid_px);
+        let grid = GridMap::with_level(
+            out_w,
+            out_h,
+            params.mls.grid_px,
+            SimdLevel::capped(params.max_simd),
+        );
         GarmentRenderer {
             width: out_w,
             height: out_h,
@@ -196,6 +201,7 @@ impl GarmentRenderer {
 
     /// Forces a SIMD level (tests and benches); lowered to what the CPU has.
     pub fn set_level(&mut self, level: SimdLevel) {
+        self.grid.set_level(level);
         self.resampler =
             Resampler::for_output(self.width, self.height, self.params.mls.grid_px, level);
     }

@@ -1,11 +1,10 @@
-//! Rendering stages: placement, MLS, resampling, compositing, pixel formats.
+//! Rendering stages: placement, resampling, compositing, pixel formats (MLS
+//! in `imaging_mls.rs`).
 
 use super::images::{Rng, noise};
 use fitmirror::imaging::blend;
 use fitmirror::imaging::convert::{self, ConvertParams, Converter, Fit};
-use fitmirror::imaging::mls::{ControlPoints, GridMap, MlsMode, MlsParams, deform};
 use fitmirror::imaging::pixfmt::{Bitfield, FrameLayout};
-use fitmirror::imaging::placement::Placement;
 use fitmirror::imaging::synth::{posed_joints, synth_garment};
 use fitmirror::imaging::warp::{self, scalar as warp_scalar};
 use fitmirror::imaging::{GarmentLayer, GarmentRenderer, RenderParams, RgbaImage, SimdLevel};
@@ -93,93 +92,6 @@ fn renderer_without_shoulders_returns_an_empty_layer() {
     assert!(!r.render(&g.frame(), &nan, &TRACKED, &mut layer).placed);
 }
 
-fn bent_control_points(mode: MlsMode) -> (ControlPoints, MlsParams, Placement) {
-    let g = synth_garment(300, 400, [170, 40]);
-    let shopper = posed_joints(&g.joints_2d, 1.0, [0.0, 0.0], 0.35);
-    let params = MlsParams {
-        mode,
-        ..MlsParams::default()
-    };
-    let pl = Placement::IDENTITY;
-    let cp = ControlPoints::from_joints(&shopper, &TRACKED, &g.joints_2d, &TRACKED, &pl, &params);
-    (cp, params, pl)
-}
-
-#[test]
-fn mls_control_points_reach_their_targets_on_the_grid() {
-    for mode in [MlsMode::Rigid, MlsMode::Similarity, MlsMode::Affine] {
-        let (cp, params, pl) = bent_control_points(mode);
-        assert_eq!(cp.n, 15);
-        let mut grid = GridMap::new(640, 480, params.grid_px);
-        grid.build([0, 0, 640, 480], &cp, &params, &pl, [0, 0]);
-        for i in 0..cp.n {
-            let p = cp.p[i];
-            if p[0] < 0.0 || p[1] < 0.0 || p[0] > 639.0 || p[1] > 479.0 {
-                continue;
-            }
-            let got = grid.sample(p[0], p[1]);
-            let err = ((got[0] - cp.q[i][0]).powi(2) + (got[1] - cp.q[i][1]).powi(2)).sqrt();
-            assert!(err < 0.5, "{mode:?} point {i}: grid error {err} px");
-        }
-    }
-}
-
-#[test]
-fn mls_grid_is_identity_when_source_equals_target() {
-    let g = synth_garment(300, 400, [170, 40]);
-    let params = MlsParams::default();
-    let pl = Placement::IDENTITY;
-    let cp =
-        ControlPoints::from_joints(&g.joints_2d, &TRACKED, &g.joints_2d, &TRACKED, &pl, &params);
-    let mut grid = GridMap::new(640, 480, 8);
-    grid.build([3, 5, 600, 470], &cp, &params, &pl, [0, 0]);
-    for j in 0..grid.rows {
-        for i in 0..grid.cols {
-            let v = grid.node(i, j);
-            let want = [(3 + i * 8) as f32, (5 + j * 8) as f32];
-            assert!((v[0] - want[0]).abs() < 1e-2 && (v[1] - want[1]).abs() < 1e-2);
-        }
-    }
-}
-
-/// Median and 90th percentile of `| |f(v + h) - f(v)| / h - 1 |` over the
-/// garment area, away from the control points (where the map is singular).
-fn local_stretch(mode: MlsMode) -> (f32, f32) {
-    let (cp, params, _) = bent_control_points(mode);
-    let h = 2.0f32;
-    let mut v = Vec::new();
-    for y in (40..440).step_by(7) {
-        for x in (170..470).step_by(7) {
-            let p = [x as f32 + 0.3, y as f32 + 0.6];
-            if (0..cp.n).any(|i| (cp.p[i][0] - p[0]).hypot(cp.p[i][1] - p[1]) < 12.0) {
-                continue;
-            }
-            let f0 = deform(&cp, p, params.mode, params.alpha);
-            for d in [[h, 0.0], [0.0, h]] {
-                let f1 = deform(&cp, [p[0] + d[0], p[1] + d[1]], params.mode, params.alpha);
-                v.push(((f1[0] - f0[0]).hypot(f1[1] - f0[1]) / h - 1.0).abs());
-            }
-        }
-    }
-    v.sort_by(|a, b| a.total_cmp(b));
-    (v[v.len() / 2], v[v.len() * 9 / 10])
-}
-
-#[test]
-fn rigid_mls_preserves_local_lengths() {
-    // Rigid MLS fits a rotation at every point; lengths change only where
-    // the rotation itself varies (between a raised arm and the torso).
-    let (rigid_med, rigid_p90) = local_stretch(MlsMode::Rigid);
-    let (sim_med, _) = local_stretch(MlsMode::Similarity);
-    let (aff_med, aff_p90) = local_stretch(MlsMode::Affine);
-    assert!(rigid_med < 0.07, "rigid median stretch {rigid_med}");
-    assert!(rigid_med < 0.7 * sim_med && rigid_med < 0.7 * aff_med);
-    assert!(
-        rigid_p90 < aff_p90,
-        "rigid p90 {rigid_p90} affine p90 {aff_p90}"
-    );
-}
-
 #[test]
 fn warp_row_kernels_equal_scalar_bit_exactly() {
     let src = noise(37, 23, 7, false);
@@ -202,7 +114,7 @@ fn warp_row_kernels_equal_scalar_bit_exactly() {
 }
 
 #[test]
-fn rendered_layers_equal_scalar_at_every_level() {
+fn rendered_layers_match_scalar_at_every_level() {
     let g = synth_garment(300, 400, [170, 40]);
     let shopper = posed_joints(&g.joints_2d, 0.9, [30.0, 20.0], 0.4);
     let mut want = GarmentLayer::new(640, 480);
@@ -214,8 +126,18 @@ fn rendered_layers_equal_scalar_at_every_level() {
         let mut got = GarmentLayer::new(640, 480);
         r.set_level(level);
         r.render(&g.frame(), &shopper, &TRACKED, &mut got);
+        // Resampling is bit-exact at every level; the MLS grid is float
+        // and within `SIMD_TOLERANCE_PX` (1e-3 px) of scalar, which can move
+        // a 7-bit bilinear weight by one step (about 255 / 128 = 2 units
+        // on a byte), on few bytes (44-47 of the box's 381k here).
         assert_eq!(got.bbox, want.bbox);
-        assert!(got.image == want.image, "{level:?} differs from scalar");
+        let mut n = 0;
+        for (a, b) in got.image.data.iter().zip(&want.image.data) {
+            let d = (*a as i32 - *b as i32).abs();
+            assert!(d <= 2, "{level:?}: a byte differs from scalar by {d}");
+            n += (d > 0) as usize;
+        }
+        assert!(n < 400, "{level:?}: {n} bytes differ from scalar");
     }
 }
 

@@ -6,6 +6,7 @@ mod garment;
 mod images;
 mod imaging;
 mod imaging_flow;
+mod imaging_mls;
 mod imaging_transition;
 mod kiosk;
 mod kiosk_devices;
