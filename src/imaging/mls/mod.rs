@@ -19,8 +19,12 @@
 //! `sse41.rs` (4 nodes per vector) and `avx2.rs` (8 nodes, fused
 //! multiply-add) evaluate the same closed forms across nodes, all three
 //! modes and any alpha at every level. Their sums run in another order
-//! (and fused at AVX2), so they are not bit-exact: the tests hold every
-//! level within [`SIMD_TOLERANCE_PX`] of scalar. Details of the vector
+//! (and fused at AVX2) and their weights come from the hardware reciprocal
+//! estimate (which differs between CPU makers), so they are not bit-exact:
+//! the tests hold every level within [`SIMD_TOLERANCE_PX`] of scalar, and
+//! nodes on a control point equal scalar exactly. [`GridMap::new`] runs at
+//! the detected level; the renderer passes
+//! [`SimdLevel::capped`]`(max_simd)`, so configuration only lowers it. Details of the vector
 //! kernels (one body, `mls_kernel!`, expanded in each per-ISA file over
 //! that file's lane helpers; the weights for alpha other than 1) are at
 //! the macro.
@@ -320,8 +324,9 @@ impl<'a> NodeJob<'a> {
 /// point are redone by `scalar::node`, so a node on a control point gives
 /// exactly the scalar result (its target).
 ///
-/// Weights: `c / d2` for alpha = 1 (the default; one division, as in
-/// scalar). Otherwise `c * d2^-alpha` as `c * 2^(-alpha log2 d2)`:
+/// Weights: `c / d2` for alpha = 1 (the default) from the reciprocal
+/// estimate and one Newton step (relative error about 2e-7; a division
+/// per control point bounded the loop). Otherwise `c * d2^-alpha` as `c * 2^(-alpha log2 d2)`:
 /// `log2 d2 = e + log2 m` with `m` in `[sqrt(1/2), sqrt(2))`, `log2 m` from
 /// the `atanh` series in `s = (m - 1) / (m + 1)` to `s^11` (truncation below
 /// 1e-9); `alpha * e` is split exactly (`alpha_hi * e` has at most 20
