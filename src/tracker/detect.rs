@@ -240,6 +240,7 @@ pub fn initial_pose(ex: &Extremities, shape: &Shape, yaw: f32, floor_y: Option<f
     // The extremities are labelled as if the shopper faced the sensor; from
     // behind, their left is on the image's other side.
     let away = yaw.cos() < 0.0;
+    let lim = limits();
     let side = |s: usize| if away { 1 - s } else { s };
     for (s, (sg, sh)) in [(1.0, Joint::ShoulderLeft), (-1.0, Joint::ShoulderRight)]
         .into_iter()
@@ -247,11 +248,15 @@ pub fn initial_pose(ex: &Extremities, shape: &Shape, yaw: f32, floor_y: Option<f
     {
         if let Some(h) = ex.hands[side(s)] {
             let d = norm_or(sub(h, j[sh.index()]), [0.0, -1.0, 0.0]);
-            let (a, f) = limb_angles(inv(&chest, d), sg);
-            p[UPPER_ARM + 2 * s] = a;
-            p[UPPER_ARM + 2 * s + 1] = f;
-            p[FOREARM + 2 * s] = a;
-            p[FOREARM + 2 * s + 1] = f;
+            let local = inv(&chest, d);
+            let ua = UPPER_ARM + 2 * s;
+            let (a, f) = limb_angles_within(local, sg, lim[ua], lim[ua + 1]);
+            p[ua] = a;
+            p[ua + 1] = f;
+            let fa = FOREARM + 2 * s;
+            let (a, f) = limb_angles_within(local, sg, lim[fa], lim[fa + 1]);
+            p[fa] = a;
+            p[fa + 1] = f;
         }
     }
     for (s, (sg, hip)) in [(1.0, Joint::HipLeft), (-1.0, Joint::HipRight)]

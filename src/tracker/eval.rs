@@ -20,7 +20,7 @@ use super::{DepthRecording, Tracker, TrackerParams, TrackerState};
 use crate::config::raw::EngagementSection;
 use crate::skeleton::{JOINT_COUNT, Joint, Track};
 use crate::studio::depth::{DepthSpec, render_depth};
-use crate::studio::motion::MotionSpec;
+use crate::studio::motion::{MotionSpec, Performance};
 use crate::studio::{StudioError, body::BodyParams};
 
 /// Arguments of `fitmirror eval tracker`.
@@ -48,6 +48,11 @@ pub struct TrackerEvalArgs {
     /// simulated-sensor and the tracker's skeletons (`mirror.json`).
     #[arg(long)]
     pub through_mirror: bool,
+    /// Only the recordings with these names, comma separated (`b11`,
+    /// `b12`, `b13`; with `--through-mirror` the shoppers `shopper-b`,
+    /// `shopper-a-cal`, `shopper-c-cal`); all when absent.
+    #[arg(long, value_delimiter = ',')]
+    pub only: Vec<String>,
 }
 
 /// What can go wrong in the evaluation.
@@ -137,6 +142,37 @@ pub struct JointFigure {
     pub within_10cm: f64,
 }
 
+/// The joint errors of one motion segment of one recording.
+#[derive(Clone, Debug, Serialize)]
+pub struct SegmentFigure {
+    pub recording: String,
+    /// The studio's segment name (`motion@speed`).
+    pub segment: String,
+    /// Frames of the segment with a tracker skeleton.
+    pub frames: usize,
+    pub mean_cm: f64,
+    pub within_10cm: f64,
+    /// Mean error of each joint ([`Joint`] order), cm.
+    pub joint_cm: Vec<f64>,
+}
+
+/// One calibrated shape against the studio body's, centimetres
+/// (`[tracker, truth]`); the girth has no studio counterpart.
+#[derive(Clone, Debug, Serialize)]
+pub struct ShapeFigure {
+    pub recording: String,
+    /// The standing height the average shape was taken from (measured
+    /// in the calibration gesture).
+    pub height_cm: [f64; 2],
+    pub shoulder_half_width_cm: [f64; 2],
+    pub upper_arm_cm: [f64; 2],
+    /// Forearm and hand together (the hand joint's distance from the elbow).
+    pub forearm_hand_cm: [f64; 2],
+    pub thigh_cm: [f64; 2],
+    pub shank_cm: [f64; 2],
+    pub girth: f64,
+}
+
 /// The evaluation's figures.
 #[derive(Clone, Debug, Serialize)]
 pub struct TrackerReport {
@@ -149,6 +185,8 @@ pub struct TrackerReport {
     pub mean_cm: f64,
     pub within_10cm: f64,
     pub per_joint: Vec<JointFigure>,
+    /// The same per recording and motion segment.
+    pub per_segment: Vec<SegmentFigure>,
     /// Calibration gesture start to first skeleton, ms, per recording.
     pub first_lock_ms: Vec<Option<f64>>,
     pub losses: u32,
@@ -163,6 +201,8 @@ pub struct TrackerReport {
     pub ms_per_frame_p95: f64,
     /// Calibrated bone length errors (upper arm, forearm, thigh, shank), cm, mean abs.
     pub bone_error_cm: f64,
+    /// The calibrated shape of each recording.
+    pub shapes: Vec<ShapeFigure>,
 }
 
 /// Seconds between forced losses.
@@ -224,8 +264,26 @@ pub fn evaluate(a: &TrackerEvalArgs) -> Result<TrackerReport, TrackerEvalError> 
     let mut ms = Vec::new();
     let mut bone_err = Vec::new();
     let mut names = Vec::new();
-    for c in cases(a.quick) {
+    let mut per_segment = Vec::new();
+    let mut shapes = Vec::new();
+    let chosen = cases(a.quick)
+        .into_iter()
+        .filter(|c| a.only.is_empty() || a.only.contains(&c.name));
+    for c in chosen {
         let dir = prepare(&c, &a.out, w, h)?;
+        let motions = c
+            .motions
+            .iter()
+            .map(|m| {
+                MotionSpec::parse(m).map_err(|e| TrackerEvalError::Studio(StudioError::Invalid(e)))
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        let perf = Performance::new(&motions, &BodyParams::shopper(c.body).rig(), c.seed)
+            .map_err(TrackerEvalError::Studio)?;
+        let seg_names = perf.segment_names();
+        // Per segment: frames, error sums per joint, joints within 10 cm.
+        let mut seg_acc = vec![(0usize, [0.0f64; JOINT_COUNT], 0u64); seg_names.len()];
+        let mut est_track = Track::default();
         names.push(c.name.clone());
         let rec = DepthRecording::open(&dir).map_err(TrackerEvalError::Recording)?;
         let tp = dir.join("truth_skeleton.csv");
@@ -317,17 +375,44 @@ pub fn evaluate(a: &TrackerEvalArgs) -> Result<TrackerReport, TrackerEvalError> 
                         source: std::io::Error::other(e),
                     })?;
             }
+            est_track.push(
+                0,
+                o.skeleton.unwrap_or(crate::skeleton::Skeleton {
+                    t_ms: t,
+                    ..Default::default()
+                }),
+            );
             if let (Some(s), true) = (o.skeleton, present) {
                 covered += 1;
                 n_eval += 1;
+                let motion_s = i.saturating_sub(rec.empty_frames) as f64 / rec.fps;
+                let acc = &mut seg_acc[perf.segment_at(motion_s)];
+                acc.0 += 1;
                 for j in 0..JOINT_COUNT {
                     let (p, q) = (s.joints[j], gt.joints[j]);
                     let e = ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2))
                         .sqrt();
                     err_sum[j] += f64::from(e);
                     within[j] += u64::from(e < 0.10);
+                    acc.1[j] += f64::from(e);
+                    acc.2 += u64::from(e < 0.10);
                 }
             }
+        }
+        let tp = dir.join("tracker_skeleton.csv");
+        est_track
+            .write_csv(&tp)
+            .map_err(|source| TrackerEvalError::Track { path: tp, source })?;
+        for (segment, (frames, sums, inside)) in seg_names.into_iter().zip(&seg_acc) {
+            let n = (*frames).max(1) as f64;
+            per_segment.push(SegmentFigure {
+                recording: c.name.clone(),
+                segment,
+                frames: *frames,
+                mean_cm: sums.iter().sum::<f64>() / (n * JOINT_COUNT as f64) * 100.0,
+                within_10cm: *inside as f64 / (n * JOINT_COUNT as f64),
+                joint_cm: sums.iter().map(|e| e / n * 100.0).collect(),
+            });
         }
         if forced_pending {
             // Not recovered by the end of the recording: count it as the rest.
@@ -348,6 +433,17 @@ pub fn evaluate(a: &TrackerEvalArgs) -> Result<TrackerReport, TrackerEvalError> 
                 (s.shank - rig.shank).abs(),
             ];
             bone_err.push(f64::from(e.iter().sum::<f32>() / 4.0) * 100.0);
+            let cm = |a: f32, b: f32| [f64::from(a) * 100.0, f64::from(b) * 100.0];
+            shapes.push(ShapeFigure {
+                recording: c.name.clone(),
+                height_cm: cm(s.height, rig.height),
+                shoulder_half_width_cm: cm(s.shoulder_lat, rig.shoulder_lat),
+                upper_arm_cm: cm(s.upper_arm, rig.upper_arm),
+                forearm_hand_cm: cm(s.forearm + s.hand, rig.forearm + rig.hand),
+                thigh_cm: cm(s.thigh, rig.thigh),
+                shank_cm: cm(s.shank, rig.shank),
+                girth: f64::from(s.girth),
+            });
         }
     }
     // Each blackout is one loss and (when recovered) one recovery.
@@ -377,6 +473,7 @@ pub fn evaluate(a: &TrackerEvalArgs) -> Result<TrackerReport, TrackerEvalError> 
         mean_cm: err_sum.iter().sum::<f64>() / (n * JOINT_COUNT as f64) * 100.0,
         within_10cm: within.iter().sum::<u64>() as f64 / (n * JOINT_COUNT as f64),
         per_joint,
+        per_segment,
         first_lock_ms: first_lock,
         losses,
         recoveries,
@@ -387,6 +484,7 @@ pub fn evaluate(a: &TrackerEvalArgs) -> Result<TrackerReport, TrackerEvalError> 
         ms_per_frame_mean: ms.iter().sum::<f64>() / ms.len().max(1) as f64,
         ms_per_frame_p95: ms.get(ms.len() * 95 / 100).copied().unwrap_or(0.0),
         bone_error_cm: bone_err.iter().sum::<f64>() / bone_err.len().max(1) as f64,
+        shapes,
     })
 }
 
@@ -500,6 +598,41 @@ pub fn markdown(r: &TrackerReport) -> String {
             j.within_10cm * 100.0
         );
     }
+    s += "\n| recording | height | shoulder half-width | upper arm | forearm + hand | thigh | shank | girth |\n|---|---|---|---|---|---|---|---|\n";
+    for x in &r.shapes {
+        let f = |v: [f64; 2]| format!("{:.1} ({:.1})", v[0], v[1]);
+        s += &format!(
+            "| {} | {} | {} | {} | {} | {} | {} | {:.2} |\n",
+            x.recording,
+            f(x.height_cm),
+            f(x.shoulder_half_width_cm),
+            f(x.upper_arm_cm),
+            f(x.forearm_hand_cm),
+            f(x.thigh_cm),
+            f(x.shank_cm),
+            x.girth
+        );
+    }
+    s += "\n| recording | motion segment | frames | mean cm | within 10 cm | elbows L / R cm | wrists L / R cm | worst joint |\n|---|---|---|---|---|---|---|---|\n";
+    for g in &r.per_segment {
+        let jc = |j: Joint| g.joint_cm[j.index()];
+        let worst = Joint::ALL
+            .iter()
+            .max_by(|a, b| jc(**a).total_cmp(&jc(**b)))
+            .map_or(String::new(), |j| format!("{} {:.1}", j.name(), jc(*j)));
+        s += &format!(
+            "| {} | {} | {} | {:.2} | {:.1} % | {:.1} / {:.1} | {:.1} / {:.1} | {worst} |\n",
+            g.recording,
+            g.segment,
+            g.frames,
+            g.mean_cm,
+            g.within_10cm * 100.0,
+            jc(Joint::ElbowLeft),
+            jc(Joint::ElbowRight),
+            jc(Joint::WristLeft),
+            jc(Joint::WristRight),
+        );
+    }
     s
 }
 
@@ -529,8 +662,24 @@ pub fn run(a: &TrackerEvalArgs) -> anyhow::Result<()> {
         path: a.out.clone(),
         source,
     })?;
+    let known: Vec<String> = if a.through_mirror {
+        super::mirror::scenario(a.quick)
+            .shoppers
+            .into_iter()
+            .map(|(n, _)| n)
+            .collect()
+    } else {
+        cases(a.quick).into_iter().map(|c| c.name).collect()
+    };
+    if let Some(bad) = a.only.iter().find(|n| !known.contains(n)) {
+        return Err(crate::cli::UsageError(format!(
+            "--only {bad}: no such recording (there are {})",
+            known.join(", ")
+        ))
+        .into());
+    }
     if a.through_mirror {
-        let r = super::mirror::evaluate(a.quick, &a.out.join("mirror"))?;
+        let r = super::mirror::evaluate(a.quick, &a.out.join("mirror"), &a.only)?;
         return report(a, "mirror.json", &r, || super::mirror::markdown(&r));
     }
     let r = evaluate(a)?;

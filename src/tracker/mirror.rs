@@ -214,9 +214,17 @@ fn source(f: &[FrameScore]) -> SourceIou {
 /// Runs the through-the-mirror evaluation into `out` (studio data cached
 /// in `out/data`, depth recordings in `out/depth-*` with the tracker's
 /// skeletons beside them in `tracker_skeleton.csv`, per-frame IoUs in
-/// `out/frames-<shopper>.csv`).
-pub fn evaluate(quick: bool, out: &Path) -> Result<MirrorReport, TrackerEvalError> {
-    let sc = scenario(quick);
+/// `out/frames-<shopper>.csv`). `only`: the shoppers to run (by name;
+/// empty: all).
+pub fn evaluate(
+    quick: bool,
+    out: &Path,
+    only: &[String],
+) -> Result<MirrorReport, TrackerEvalError> {
+    let mut sc = scenario(quick);
+    if !only.is_empty() {
+        sc.shoppers.retain(|(name, _)| only.contains(name));
+    }
     let (dw, dh) = if quick { (160, 120) } else { (320, 240) };
     let data = out.join("data");
     std::fs::create_dir_all(&data).map_err(|source| TrackerEvalError::Io {

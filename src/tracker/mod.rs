@@ -261,6 +261,11 @@ impl Tracker {
         self.calibrated.then_some(&self.shape)
     }
 
+    /// The last fitted pose (meaningful while tracking).
+    pub fn pose(&self) -> &Pose {
+        &self.pose
+    }
+
     /// The segmentation (background, labels, distance transform).
     pub fn segmenter(&self) -> &Segmenter {
         &self.seg

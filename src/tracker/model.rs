@@ -194,6 +194,26 @@ pub fn limb_angles(d: Vec3, s: f32) -> (f32, f32) {
     (abd, flex)
 }
 
+/// The angles of a limb direction `d` (parent frame) that leave the most
+/// room to the limits `abd` and `flex` (lower, upper). Every direction but
+/// the lateral one has two: [`limb_angles`]' (abduction within +-90
+/// degrees, flexion up to +-180) and the one abducted past the horizontal
+/// with the flexion half a turn on. A hand raised above the shoulder at the
+/// side is the second (abduction about 135, flexion near 0): as the first
+/// its flexion sits at +-180 degrees, on or past the limit, and a fit
+/// started there swings the arm through the front to get inside.
+pub fn limb_angles_within(d: Vec3, s: f32, abd: (f32, f32), flex: (f32, f32)) -> (f32, f32) {
+    use std::f32::consts::PI;
+    let (a1, f1) = limb_angles(d, s);
+    let (a2, f2) = (PI - a1, if f1 > 0.0 { f1 - PI } else { f1 + PI });
+    let room = |a: f32, f: f32| (a - abd.0).min(abd.1 - a).min(f - flex.0).min(flex.1 - f);
+    if room(a2, f2) > room(a1, f1) {
+        (a2, f2)
+    } else {
+        (a1, f1)
+    }
+}
+
 fn half(a: f32, b: f32, c: f32) -> Mat3 {
     mul_mm(
         &mul_mm(
@@ -450,6 +470,27 @@ mod tests {
                 let (a2, f2) = limb_angles(d, s);
                 let d2 = limb_dir(a2, f2, s);
                 assert!(len(sub(d, d2)) < 1e-5, "{a} {f} {s}");
+            }
+        }
+    }
+
+    #[test]
+    fn raised_limbs_get_the_angles_inside_the_limits() {
+        let l = limits();
+        let (abd, flex) = (l[UPPER_ARM], l[UPPER_ARM + 1]);
+        for s in [1.0f32, -1.0] {
+            // Raised at the side, the hand a little in front of the
+            // shoulder and a little behind it.
+            for z in [-0.1f32, 0.1] {
+                let d = norm_or([s * 0.7, 0.7, z], [0.0, -1.0, 0.0]);
+                let (a, f) = limb_angles_within(d, s, abd, flex);
+                assert!(len(sub(limb_dir(a, f, s), d)) < 1e-5, "{s} {z}");
+                assert!(a > 1.7 && f.abs() < 0.5, "{s} {z}: {a} {f}");
+            }
+            // Forward and up, and hanging down: the usual angles.
+            for d in [[0.0, 0.5, 0.866f32], [s * 0.2, -0.98, 0.0]] {
+                let (a, f) = limb_angles_within(d, s, abd, flex);
+                assert_eq!((a, f), limb_angles(d, s), "{d:?}");
             }
         }
     }

@@ -177,7 +177,7 @@ fn tracker_source_needs_a_depth_recording() {
 #[test]
 fn garment_iou_through_the_mirror_with_tracker_skeletons() {
     let dir = crate::util::tempdir();
-    let r = fitmirror::tracker::mirror::evaluate(true, dir.path()).unwrap();
+    let r = fitmirror::tracker::mirror::evaluate(true, dir.path(), &[]).unwrap();
     assert_eq!(r.shoppers.len(), 1);
     let s = &r.shoppers[0];
     assert!(s.truth.frames_scored > 0, "truth run scored nothing");
