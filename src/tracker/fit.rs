@@ -802,10 +802,12 @@ mod turn_tests {
         // Left forearm folded back along the upper arm, towards the shoulder.
         let mut pose = truth_start;
         pose[FOREARM] = truth_start[UPPER_ARM] + 2.6;
+        // As in tracking: the prediction is the folded pose itself.
+        let prior = pose;
         let pr = Problem {
             points: &pts,
             seg: &seg,
-            prior: None,
+            prior: Some(&prior),
             shape_prior: None,
         };
         let mut f = Fitter::new(FitParams::default());

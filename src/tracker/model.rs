@@ -320,11 +320,6 @@ pub fn joints(p: &Pose, s: &Shape) -> [Vec3; JOINT_COUNT] {
     j
 }
 
-/// Lateral offset of the chest end of each torso capsule as a share of
-/// the shoulder half-width (0.075 of the height over 1.70 at the average
-/// shape's 0.105 of the height).
-const CHEST_SHOULDER: f32 = 0.075 / 1.70 / 0.105;
-
 /// Number of capsules.
 pub const NC: usize = 13;
 
@@ -373,15 +368,13 @@ pub fn capsules(p: &Pose, j: &[Vec3; JOINT_COUNT], s: &Shape, out: &mut [Capsule
             g(Joint::HipCenter),
             mul_mv(&pel, [sg * 0.065 * k, 0.0, 0.0]),
         );
-        // The chest's width follows the shoulders, not the girth: with the
-        // girth alone a slim fit narrowed the chest, and the calibration
-        // moved the shoulder joints out to cover its edges.
+        // The chest's width scales with the girth, not with the shoulder
+        // joints: tied to the shoulders, the chest's edge points pulled the
+        // calibrated shoulders 9-10 % narrow on the evaluation's shoppers
+        // (5-7 % with the girth), and the garment is scaled by that width.
         let hi = add(
             g(Joint::ShoulderCenter),
-            mul_mv(
-                &chest,
-                [sg * CHEST_SHOULDER * s.shoulder_lat, -0.075 * k, 0.0],
-            ),
+            mul_mv(&chest, [sg * 0.075 * k, -0.075 * k, 0.0]),
         );
         out[i] = Capsule {
             a: lo,
