@@ -199,6 +199,14 @@ pub struct TrackerReport {
     /// Tracker CPU time per frame with a shopper, ms: mean and 95th percentile.
     pub ms_per_frame_mean: f64,
     pub ms_per_frame_p95: f64,
+    /// The slowest frame with a shopper, the slowest calibration frame
+    /// (waiting or calibrating before it: bone lengths fitted too), the
+    /// slowest other frame, and the slowest re-detection frame (lost before
+    /// it, depth present), ms.
+    pub ms_per_frame_max: f64,
+    pub ms_calibration_max: f64,
+    pub ms_other_max: f64,
+    pub ms_redetect_max: f64,
     /// Calibrated bone length errors (upper arm, forearm, thigh, shank), cm, mean abs.
     pub bone_error_cm: f64,
     /// The calibrated shape of each recording.
@@ -262,6 +270,8 @@ pub fn evaluate(a: &TrackerEvalArgs) -> Result<TrackerReport, TrackerEvalError> 
     let mut started = 0;
     let mut rec_times = Vec::new();
     let mut ms = Vec::new();
+    let mut redetect_max = 0.0f64;
+    let (mut calibration_max, mut other_max) = (0.0f64, 0.0f64);
     let mut bone_err = Vec::new();
     let mut names = Vec::new();
     let mut per_segment = Vec::new();
@@ -340,9 +350,22 @@ pub fn evaluate(a: &TrackerEvalArgs) -> Result<TrackerReport, TrackerEvalError> 
                 forced_at = Some(t);
                 forced_pending = true;
             }
+            let was_lost = tr.state() == TrackerState::Lost;
+            let was_calibrating = matches!(
+                tr.state(),
+                TrackerState::Calibrating | TrackerState::Waiting
+            );
             let t0 = thread_ms();
             let o = *tr.process(&buf, t).map_err(TrackerEvalError::Tracker)?;
             let spent = thread_ms() - t0;
+            if was_lost && !dark {
+                redetect_max = redetect_max.max(spent);
+            }
+            if was_calibrating {
+                calibration_max = calibration_max.max(spent);
+            } else if present {
+                other_max = other_max.max(spent);
+            }
             if present {
                 ms.push(spent);
             }
@@ -483,6 +506,10 @@ pub fn evaluate(a: &TrackerEvalArgs) -> Result<TrackerReport, TrackerEvalError> 
         recovery_max_ms: rec_times.iter().copied().fold(0.0, f64::max),
         ms_per_frame_mean: ms.iter().sum::<f64>() / ms.len().max(1) as f64,
         ms_per_frame_p95: ms.get(ms.len() * 95 / 100).copied().unwrap_or(0.0),
+        ms_per_frame_max: ms.last().copied().unwrap_or(0.0),
+        ms_calibration_max: calibration_max,
+        ms_other_max: other_max,
+        ms_redetect_max: redetect_max,
         bone_error_cm: bone_err.iter().sum::<f64>() / bone_err.len().max(1) as f64,
         shapes,
     })
@@ -581,6 +608,13 @@ pub fn markdown(r: &TrackerReport) -> String {
         (
             "tracker CPU per frame mean / p95",
             format!("{:.2} / {:.2} ms", r.ms_per_frame_mean, r.ms_per_frame_p95),
+        ),
+        (
+            "slowest frame: any / calibration / tracking or lost / re-detection",
+            format!(
+                "{:.2} / {:.2} / {:.2} / {:.2} ms",
+                r.ms_per_frame_max, r.ms_calibration_max, r.ms_other_max, r.ms_redetect_max
+            ),
         ),
         (
             "calibrated limb length error",

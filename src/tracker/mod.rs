@@ -21,11 +21,11 @@
 //!   back view instead of being folded onto the mirrored facing; a fit whose
 //!   inlier share or silhouette agreement is poor for `bad_frames_to_lose`
 //!   frames in a row is a loss;
-//! * `Lost`: every frame re-detects the extremities and fits from them
-//!   with the calibrated shape, first at the last heading, then, only if
-//!   that fit is poor, facing the sensor or at the last heading's mirror
-//!   (half a turn on) on alternate frames, so a frame fits twice at most;
-//!   a good fit is a recovery (no new calibration). A shopper gone for `forget_after_ms` is forgotten.
+//! * `Lost`: every frame re-detects the extremities and fits once from
+//!   them with the calibrated shape, the hypotheses taking turns frame by
+//!   frame: the last heading first, then facing the sensor, then the last
+//!   heading's mirror (half a turn on); a good fit is a recovery (no new
+//!   calibration). A shopper gone for `forget_after_ms` is forgotten.
 //!
 //! Output: a skeleton only while `Tracking`; a joint is `Tracked` when its
 //! capsule is supported by depth points, `Inferred` otherwise (occluded or
@@ -201,7 +201,7 @@ pub struct Tracker {
     calibrated: bool,
     calib_done: u32,
     bad: u32,
-    /// Re-detection frames so far (alternates the second hypothesis).
+    /// Re-detection frames of this loss (picks the hypothesis).
     redetections: u32,
     last_seen_ms: f64,
     last_centroid: Option<Vec3>,
@@ -438,22 +438,16 @@ impl Tracker {
             TrackerState::Lost => {
                 let ex = self.geo.extremities(&self.seg, &blob);
                 let floor = self.floor_y_under(blob.centroid);
-                let mut best: Option<(f32, Pose)> = None;
-                let mut headings = self.recovery_headings();
-                // At most two fits a frame (the frame budget): the last
-                // heading, then the front and the mirror on alternate frames.
-                if self.redetections % 2 == 1 && headings[1].is_some() && headings[2].is_some() {
-                    headings.swap(1, 2);
-                }
+                // One fit a frame (the frame budget): the hypotheses take
+                // turns, the last heading first, then facing the sensor,
+                // then the mirror, so a poor first guess costs a frame, not
+                // a second fit in the same one.
+                let headings = self.recovery_headings();
+                let n = headings.iter().flatten().count().max(1);
+                let pick = self.redetections as usize % n;
                 self.redetections = self.redetections.wrapping_add(1);
-                let mut fits = 0;
-                for yaw in headings {
-                    // Later hypotheses only when the earlier ones fit poorly.
-                    if best.is_some() || fits == 2 {
-                        break;
-                    }
-                    let Some(yaw) = yaw else { continue };
-                    fits += 1;
+                let mut best: Option<(f32, Pose)> = None;
+                if let Some(yaw) = headings.into_iter().flatten().nth(pick) {
                     let mut pose = detect::initial_pose(&ex, &self.shape, yaw, floor);
                     let pr = fit::Problem {
                         points: &self.points,
@@ -478,6 +472,8 @@ impl Tracker {
                     self.counters.recoveries += 1;
                     self.out.recovered = true;
                     self.bad = 0;
+                    // The next loss starts again at its last heading.
+                    self.redetections = 0;
                 }
             }
             _ => {}
