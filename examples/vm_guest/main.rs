@@ -3,11 +3,13 @@
 //! (framebuffer), gpio-sim (buttons), uinput (keyboard) and dummy_hcd +
 //! gadgetfs (the fake Kinect motor) stand in for the kiosk's hardware.
 //!
-//! `vm_guest run [--only 1,2,...]` runs scenarios 1-4 and prints the lines
+//! `vm_guest run [--only 1,2,...]` runs scenarios 1-4 and 6 and prints the lines
 //! the host parses (see `report.rs`); `vm_guest systemd [--exposure X]`
 //! runs scenario 5 inside the systemd guest and ends the VM;
 //! `vm_guest prepare-systemd ROOT` writes that guest's daemon config and
-//! track into a root file system on the host; `vm_guest exit N` ends the
+//! track into a root file system on the host; `vm_guest prepare-depth REC
+//! OUT` turns a studio depth recording into scenario 6's feed files on the
+//! host; `vm_guest exit N` ends the
 //! VM through qemu's isa-debug-exit device. Each scenario first proves the virtual
 //! devices behave as the daemon will need (device checks, always run),
 //! then drives the daemon (`fitmirror run`) and asserts on what it did:
@@ -16,12 +18,15 @@
 //! subcommand, the daemon checks are reported as skipped, never passed.
 //!
 //! Layout: devices in `fb.rs`, `camera.rs`, `gpio.rs`, `keys.rs`,
-//! `kinect.rs`; the daemon process in `daemon.rs`; pure frame logic in
-//! `compare.rs`; raw ioctls in `sys.rs`; the scenarios in `scenarios.rs`.
+//! `kinect.rs`, `depthcam.rs`; the daemon process in `daemon.rs`; pure
+//! frame logic in `compare.rs`; raw ioctls in `sys.rs`; the scenarios in
+//! `scenarios.rs` and `depth.rs` (scenario 6).
 
 mod camera;
 mod compare;
 mod daemon;
+mod depth;
+mod depthcam;
 mod fb;
 mod gpio;
 mod keys;
@@ -111,11 +116,12 @@ fn run(only: &[u8]) -> u8 {
         ),
     }
     let mut failed = 0u8;
-    let all: [(u8, ScenarioFn); 4] = [
+    let all: [(u8, ScenarioFn); 5] = [
         (1, scenarios::capture_to_screen),
         (2, scenarios::buttons),
         (3, scenarios::kinect_motor),
         (4, scenarios::camera_loss),
+        (6, depth::depth_to_skeleton),
     ];
     for (id, f) in all {
         if !only.is_empty() && !only.contains(&id) {
@@ -167,6 +173,24 @@ fn main() -> ExitCode {
                 ExitCode::from(2)
             }
         },
+        Some("prepare-depth") => match (args.get(1), args.get(2)) {
+            (Some(rec), Some(out)) => {
+                match depthcam::prepare(std::path::Path::new(rec), std::path::Path::new(out)) {
+                    Ok(n) => {
+                        println!("{n} depth frames in {out}");
+                        ExitCode::SUCCESS
+                    }
+                    Err(e) => {
+                        eprintln!("vm_guest: prepare-depth: {}", report::error_chain(&e));
+                        ExitCode::from(2)
+                    }
+                }
+            }
+            _ => {
+                eprintln!("usage: vm_guest prepare-depth RECORDING OUT");
+                ExitCode::from(2)
+            }
+        },
         Some("exit") => {
             let code: u8 = args.get(1).and_then(|c| c.parse().ok()).unwrap_or(255);
             let e = sys::debug_exit(code);
@@ -175,7 +199,7 @@ fn main() -> ExitCode {
         }
         _ => {
             eprintln!(
-                "usage: vm_guest run [--only 1,2,3,4] | systemd [--exposure X] | prepare-systemd ROOT | exit CODE"
+                "usage: vm_guest run [--only 1,2,3,4,6] | systemd [--exposure X] | prepare-systemd ROOT | prepare-depth RECORDING OUT | exit CODE"
             );
             ExitCode::from(2)
         }

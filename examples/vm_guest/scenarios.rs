@@ -21,14 +21,14 @@ use crate::track;
 use crate::util;
 
 /// Camera and screen size of every scenario.
-const WIDTH: u32 = 640;
-const HEIGHT: u32 = 480;
+pub(crate) const WIDTH: u32 = 640;
+pub(crate) const HEIGHT: u32 = 480;
 /// Name vfb gives its framebuffer (`drivers/video/fbdev/vfb.c`).
 const VFB_NAME: &str = "Virtual FB";
 /// Under TCG the daemon starts slowly: generous limits for start-up.
-const READY_TIMEOUT: Duration = Duration::from_secs(60);
-const STATE_TIMEOUT: Duration = Duration::from_secs(20);
-const STOP_TIMEOUT: Duration = Duration::from_secs(10);
+pub(crate) const READY_TIMEOUT: Duration = Duration::from_secs(60);
+pub(crate) const STATE_TIMEOUT: Duration = Duration::from_secs(20);
+pub(crate) const STOP_TIMEOUT: Duration = Duration::from_secs(10);
 /// The issue's bound: the fault screen shows within 2 s of the camera loss.
 const FAULT_SCREEN_LIMIT: Duration = Duration::from_secs(2);
 /// A reopened camera must be back on screen within this (back-off included).
@@ -48,7 +48,7 @@ const QUIET_AFTER_SWITCH: Duration = Duration::from_millis(1500);
 /// A switch is "visible" when at least this fraction of the screen changed.
 const VISIBLE_CHANGE: f64 = 0.002;
 /// The fault screen replaces the mirror: at least this fraction changes.
-const FAULT_CHANGE: f64 = 0.3;
+pub(crate) const FAULT_CHANGE: f64 = 0.3;
 /// The Kinect: the tilt the config asks for, and how long start-up may take.
 const KINECT_TILT_DEG: i32 = 10;
 const KINECT_START_LIMIT: Duration = Duration::from_secs(10);
@@ -66,11 +66,11 @@ const STEADY_TIMEOUT: Duration = Duration::from_secs(40);
 /// delays the picture (and a steady screen) by one frame.
 const TRANSFER_LOOKAHEAD: u32 = 2;
 
-fn pass(s: impl Into<String>) -> Result<Outcome, CheckError> {
+pub(crate) fn pass(s: impl Into<String>) -> Result<Outcome, CheckError> {
     Ok(Outcome::Pass(s.into()))
 }
 
-fn scenario_dir(env: &Env, id: u8) -> Result<PathBuf, CheckError> {
+pub(crate) fn scenario_dir(env: &Env, id: u8) -> Result<PathBuf, CheckError> {
     let d = env.work.join(format!("s{id}"));
     std::fs::create_dir_all(&d).map_err(CheckError::io("mkdir", &d))?;
     Ok(d)
@@ -88,6 +88,21 @@ fn base_config(env: &Env, camera: &Path, fb: &Path, track: &Path) -> String {
 
 /// [`base_config`] with the loop and the camera at `fps` frames per second.
 fn base_config_at(env: &Env, camera: &Path, fb: &Path, track: &Path, fps: f32) -> String {
+    let skeleton = format!(
+        "source = \"replay\"\nreplay_track = \"{}\"\nreplay_loop = true\n",
+        track.display()
+    );
+    config_with_skeleton(env, camera, fb, &skeleton, fps)
+}
+
+/// The scenario config with `skeleton` as the body of its `[skeleton]` table.
+pub(crate) fn config_with_skeleton(
+    env: &Env,
+    camera: &Path,
+    fb: &Path,
+    skeleton: &str,
+    fps: f32,
+) -> String {
     format!(
         r#"# written by vm_guest
 [kiosk]
@@ -106,10 +121,7 @@ width = {WIDTH}
 height = {HEIGHT}
 
 [skeleton]
-source = "replay"
-replay_track = "{track}"
-replay_loop = true
-
+{skeleton}
 [display]
 kind = "fbdev"
 device = "{fb}"
@@ -125,16 +137,15 @@ level = "info"
 "#,
         camera = camera.display(),
         fb = fb.display(),
-        track = track.display(),
         garments = env.garments.display(),
     )
 }
 
 /// The `[kinect]` table of the scenarios without a motor.
-const KINECT_OFF: &str = "\n[kinect]\nenabled = false\n";
+pub(crate) const KINECT_OFF: &str = "\n[kinect]\nenabled = false\n";
 
 /// What a daemon scenario needs before it can start; `Err` is the skip reason.
-fn daemon_prerequisites(env: &Env, min_garments: usize) -> Result<(), String> {
+pub(crate) fn daemon_prerequisites(env: &Env, min_garments: usize) -> Result<(), String> {
     if let Some(r) = &env.daemon_missing {
         return Err(r.clone());
     }
@@ -151,7 +162,7 @@ fn daemon_prerequisites(env: &Env, min_garments: usize) -> Result<(), String> {
 }
 
 /// Writes the config and checks it with `fitmirror check-config`.
-fn write_config(env: &Env, dir: &Path, text: &str) -> Result<PathBuf, CheckError> {
+pub(crate) fn write_config(env: &Env, dir: &Path, text: &str) -> Result<PathBuf, CheckError> {
     let p = dir.join("fitmirror.toml");
     std::fs::write(&p, text).map_err(CheckError::io("write", &p))?;
     let out = Command::new(&env.fitmirror)
@@ -210,14 +221,14 @@ fn steady_screen(fb: &Fb) -> Result<RgbFrame, CheckError> {
     }
 }
 
-fn print_daemon_log(d: &Daemon) {
+pub(crate) fn print_daemon_log(d: &Daemon) {
     for l in d.dump().lines() {
         println!("VMT daemon | {l}");
     }
 }
 
 /// The vivid node with on-screen text off, and one clean frame of it.
-fn vivid_frame(sc: &mut Scenario, env: &mut Env) -> Option<PathBuf> {
+pub(crate) fn vivid_frame(sc: &mut Scenario, env: &mut Env) -> Option<PathBuf> {
     let mut node = None;
     sc.check("vivid-node", || {
         let n = camera::wait_vivid(Duration::from_secs(3))?;
@@ -251,7 +262,7 @@ fn vivid_frame(sc: &mut Scenario, env: &mut Env) -> Option<PathBuf> {
     ok.then_some(node)
 }
 
-fn vfb(sc: &mut Scenario, env: &Env) -> Option<Fb> {
+pub(crate) fn vfb(sc: &mut Scenario, env: &Env) -> Option<Fb> {
     let mut out = None;
     sc.check("vfb-layout", || {
         let p = fb::find_by_name(VFB_NAME)
@@ -328,7 +339,7 @@ fn start_daemon(sc: &mut Scenario, env: &Env, dir: &Path, config: &Path) -> Opti
 
 /// Stops the daemon (a check of its own) and prints its log when anything
 /// in the scenario failed.
-fn stop_daemon(sc: &mut Scenario, d: Daemon) {
+pub(crate) fn stop_daemon(sc: &mut Scenario, d: Daemon) {
     let log_path = d.log_path.clone();
     sc.check("daemon-sigterm", || {
         let t = d.stop(STOP_TIMEOUT)?;
@@ -356,7 +367,7 @@ fn load_png(path: &Path) -> Result<RgbFrame, CheckError> {
     })
 }
 
-fn save_png(path: &Path, f: &RgbFrame) -> Result<(), CheckError> {
+pub(crate) fn save_png(path: &Path, f: &RgbFrame) -> Result<(), CheckError> {
     image::save_buffer(
         path,
         &f.rgb,
@@ -504,7 +515,7 @@ fn samples(f: &RgbFrame) -> Vec<[u8; 3]> {
     v
 }
 
-fn screen_path() -> PathBuf {
+pub(crate) fn screen_path() -> PathBuf {
     fb::find_by_name(VFB_NAME).unwrap_or_else(|| PathBuf::from("/dev/fb0"))
 }
 

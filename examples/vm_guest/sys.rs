@@ -291,6 +291,18 @@ pub fn input_event_fields(b: &[u8]) -> (u16, u16, i32) {
 }
 
 /// Sends `signal` to process `pid`.
+/// Sets `FD_CLOEXEC` on a descriptor opened without it (the `v4l` crate
+/// opens devices without `O_CLOEXEC`, so every process started afterwards
+/// would inherit them and hold the device open).
+pub fn set_cloexec(fd: std::os::fd::RawFd) -> io::Result<()> {
+    // SAFETY: fcntl(2) F_SETFD on a descriptor has no memory-safety
+    // preconditions; a closed or foreign descriptor only gives EBADF.
+    if unsafe { libc::fcntl(fd, libc::F_SETFD, libc::FD_CLOEXEC) } < 0 {
+        return Err(io::Error::last_os_error());
+    }
+    Ok(())
+}
+
 pub fn kill(pid: u32, signal: libc::c_int) -> io::Result<()> {
     let pid = libc::pid_t::try_from(pid).map_err(io::Error::other)?;
     // SAFETY: kill(2) has no memory-safety preconditions.

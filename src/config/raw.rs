@@ -229,6 +229,10 @@ pub struct SkeletonSection {
     /// Tracker: the V4L2 depth device (Kinect v1 through `gspca_kinect
     /// depth_mode=1`, or a Z16 camera).
     pub depth_device: PathBuf,
+    /// Tracker on `depth_device`: write every processed depth frame (the
+    /// driver's sequence number, the tracker state, the joints) to this
+    /// file, for diagnostics; empty: no trace.
+    pub tracker_trace: PathBuf,
 }
 
 impl Default for SkeletonSection {
@@ -240,6 +244,7 @@ impl Default for SkeletonSection {
             replay_loop: true,
             depth_dir: PathBuf::new(),
             depth_device: PathBuf::from("/dev/video1"),
+            tracker_trace: PathBuf::new(),
         }
     }
 }

@@ -196,6 +196,7 @@ pub fn open_skeletons(cfg: &Config) -> Result<Box<dyn SkeletonSource>, DeviceErr
             &s.depth_device,
             cfg.raw.tracker.clone(),
             &cfg.raw.engagement,
+            (!s.tracker_trace.as_os_str().is_empty()).then_some(s.tracker_trace.as_path()),
         )?),
     })
 }

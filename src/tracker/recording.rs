@@ -8,14 +8,22 @@
 //! crate: the one per-frame allocation outside the tracker, as for the
 //! colour replay. A frame that cannot be read is a [`RecordingError`]
 //! naming the file; nothing panics on bad files.
+//!
+//! [`LiveTrackerSource`] runs the tracker on a V4L2 depth camera. A camera
+//! that delivers nothing for [`DEPTH_STALL`] counts as failed (the daemon
+//! shows the fault screen and reopens it), like one that is unplugged; the
+//! tracker's state changes are logged; with `[skeleton] tracker_trace` every
+//! processed frame is written as a [`TraceRow`] (diagnostics: the driver's
+//! sequence number, the tracker state, the joints).
 
+use std::io::Write as _;
 use std::path::{Path, PathBuf};
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
-use super::{Tracker, TrackerError, TrackerParams};
+use super::{Tracker, TrackerError, TrackerParams, TrackerState};
 use crate::config::raw::EngagementSection;
 use crate::hw::{Body, DeviceError, SkeletonFrame, SkeletonSource};
-use crate::skeleton::Intrinsics;
+use crate::skeleton::{Intrinsics, JOINT_COUNT, Skeleton};
 
 /// What can go wrong with a depth recording.
 #[derive(Debug, thiserror::Error)]
@@ -265,6 +273,79 @@ impl SkeletonSource for TrackerSource {
     }
 }
 
+/// A live depth camera that delivers no frame for this long has failed
+/// (a Kinect at 30 frames/s sends one every 33 ms; one second is thirty
+/// missed frames, as the daemon's `COLOUR_STALE` for the colour camera).
+pub const DEPTH_STALL: Duration = Duration::from_millis(1000);
+
+/// One line of the tracker trace (`[skeleton] tracker_trace`): the depth
+/// frame's sequence number from the driver, its time (ms, the driver's
+/// clock), the tracker state, and the skeleton's 20 joints (metres, SDK
+/// order) when the tracker reported one.
+///
+/// Text: `seq,t_ms,state` then, with a skeleton, `x,y,z` per joint (63
+/// fields); [`TraceRow::parse`] reads what [`TraceRow::write`] writes.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TraceRow {
+    pub seq: u64,
+    pub t_ms: f64,
+    /// [`TrackerState::name`].
+    pub state: String,
+    pub joints: Option<[[f32; 3]; JOINT_COUNT]>,
+}
+
+/// The first line of a tracker trace.
+pub const TRACE_HEADER: &str = "# seq,t_ms,state[,x,y,z per joint in SDK order]";
+
+impl TraceRow {
+    /// Writes the line of one frame (formats straight into `w`).
+    pub fn write(
+        w: &mut impl std::io::Write,
+        seq: u64,
+        t_ms: f64,
+        state: TrackerState,
+        skeleton: Option<&Skeleton>,
+    ) -> std::io::Result<()> {
+        write!(w, "{seq},{t_ms:.3},{}", state.name())?;
+        if let Some(s) = skeleton {
+            for j in &s.joints {
+                write!(w, ",{:.4},{:.4},{:.4}", j[0], j[1], j[2])?;
+            }
+        }
+        writeln!(w)
+    }
+
+    /// Reads a line; `None` for the header, blank or malformed lines.
+    pub fn parse(line: &str) -> Option<TraceRow> {
+        let line = line.trim();
+        if line.is_empty() || line.starts_with('#') {
+            return None;
+        }
+        let mut f = line.split(',');
+        let seq = f.next()?.parse().ok()?;
+        let t_ms = f.next()?.parse().ok()?;
+        let state = f.next()?.to_owned();
+        let rest: Vec<f32> = f.map(|v| v.parse().ok()).collect::<Option<_>>()?;
+        let joints = match rest.len() {
+            0 => None,
+            n if n == 3 * JOINT_COUNT => {
+                let mut j = [[0.0f32; 3]; JOINT_COUNT];
+                for (k, c) in rest.chunks_exact(3).enumerate() {
+                    j[k] = [c[0], c[1], c[2]];
+                }
+                Some(j)
+            }
+            _ => return None,
+        };
+        Some(TraceRow {
+            seq,
+            t_ms,
+            state,
+            joints,
+        })
+    }
+}
+
 /// The tracker on a live V4L2 depth camera (Kinect v1 `Y10B` or a `Z16`
 /// camera). Frames of 640 pixels or wider are subsampled 2x (every other
 /// pixel of every other row) so that the tracker works at 320x240; the
@@ -277,14 +358,21 @@ pub struct LiveTrackerSource {
     half: Vec<u16>,
     step: usize,
     seq: u64,
+    /// When the last frame arrived (or the camera was opened).
+    last_frame: Instant,
+    last_state: TrackerState,
+    trace: Option<std::io::LineWriter<std::fs::File>>,
+    trace_path: PathBuf,
 }
 
 impl LiveTrackerSource {
-    /// Opens `device` and a tracker for its frames.
+    /// Opens `device` and a tracker for its frames; with `trace` (a file,
+    /// created or truncated) every processed frame is written there.
     pub fn open(
         device: &Path,
         params: TrackerParams,
         zone: &EngagementSection,
+        trace: Option<&Path>,
     ) -> Result<LiveTrackerSource, DeviceError> {
         let cam = crate::hw::v4l2::V4l2Depth::open(&crate::hw::capture::DepthCaptureOptions {
             device: device.to_path_buf(),
@@ -298,6 +386,22 @@ impl LiveTrackerSource {
             device: device.display().to_string(),
             reason: e.to_string(),
         })?;
+        let trace_err = |p: &Path, call, source| DeviceError::Io {
+            device: p.display().to_string(),
+            call,
+            source,
+        };
+        let trace_writer = match trace {
+            Some(p) => {
+                let f = std::fs::File::create(p)
+                    .map_err(|e| trace_err(p, "create tracker trace", e))?;
+                let mut w = std::io::LineWriter::new(f);
+                writeln!(w, "{TRACE_HEADER}")
+                    .map_err(|e| trace_err(p, "write tracker trace", e))?;
+                Some(w)
+            }
+            None => None,
+        };
         Ok(LiveTrackerSource {
             cam,
             tracker,
@@ -305,15 +409,32 @@ impl LiveTrackerSource {
             half: vec![0; tw as usize * th as usize],
             step,
             seq: 0,
+            last_frame: Instant::now(),
+            last_state: TrackerState::Learning,
+            trace: trace_writer,
+            trace_path: trace.map(Path::to_path_buf).unwrap_or_default(),
         })
+    }
+}
+
+/// The error of a camera silent for `idle` (at least [`DEPTH_STALL`]).
+fn stalled(device: String, idle: Duration) -> DeviceError {
+    DeviceError::Gone {
+        device,
+        reason: format!("no depth frame for {} ms", idle.as_millis()),
     }
 }
 
 impl SkeletonSource for LiveTrackerSource {
     fn poll(&mut self, out: &mut SkeletonFrame, timeout: Duration) -> Result<bool, DeviceError> {
         let Some(meta) = self.cam.next_frame(&mut self.full, timeout)? else {
+            let idle = self.last_frame.elapsed();
+            if idle >= DEPTH_STALL {
+                return Err(stalled(self.cam.describe(), idle));
+            }
             return Ok(false);
         };
+        self.last_frame = Instant::now();
         let (w, _) = self.cam.size();
         let k = *self.tracker.segmenter().intrinsics();
         let tw = k.width as usize;
@@ -330,6 +451,21 @@ impl SkeletonSource for LiveTrackerSource {
                 what: "depth frame",
                 source: Box::new(e),
             })?;
+        if o.state != self.last_state {
+            tracing::info!(
+                "tracker: {} -> {} at depth frame {}",
+                self.last_state.name(),
+                o.state.name(),
+                meta.seq
+            );
+            self.last_state = o.state;
+        }
+        if let Some(w) = self.trace.as_mut()
+            && let Err(e) = TraceRow::write(w, meta.seq, meta.t_ms, o.state, o.skeleton.as_ref())
+        {
+            tracing::error!(path = %self.trace_path.display(), "tracker trace stopped: {e}");
+            self.trace = None;
+        }
         out.t_ms = meta.t_ms;
         out.seq = self.seq;
         out.count = 0;
@@ -345,5 +481,55 @@ impl SkeletonSource for LiveTrackerSource {
 
     fn describe(&self) -> String {
         format!("depth tracker on {}", self.cam.describe())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn trace_rows_round_trip() {
+        let mut s = Skeleton::default();
+        for (k, j) in s.joints.iter_mut().enumerate() {
+            *j = [
+                k as f32 * 0.01,
+                -0.5 + k as f32 * 0.02,
+                2.0 + k as f32 * 0.001,
+            ];
+        }
+        let mut buf = Vec::new();
+        TraceRow::write(&mut buf, 7, 233.25, TrackerState::Waiting, None).unwrap();
+        TraceRow::write(&mut buf, 8, 266.5, TrackerState::Tracking, Some(&s)).unwrap();
+        let text = format!("{TRACE_HEADER}\n{}", String::from_utf8(buf).unwrap());
+        let rows: Vec<TraceRow> = text.lines().filter_map(TraceRow::parse).collect();
+        assert_eq!(rows.len(), 2);
+        assert_eq!((rows[0].seq, rows[0].state.as_str()), (7, "waiting"));
+        assert_eq!(rows[0].joints, None);
+        assert_eq!((rows[1].seq, rows[1].t_ms), (8, 266.5));
+        let j = rows[1].joints.unwrap();
+        for (a, b) in j.iter().zip(&s.joints) {
+            for c in 0..3 {
+                assert!((a[c] - b[c]).abs() < 1e-4, "{a:?} vs {b:?}");
+            }
+        }
+        // Cut short or with a stray field: refused, not misread.
+        let line = text.lines().nth(2).unwrap();
+        assert_eq!(TraceRow::parse(&line[..line.len() - 7]), None);
+        assert_eq!(TraceRow::parse(&format!("{line},1.0")), None);
+        assert_eq!(TraceRow::parse("x,1,tracking"), None);
+    }
+
+    #[test]
+    fn a_stall_names_the_device_and_the_silence() {
+        let e = stalled(
+            "/dev/video9 Z16 640x480@30".into(),
+            Duration::from_millis(1250),
+        );
+        assert!(matches!(e, DeviceError::Gone { .. }));
+        assert_eq!(
+            e.to_string(),
+            "/dev/video9 Z16 640x480@30: device gone: no depth frame for 1250 ms"
+        );
     }
 }
