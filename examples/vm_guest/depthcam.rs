@@ -462,6 +462,10 @@ pub struct Analysis {
     pub within_10cm: f64,
     /// Frames written from the start of the play to its end (30 per second).
     pub played_frames: usize,
+    /// Per compared row: sequence number, recording frame, mean joint error (cm).
+    pub per_row: Vec<(u64, u32, f64)>,
+    /// Mean error per joint (cm), SDK order.
+    pub per_joint_cm: [f64; JOINT_COUNT],
 }
 
 /// Maps each trace row to the recording frame the feeder wrote as that
@@ -478,6 +482,8 @@ pub fn analyse(rows: &[TraceRow], played: &[u32], play_from: usize, truth: &Trac
         mean_cm: 0.0,
         within_10cm: 0.0,
         played_frames: played.len().saturating_sub(play_from),
+        per_row: Vec::new(),
+        per_joint_cm: [0.0; JOINT_COUNT],
     };
     let (mut sum, mut within) = (0.0f64, 0u64);
     let mut since_gesture = 0usize;
@@ -509,11 +515,20 @@ pub fn analyse(rows: &[TraceRow], played: &[u32], play_from: usize, truth: &Trac
             continue;
         }
         a.compared += 1;
-        for (p, q) in j.iter().zip(&gt.joints) {
+        let mut row_sum = 0.0;
+        for (k, (p, q)) in j.iter().zip(&gt.joints).enumerate() {
             let e = ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)).sqrt();
-            sum += f64::from(e);
+            let e = f64::from(e);
+            sum += e;
+            row_sum += e;
+            a.per_joint_cm[k] += e * 100.0;
             within += u64::from(e < 0.10);
         }
+        a.per_row
+            .push((r.seq, frame, row_sum / JOINT_COUNT as f64 * 100.0));
+    }
+    for v in a.per_joint_cm.iter_mut() {
+        *v /= a.compared.max(1) as f64;
     }
     let n = (a.compared * JOINT_COUNT).max(1) as f64;
     a.mean_cm = sum / n * 100.0;
