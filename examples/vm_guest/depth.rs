@@ -38,6 +38,11 @@ const FPS: f32 = 1.0;
 /// From the shopper's appearance to `-> tracking` at most (the emulated
 /// CPU fits a calibration frame in about a second).
 const LOCK_TIMEOUT: Duration = Duration::from_secs(40);
+/// After the lock the shopper lowers the arms this many times slower than
+/// recorded (each frame written 3 times, the device still at 30 frames/s),
+/// so that the daemon, processing 2-3 frames/s here, sees about every
+/// 4th frame of the motion rather than every 12th (see [`MEAN_ERROR_CM`]).
+const SLOW_AFTER_LOCK: usize = 3;
 /// After the motion, its last frame is held this long (the shopper stands
 /// still in front of the mirror): more skeletons to compare.
 const HOLD_AFTER: Duration = Duration::from_secs(4);
@@ -56,19 +61,21 @@ const LEARN_TIMEOUT: Duration = Duration::from_secs(60);
 /// locks here (the recording holds one).
 const LOCK_LIMIT_PROCESSED: usize = 10;
 /// Mean joint error bound, cm. The offline evaluation processes every
-/// frame and measures 5.8 cm over the held-out shoppers; the library's
-/// tracker on this very recording (body 13, seed 103) gives 2.1 cm at
-/// every frame, but 13.3 cm when it sees every 10th frame and the gesture
-/// held at its peak, as the daemon does here (the emulated CPU processes
-/// 2-3 of the 30 frames/s): from one processed frame to the next the arms
-/// move a third of a second, and the fit lags them while they are
-/// lowered. 16 cm is that sparse-processing figure plus 20%; a daemon
-/// whose frames were scrambled, shifted or mis-scaled on the way (the
-/// live path's own faults) lands far beyond it, as does a tracker that
-/// loses the body and keeps reporting.
-const MEAN_ERROR_CM: f64 = 16.0;
-/// At least this share of the compared joints lies within 10 cm.
-const WITHIN_10CM: f64 = 0.5;
+/// frame and measures 5.8 cm over the held-out shoppers. The library's
+/// tracker on this very recording (body 13, seed 103), on the host, with
+/// the gesture's peak repeated as here: 2.1 cm at every frame; 2.1, 2.0,
+/// 2.0, 2.0 cm seeing every 3rd, 4th, 6th, 12th frame; but 13.5 cm at
+/// every 10th, where one arm is left behind while it is lowered and never
+/// caught (the tracker's weak spot under sparse processing, not the live
+/// path's). The slowed motion after the lock keeps the daemon near every
+/// 4th frame. 10 cm is the distance at which the evaluation stops
+/// counting a joint as right: a daemon whose frames were scrambled,
+/// shifted or mis-scaled on the way lands beyond it, and so does an arm
+/// left behind.
+const MEAN_ERROR_CM: f64 = 10.0;
+/// At least this share of the compared joints lies within 10 cm (all of
+/// them offline at every 3rd to 12th frame).
+const WITHIN_10CM: f64 = 0.7;
 /// At least this many skeletons must be compared (a mean over a handful
 /// proves little).
 const MIN_COMPARED: usize = 10;
@@ -205,6 +212,7 @@ fn play_until_locked(
     feeder.set_mode(Mode::Play);
     let t_play = Instant::now();
     let r = d.wait_line(mark, "-> tracking", LOCK_TIMEOUT);
+    feeder.slow_down(SLOW_AFTER_LOCK);
     feeder.hold_at(None);
     r?;
     Ok((play_from, learned, t_play.elapsed()))

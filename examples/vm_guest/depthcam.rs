@@ -269,6 +269,8 @@ const NO_HOLD: usize = usize::MAX;
 struct Shared {
     mode: AtomicU8,
     hold: AtomicUsize,
+    /// In [`Mode::Play`], each recording frame is written this many times.
+    repeat: AtomicUsize,
     stop: AtomicBool,
     /// `played[k]`: the recording frame written as the device's frame `k`.
     played: Mutex<Vec<u32>>,
@@ -317,6 +319,7 @@ impl Feeder {
         let shared = Arc::new(Shared {
             mode: AtomicU8::new(Mode::HoldEmpty as u8),
             hold: AtomicUsize::new(NO_HOLD),
+            repeat: AtomicUsize::new(1),
             stop: AtomicBool::new(false),
             played: Mutex::new(Vec::new()),
             error: Mutex::new(None),
@@ -330,11 +333,16 @@ impl Feeder {
                 let period = Duration::from_secs_f64(1.0 / FEED_FPS);
                 let t0 = Instant::now();
                 let (mut k, mut empty_i, mut play_i) = (0u32, 0usize, rec.empty_frames);
+                let mut written_same = 0usize;
                 while !sh.stop.load(Ordering::Relaxed) {
                     let i = if sh.mode.load(Ordering::Relaxed) == Mode::Play as u8 {
                         let i = play_i;
-                        if i != sh.hold.load(Ordering::Relaxed) {
+                        written_same += 1;
+                        if i != sh.hold.load(Ordering::Relaxed)
+                            && written_same >= sh.repeat.load(Ordering::Relaxed)
+                        {
                             play_i = (play_i + 1).min(rec.len() - 1);
+                            written_same = 0;
                         }
                         i
                     } else {
@@ -365,6 +373,12 @@ impl Feeder {
 
     pub fn set_mode(&self, m: Mode) {
         self.shared.mode.store(m as u8, Ordering::Relaxed);
+    }
+
+    /// In [`Mode::Play`], write every recording frame `n` times (a shopper
+    /// moving `n` times slower; still 30 frames/s on the device).
+    pub fn slow_down(&self, n: usize) {
+        self.shared.repeat.store(n.max(1), Ordering::Relaxed);
     }
 
     /// In [`Mode::Play`], stop at recording frame `frame` and repeat it
