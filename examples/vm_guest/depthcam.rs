@@ -458,6 +458,15 @@ pub fn gesture_peak(truth: &Track) -> Option<usize> {
         .max_by(|&a, &b| lift(&truth.frames[a]).total_cmp(&lift(&truth.frames[b])))
 }
 
+/// The trunk's centre line: hip centre, spine, shoulder centre, head (the
+/// joints every fit places first; see `depth.rs`).
+pub fn is_core(j: Joint) -> bool {
+    matches!(
+        j,
+        Joint::HipCenter | Joint::Spine | Joint::ShoulderCenter | Joint::Head
+    )
+}
+
 /// The daemon's tracking measured against the ground truth.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Analysis {
@@ -476,6 +485,10 @@ pub struct Analysis {
     pub within_10cm: f64,
     /// Frames written from the start of the play to its end (30 per second).
     pub played_frames: usize,
+    /// Mean error (cm) and share within 10 cm of the trunk's centre line
+    /// ([`is_core`]).
+    pub core_mean_cm: f64,
+    pub core_within_10cm: f64,
     /// Per compared row: sequence number, recording frame, mean joint error (cm).
     pub per_row: Vec<(u64, u32, f64)>,
     /// Mean error per joint (cm), SDK order.
@@ -498,7 +511,10 @@ pub fn analyse(rows: &[TraceRow], played: &[u32], play_from: usize, truth: &Trac
         played_frames: played.len().saturating_sub(play_from),
         per_row: Vec::new(),
         per_joint_cm: [0.0; JOINT_COUNT],
+        core_mean_cm: 0.0,
+        core_within_10cm: 0.0,
     };
+    let (mut core_sum, mut core_within, mut core_n) = (0.0f64, 0u64, 0u64);
     let (mut sum, mut within) = (0.0f64, 0u64);
     let mut since_gesture = 0usize;
     for r in rows {
@@ -537,6 +553,11 @@ pub fn analyse(rows: &[TraceRow], played: &[u32], play_from: usize, truth: &Trac
             row_sum += e;
             a.per_joint_cm[k] += e * 100.0;
             within += u64::from(e < 0.10);
+            if is_core(Joint::ALL[k]) {
+                core_sum += e;
+                core_within += u64::from(e < 0.10);
+                core_n += 1;
+            }
         }
         a.per_row
             .push((r.seq, frame, row_sum / JOINT_COUNT as f64 * 100.0));
@@ -547,6 +568,8 @@ pub fn analyse(rows: &[TraceRow], played: &[u32], play_from: usize, truth: &Trac
     let n = (a.compared * JOINT_COUNT).max(1) as f64;
     a.mean_cm = sum / n * 100.0;
     a.within_10cm = within as f64 / n;
+    a.core_mean_cm = core_sum / core_n.max(1) as f64 * 100.0;
+    a.core_within_10cm = core_within as f64 / core_n.max(1) as f64;
     a
 }
 
@@ -652,6 +675,8 @@ mod tests {
         assert_eq!(a.lock_processed, Some(2));
         assert!((a.mean_cm - 10.0).abs() < 1e-3, "{a:?}");
         assert!((a.within_10cm - 0.5).abs() < 1e-9);
+        assert!((a.core_mean_cm - 10.0).abs() < 1e-3);
+        assert!((a.core_within_10cm - 0.5).abs() < 1e-9);
         assert_eq!(a.played_frames, 6);
     }
 
