@@ -170,6 +170,14 @@ pub struct GarmentRenderer {
 /// Samples per side of the crop outline for the forward box estimate.
 const OUTLINE_SAMPLES: u32 = 8;
 
+/// Padding of the forward box estimate, in grid cells and as a fraction of
+/// its size. Too little costs a second grid build (the box grows where the
+/// garment touches it), too much grid nodes that are never sampled: with
+/// two cells and 15 % the renderer evaluated 46 % more nodes than it
+/// resampled on the bench pose.
+const PAD_CELLS: f32 = 1.0;
+const PAD: f32 = 0.05;
+
 impl GarmentRenderer {
     /// A renderer for `out_w x out_h` layers. Allocates all scratch.
     pub fn new(out_w: u32, out_h: u32, params: &RenderParams) -> GarmentRenderer {
@@ -364,10 +372,10 @@ impl GarmentRenderer {
             return [0; 4];
         }
         // The forward map only approximates the inverse of the backward one
-        // (they differ most far from the control points): pad by two cells
-        // and 15 % of the size so that one grid evaluation usually suffices.
-        let c = 2.0 * self.grid.cell as f32;
-        let (mx, my) = (c + 0.15 * (hi[0] - lo[0]), c + 0.15 * (hi[1] - lo[1]));
+        // (they differ most far from the control points): pad so that one
+        // grid evaluation usually suffices.
+        let c = PAD_CELLS * self.grid.cell as f32;
+        let (mx, my) = (c + PAD * (hi[0] - lo[0]), c + PAD * (hi[1] - lo[1]));
         let clip = |v: f32, max: u32| v.clamp(0.0, max as f32) as u32;
         [
             clip((lo[0] - mx).floor(), self.width),
