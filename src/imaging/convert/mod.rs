@@ -325,6 +325,10 @@ pub struct Converter {
     /// The arithmetic form of the tables for 16-bit layouts (RGB565 and
     /// kin), which the SIMD levels pack with.
     pack16: Option<Pack16>,
+    /// For 24-bit layouts of three byte-aligned 8-bit channels (BGR24,
+    /// RGB24): the source byte of each destination byte, a byte shuffle the
+    /// SIMD levels run (the tables give the same bytes).
+    bytes24: Option<[u8; 3]>,
     visible: [u32; 4],
 }
 
@@ -522,6 +526,7 @@ impl Converter {
         let pack16 = (bpp == 16 && packing == Packing::Lut)
             .then(|| Pack16::new(layout, phases == 16))
             .flatten();
+        let bytes24 = bytes24_map(layout);
         let masks = match packing {
             Packing::Bytes32 { map } => [shuffle_mask(map, false), shuffle_mask(map, true)],
             Packing::Lut => [([0; 16], [0; 16]); 2],
@@ -529,6 +534,7 @@ impl Converter {
         Ok(Converter {
             masks,
             pack16,
+            bytes24,
             layout: *layout,
             params: *params,
             level: level.min(SimdLevel::detect()),
@@ -744,13 +750,13 @@ impl Converter {
                 }
                 (Packing::Lut, Some(reverse))
                     if path == Path::Fast
-                        && self.pack16.is_some()
+                        && (self.pack16.is_some() || self.bytes24.is_some())
                         && self.level != SimdLevel::Scalar =>
                 {
                     let n = cols.len();
                     let first = base + cols[0].min(cols[n - 1]) as usize;
                     let (y, x0) = (first / sstride, (first % sstride) / 4);
-                    self.pack16_row(src, layers, y, x0, n, dy, inner, reverse);
+                    self.pack_row(src, layers, y, x0, n, dy, inner, reverse);
                 }
                 _ if path == Path::Fast => {
                     let line = self.row_line[dy as usize];
@@ -881,11 +887,12 @@ impl Converter {
         }
     }
 
-    /// An unscaled 0/180-degree row of a 16-bit layout at a SIMD level:
-    /// camera pixels `[x0, x0 + n)` of row `y`, composited in chunks, then
-    /// packed arithmetically (`Pack16`, the same values as the tables).
+    /// An unscaled 0/180-degree row of a 16-bit layout (packed
+    /// arithmetically, `Pack16`) or a byte-aligned 24-bit one (a byte
+    /// shuffle) at a SIMD level: camera pixels `[x0, x0 + n)` of row `y`,
+    /// composited in chunks, then packed; the same bytes as the tables.
     #[allow(clippy::too_many_arguments)]
-    fn pack16_row(
+    fn pack_row(
         &self,
         src: &RgbaView<'_>,
         layers: &[Layer<'_>],
@@ -896,12 +903,14 @@ impl Converter {
         inner: &mut [u8],
         reverse: bool,
     ) {
-        let Some(p) = &self.pack16 else { return };
         let mut buf = [0u8; LINE_CHUNK * 4];
         // The lanes of the row's first camera pixel; every chunk starts a
         // multiple of four pixels later, so the same lanes serve them all.
         let first = if reverse { n - 1 } else { 0 };
-        let lanes = p.lanes(dy as usize, self.dx0 as usize + first, reverse);
+        let lanes = self
+            .pack16
+            .map(|p| p.lanes(dy as usize, self.dx0 as usize + first, reverse));
+        let bpp = self.bytes_pp;
         let covered = layers.iter().any(|l| {
             let bb = l.bbox;
             y >= bb[1] as usize && y < bb[3] as usize && bb[0] < bb[2]
@@ -919,21 +928,44 @@ impl Converter {
             };
             // Destination pixels of the chunk.
             let j0 = if reverse { n - e } else { c };
-            let d = &mut inner[j0 * 2..(j0 + e - c) * 2];
-            match self.level {
-                #[cfg(target_arch = "x86_64")]
-                SimdLevel::Avx2 if is_x86_feature_detected!("avx2") => {
-                    // SAFETY: AVX2 present; `d` holds two bytes per pixel of `px`.
-                    unsafe { avx2::pack16_row(px, d, &lanes, reverse) }
-                }
-                #[cfg(target_arch = "x86_64")]
-                SimdLevel::Sse41 | SimdLevel::Avx2 if is_x86_feature_detected!("sse4.1") => {
-                    // SAFETY: SSE4.1 present; as above.
-                    unsafe { sse41::pack16_row(px, d, &lanes, reverse) }
-                }
-                _ => scalar::pack16_row(px, d, &lanes, reverse),
+            let d = &mut inner[j0 * bpp..(j0 + e - c) * bpp];
+            match (lanes, self.bytes24) {
+                (Some(lanes), _) => self.pack16_chunk(px, d, &lanes, reverse),
+                (None, Some(map)) => self.bytes24_chunk(px, d, map, reverse),
+                (None, None) => {}
             }
             c = e;
+        }
+    }
+
+    /// `scalar::pack16_row` at this converter's level.
+    fn pack16_chunk(&self, px: &[u8], d: &mut [u8], lanes: &Pack16Lanes, reverse: bool) {
+        match self.level {
+            #[cfg(target_arch = "x86_64")]
+            SimdLevel::Avx2 if is_x86_feature_detected!("avx2") => {
+                // SAFETY: AVX2 present; the kernel bounds itself by both lengths.
+                unsafe { avx2::pack16_row(px, d, lanes, reverse) }
+            }
+            #[cfg(target_arch = "x86_64")]
+            SimdLevel::Sse41 | SimdLevel::Avx2 if is_x86_feature_detected!("sse4.1") => {
+                // SAFETY: SSE4.1 present; as above.
+                unsafe { sse41::pack16_row(px, d, lanes, reverse) }
+            }
+            _ => scalar::pack16_row(px, d, lanes, reverse),
+        }
+    }
+
+    /// `scalar::bytes24_row` at this converter's level (one 128-bit kernel
+    /// serves both SIMD levels: its 12-byte stores gain nothing from 256
+    /// bits).
+    fn bytes24_chunk(&self, px: &[u8], d: &mut [u8], map: [u8; 3], reverse: bool) {
+        match self.level {
+            #[cfg(target_arch = "x86_64")]
+            SimdLevel::Sse41 | SimdLevel::Avx2 if is_x86_feature_detected!("ssse3") => {
+                // SAFETY: SSSE3 present; the kernel bounds itself by both lengths.
+                unsafe { sse41::bytes24_row(px, d, map, reverse) }
+            }
+            _ => scalar::bytes24_row(px, d, map, reverse),
         }
     }
 
@@ -1421,6 +1453,27 @@ fn bytes32_map(l: &FrameLayout) -> Option<[u8; 4]> {
     (seen == [true; 3]).then_some(map)
 }
 
+/// The byte shuffle of 24-bit layouts with three 8-bit byte-aligned
+/// channels and no transparency bits: `map[j]` is the source byte (0..=2
+/// for R, G, B) of destination byte `j`.
+fn bytes24_map(l: &FrameLayout) -> Option<[u8; 3]> {
+    if l.bits_per_pixel != 24 || l.transp.length != 0 {
+        return None;
+    }
+    let mut map = [u8::MAX; 3];
+    for (src, f) in [(0u8, l.red), (1, l.green), (2, l.blue)] {
+        if f.length != 8 || f.offset % 8 != 0 || f.offset >= 24 {
+            return None;
+        }
+        let j = f.offset as usize / 8;
+        if map[j] != u8::MAX {
+            return None;
+        }
+        map[j] = src;
+    }
+    Some(map)
+}
+
 /// One unscaled row of 32-bit pixels: `dst[j] = shuffle(src[j])` or of
 /// `src[n - 1 - j]` when `reverse`.
 pub fn shuffle_row(level: SimdLevel, src: &[u8], dst: &mut [u8], map: [u8; 4], reverse: bool) {
@@ -1572,6 +1625,15 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn byte24_maps() {
+        assert_eq!(bytes24_map(&FrameLayout::bgr24(4, 4)), Some([2, 1, 0]));
+        let mut l = FrameLayout::bgr24(4, 4);
+        l.red.length = 7;
+        assert_eq!(bytes24_map(&l), None);
+        assert_eq!(bytes24_map(&FrameLayout::xrgb8888(4, 4)), None);
     }
 
     #[test]

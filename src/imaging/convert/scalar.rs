@@ -223,3 +223,16 @@ pub fn pack16_row(src: &[u8], dst: &mut [u8], k: &super::Pack16Lanes, reverse: b
         dst[j * 2..j * 2 + 2].copy_from_slice(&pack16_px(v, i & 3, k).to_le_bytes());
     }
 }
+
+/// Packs the RGBA pixels of `src` into 3-byte pixels in `dst` (reversed
+/// when `reverse`), destination byte `j` taking source byte `map[j]`: the
+/// reference of `sse41::bytes24_row`.
+pub fn bytes24_row(src: &[u8], dst: &mut [u8], map: [u8; 3], reverse: bool) {
+    let n = (src.len() / 4).min(dst.len() / 3);
+    for i in 0..n {
+        let j = if reverse { n - 1 - i } else { i };
+        for (k, &m) in map.iter().enumerate() {
+            dst[j * 3 + k] = src[i * 4 + m as usize];
+        }
+    }
+}

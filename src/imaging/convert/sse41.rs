@@ -254,3 +254,49 @@ pub unsafe fn pack16_row(src: &[u8], dst: &mut [u8], k: &super::Pack16Lanes, rev
         dst[j * 2..j * 2 + 2].copy_from_slice(&scalar::pack16_px(v, i & 3, k).to_le_bytes());
     }
 }
+
+/// SSSE3 version of `scalar::bytes24_row`: four pixels per `pshufb` into
+/// 12 bytes, stored as 8 + 4 bytes (a 16-byte store would overwrite the
+/// next block, which mirrored rows have written already); the tail in
+/// scalar.
+///
+/// # Safety
+/// The CPU must support SSSE3.
+#[target_feature(enable = "ssse3")]
+pub unsafe fn bytes24_row(src: &[u8], dst: &mut [u8], map: [u8; 3], reverse: bool) {
+    let n = (src.len() / 4).min(dst.len() / 3);
+    let blocks = n / 4;
+    let mut m = [-128i8; 16];
+    for p in 0..4 {
+        let sp = if reverse { 3 - p } else { p };
+        for (j, &s) in map.iter().enumerate() {
+            m[p * 3 + j] = (sp * 4 + s as usize) as i8;
+        }
+    }
+    // SAFETY: block `b` reads source pixels 4b..4b+4 and writes the 12
+    // bytes of destination pixels j..j+4 with j = 4b or n - 4b - 4, all
+    // below `n`; SSSE3 is enabled for this function.
+    unsafe {
+        let mask = _mm_loadu_si128(m.as_ptr() as *const __m128i);
+        for b in 0..blocks {
+            let s = b * 4;
+            let v = _mm_loadu_si128(src.as_ptr().add(s * 4) as *const __m128i);
+            let p = _mm_shuffle_epi8(v, mask);
+            let j = if reverse { n - s - 4 } else { s };
+            let d = dst.as_mut_ptr().add(j * 3);
+            _mm_storel_epi64(d as *mut __m128i, p);
+            let hi = _mm_cvtsi128_si32(_mm_srli_si128::<8>(p));
+            std::ptr::write_unaligned(d.add(8) as *mut i32, hi);
+        }
+    }
+    let (s, d) = (&src[blocks * 16..n * 4], &mut dst[..n * 3]);
+    let rest = n - blocks * 4;
+    // The tail pixels: the last `rest` of the row forwards, the first
+    // `rest` when mirrored.
+    let d = if reverse {
+        &mut d[..rest * 3]
+    } else {
+        &mut d[blocks * 12..]
+    };
+    scalar::bytes24_row(s, d, map, reverse);
+}
