@@ -42,7 +42,10 @@
 //! columns share one 64-pixel chunk, so each camera row is read one cache
 //! line at a time instead of one pixel per line, and the band is written
 //! 16 columns at a time. Table rows that no layer covers read the camera
-//! directly. [`Converter::convert_layers_reference`] is the per-pixel
+//! directly. Unscaled 0/180-degree rows of 16-bit layouts (RGB565 and kin,
+//! dithered or not) are packed in SIMD `f32` lanes with the tables' exact
+//! values (`Pack16`), those of byte-aligned 24-bit layouts (BGR24) with a
+//! byte shuffle. [`Converter::convert_layers_reference`] is the per-pixel
 //! reference of these paths.
 //!
 //! Invariant: [`Converter::new`] precomputes the per-row and per-column
