@@ -206,13 +206,6 @@ enum Path {
     Reference,
 }
 
-#[inline(always)]
-fn word(s: &[u8], o: usize) -> u32 {
-    let mut b = [0u8; 4];
-    b.copy_from_slice(&s[o..o + 4]);
-    u32::from_le_bytes(b)
-}
-
 /// The low `B` bytes of `v` at `d[o..o + B]`, little-endian.
 #[inline(always)]
 fn put<const B: usize>(d: &mut [u8], o: usize, v: u32) {
@@ -252,8 +245,7 @@ impl<'a> Tables<'a> {
         }
     }
 
-    /// RGBA word `v` at inner column `j` through the tables (the same value
-    /// as `scalar::lut_px`).
+    /// RGBA word `v` at inner column `j` through the tables.
     #[inline(always)]
     fn pack(&self, v: u32, j: usize) -> u32 {
         let ph = if self.dither {
@@ -810,10 +802,9 @@ impl Converter {
                             bpp,
                         )
                     } else {
-                        let dither = ph.map(|p| (p, self.dx0 as usize));
+                        let tables = Tables::new(self, dy as usize);
                         scalar::gather_with(cols, inner, bpp, |j| {
-                            let v = over_px(src, layers, base + cols[j] as usize);
-                            scalar::lut_px(&self.lut, self.phases, dither, j, v, self.fixed)
+                            tables.pack(over_px(src, layers, base + cols[j] as usize), j)
                         })
                     }
                 }
@@ -1022,7 +1013,7 @@ impl Converter {
                 if sx < c0 || sx >= c1 {
                     break;
                 }
-                let v = word(px, (sx - c0) * 4);
+                let v = scalar::word(px, (sx - c0) * 4);
                 let v = if LUT { tables.pack(v, j) } else { v };
                 put::<B>(inner, j * B, v);
                 j += 1;
@@ -1096,7 +1087,7 @@ impl Converter {
                         prev_y = y;
                     }
                     for t in 0..e - r {
-                        let v = word(px, at[t]);
+                        let v = scalar::word(px, at[t]);
                         let v = if LUT { tables[t].pack(v, j) } else { v };
                         put::<B>(&mut tile[t], jj * B, v);
                     }

@@ -39,9 +39,12 @@ impl ShiftMap {
     }
 }
 
+/// The little-endian 32-bit word at byte `o` of `s`.
 #[inline(always)]
-fn word(s: &[u8], o: usize) -> u32 {
-    u32::from_le_bytes([s[o], s[o + 1], s[o + 2], s[o + 3]])
+pub fn word(s: &[u8], o: usize) -> u32 {
+    let mut b = [0u8; 4];
+    b.copy_from_slice(&s[o..o + 4]);
+    u32::from_le_bytes(b)
 }
 
 /// One pixel through a `Bytes32` map.
@@ -171,28 +174,6 @@ pub fn gather_with(cols: &[u32], dst: &mut [u8], bytes_pp: usize, px: impl Fn(us
     }
 }
 
-/// One pixel through the per-channel tables (see `gather_lut`): `v` is the
-/// little-endian RGBA word, `j` the column within the row.
-#[inline]
-pub fn lut_px(
-    lut: &[u32],
-    phases: usize,
-    dither: Option<(usize, usize)>,
-    j: usize,
-    v: u32,
-    fixed: u32,
-) -> u32 {
-    let ph = match dither {
-        Some((row, dx0)) => (row + ((dx0 + j) & 3)) * 256,
-        None => 0,
-    };
-    let b = v.to_le_bytes();
-    lut[ph + b[0] as usize]
-        | lut[phases * 256 + ph + b[1] as usize]
-        | lut[2 * phases * 256 + ph + b[2] as usize]
-        | fixed
-}
-
 /// Channel `ch` of value `c` at lane `lane` through `super::Pack16Lanes`,
 /// unshifted: the reference of the SIMD packers (and their tails).
 #[inline(always)]
@@ -218,9 +199,8 @@ pub fn pack16_px(v: u32, lane: usize, k: &super::Pack16Lanes) -> u16 {
 pub fn pack16_row(src: &[u8], dst: &mut [u8], k: &super::Pack16Lanes, reverse: bool) {
     let n = (src.len() / 4).min(dst.len() / 2);
     for i in 0..n {
-        let v = u32::from_le_bytes([src[i * 4], src[i * 4 + 1], src[i * 4 + 2], src[i * 4 + 3]]);
         let j = if reverse { n - 1 - i } else { i };
-        dst[j * 2..j * 2 + 2].copy_from_slice(&pack16_px(v, i & 3, k).to_le_bytes());
+        dst[j * 2..j * 2 + 2].copy_from_slice(&pack16_px(word(src, i * 4), i & 3, k).to_le_bytes());
     }
 }
 

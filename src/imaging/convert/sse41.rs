@@ -248,11 +248,15 @@ pub unsafe fn pack16_row(src: &[u8], dst: &mut [u8], k: &super::Pack16Lanes, rev
             _mm_storel_epi64(dst.as_mut_ptr().add(j * 2) as *mut __m128i, p);
         }
     }
-    for i in blocks * 4..n {
-        let v = u32::from_le_bytes([src[i * 4], src[i * 4 + 1], src[i * 4 + 2], src[i * 4 + 3]]);
-        let j = if reverse { n - 1 - i } else { i };
-        dst[j * 2..j * 2 + 2].copy_from_slice(&scalar::pack16_px(v, i & 3, k).to_le_bytes());
-    }
+    // The tail pixels (the row's last forwards, its first when mirrored);
+    // the tail starts a multiple of four pixels in, so its lanes match.
+    let rest = n - blocks * 4;
+    let d = if reverse {
+        &mut dst[..rest * 2]
+    } else {
+        &mut dst[blocks * 4 * 2..n * 2]
+    };
+    scalar::pack16_row(&src[blocks * 4 * 4..n * 4], d, k, reverse);
 }
 
 /// SSSE3 version of `scalar::bytes24_row`: four pixels per `pshufb` into
