@@ -283,36 +283,30 @@ fn fused_composite_and_conversion_equal_the_two_passes() {
         [30, 1, 99, 99],
     ];
     for layout in layouts {
-        for rot in [0u16, 90, 180, 270] {
-            for mirror in [false, true] {
-                for fit in [Fit::Cover, Fit::Contain] {
-                    let p = ConvertParams {
-                        rotation_deg: rot,
-                        mirror,
-                        fit,
-                        ..ConvertParams::default()
-                    };
-                    for &level in SimdLevel::available() {
-                        let conv = Converter::new(w, h, &layout, &p, level).unwrap();
-                        for bx in boxes {
-                            let mut comp = cam.clone();
-                            blend::over(SimdLevel::Scalar, &mut comp.view_mut(), &layer.view(), bx);
-                            let mut want = vec![0x5Au8; layout.frame_bytes()];
-                            conv.convert(&comp.view(), &mut want).unwrap();
-                            // Same fill: padding bytes are not written.
-                            let mut got = vec![0x5Au8; layout.frame_bytes()];
-                            conv.convert_over(&cam.view(), &layer.view(), bx, &mut got)
-                                .unwrap();
-                            let first = got.iter().zip(&want).position(|(a, b)| a != b);
-                            assert!(
-                                got == want,
-                                "first diff {first:?} {level:?} rot {rot} mirror {mirror} {fit:?} box {bx:?} {}x{} {} bpp",
-                                layout.width,
-                                layout.height,
-                                layout.bits_per_pixel
-                            );
-                        }
-                    }
+        for p in orientations(
+            ConvertParams::default(),
+            &[(Fit::Cover, true), (Fit::Contain, true)],
+        ) {
+            let (rot, mirror, fit) = (p.rotation_deg, p.mirror, p.fit);
+            for &level in SimdLevel::available() {
+                let conv = Converter::new(w, h, &layout, &p, level).unwrap();
+                for bx in boxes {
+                    let mut comp = cam.clone();
+                    blend::over(SimdLevel::Scalar, &mut comp.view_mut(), &layer.view(), bx);
+                    let mut want = vec![0x5Au8; layout.frame_bytes()];
+                    conv.convert(&comp.view(), &mut want).unwrap();
+                    // Same fill: padding bytes are not written.
+                    let mut got = vec![0x5Au8; layout.frame_bytes()];
+                    conv.convert_over(&cam.view(), &layer.view(), bx, &mut got)
+                        .unwrap();
+                    let first = got.iter().zip(&want).position(|(a, b)| a != b);
+                    assert!(
+                        got == want,
+                        "first diff {first:?} {level:?} rot {rot} mirror {mirror} {fit:?} box {bx:?} {}x{} {} bpp",
+                        layout.width,
+                        layout.height,
+                        layout.bits_per_pixel
+                    );
                 }
             }
         }
@@ -331,6 +325,29 @@ fn fused_composite_and_conversion_equal_the_two_passes() {
         conv.convert_over(&cam.view(), &small.view(), [0, 0, w, h], &mut out)
             .is_err()
     );
+}
+
+/// `base` at every rotation and mirror for each `(fit, dither)` of `fits`:
+/// the orientations the conversion tests sweep.
+fn orientations(
+    base: fitmirror::imaging::convert::ConvertParams,
+    fits: &[(fitmirror::imaging::convert::Fit, bool)],
+) -> Vec<fitmirror::imaging::convert::ConvertParams> {
+    let mut v = Vec::new();
+    for rotation_deg in [0u16, 90, 180, 270] {
+        for mirror in [false, true] {
+            for &(fit, dither) in fits {
+                v.push(fitmirror::imaging::convert::ConvertParams {
+                    rotation_deg,
+                    mirror,
+                    fit,
+                    dither,
+                    ..base
+                });
+            }
+        }
+    }
+    v
 }
 
 /// A layer of runs: transparent, opaque and translucent stretches of 1 to
@@ -399,52 +416,41 @@ fn fused_layers_equal_successive_overs() {
     ];
     let mut checked = 0;
     for layout in layouts {
-        for rot in [0u16, 90, 180, 270] {
-            for mirror in [false, true] {
-                for fit in [Fit::Cover, Fit::Contain] {
-                    let p = ConvertParams {
-                        rotation_deg: rot,
-                        mirror,
-                        fit,
-                        ..ConvertParams::default()
+        for p in orientations(
+            ConvertParams::default(),
+            &[(Fit::Cover, true), (Fit::Contain, true)],
+        ) {
+            let (rot, mirror, fit) = (p.rotation_deg, p.mirror, p.fit);
+            for &level in SimdLevel::available() {
+                let conv = Converter::new(w, h, &layout, &p, level).unwrap();
+                for (gb, tb) in pairs {
+                    let mut comp = cam.clone();
+                    blend::over(SimdLevel::Scalar, &mut comp.view_mut(), &garment.view(), gb);
+                    let mut one = vec![0x5Au8; layout.frame_bytes()];
+                    conv.convert(&comp.view(), &mut one).unwrap();
+                    blend::over(SimdLevel::Scalar, &mut comp.view_mut(), &text.view(), tb);
+                    let mut want = vec![0x5Au8; layout.frame_bytes()];
+                    conv.convert(&comp.view(), &mut want).unwrap();
+                    let g = Layer {
+                        image: garment.view(),
+                        bbox: gb,
                     };
-                    for &level in SimdLevel::available() {
-                        let conv = Converter::new(w, h, &layout, &p, level).unwrap();
-                        for (gb, tb) in pairs {
-                            let mut comp = cam.clone();
-                            blend::over(
-                                SimdLevel::Scalar,
-                                &mut comp.view_mut(),
-                                &garment.view(),
-                                gb,
-                            );
-                            let mut one = vec![0x5Au8; layout.frame_bytes()];
-                            conv.convert(&comp.view(), &mut one).unwrap();
-                            blend::over(SimdLevel::Scalar, &mut comp.view_mut(), &text.view(), tb);
-                            let mut want = vec![0x5Au8; layout.frame_bytes()];
-                            conv.convert(&comp.view(), &mut want).unwrap();
-                            let g = Layer {
-                                image: garment.view(),
-                                bbox: gb,
-                            };
-                            let t = Layer {
-                                image: text.view(),
-                                bbox: tb,
-                            };
-                            let mut got = vec![0x5Au8; layout.frame_bytes()];
-                            conv.convert_layers(&cam.view(), &[g, t], &mut got).unwrap();
-                            let what = format!(
-                                "{level:?} rot {rot} mirror {mirror} {fit:?} boxes {gb:?} {tb:?} {}x{} {} bpp",
-                                layout.width, layout.height, layout.bits_per_pixel
-                            );
-                            assert!(got == want, "two layers: {what}");
-                            let mut got = vec![0x5Au8; layout.frame_bytes()];
-                            conv.convert_over(&cam.view(), &garment.view(), gb, &mut got)
-                                .unwrap();
-                            assert!(got == one, "one layer: {what}");
-                            checked += 1;
-                        }
-                    }
+                    let t = Layer {
+                        image: text.view(),
+                        bbox: tb,
+                    };
+                    let mut got = vec![0x5Au8; layout.frame_bytes()];
+                    conv.convert_layers(&cam.view(), &[g, t], &mut got).unwrap();
+                    let what = format!(
+                        "{level:?} rot {rot} mirror {mirror} {fit:?} boxes {gb:?} {tb:?} {}x{} {} bpp",
+                        layout.width, layout.height, layout.bits_per_pixel
+                    );
+                    assert!(got == want, "two layers: {what}");
+                    let mut got = vec![0x5Au8; layout.frame_bytes()];
+                    conv.convert_over(&cam.view(), &garment.view(), gb, &mut got)
+                        .unwrap();
+                    assert!(got == one, "one layer: {what}");
+                    checked += 1;
                 }
             }
         }
@@ -503,49 +509,45 @@ fn line_and_band_paths_equal_the_per_pixel_reference() {
     ];
     let mut checked = 0;
     for layout in layouts {
-        for rot in [0u16, 90, 180, 270] {
-            for mirror in [false, true] {
-                for (fit, dither) in [
-                    (Fit::Cover, true),
-                    (Fit::Contain, false),
-                    (Fit::Stretch, true),
-                ] {
-                    let p = ConvertParams {
-                        rotation_deg: rot,
-                        mirror,
-                        fit,
-                        dither,
-                        background: [10, 200, 30],
-                    };
-                    let reference = Converter::new(w, h, &layout, &p, SimdLevel::Scalar).unwrap();
-                    for set in layer_sets {
-                        let layers: Vec<Layer> = set
-                            .iter()
-                            .map(|&(bbox, top)| Layer {
-                                image: if top { text.view() } else { garment.view() },
-                                bbox,
-                            })
-                            .collect();
-                        let mut want = vec![0x5Au8; layout.frame_bytes()];
-                        reference
-                            .convert_layers_reference(&cam.view(), &layers, &mut want)
-                            .unwrap();
-                        for &level in SimdLevel::available() {
-                            let conv = Converter::new(w, h, &layout, &p, level).unwrap();
-                            let mut got = vec![0x5Au8; layout.frame_bytes()];
-                            conv.convert_layers(&cam.view(), &layers, &mut got).unwrap();
-                            let first = got.iter().zip(&want).position(|(a, b)| a != b);
-                            assert!(
-                                first.is_none(),
-                                "first diff at byte {first:?}: {level:?} rot {rot} mirror {mirror} {fit:?} dither {dither} {} layers {}x{} {} bpp",
-                                layers.len(),
-                                layout.width,
-                                layout.height,
-                                layout.bits_per_pixel
-                            );
-                            checked += 1;
-                        }
-                    }
+        for p in orientations(
+            ConvertParams {
+                background: [10, 200, 30],
+                ..ConvertParams::default()
+            },
+            &[
+                (Fit::Cover, true),
+                (Fit::Contain, false),
+                (Fit::Stretch, true),
+            ],
+        ) {
+            let (rot, mirror, fit, dither) = (p.rotation_deg, p.mirror, p.fit, p.dither);
+            let reference = Converter::new(w, h, &layout, &p, SimdLevel::Scalar).unwrap();
+            for set in layer_sets {
+                let layers: Vec<Layer> = set
+                    .iter()
+                    .map(|&(bbox, top)| Layer {
+                        image: if top { text.view() } else { garment.view() },
+                        bbox,
+                    })
+                    .collect();
+                let mut want = vec![0x5Au8; layout.frame_bytes()];
+                reference
+                    .convert_layers_reference(&cam.view(), &layers, &mut want)
+                    .unwrap();
+                for &level in SimdLevel::available() {
+                    let conv = Converter::new(w, h, &layout, &p, level).unwrap();
+                    let mut got = vec![0x5Au8; layout.frame_bytes()];
+                    conv.convert_layers(&cam.view(), &layers, &mut got).unwrap();
+                    let first = got.iter().zip(&want).position(|(a, b)| a != b);
+                    assert!(
+                        first.is_none(),
+                        "first diff at byte {first:?}: {level:?} rot {rot} mirror {mirror} {fit:?} dither {dither} {} layers {}x{} {} bpp",
+                        layers.len(),
+                        layout.width,
+                        layout.height,
+                        layout.bits_per_pixel
+                    );
+                    checked += 1;
                 }
             }
         }
