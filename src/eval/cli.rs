@@ -37,6 +37,9 @@ pub struct EvalArgs {
 pub enum EvalWhat {
     /// The depth skeleton tracker against the studio's ground truth.
     Tracker(crate::tracker::eval::TrackerEvalArgs),
+    /// The mirror on real skeleton recordings (../shared/data/kinect or the
+    /// tracks given), scored without ground truth, with contact sheets.
+    Real(super::real::RealArgs),
 }
 
 /// Runs the evaluation of `sc` into `out` with `settings`; returns the
@@ -81,8 +84,10 @@ pub fn evaluate(
 
 /// Entry point of `fitmirror eval`.
 pub fn run(a: &EvalArgs) -> anyhow::Result<()> {
-    if let Some(EvalWhat::Tracker(t)) = &a.what {
-        return crate::tracker::eval::run(t);
+    match &a.what {
+        Some(EvalWhat::Tracker(t)) => return crate::tracker::eval::run(t),
+        Some(EvalWhat::Real(r)) => return super::real::run(r),
+        None => {}
     }
     let (sc, name) = if a.quick {
         (Scenario::quick(), "quick")

@@ -14,6 +14,7 @@ pub mod cli;
 pub mod data;
 pub mod metrics;
 pub mod plot;
+pub mod real;
 pub mod report;
 
 use std::path::PathBuf;

@@ -7,6 +7,20 @@
 //! [`Intrinsics`]). Coordinates are image pixels with pixel centres at
 //! integers, +u right, +v down, in the camera's own (unmirrored) view.
 //!
+//! Steady placement ([`Placer`]): the paper's shoulder-width ratio breaks
+//! on real shoppers (a side-view model frame has almost no 2D shoulder
+//! width, so its garment was blown up twofold over a front-facing
+//! shopper; every database jump changed the scale). The placer instead
+//! scales by what does not depend on the chosen frame's facing: the ratio
+//! of pixels per metre at the shopper's and at the model's depth, times
+//! the ratio of their 3D body sizes (torso length and shoulder width: the
+//! shopper's a running estimate over the frames where the SDK tracks the
+//! joints and the body faces the sensor, the model's the median over the
+//! database). That target is then smoothed over time and its change per
+//! frame bounded ([`MAX_SCALE_STEP`]), so a jump between database frames
+//! cannot make the garment pulse. The translation still puts the model's
+//! hip-and-shoulder centre on the shopper's, every frame.
+//!
 //! Pure functions on small arrays: nothing here allocates.
 
 use crate::skeleton::{Extrinsics, Intrinsics, JOINT_COUNT, Joint, JointState, Skeleton};
@@ -139,6 +153,216 @@ impl Placement {
             translate: [cs[0] - scale * cm[0], cs[1] - scale * cm[1]],
         })
     }
+}
+
+/// Largest relative change of the placement scale from one frame to the
+/// next (the placer's bound).
+pub const MAX_SCALE_STEP: f32 = 0.025;
+/// Share of the gap to the target scale closed per frame.
+const SCALE_FOLLOW: f32 = 0.35;
+/// Share of a new body measurement taken into the shopper's estimate.
+const BODY_EMA: f32 = 0.05;
+/// Shoulder widths are measured only while the torso faces the sensor
+/// within this (radians; about 30 degrees): turned, the SDK's shoulders
+/// close up.
+const WIDTH_MAX_YAW: f32 = 0.52;
+
+/// 3D body measures, metres.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct BodySize {
+    /// HipCenter to ShoulderCenter.
+    pub torso_m: f32,
+    /// ShoulderLeft to ShoulderRight.
+    pub shoulder_m: f32,
+}
+
+impl BodySize {
+    /// Plausible adult measures (anything else is a tracking error).
+    fn plausible(&self) -> bool {
+        (0.15..=0.9).contains(&self.torso_m) && (0.15..=0.7).contains(&self.shoulder_m)
+    }
+}
+
+/// What the placer needs of the shown database frame.
+#[derive(Clone, Copy, Debug)]
+pub struct ModelPose<'a> {
+    /// The model's joints in capture pixels and their states.
+    pub joints_2d: &'a [[f32; 2]; JOINT_COUNT],
+    /// The model's 3D skeleton (capture sensor space, metres).
+    pub skeleton: &'a Skeleton,
+    /// Horizontal focal length of the capture camera, pixels.
+    pub capture_fx: f32,
+    /// The model's body (median over the database).
+    pub body: BodySize,
+}
+
+/// Mean of the usable [`ANCHOR_JOINTS`] of a 3D skeleton.
+fn anchor_3d(s: &Skeleton) -> Option<[f32; 3]> {
+    let (mut m, mut n) = ([0.0f32; 3], 0.0f32);
+    for j in ANCHOR_JOINTS {
+        if s.state(j).is_usable() {
+            let p = s.joint(j);
+            if p.iter().all(|v| v.is_finite()) {
+                for k in 0..3 {
+                    m[k] += p[k];
+                }
+                n += 1.0;
+            }
+        }
+    }
+    (n > 0.0).then(|| [m[0] / n, m[1] / n, m[2] / n])
+}
+
+fn dist3(a: [f32; 3], b: [f32; 3]) -> f32 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+}
+
+/// Steady placement over a stream of frames (see the module
+/// documentation). Holds no buffers; `reset` for a new shopper.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Placer {
+    torso_m: Option<f32>,
+    shoulder_m: Option<f32>,
+    scale: Option<f32>,
+}
+
+impl Placer {
+    /// Forgets the shopper.
+    pub fn reset(&mut self) {
+        *self = Placer::default();
+    }
+
+    /// The shopper's body estimate so far (`None` before the first
+    /// frame with a tracked torso).
+    pub fn shopper_body(&self) -> Option<BodySize> {
+        let t = self.torso_m?;
+        Some(BodySize {
+            torso_m: t,
+            shoulder_m: self.shoulder_m.unwrap_or(f32::NAN),
+        })
+    }
+
+    /// Takes one skeleton of the shopper into the running body estimate:
+    /// the torso when HipCenter and ShoulderCenter are tracked (not
+    /// inferred), the shoulder width when both shoulders are and the
+    /// torso faces the sensor.
+    pub fn observe(&mut self, s: &Skeleton) {
+        let tracked = |j: Joint| s.state(j) == JointState::Tracked;
+        let ema = |e: &mut Option<f32>, v: f32| {
+            *e = Some(match *e {
+                None => v,
+                Some(x) => x + BODY_EMA * (v - x),
+            })
+        };
+        if tracked(Joint::HipCenter) && tracked(Joint::ShoulderCenter) {
+            let t = dist3(s.joint(Joint::HipCenter), s.joint(Joint::ShoulderCenter));
+            if (0.15..=0.9).contains(&t) {
+                ema(&mut self.torso_m, t);
+            }
+        }
+        if tracked(Joint::ShoulderLeft) && tracked(Joint::ShoulderRight) {
+            let (l, r) = (s.joint(Joint::ShoulderLeft), s.joint(Joint::ShoulderRight));
+            let yaw = (r[2] - l[2]).atan2(r[0] - l[0]);
+            let w = dist3(l, r);
+            if yaw.abs() <= WIDTH_MAX_YAW && (0.15..=0.7).contains(&w) {
+                ema(&mut self.shoulder_m, w);
+            }
+        }
+    }
+
+    /// The placement of `model` on the shopper (`shopper_2d`/`states` in
+    /// output pixels, `shopper` in sensor space, projected by
+    /// `intrinsics`/`extrinsics`). `None` when the shoulders are missing
+    /// in either or the scale would be implausible; the smoothed scale is
+    /// kept for the next frame.
+    #[allow(clippy::too_many_arguments)]
+    pub fn place(
+        &mut self,
+        model: &ModelPose<'_>,
+        shopper_2d: &[[f32; 2]; JOINT_COUNT],
+        shopper_states: &[JointState; JOINT_COUNT],
+        shopper: &Skeleton,
+        intrinsics: &Intrinsics,
+        extrinsics: &Extrinsics,
+    ) -> Option<Placement> {
+        let model_states = &model.skeleton.states;
+        let fit = Placement::fit(model.joints_2d, model_states, shopper_2d, shopper_states)?;
+        let target = self.target_scale(model, shopper, intrinsics, extrinsics);
+        let target = target.unwrap_or(fit.scale);
+        let scale = match self.scale {
+            None => target,
+            Some(prev) => {
+                let want = prev + SCALE_FOLLOW * (target - prev);
+                want.clamp(prev * (1.0 - MAX_SCALE_STEP), prev * (1.0 + MAX_SCALE_STEP))
+            }
+        };
+        if !(1.0 / MAX_SCALE..=MAX_SCALE).contains(&scale) {
+            return None;
+        }
+        self.scale = Some(scale);
+        // The same anchor mean as the paper's fit, at the steady scale.
+        let (am, as_) = anchors_2d(model.joints_2d, model_states, shopper_2d, shopper_states)?;
+        Some(Placement {
+            scale,
+            translate: [as_[0] - scale * am[0], as_[1] - scale * am[1]],
+        })
+    }
+
+    /// Pixels per metre at the shopper's depth over those at the model's,
+    /// times the ratio of body sizes.
+    fn target_scale(
+        &self,
+        model: &ModelPose<'_>,
+        shopper: &Skeleton,
+        intrinsics: &Intrinsics,
+        extrinsics: &Extrinsics,
+    ) -> Option<f32> {
+        let zs = extrinsics.apply(anchor_3d(shopper)?)[2];
+        let zm = anchor_3d(model.skeleton)?[2];
+        if !(zs > 0.3 && zm > 0.3 && model.capture_fx > 0.0) {
+            return None;
+        }
+        let ppm = (intrinsics.fx / zs) / (model.capture_fx / zm);
+        let mb = model.body;
+        let mut body = 1.0f32;
+        if mb.plausible() {
+            let t = self.torso_m.map_or(1.0, |t| t / mb.torso_m);
+            let w = self.shoulder_m.map_or(t, |w| w / mb.shoulder_m);
+            body = (t * w).sqrt();
+        }
+        let s = ppm * body;
+        s.is_finite().then_some(s)
+    }
+}
+
+/// Mean of the [`ANCHOR_JOINTS`] usable in both skeletons: (model, shopper).
+fn anchors_2d(
+    model_2d: &[[f32; 2]; JOINT_COUNT],
+    model_states: &[JointState; JOINT_COUNT],
+    shopper_2d: &[[f32; 2]; JOINT_COUNT],
+    shopper_states: &[JointState; JOINT_COUNT],
+) -> Option<([f32; 2], [f32; 2])> {
+    let (mut cm, mut cs, mut n) = ([0.0f64; 2], [0.0f64; 2], 0.0f64);
+    for j in ANCHOR_JOINTS {
+        let i = j.index();
+        let (m, s) = (model_2d[i], shopper_2d[i]);
+        if model_states[i].is_usable()
+            && shopper_states[i].is_usable()
+            && m.iter().chain(s.iter()).all(|v| v.is_finite())
+        {
+            cm[0] += m[0] as f64;
+            cm[1] += m[1] as f64;
+            cs[0] += s[0] as f64;
+            cs[1] += s[1] as f64;
+            n += 1.0;
+        }
+    }
+    (n > 0.0).then(|| {
+        (
+            [(cm[0] / n) as f32, (cm[1] / n) as f32],
+            [(cs[0] / n) as f32, (cs[1] / n) as f32],
+        )
+    })
 }
 
 #[cfg(test)]

@@ -155,6 +155,12 @@ pub struct RenderInfo {
     /// Grid evaluations needed (more than 1 when the garment reached the
     /// edge of the first box estimate).
     pub grid_builds: u32,
+    /// Grid cells the MLS map folded and the fix-up mended (the last
+    /// grid build's; see `mls::fold`): the screen never shows a fold.
+    pub folds: u32,
+    /// Folded cells left after the fix-up (always 0; counted only when
+    /// `folds > 0`).
+    pub folds_left: u32,
 }
 
 /// Places and warps garment frames onto the shopper.
@@ -227,10 +233,31 @@ impl GarmentRenderer {
     }
 
     /// Renders `frame` onto the shopper whose joints, projected into the
-    /// output image, are `shopper_2d` (see `placement::project_joints`).
+    /// output image, are `shopper_2d` (see `placement::project_joints`),
+    /// placed by the paper's fit of this frame alone.
     pub fn render(
         &mut self,
         frame: &GarmentFrame<'_>,
+        shopper_2d: &[[f32; 2]; JOINT_COUNT],
+        shopper_states: &[JointState; JOINT_COUNT],
+        layer: &mut GarmentLayer,
+    ) -> RenderInfo {
+        let pl = Placement::fit(
+            &frame.joints_2d,
+            &frame.skeleton.states,
+            shopper_2d,
+            shopper_states,
+        );
+        self.render_placed(frame, pl, shopper_2d, shopper_states, layer)
+    }
+
+    /// As [`GarmentRenderer::render`] with the placement given (the
+    /// pipeline's steady [`super::placement::Placer`]); `None` draws
+    /// nothing.
+    pub fn render_placed(
+        &mut self,
+        frame: &GarmentFrame<'_>,
+        placement: Option<Placement>,
         shopper_2d: &[[f32; 2]; JOINT_COUNT],
         shopper_states: &[JointState; JOINT_COUNT],
         layer: &mut GarmentLayer,
@@ -249,8 +276,7 @@ impl GarmentRenderer {
             return RenderInfo::default();
         }
         let model_states = &frame.skeleton.states;
-        let Some(pl) = Placement::fit(&frame.joints_2d, model_states, shopper_2d, shopper_states)
-        else {
+        let Some(pl) = placement else {
             layer.clear();
             return RenderInfo::default();
         };
@@ -267,9 +293,17 @@ impl GarmentRenderer {
         let mut bbox = [0; 4];
         let mut sampled = [0; 4];
         let mut builds = 0;
+        let mut folds = 0;
+        let mut folds_left = 0;
         for _ in 0..3 {
             builds += 1;
             self.grid.build(est, &cp, mls, &pl, frame.origin);
+            folds = self.grid.unfold(&pl, frame.origin);
+            folds_left = if folds > 0 {
+                self.grid.folded_cells(&pl)
+            } else {
+                0
+            };
             bbox = self.tight_box(src, est);
             // Grow the estimate where the garment touches an edge that is
             // not the output's own border, and try again.
@@ -330,6 +364,8 @@ impl GarmentRenderer {
             sampled,
             control_points: cp.n as u32,
             grid_builds: builds,
+            folds,
+            folds_left,
         }
     }
 

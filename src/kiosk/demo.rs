@@ -141,6 +141,31 @@ fn ensure_data(
     Ok(shopper)
 }
 
+/// The demo's configuration (`config`, or config/demo.toml, or the
+/// built-in copy) with its garments rendered and keyed (first call only,
+/// cached like the demo's) and `garment_files` resolved: what `eval real`
+/// dresses real recordings with.
+pub fn demo_garments(config: Option<&Path>) -> anyhow::Result<Config> {
+    let args = DemoArgs {
+        out: PathBuf::from("demo-out"),
+        config: config.map(Path::to_path_buf),
+        regenerate: false,
+        frames: 300,
+    };
+    let mut cfg = load_config(&args)?;
+    let garments_dir = cfg.raw.garments.dir.clone();
+    let cache = garments_dir
+        .parent()
+        .map(Path::to_path_buf)
+        .unwrap_or_else(|| PathBuf::from("."));
+    ensure_data(&garments_dir, &cache, false, args.frames)?;
+    cfg.garment_files = cfg
+        .raw
+        .garment_files()
+        .map_err(|p| anyhow::anyhow!("{}: {}", p.key, p.msg))?;
+    Ok(cfg)
+}
+
 /// Runs the demo.
 pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
     let t0 = std::time::Instant::now();

@@ -39,7 +39,7 @@ use crate::hw::SkeletonFrame;
 use crate::imaging::RgbaImage;
 use crate::imaging::blend;
 use crate::imaging::convert::{ConvertError, Converter, Layer, MAX_LAYERS};
-use crate::imaging::placement::project_joints;
+use crate::imaging::placement::{BodySize, ModelPose, Placer, project_joints};
 use crate::imaging::render::{GarmentLayer, GarmentRenderer, RenderInfo};
 use crate::imaging::simd::SimdLevel;
 use crate::imaging::text::{Anchor, KioskScreen, TextPainter, TextStyle};
@@ -49,7 +49,7 @@ use crate::kiosk::engagement::{Choice, Engagement};
 use crate::kiosk::state::{Observation, State, StateMachine};
 use crate::kiosk::stats::{Stage, Stats};
 use crate::skeleton::filter::HoltFilter;
-use crate::skeleton::{JOINT_COUNT, JointState, Skeleton};
+use crate::skeleton::{JOINT_COUNT, Joint, JointState, Skeleton};
 use crate::transfer::{Decision, Engine};
 
 /// Frames of skeleton history kept to warm a new engine at a garment switch
@@ -88,6 +88,11 @@ pub struct FrameReport {
     pub shown_frame: u64,
     /// Per-stage milliseconds (Stage order).
     pub stage_ms: [f64; Stage::COUNT],
+    /// The shopper's joints (output pixels) and states at the shown
+    /// decision's frame: what the garment was fitted to.
+    pub shopper_2d: Option<([[f32; 2]; JOINT_COUNT], [JointState; JOINT_COUNT])>,
+    /// The garment was hidden because the shopper's torso was not tracked.
+    pub hidden: bool,
 }
 
 /// The pipeline.
@@ -135,6 +140,11 @@ pub struct Pipeline {
     text_for: Option<usize>,
     level: SimdLevel,
     last_decision: Option<Decision>,
+    /// Steady placement from the shopper's own body.
+    placer: Placer,
+    /// The active garment's model: body size and capture focal length.
+    model_body: BodySize,
+    capture_fx: f32,
     pub stats: Stats,
 }
 
@@ -177,6 +187,12 @@ impl Pipeline {
             text_for: None,
             level,
             last_decision: None,
+            placer: Placer::default(),
+            model_body: BodySize {
+                torso_m: 0.0,
+                shoulder_m: 0.0,
+            },
+            capture_fx: 0.0,
             stats: Stats::default(),
         };
         p.stats.reset(now_ms);
@@ -225,6 +241,13 @@ impl Pipeline {
         let engine = Engine::new(g.db.view(), &self.cfg.raw.transfer, pca.as_ref())
             .map_err(|e| anyhow::anyhow!("{}: transfer engine: {e}", g.path.display()))?;
         self.engine = Some(engine);
+        let view = g.db.view();
+        self.model_body = BodySize {
+            torso_m: crate::transfer::features::median_torso_mm(&view).unwrap_or(0.0) / 1000.0,
+            shoulder_m: crate::transfer::features::median_shoulder_mm(&view).unwrap_or(0.0)
+                / 1000.0,
+        };
+        self.capture_fx = g.db.intrinsics().fx;
         Ok(())
     }
 
@@ -398,6 +421,7 @@ impl Pipeline {
                 Choice::Shopper { index, is_new, .. } => {
                     if is_new {
                         self.filter.reset();
+                        self.placer.reset();
                         if let Some(e) = self.engine.as_mut() {
                             e.reset();
                         }
@@ -407,6 +431,7 @@ impl Pipeline {
                     }
                     let mut s = skel.bodies()[index].skeleton;
                     self.filter.apply(&mut s);
+                    self.placer.observe(&s);
                     Some(s)
                 }
                 _ => (self.pushed > self.engine_offset).then(|| {
@@ -450,10 +475,40 @@ impl Pipeline {
             let pend = self.pending[(idx % len) as usize];
             debug_assert_eq!(pend.input_index, idx);
             let g = &self.garments[self.active];
+            rep.shopper_2d = Some((pend.joints_2d, pend.states));
             match g.db.frame(d.db_frame) {
                 Ok(frame) => {
-                    let info = self.renderer.render(
+                    // No torso, no garment: a broken drawing is worse than none.
+                    let torso = [
+                        Joint::HipCenter,
+                        Joint::ShoulderCenter,
+                        Joint::ShoulderLeft,
+                        Joint::ShoulderRight,
+                    ]
+                    .iter()
+                    .all(|j| pend.states[j.index()].is_usable());
+                    let placement = if torso {
+                        let model = ModelPose {
+                            joints_2d: &frame.joints_2d,
+                            skeleton: &frame.skeleton,
+                            capture_fx: self.capture_fx,
+                            body: self.model_body,
+                        };
+                        self.placer.place(
+                            &model,
+                            &pend.joints_2d,
+                            &pend.states,
+                            &pend.skeleton,
+                            &self.cfg.raw.camera.intrinsics,
+                            &self.cfg.raw.camera.extrinsics,
+                        )
+                    } else {
+                        rep.hidden = true;
+                        None
+                    };
+                    let info = self.renderer.render_placed(
                         &frame,
+                        placement,
                         &pend.joints_2d,
                         &pend.states,
                         &mut self.layer,
@@ -523,13 +578,17 @@ impl Pipeline {
         if !self.fused {
             self.composed.data.copy_from_slice(&self.delay.shown().data);
             if let Some(k) = switch_k {
+                // A garment switch dips through the bare shopper: the old
+                // garment fades out over the first half, the new one in
+                // over the second, so two garments are never seen at once
+                // (a cross-fade showed both, a ghosted double exposure).
                 blend_layer(
                     self.level,
                     &mut self.composed,
                     &self.outgoing,
-                    opacity * (1.0 - k),
+                    opacity * (1.0 - 2.0 * k).max(0.0),
                 );
-                opacity *= k;
+                opacity *= (2.0 * k - 1.0).max(0.0);
             }
             blend_layer(self.level, &mut self.composed, &self.shown, opacity);
         }

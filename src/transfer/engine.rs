@@ -31,6 +31,23 @@
 //!   jumps per 100 frames and mean D 855 mm without, 2.50 and 896 mm at the
 //!   1.25 cap, 0.83 and 999 mm at 2, 0 and 1440 mm uncapped.
 //!
+//! - Canonical body (`retarget`, on by default): the database's poses and
+//!   every shopper pose are retargeted onto one canonical body
+//!   ([`super::features::canonical_pose`]) before any distance, so bone
+//!   lengths drop out and facing is an explicit term. The engine keeps the
+//!   retargeted copy of the database (60 floats a frame) and searches it
+//!   instead of the stored raw poses; a stored PCA (fitted on raw poses)
+//!   is then refitted.
+//! - Facing (`max_yaw_error_deg`): a candidate whose torso yaw is more than
+//!   the limit off the shopper's is dropped whenever one within it exists;
+//!   when none of the searched ones is, up to [`YAW_FALLBACK_FRAMES`]
+//!   database frames nearest in yaw within the limit are scored exactly
+//!   and the best of them become the candidates.
+//! - Out of repertoire (`max_match_mm`): a decision farther than the
+//!   limit shows the database's most neutral frame of the shopper's facing
+//!   instead ([`Decision::fallback`]); the DP's own chain goes on
+//!   underneath, so the selection resumes as soon as a frame matches.
+//!
 //! The engine never holds a borrow of the database: every call takes a
 //! [`DbView`], so the owner can keep a memory-mapped file beside it. The
 //! view must describe the same database as the one given to
@@ -41,12 +58,14 @@
 
 use super::DbView;
 use super::dp::{WindowDp, is_continuation};
-use super::features::{POSE_DIM, median_torso_mm, pose_vector, torso_mm};
+use super::features::{
+    POSE_DIM, canonical_database, canonical_pose, median_torso_mm, pose_vector, torso_mm, torso_yaw,
+};
 use super::kdtree::{KdError, KdSearcher, axes_needed, fit_pca};
 use super::params::{FeatureMode, SearchMethod, TransferParams};
 use super::pca::Pca;
-use super::search::{CandidateSet, ExactSearch, Kernels, SimdLevel, eligible_frames};
-use super::transitions::MotionTransitions;
+use super::search::{CandidateSet, ExactSearch, Kernels, SimdLevel, TopK, eligible_frames};
+use super::transitions::{JumpCost, MotionTransitions};
 use crate::skeleton::{JOINT_COUNT, Joint, Skeleton};
 
 /// The label chosen for one shopper frame.
@@ -65,6 +84,12 @@ pub struct Decision {
     pub new_run: bool,
     /// Optimal cost of the window that decided it (mm).
     pub window_cost: f32,
+    /// Torso yaw of the shown frame minus the shopper's at this frame,
+    /// degrees (absolute, 0..=180).
+    pub yaw_err_deg: f32,
+    /// The DP's choice was farther than `max_match_mm`: `db_frame` is the
+    /// database's most neutral frame of the shopper's facing instead.
+    pub fallback: bool,
 }
 
 /// Why an engine could not be built.
@@ -100,10 +125,47 @@ const TORSO_EMA: f32 = 0.1;
 /// Body-size ratios beyond this are treated as tracking errors and clamped.
 const TORSO_RATIO_LIMITS: (f32, f32) = (0.5, 2.0);
 
+/// Most database frames the facing rule scores exactly when none of the
+/// searched candidates faces like the shopper.
+pub const YAW_FALLBACK_FRAMES: usize = 4096;
+
+/// Width of the yaw bins of the out-of-repertoire frames, degrees.
+const NEUTRAL_BIN_DEG: f32 = 10.0;
+const NEUTRAL_BINS: usize = 36;
+
+/// Signed difference of two angles, wrapped to [-pi, pi].
+#[inline]
+fn angle_diff(a: f32, b: f32) -> f32 {
+    let d = (a - b).rem_euclid(std::f32::consts::TAU);
+    if d > std::f32::consts::PI {
+        d - std::f32::consts::TAU
+    } else {
+        d
+    }
+}
+
 /// The engine; see the module documentation.
 pub struct Engine {
     params: TransferParams,
     frames: usize,
+    /// The retargeted database (`frames * POSE_DIM`), empty without
+    /// `retarget`.
+    canon: Vec<f32>,
+    /// Torso yaw per database frame, radians.
+    db_yaw: Vec<f32>,
+    /// Database frames sorted by yaw (the facing rule's fallback).
+    yaw_order: Vec<u32>,
+    /// Per yaw bin the most neutral frame (out-of-repertoire decisions).
+    neutral: [u32; NEUTRAL_BINS],
+    /// Shopper yaw per ring slot, radians.
+    slot_yaw: Vec<f32>,
+    /// The newest shopper yaw (held while the torso is not seen).
+    query_yaw: f32,
+    /// 1 in pose mode, 1/sqrt(11) in motion mode: D as an RMS pose distance.
+    d_scale: f32,
+    gate_topk: TopK,
+    /// The frame shown for the last decision (after any fallback).
+    shown: Option<u32>,
     kernels: Kernels,
     search: Search,
     model_torso_mm: f32,
@@ -193,6 +255,30 @@ impl Engine {
         let n = db.len();
         let weights = params.joint_weights.per_dim();
         let eligible = eligible_frames(&db, params.exclude_dead_ends, params.dead_end_frames);
+        let raw_db = db;
+        let canon = if params.retarget {
+            canonical_database(&db, params.yaw_radius_mm)
+        } else {
+            Vec::new()
+        };
+        let db = if params.retarget {
+            DbView { pose: &canon, ..db }
+        } else {
+            db
+        };
+        let mut db_yaw = Vec::with_capacity(n);
+        let mut prev = 0.0f32;
+        for j in 0..n {
+            if raw_db.index_in_clip[j] == 0 {
+                prev = 0.0;
+            }
+            prev = torso_yaw(raw_db.pose_of(j)).unwrap_or(prev);
+            db_yaw.push(prev);
+        }
+        let mut yaw_order: Vec<u32> = (0..n as u32).collect();
+        yaw_order.sort_unstable_by(|&a, &b| db_yaw[a as usize].total_cmp(&db_yaw[b as usize]));
+        let neutral = neutral_frames(&db, &db_yaw, &weights, params.retarget);
+        let pca = if params.retarget { None } else { pca };
         let search = match params.search {
             SearchMethod::Exact => Search::Exact(Box::new(ExactSearch::new(
                 &db,
@@ -225,12 +311,25 @@ impl Engine {
         };
         let cap = params.set_capacity();
         let ring = params.lookahead_frames + 2;
+        let d_scale = match params.mode {
+            FeatureMode::Pose => 1.0,
+            FeatureMode::Motion => 1.0 / (super::features::MOTION_FRAMES as f32).sqrt(),
+        };
         Ok(Engine {
             params: params.clone(),
             frames: n,
+            canon,
+            db_yaw,
+            yaw_order,
+            neutral,
+            slot_yaw: vec![0.0; ring],
+            query_yaw: 0.0,
+            d_scale,
+            gate_topk: TopK::new(params.set_capacity()),
+            shown: None,
             kernels: Kernels::new(level),
             search,
-            model_torso_mm: median_torso_mm(&db).unwrap_or(0.0),
+            model_torso_mm: median_torso_mm(&raw_db).unwrap_or(0.0),
             shopper_torso_mm: None,
             last_raw: [0.0; POSE_DIM],
             have_raw: false,
@@ -309,6 +408,8 @@ impl Engine {
         self.provisional = None;
         self.shopper_torso_mm = None;
         self.have_raw = false;
+        self.query_yaw = 0.0;
+        self.shown = None;
         if let Some(m) = &mut self.motion {
             m.reset();
         }
@@ -339,6 +440,16 @@ impl Engine {
         }
         self.last_raw = raw;
         self.have_raw = true;
+        if self.params.retarget {
+            self.query_yaw = canonical_pose(
+                &raw,
+                self.params.yaw_radius_mm,
+                self.query_yaw,
+                &mut self.query,
+            );
+            return;
+        }
+        self.query_yaw = torso_yaw(&raw).unwrap_or(self.query_yaw);
         let mut scale = 1.0;
         if self.params.body_size_normalisation && self.model_torso_mm > 0.0 {
             if let Some(l) = torso_mm(skel) {
@@ -359,6 +470,19 @@ impl Engine {
     /// Pushes the next shopper skeleton (filtered upstream). Returns the
     /// decision for the frame `M` behind once `M + 1` frames have arrived.
     pub fn push(&mut self, db: DbView<'_>, skel: &Skeleton) -> Option<Decision> {
+        // The retargeted copy stands in for the stored poses; it is moved
+        // out for the call (no copy) so the searcher can borrow it.
+        let canon = std::mem::take(&mut self.canon);
+        let out = if canon.is_empty() || db.pose.len() != canon.len() {
+            self.push_view(db, skel)
+        } else {
+            self.push_view(DbView { pose: &canon, ..db }, skel)
+        };
+        self.canon = canon;
+        out
+    }
+
+    fn push_view(&mut self, db: DbView<'_>, skel: &Skeleton) -> Option<Decision> {
         if db.len() != self.frames
             || db.pose.len() != self.frames * POSE_DIM
             || db.index_in_clip.len() != self.frames
@@ -407,6 +531,10 @@ impl Engine {
                 }
             }
         }
+        if self.params.max_yaw_error_deg < 180.0 {
+            self.facing_rule(&db, &mut set);
+        }
+        self.slot_yaw[slot] = self.query_yaw;
         self.sets[slot] = set;
         self.compute_transitions(&db, t);
         self.t += 1;
@@ -429,12 +557,16 @@ impl Engine {
         if let Some(m) = &mut self.motion {
             // Every frame's set is registered (the first one too); a table
             // exists from the second frame on.
+            let cost = JumpCost {
+                base: lambda,
+                per_mm: self.params.motion_jump_weight * self.d_scale,
+            };
             m.push(
                 db,
                 &self.kernels,
                 &self.sets[cs].frames,
                 max_skip,
-                lambda,
+                cost,
                 &mut self.trans[base..base + cap * cap],
             );
             return;
@@ -472,9 +604,10 @@ impl Engine {
         let committed = self.committed;
         let slot = |f: u64| (f % ring) as usize;
         let s0 = slot(first);
+        let ds = self.d_scale;
         let cost = self.dp.solve(
             &self.counts[..frames],
-            |k, b| sets[slot(first + k as u64)].sq_dist[b].max(0.0).sqrt(),
+            |k, b| sets[slot(first + k as u64)].sq_dist[b].max(0.0).sqrt() * ds,
             |b| match committed {
                 Some((_, pos)) => trans[s0 * cap * cap + pos as usize * cap + b],
                 None => 0.0,
@@ -495,10 +628,18 @@ impl Engine {
         let i = self.next_decide;
         let set = &self.sets[self.slot(i)];
         let pos = self.path[0];
-        let frame = set.frames[pos as usize];
-        let new_run = match self.committed {
+        let chosen = set.frames[pos as usize];
+        let d_mm = set.sq_dist[pos as usize].max(0.0).sqrt() * self.d_scale;
+        let qyaw = self.slot_yaw[self.slot(i)];
+        let fallback = d_mm > self.params.max_match_mm;
+        let frame = if fallback {
+            self.neutral_for(qyaw)
+        } else {
+            chosen
+        };
+        let new_run = match self.shown {
             None => true,
-            Some((prev, _)) => !is_continuation(
+            Some(prev) => !is_continuation(
                 db,
                 prev as usize,
                 frame as usize,
@@ -509,11 +650,16 @@ impl Engine {
             input_index: i,
             db_frame: frame,
             clip: db.clip[frame as usize],
-            d_mm: set.sq_dist[pos as usize].max(0.0).sqrt(),
+            d_mm,
             new_run,
             window_cost: cost,
+            yaw_err_deg: angle_diff(self.db_yaw[frame as usize], qyaw)
+                .abs()
+                .to_degrees(),
+            fallback,
         };
-        self.committed = Some((frame, pos));
+        self.shown = Some(frame);
+        self.committed = Some((chosen, pos));
         self.next_decide += 1;
         Some(d)
     }
@@ -522,6 +668,16 @@ impl Engine {
     /// shrinks to what has arrived), hands each decision to `out` in order,
     /// then resets the engine for the next track.
     pub fn flush(&mut self, db: DbView<'_>, out: &mut impl FnMut(Decision)) {
+        let canon = std::mem::take(&mut self.canon);
+        if canon.is_empty() || db.pose.len() != canon.len() {
+            self.flush_view(db, out);
+        } else {
+            self.flush_view(DbView { pose: &canon, ..db }, out);
+        }
+        self.canon = canon;
+    }
+
+    fn flush_view(&mut self, db: DbView<'_>, out: &mut impl FnMut(Decision)) {
         if db.len() == self.frames && db.index_in_clip.len() == self.frames {
             while self.next_decide < self.t {
                 match self.decide(&db, self.t - 1) {
@@ -532,4 +688,128 @@ impl Engine {
         }
         self.reset();
     }
+}
+
+impl Engine {
+    /// The facing rule (see the module documentation) on the newest set.
+    fn facing_rule(&mut self, db: &DbView<'_>, set: &mut CandidateSet) {
+        let limit = self.params.max_yaw_error_deg.to_radians();
+        let q = self.query_yaw;
+        let yaw = &self.db_yaw;
+        let within = |f: u32| angle_diff(yaw[f as usize], q).abs() <= limit;
+        if set.frames.iter().any(|&f| within(f)) {
+            let mut k = 0;
+            for i in 0..set.frames.len() {
+                if within(set.frames[i]) {
+                    set.frames[k] = set.frames[i];
+                    set.sq_dist[k] = set.sq_dist[i];
+                    k += 1;
+                }
+            }
+            set.frames.truncate(k);
+            set.sq_dist.truncate(k);
+            return;
+        }
+        // None of the searched candidates faces like the shopper: score
+        // the frames nearest in yaw (within the limit) exactly.
+        let order = &self.yaw_order;
+        let start = order.partition_point(|&f| yaw[f as usize] < q);
+        let (mut lo, mut hi) = (start, start);
+        let mut scored = 0;
+        self.gate_topk.clear();
+        while scored < YAW_FALLBACK_FRAMES {
+            let left = (lo > 0).then(|| order[lo - 1]);
+            let right = (hi < order.len()).then(|| order[hi]);
+            let pick = match (left, right) {
+                (Some(l), Some(r)) => {
+                    if (yaw[l as usize] - q).abs() <= (yaw[r as usize] - q).abs() {
+                        lo -= 1;
+                        l
+                    } else {
+                        hi += 1;
+                        r
+                    }
+                }
+                (Some(l), None) => {
+                    lo -= 1;
+                    l
+                }
+                (None, Some(r)) => {
+                    hi += 1;
+                    r
+                }
+                (None, None) => break,
+            };
+            if !within(pick) {
+                break;
+            }
+            let d = match &self.search {
+                Search::Exact(s) => s.sq_distance(db, pick as usize),
+                Search::Kd(s) => s.sq_distance(db, pick as usize),
+            };
+            self.gate_topk.offer(d, pick);
+            scored += 1;
+        }
+        if scored == 0 {
+            return; // nothing in the database faces that way: keep the set
+        }
+        set.clear();
+        for &(d, f) in self.gate_topk.finish() {
+            set.push(f, d);
+        }
+    }
+
+    /// The most neutral frame of the bin of `yaw`.
+    fn neutral_for(&self, yaw: f32) -> u32 {
+        let deg = angle_diff(yaw, 0.0).to_degrees() + 180.0;
+        let bin = ((deg / NEUTRAL_BIN_DEG) as usize).min(NEUTRAL_BINS - 1);
+        self.neutral[bin]
+    }
+}
+
+/// Per yaw bin, the frame nearest the canonical rest pose (arms and legs
+/// hanging) among the frames facing within the bin, or the nearest bin's
+/// when a bin is empty. `db` holds retargeted poses when `canonical`, raw
+/// ones otherwise (then the rest pose is compared after retargeting each
+/// frame, which costs a pass at start-up only).
+fn neutral_frames(
+    db: &DbView<'_>,
+    db_yaw: &[f32],
+    weights: &[f32; POSE_DIM],
+    canonical: bool,
+) -> [u32; NEUTRAL_BINS] {
+    let mut rest = [0.0f32; POSE_DIM];
+    canonical_pose(&[0.0; POSE_DIM], 0.0, 0.0, &mut rest);
+    let mut best = [(f32::INFINITY, u32::MAX); NEUTRAL_BINS];
+    let mut pose = [0.0f32; POSE_DIM];
+    for (j, &y) in db_yaw.iter().enumerate() {
+        if canonical {
+            pose.copy_from_slice(db.pose_of(j));
+        } else {
+            canonical_pose(db.pose_of(j), 0.0, y, &mut pose);
+        }
+        // Joints only (the yaw coordinates are the bins' business).
+        let d: f32 = (3..POSE_DIM)
+            .map(|k| weights[k] * (pose[k] - rest[k]).powi(2))
+            .sum();
+        let deg = angle_diff(y, 0.0).to_degrees() + 180.0;
+        let bin = ((deg / NEUTRAL_BIN_DEG) as usize).min(NEUTRAL_BINS - 1);
+        if d < best[bin].0 {
+            best[bin] = (d, j as u32);
+        }
+    }
+    let mut out = [0u32; NEUTRAL_BINS];
+    for (b, o) in out.iter_mut().enumerate() {
+        // The nearest filled bin (going round the circle).
+        *o = (0..=NEUTRAL_BINS / 2)
+            .flat_map(|k| {
+                [
+                    (b + k) % NEUTRAL_BINS,
+                    (b + NEUTRAL_BINS - k) % NEUTRAL_BINS,
+                ]
+            })
+            .find_map(|c| (best[c].1 != u32::MAX).then_some(best[c].1))
+            .unwrap_or(0);
+    }
+    out
 }

@@ -14,8 +14,11 @@ use crate::skeleton::{JOINT_COUNT, Joint};
 pub enum FeatureMode {
     /// One pose vector (60-D); a jump costs `lambda`.
     Pose,
-    /// The causal window of 11 pose vectors (660-D); a jump costs `lambda`
-    /// times the motion-vector distance of the two frames, in mm.
+    /// The causal window of 11 pose vectors (660-D); D is the RMS pose
+    /// distance over the window (the 660-D distance / sqrt(11), so it reads
+    /// in the same mm as the pose query's) and a jump costs `lambda` plus
+    /// `motion_jump_weight` times the RMS pose difference of the two frames'
+    /// windows: the same `lambda` is the same stickiness in both modes.
     Motion,
 }
 
@@ -131,8 +134,34 @@ pub struct TransferParams {
     /// Per-joint weights of the distance (hands and feet 0.3, others 1).
     pub joint_weights: JointWeights,
     /// Scale the shopper's pose by the ratio of torso lengths (model /
-    /// shopper), so a tall shopper matches the model's poses (true).
+    /// shopper), so a tall shopper matches the model's poses (true). Only
+    /// used with `retarget = false`: the canonical body already takes
+    /// every proportion out.
     pub body_size_normalisation: bool,
+    /// Retarget every skeleton (database frames and shopper) onto the
+    /// canonical body before any distance: bone directions with the torso
+    /// yaw taken out, times canonical bone lengths, the yaw as an explicit
+    /// term (true). Off: raw joint positions relative to HipCenter.
+    pub retarget: bool,
+    /// Weight of facing in the canonical pose: the torso yaw is the point
+    /// `yaw_radius_mm * (sin yaw, 0, cos yaw)` in the HipCenter
+    /// coordinates, so 25 degrees of yaw cost 0.43 times this in mm (500).
+    pub yaw_radius_mm: f32,
+    /// A candidate whose torso yaw differs from the shopper's by more than
+    /// this is dropped whenever a candidate within it exists; when none of
+    /// the searched candidates is, the database's frames within it are
+    /// searched as well (20 degrees: 95 % of frames within 20 degrees is
+    /// the target, and a frame more than 25 off must never be shown while
+    /// one within exists; 180 turns the rule off).
+    pub max_yaw_error_deg: f32,
+    /// Motion mode: a jump costs `lambda` plus this times the RMS pose
+    /// difference (mm) of the two frames' motion windows (1).
+    pub motion_jump_weight: f32,
+    /// A decision whose distance D (mm, RMS over the motion window in
+    /// motion mode) is above this is out of the repertoire: the engine
+    /// shows the database's most neutral frame of the shopper's facing
+    /// instead of a wild one (`inf` turns it off).
+    pub max_match_mm: f32,
     /// Leave each clip's last `dead_end_frames` frames out of the searched
     /// candidates (false). Continuations may still reach them.
     pub exclude_dead_ends: bool,
@@ -161,6 +190,11 @@ impl Default for TransferParams {
             kd_over_fetch: 4,
             joint_weights: JointWeights::default(),
             body_size_normalisation: true,
+            retarget: true,
+            yaw_radius_mm: 500.0,
+            max_yaw_error_deg: 20.0,
+            motion_jump_weight: 1.0,
+            max_match_mm: f32::INFINITY,
             exclude_dead_ends: false,
             dead_end_frames: 10,
             continuation_candidates: true,
@@ -208,6 +242,18 @@ impl TransferParams {
         }
         if self.continuation_max_ratio.is_nan() || self.continuation_max_ratio < 1.0 {
             return Err("continuation_max_ratio must be >= 1");
+        }
+        if !(self.yaw_radius_mm.is_finite() && (0.0..=5000.0).contains(&self.yaw_radius_mm)) {
+            return Err("yaw_radius_mm must be within 0..=5000");
+        }
+        if !(0.0..=180.0).contains(&self.max_yaw_error_deg) {
+            return Err("max_yaw_error_deg must be within 0..=180");
+        }
+        if !(self.motion_jump_weight.is_finite() && self.motion_jump_weight >= 0.0) {
+            return Err("motion_jump_weight must be finite and >= 0");
+        }
+        if self.max_match_mm.is_nan() || self.max_match_mm <= 0.0 {
+            return Err("max_match_mm must be > 0 (inf turns it off)");
         }
         if self.dead_end_frames > 1000 {
             return Err("dead_end_frames must be within 0..=1000");

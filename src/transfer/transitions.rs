@@ -1,7 +1,10 @@
-//! Motion-mode transition costs: `lambda * S(a, b)` between every candidate
-//! `a` of the previous frame and every candidate `b` of the newest frame,
-//! where `S` is the weighted Euclidean distance between the two database
-//! frames' 660-D motion vectors (0 for a continuation).
+//! Motion-mode transition costs: `base + per_mm * S(a, b)` ([`JumpCost`])
+//! between every candidate `a` of the previous frame and every candidate
+//! `b` of the newest frame, where `S` is the weighted Euclidean distance
+//! between the two database frames' 660-D motion vectors (0 for a
+//! continuation). The engine passes `base = lambda` and `per_mm` =
+//! `motion_jump_weight / sqrt(11)`, so a jump costs what it costs in pose
+//! mode plus the RMS pose difference of the two frames' motion windows.
 //!
 //! `S^2(a, b)` is a sum of 11 per-pose terms,
 //! `T_k(a, b) = sum_d w_d (pose(src(a, k))_d - pose(src(b, k))_d)^2` with
@@ -47,6 +50,22 @@ use super::DbView;
 use super::dp::is_continuation;
 use super::features::{MOTION_FRAMES, POSE_DIM, motion_source_frame};
 use super::search::Kernels;
+
+/// The cost of a jump between two frames whose motion vectors are `S` mm
+/// apart: `base + per_mm * S`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct JumpCost {
+    pub base: f32,
+    pub per_mm: f32,
+}
+
+impl JumpCost {
+    /// The cost for motion distance `s_mm`.
+    #[inline]
+    pub fn of(&self, s_mm: f32) -> f32 {
+        self.base + self.per_mm * s_mm
+    }
+}
 
 /// No position: the frame is not in the set.
 const NONE: u16 = u16::MAX;
@@ -140,7 +159,7 @@ pub struct MotionTransitions {
     req: Vec<(u32, u32)>,
     req_at: Vec<u32>,
     dist: Vec<f32>,
-    /// `lambda * S` per pair of `pairs`.
+    /// The jump cost per pair of `pairs`.
     sq: Vec<f32>,
     stats: TransitionStats,
 }
@@ -199,7 +218,7 @@ impl MotionTransitions {
     }
 
     /// Takes the newest candidate set `frames` (at most the capacity is
-    /// used). When a previous set exists, writes `lambda * S(a, b)` for
+    /// used). When a previous set exists, writes `cost.of(S(a, b))` for
     /// candidate `a` of the previous set and `b` of this one at
     /// `out[a * cap + b]` and returns true; returns false (writing nothing)
     /// for the first set after construction or a reset, or when `db` or
@@ -210,7 +229,7 @@ impl MotionTransitions {
         kernels: &Kernels,
         frames: &[u32],
         max_skip: u32,
-        lambda: f32,
+        cost: JumpCost,
         out: &mut [f32],
     ) -> bool {
         let cap = self.cap;
@@ -261,7 +280,7 @@ impl MotionTransitions {
                 self.plan_chain(db, a, b, max_skip, out);
             }
         }
-        self.assemble(db, kernels, lambda, out);
+        self.assemble(db, kernels, cost, out);
         self.prev_table_valid = true;
         true
     }
@@ -389,7 +408,7 @@ impl MotionTransitions {
 
     /// Runs the requested pose distances in one kernel call, puts them in
     /// place, and sums every chain pair's 11 terms.
-    fn assemble(&mut self, db: &DbView<'_>, kernels: &Kernels, lambda: f32, out: &mut [f32]) {
+    fn assemble(&mut self, db: &DbView<'_>, kernels: &Kernels, cost: JumpCost, out: &mut [f32]) {
         let n = self.req.len();
         let rows = &db.pose[..self.frames * POSE_DIM];
         kernels.weighted_sq_dist_rows(
@@ -403,7 +422,7 @@ impl MotionTransitions {
         for (&at, &d) in self.req_at.iter().zip(&self.dist[..n]) {
             seq[at as usize] = d;
         }
-        // Sums in chain order, then `lambda * sqrt` over them in one
+        // Sums in chain order, then `base + per_mm * sqrt` over them in one
         // vectorisable pass, then into the table.
         let sq = &mut self.sq[..self.pairs.len()];
         for c in &self.chains {
@@ -414,7 +433,7 @@ impl MotionTransitions {
             }
         }
         for v in sq.iter_mut() {
-            *v = lambda * v.max(0.0).sqrt();
+            *v = cost.base + cost.per_mm * v.max(0.0).sqrt();
         }
         for (&p, &v) in self.pairs.iter().zip(sq.iter()) {
             out[p as usize] = v;
@@ -468,7 +487,11 @@ mod tests {
         let db = sdb.view();
         let w = TransferParams::default().joint_weights.per_dim();
         let wm: Vec<f32> = (0..MOTION_FRAMES).flat_map(|_| w).collect();
-        let (cap, lambda, max_skip) = (24, 100.0, 4);
+        let (cap, max_skip) = (24, 4);
+        let cost = JumpCost {
+            base: 100.0,
+            per_mm: 30.0,
+        };
         for level in SimdLevel::supported() {
             let kernels = Kernels::new(level);
             let mut tr = MotionTransitions::new(db.len(), cap, &w);
@@ -476,16 +499,16 @@ mod tests {
             let mut set = next_set(&db, &[], &mut rng, cap);
             let mut out = vec![f32::NAN; cap * cap];
             let (mut va, mut vb) = (vec![0f32; MOTION_DIM], vec![0f32; MOTION_DIM]);
-            assert!(!tr.push(&db, &kernels, &set, max_skip, lambda, &mut out));
+            assert!(!tr.push(&db, &kernels, &set, max_skip, cost, &mut out));
             for step in 0..60 {
                 if step == 30 {
                     // A reset in the middle: the next set starts afresh.
                     tr.reset();
-                    assert!(!tr.push(&db, &kernels, &set, max_skip, lambda, &mut out));
+                    assert!(!tr.push(&db, &kernels, &set, max_skip, cost, &mut out));
                 }
                 let next = next_set(&db, &set, &mut rng, cap - (step % 3));
                 out.fill(f32::NAN);
-                assert!(tr.push(&db, &kernels, &next, max_skip, lambda, &mut out));
+                assert!(tr.push(&db, &kernels, &next, max_skip, cost, &mut out));
                 for (a, &fa) in set.iter().enumerate() {
                     for (b, &fb) in next.iter().enumerate() {
                         let want = if is_continuation(&db, fa as usize, fb as usize, max_skip) {
@@ -493,11 +516,11 @@ mod tests {
                         } else {
                             db_motion_vector(&db, fa as usize, &mut va);
                             db_motion_vector(&db, fb as usize, &mut vb);
-                            lambda * scalar::weighted_sq_dist(&va, &vb, &wm).sqrt()
+                            cost.of(scalar::weighted_sq_dist(&va, &vb, &wm).sqrt())
                         };
                         let got = out[a * cap + b];
                         // Stated epsilon: 1e-5 relative on S^2, i.e. 5e-6 on
-                        // S, plus 1e-3 absolute (both in lambda * mm).
+                        // S, plus 1e-3 absolute (both in cost units).
                         assert!(
                             (got - want).abs() <= 5e-6 * want + 1e-3,
                             "{level:?} step {step} pair ({fa}, {fb}): {got} vs {want}"
@@ -549,12 +572,42 @@ mod tests {
         let cap = 24;
         let mut tr = MotionTransitions::new(db.len(), cap, &w);
         let mut out = vec![f32::NAN; cap * cap];
-        assert!(!tr.push(&db, &kernels, &set_at(0), 4, 100.0, &mut out));
-        assert!(tr.push(&db, &kernels, &set_at(1), 4, 100.0, &mut out));
+        assert!(!tr.push(
+            &db,
+            &kernels,
+            &set_at(0),
+            4,
+            JumpCost {
+                base: 100.0,
+                per_mm: 1.0
+            },
+            &mut out
+        ));
+        assert!(tr.push(
+            &db,
+            &kernels,
+            &set_at(1),
+            4,
+            JumpCost {
+                base: 100.0,
+                per_mm: 1.0
+            },
+            &mut out
+        ));
         let first = tr.stats();
         for t in 2..12 {
             let before = tr.stats();
-            assert!(tr.push(&db, &kernels, &set_at(t), 4, 100.0, &mut out));
+            assert!(tr.push(
+                &db,
+                &kernels,
+                &set_at(t),
+                4,
+                JumpCost {
+                    base: 100.0,
+                    per_mm: 1.0
+                },
+                &mut out
+            ));
             let s = tr.stats();
             let chains = s.carried_chains - before.carried_chains;
             assert_eq!(s.fresh_chains, before.fresh_chains, "step {t}: {s:?}");

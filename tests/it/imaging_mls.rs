@@ -20,10 +20,58 @@ fn bent_control_points(mode: MlsMode, pl: &Placement) -> (ControlPoints, MlsPara
     let shopper = posed_joints(&g.joints_2d, 1.0, [0.0, 0.0], 0.35);
     let params = MlsParams {
         mode,
+        // The kernel tests run on the joints alone (15 points); the arm
+        // midpoints have their own test below.
+        arm_midpoints: false,
         ..MlsParams::default()
     };
     let cp = ControlPoints::from_joints(&shopper, &TRACKED, &g.joints_2d, &TRACKED, pl, &params);
     (cp, params)
+}
+
+#[test]
+fn arm_midpoints_keep_the_sleeve_on_a_raised_arm() {
+    // The shopper's arms raised against the model's: the middle of each
+    // upper arm and forearm must sample the middle of the model's.
+    let g = synth_garment(300, 400, [170, 40]);
+    let shopper = posed_joints(&g.joints_2d, 1.0, [0.0, 0.0], 0.6);
+    let pl = Placement::IDENTITY;
+    let off = |midpoints: bool| {
+        let params = MlsParams {
+            arm_midpoints: midpoints,
+            ..MlsParams::default()
+        };
+        let cp =
+            ControlPoints::from_joints(&shopper, &TRACKED, &g.joints_2d, &TRACKED, &pl, &params);
+        assert_eq!(cp.n, if midpoints { 19 } else { 15 });
+        let grid = grid_at(
+            SimdLevel::Scalar,
+            [0, 0, 640, 480],
+            &cp,
+            &params,
+            &pl,
+            [170, 40],
+        );
+        let mut worst = 0.0f32;
+        for (a, b) in fitmirror::imaging::mls::ARM_BONES {
+            let (i, k) = (a.index(), b.index());
+            let p = [
+                (shopper[i][0] + shopper[k][0]) / 2.0,
+                (shopper[i][1] + shopper[k][1]) / 2.0,
+            ];
+            let want = [
+                (g.joints_2d[i][0] + g.joints_2d[k][0]) / 2.0 - 170.0,
+                (g.joints_2d[i][1] + g.joints_2d[k][1]) / 2.0 - 40.0,
+            ];
+            let got = grid.sample(p[0], p[1]);
+            worst = worst.max((got[0] - want[0]).hypot(got[1] - want[1]));
+        }
+        worst
+    };
+    let (with, without) = (off(true), off(false));
+    eprintln!("arm middles off their place: {with:.2} px with midpoints, {without:.2} px without");
+    assert!(with < 1.0, "{with}");
+    assert!(without > 2.0 * with.max(0.5), "{without}");
 }
 
 fn grid_at(

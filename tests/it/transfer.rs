@@ -278,6 +278,8 @@ fn kdtree_rejects_a_pca_of_the_wrong_shape() {
         search: SearchMethod::Kdtree,
         kd_dim: 16,
         mode: FeatureMode::Pose,
+        // A stored PCA is only used on raw poses (retargeting refits it).
+        retarget: false,
         ..Default::default()
     };
     assert!(Engine::new(db, &p, Some(&small)).is_err());
@@ -437,19 +439,27 @@ fn chain_cost(
             FeatureMode::Pose => scalar::weighted_sq_dist(q, db.pose_of(j), &w),
             FeatureMode::Motion => naive_motion(db, &hist, j),
         };
-        e += sq.sqrt();
+        // Motion mode: D and the jump's motion term as RMS pose distances
+        // over the 11-frame window.
+        let rms = match p.mode {
+            FeatureMode::Pose => 1.0,
+            FeatureMode::Motion => 1.0 / (MOTION_DIM as f32 / POSE_DIM as f32).sqrt(),
+        };
+        e += sq.sqrt() * rms;
         if i > 0 {
             let a = labels[i - 1];
-            let s = if is_continuation(db, a, j, p.max_skip_frames) {
+            e += if is_continuation(db, a, j, p.max_skip_frames) {
                 0.0
             } else if p.mode == FeatureMode::Pose {
-                1.0
+                p.lambda
             } else {
                 db_motion_vector(db, a, &mut mv_a);
                 db_motion_vector(db, j, &mut mv_b);
-                scalar::weighted_sq_dist(&mv_a, &mv_b, &wm).sqrt()
+                p.lambda
+                    + p.motion_jump_weight
+                        * rms
+                        * scalar::weighted_sq_dist(&mv_a, &mv_b, &wm).sqrt()
             };
-            e += p.lambda * s;
         }
     }
     e
@@ -486,6 +496,10 @@ fn whole_track_dp_equals_brute_force() {
             lookahead_frames: 10,
             lambda: [100.0, 5.0, 0.2][trial % 3],
             body_size_normalisation: false,
+            // The chain cost below is over the raw query vectors, every
+            // frame a candidate.
+            retarget: false,
+            max_yaw_error_deg: 180.0,
             continuation_candidates: false,
             max_skip_frames: 1,
             ..Default::default()
@@ -578,18 +592,25 @@ fn body_size_normalisation_matches_a_taller_shopper() {
     ]);
     let db = sdb.view();
     let tall = track(&Gesture::arm_raise(), 1.0, 0.0, 120, 1.15);
-    let mean_d = |norm: bool| {
+    let mean_d = |norm: bool, retarget: bool| {
         let p = TransferParams {
             body_size_normalisation: norm,
+            retarget,
             ..Default::default()
         };
         let mut e = Engine::new(db, &p, None).unwrap();
         let ds = run(&mut e, db, &tall);
         ds.iter().map(|d| d.d_mm).sum::<f32>() / ds.len() as f32
     };
-    let (with, without) = (mean_d(true), mean_d(false));
-    eprintln!("mean D for a 15 % taller shopper: {with:.1} mm normalised, {without:.1} mm not");
+    let (with, without) = (mean_d(true, false), mean_d(false, false));
+    let canonical = mean_d(false, true);
+    eprintln!(
+        "mean D for a 15 % taller shopper: {with:.1} mm normalised, {without:.1} mm not, {canonical:.1} mm retargeted"
+    );
     assert!(with < 0.2 * without, "{with} vs {without}");
+    // The canonical body takes the proportions out entirely.
+    assert!(canonical < 0.2 * without, "{canonical} vs {without}");
+    assert!(canonical <= with + 1.0, "{canonical} vs {with}");
 }
 
 /// Jumps per 100 frames for noisy shoppers whose motion is not in the

@@ -74,6 +74,11 @@ pub struct MlsParams {
     /// Also use ShoulderCenter, Spine and HipCenter as control points, so the
     /// torso stays rigid between the limbs. Default true.
     pub torso_anchors: bool,
+    /// Also use the middle of each upper arm and forearm, so a sleeve
+    /// stays on its arm when the shopper's arm is raised otherwise than the
+    /// model's (with the joints alone the torso anchors pulled the middle
+    /// of the sleeve off the arm). Default true.
+    pub arm_midpoints: bool,
 }
 
 impl Default for MlsParams {
@@ -85,6 +90,7 @@ impl Default for MlsParams {
             alpha: 1.0,
             inferred_weight: 0.3,
             torso_anchors: true,
+            arm_midpoints: true,
         }
     }
 }
@@ -127,8 +133,17 @@ pub const LIMB_JOINTS: [Joint; 12] = [
 /// Torso anchors added when [`MlsParams::torso_anchors`] is set.
 pub const TORSO_JOINTS: [Joint; 3] = [Joint::ShoulderCenter, Joint::Spine, Joint::HipCenter];
 
+/// Arm bones whose middles are control points when
+/// [`MlsParams::arm_midpoints`] is set.
+pub const ARM_BONES: [(Joint, Joint); 4] = [
+    (Joint::ShoulderLeft, Joint::ElbowLeft),
+    (Joint::ElbowLeft, Joint::WristLeft),
+    (Joint::ShoulderRight, Joint::ElbowRight),
+    (Joint::ElbowRight, Joint::WristRight),
+];
+
 /// Most control points one deformation uses.
-pub const MAX_CONTROL: usize = LIMB_JOINTS.len() + TORSO_JOINTS.len();
+pub const MAX_CONTROL: usize = LIMB_JOINTS.len() + TORSO_JOINTS.len() + ARM_BONES.len();
 
 /// Control points of one deformation: `p` where the map is evaluated
 /// (shopper, output pixels), `q` where each maps to (placed model joints).
@@ -184,6 +199,37 @@ impl ControlPoints {
             cp.c[cp.n] = c;
             cp.n += 1;
         }
+        if params.arm_midpoints {
+            let weight = |j: Joint| {
+                let i = j.index();
+                let (ss, ms) = (shopper_states[i], model_states[i]);
+                let ok = ss.is_usable()
+                    && ms.is_usable()
+                    && shopper_2d[i]
+                        .iter()
+                        .chain(model_2d[i].iter())
+                        .all(|v| v.is_finite());
+                if !ok {
+                    0.0
+                } else if ss == JointState::Inferred || ms == JointState::Inferred {
+                    params.inferred_weight
+                } else {
+                    1.0
+                }
+            };
+            for (a, b) in ARM_BONES {
+                let c = weight(a).min(weight(b));
+                if c <= 0.0 {
+                    continue;
+                }
+                let (i, k) = (a.index(), b.index());
+                let mid = |u: [f32; 2], v: [f32; 2]| [(u[0] + v[0]) * 0.5, (u[1] + v[1]) * 0.5];
+                cp.p[cp.n] = mid(shopper_2d[i], shopper_2d[k]);
+                cp.q[cp.n] = placement.apply(mid(model_2d[i], model_2d[k]));
+                cp.c[cp.n] = c;
+                cp.n += 1;
+            }
+        }
         cp
     }
 
@@ -218,7 +264,7 @@ const SNAP_D2: f32 = 1e-10;
 const SNAP_CHECK_D2: f32 = 2.0 * SNAP_D2;
 
 /// Everything one grid evaluation needs, shared by the kernels of every
-/// level: the control points (and a structure-of-arrays copy padded to 16
+/// level: the control points (and a structure-of-arrays copy padded to MAX_CONTROL
 /// lanes for the vector kernels), the weights, and the post map
 /// `crop = placement^-1(mls(v)) - origin`.
 struct NodeJob<'a> {
@@ -236,11 +282,11 @@ struct NodeJob<'a> {
     y0: i32,
     cell: u32,
     cols: u32,
-    px: [f32; 16],
-    py: [f32; 16],
-    qx: [f32; 16],
-    qy: [f32; 16],
-    c: [f32; 16],
+    px: [f32; MAX_CONTROL],
+    py: [f32; MAX_CONTROL],
+    qx: [f32; MAX_CONTROL],
+    qy: [f32; MAX_CONTROL],
+    c: [f32; MAX_CONTROL],
 }
 
 impl<'a> NodeJob<'a> {
@@ -268,11 +314,11 @@ impl<'a> NodeJob<'a> {
             y0,
             cell,
             cols,
-            px: [0.0; 16],
-            py: [0.0; 16],
-            qx: [0.0; 16],
-            qy: [0.0; 16],
-            c: [0.0; 16],
+            px: [0.0; MAX_CONTROL],
+            py: [0.0; MAX_CONTROL],
+            qx: [0.0; MAX_CONTROL],
+            qy: [0.0; MAX_CONTROL],
+            c: [0.0; MAX_CONTROL],
         };
         for k in 0..cp.n.min(MAX_CONTROL) {
             job.px[k] = cp.p[k][0];
@@ -665,6 +711,9 @@ mod scalar;
 #[cfg(target_arch = "x86_64")]
 mod sse41;
 
+mod fold;
+pub use fold::FOLD_MARGIN;
+
 /// A backward map sampled on a regular grid: node `(i, j)` sits at output
 /// pixel `(x0 + i * cell, y0 + j * cell)` and holds the garment-crop pixel
 /// to sample there. Holds the SIMD level its evaluation runs at.
@@ -677,6 +726,8 @@ pub struct GridMap {
     pub cols: u32,
     pub rows: u32,
     nodes: Vec<[f32; 2]>,
+    /// Per-node weights of [`GridMap::unfold`] (as many as `nodes`).
+    unfold_weights: Vec<f32>,
     level: SimdLevel,
 }
 
@@ -700,6 +751,7 @@ impl GridMap {
             cols: 0,
             rows: 0,
             nodes: vec![[0.0; 2]; cols as usize * rows as usize],
+            unfold_weights: vec![0.0; cols as usize * rows as usize],
             level: level.clamp_to_cpu(),
         }
     }
