@@ -4,12 +4,16 @@
 //! cloth. After a grid is built, [`GridMap::unfold`] finds the cells whose
 //! bilinear map does not keep its orientation at every corner (the
 //! Jacobian determinant of a bilinear cell is positive everywhere inside
-//! when it is at the four corners) and pulls the nodes around them
+//! when it is at the four corners) and first relaxes the nodes around
+//! them (Gauss-Seidel sweeps of the Laplacian with the region's border
+//! held, in widening regions): the folded patch becomes the smoothest map
+//! that still meets the unfolded warp around it, so a sleeve stays joined
+//! to the arm it follows. Where that is not enough it pulls the nodes
 //! towards the placement-only map (translate and scale, which never
-//! folds), in widening rings and growing strength, until none is left; as
-//! a last resort the whole grid becomes the placement-only map. The
-//! deformation is thus limited only where it would fold: elsewhere the
-//! garment still follows the limbs.
+//! folds), in widening rings and growing strength; as a last resort the
+//! whole grid becomes the placement-only map. The deformation is thus
+//! limited only where it would fold: elsewhere the garment still follows
+//! the limbs.
 //!
 //! A cell counts as folded when a corner's determinant is below
 //! [`FOLD_MARGIN`] times the placement's cell area (so nearly-degenerate
@@ -23,7 +27,10 @@ use crate::imaging::placement::Placement;
 /// placement-only map's (`(cell / scale)^2`).
 pub const FOLD_MARGIN: f32 = 0.02;
 
-/// Rings of the fix-up: (radius in nodes, strength).
+/// Relaxation regions of the fix-up: (radius in nodes around each folded
+/// cell, sweeps).
+const RELAX: [(u32, u32); 3] = [(1, 8), (2, 16), (4, 32)];
+/// Rings of the fix-up's second stage: (radius in nodes, strength).
 const ROUNDS: [(u32, f32); 4] = [(1, 0.5), (2, 0.8), (3, 1.0), (5, 1.0)];
 
 #[inline]
@@ -72,6 +79,34 @@ impl GridMap {
         FOLD_MARGIN * a * a
     }
 
+    /// Marks (weight 1) the nodes within `radius` of a folded cell's nodes,
+    /// the others 0; false when no cell folds.
+    fn mark_folds(&mut self, radius: u32, min_det: f32) -> bool {
+        let (cols, rows) = (self.cols, self.rows);
+        let count = (cols * rows) as usize;
+        self.unfold_weights[..count].fill(0.0);
+        let mut any = false;
+        for j in 0..rows - 1 {
+            for i in 0..cols - 1 {
+                if !self.cell_folds(i, j, min_det) {
+                    continue;
+                }
+                any = true;
+                let (i0, j0) = (i.saturating_sub(radius), j.saturating_sub(radius));
+                let (i1, j1) = (
+                    (i + 1 + radius).min(cols - 1),
+                    (j + 1 + radius).min(rows - 1),
+                );
+                for y in j0..=j1 {
+                    for x in i0..=i1 {
+                        self.unfold_weights[(y * cols + x) as usize] = 1.0;
+                    }
+                }
+            }
+        }
+        any
+    }
+
     /// The placement-only map at node `(i, j)`.
     fn rigid_node(&self, i: u32, j: u32, placement: &Placement, origin: [f32; 2]) -> [f32; 2] {
         let v = [
@@ -93,6 +128,35 @@ impl GridMap {
         let min_det = self.min_det(placement);
         let (cols, rows) = (self.cols, self.rows);
         let count = (cols * rows) as usize;
+        for (radius, sweeps) in RELAX {
+            if !self.mark_folds(radius, min_det) {
+                return folded;
+            }
+            for _ in 0..sweeps {
+                for y in 1..rows - 1 {
+                    for x in 1..cols - 1 {
+                        let at = (y * cols + x) as usize;
+                        if self.unfold_weights[at] <= 0.0 {
+                            continue;
+                        }
+                        let c = cols as usize;
+                        let (l, r, u, d) = (
+                            self.nodes[at - 1],
+                            self.nodes[at + 1],
+                            self.nodes[at - c],
+                            self.nodes[at + c],
+                        );
+                        let avg = [
+                            (l[0] + r[0] + u[0] + d[0]) * 0.25,
+                            (l[1] + r[1] + u[1] + d[1]) * 0.25,
+                        ];
+                        if avg[0].is_finite() && avg[1].is_finite() {
+                            self.nodes[at] = avg;
+                        }
+                    }
+                }
+            }
+        }
         for (radius, strength) in ROUNDS {
             let w = &mut self.unfold_weights[..count];
             w.fill(0.0);
