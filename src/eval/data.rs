@@ -6,8 +6,8 @@
 //! Held-out by construction: the capture is one set of motions by the
 //! studio's model (seed 1); each shopper has another body preset, another
 //! seed and other motions at other speeds. A cached folder is reused only
-//! when the stamp written after it completed (`spec.txt`, the Debug form
-//! of its request) matches the request exactly; otherwise it is rendered
+//! when the stamp written after it completed (`spec.txt`: the studio's
+//! [`crate::studio::OUTPUT_VERSION`] and the Debug form of its request) matches the request exactly; otherwise it is rendered
 //! again. Never deletes anything but the studio's own numbered frames.
 
 use std::path::{Path, PathBuf};
@@ -186,7 +186,11 @@ pub fn prepare(sc: &Scenario, root: &Path) -> Result<Prepared, EvalError> {
     let t0 = std::time::Instant::now();
     let mut generated = false;
     let cap_dir = root.join("capture-dress");
-    let cap_stamp = format!("{:?}", sc.capture);
+    let cap_stamp = format!(
+        "studio output v{} {:?}",
+        crate::studio::OUTPUT_VERSION,
+        sc.capture
+    );
     let db_path = root.join("dress.garment");
     if !is_cached(&cap_dir, &cap_stamp) || !db_path.is_file() {
         generated = true;
@@ -222,7 +226,7 @@ pub fn prepare(sc: &Scenario, root: &Path) -> Result<Prepared, EvalError> {
     let mut shoppers = Vec::new();
     for (name, spec) in &sc.shoppers {
         let dir = root.join(name);
-        let stamp = format!("{spec:?}");
+        let stamp = format!("studio output v{} {spec:?}", crate::studio::OUTPUT_VERSION);
         if !is_cached(&dir, &stamp) {
             generated = true;
             std::fs::create_dir_all(&dir).map_err(|source| EvalError::Io {

@@ -48,11 +48,25 @@ pub struct DemoArgs {
     pub frames: usize,
 }
 
-/// The demo's garments: (file stem, studio garment, display name, capture frames).
+/// The demo's garments: (file stem, studio garment, display name, capture
+/// frames). The dress takes the first 80 s of the fitting session (every
+/// motion the demo's shopper performs is in it), the T-shirt its first
+/// 25 s (all the arm motions).
 const GARMENTS: [(&str, GarmentKind, &str, usize); 2] = [
-    ("dress", GarmentKind::Dress, "Flared summer dress", 1350),
-    ("tshirt", GarmentKind::Tshirt, "Polka-dot T-shirt", 600),
+    ("dress", GarmentKind::Dress, "Flared summer dress", 2400),
+    ("tshirt", GarmentKind::Tshirt, "Polka-dot T-shirt", 750),
 ];
+
+/// What the cached studio data was rendered from: a cache whose stamp
+/// (`studio-output.txt` beside the garments folder) differs is rendered
+/// again.
+fn cache_stamp(frames: usize) -> String {
+    format!(
+        "studio output v{}; garments {:?}; shopper frames {frames}\n",
+        crate::studio::OUTPUT_VERSION,
+        GARMENTS.map(|g| (g.0, g.3))
+    )
+}
 
 fn load_config(args: &DemoArgs) -> anyhow::Result<Config> {
     let (cfg, _warnings) = match &args.config {
@@ -84,6 +98,9 @@ fn ensure_data(
 ) -> anyhow::Result<PathBuf> {
     std::fs::create_dir_all(garments_dir)
         .with_context(|| format!("{}: cannot create", garments_dir.display()))?;
+    let stamp_path = cache.join("studio-output.txt");
+    let stamp = cache_stamp(frames);
+    let regenerate = regenerate || !std::fs::read_to_string(&stamp_path).is_ok_and(|s| s == stamp);
     for (stem, kind, display, n) in GARMENTS {
         let out = garments_dir.join(format!("{stem}.garment"));
         if out.is_file() && !regenerate {
@@ -138,6 +155,8 @@ fn ensure_data(
         spec.with_garment = Some(GarmentKind::Dress);
         render_shopper(&spec, &shopper, &progress_line("shopper"))?;
     }
+    std::fs::write(&stamp_path, stamp)
+        .with_context(|| format!("{}: cannot write", stamp_path.display()))?;
     Ok(shopper)
 }
 

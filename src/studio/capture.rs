@@ -34,7 +34,7 @@ use rayon::prelude::*;
 use serde::Deserialize;
 
 use super::StudioError;
-use super::body::{BodyLook, BodyParams, FLOOR_Y, build_body};
+use super::body::{BodyLook, BodyParams, FLOOR_Y, Rig, build_body};
 use super::cloth::{Cloth, simulate};
 use super::garments::{GarmentKind, build_garment};
 use super::mesh::MeshBuilder;
@@ -44,7 +44,7 @@ use super::render::{RenderParams, Renderer};
 use super::rng::Rng;
 use super::sys::thread_cpu_s;
 use crate::imaging::RgbaImage;
-use crate::skeleton::{Intrinsics, JOINT_COUNT, Skeleton, Track, Vec3};
+use crate::skeleton::{Intrinsics, JOINT_COUNT, Track, Vec3};
 
 /// The backdrop colour of a garment capture.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
@@ -645,12 +645,15 @@ fn frame_name(k: usize) -> String {
     format!("{k:06}.png")
 }
 
-fn track_of(joints: &[[Vec3; JOINT_COUNT]], clips: &[u32], fps: u32) -> Track {
+/// The track the sensor reports for the anatomical `joints` of a body
+/// with rig `rig` ([`super::sensor::report`]: Kinect SDK proportions,
+/// sides swapped when turned away, hidden joints INFERRED).
+pub fn track_of(joints: &[[Vec3; JOINT_COUNT]], clips: &[u32], fps: u32, rig: &Rig) -> Track {
     let mut t = Track::default();
     for (k, (j, c)) in joints.iter().zip(clips).enumerate() {
         t.push(
             *c,
-            Skeleton::tracked(k as f64 * 1000.0 / f64::from(fps), *j),
+            super::sensor::report(k as f64 * 1000.0 / f64::from(fps), j, rig),
         );
     }
     t
@@ -780,7 +783,7 @@ pub fn render_capture(
         )
         .collect::<Result<_, _>>()?;
     let render_wall_s = t0.elapsed().as_secs_f64();
-    track_of(&prep.joints, &prep.clips, spec.fps).write_csv(&out.join("skeleton.csv"))?;
+    track_of(&prep.joints, &prep.clips, spec.fps, &rig).write_csv(&out.join("skeleton.csv"))?;
     let toml = format!(
         "# fitmirror synthetic garment capture\n{}\n[capture]\nkey = {}\ngarment = {}\ndisplay_name = {}\nseed = {}\nfps = {}\n",
         camera_toml(&k),
@@ -925,7 +928,7 @@ pub fn render_shopper(
         )
         .collect::<Result<_, _>>()?;
     let render_wall_s = t0.elapsed().as_secs_f64();
-    let clean = track_of(&prep.joints, &prep.clips, spec.fps);
+    let clean = track_of(&prep.joints, &prep.clips, spec.fps, &rig);
     clean.write_csv(&out.join("truth_skeleton.csv"))?;
     let mut noisy = clean;
     super::noise::apply(&mut noisy.frames, &spec.noise, spec.seed);

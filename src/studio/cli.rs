@@ -32,6 +32,24 @@ pub enum SynthCommand {
     /// Render a Kinect v1 depth recording of a shopper (16-bit PNG
     /// millimetres, sensor noise, ground-truth joints) for the tracker.
     Depth(DepthArgs),
+    /// Measure skeleton proportions (bone lengths, torso offsets) of
+    /// recorded tracks against the studio's skeletons, before and after its
+    /// sensor mapping; prints a Markdown table.
+    Proportions(ProportionsArgs),
+}
+
+/// Arguments of `fitmirror synth proportions`.
+#[derive(Debug, clap::Args)]
+pub struct ProportionsArgs {
+    /// Track files (project CSV or PRECOG CSV) or folders of them
+    /// (every `*.csv` inside); each one is a recording.
+    pub tracks: Vec<PathBuf>,
+    /// Height of the studio body, metres.
+    #[arg(long, default_value_t = 1.72)]
+    pub height: f32,
+    /// Width factor of the studio body.
+    #[arg(long, default_value_t = 1.0)]
+    pub build: f32,
 }
 
 /// Arguments of `fitmirror synth depth`.
@@ -59,6 +77,8 @@ pub struct DepthArgs {
 pub struct CommonArgs {
     /// Motion: a procedural name (idle, turn-slow, turn-fast, spin-slow,
     /// spin-fast, arms-raise, wave, walk-in-place, twist, bow,
+    /// arms-forward, arm-directions, hands-on-hips, reach,
+    /// look-over-shoulder, side-steps, half-turn-left, half-turn-right,
     /// fitting-session) or a .bvh file; options as NAME:speed=1.5:amp=0.8,
     /// FILE.bvh:map=MAP.toml. Repeat to string motions together.
     #[arg(long = "motion", required = true)]
@@ -331,6 +351,7 @@ pub fn run(a: &SynthArgs) -> anyhow::Result<()> {
             );
             Ok(())
         }
+        SynthCommand::Proportions(p) => proportions(p),
         SynthCommand::Sheet(s) => {
             if !s.dir.join("frames").is_dir() {
                 return Err(usage(format!("{}: no frames/ folder", s.dir.display())));
@@ -340,4 +361,62 @@ pub fn run(a: &SynthArgs) -> anyhow::Result<()> {
             Ok(())
         }
     }
+}
+
+fn proportions(p: &ProportionsArgs) -> anyhow::Result<()> {
+    use super::sensor::{self, MEASURES};
+    let mut files = Vec::new();
+    for t in &p.tracks {
+        if t.is_dir() {
+            let mut v: Vec<PathBuf> = std::fs::read_dir(t)
+                .map_err(|e| usage(format!("{}: {e}", t.display())))?
+                .filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|f| f.extension().is_some_and(|x| x == "csv"))
+                .collect();
+            v.sort();
+            files.extend(v);
+        } else {
+            files.push(t.clone());
+        }
+    }
+    let mut real = Vec::new();
+    for f in &files {
+        let track = crate::skeleton::Track::read(f)
+            .map_err(|e| usage(format!("{}: {e:#}", f.display())))?;
+        real.push(sensor::measure(&track.frames));
+    }
+    let real = sensor::median_over(&real);
+    let body = BodyParams {
+        height_m: p.height,
+        width: p.build,
+        ..BodyParams::default()
+    };
+    body.validate().map_err(usage)?;
+    let motions = sensor::FRONT_FACING_MOTIONS
+        .iter()
+        .map(|m| MotionSpec::parse(m).map_err(usage))
+        .collect::<Result<Vec<_>, _>>()?;
+    let (before, after) = sensor::measure_studio(&body, &motions, 1).map_err(studio_err)?;
+    println!(
+        "| measure, metres | recorded ({} tracks) | studio before (h = {:.2}) | studio after |",
+        files.len(),
+        p.height
+    );
+    println!("|---|---|---|---|");
+    let cell = |v: f32| {
+        if v.is_finite() {
+            format!("{v:.3}")
+        } else {
+            "-".to_string()
+        }
+    };
+    for (i, (name, what)) in MEASURES.iter().enumerate() {
+        println!(
+            "| {name} ({what}) | {} | {} | {} |",
+            cell(real[i]),
+            cell(before[i]),
+            cell(after[i])
+        );
+    }
+    Ok(())
 }

@@ -5,7 +5,9 @@
 //!
 //! Layers: [`bvh`] and [`retarget`] (motion files onto the 20 Kinect
 //! joints), [`motion`] (pose model, procedural motions, [`motion::Performance`]),
-//! [`noise`] (Kinect-like skeleton noise), [`body`] and [`mesh`] (articulated
+//! [`sensor`] (the skeleton a Kinect SDK reports for a body: its
+//! proportions, side swaps and inferred joints), [`noise`] (Kinect-like
+//! skeleton noise), [`body`] and [`mesh`] (articulated
 //! surfaces), [`cloth`] (position-based cloth), [`garments`], [`render`]
 //! (z-buffered, supersampled rasteriser), [`capture`] (output folders, the
 //! library entry points [`capture::render_capture`] and
@@ -29,9 +31,17 @@ pub mod noise;
 pub mod render;
 pub mod retarget;
 pub mod rng;
+pub mod sensor;
 pub mod sys;
 
 use std::path::PathBuf;
+
+/// Version of what the studio writes for a given request: raised whenever
+/// the same spec would give other frames or skeletons (2: skeletons in the
+/// Kinect SDK's proportions and habits, [`sensor`]; the fitting session's
+/// repertoire for real shoppers). Caches of studio output keyed on a
+/// request (the demo's, the evaluation's) include it.
+pub const OUTPUT_VERSION: u32 = 2;
 
 pub use capture::{CaptureSpec, CaptureSummary, Key, ShopperSpec, render_capture, render_shopper};
 pub use garments::GarmentKind;

@@ -171,14 +171,32 @@ pub enum Procedural {
     WalkInPlace,
     Twist,
     Bow,
+    /// Both arms raised forward to shoulder height and lowered.
+    ArmsForward,
+    /// Both arms through forward, forward-up, up, side-up, side,
+    /// forward-down and back, and down again.
+    ArmDirections,
+    /// Hands on the hips, the body turning a little each way to check the fit.
+    HandsOnHips,
+    /// The right arm reaches forward and up, then the left arm across the body.
+    Reach,
+    /// Turned away to the left, the chest twisted back to look over the
+    /// shoulder, then the same to the right.
+    LookOverShoulder,
+    /// Two steps to the subject's left and two back.
+    SideSteps,
+    /// Half a turn to the left (the back to the sensor), held, and back.
+    HalfTurnLeft,
+    /// Half a turn to the right, held, and back.
+    HalfTurnRight,
     /// Several of the others strung together the way a clothing model
-    /// performs for the camera.
+    /// performs for the camera, some at two speeds.
     FittingSession,
 }
 
 impl Procedural {
     /// Every motion, in the order of [`Procedural::name`]'s documentation.
-    pub const ALL: [Procedural; 11] = [
+    pub const ALL: [Procedural; 19] = [
         Procedural::Idle,
         Procedural::TurnSlow,
         Procedural::TurnFast,
@@ -189,10 +207,22 @@ impl Procedural {
         Procedural::WalkInPlace,
         Procedural::Twist,
         Procedural::Bow,
+        Procedural::ArmsForward,
+        Procedural::ArmDirections,
+        Procedural::HandsOnHips,
+        Procedural::Reach,
+        Procedural::LookOverShoulder,
+        Procedural::SideSteps,
+        Procedural::HalfTurnLeft,
+        Procedural::HalfTurnRight,
         Procedural::FittingSession,
     ];
 
-    /// The command-line name (`idle`, `turn-slow`, ..., `fitting-session`).
+    /// The command-line name (`idle`, `turn-slow`, `turn-fast`,
+    /// `spin-slow`, `spin-fast`, `arms-raise`, `wave`, `walk-in-place`,
+    /// `twist`, `bow`, `arms-forward`, `arm-directions`, `hands-on-hips`,
+    /// `reach`, `look-over-shoulder`, `side-steps`, `half-turn-left`,
+    /// `half-turn-right`, `fitting-session`).
     pub const fn name(self) -> &'static str {
         match self {
             Procedural::Idle => "idle",
@@ -205,6 +235,14 @@ impl Procedural {
             Procedural::WalkInPlace => "walk-in-place",
             Procedural::Twist => "twist",
             Procedural::Bow => "bow",
+            Procedural::ArmsForward => "arms-forward",
+            Procedural::ArmDirections => "arm-directions",
+            Procedural::HandsOnHips => "hands-on-hips",
+            Procedural::Reach => "reach",
+            Procedural::LookOverShoulder => "look-over-shoulder",
+            Procedural::SideSteps => "side-steps",
+            Procedural::HalfTurnLeft => "half-turn-left",
+            Procedural::HalfTurnRight => "half-turn-right",
             Procedural::FittingSession => "fitting-session",
         }
     }
@@ -227,24 +265,46 @@ impl Procedural {
             Procedural::WalkInPlace => 4.4,
             Procedural::Twist => 4.0,
             Procedural::Bow => 3.5,
+            Procedural::ArmsForward => 3.5,
+            Procedural::ArmDirections => 6.5,
+            Procedural::HandsOnHips => 4.0,
+            Procedural::Reach => 4.5,
+            Procedural::LookOverShoulder => 6.0,
+            Procedural::SideSteps => 4.5,
+            Procedural::HalfTurnLeft | Procedural::HalfTurnRight => 5.0,
             Procedural::FittingSession => 0.0,
         }
     }
 
-    /// The parts of a fitting session.
-    const SESSION: [Procedural; 12] = [
-        Procedural::Idle,
-        Procedural::TurnSlow,
-        Procedural::ArmsRaise,
-        Procedural::TurnFast,
-        Procedural::SpinSlow,
-        Procedural::Wave,
-        Procedural::Twist,
-        Procedural::SpinFast,
-        Procedural::WalkInPlace,
-        Procedural::Bow,
-        Procedural::TurnFast,
-        Procedural::Idle,
+    /// The parts of a fitting session and their speed factors (times the
+    /// session's own), about 91 s at speed 1. The arm motions come first
+    /// (a capture of only the first 25 s holds all of them, as the demo's
+    /// T-shirt does); then turns, spins and steps; arm raises and side
+    /// steps appear at two speeds (and turns as turn-slow / turn-fast), so
+    /// a motion-aware query has the same pose at different speeds to
+    /// choose between. Every motion a synthetic shopper of the demo or the
+    /// evaluation performs is here.
+    pub const SESSION: [(Procedural, f32); 20] = [
+        (Procedural::Idle, 4.0 / 3.0),
+        (Procedural::ArmsRaise, 1.0),
+        (Procedural::ArmsForward, 1.0),
+        (Procedural::ArmDirections, 1.0),
+        (Procedural::HandsOnHips, 1.0),
+        (Procedural::Reach, 1.0),
+        (Procedural::TurnSlow, 1.0),
+        (Procedural::Wave, 1.0),
+        (Procedural::HalfTurnLeft, 1.0),
+        (Procedural::SpinSlow, 1.0),
+        (Procedural::LookOverShoulder, 1.0),
+        (Procedural::Twist, 1.0),
+        (Procedural::TurnFast, 1.0),
+        (Procedural::SideSteps, 1.0),
+        (Procedural::SpinFast, 1.0),
+        (Procedural::HalfTurnRight, 1.6),
+        (Procedural::ArmsRaise, 1.6),
+        (Procedural::WalkInPlace, 1.0),
+        (Procedural::SideSteps, 1.6),
+        (Procedural::Bow, 1.0),
     ];
 }
 
@@ -476,9 +536,154 @@ fn proc_pose(m: Procedural, rig: &Rig, t: f32, dur: f32, amp: f32, phase: f32, v
                 p.forearm[s][1] -= p.bow * 0.85;
             }
         }
+        Procedural::ArmsForward => {
+            let e = smoother(u / 0.4) * smoother((1.0 - u) / 0.4);
+            let fwd = [0.08, 0.0, 1.0];
+            for s in 0..2 {
+                set_arm(&mut p, s, slerp(NEUTRAL_ARM, fwd, e * amp.min(1.0)));
+            }
+        }
+        Procedural::ArmDirections => {
+            let d = along_keys(&ARM_KEYS, u);
+            let d = slerp(NEUTRAL_ARM, d, amp.min(1.0));
+            for s in 0..2 {
+                set_arm(&mut p, s, d);
+            }
+        }
+        Procedural::HandsOnHips => {
+            let e = smoother(u / 0.25) * smoother((1.0 - u) / 0.25);
+            for s in 0..2 {
+                let n = (p.upper_arm[s], p.forearm[s]);
+                p.upper_arm[s] = [
+                    n.0[0] + (d(40.0) - n.0[0]) * e,
+                    n.0[1] + (d(-12.0) - n.0[1]) * e,
+                ];
+                p.forearm[s] = [
+                    n.1[0] + (d(-50.0) - n.1[0]) * e,
+                    n.1[1] + (d(-5.0) - n.1[1]) * e,
+                ];
+            }
+            p.yaw = d(18.0 * var) * amp * e * (TAU * u).sin();
+            p.side = d(-3.0) * e * (TAU * u).sin();
+        }
+        Procedural::Reach => {
+            // The right arm forward and up, then the left across the body.
+            let e1 = bump(u / 0.5);
+            let e2 = bump((u - 0.5) / 0.5);
+            let up = [0.1, 0.6, 0.8];
+            set_arm(&mut p, 1, slerp(NEUTRAL_ARM, up, e1 * amp.min(1.0)));
+            let across = [-0.45, 0.1, 0.9];
+            set_arm(&mut p, 0, slerp(NEUTRAL_ARM, across, e2 * amp.min(1.0)));
+            p.bow = d(6.0) * e1;
+            p.twist = d(-18.0 * var) * amp * e2;
+            p.side = d(4.0) * e1;
+        }
+        Procedural::LookOverShoulder => {
+            let e1 = bump(u / 0.5);
+            let e2 = bump((u - 0.5) / 0.5);
+            p.yaw = d(120.0 * var) * amp * (e1 - e2);
+            p.twist = d(-35.0) * amp.min(1.0) * (e1 - e2);
+            p.head_pitch = d(5.0) * (e1 + e2);
+            for s in 0..2 {
+                p.upper_arm[s][0] += d(8.0) * (e1 + e2);
+            }
+        }
+        Procedural::SideSteps => {
+            // Steps 0 and 1 to the subject's left (-x when facing the
+            // sensor), 2 and 3 back; the leading leg opens, the trailing
+            // leg follows.
+            let n = ((u * 4.0).floor() as usize).min(3);
+            let tau = u * 4.0 - n as f32;
+            let dir = if n < 2 { -1.0 } else { 1.0 };
+            let step = 0.2 * var * amp.min(1.2);
+            let done = [0.0, -1.0, -2.0, -1.0][n];
+            p.root[0] += step * (done + dir * smoother((tau - 0.2) / 0.6));
+            let (lead, trail) = if dir < 0.0 { (0, 1) } else { (1, 0) };
+            let open = |a: f32, b: f32| {
+                let x = ((tau - a) / (b - a)).clamp(0.0, 1.0);
+                (PI * x).sin()
+            };
+            p.leg[lead][1] += 0.22 * amp.min(1.2) * open(0.0, 0.6);
+            p.leg[lead][0] += 0.12 * open(0.0, 0.6);
+            p.leg[lead][2] += 0.25 * open(0.0, 0.6);
+            p.leg[trail][1] += 0.18 * amp.min(1.2) * open(0.4, 1.0);
+            p.leg[trail][0] += 0.10 * open(0.4, 1.0);
+            p.leg[trail][2] += 0.22 * open(0.4, 1.0);
+        }
+        Procedural::HalfTurnLeft | Procedural::HalfTurnRight => {
+            let sign = if m == Procedural::HalfTurnLeft {
+                1.0
+            } else {
+                -1.0
+            };
+            let e = smoother(u / 0.4) * smoother((1.0 - u) / 0.4);
+            p.yaw = sign * d(180.0 * var) * amp * e;
+            for s in 0..2 {
+                p.upper_arm[s][0] += d(8.0) * e;
+            }
+        }
         Procedural::FittingSession => {}
     }
     p
+}
+
+/// The neutral upper-arm direction (outward, up, forward), as
+/// [`Pose::neutral`] holds it (12 degrees out).
+const NEUTRAL_ARM: Vec3 = [0.2079, -0.9781, 0.0];
+
+/// The directions of [`Procedural::ArmDirections`] (outward, up, forward),
+/// visited at equal intervals.
+const ARM_KEYS: [Vec3; 9] = [
+    NEUTRAL_ARM,
+    [0.1, 0.0, 1.0],
+    [0.1, 0.7, 0.7],
+    [0.15, 1.0, 0.1],
+    [0.7, 0.7, 0.0],
+    [1.0, 0.0, 0.05],
+    [0.6, -0.5, 0.6],
+    [0.15, -0.8, -0.55],
+    NEUTRAL_ARM,
+];
+
+/// 0 at both ends of `x` in 0..=1 (and outside), 1 over its middle third.
+fn bump(x: f32) -> f32 {
+    if !(0.0..=1.0).contains(&x) {
+        return 0.0;
+    }
+    smoother(x / 0.35) * smoother((1.0 - x) / 0.35)
+}
+
+/// The unit direction between `a` and `b` at `t` (normalised linear
+/// interpolation: the keys are less than 120 degrees apart).
+fn slerp(a: Vec3, b: Vec3, t: f32) -> Vec3 {
+    norm_or(lerp(norm_or(a, a), norm_or(b, b), t), a)
+}
+
+/// The direction at `u` (0..=1) of a path through `keys` at equal
+/// intervals, each key held for the last 30 % of its interval.
+fn along_keys(keys: &[Vec3], u: f32) -> Vec3 {
+    let n = keys.len() - 1;
+    let x = u.clamp(0.0, 1.0) * n as f32;
+    let i = (x.floor() as usize).min(n - 1);
+    slerp(keys[i], keys[i + 1], smoother((x - i as f32) / 0.7))
+}
+
+/// Upper-arm and forearm angles of arm `side` (0 left) pointing along `d`
+/// (outward, up, forward) with the elbow slightly bent forward and up.
+/// Near the neutral direction the arm blends into the pose's own angles,
+/// so a motion that starts and ends at [`NEUTRAL_ARM`] starts and ends in
+/// the neutral pose.
+fn set_arm(p: &mut Pose, side: usize, d: Vec3) {
+    let angles = |d: Vec3| {
+        let d = norm_or(d, NEUTRAL_ARM);
+        [d[0].clamp(-1.0, 1.0).asin(), d[2].atan2(-d[1])]
+    };
+    let d = norm_or(d, NEUTRAL_ARM);
+    let off = dot(d, NEUTRAL_ARM).clamp(-1.0, 1.0).acos();
+    let w = smoother(off / 25f32.to_radians());
+    let mix = |a: [f32; 2], b: [f32; 2]| [a[0] + (b[0] - a[0]) * w, a[1] + (b[1] - a[1]) * w];
+    p.upper_arm[side] = mix(p.upper_arm[side], angles(d));
+    p.forearm[side] = mix(p.forearm[side], angles(add(d, [0.0, 0.15, 0.2])));
 }
 
 impl Performance {
@@ -520,8 +725,15 @@ impl Performance {
             spec.validate().map_err(StudioError::Invalid)?;
             match &spec.source {
                 MotionSource::Procedural(Procedural::FittingSession) => {
-                    for m in Procedural::SESSION {
-                        push_proc(&mut segs, &mut t, m, spec.speed, spec.amplitude, &mut idx);
+                    for (m, k) in Procedural::SESSION {
+                        push_proc(
+                            &mut segs,
+                            &mut t,
+                            m,
+                            spec.speed * k,
+                            spec.amplitude,
+                            &mut idx,
+                        );
                     }
                 }
                 MotionSource::Procedural(m) => {

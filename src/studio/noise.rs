@@ -2,7 +2,12 @@
 //! correlated in time (larger at hands and feet), and tracking dropouts
 //! that last a few frames: joints reported INFERRED with a drifting offset,
 //! or NOT_TRACKED (position zeroed, as the SDK reports them). Dropouts are
-//! more frequent when the subject turns away from the sensor.
+//! more frequent when the subject turns away from the sensor. Joints the
+//! sensor already reports INFERRED (hidden from it, [`super::sensor`])
+//! jitter [`NoiseParams::inferred_jitter_factor`] times more, as the SDK's
+//! guessed joints do; a frame with several hidden joints (a body seen from
+//! the side or the back: the SDK's skeleton of a back looks like a front,
+//! so the shoulders' order cannot tell) has the higher dropout rate.
 //!
 //! The rates and magnitudes are of the order reported for Kinect v1
 //! skeletons at 2-3 m (a few millimetres on the torso, one to two
@@ -34,6 +39,9 @@ pub struct NoiseParams {
     pub episode_frames: [u32; 2],
     /// Offset of an inferred joint, metres (standard deviation).
     pub inferred_offset_m: f32,
+    /// Jitter multiplier for joints the clean skeleton already reports
+    /// INFERRED (hidden from the sensor).
+    pub inferred_jitter_factor: f32,
 }
 
 impl Default for NoiseParams {
@@ -46,6 +54,7 @@ impl Default for NoiseParams {
             lost_rate: 0.0008,
             episode_frames: [3, 12],
             inferred_offset_m: 0.04,
+            inferred_jitter_factor: 3.0,
         }
     }
 }
@@ -88,9 +97,19 @@ impl NoiseParams {
                 self.inferred_offset_m
             ));
         }
+        if !(1.0..=10.0).contains(&self.inferred_jitter_factor) {
+            return Err(format!(
+                "inferred_jitter_factor = {} is outside 1..=10",
+                self.inferred_jitter_factor
+            ));
+        }
         Ok(())
     }
 }
+
+/// Hidden joints in a frame from which it counts as seen from the side or
+/// the back (dropouts more frequent).
+const AWAY_HIDDEN_JOINTS: usize = 3;
 
 fn is_extremity(j: Joint) -> bool {
     use Joint::*;
@@ -115,15 +134,30 @@ pub fn apply(frames: &mut [Skeleton], p: &NoiseParams, seed: u64) {
     let c = p.correlation;
     let innov = (1.0 - c * c).sqrt();
     for s in frames.iter_mut() {
-        // Facing away from the sensor (shoulder order reversed) raises dropouts.
+        // Seen from the side or the back (several joints hidden, or the
+        // shoulders' order reversed) raises dropouts.
         let sl = s.joints[Joint::ShoulderLeft.index()];
         let sr = s.joints[Joint::ShoulderRight.index()];
-        let away = if sl[0] > sr[0] { 6.0 } else { 1.0 };
+        let hidden = s
+            .states
+            .iter()
+            .filter(|&&st| st == JointState::Inferred)
+            .count();
+        let away = if sl[0] > sr[0] || hidden >= AWAY_HIDDEN_JOINTS {
+            6.0
+        } else {
+            1.0
+        };
         for j in Joint::ALL {
             let i = j.index();
             let sigma = p.jitter_m
                 * if is_extremity(j) {
                     p.extremity_factor
+                } else {
+                    1.0
+                }
+                * if s.states[i] == JointState::Inferred {
+                    p.inferred_jitter_factor
                 } else {
                     1.0
                 };
