@@ -955,14 +955,22 @@ pub fn render_shopper(
 /// Writes a contact sheet of the folder `dir` to `out`: up to `count`
 /// frames evenly spread, `cols` per row, each tile `tile_w` pixels wide; a
 /// capture's tiles pair each frame with its alpha, a shopper's with its
-/// ground truth when present.
+/// ground truth when present. With `skeleton`, the frames carry the bones
+/// of `skeleton.csv` drawn through the studio's camera (left side blue,
+/// right side red, the spine green, INFERRED joints' bones yellow).
 pub fn contact_sheet(
     dir: &Path,
     out: &Path,
     count: usize,
     cols: u32,
     tile_w: u32,
+    skeleton: bool,
 ) -> Result<(), StudioError> {
+    let track = if skeleton {
+        Some(Track::read(&dir.join("skeleton.csv"))?)
+    } else {
+        None
+    };
     let frames_dir = dir.join("frames");
     let mut names: Vec<String> = std::fs::read_dir(&frames_dir)
         .map_err(io_err(&frames_dir))?
@@ -1005,7 +1013,12 @@ pub fn contact_sheet(
         image::Rgb([32, 32, 32]),
     );
     for (i, name) in picks.iter().enumerate() {
-        let mut tiles = vec![load(&frames_dir.join(name))?];
+        let mut frame = load(&frames_dir.join(name))?;
+        let row = name[..6].parse::<usize>().ok();
+        if let Some(s) = track.as_ref().zip(row).and_then(|(t, r)| t.frames.get(r)) {
+            draw_bones(&mut frame, s);
+        }
+        let mut tiles = vec![frame];
         if let Some(p) = partner {
             tiles.push(load(&dir.join(p).join(name))?);
         }
@@ -1022,4 +1035,44 @@ pub fn contact_sheet(
         path: out.to_path_buf(),
         source,
     })
+}
+
+/// Draws the bones of `s` over `img` through the studio's camera.
+fn draw_bones(img: &mut image::RgbImage, s: &crate::skeleton::Skeleton) {
+    use crate::skeleton::{Joint, JointState};
+    let (w, h) = img.dimensions();
+    let k = camera(w, h);
+    let r = (w / 320).max(1) as i32;
+    for j in Joint::ALL {
+        let Some(p) = j.parent() else { continue };
+        if !s.state(j).is_usable() || !s.state(p).is_usable() {
+            continue;
+        }
+        let (Some(a), Some(b)) = (k.project(s.joint(j)), k.project(s.joint(p))) else {
+            continue;
+        };
+        let name = j.name();
+        let c = if s.state(j) == JointState::Inferred {
+            [240, 220, 40]
+        } else if name.ends_with("Left") {
+            [40, 120, 255]
+        } else if name.ends_with("Right") {
+            [240, 40, 40]
+        } else {
+            [40, 220, 40]
+        };
+        let n = ((a[0] - b[0]).abs().max((a[1] - b[1]).abs()).ceil() as usize).max(1);
+        for t in 0..=n {
+            let t = t as f32 / n as f32;
+            let (x, y) = (a[0] + (b[0] - a[0]) * t, a[1] + (b[1] - a[1]) * t);
+            for dy in -r / 2..=r / 2 {
+                for dx in -r / 2..=r / 2 {
+                    let (x, y) = (x as i32 + dx, y as i32 + dy);
+                    if x >= 0 && y >= 0 && (x as u32) < w && (y as u32) < h {
+                        img.put_pixel(x as u32, y as u32, image::Rgb(c));
+                    }
+                }
+            }
+        }
+    }
 }

@@ -159,6 +159,9 @@ pub struct SheetArgs {
     /// Tile width, pixels.
     #[arg(long, default_value_t = 200)]
     pub tile: u32,
+    /// Draw the bones of the folder's skeleton.csv over the frames.
+    #[arg(long)]
+    pub skeleton: bool,
 }
 
 fn usage(msg: impl Into<String>) -> anyhow::Error {
@@ -356,7 +359,8 @@ pub fn run(a: &SynthArgs) -> anyhow::Result<()> {
             if !s.dir.join("frames").is_dir() {
                 return Err(usage(format!("{}: no frames/ folder", s.dir.display())));
             }
-            capture::contact_sheet(&s.dir, &s.out, s.count, s.cols, s.tile).map_err(studio_err)?;
+            capture::contact_sheet(&s.dir, &s.out, s.count, s.cols, s.tile, s.skeleton)
+                .map_err(studio_err)?;
             println!("wrote {}", s.out.display());
             Ok(())
         }
