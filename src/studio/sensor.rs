@@ -278,6 +278,8 @@ const SECTIONS: usize = 11;
 const SIGHT_STEP_M: f32 = 0.02;
 const SIGHT_STEPS: usize = 40;
 const SIGHT_GAP_M: f32 = 0.05;
+/// How close to a body part a joint counts as resting on it, metres.
+const TOUCH_M: f32 = 0.03;
 
 /// Marks the joints the sensor cannot see as INFERRED (sensor names).
 fn hidden_states(
@@ -341,16 +343,26 @@ fn hidden_states(
             .copied();
         chain.is_some_and(|c| c.contains(&x))
     };
+    // An occluder that holds the joint itself (inflated by
+    // `TOUCH_M`) does not hide it: the joint rests on that part of the
+    // body (hands on the hips) and the sensor sees it there.
     let hidden = |x: Joint| {
         let p = g(x);
         let d = norm_or(scale(p, -1.0), [0.0, 0.0, -1.0]);
+        let on_torso = in_torso(p);
+        let on_head = dist(p, head) < head_r + TOUCH_M;
+        let mut on_limb = [false; 8];
+        for (o, &(a, b, r)) in on_limb.iter_mut().zip(&capsules) {
+            *o = same_limb(a, x) || seg_dist(p, g(a), g(b)) < r * k * w + TOUCH_M;
+        }
         (0..SIGHT_STEPS).any(|i| {
             let q = madd(p, d, SIGHT_GAP_M + i as f32 * SIGHT_STEP_M);
-            in_torso(q)
-                || dist(q, head) < head_r
+            (!on_torso && in_torso(q))
+                || (!on_head && dist(q, head) < head_r)
                 || capsules
                     .iter()
-                    .any(|&(a, b, r)| !same_limb(a, x) && seg_dist(q, g(a), g(b)) < r * k * w)
+                    .zip(&on_limb)
+                    .any(|(&(a, b, r), &on)| !on && seg_dist(q, g(a), g(b)) < r * k * w)
         })
     };
     for chain in ARMS.iter().chain(LEGS.iter()) {
