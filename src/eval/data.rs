@@ -40,7 +40,7 @@ fn motions(list: &[&str]) -> Vec<MotionSpec> {
 
 impl Scenario {
     /// The full run: 320x240 at 30 fps, a fitting session captured (about
-    /// 1,700 frames), three held-out shoppers of 450 frames each (other
+    /// 2,760 frames), three held-out shoppers of 450 frames each (other
     /// bodies, seeds, motions and speeds).
     pub fn full() -> Scenario {
         Scenario::build(
