@@ -565,3 +565,54 @@ pub fn measure_studio(
     }
     Ok((median_over(&before), median_over(&after)))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::studio::body::BodyParams;
+    use crate::studio::motion::{MotionSpec, Performance, Procedural};
+
+    #[test]
+    fn mirrored_swaps_sides_and_is_an_involution() {
+        for j in Joint::ALL {
+            let m = mirrored(j);
+            assert_eq!(mirrored(m), j);
+            let n = j.name();
+            if let Some(stem) = n.strip_suffix("Left") {
+                assert_eq!(m.name(), format!("{stem}Right"));
+            } else if let Some(stem) = n.strip_suffix("Right") {
+                assert_eq!(m.name(), format!("{stem}Left"));
+            } else {
+                assert_eq!(m, j);
+            }
+        }
+    }
+
+    #[test]
+    fn reported_limbs_keep_the_sensor_lengths_through_a_spin() {
+        // Swapped or not, every limb bone has the sensor's length at every
+        // instant, and nothing is NaN.
+        let rig = BodyParams::model().rig();
+        let h = rig.height / REFERENCE_HEIGHT_M;
+        let perf =
+            Performance::new(&[MotionSpec::procedural(Procedural::SpinFast)], &rig, 2).unwrap();
+        let mut swaps = 0;
+        let mut t = 0.0;
+        while t < perf.duration() {
+            let (j, _) = perf.sample(t);
+            let s = report(0.0, &j, &rig);
+            assert!(s.joints.iter().flatten().all(|v| v.is_finite()));
+            for (a, b, len) in [
+                (Joint::ShoulderLeft, Joint::ElbowLeft, real::UPPER_ARM),
+                (Joint::ElbowRight, Joint::WristRight, real::FOREARM),
+                (Joint::HipLeft, Joint::KneeLeft, real::THIGH),
+                (Joint::KneeRight, Joint::AnkleRight, real::SHANK),
+            ] {
+                assert!((s.distance(a, b) - len * h).abs() < 1e-4, "{a:?} at {t}");
+            }
+            swaps += usize::from(turn_away_deg(&j) > SWAP_TURN_DEG);
+            t += 0.05;
+        }
+        assert!(swaps > 20, "{swaps}");
+    }
+}
