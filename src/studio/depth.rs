@@ -12,6 +12,10 @@
 //!                          (all joints NOT_TRACKED while the room is empty)
 //! ```
 //!
+//! The joints here are the body's anatomical ones (the tracker fits an
+//! anatomical body and is scored against them), not the skeleton a Kinect
+//! SDK would report that colour shoppers carry ([`super::sensor`]).
+//!
 //! The first `empty_frames` frames show the room without anybody (the
 //! tracker learns its background from them), then the shopper's motion
 //! plays. The scene: a floor at [`FLOOR_Y`], a back wall at [`WALL_Z`] and a

@@ -822,3 +822,53 @@ fn fitting_session_holds_the_repertoire_at_two_speeds() {
         }
     }
 }
+
+#[test]
+fn cli_synth_proportions_and_skeleton_sheet() {
+    let run = |args: &[&str]| {
+        std::process::Command::new(fitmirror_bin())
+            .args(args)
+            .output()
+            .unwrap()
+    };
+    // The studio's own table (no recordings given): every measure, the
+    // anatomical thigh and the reported one.
+    let out = run(&["synth", "proportions", "--height", "1.72"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(text.lines().count(), 2 + MEASURE_COUNT, "{text}");
+    let thigh = text.lines().find(|l| l.starts_with("| thigh")).unwrap();
+    assert!(thigh.ends_with("| - | 0.413 | 0.487 |"), "{thigh}");
+    let bad = run(&["synth", "proportions", "/nonexistent/track.csv"]);
+    assert_eq!(bad.status.code(), Some(1));
+    // A sheet with the skeleton drawn differs from one without.
+    let t = tempdir();
+    let dir = t.path().join("shop");
+    let mut spec = ShopperSpec::new(vec![MotionSpec::procedural(Procedural::ArmsForward)]);
+    spec.width = 160;
+    spec.height = 120;
+    spec.frames = Some(2);
+    capture::render_shopper(&spec, &dir, &|_, _| {}).unwrap();
+    let sheet = |name: &str, extra: &[&str]| {
+        let p = t.path().join(name);
+        let mut args = vec!["synth", "sheet", dir.to_str().unwrap(), "--out"];
+        args.push(p.to_str().unwrap());
+        args.extend_from_slice(extra);
+        let o = run(&args);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        image::open(&p).unwrap().to_rgb8()
+    };
+    let plain = sheet("plain.png", &[]);
+    let bones = sheet("bones.png", &["--skeleton"]);
+    assert_eq!(plain.dimensions(), bones.dimensions());
+    let changed = plain
+        .pixels()
+        .zip(bones.pixels())
+        .filter(|(a, b)| a != b)
+        .count();
+    assert!(changed > 50, "{changed}");
+}
