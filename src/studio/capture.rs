@@ -8,12 +8,13 @@
 //!
 //! ```text
 //! DIR/frames/000000.png       colour frames (RGB PNG), name order = frame order
-//! DIR/skeleton.csv            the project's track CSV, one row per frame, clip ids
+//! DIR/skeleton.csv            the project's track CSV, one row per frame, clip ids:
+//!                             the skeleton a Kinect SDK reports ([`super::sensor`])
 //! DIR/capture.toml            [camera] and [capture] (captures) or [shopper] (shoppers)
 //! DIR/alpha/000000.png        capture only: exact garment alpha (8-bit grey)
 //! DIR/truth/000000.png        shopper with a garment: ground-truth composite
 //! DIR/truth_alpha/000000.png  shopper with a garment: the garment's alpha in it
-//! DIR/truth_skeleton.csv      shopper: the noise-free skeleton
+//! DIR/truth_skeleton.csv      shopper: the same skeleton without noise
 //! ```
 //!
 //! The motion and the cloth are computed first, sequentially; frames are

@@ -263,6 +263,7 @@ pub fn report(t_ms: f64, j: &[Vec3; JOINT_COUNT], rig: &Rig) -> Skeleton {
         );
     }
     hidden_states(j, rig, turn, swapped, &mut s.states);
+    s.sanitize();
     s
 }
 
