@@ -8,12 +8,13 @@
 //!
 //! ```text
 //! DIR/frames/000000.png       colour frames (RGB PNG), name order = frame order
-//! DIR/skeleton.csv            the project's track CSV, one row per frame, clip ids
+//! DIR/skeleton.csv            the project's track CSV, one row per frame, clip ids:
+//!                             the skeleton a Kinect SDK reports ([`super::sensor`])
 //! DIR/capture.toml            [camera] and [capture] (captures) or [shopper] (shoppers)
 //! DIR/alpha/000000.png        capture only: exact garment alpha (8-bit grey)
 //! DIR/truth/000000.png        shopper with a garment: ground-truth composite
 //! DIR/truth_alpha/000000.png  shopper with a garment: the garment's alpha in it
-//! DIR/truth_skeleton.csv      shopper: the noise-free skeleton
+//! DIR/truth_skeleton.csv      shopper: the same skeleton without noise
 //! ```
 //!
 //! The motion and the cloth are computed first, sequentially; frames are
@@ -34,7 +35,7 @@ use rayon::prelude::*;
 use serde::Deserialize;
 
 use super::StudioError;
-use super::body::{BodyLook, BodyParams, FLOOR_Y, build_body};
+use super::body::{BodyLook, BodyParams, FLOOR_Y, Rig, build_body};
 use super::cloth::{Cloth, simulate};
 use super::garments::{GarmentKind, build_garment};
 use super::mesh::MeshBuilder;
@@ -44,7 +45,7 @@ use super::render::{RenderParams, Renderer};
 use super::rng::Rng;
 use super::sys::thread_cpu_s;
 use crate::imaging::RgbaImage;
-use crate::skeleton::{Intrinsics, JOINT_COUNT, Skeleton, Track, Vec3};
+use crate::skeleton::{Intrinsics, JOINT_COUNT, Track, Vec3};
 
 /// The backdrop colour of a garment capture.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
@@ -645,12 +646,15 @@ fn frame_name(k: usize) -> String {
     format!("{k:06}.png")
 }
 
-fn track_of(joints: &[[Vec3; JOINT_COUNT]], clips: &[u32], fps: u32) -> Track {
+/// The track the sensor reports for the anatomical `joints` of a body
+/// with rig `rig` ([`super::sensor::report`]: Kinect SDK proportions,
+/// sides swapped when turned away, hidden joints INFERRED).
+pub fn track_of(joints: &[[Vec3; JOINT_COUNT]], clips: &[u32], fps: u32, rig: &Rig) -> Track {
     let mut t = Track::default();
     for (k, (j, c)) in joints.iter().zip(clips).enumerate() {
         t.push(
             *c,
-            Skeleton::tracked(k as f64 * 1000.0 / f64::from(fps), *j),
+            super::sensor::report(k as f64 * 1000.0 / f64::from(fps), j, rig),
         );
     }
     t
@@ -780,7 +784,7 @@ pub fn render_capture(
         )
         .collect::<Result<_, _>>()?;
     let render_wall_s = t0.elapsed().as_secs_f64();
-    track_of(&prep.joints, &prep.clips, spec.fps).write_csv(&out.join("skeleton.csv"))?;
+    track_of(&prep.joints, &prep.clips, spec.fps, &rig).write_csv(&out.join("skeleton.csv"))?;
     let toml = format!(
         "# fitmirror synthetic garment capture\n{}\n[capture]\nkey = {}\ngarment = {}\ndisplay_name = {}\nseed = {}\nfps = {}\n",
         camera_toml(&k),
@@ -925,7 +929,7 @@ pub fn render_shopper(
         )
         .collect::<Result<_, _>>()?;
     let render_wall_s = t0.elapsed().as_secs_f64();
-    let clean = track_of(&prep.joints, &prep.clips, spec.fps);
+    let clean = track_of(&prep.joints, &prep.clips, spec.fps, &rig);
     clean.write_csv(&out.join("truth_skeleton.csv"))?;
     let mut noisy = clean;
     super::noise::apply(&mut noisy.frames, &spec.noise, spec.seed);
@@ -952,14 +956,22 @@ pub fn render_shopper(
 /// Writes a contact sheet of the folder `dir` to `out`: up to `count`
 /// frames evenly spread, `cols` per row, each tile `tile_w` pixels wide; a
 /// capture's tiles pair each frame with its alpha, a shopper's with its
-/// ground truth when present.
+/// ground truth when present. With `skeleton`, the frames carry the bones
+/// of `skeleton.csv` drawn through the studio's camera (left side blue,
+/// right side red, the spine green, INFERRED joints' bones yellow).
 pub fn contact_sheet(
     dir: &Path,
     out: &Path,
     count: usize,
     cols: u32,
     tile_w: u32,
+    skeleton: bool,
 ) -> Result<(), StudioError> {
+    let track = if skeleton {
+        Some(Track::read(&dir.join("skeleton.csv"))?)
+    } else {
+        None
+    };
     let frames_dir = dir.join("frames");
     let mut names: Vec<String> = std::fs::read_dir(&frames_dir)
         .map_err(io_err(&frames_dir))?
@@ -1002,7 +1014,12 @@ pub fn contact_sheet(
         image::Rgb([32, 32, 32]),
     );
     for (i, name) in picks.iter().enumerate() {
-        let mut tiles = vec![load(&frames_dir.join(name))?];
+        let mut frame = load(&frames_dir.join(name))?;
+        let row = name[..6].parse::<usize>().ok();
+        if let Some(s) = track.as_ref().zip(row).and_then(|(t, r)| t.frames.get(r)) {
+            draw_bones(&mut frame, s);
+        }
+        let mut tiles = vec![frame];
         if let Some(p) = partner {
             tiles.push(load(&dir.join(p).join(name))?);
         }
@@ -1019,4 +1036,44 @@ pub fn contact_sheet(
         path: out.to_path_buf(),
         source,
     })
+}
+
+/// Draws the bones of `s` over `img` through the studio's camera.
+fn draw_bones(img: &mut image::RgbImage, s: &crate::skeleton::Skeleton) {
+    use crate::skeleton::{Joint, JointState};
+    let (w, h) = img.dimensions();
+    let k = camera(w, h);
+    let r = (w / 320).max(1) as i32;
+    for j in Joint::ALL {
+        let Some(p) = j.parent() else { continue };
+        if !s.state(j).is_usable() || !s.state(p).is_usable() {
+            continue;
+        }
+        let (Some(a), Some(b)) = (k.project(s.joint(j)), k.project(s.joint(p))) else {
+            continue;
+        };
+        let name = j.name();
+        let c = if s.state(j) == JointState::Inferred {
+            [240, 220, 40]
+        } else if name.ends_with("Left") {
+            [40, 120, 255]
+        } else if name.ends_with("Right") {
+            [240, 40, 40]
+        } else {
+            [40, 220, 40]
+        };
+        let n = ((a[0] - b[0]).abs().max((a[1] - b[1]).abs()).ceil() as usize).max(1);
+        for t in 0..=n {
+            let t = t as f32 / n as f32;
+            let (x, y) = (a[0] + (b[0] - a[0]) * t, a[1] + (b[1] - a[1]) * t);
+            for dy in -r / 2..=r / 2 {
+                for dx in -r / 2..=r / 2 {
+                    let (x, y) = (x as i32 + dx, y as i32 + dy);
+                    if x >= 0 && y >= 0 && (x as u32) < w && (y as u32) < h {
+                        img.put_pixel(x as u32, y as u32, image::Rgb(c));
+                    }
+                }
+            }
+        }
+    }
 }
