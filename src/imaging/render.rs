@@ -26,7 +26,7 @@
 
 use serde::Deserialize;
 
-use super::mls::{ControlPoints, GridMap, MlsParams, deform};
+use super::mls::{ControlMask, ControlPoints, GridMap, LIMB_BONES, MlsParams, deform};
 use super::placement::Placement;
 use super::simd::SimdLevel;
 use super::warp::{Resampler, preferred_level};
@@ -169,6 +169,7 @@ pub struct GarmentRenderer {
     width: u32,
     height: u32,
     params: RenderParams,
+    mask: ControlMask,
     grid: GridMap,
     resampler: Resampler,
 }
@@ -197,6 +198,7 @@ impl GarmentRenderer {
             width: out_w,
             height: out_h,
             params: *params,
+            mask: ControlMask::default(),
             grid,
             resampler: Resampler::for_output(
                 out_w,
@@ -225,6 +227,17 @@ impl GarmentRenderer {
         self.grid.set_level(level);
         self.resampler =
             Resampler::for_output(self.width, self.height, self.params.mls.grid_px, level);
+    }
+
+    /// The control points the garment uses (see [`ControlMask`]; the
+    /// pipeline sets it from [`limb_coverage`] at each garment load).
+    pub fn set_control_mask(&mut self, mask: ControlMask) {
+        self.mask = mask;
+    }
+
+    /// The control mask in use.
+    pub fn control_mask(&self) -> ControlMask {
+        self.mask
     }
 
     /// The grid of the last render (output pixel -> crop pixel).
@@ -281,13 +294,14 @@ impl GarmentRenderer {
             return RenderInfo::default();
         };
         let mls = &self.params.mls;
-        let cp = ControlPoints::from_joints(
+        let cp = ControlPoints::from_joints_masked(
             shopper_2d,
             shopper_states,
             &frame.joints_2d,
             model_states,
             &pl,
             mls,
+            &self.mask,
         );
         let mut est = self.forward_box(&cp, &pl, frame);
         let mut bbox = [0; 4];
@@ -463,4 +477,48 @@ impl GarmentRenderer {
             b[3].min(est[3]),
         ]
     }
+}
+
+/// Share of each [`LIMB_BONES`] bone of the model that lies on the
+/// garment in `frame` (alpha at least one half at 9 points along the
+/// bone), `None` when a joint of the bone is not usable.
+pub fn limb_coverage(frame: &GarmentFrame<'_>) -> [Option<f32>; LIMB_BONES.len()] {
+    let mut out = [None; LIMB_BONES.len()];
+    let px = &frame.pixels;
+    for (k, (a, b)) in LIMB_BONES.iter().enumerate() {
+        let (ia, ib) = (a.index(), b.index());
+        if !frame.skeleton.states[ia].is_usable() || !frame.skeleton.states[ib].is_usable() {
+            continue;
+        }
+        let (pa, pb) = (frame.joints_2d[ia], frame.joints_2d[ib]);
+        let mut on = 0;
+        for t in 1..=9 {
+            let t = t as f32 / 10.0;
+            let x = pa[0] + t * (pb[0] - pa[0]) - frame.origin[0] as f32;
+            let y = pa[1] + t * (pb[1] - pa[1]) - frame.origin[1] as f32;
+            if x >= 0.0 && y >= 0.0 && (x as u32) < px.width && (y as u32) < px.height {
+                let row = px.row(y as u32);
+                on += (row[x as usize * 4 + 3] >= 128) as u32;
+            }
+        }
+        out[k] = Some(on as f32 / 9.0);
+    }
+    out
+}
+
+/// The median of [`limb_coverage`] over `frames`, per bone.
+pub fn median_coverage<'a>(
+    frames: impl Iterator<Item = GarmentFrame<'a>>,
+) -> [Option<f32>; LIMB_BONES.len()] {
+    let mut all: Vec<[Option<f32>; LIMB_BONES.len()]> = frames.map(|f| limb_coverage(&f)).collect();
+    let mut out = [None; LIMB_BONES.len()];
+    for (k, o) in out.iter_mut().enumerate() {
+        let mut v: Vec<f32> = all.iter_mut().filter_map(|c| c[k]).collect();
+        if v.is_empty() {
+            continue;
+        }
+        v.sort_by(f32::total_cmp);
+        *o = Some(v[v.len() / 2]);
+    }
+    out
 }

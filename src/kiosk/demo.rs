@@ -50,11 +50,12 @@ pub struct DemoArgs {
 
 /// The demo's garments: (file stem, studio garment, display name, capture
 /// frames). The dress takes the first 80 s of the fitting session (every
-/// motion the demo's shopper performs is in it), the T-shirt its first
-/// 25 s (all the arm motions).
+/// motion the demo's shopper performs is in it), the T-shirt all of it
+/// (its first 25 s hold only the arm motions, and a garment without turned
+/// frames cannot face a turned shopper).
 const GARMENTS: [(&str, GarmentKind, &str, usize); 2] = [
     ("dress", GarmentKind::Dress, "Flared summer dress", 2400),
-    ("tshirt", GarmentKind::Tshirt, "Polka-dot T-shirt", 750),
+    ("tshirt", GarmentKind::Tshirt, "Polka-dot T-shirt", 2750),
 ];
 
 /// What the cached studio data was rendered from: a cache whose stamp

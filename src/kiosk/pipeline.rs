@@ -248,6 +248,18 @@ impl Pipeline {
                 / 1000.0,
         };
         self.capture_fx = g.db.intrinsics().fx;
+        // Which limbs the garment covers (64 frames spread over the
+        // database): only those pull it (see `mls::ControlMask`).
+        let n = g.db.len();
+        let step = (n / 64).max(1);
+        let coverage = crate::imaging::render::median_coverage(
+            (0..n)
+                .step_by(step)
+                .filter_map(|i| g.db.frame(i as u32).ok()),
+        );
+        let mask = crate::imaging::mls::ControlMask::from_coverage(&coverage);
+        tracing::debug!(garment = g.db.name(), ?coverage, ?mask, "limb coverage");
+        self.renderer.set_control_mask(mask);
         Ok(())
     }
 

@@ -95,3 +95,61 @@ fn quick_eval_through_the_studio() {
         assert!(dir.path().join(f).is_file(), "{f}");
     }
 }
+
+#[test]
+fn eval_real_scores_real_recordings_and_draws_sheets() {
+    let Some(dir) = crate::util::shared_data("kinect/precog16") else {
+        return;
+    };
+    let tracks: Vec<std::path::PathBuf> = ["Seq1_1.csv", "Seq4_5.csv"]
+        .iter()
+        .map(|t| dir.join(t))
+        .collect();
+    let tmp = crate::util::tempdir();
+    let data = tmp.path().join("data");
+    std::fs::create_dir_all(&data).unwrap();
+    let prep = fitmirror::eval::data::prepare(&Scenario::quick(), &data).unwrap();
+    // A 320x240 camera (the Kinect's intrinsics halved) with the quick
+    // scenario's garment.
+    let text = format!(
+        "[garments]\nfiles = [{:?}]\n[camera]\nsource = \"neutral\"\nwidth = 320\nheight = 240\n\
+         [camera.intrinsics]\nwidth = 320\nheight = 240\nfx = 262.5\nfy = 262.5\ncx = 159.5\ncy = 119.5\n\
+         [skeleton]\nsource = \"udp\"\n[display]\nkind = \"none\"\n",
+        prep.db_path.display().to_string()
+    );
+    let (mut cfg, _) =
+        fitmirror::config::Config::from_str(&text, &tmp.path().join("real.toml")).unwrap();
+    cfg.garment_files = vec![prep.db_path.clone()];
+    let out = tmp.path().join("real");
+    let report = fitmirror::eval::real::evaluate(&cfg, &tracks, &out, 4).unwrap();
+    assert_eq!(report.tracks.len(), 2);
+    let all = report.overall.last().unwrap();
+    eprintln!(
+        "eval real (quick garment): good {:.3}, coverage {:.3}, spill {:.3}, yaw within 20 {:.3}, scale step p99 {:.4}, folds {} / {}",
+        all.good_share(),
+        all.coverage_mean,
+        all.spill_mean,
+        all.yaw_within_20,
+        all.scale_step_p99,
+        all.folds_mended,
+        all.folds_left
+    );
+    assert!(all.garment_frames > 300, "{}", all.garment_frames);
+    // What the mirror guarantees whatever the garment: no fold on screen,
+    // a steady scale, the facing rule.
+    assert_eq!(all.folds_left, 0);
+    assert!(all.scale_step_p99 <= 0.03, "{}", all.scale_step_p99);
+    assert!(all.yaw_within_20 >= 0.95, "{}", all.yaw_within_20);
+    // And a garment on the torso, not beside it.
+    assert!(all.coverage_mean >= 0.8, "{}", all.coverage_mean);
+    assert!(all.spill_mean <= 0.1, "{}", all.spill_mean);
+    for t in ["Seq1_1", "Seq4_5"] {
+        let sheet = out.join(format!(
+            "sheet-{}-{t}.png",
+            prep.db_path.file_stem().unwrap().to_string_lossy()
+        ));
+        let img = image::open(&sheet).unwrap();
+        assert_eq!((img.width(), img.height()), (4 * 240, 320));
+    }
+    assert!(out.join("report.json").is_file());
+}

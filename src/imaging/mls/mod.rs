@@ -145,6 +145,72 @@ pub const ARM_BONES: [(Joint, Joint); 4] = [
 /// Most control points one deformation uses.
 pub const MAX_CONTROL: usize = LIMB_JOINTS.len() + TORSO_JOINTS.len() + ARM_BONES.len();
 
+/// Which control points a garment uses. A limb joint pulls the garment
+/// only when the garment covers one of the limb's bones next to it:
+/// dragging the skirt of a sleeveless dress to where the shopper's wrists
+/// are (hands raised in front of the face) pulled the bodice over the
+/// head. Built per garment from its frames ([`ControlMask::from_coverage`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ControlMask {
+    /// Per joint (SDK order).
+    pub joint: [bool; JOINT_COUNT],
+    /// Per [`ARM_BONES`] entry: its midpoint.
+    pub arm_mid: [bool; ARM_BONES.len()],
+}
+
+impl Default for ControlMask {
+    /// Every control point.
+    fn default() -> Self {
+        ControlMask {
+            joint: [true; JOINT_COUNT],
+            arm_mid: [true; ARM_BONES.len()],
+        }
+    }
+}
+
+/// Limb bones whose coverage by the garment decides their end joint:
+/// (parent, child).
+pub const LIMB_BONES: [(Joint, Joint); 8] = [
+    (Joint::ShoulderLeft, Joint::ElbowLeft),
+    (Joint::ElbowLeft, Joint::WristLeft),
+    (Joint::ShoulderRight, Joint::ElbowRight),
+    (Joint::ElbowRight, Joint::WristRight),
+    (Joint::HipLeft, Joint::KneeLeft),
+    (Joint::KneeLeft, Joint::AnkleLeft),
+    (Joint::HipRight, Joint::KneeRight),
+    (Joint::KneeRight, Joint::AnkleRight),
+];
+
+/// A bone counts as covered when at least this share of it lies on the
+/// garment (median over the sampled frames).
+pub const COVERED_SHARE: f32 = 0.25;
+
+impl ControlMask {
+    /// The mask from each [`LIMB_BONES`] bone's covered share (`None`:
+    /// not measured; the bone counts as covered). A bone's child joint is
+    /// used when the bone is covered, and when the next bone is (a sleeve
+    /// reaching past the elbow needs the elbow); the arm midpoints follow
+    /// their bone. Shoulders, hips and the torso are always used.
+    pub fn from_coverage(share: &[Option<f32>; LIMB_BONES.len()]) -> ControlMask {
+        let covered = |k: usize| share[k].is_none_or(|s| s >= COVERED_SHARE);
+        let mut m = ControlMask::default();
+        for (k, (_, child)) in LIMB_BONES.iter().enumerate() {
+            m.joint[child.index()] = covered(k);
+        }
+        for (k, &(parent, _)) in LIMB_BONES.iter().enumerate() {
+            // The elbow (knee) also when the forearm (shank) is covered.
+            if covered(k) {
+                m.joint[parent.index()] = true;
+            }
+        }
+        for (k, bone) in ARM_BONES.iter().enumerate() {
+            let at = LIMB_BONES.iter().position(|b| b == bone).unwrap_or(0);
+            m.arm_mid[k] = covered(at);
+        }
+        m
+    }
+}
+
 /// Control points of one deformation: `p` where the map is evaluated
 /// (shopper, output pixels), `q` where each maps to (placed model joints).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -167,6 +233,27 @@ impl ControlPoints {
         placement: &Placement,
         params: &MlsParams,
     ) -> ControlPoints {
+        ControlPoints::from_joints_masked(
+            shopper_2d,
+            shopper_states,
+            model_2d,
+            model_states,
+            placement,
+            params,
+            &ControlMask::default(),
+        )
+    }
+
+    /// As [`ControlPoints::from_joints`], leaving out what `mask` excludes.
+    pub fn from_joints_masked(
+        shopper_2d: &[[f32; 2]; JOINT_COUNT],
+        shopper_states: &[JointState; JOINT_COUNT],
+        model_2d: &[[f32; 2]; JOINT_COUNT],
+        model_states: &[JointState; JOINT_COUNT],
+        placement: &Placement,
+        params: &MlsParams,
+        mask: &ControlMask,
+    ) -> ControlPoints {
         let mut cp = ControlPoints::default();
         if !params.enabled {
             return cp;
@@ -179,7 +266,7 @@ impl ControlPoints {
         for &j in LIMB_JOINTS.iter().chain(torso) {
             let i = j.index();
             let (ss, ms) = (shopper_states[i], model_states[i]);
-            if !ss.is_usable() || !ms.is_usable() {
+            if !mask.joint[i] || !ss.is_usable() || !ms.is_usable() {
                 continue;
             }
             let (p, m) = (shopper_2d[i], model_2d[i]);
@@ -217,7 +304,10 @@ impl ControlPoints {
                     1.0
                 }
             };
-            for (a, b) in ARM_BONES {
+            for (k, (a, b)) in ARM_BONES.into_iter().enumerate() {
+                if !mask.arm_mid[k] {
+                    continue;
+                }
                 let c = weight(a).min(weight(b));
                 if c <= 0.0 {
                     continue;
