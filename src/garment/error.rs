@@ -114,12 +114,24 @@ pub enum DbError {
     PixelChecksum { path: PathBuf, frame: u32 },
     #[error("{}: frame {frame} out of range (the database has {len} frames)", path.display())]
     FrameOutOfRange { path: PathBuf, frame: u32, len: u32 },
-    #[error("{}: the file shrank from {at_open} to {now} bytes while mapped", path.display())]
-    Shrunk {
+    #[error("{}: {kind}, not a regular file: garments are only read from regular files", path.display())]
+    NotRegular { path: PathBuf, kind: &'static str },
+    #[error("{}: the file changed while it was being copied (install garments by rename)", path.display())]
+    Changed { path: PathBuf },
+    #[error("{}: reserved {what} byte at offset {offset} is not zero (written by a newer format?)", path.display())]
+    Reserved {
         path: PathBuf,
-        at_open: u64,
-        now: u64,
+        what: &'static str,
+        offset: u64,
     },
+    #[error("{}: unknown {what} flags {flags:#x} (written by a newer format?)", path.display())]
+    UnknownFlags {
+        path: PathBuf,
+        what: &'static str,
+        flags: u32,
+    },
+    #[error("{}: byte at offset {offset} lies outside every checksummed range and is not zero (file damaged)", path.display())]
+    NonZeroPadding { path: PathBuf, offset: u64 },
     #[error("{}: {what}", path.display())]
     InvalidInput { path: PathBuf, what: String },
     #[error("{}: a garment database needs at least one frame", path.display())]

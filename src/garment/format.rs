@@ -21,6 +21,8 @@ pub const ALIGN: u64 = 4096;
 pub const HEADER_LEN: usize = 512;
 /// Offset of the header checksum (it covers bytes `0..HEADER_CHECKSUM_AT`).
 pub const HEADER_CHECKSUM_AT: usize = 504;
+/// Reserved header bytes (zero in version 1).
+pub const HEADER_RESERVED: std::ops::Range<usize> = 432..HEADER_CHECKSUM_AT;
 /// Size of one section-table entry.
 pub const SECTION_ENTRY_LEN: usize = 32;
 /// Most sections a file may list (the table must fit in the first page).
@@ -288,6 +290,9 @@ pub struct FrameRecord {
     pub joints_3d: [[f32; 3]; JOINT_COUNT],
     pub joints_2d: [[f32; 2]; JOINT_COUNT],
     pub states: [u8; JOINT_COUNT],
+    /// True when the reserved bytes after `states` are all zero (decoded
+    /// only; `encode` always writes zeros).
+    pub reserved_is_zero: bool,
 }
 
 const J3_AT: usize = 64;
@@ -325,6 +330,7 @@ impl FrameRecord {
             joints_3d,
             joints_2d,
             states,
+            reserved_is_zero: b[ST_AT + JOINT_COUNT..].iter().all(|&v| v == 0),
         }
     }
 
@@ -456,6 +462,7 @@ mod tests {
             joints_3d: [[0.5, -0.25, 2.0]; JOINT_COUNT],
             joints_2d: [[100.0, 200.5]; JOINT_COUNT],
             states: [2; JOINT_COUNT],
+            reserved_is_zero: true,
         };
         assert_eq!(FrameRecord::decode(&r.encode()), r);
     }

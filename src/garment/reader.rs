@@ -2,37 +2,42 @@
 //! serves the transfer engine's [`DbView`] and rendering's
 //! [`GarmentFrame`]s straight from the mapping.
 //!
-//! Trust nothing: [`GarmentDb::open`] checks the magic, the version, the
-//! header and section-table checksums, every section's bounds, alignment
-//! and overlap, the counts against the section sizes, the checksums of all
-//! metadata sections (frame records, features, clips, indices, PCA) and the
-//! consistency of every frame record. It reads no pixel pages. A frame's
-//! pixel checksum is checked at its first use ([`GarmentDb::frame`]) and
-//! remembered in a per-frame atomic flag allocated at open;
-//! [`GarmentDb::verify`] checks them all.
+//! Trust nothing: [`GarmentDb::open`] opens only a regular file, checks
+//! the magic, the version, the header and section-table checksums, every
+//! section's bounds, alignment and overlap, the counts against the section
+//! sizes, the checksums of all metadata sections (frame records, features,
+//! clips, indices, PCA), the consistency of every frame record and that
+//! every reserved byte and flag is zero. It reads no pixel pages of what it
+//! serves. A frame's pixel checksum is checked at its first use
+//! ([`GarmentDb::frame`]) and remembered in a per-frame atomic flag
+//! allocated at open; [`GarmentDb::verify`] checks them all, and that every
+//! byte no checksum covers is zero, so any change anywhere in the file is
+//! found.
 //!
-//! # A file that shrinks while mapped
-//! Reading a mapped page past the end of a truncated file raises SIGBUS.
-//! We do not install a process-wide SIGBUS handler (it would have to be
-//! shared with every other mapping in the daemon). Instead:
-//! 1. files are published by rename (temp, fsync, rename) and never
-//!    modified in place, so replacing a garment never touches the inode a
-//!    kiosk has mapped;
-//! 2. the kiosk installs garment files read-only, owned by another user
-//!    than the daemon (deployment notes), so only an administrator could
-//!    truncate one;
-//! 3. the metadata and features sit at the front of the file and the
-//!    pixels at the tail, so a truncation loses pixel pages first;
-//! 4. the length is checked against the header at open, and the file is
-//!    re-stat'ed (`fstat` on the descriptor kept open, about a microsecond)
-//!    in every [`GarmentDb::frame`] call, before [`GarmentDb::verify`] and
-//!    before [`GarmentDb::preload`]; a shorter file gives
-//!    [`DbError::Shrunk`] instead of a fault.
+//! # A garment cannot change under the reader
+//! A mapping of the garment file itself would follow whatever happens to
+//! the inode: `cp b.garment a.garment` rewrites it in place (the frame
+//! records and clip arrays then change between validation and use), and
+//! `truncate` makes the lost pages raise SIGBUS at the next read. A
+//! process-wide SIGBUS handler would have to be shared with every other
+//! mapping in the daemon, and file leases need the file's owner. So the
+//! reader never maps the file: open
+//! 1. opens it with `O_NONBLOCK` (a FIFO cannot block) and refuses, after
+//!    `fstat` on the descriptor, anything but a regular file (a FIFO, a
+//!    device such as `/dev/zero` behind a symlink, a folder);
+//! 2. reads the first page (bounded) and checks the header against the
+//!    `fstat` length before reading more, and refuses a `file_len` above
+//!    [`MAX_FILE_LEN`];
+//! 3. copies exactly `file_len` bytes to a private copy (`sys::private_copy`):
+//!    an unnamed `O_TMPFILE` file in [`OpenOptions::copy_dir`] (the unit's
+//!    cache folder; a reflink where the file system offers one, so the copy
+//!    costs no disk space or time), else anonymous memory;
+//! 4. validates the copy, which nobody can change or truncate any more.
 //!
-//! The remaining window (an administrator truncating the file in place
-//! between that check and the renderer's read of the frame, or cutting
-//! into the features) ends the process with SIGBUS; systemd restarts the
-//! daemon, which then refuses the file at open.
+//! A file rewritten while it is copied gives a copy whose checksums fail
+//! (refused, like any corrupt file); one shrinking then gives `Truncated`.
+//! The file on disk can then be replaced, rewritten or truncated at will:
+//! the shown garment stays what was validated.
 //!
 //! Each frame also carries its crop's block occupancy for the renderer
 //! (`imaging::warp::CropOccupancy`): the maps are allocated at open (one
@@ -48,13 +53,12 @@ use std::ops::Range;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, AtomicU8, AtomicU64, Ordering};
 
-use memmap2::Mmap;
 use xxhash_rust::xxh3::xxh3_64;
 
 use super::format::{
-    ALIGN, FEATURE_POSE_MM, FRAME_RECORD_LEN, FrameRecord, HEADER_CHECKSUM_AT, HEADER_LEN, Header,
-    MAGIC, MAX_SECTIONS, Matte, PIXEL_RGBA8_PREMUL, SECTION_ENTRY_LEN, SectionEntry, SectionKind,
-    VERSION, is_valid_name, unpad_str,
+    ALIGN, FEATURE_POSE_MM, FRAME_RECORD_LEN, FrameRecord, HEADER_CHECKSUM_AT, HEADER_LEN,
+    HEADER_RESERVED, Header, MAGIC, MAX_SECTIONS, Matte, PIXEL_RGBA8_PREMUL, SECTION_ENTRY_LEN,
+    SectionEntry, SectionKind, VERSION, is_valid_name, unpad_str,
 };
 use super::{DbError, GarmentFrame, sys};
 use crate::imaging::RgbaView;
@@ -76,14 +80,22 @@ pub enum Preload {
     All,
 }
 
+/// Largest garment file opened (bytes): a bound on what one header can
+/// make the reader copy. 8 GiB is over 40,000 full-frame 640x480 crops.
+pub const MAX_FILE_LEN: u64 = 8 << 30;
+
 /// How to open a database.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Deserialize)]
+#[derive(Clone, Debug, PartialEq, Eq, serde::Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct OpenOptions {
     /// Pages to fault in at open (default: none).
     pub preload: Preload,
     /// Check each frame's pixel checksum at its first use (default: true).
     pub check_pixels: bool,
+    /// Folder for the private copy (an unnamed file; the daemon passes the
+    /// unit's `CACHE_DIRECTORY`). `None`, or a folder whose file system
+    /// has no `O_TMPFILE`: the copy is held in anonymous memory.
+    pub copy_dir: Option<PathBuf>,
 }
 
 impl Default for OpenOptions {
@@ -91,6 +103,7 @@ impl Default for OpenOptions {
         OpenOptions {
             preload: Preload::None,
             check_pixels: true,
+            copy_dir: None,
         }
     }
 }
@@ -110,9 +123,8 @@ const BAD: u8 = 2;
 /// An open garment database. See the module doc.
 pub struct GarmentDb {
     path: PathBuf,
-    file: File,
-    map: Mmap,
-    len_at_open: u64,
+    /// The private copy: `map` plus what keeps it alive.
+    copy: sys::PrivateCopy,
     header: Header,
     name: String,
     display_name: String,
@@ -152,11 +164,11 @@ fn header_field(path: &Path, field: &'static str, value: u64) -> DbError {
     }
 }
 
-/// Checks the header against the file length; everything that needs only
-/// the first page.
-fn check_header(path: &Path, bytes: &[u8]) -> Result<Header, DbError> {
+/// Checks the header against the file length `actual`; everything that
+/// needs only the first page (`bytes`: the file's start, at least the first
+/// page when the file has one).
+fn check_header(path: &Path, bytes: &[u8], actual: u64) -> Result<Header, DbError> {
     let p = || path.to_path_buf();
-    let actual = bytes.len() as u64;
     if bytes.len() < 8 {
         return Err(DbError::TooSmall {
             path: p(),
@@ -169,7 +181,7 @@ fn check_header(path: &Path, bytes: &[u8]) -> Result<Header, DbError> {
         found.copy_from_slice(&bytes[..8]);
         return Err(DbError::BadMagic { path: p(), found });
     }
-    if bytes.len() < ALIGN as usize {
+    if bytes.len() < ALIGN as usize || actual < ALIGN {
         return Err(DbError::TooSmall {
             path: p(),
             len: actual,
@@ -193,6 +205,16 @@ fn check_header(path: &Path, bytes: &[u8]) -> Result<Header, DbError> {
     }
     if h.version == 0 {
         return Err(header_field(path, "version", 0));
+    }
+    if let Some(at) = hb[HEADER_RESERVED].iter().position(|&b| b != 0) {
+        return Err(DbError::Reserved {
+            path: p(),
+            what: "header",
+            offset: (HEADER_RESERVED.start + at) as u64,
+        });
+    }
+    if h.file_len > MAX_FILE_LEN {
+        return Err(header_field(path, "file_len", h.file_len));
     }
     if h.file_len > actual {
         return Err(DbError::Truncated {
@@ -280,7 +302,11 @@ fn check_header(path: &Path, bytes: &[u8]) -> Result<Header, DbError> {
         return Err(header_field(path, "matte", h.matte as u64));
     }
     if h.flags != 0 {
-        return Err(header_field(path, "flags", h.flags as u64));
+        return Err(DbError::UnknownFlags {
+            path: p(),
+            what: "header",
+            flags: h.flags,
+        });
     }
     match unpad_str(&h.name) {
         Some(s) if is_valid_name(s) => {}
@@ -301,51 +327,65 @@ pub fn evict_from_page_cache(path: &Path) -> Result<(), DbError> {
         op,
         source,
     };
-    let f = File::open(path).map_err(|e| io("open", e))?;
+    let f = open_regular(path)?;
     sys::drop_cached_pages(&f).map_err(|e| io("posix_fadvise", e))
+}
+
+/// Opens `path` read-only if it is a regular file (following symlinks to
+/// one); a FIFO, a device or a folder is [`DbError::NotRegular`], and the
+/// open cannot block (see the module doc).
+pub fn open_regular(path: &Path) -> Result<File, DbError> {
+    let io = |op, source| DbError::Io {
+        path: path.to_path_buf(),
+        op,
+        source,
+    };
+    let f = sys::open_nonblocking(path).map_err(|e| io("open", e))?;
+    let ft = f.metadata().map_err(|e| io("fstat", e))?.file_type();
+    if !ft.is_file() {
+        return Err(DbError::NotRegular {
+            path: path.to_path_buf(),
+            kind: sys::describe_file_type(ft),
+        });
+    }
+    Ok(f)
 }
 
 impl GarmentDb {
     /// Opens and checks a database (see the module doc for what is checked).
     pub fn open(path: &Path, opts: &OpenOptions) -> Result<GarmentDb, DbError> {
         let p = || path.to_path_buf();
+        let io = |op, source| DbError::Io {
+            path: p(),
+            op,
+            source,
+        };
         if cfg!(target_endian = "big") {
             return Err(DbError::BigEndianHost { path: p() });
         }
-        let file = File::open(path).map_err(|source| DbError::Io {
-            path: p(),
-            op: "open",
-            source,
-        })?;
-        let len_at_open = file
-            .metadata()
-            .map_err(|source| DbError::Io {
-                path: p(),
-                op: "stat",
-                source,
-            })?
-            .len();
-        if len_at_open < ALIGN {
-            // Read the magic the plain way so that "not a garment file" wins
-            // over "too small" for short files of another kind.
-            let bytes = std::fs::read(path).map_err(|source| DbError::Io {
-                path: p(),
-                op: "read",
-                source,
-            })?;
-            check_header(path, &bytes)?;
-            return Err(DbError::TooSmall {
-                path: p(),
-                len: len_at_open,
-                min: ALIGN,
-            });
+        let file = open_regular(path)?;
+        let actual = file.metadata().map_err(|e| io("fstat", e))?.len();
+        // The first page only, so that junk is refused before anything is
+        // copied; the checks run again on the copy (it is what is served).
+        let mut first = vec![0u8; ALIGN as usize];
+        let got = sys::read_full_at(&file, &mut first, 0).map_err(|e| io("read", e))?;
+        first.truncate(got);
+        let header = check_header(path, &first, actual)?;
+        let copy = sys::private_copy(&file, header.file_len, opts.copy_dir.as_deref()).map_err(
+            |e| match e {
+                sys::CopyError::Io(op, source) => io(op, source),
+                sys::CopyError::Short(actual) => DbError::Truncated {
+                    path: p(),
+                    expected: header.file_len,
+                    actual,
+                },
+            },
+        )?;
+        drop(file);
+        let map = &copy.map;
+        if check_header(path, map, map.len() as u64)? != header {
+            return Err(DbError::Changed { path: p() });
         }
-        let map = sys::map_readonly(&file).map_err(|source| DbError::Io {
-            path: p(),
-            op: "mmap",
-            source,
-        })?;
-        let header = check_header(path, &map)?;
         let table_end = HEADER_LEN + header.section_count as usize * SECTION_ENTRY_LEN;
         let table_bytes = &map[HEADER_LEN..table_end];
         if xxh3_64(table_bytes) != header.section_table_checksum {
@@ -364,6 +404,13 @@ impl GarmentDb {
                 });
             };
             let section = kind.name();
+            if e.flags != 0 {
+                return Err(DbError::UnknownFlags {
+                    path: p(),
+                    what: section,
+                    flags: e.flags,
+                });
+            }
             let slot = &mut found[kind as usize - 1];
             if slot.is_some() {
                 return Err(DbError::DuplicateSection { path: p(), section });
@@ -468,9 +515,7 @@ impl GarmentDb {
         let checked = (0..n).map(|_| AtomicU8::new(UNCHECKED)).collect();
         let mut db = GarmentDb {
             path: p(),
-            file,
-            map,
-            len_at_open,
+            copy,
             header,
             name,
             display_name,
@@ -556,6 +601,9 @@ impl GarmentDb {
             if r.flags != 0 {
                 return Err(self.bad_frame(f, "unknown record flags"));
             }
+            if !r.reserved_is_zero {
+                return Err(self.bad_frame(f, "reserved record bytes are not zero"));
+            }
         }
         if clips != self.header.clip_count {
             return Err(header_field(
@@ -610,7 +658,7 @@ impl GarmentDb {
     fn record(&self, i: usize) -> FrameRecord {
         let s = self.frames.start + i * FRAME_RECORD_LEN;
         let mut b = [0u8; FRAME_RECORD_LEN];
-        b.copy_from_slice(&self.map[s..s + FRAME_RECORD_LEN]);
+        b.copy_from_slice(&self.copy.map[s..s + FRAME_RECORD_LEN]);
         FrameRecord::decode(&b)
     }
 
@@ -619,17 +667,24 @@ impl GarmentDb {
         s..s.saturating_add(r.pixel_len as usize)
     }
 
-    /// Frame `i`'s pixel bytes. The range was checked at open; it is
-    /// checked again here (cheaply) so that a file changed in place behind
-    /// the reader's back gives an error, not a panic.
+    /// Frame `i`'s pixel bytes. The range was checked at open and the copy
+    /// cannot change; it is checked again (cheaply) so that a reader bug
+    /// gives an error, not a panic.
     fn pixel_bytes_of(&self, i: usize, r: &FrameRecord) -> Result<&[u8], DbError> {
         let range = self.pixel_range(r);
         if range.start < self.pixels.start || range.end > self.pixels.end {
             return Err(self.bad_frame(i as u32, "pixels outside the pixel section"));
         }
-        self.map
+        self.copy
+            .map
             .get(range)
             .ok_or_else(|| self.bad_frame(i as u32, "pixels outside the pixel section"))
+    }
+
+    /// How the private copy served was made: "memory copy", "reflinked
+    /// copy" or "file copy" (module doc).
+    pub fn copy_kind(&self) -> &'static str {
+        self.copy.kind.name()
     }
 
     /// The file path this database was opened from.
@@ -720,30 +775,10 @@ impl GarmentDb {
     /// The transfer engine's view, borrowed from the mapping.
     pub fn view(&self) -> DbView<'_> {
         DbView {
-            pose: sys::as_f32s(&self.map[self.pose.clone()]).unwrap_or(&[]),
-            clip: sys::as_u32s(&self.map[self.clip.clone()]).unwrap_or(&[]),
-            index_in_clip: sys::as_u32s(&self.map[self.index.clone()]).unwrap_or(&[]),
+            pose: sys::as_f32s(&self.copy.map[self.pose.clone()]).unwrap_or(&[]),
+            clip: sys::as_u32s(&self.copy.map[self.clip.clone()]).unwrap_or(&[]),
+            index_in_clip: sys::as_u32s(&self.copy.map[self.index.clone()]).unwrap_or(&[]),
         }
-    }
-
-    fn check_length(&self) -> Result<(), DbError> {
-        let now = self
-            .file
-            .metadata()
-            .map_err(|source| DbError::Io {
-                path: self.path.clone(),
-                op: "stat",
-                source,
-            })?
-            .len();
-        if now < self.len_at_open {
-            return Err(DbError::Shrunk {
-                path: self.path.clone(),
-                at_open: self.len_at_open,
-                now,
-            });
-        }
-        Ok(())
     }
 
     /// Checks frame `i`'s pixels once; later calls reuse the verdict.
@@ -769,9 +804,9 @@ impl GarmentDb {
         }
     }
 
-    /// Frame `i`, zero-copy. The file length is re-checked on every call and
-    /// the pixel checksum at the first call (unless `check_pixels` was
-    /// turned off). Allocates nothing.
+    /// Frame `i`, zero-copy from the private copy. The pixel checksum is
+    /// checked at the first call (unless `check_pixels` was turned off).
+    /// Allocates nothing.
     pub fn frame(&self, i: u32) -> Result<GarmentFrame<'_>, DbError> {
         let idx = i as usize;
         if idx >= self.len() {
@@ -781,7 +816,6 @@ impl GarmentDb {
                 len: self.len() as u32,
             });
         }
-        self.check_length()?;
         let r = self.record(idx);
         if self.check_pixels {
             self.check_frame(idx, &r)?;
@@ -836,7 +870,7 @@ impl GarmentDb {
                 if range.end > self.pixels.end {
                     continue;
                 }
-                let _ = sys::will_need(&self.map, range.start, range.len());
+                let _ = sys::will_need(&self.copy.map, range.start, range.len());
             }
         }
     }
@@ -855,15 +889,14 @@ impl GarmentDb {
                 self.index.clone(),
                 self.pca_range.clone().unwrap_or(0..0),
             ],
-            Preload::All => [0..self.map.len(), 0..0, 0..0, 0..0, 0..0, 0..0],
+            Preload::All => [0..self.copy.map.len(), 0..0, 0..0, 0..0, 0..0, 0..0],
         };
-        self.check_length()?;
         let page = sys::page_size();
         for r in ranges {
-            let _ = sys::will_need(&self.map, r.start, r.len());
+            let _ = sys::will_need(&self.copy.map, r.start, r.len());
             let mut acc = 0u8;
             for off in r.clone().step_by(page) {
-                acc ^= self.map[off];
+                acc ^= self.copy.map[off];
             }
             std::hint::black_box(acc);
         }
@@ -877,7 +910,6 @@ impl GarmentDb {
     /// their pixels), so that no frame pays it at its first
     /// [`GarmentDb::frame`]; done by `verify` and by `preload(Preload::All)`.
     pub fn scan_all_occupancy(&self) -> Result<(), DbError> {
-        self.check_length()?;
         for i in 0..self.len() {
             if self.occupancy_ready[i].load(Ordering::Acquire) {
                 continue;
@@ -896,7 +928,7 @@ impl GarmentDb {
 
     /// Bytes of the file resident in memory now (mincore).
     pub fn resident_bytes(&self) -> Result<u64, DbError> {
-        sys::resident_bytes(&self.map).map_err(|source| DbError::Io {
+        sys::resident_bytes(&self.copy.map).map_err(|source| DbError::Io {
             path: self.path.clone(),
             op: "mincore",
             source,
@@ -911,26 +943,63 @@ impl GarmentDb {
             .count()
     }
 
+    /// Checks that every byte no checksum covers is zero: the rest of the
+    /// first page after the section table, gaps between sections, the
+    /// pixel section outside the crops, the tail up to `file_len`. With the
+    /// checksums this makes any single-byte change anywhere a failure.
+    /// Allocates one sorted list of covered ranges (not a per-frame call).
+    fn check_uncovered_zero(&self) -> Result<(), DbError> {
+        let map = &self.copy.map[..];
+        let table_end = HEADER_LEN + self.header.section_count as usize * SECTION_ENTRY_LEN;
+        let mut covered: Vec<Range<usize>> = Vec::with_capacity(6 + self.len());
+        covered.push(0..table_end);
+        for r in [&self.frames, &self.pose, &self.clip, &self.index] {
+            covered.push(r.clone());
+        }
+        covered.extend(self.pca_range.clone());
+        for i in 0..self.len() {
+            let r = self.record(i);
+            covered.push(self.pixel_range(&r));
+        }
+        covered.sort_by_key(|r| (r.start, r.end));
+        let mut at = 0usize;
+        for r in covered
+            .iter()
+            .chain(std::iter::once(&(map.len()..map.len())))
+        {
+            let start = r.start.min(map.len());
+            if start > at
+                && let Some(k) = map[at..start].iter().position(|&b| b != 0)
+            {
+                return Err(DbError::NonZeroPadding {
+                    path: self.path.clone(),
+                    offset: (at + k) as u64,
+                });
+            }
+            at = at.max(r.end.min(map.len()));
+        }
+        Ok(())
+    }
+
     /// Checks everything: the file length, the header, table and metadata
     /// checksums again, and every frame's pixels. Returns the first problem.
     pub fn verify(&self) -> Result<(), DbError> {
-        self.check_length()?;
-        let h = check_header(&self.path, &self.map)?;
+        let h = check_header(&self.path, &self.copy.map, self.copy.map.len() as u64)?;
         if h != self.header {
             return Err(DbError::HeaderChecksum {
                 path: self.path.clone(),
             });
         }
         let table_end = HEADER_LEN + h.section_count as usize * SECTION_ENTRY_LEN;
-        if xxh3_64(&self.map[HEADER_LEN..table_end]) != h.section_table_checksum {
+        if xxh3_64(&self.copy.map[HEADER_LEN..table_end]) != h.section_table_checksum {
             return Err(DbError::SectionTableChecksum {
                 path: self.path.clone(),
             });
         }
-        for e in self.map[HEADER_LEN..table_end].chunks_exact(SECTION_ENTRY_LEN) {
+        for e in self.copy.map[HEADER_LEN..table_end].chunks_exact(SECTION_ENTRY_LEN) {
             let e = SectionEntry::decode(e);
             if let Some(k) = SectionKind::from_u32(e.kind).filter(|k| k.has_section_checksum()) {
-                let b = &self.map[e.offset as usize..(e.offset + e.len) as usize];
+                let b = &self.copy.map[e.offset as usize..(e.offset + e.len) as usize];
                 if xxh3_64(b) != e.checksum {
                     return Err(DbError::SectionChecksum {
                         path: self.path.clone(),
@@ -939,6 +1008,7 @@ impl GarmentDb {
                 }
             }
         }
+        self.check_uncovered_zero()?;
         for i in 0..self.len() {
             let r = self.record(i);
             // Re-check even frames already marked good: verify means all.

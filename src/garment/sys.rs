@@ -1,27 +1,172 @@
-//! The garment reader's unsafe corner: mapping a file, viewing mapped bytes
-//! as `f32`/`u32` slices, and asking the kernel about residency (mincore).
+//! The garment reader's unsafe and OS-specific corner: opening only
+//! regular files, making the private copy a database is served from,
+//! mapping it, viewing mapped bytes as `f32`/`u32` slices, and asking the
+//! kernel about residency (mincore).
 //!
-//! Invariants the rest of the module relies on: the mapping is read-only
-//! and private to this process's view (`PROT_READ`, `MAP_SHARED` of a file
-//! opened read-only, so the page cache is shared between processes); slice
-//! casts only succeed on correctly aligned, whole-element byte slices; no
-//! function here allocates. What a mapping cannot protect against (another
-//! process truncating the file, which turns reads of the lost pages into
-//! SIGBUS) is handled by policy in [`super::reader`]: see its module doc.
+//! Invariants the rest of the module relies on: what is mapped is never the
+//! file another process can reach by name. [`private_copy`] copies exactly
+//! the header's `file_len` bytes either into an unnamed file (`O_TMPFILE`)
+//! in a cache folder (a reflink where the file system offers one, else a
+//! kernel copy), or into anonymous memory; the mapping is `PROT_READ`, so
+//! nothing, not even this process, changes the bytes after validation, and
+//! no other writer can truncate them (a shrinking mapped file would raise
+//! SIGBUS). Slice casts only succeed on correctly aligned, whole-element
+//! byte slices; no function used per frame allocates.
 
 use std::fs::File;
+use std::io::Read as _;
+use std::os::unix::fs::{FileExt as _, OpenOptionsExt as _};
+use std::path::Path;
 
-use memmap2::{Advice, Mmap};
+use memmap2::{Advice, Mmap, MmapMut};
 
-/// Maps the whole of `file` read-only.
-pub fn map_readonly(file: &File) -> std::io::Result<Mmap> {
-    // SAFETY: memmap2 requires that the file is not modified while mapped
-    // or that the caller tolerates it. Garment files are published by
-    // rename and never modified in place (format spec), the kiosk installs
-    // them read-only, and the reader re-checks the length before touching
-    // pixel pages (reader module doc). The mapping is PROT_READ, so this
-    // process cannot modify it either.
-    unsafe { Mmap::map(file) }
+/// Opens `path` for reading without blocking and without side effects a
+/// special file could have: `O_NONBLOCK` (a FIFO with no writer opens at
+/// once instead of waiting, so a FIFO named `x.garment` cannot hang the
+/// daemon before READY=1), `O_NOCTTY` (a terminal does not become ours).
+/// The caller checks with `fstat` that it got a regular file.
+pub fn open_nonblocking(path: &Path) -> std::io::Result<File> {
+    std::fs::OpenOptions::new()
+        .read(true)
+        .custom_flags(libc::O_NONBLOCK | libc::O_NOCTTY)
+        .open(path)
+}
+
+/// What a file type is, for "not a regular file" messages.
+pub fn describe_file_type(ft: std::fs::FileType) -> &'static str {
+    use std::os::unix::fs::FileTypeExt as _;
+    if ft.is_dir() {
+        "a folder"
+    } else if ft.is_fifo() {
+        "a FIFO"
+    } else if ft.is_char_device() {
+        "a character device"
+    } else if ft.is_block_device() {
+        "a block device"
+    } else if ft.is_socket() {
+        "a socket"
+    } else if ft.is_symlink() {
+        "a symbolic link"
+    } else {
+        "not a regular file"
+    }
+}
+
+/// Reads into `buf` from `offset` until it is full or the file ends;
+/// returns the bytes read. Never reads past `buf`.
+pub fn read_full_at(file: &File, buf: &mut [u8], offset: u64) -> std::io::Result<usize> {
+    let mut done = 0;
+    while done < buf.len() {
+        match file.read_at(&mut buf[done..], offset + done as u64) {
+            Ok(0) => break,
+            Ok(n) => done += n,
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+            Err(e) => return Err(e),
+        }
+    }
+    Ok(done)
+}
+
+/// How a private copy was made.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum CopyKind {
+    /// Read into anonymous memory.
+    Memory,
+    /// An unnamed file in the cache folder sharing the source's blocks.
+    Reflink,
+    /// An unnamed file in the cache folder, copied by the kernel.
+    Copied,
+}
+
+impl CopyKind {
+    pub const fn name(self) -> &'static str {
+        match self {
+            CopyKind::Memory => "memory copy",
+            CopyKind::Reflink => "reflinked copy",
+            CopyKind::Copied => "file copy",
+        }
+    }
+}
+
+/// Bytes no one else can change or truncate, mapped read-only.
+pub struct PrivateCopy {
+    pub map: Mmap,
+    pub kind: CopyKind,
+    /// The unnamed file behind the mapping (cache-folder copies only);
+    /// kept open for the mapping's lifetime.
+    _file: Option<File>,
+}
+
+/// Why a private copy could not be made.
+#[derive(Debug)]
+pub enum CopyError {
+    /// An OS call failed.
+    Io(&'static str, std::io::Error),
+    /// The source ended after this many bytes (it shrank while copied).
+    Short(u64),
+}
+
+/// Copies the first `len` bytes of `src` where no other process can reach
+/// them: an unnamed file in `dir` when given and the file system there
+/// supports `O_TMPFILE`, else anonymous memory. Reads at most `len` bytes.
+pub fn private_copy(src: &File, len: u64, dir: Option<&Path>) -> Result<PrivateCopy, CopyError> {
+    if let Some(dir) = dir
+        && let Ok(tmp) = std::fs::OpenOptions::new()
+            .read(true)
+            .write(true)
+            .mode(0o600)
+            .custom_flags(libc::O_TMPFILE)
+            .open(dir)
+    {
+        return copy_to_unnamed_file(src, len, tmp);
+    }
+    let size = usize::try_from(len).map_err(|_| CopyError::Short(0))?;
+    let mut map = MmapMut::map_anon(size).map_err(|e| CopyError::Io("mmap", e))?;
+    let got = read_full_at(src, &mut map, 0).map_err(|e| CopyError::Io("read", e))?;
+    if got < size {
+        return Err(CopyError::Short(got as u64));
+    }
+    let map = map
+        .make_read_only()
+        .map_err(|e| CopyError::Io("mprotect", e))?;
+    Ok(PrivateCopy {
+        map,
+        kind: CopyKind::Memory,
+        _file: None,
+    })
+}
+
+fn copy_to_unnamed_file(src: &File, len: u64, tmp: File) -> Result<PrivateCopy, CopyError> {
+    use std::os::fd::AsRawFd;
+    // SAFETY: FICLONE takes the source descriptor as its integer argument;
+    // both descriptors are valid for the duration of the borrows.
+    let rc = unsafe { libc::ioctl(tmp.as_raw_fd(), libc::FICLONE, src.as_raw_fd()) };
+    let kind = if rc == 0 {
+        // A clone is of the whole file: cut it to the header's length.
+        tmp.set_len(len)
+            .map_err(|e| CopyError::Io("ftruncate", e))?;
+        CopyKind::Reflink
+    } else {
+        // std copies File -> File with copy_file_range (or sendfile) where
+        // the kernel offers it; `take` bounds the copy by the header.
+        let mut from = src.take(len);
+        std::io::copy(&mut from, &mut &tmp).map_err(|e| CopyError::Io("copy", e))?;
+        CopyKind::Copied
+    };
+    let got = tmp.metadata().map_err(|e| CopyError::Io("fstat", e))?.len();
+    if got < len {
+        return Err(CopyError::Short(got));
+    }
+    // SAFETY: memmap2 requires that nobody modifies or truncates the file
+    // while it is mapped. The file is unnamed (O_TMPFILE in a folder only
+    // the daemon's user may write), this process never writes it again, and
+    // the mapping is read-only.
+    let map = unsafe { Mmap::map(&tmp) }.map_err(|e| CopyError::Io("mmap", e))?;
+    Ok(PrivateCopy {
+        map,
+        kind,
+        _file: Some(tmp),
+    })
 }
 
 /// `bytes` viewed as `f32`s, or `None` when it is misaligned or not a

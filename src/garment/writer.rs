@@ -335,6 +335,7 @@ impl GarmentWriter {
             joints_3d: f.skeleton.joints,
             joints_2d: f.joints_2d,
             states,
+            reserved_is_zero: true,
         });
         let mut pv = [0f32; POSE_DIM];
         pose_vector(&f.skeleton, &mut pv);

@@ -37,7 +37,9 @@ pub const MOTION_DIM: usize = MOTION_FRAMES * POSE_DIM;
 /// `j`'s index within its clip).
 #[inline]
 pub fn motion_source_frame(j: usize, index_in_clip: u32, k: usize) -> usize {
-    j - k.min(index_in_clip as usize)
+    // Also clamped at frame 0: `index_in_clip` comes from the file and may
+    // exceed `j` (a clip whose first captured frames were dropped at ingest).
+    j - k.min(index_in_clip as usize).min(j)
 }
 
 /// Writes the motion vector of database frame `j`: block `k` (of

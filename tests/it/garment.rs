@@ -145,6 +145,7 @@ fn writer_reader_round_trip_and_view_from_mapping() {
     let opts = OpenOptions {
         preload: Preload::Features,
         check_pixels: false,
+        copy_dir: None,
     };
     let db0 = GarmentDb::open(&w0.path, &opts).unwrap();
     assert!(db0.pca().is_none());
@@ -255,31 +256,311 @@ fn corruption_gives_typed_errors() {
     );
 }
 
+/// Every frame of `db` is what was written, and the whole file verifies.
+fn assert_serves(db: &GarmentDb, w: &Written) {
+    for (i, crop) in w.crops.iter().enumerate() {
+        let f = db.frame(i as u32).expect("frame");
+        assert_eq!(f.pixels.data, &crop.data[..], "frame {i}");
+        assert_eq!(f.skeleton, w.track.frames[i], "frame {i}");
+    }
+    let mut pv = [0f32; POSE_DIM];
+    for (i, s) in w.track.frames.iter().enumerate() {
+        pose_vector(s, &mut pv);
+        assert_eq!(db.view().pose_of(i), &pv[..]);
+    }
+    db.verify().expect("verify");
+}
+
+/// Regression: `cp b.garment a.garment` over an open garment panicked the
+/// daemon in the motion search, and `truncate` on it raised SIGBUS. The
+/// database serves a private copy: the file on disk changing (rewritten in
+/// place, cut to 0 or to one page) changes nothing that is shown.
 #[test]
-fn file_shrinking_while_mapped_is_refused() {
+fn garment_rewritten_or_truncated_on_disk_keeps_serving_what_was_validated() {
     let dir = tempdir();
-    let w = write_small(dir.path(), 8, 0);
-    let db = open(&w.path).unwrap();
-    db.frame(0).unwrap();
-    let len = std::fs::metadata(&w.path).unwrap().len();
-    // An in-place truncation (what the kiosk's read-only files prevent).
-    let f = std::fs::OpenOptions::new()
+    let cache = tempdir();
+    let b_dir = dir.path().join("b");
+    std::fs::create_dir(&b_dir).unwrap();
+    let other = write_small(&b_dir, 5, 0);
+    for copy_dir in [None, Some(cache.path().to_path_buf())] {
+        let w = write_small(dir.path(), 8, 2);
+        let opts = OpenOptions {
+            copy_dir: copy_dir.clone(),
+            ..OpenOptions::default()
+        };
+        let db = GarmentDb::open(&w.path, &opts).unwrap();
+        match copy_dir {
+            None => assert_eq!(db.copy_kind(), "memory copy"),
+            Some(_) => assert!(
+                ["reflinked copy", "file copy"].contains(&db.copy_kind()),
+                "{}",
+                db.copy_kind()
+            ),
+        }
+        db.frame(0).unwrap();
+        // In place, as cp does (same inode: O_TRUNC then write).
+        std::fs::copy(&other.path, &w.path).unwrap();
+        assert_serves(&db, &w);
+        let f = std::fs::OpenOptions::new()
+            .write(true)
+            .open(&w.path)
+            .unwrap();
+        f.set_len(0).unwrap();
+        assert_serves(&db, &w);
+        f.set_len(4096).unwrap();
+        assert_serves(&db, &w);
+        db.preload(Preload::All).unwrap();
+        db.advise(&[7]);
+        assert!(db.resident_bytes().is_ok());
+        drop(db);
+        // What is on disk now (one page of zeros) is refused as what it is.
+        assert!(matches!(open(&w.path), Err(DbError::BadMagic { .. })));
+    }
+    // The cache folder holds no named copies.
+    assert_eq!(std::fs::read_dir(cache.path()).unwrap().count(), 0);
+}
+
+/// Regression: a FIFO named `a.garment` blocked open() forever; a symlink
+/// to /dev/zero or /dev/urandom was read without limit. Only regular files
+/// are opened, and the open cannot block.
+#[test]
+fn special_files_are_refused_without_reading_or_blocking() {
+    let dir = tempdir();
+    let fifo = dir.path().join("fifo.garment");
+    let c = std::ffi::CString::new(fifo.as_os_str().as_encoded_bytes()).unwrap();
+    // SAFETY: mkfifo on a NUL-terminated path we own.
+    assert_eq!(unsafe { libc::mkfifo(c.as_ptr(), 0o600) }, 0);
+    let zero = dir.path().join("zero.garment");
+    std::os::unix::fs::symlink("/dev/zero", &zero).unwrap();
+    let random = dir.path().join("random.garment");
+    std::os::unix::fs::symlink("/dev/urandom", &random).unwrap();
+    let folder = dir.path().join("folder.garment");
+    std::fs::create_dir(&folder).unwrap();
+    for (p, kind) in [
+        (&fifo, "a FIFO"),
+        (&zero, "a character device"),
+        (&random, "a character device"),
+        (&folder, "a folder"),
+    ] {
+        match open(p) {
+            Err(e @ DbError::NotRegular { .. }) => {
+                let m = e.to_string();
+                assert!(m.contains(kind) && m.contains("not a regular file"), "{m}");
+            }
+            other => panic!("{}: {other:?}", p.display()),
+        }
+        assert!(matches!(
+            fitmirror::garment::evict_from_page_cache(p),
+            Err(DbError::NotRegular { .. })
+        ));
+    }
+    // A symlink to a regular garment is fine.
+    let w = write_small(dir.path(), 3, 0);
+    let link = dir.path().join("link.garment");
+    std::os::unix::fs::symlink(&w.path, &link).unwrap();
+    assert_serves(&open(&link).unwrap(), &w);
+}
+
+/// A header may not make the reader copy more than `MAX_FILE_LEN`: a sparse
+/// file with a valid header claiming 8 GiB + 4 KiB is refused after reading
+/// one page.
+#[test]
+fn a_header_claiming_a_huge_file_is_refused_before_copying() {
+    use fitmirror::garment::reader::MAX_FILE_LEN;
+    let dir = tempdir();
+    let w = write_small(dir.path(), 2, 0);
+    let huge = MAX_FILE_LEN + 4096;
+    let p = with_bytes(&w.path, &dir.path().join("huge.garment"), |b| {
+        b[16..24].copy_from_slice(&huge.to_le_bytes());
+        let sum = xxhash_rust::xxh3::xxh3_64(&b[..504]);
+        b[504..512].copy_from_slice(&sum.to_le_bytes());
+    });
+    std::fs::OpenOptions::new()
         .write(true)
-        .open(&w.path)
+        .open(&p)
+        .unwrap()
+        .set_len(huge)
         .unwrap();
-    f.set_len(len - 8192).unwrap();
-    drop(f);
-    assert!(matches!(db.frame(7), Err(DbError::Shrunk { .. })));
-    assert!(matches!(db.frame(0), Err(DbError::Shrunk { .. })));
-    assert!(matches!(db.verify(), Err(DbError::Shrunk { .. })));
+    match open(&p) {
+        Err(DbError::BadHeader {
+            field: "file_len",
+            value,
+            ..
+        }) => assert_eq!(value, huge),
+        other => panic!("{other:?}"),
+    }
+}
+
+/// Regression: the motion search indexed `j - k` with `k` up to the file's
+/// `index_in_clip`, which may exceed `j` (the first captured frames of a
+/// clip dropped at ingest): index out of bounds, exit 101.
+#[test]
+fn motion_search_over_clips_starting_past_index_zero_does_not_panic() {
+    use fitmirror::transfer::FeatureMode;
+    use fitmirror::transfer::search::{CandidateSet, ExactSearch, SimdLevel, eligible_frames};
+    let dir = tempdir();
+    let path = dir.path().join("gaps.garment");
+    let mut w = GarmentWriter::create(&path, meta("gaps"), WriteOptions { pca_dims: 0 }, 6)
+        .expect("create");
+    let k = Intrinsics::default();
+    for i in 0..6usize {
+        let s = synth::skeleton_at(i);
+        let mut j2 = [[0f32; 2]; JOINT_COUNT];
+        for (o, p) in j2.iter_mut().zip(&s.joints) {
+            *o = k.project(*p).unwrap_or([0.0, 0.0]);
+        }
+        w.push(
+            &FrameMeta {
+                clip: (i / 3) as u32,
+                index_in_clip: 5 + (i % 3) as u32 * 2,
+                skeleton: s,
+                joints_2d: j2,
+                origin: [0, 0],
+                source_frame: i as u32,
+            },
+            crop_for(i).view(),
+        )
+        .expect("push");
+    }
+    w.finish().expect("finish");
+    let db = open(&path).unwrap();
+    let view = db.view();
+    for compact in [false, true] {
+        let elig = eligible_frames(&view, false, 0);
+        let mut s = ExactSearch::with_store(
+            &view,
+            FeatureMode::Motion,
+            [1.0; POSE_DIM],
+            elig,
+            3,
+            SimdLevel::Scalar,
+            compact,
+        );
+        let mut out = CandidateSet::with_capacity(3);
+        let mut q = [0f32; POSE_DIM];
+        for t in 0..15 {
+            pose_vector(&synth::skeleton_at(t % 6), &mut q);
+            s.push_query(&view, &q);
+            s.top_n(&view, &mut out);
+            assert!(!out.is_empty());
+            for j in 0..view.len() {
+                assert!(s.sq_distance(&view, j).is_finite());
+            }
+        }
+    }
+}
+
+/// Recomputes every metadata section checksum, the table checksum and the
+/// header checksum after an edit, so that the checks behind them run.
+fn reseal(b: &mut [u8]) {
+    use xxhash_rust::xxh3::xxh3_64;
+    let n = u32::from_le_bytes(b[80..84].try_into().unwrap()) as usize;
+    for i in 0..n {
+        let at = HEADER_LEN + i * SECTION_ENTRY_LEN;
+        let e = SectionEntry::decode(&b[at..]);
+        if e.kind != 5 {
+            let sum = xxh3_64(&b[e.offset as usize..(e.offset + e.len) as usize]);
+            b[at + 24..at + 32].copy_from_slice(&sum.to_le_bytes());
+        }
+    }
+    let table = xxh3_64(&b[HEADER_LEN..HEADER_LEN + n * SECTION_ENTRY_LEN]);
+    b[96..104].copy_from_slice(&table.to_le_bytes());
+    let sum = xxh3_64(&b[..504]);
+    b[504..512].copy_from_slice(&sum.to_le_bytes());
+}
+
+/// Reserved bytes and unknown flags, even with every checksum right, are
+/// refused: a later format version may give them a meaning.
+#[test]
+fn reserved_bytes_and_unknown_flags_are_refused() {
+    let dir = tempdir();
+    let w = write_small(dir.path(), 4, 0);
+    let d = dir.path();
+    let p = with_bytes(&w.path, &d.join("res.garment"), |b| {
+        b[470] = 1;
+        reseal(b);
+    });
+    match open(&p) {
+        Err(DbError::Reserved { offset: 470, .. }) => {}
+        other => panic!("{other:?}"),
+    }
+    let p = with_bytes(&w.path, &d.join("hflags.garment"), |b| {
+        b[92] = 4;
+        reseal(b);
+    });
     assert!(matches!(
-        db.preload(Preload::All),
-        Err(DbError::Shrunk { .. })
+        open(&p),
+        Err(DbError::UnknownFlags {
+            what: "header",
+            flags: 4,
+            ..
+        })
     ));
-    db.advise(&[7]);
-    assert!(db.resident_bytes().is_ok());
-    drop(db);
-    assert!(matches!(open(&w.path), Err(DbError::Truncated { .. })));
+    let p = with_bytes(&w.path, &d.join("sflags.garment"), |b| {
+        b[HEADER_LEN + SECTION_ENTRY_LEN + 4] = 1;
+        reseal(b);
+    });
+    match open(&p) {
+        Err(DbError::UnknownFlags { what, flags: 1, .. }) => assert_eq!(what, "pose"),
+        other => panic!("{other:?}"),
+    }
+    let p = with_bytes(&w.path, &d.join("rres.garment"), |b| {
+        let e = section_of(b, 1);
+        b[e.offset as usize + 512 * 2 + 500] = 9;
+        reseal(b);
+    });
+    match open(&p) {
+        Err(e @ DbError::BadFrame { frame: 2, .. }) => {
+            assert!(e.to_string().contains("reserved"), "{e}")
+        }
+        other => panic!("{other:?}"),
+    }
+    // Padding no checksum covers: open does not read it, verify refuses it.
+    let p = with_bytes(&w.path, &d.join("pad.garment"), |b| b[4000] = 1);
+    let db = open(&p).expect("page-0 padding is not read at open");
+    match db.verify() {
+        Err(DbError::NonZeroPadding { offset: 4000, .. }) => {}
+        other => panic!("{other:?}"),
+    }
+}
+
+/// Regression: one of 40 single-byte flips over a 15 MB database passed
+/// `db verify`. Every byte of a small file (header, table, padding, every
+/// section, PCA, pixels and the gaps between crops), each flipped in one
+/// bit (bit `i % 8` of byte `i`, so every bit position is exercised), is
+/// detected by open, a frame or verify.
+#[test]
+fn verify_detects_every_single_byte_change() {
+    let dir = tempdir();
+    let w = write_small(dir.path(), 2, 1);
+    let orig = std::fs::read(&w.path).unwrap();
+    open(&w.path).unwrap().verify().unwrap();
+    let p = dir.path().join("flip.garment");
+    let mut undetected = Vec::new();
+    {
+        for i in 0..orig.len() {
+            let mask = 1u8 << (i % 8);
+            let mut b = orig.clone();
+            b[i] ^= mask;
+            std::fs::write(&p, &b).unwrap();
+            let detected = match open(&p) {
+                Err(_) => true,
+                Ok(db) => {
+                    db.verify().is_err() || (0..db.len() as u32).any(|f| db.frame(f).is_err())
+                }
+            };
+            if !detected {
+                undetected.push((i, mask));
+            }
+        }
+    }
+    assert!(
+        undetected.is_empty(),
+        "{} of {} flips undetected, first {:?}",
+        undetected.len(),
+        orig.len(),
+        &undetected[..undetected.len().min(10)]
+    );
 }
 
 #[test]
@@ -369,7 +650,7 @@ fn random_mutations_never_panic() {
 // Ingest from synthetic capture folders.
 
 #[path = "garment_synth.rs"]
-mod synth;
+pub(super) mod synth;
 
 use fitmirror::garment::build::{BuildError, BuildInputs, BuildParams, FrameError, build};
 use fitmirror::garment::key::{KeyParams, Source, key_frame};
