@@ -15,6 +15,7 @@
 pub mod alloc_count;
 pub mod cli;
 pub mod config;
+pub mod error_chain;
 pub mod eval;
 pub mod garment;
 pub mod hw;

@@ -6,6 +6,43 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
+/// `println!` for command output: a closed stdout (the reader of a pipe
+/// gone, `fitmirror db inspect X | head -1`) ends the process quietly with
+/// exit 0, as `SIGPIPE` would for a C tool, instead of std's panic.
+#[macro_export]
+macro_rules! outln {
+    () => {
+        $crate::cli::write_stdout(format_args!("\n"))
+    };
+    ($($arg:tt)*) => {
+        $crate::cli::write_stdout(format_args!("{}\n", format_args!($($arg)*)))
+    };
+}
+
+/// `print!` for command output; see [`outln!`](crate::outln).
+#[macro_export]
+macro_rules! out {
+    ($($arg:tt)*) => {
+        $crate::cli::write_stdout(format_args!($($arg)*))
+    };
+}
+
+/// Writes command output to stdout. `EPIPE` exits 0 at once (nothing more
+/// can be told to a reader that left); another write error (a full disk
+/// behind a redirection) exits 2 with a message.
+pub fn write_stdout(args: std::fmt::Arguments<'_>) {
+    use std::io::Write as _;
+    let r = std::io::stdout().lock().write_fmt(args);
+    match r {
+        Ok(()) => {}
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => std::process::exit(0),
+        Err(e) => {
+            let _ = writeln!(std::io::stderr(), "fitmirror: error: stdout: {e}");
+            std::process::exit(2)
+        }
+    }
+}
+
 /// An error that means "the configuration or the request is wrong" (exit 1)
 /// rather than "something failed while running" (exit 2).
 #[derive(Debug, thiserror::Error)]
@@ -78,7 +115,12 @@ fn run_check_config(a: &CheckConfigArgs) -> anyhow::Result<()> {
                 for w in warnings {
                     eprintln!("{}: warning: {w}", f.display());
                 }
-                println!("{}: ok", f.display());
+                if let Err(e) = check_garment_set(&text, f) {
+                    eprintln!("{e}");
+                    bad += 1;
+                    continue;
+                }
+                crate::outln!("{}: ok", f.display());
             }
             Err(errs) => {
                 for e in errs {
@@ -94,6 +136,26 @@ fn run_check_config(a: &CheckConfigArgs) -> anyhow::Result<()> {
             a.files.len()
         ))
         .into());
+    }
+    Ok(())
+}
+
+/// Opens every garment the configuration names, as the daemon would: a
+/// refused one is a warning (with its OS error), none usable an error at
+/// `garments.dir` / `garments.files`.
+fn check_garment_set(text: &str, f: &std::path::Path) -> Result<(), crate::config::ConfigError> {
+    use crate::kiosk::pipeline::{no_usable_garment, open_garments_reporting};
+    let (cfg, _) = crate::config::Config::from_str(text, f)?;
+    let (ok, skipped) = open_garments_reporting(&cfg, false);
+    for e in &skipped {
+        eprintln!(
+            "{}: warning: garment skipped: {}",
+            f.display(),
+            crate::error_chain::ErrorChain(e)
+        );
+    }
+    if ok.is_empty() {
+        return Err(no_usable_garment(&cfg, &skipped));
     }
     Ok(())
 }
@@ -120,7 +182,7 @@ fn run_track(a: &TrackArgs) -> anyhow::Result<()> {
         (Some(a), Some(b)) => (b.t_ms - a.t_ms) / 1000.0,
         _ => 0.0,
     };
-    println!(
+    crate::outln!(
         "{}: {} frames, {} clips, {:.1} s",
         a.input.display(),
         t.len(),
@@ -128,15 +190,20 @@ fn run_track(a: &TrackArgs) -> anyhow::Result<()> {
         dur
     );
     if !t.is_empty() {
-        println!(
+        crate::outln!(
             "usable joints: {:.1}% of {}",
             100.0 * tracked as f64 / (t.len() * crate::skeleton::JOINT_COUNT) as f64,
             t.len() * crate::skeleton::JOINT_COUNT
         );
+        crate::outln!(
+            "usable frames (torso tracked): {} of {}",
+            t.usable_frames(),
+            t.len()
+        );
     }
     if let Some(out) = &a.to_csv {
         t.write_csv(out)?;
-        println!("wrote {}", out.display());
+        crate::outln!("wrote {}", out.display());
     }
     Ok(())
 }
@@ -214,7 +281,9 @@ pub fn main() -> ExitCode {
     match run(cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("fitmirror: error: {e:#}");
+            // Not eprintln!: a closed stderr must not turn an error into a panic.
+            use std::io::Write as _;
+            let _ = writeln!(std::io::stderr(), "fitmirror: error: {e:#}");
             if e.downcast_ref::<UsageError>().is_some() {
                 ExitCode::from(1)
             } else {

@@ -55,6 +55,8 @@ pub struct Config {
     pub raw: RawConfig,
     /// Garment files in display order (resolved from `garments.dir` or `garments.files`).
     pub garment_files: Vec<PathBuf>,
+    /// The file's text, to place errors found after loading ([`Config::error_at`]).
+    pub text: String,
 }
 
 /// What `load` found that is not an error (missing devices).
@@ -77,6 +79,18 @@ impl Config {
             msg: format!("cannot read: {e}"),
         })?;
         Config::from_str(&text, path)
+    }
+
+    /// An error about `key` (dotted path) found after loading, placed at the
+    /// key in the file (or the nearest enclosing key; 1:1 when absent).
+    pub fn error_at(&self, key: &str, msg: impl Into<String>) -> ConfigError {
+        let (line, col) = locate::line_col(&self.text, locate::span_of(&self.text, key));
+        ConfigError {
+            path: self.source.clone().unwrap_or_default(),
+            line,
+            col,
+            msg: msg.into(),
+        }
     }
 
     /// Parses and validates configuration text; `path` names it in errors
@@ -133,6 +147,7 @@ impl Config {
                 source: Some(path.to_path_buf()),
                 raw,
                 garment_files,
+                text: text.to_string(),
             },
             warnings,
         ))

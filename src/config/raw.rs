@@ -220,6 +220,9 @@ pub struct SkeletonSection {
     pub source: SkeletonKind,
     /// UDP listen address; anything but loopback is an explicit choice.
     pub udp_listen: String,
+    /// Senders the UDP feed accepts: addresses or `address/prefix`
+    /// networks (default: loopback only).
+    pub udp_allow: Vec<String>,
     /// Replay: a track file (the project's CSV or PRECOG).
     pub replay_track: PathBuf,
     pub replay_loop: bool,
@@ -239,7 +242,8 @@ impl Default for SkeletonSection {
     fn default() -> Self {
         SkeletonSection {
             source: SkeletonKind::Udp,
-            udp_listen: "127.0.0.1:7001".into(),
+            udp_listen: format!("127.0.0.1:{}", crate::hw::udp::DEFAULT_PORT),
+            udp_allow: vec!["127.0.0.0/8".into(), "::1".into()],
             replay_track: PathBuf::new(),
             replay_loop: true,
             depth_dir: PathBuf::new(),
@@ -356,6 +360,57 @@ fn resolve(base: &Path, p: &mut PathBuf) {
     }
 }
 
+/// Longest text the kiosk draws from the configuration (characters): the
+/// painter's cost grows with it, and a screen holds no more.
+pub const MAX_SCREEN_TEXT_CHARS: usize = 200;
+/// Most lines in a configured screen text.
+pub const MAX_SCREEN_TEXT_LINES: usize = 4;
+/// Most garments offered (`garments.files`, or the `.garment` files of
+/// `garments.dir`).
+pub const MAX_GARMENTS: usize = 256;
+/// Longest configured path, bytes (Linux `PATH_MAX` less the NUL).
+pub const MAX_PATH_BYTES: usize = 4095;
+/// Most GPIO buttons and most key input devices.
+pub const MAX_BUTTONS: usize = 32;
+pub const MAX_KEY_DEVICES: usize = 16;
+/// Longest other configured string (device names, chips, addresses).
+pub const MAX_NAME_BYTES: usize = 256;
+
+fn screen_text(out: &mut Vec<Invalid>, key: &str, s: &str) {
+    let chars = s.chars().count();
+    if chars > MAX_SCREEN_TEXT_CHARS {
+        out.push(Invalid::new(
+            key,
+            format!("{chars} characters, at most {MAX_SCREEN_TEXT_CHARS}"),
+        ));
+    } else if s.lines().count() > MAX_SCREEN_TEXT_LINES {
+        out.push(Invalid::new(
+            key,
+            format!("more than {MAX_SCREEN_TEXT_LINES} lines"),
+        ));
+    } else if let Some(c) = s.chars().find(|&c| c.is_control() && c != '\n') {
+        out.push(Invalid::new(
+            key,
+            format!("control character {:?} (only line breaks are drawn)", c),
+        ));
+    }
+}
+
+fn count(out: &mut Vec<Invalid>, key: &str, n: usize, max: usize) {
+    if n > max {
+        out.push(Invalid::new(key, format!("{n} entries, at most {max}")));
+    }
+}
+
+fn bounded(out: &mut Vec<Invalid>, key: &str, bytes: usize, max: usize) {
+    if bytes > max {
+        out.push(Invalid::new(
+            key,
+            format!("{bytes} bytes long, at most {max}"),
+        ));
+    }
+}
+
 fn range<T: PartialOrd + Copy + std::fmt::Display>(
     out: &mut Vec<Invalid>,
     key: &str,
@@ -399,11 +454,74 @@ impl RawConfig {
         range(out, "kiosk.lost_fade_ms", k.lost_fade_ms, 0, 10_000);
         range(out, "kiosk.switch_fade_ms", k.switch_fade_ms, 0, 10_000);
         range(out, "kiosk.stats_interval_s", k.stats_interval_s, 1, 86_400);
-        if self.garments.files.is_empty() && !self.garments.dir.is_dir() {
-            warn.push(Warning(format!(
-                "garments.dir: {} does not exist: no garments to show",
-                self.garments.dir.display()
-            )));
+        screen_text(out, "kiosk.attract_text", &k.attract_text);
+        screen_text(out, "kiosk.fault_text", &k.fault_text);
+        count(
+            out,
+            "garments.files",
+            self.garments.files.len(),
+            MAX_GARMENTS,
+        );
+        let paths: [(&str, &Path); 8] = [
+            ("kiosk.snapshot_dir", &k.snapshot_dir),
+            ("garments.dir", &self.garments.dir),
+            ("camera.device", &self.camera.device),
+            ("camera.replay_dir", &self.camera.replay_dir),
+            ("skeleton.replay_track", &self.skeleton.replay_track),
+            ("skeleton.depth_dir", &self.skeleton.depth_dir),
+            ("display.path", &self.display.path),
+            ("display.device", &self.display.device),
+        ];
+        for (key, p) in paths {
+            bounded(out, key, p.as_os_str().len(), MAX_PATH_BYTES);
+        }
+        for (i, f) in self.garments.files.iter().enumerate() {
+            bounded(
+                out,
+                &format!("garments.files.{i}"),
+                f.as_os_str().len(),
+                MAX_PATH_BYTES,
+            );
+        }
+        bounded(
+            out,
+            "skeleton.udp_listen",
+            self.skeleton.udp_listen.len(),
+            MAX_NAME_BYTES,
+        );
+        for (i, a) in self.skeleton.udp_allow.iter().enumerate() {
+            bounded(
+                out,
+                &format!("skeleton.udp_allow.{i}"),
+                a.len(),
+                MAX_NAME_BYTES,
+            );
+        }
+        let gpio = &self.selector.gpio.buttons;
+        count(out, "selector.gpio.buttons", gpio.len(), MAX_BUTTONS);
+        for (i, b) in gpio.iter().enumerate() {
+            bounded(
+                out,
+                &format!("selector.gpio.buttons.{i}.chip"),
+                b.chip.len(),
+                MAX_NAME_BYTES,
+            );
+        }
+        let keys = &self.selector.keys.devices;
+        count(out, "selector.keys.devices", keys.len(), MAX_KEY_DEVICES);
+        for (i, d) in keys.iter().enumerate() {
+            bounded(
+                out,
+                &format!("selector.keys.devices.{i}.device"),
+                d.device.len(),
+                MAX_NAME_BYTES,
+            );
+            count(
+                out,
+                &format!("selector.keys.devices.{i}.keys"),
+                d.keys.len(),
+                MAX_BUTTONS,
+            );
         }
         let e = &self.engagement;
         range(out, "engagement.min_distance_m", e.min_distance_m, 0.3, 8.0);
@@ -479,19 +597,43 @@ impl RawConfig {
         }
         let s = &self.skeleton;
         match s.source {
-            SkeletonKind::Udp => match s.udp_listen.parse::<std::net::SocketAddr>() {
-                Ok(a) if !a.ip().is_loopback() => warn.push(Warning(format!(
-                    "skeleton.udp_listen: {a} accepts skeletons from the network, not only this machine"
-                ))),
-                Ok(_) => {}
-                Err(_) => out.push(Invalid::new(
-                    "skeleton.udp_listen",
-                    format!("`{}` is not an address:port", s.udp_listen),
-                )),
-            },
+            SkeletonKind::Udp => {
+                match s.udp_listen.parse::<std::net::SocketAddr>() {
+                    Ok(a) if a.ip().is_multicast() => out.push(Invalid::new(
+                        "skeleton.udp_listen",
+                        format!("{a}: multicast addresses are not supported"),
+                    )),
+                    Ok(a) if !a.ip().is_loopback() => warn.push(Warning(format!(
+                        "skeleton.udp_listen: {a} accepts skeletons from the network, not only this machine"
+                    ))),
+                    Ok(_) => {}
+                    Err(_) => out.push(Invalid::new(
+                        "skeleton.udp_listen",
+                        format!("`{}` is not an address:port", s.udp_listen),
+                    )),
+                }
+                if s.udp_allow.is_empty() || s.udp_allow.len() > crate::hw::udp::MAX_ALLOWED_NETS {
+                    out.push(Invalid::new(
+                        "skeleton.udp_allow",
+                        format!(
+                            "{} entries: expected 1 ..= {}",
+                            s.udp_allow.len(),
+                            crate::hw::udp::MAX_ALLOWED_NETS
+                        ),
+                    ));
+                }
+                for (i, a) in s.udp_allow.iter().enumerate() {
+                    if let Err(m) = a.parse::<crate::hw::udp::AllowedNet>() {
+                        out.push(Invalid::new(format!("skeleton.udp_allow.{i}"), m));
+                    }
+                }
+            }
             SkeletonKind::Replay => {
                 if s.replay_track.as_os_str().is_empty() {
-                    out.push(Invalid::new("skeleton.replay_track", "required when skeleton.source = \"replay\""));
+                    out.push(Invalid::new(
+                        "skeleton.replay_track",
+                        "required when skeleton.source = \"replay\"",
+                    ));
                 } else if !s.replay_track.is_file() {
                     out.push(Invalid::new(
                         "skeleton.replay_track",
@@ -576,7 +718,8 @@ impl RawConfig {
     }
 
     /// The garment files in display order: `garments.files` (each must
-    /// exist), else the `*.garment` files of `garments.dir` in name order.
+    /// exist), else the `*.garment` files of `garments.dir` in name order
+    /// (not hidden ones, at most [`MAX_GARMENTS`]).
     /// A missing folder yields no garments (the daemon shows its fault screen).
     pub fn garment_files(&self) -> Result<Vec<PathBuf>, Invalid> {
         let g = &self.garments;
@@ -594,10 +737,26 @@ impl RawConfig {
         let Ok(rd) = std::fs::read_dir(&g.dir) else {
             return Ok(Vec::new());
         };
-        let mut v: Vec<PathBuf> = rd
-            .filter_map(|e| e.ok().map(|e| e.path()))
-            .filter(|p| p.extension().is_some_and(|e| e == "garment"))
-            .collect();
+        let mut v: Vec<PathBuf> = Vec::new();
+        for p in rd.filter_map(|e| e.ok().map(|e| e.path())) {
+            // Hidden files are skipped: an install copies to `.x.garment`
+            // first and renames it into place (deployment notes).
+            let hidden = p
+                .file_name()
+                .is_some_and(|n| n.as_encoded_bytes().starts_with(b"."));
+            if p.extension().is_some_and(|e| e == "garment") && !hidden {
+                if v.len() == MAX_GARMENTS {
+                    return Err(Invalid::new(
+                        "garments.dir",
+                        format!(
+                            "{} holds more than {MAX_GARMENTS} .garment files",
+                            g.dir.display()
+                        ),
+                    ));
+                }
+                v.push(p);
+            }
+        }
         v.sort();
         Ok(v)
     }

@@ -387,10 +387,10 @@ pub fn run(a: &BenchArgs) -> anyhow::Result<()> {
         results,
     };
     if a.json {
-        println!("{}", serde_json::to_string_pretty(&report)?);
+        crate::outln!("{}", serde_json::to_string_pretty(&report)?);
     } else {
-        print!("{}", table(&report));
-        println!(
+        crate::out!("{}", table(&report));
+        crate::outln!(
             "\n{} ({} CPUs), one thread, {}x{} output, {} frames after {} warm-up; crops {}x{}.",
             report.machine.cpu_model,
             report.machine.nproc,

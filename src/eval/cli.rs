@@ -106,10 +106,10 @@ pub fn run(a: &EvalArgs) -> anyhow::Result<()> {
         }
     }
     if a.json {
-        println!("{}", serde_json::to_string_pretty(&report)?);
+        crate::outln!("{}", serde_json::to_string_pretty(&report)?);
     } else {
-        print!("{}", markdown_table(&report.ablations));
-        println!(
+        crate::out!("{}", markdown_table(&report.ablations));
+        crate::outln!(
             "\nPSNR and flicker region: {REGION}.\n{} shoppers x {:?} frames, capture {} frames, {}x{} at {} fps; {:.1} s ({:.1} s generating). Files in {}.",
             report.shoppers.len(),
             report.frames_per_shopper,

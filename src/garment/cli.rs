@@ -279,7 +279,7 @@ fn run_build(a: &BuildArgs) -> anyhow::Result<()> {
         );
     }
     let sum = &report.summary;
-    println!(
+    crate::outln!(
         "{}: {} frames ({} skipped), {} clips, {:.1} MB, key {}, {:.1} s, {:.1} frames/s",
         a.out.display(),
         sum.frames,
@@ -295,29 +295,27 @@ fn run_build(a: &BuildArgs) -> anyhow::Result<()> {
 
 /// An error and its sources, `a: b: c`, as `{:#}` prints an anyhow chain.
 fn chain(e: &dyn std::error::Error) -> String {
-    let mut s = e.to_string();
-    let mut cur = e.source();
-    while let Some(c) = cur {
-        s.push_str(": ");
-        s.push_str(&c.to_string());
-        cur = c.source();
-    }
-    s
+    crate::error_chain::ErrorChain(e).to_string()
 }
 
 fn run_inspect(a: &InspectArgs) -> anyhow::Result<()> {
     let db = GarmentDb::open(&a.file, &OpenOptions::default())?;
     let k = db.intrinsics();
-    println!("{}", a.file.display());
-    println!("  name          {} ({})", db.name(), db.display_name());
-    println!("  id            {:016x}", db.id());
-    println!("  created       {} (unix s)", db.created_unix_s());
-    println!("  frames        {} in {} clips", db.len(), db.clip_count());
-    println!(
+    crate::outln!("{}", a.file.display());
+    crate::outln!("  name          {} ({})", db.name(), db.display_name());
+    crate::outln!("  id            {:016x}", db.id());
+    crate::outln!("  created       {} (unix s)", db.created_unix_s());
+    crate::outln!("  frames        {} in {} clips", db.len(), db.clip_count());
+    crate::outln!(
         "  capture       {}x{}, fx {} fy {} cx {} cy {}",
-        k.width, k.height, k.fx, k.fy, k.cx, k.cy
+        k.width,
+        k.height,
+        k.fx,
+        k.fy,
+        k.cx,
+        k.cy
     );
-    println!("  matte         {}", db.matte().name());
+    crate::outln!("  matte         {}", db.matte().name());
     let (mut min, mut max, mut sum) = (u64::MAX, 0u64, 0u64);
     let view = db.view();
     for i in 0..db.len() {
@@ -329,13 +327,13 @@ fn run_inspect(a: &InspectArgs) -> anyhow::Result<()> {
         max = max.max(px);
         sum += px;
     }
-    println!(
+    crate::outln!(
         "  crops         {:.0} px mean, {} .. {} px",
         sum as f64 / db.len() as f64,
         min,
         max
     );
-    println!(
+    crate::outln!(
         "  features      pose {}-D f32 (mm, relative to HipCenter), {} frames; PCA {}",
         crate::transfer::POSE_DIM,
         view.len(),
@@ -344,13 +342,13 @@ fn run_inspect(a: &InspectArgs) -> anyhow::Result<()> {
             p.dim_in, p.dim_out
         ))
     );
-    println!(
+    crate::outln!(
         "  size          {:.1} MB ({:.1} MB pixels, {:.2} MB metadata and features)",
         db.file_len() as f64 / 1e6,
         db.pixel_bytes() as f64 / 1e6,
         db.feature_bytes() as f64 / 1e6
     );
-    println!(
+    crate::outln!(
         "  resident      {:.1} MB",
         db.resident_bytes()? as f64 / 1e6
     );
@@ -367,7 +365,7 @@ fn run_inspect(a: &InspectArgs) -> anyhow::Result<()> {
             .context("encode contact sheet")?;
         crate::skeleton::track::write_atomic(out, &png)
             .with_context(|| format!("{}: write", out.display()))?;
-        println!("  sheet         {}", out.display());
+        crate::outln!("  sheet         {}", out.display());
     }
     Ok(())
 }
@@ -381,9 +379,9 @@ fn run_verify(a: &VerifyArgs) -> anyhow::Result<()> {
             Ok(db.len())
         });
         match r {
-            Ok(n) => println!("{}: ok ({n} frames)", f.display()),
+            Ok(n) => crate::outln!("{}: ok ({n} frames)", f.display()),
             Err(e) => {
-                println!("{}: BAD: {}", f.display(), chain(&e));
+                crate::outln!("{}: BAD: {}", f.display(), chain(&e));
                 bad += 1;
                 first.get_or_insert(e);
             }

@@ -600,9 +600,9 @@ pub struct DoctorArgs {
 pub fn run(args: &DoctorArgs, extra_paths: &[PathBuf]) -> anyhow::Result<()> {
     let r = report(extra_paths);
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&r)?);
+        crate::outln!("{}", serde_json::to_string_pretty(&r)?);
     } else {
-        print!("{}", r.to_text());
+        crate::out!("{}", r.to_text());
     }
     Ok(())
 }

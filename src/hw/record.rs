@@ -379,7 +379,7 @@ pub fn run(a: &RecordArgs) -> anyhow::Result<()> {
             .map_err(|e| UsageError(format!("--replay-skeleton: {e}")))?,
         ),
         (None, None) => match &cfg {
-            Some(c) => crate::kiosk::daemon::open_skeletons(c)?,
+            Some(c) => crate::kiosk::daemon::open_skeletons(c, &Default::default())?,
             None => {
                 return Err(UsageError("give --udp, --replay-skeleton or --config".into()).into());
             }
@@ -397,7 +397,7 @@ pub fn run(a: &RecordArgs) -> anyhow::Result<()> {
         a.out.display()
     );
     let s = rec.run(colour.as_mut(), skeleton.as_mut())?;
-    println!(
+    crate::outln!(
         "{}: {} frames ({} with a skeleton), {:.2} s{}",
         a.out.display(),
         s.frames,

@@ -8,21 +8,34 @@
 //! dropped datagrams by reason.
 //!
 //! Invariants: the listener binds 127.0.0.1 unless the options name another
-//! address; every datagram is fully validated before any of it reaches the
-//! caller (length, magic, version, flags, body count, finite and plausible
-//! coordinates, joint states, unique body ids, a sequence number above the
-//! sender's last); a rejected datagram is counted under its
-//! [`RejectReason`] and dropped, and a warning is logged at most once per
-//! [`LOG_INTERVAL`]. After [`UdpSkeletonSource::bind`] the receive path
-//! allocates nothing for valid binary or JSON datagrams (the receive buffer,
-//! the sender table and the counters are fixed-size); rejected JSON
-//! allocates serde_json's error value, and the rate-limited log line may
-//! allocate in the subscriber.
+//! address, and takes datagrams only from senders in its allow-list
+//! (loopback unless configured); every datagram is fully validated before
+//! any of it reaches the caller (length, magic, version, flags, body count,
+//! finite and plausible coordinates, joint states, unique body ids, a
+//! sequence number above the sender's last); a rejected datagram is counted
+//! under its [`RejectReason`] (in [`FeedCounters`], which the daemon shares
+//! with its stats line) and dropped, and a warning naming every reason seen
+//! is logged at most once per [`LOG_INTERVAL`].
+//!
+//! Sequence windows recover: a sender whose datagrams have all been stale
+//! for [`RESYNC_AFTER_STALE`] in a row (one datagram far ahead, `u64::MAX`,
+//! or a tracker restarted without a pause) is re-synchronised to its
+//! current number, so a glitch costs a few frames, not the shopper. The
+//! sender table is bounded ([`MAX_SENDERS`]); the sender with the most
+//! accepted frames (the tracker, which streams at the frame rate) is never
+//! the one pushed out by a new one.
+//!
+//! After [`UdpSkeletonSource::bind`] the receive path allocates nothing for
+//! valid binary or JSON datagrams (the receive buffer, the sender table and
+//! the counters are fixed-size); rejected JSON allocates serde_json's error
+//! value, and the rate-limited log line may allocate in the subscriber.
 //!
 //! Must never: panic on any datagram, block longer than the caller's
 //! timeout (plus scheduling), or let a NaN or an out-of-range joint through.
 
-use std::net::{Ipv4Addr, SocketAddr, SocketAddrV4, UdpSocket};
+use std::net::{IpAddr, Ipv4Addr, Ipv6Addr, SocketAddr, SocketAddrV4, UdpSocket};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
 use super::{Body, DeviceError, MAX_BODIES, SkeletonFrame, SkeletonSource};
@@ -51,15 +64,22 @@ pub const MAX_ABS_XY_M: f32 = 10.0;
 /// Plausible depth of a joint, metres (0 = not measured).
 pub const MAX_Z_M: f32 = 12.0;
 /// Senders whose sequence numbers are tracked at once; the longest silent
-/// one is forgotten when a new one arrives.
+/// one (never the sender with the most accepted frames: the tracker) is
+/// forgotten when a new one arrives.
 pub const MAX_SENDERS: usize = 8;
+/// Stale datagrams in a row after which a sender is re-synchronised to its
+/// current sequence number (five frames at 30 fps: 170 ms).
+pub const RESYNC_AFTER_STALE: u32 = 5;
 /// A sender silent this long may restart its sequence from any value
 /// (a restarted tracker counts from 0 again).
 pub const SENDER_RESET_AFTER: Duration = Duration::from_secs(5);
 /// At most one warning about dropped datagrams per this interval.
 pub const LOG_INTERVAL: Duration = Duration::from_secs(60);
+/// The feed's port, everywhere (daemon default, docs, example sender).
+pub const DEFAULT_PORT: u16 = 7150;
 /// Default listening address: loopback only.
-pub const DEFAULT_BIND: SocketAddr = SocketAddr::V4(SocketAddrV4::new(Ipv4Addr::LOCALHOST, 7150));
+pub const DEFAULT_BIND: SocketAddr =
+    SocketAddr::V4(SocketAddrV4::new(Ipv4Addr::LOCALHOST, DEFAULT_PORT));
 
 /// Why a datagram was dropped.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -90,11 +110,13 @@ pub enum RejectReason {
     StaleSequence,
     /// Malformed JSON or JSON of the wrong shape.
     BadJson,
+    /// The sender's address is not in the allow-list.
+    NotAllowed,
 }
 
 impl RejectReason {
     /// Every reason, in counter order.
-    pub const ALL: [RejectReason; 13] = [
+    pub const ALL: [RejectReason; 14] = [
         RejectReason::TooShort,
         RejectReason::Oversized,
         RejectReason::BadLength,
@@ -108,6 +130,7 @@ impl RejectReason {
         RejectReason::DuplicateId,
         RejectReason::StaleSequence,
         RejectReason::BadJson,
+        RejectReason::NotAllowed,
     ];
 
     /// A short snake_case name for logs and stats.
@@ -126,6 +149,7 @@ impl RejectReason {
             RejectReason::DuplicateId => "duplicate_id",
             RejectReason::StaleSequence => "stale_sequence",
             RejectReason::BadJson => "bad_json",
+            RejectReason::NotAllowed => "not_allowed",
         }
     }
 
@@ -134,13 +158,15 @@ impl RejectReason {
     }
 }
 
-/// Counters of a listener since it was bound.
+/// Counters of a listener since it was bound (a snapshot of [`FeedCounters`]).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct UdpStats {
     /// Datagrams received (a JSON datagram with several lines counts once).
     pub datagrams: u64,
     /// Frames accepted and handed to the caller.
     pub accepted: u64,
+    /// Times a sender was re-synchronised after a run of stale datagrams.
+    pub resynced: u64,
     rejected: [u64; RejectReason::ALL.len()],
 }
 
@@ -156,6 +182,126 @@ impl UdpStats {
     }
 }
 
+/// `accepted A of D datagrams, resynced R, rejected: reason n, ...` (only
+/// the reasons seen), for the stats line.
+impl std::fmt::Display for UdpStats {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "accepted {} of {} datagrams, resynced {}, rejected {}",
+            self.accepted,
+            self.datagrams,
+            self.resynced,
+            self.total_rejected()
+        )?;
+        let mut first = true;
+        for r in RejectReason::ALL {
+            let n = self.rejected(r);
+            if n > 0 {
+                write!(f, "{} {} {n}", if first { ":" } else { "," }, r.name())?;
+                first = false;
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The listener's counters, shareable with another thread (the daemon's
+/// stats line reads them while the source thread counts). Relaxed atomics:
+/// each counter is exact, a snapshot need not be consistent across them.
+#[derive(Debug, Default)]
+pub struct FeedCounters {
+    datagrams: AtomicU64,
+    accepted: AtomicU64,
+    resynced: AtomicU64,
+    rejected: [AtomicU64; RejectReason::ALL.len()],
+}
+
+impl FeedCounters {
+    /// The counters now.
+    pub fn snapshot(&self) -> UdpStats {
+        let mut rejected = [0u64; RejectReason::ALL.len()];
+        for (o, c) in rejected.iter_mut().zip(&self.rejected) {
+            *o = c.load(Ordering::Relaxed);
+        }
+        UdpStats {
+            datagrams: self.datagrams.load(Ordering::Relaxed),
+            accepted: self.accepted.load(Ordering::Relaxed),
+            resynced: self.resynced.load(Ordering::Relaxed),
+            rejected,
+        }
+    }
+}
+
+/// A network senders may come from: an address and a prefix length
+/// (`127.0.0.0/8`, `192.168.1.20`, `::1`, `fd00::/8`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct AllowedNet {
+    pub addr: IpAddr,
+    pub prefix: u8,
+}
+
+impl AllowedNet {
+    /// Loopback only (the default allow-list): 127.0.0.0/8 and ::1.
+    pub const LOOPBACK: [AllowedNet; 2] = [
+        AllowedNet {
+            addr: IpAddr::V4(Ipv4Addr::new(127, 0, 0, 0)),
+            prefix: 8,
+        },
+        AllowedNet {
+            addr: IpAddr::V6(Ipv6Addr::LOCALHOST),
+            prefix: 128,
+        },
+    ];
+
+    /// True when `ip` lies in this network (an IPv4-mapped IPv6 sender
+    /// counts as its IPv4 address).
+    pub fn contains(&self, ip: IpAddr) -> bool {
+        match (self.addr, ip.to_canonical()) {
+            (IpAddr::V4(net), IpAddr::V4(ip)) => {
+                let mask = u32::MAX.checked_shl(32 - self.prefix as u32).unwrap_or(0);
+                u32::from(net) & mask == u32::from(ip) & mask
+            }
+            (IpAddr::V6(net), IpAddr::V6(ip)) => {
+                let mask = u128::MAX.checked_shl(128 - self.prefix as u32).unwrap_or(0);
+                u128::from(net) & mask == u128::from(ip) & mask
+            }
+            _ => false,
+        }
+    }
+}
+
+impl std::str::FromStr for AllowedNet {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, String> {
+        let (a, p) = match s.split_once('/') {
+            Some((a, p)) => (a, Some(p)),
+            None => (s, None),
+        };
+        let addr: IpAddr = a
+            .trim()
+            .parse()
+            .map_err(|_| format!("`{s}`: not an IP address or address/prefix"))?;
+        let max = if addr.is_ipv4() { 32 } else { 128 };
+        let prefix = match p {
+            None => max,
+            Some(p) => match p.trim().parse::<u8>() {
+                Ok(n) if n <= max => n,
+                _ => return Err(format!("`{s}`: prefix length must be 0 ..= {max}")),
+            },
+        };
+        Ok(AllowedNet { addr, prefix })
+    }
+}
+
+impl<'de> serde::Deserialize<'de> for AllowedNet {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let s = String::deserialize(d)?;
+        s.parse().map_err(serde::de::Error::custom)
+    }
+}
+
 /// Options of the UDP listener.
 #[derive(Clone, Debug, PartialEq, serde::Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -164,6 +310,9 @@ pub struct UdpOptions {
     pub bind: SocketAddr,
     /// Accept JSON lines as well as binary datagrams.
     pub accept_json: bool,
+    /// Senders accepted (default: loopback only); others are counted as
+    /// [`RejectReason::NotAllowed`] and dropped.
+    pub allow: Vec<AllowedNet>,
 }
 
 impl Default for UdpOptions {
@@ -171,6 +320,7 @@ impl Default for UdpOptions {
         UdpOptions {
             bind: DEFAULT_BIND,
             accept_json: true,
+            allow: AllowedNet::LOOPBACK.to_vec(),
         }
     }
 }
@@ -184,9 +334,21 @@ impl UdpOptions {
                 self.bind
             ));
         }
+        if self.allow.is_empty() {
+            return Err("allow: empty, no sender could be heard".into());
+        }
+        if self.allow.len() > MAX_ALLOWED_NETS {
+            return Err(format!(
+                "allow: {} networks, at most {MAX_ALLOWED_NETS}",
+                self.allow.len()
+            ));
+        }
         Ok(())
     }
 }
+
+/// Most entries in the allow-list (each datagram is checked against all).
+pub const MAX_ALLOWED_NETS: usize = 32;
 
 /// A frame as decoded from the wire, before the sequence check.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -201,6 +363,18 @@ struct Sender {
     addr: SocketAddr,
     last_seq: u64,
     last_seen: Instant,
+    /// Stale datagrams in a row.
+    stale_run: u32,
+    /// Frames accepted from this sender.
+    accepted: u64,
+}
+
+/// What the sequence check decided.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum SeqVerdict {
+    Accept,
+    Resynced,
+    Stale,
 }
 
 /// Listens for skeleton datagrams on a UDP socket.
@@ -212,15 +386,24 @@ pub struct UdpSkeletonSource {
     /// Unprocessed JSON lines of the last datagram: byte range and sender.
     pending: Option<(usize, usize, SocketAddr)>,
     senders: [Option<Sender>; MAX_SENDERS],
-    stats: UdpStats,
+    counters: Arc<FeedCounters>,
     nonblocking: bool,
     last_log: Option<Instant>,
-    rejected_since_log: u64,
+    /// Per reason, drops since the last warning.
+    since_log: [u64; RejectReason::ALL.len()],
 }
 
 impl UdpSkeletonSource {
-    /// Binds the socket.
+    /// Binds the socket, with counters of its own.
     pub fn bind(opts: UdpOptions) -> Result<Self, DeviceError> {
+        UdpSkeletonSource::bind_counted(opts, Arc::default())
+    }
+
+    /// Binds the socket, counting into `counters` (shared with the stats line).
+    pub fn bind_counted(
+        opts: UdpOptions,
+        counters: Arc<FeedCounters>,
+    ) -> Result<Self, DeviceError> {
         let device = || format!("udp {}", opts.bind);
         opts.validate().map_err(|reason| DeviceError::Unsupported {
             device: device(),
@@ -246,10 +429,10 @@ impl UdpSkeletonSource {
             buf: vec![0u8; RECV_BUF_LEN].into_boxed_slice(),
             pending: None,
             senders: [None; MAX_SENDERS],
-            stats: UdpStats::default(),
+            counters,
             nonblocking: false,
             last_log: None,
-            rejected_since_log: 0,
+            since_log: [0; RejectReason::ALL.len()],
         })
     }
 
@@ -260,7 +443,7 @@ impl UdpSkeletonSource {
 
     /// Counters since `bind`.
     pub fn stats(&self) -> UdpStats {
-        self.stats
+        self.counters.snapshot()
     }
 
     fn io_err(&self, call: &'static str, source: std::io::Error) -> DeviceError {
@@ -294,63 +477,97 @@ impl UdpSkeletonSource {
     }
 
     fn reject(&mut self, reason: RejectReason, from: SocketAddr) {
-        self.stats.rejected[reason.index()] += 1;
-        self.rejected_since_log += 1;
+        self.counters.rejected[reason.index()].fetch_add(1, Ordering::Relaxed);
+        self.since_log[reason.index()] += 1;
         let now = Instant::now();
         if self
             .last_log
             .is_none_or(|t| now.duration_since(t) >= LOG_INTERVAL)
         {
+            let mut reasons = String::new();
+            for r in RejectReason::ALL {
+                let n = self.since_log[r.index()];
+                if n > 0 {
+                    use std::fmt::Write as _;
+                    let sep = if reasons.is_empty() { "" } else { ", " };
+                    let _ = write!(reasons, "{sep}{} {n}", r.name());
+                }
+            }
             tracing::warn!(
                 reason = reason.name(),
                 %from,
-                dropped = self.rejected_since_log,
-                total_dropped = self.stats.total_rejected(),
-                "dropping invalid skeleton datagrams (logged at most once a minute)"
+                dropped = self.since_log.iter().sum::<u64>(),
+                total_dropped = self.counters.snapshot().total_rejected(),
+                "dropping invalid skeleton datagrams: {reasons}, last from {from} (logged at most once a minute)"
             );
             self.last_log = Some(now);
-            self.rejected_since_log = 0;
+            self.since_log = [0; RejectReason::ALL.len()];
         }
     }
 
-    /// Checks the sequence of `from` and records it when it is new.
-    fn accept_sequence(&mut self, from: SocketAddr, seq: u64) -> bool {
+    /// Checks the sequence of `from` and records it when it is new; see the
+    /// module doc for re-synchronisation and the bounded table.
+    fn accept_sequence(&mut self, from: SocketAddr, seq: u64) -> SeqVerdict {
         let now = Instant::now();
         if let Some(s) = self.senders.iter_mut().flatten().find(|s| s.addr == from) {
             let restarted = now.duration_since(s.last_seen) >= SENDER_RESET_AFTER;
+            s.last_seen = now;
             if seq <= s.last_seq && !restarted {
-                return false;
+                s.stale_run += 1;
+                if s.stale_run < RESYNC_AFTER_STALE {
+                    return SeqVerdict::Stale;
+                }
+                s.last_seq = seq;
+                s.stale_run = 0;
+                return SeqVerdict::Resynced;
             }
             s.last_seq = seq;
-            s.last_seen = now;
-            return true;
+            s.stale_run = 0;
+            return SeqVerdict::Accept;
         }
         let slot = match self.senders.iter().position(Option::is_none) {
             Some(i) => i,
-            None => self
-                .senders
-                .iter()
-                .enumerate()
-                .min_by_key(|(_, s)| s.map(|s| s.last_seen))
-                .map(|(i, _)| i)
-                .unwrap_or(0),
+            None => {
+                // The table is full: every slot is Some.
+                let tracker = (0..MAX_SENDERS)
+                    .max_by_key(|&i| self.senders[i].map_or(0, |s| s.accepted))
+                    .unwrap_or(0);
+                (0..MAX_SENDERS)
+                    .filter(|&i| i != tracker)
+                    .min_by_key(|&i| self.senders[i].map(|s| s.last_seen))
+                    .unwrap_or(0)
+            }
         };
         self.senders[slot] = Some(Sender {
             addr: from,
             last_seq: seq,
             last_seen: now,
+            stale_run: 0,
+            accepted: 0,
         });
-        true
+        SeqVerdict::Accept
     }
 
     /// Validates one frame's sequence and copies it out; false when stale.
     fn deliver(&mut self, from: SocketAddr, w: &WireFrame, out: &mut SkeletonFrame) -> bool {
-        if !self.accept_sequence(from, w.seq) {
-            self.reject(RejectReason::StaleSequence, from);
-            return false;
+        match self.accept_sequence(from, w.seq) {
+            SeqVerdict::Stale => {
+                self.reject(RejectReason::StaleSequence, from);
+                return false;
+            }
+            SeqVerdict::Resynced => {
+                self.counters.resynced.fetch_add(1, Ordering::Relaxed);
+                if self.last_log.is_none_or(|t| t.elapsed() >= LOG_INTERVAL) {
+                    tracing::warn!(%from, seq = w.seq, "skeleton sender re-synchronised after {RESYNC_AFTER_STALE} stale datagrams in a row");
+                }
+            }
+            SeqVerdict::Accept => {}
         }
         *out = w.frame;
-        self.stats.accepted += 1;
+        if let Some(s) = self.senders.iter_mut().flatten().find(|s| s.addr == from) {
+            s.accepted += 1;
+        }
+        self.counters.accepted.fetch_add(1, Ordering::Relaxed);
         true
     }
 
@@ -404,7 +621,14 @@ impl SkeletonSource for UdpSkeletonSource {
                 Err(e) if e.kind() == std::io::ErrorKind::ConnectionRefused => continue,
                 Err(e) => return Err(self.io_err("recvfrom", e)),
             };
-            self.stats.datagrams += 1;
+            self.counters.datagrams.fetch_add(1, Ordering::Relaxed);
+            if !self.opts.allow.iter().any(|net| net.contains(from.ip())) {
+                self.reject(RejectReason::NotAllowed, from);
+                if Instant::now() >= deadline {
+                    return Ok(false);
+                }
+                continue;
+            }
             let data = &self.buf[..n];
             if self.opts.accept_json && is_json(data) {
                 if n > MAX_JSON_LEN {
@@ -839,12 +1063,55 @@ mod tests {
     }
 
     #[test]
+    fn allowed_networks() {
+        let n = |s: &str| s.parse::<AllowedNet>().unwrap();
+        let ip = |s: &str| s.parse::<IpAddr>().unwrap();
+        assert!(
+            AllowedNet::LOOPBACK
+                .iter()
+                .any(|a| a.contains(ip("127.0.0.1")))
+        );
+        assert!(
+            AllowedNet::LOOPBACK
+                .iter()
+                .any(|a| a.contains(ip("127.8.9.1")))
+        );
+        assert!(AllowedNet::LOOPBACK.iter().any(|a| a.contains(ip("::1"))));
+        assert!(
+            AllowedNet::LOOPBACK
+                .iter()
+                .any(|a| a.contains(ip("::ffff:127.0.0.1")))
+        );
+        assert!(
+            !AllowedNet::LOOPBACK
+                .iter()
+                .any(|a| a.contains(ip("192.168.1.2")))
+        );
+        assert!(n("192.168.1.0/24").contains(ip("192.168.1.77")));
+        assert!(!n("192.168.1.0/24").contains(ip("192.168.2.1")));
+        assert!(n("10.0.0.9").contains(ip("10.0.0.9")));
+        assert!(!n("10.0.0.9").contains(ip("10.0.0.8")));
+        assert!(n("0.0.0.0/0").contains(ip("8.8.8.8")));
+        assert!(n("fd00::/8").contains(ip("fd12::1")));
+        assert!(!n("fd00::/8").contains(ip("127.0.0.1")));
+        assert!("10.0.0.0/33".parse::<AllowedNet>().is_err());
+        assert!("nonsense".parse::<AllowedNet>().is_err());
+        assert!("::/129".parse::<AllowedNet>().is_err());
+    }
+
+    #[test]
     fn stats_count_by_reason() {
         let mut st = UdpStats::default();
         st.rejected[RejectReason::BadJson.index()] += 2;
         st.rejected[RejectReason::TooShort.index()] += 1;
         assert_eq!(st.rejected(RejectReason::BadJson), 2);
         assert_eq!(st.total_rejected(), 3);
+        st.accepted = 5;
+        st.datagrams = 8;
+        assert_eq!(
+            st.to_string(),
+            "accepted 5 of 8 datagrams, resynced 0, rejected 3: too_short 1, bad_json 2"
+        );
         for (i, r) in RejectReason::ALL.iter().enumerate() {
             assert_eq!(r.index(), i);
         }

@@ -37,7 +37,7 @@ use crate::hw::reopen::Reopener;
 use crate::hw::replay::{
     NeutralColour, ReplayColour, ReplayOptions, ReplaySkeleton, TrackReplayOptions, frames_dir,
 };
-use crate::hw::udp::{UdpOptions, UdpSkeletonSource};
+use crate::hw::udp::{AllowedNet, FeedCounters, UdpOptions, UdpSkeletonSource};
 use crate::hw::{
     ColourSource, DeviceError, FrameMeta, SelectorAction, SkeletonFrame, SkeletonSource,
 };
@@ -48,7 +48,7 @@ use crate::kiosk::logging;
 use crate::kiosk::mailbox::{Mailbox, Take};
 use crate::kiosk::notify::Notifier;
 use crate::kiosk::output::Output;
-use crate::kiosk::pipeline::{Pipeline, open_garments, simd_cap};
+use crate::kiosk::pipeline::{Pipeline, no_usable_garment, open_garments_reporting, simd_cap};
 use crate::kiosk::queue::ActionQueue;
 use crate::kiosk::signals::Signals;
 use crate::kiosk::state::State;
@@ -153,7 +153,11 @@ pub fn open_colour(cfg: &Config) -> Result<Box<dyn ColourSource>, DeviceError> {
 }
 
 /// Opens the configured skeleton source.
-pub fn open_skeletons(cfg: &Config) -> Result<Box<dyn SkeletonSource>, DeviceError> {
+/// Opens the configured skeleton source; a UDP feed counts into `feed`.
+pub fn open_skeletons(
+    cfg: &Config,
+    feed: &Arc<FeedCounters>,
+) -> Result<Box<dyn SkeletonSource>, DeviceError> {
     let s = &cfg.raw.skeleton;
     Ok(match s.source {
         SkeletonKind::Udp => {
@@ -161,10 +165,23 @@ pub fn open_skeletons(cfg: &Config) -> Result<Box<dyn SkeletonSource>, DeviceErr
                 device: s.udp_listen.clone(),
                 reason: "not an address:port".into(),
             })?;
-            Box::new(UdpSkeletonSource::bind(UdpOptions {
-                bind,
-                ..UdpOptions::default()
-            })?)
+            let allow = s
+                .udp_allow
+                .iter()
+                .map(|a| a.parse())
+                .collect::<Result<Vec<AllowedNet>, String>>()
+                .map_err(|reason| DeviceError::Unsupported {
+                    device: s.udp_listen.clone(),
+                    reason,
+                })?;
+            Box::new(UdpSkeletonSource::bind_counted(
+                UdpOptions {
+                    bind,
+                    allow,
+                    ..UdpOptions::default()
+                },
+                feed.clone(),
+            )?)
         }
         SkeletonKind::Replay => Box::new(
             ReplaySkeleton::open(
@@ -261,6 +278,9 @@ struct Sources {
     colour_health: Arc<SourceHealth>,
     skeletons: Arc<Mailbox<SkeletonFrame>>,
     skeleton_health: Arc<SourceHealth>,
+    /// The UDP feed's counters (zero for other skeleton sources).
+    feed: Arc<FeedCounters>,
+    is_udp: bool,
     stop: Arc<AtomicBool>,
     threads: Vec<JoinHandle<()>>,
 }
@@ -293,9 +313,11 @@ impl Sources {
             stop.clone(),
         )?;
         let c = cfg.clone();
+        let feed = Arc::new(FeedCounters::default());
+        let f = feed.clone();
         let t2 = spawn_source(
             "skeleton",
-            move || open_skeletons(&c),
+            move || open_skeletons(&c, &f),
             |s: &mut (dyn SkeletonSource + 'static), buf: &mut SkeletonFrame| {
                 s.poll(buf, SOURCE_POLL)
             },
@@ -309,6 +331,8 @@ impl Sources {
             colour_health,
             skeletons,
             skeleton_health,
+            feed,
+            is_udp: cfg.raw.skeleton.source == SkeletonKind::Udp,
             stop,
             threads: vec![t1, t2],
         })
@@ -342,17 +366,29 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
         tracing::warn!("{w}");
     }
     let signals = Signals::install().context("signal handlers")?;
-    let mut notifier = Notifier::from_env().unwrap_or_else(|e| {
-        tracing::warn!("systemd notification disabled: {e}");
-        Notifier::disabled()
-    });
+    let mut notifier = match Notifier::from_env() {
+        Ok((n, None)) => n,
+        Ok((n, Some(e))) => {
+            tracing::warn!(
+                "systemd watchdog: {e}; pinging every {} ms instead",
+                crate::kiosk::notify::FALLBACK_PING.as_millis()
+            );
+            n
+        }
+        Err(e) => {
+            tracing::warn!("systemd notification disabled: {e}");
+            Notifier::disabled()
+        }
+    };
     let _ = notifier.extend_timeout(Duration::from_secs(60));
     let t0 = Instant::now();
     let level = SimdLevel::capped(simd_cap(&cfg.raw.kiosk.simd));
     tracing::info!(simd = level.name(), config = %a.config.display(), "fitmirror {} starting", env!("CARGO_PKG_VERSION"));
-    let garments = open_garments(&cfg);
+    // A start that would show no garment is a configuration problem
+    // (exit 1: systemd does not restart into the same failure).
+    let (garments, skipped) = open_garments_reporting(&cfg, true);
     if garments.is_empty() {
-        tracing::error!("no usable garment: showing the fault screen");
+        return Err(UsageError(no_usable_garment(&cfg, &skipped).to_string()).into());
     }
     let (w, h) = (cfg.raw.camera.width, cfg.raw.camera.height);
     let mut output = Output::open(&cfg, w, h, level).context("display")?;
@@ -539,6 +575,7 @@ fn log_stats(p: &Pipeline, s: &Sources, now: f64) {
     let (c50, c99) = q(Stage::Composite);
     // In the steady state the converter composites: "display" holds it.
     let (d50, d99) = q(Stage::Display);
+    let feed = s.feed.snapshot().to_string();
     let resident: u64 = p
         .garments()
         .iter()
@@ -555,7 +592,8 @@ fn log_stats(p: &Pipeline, s: &Sources, now: f64) {
         allocations = crate::alloc_count::allocations().unwrap_or(0),
         rss_bytes = crate::alloc_count::rss_bytes().unwrap_or(0),
         db_resident_bytes = resident,
-        "stats: {:.1} fps, frame {f50:.2}/{f99:.2} ms, transfer {t50:.2}/{t99:.2}, render {r50:.2}/{r99:.2}, composite {c50:.2}/{c99:.2}, display {d50:.2}/{d99:.2} (p50/p99), dropped {}+{}, shopper {:.0}%, jumps {}, transitions {}, allocations {}, rss {} MB, garments resident {} MB",
+        skeleton_feed = %feed,
+        "stats: {:.1} fps, frame {f50:.2}/{f99:.2} ms, transfer {t50:.2}/{t99:.2}, render {r50:.2}/{r99:.2}, composite {c50:.2}/{c99:.2}, display {d50:.2}/{d99:.2} (p50/p99), dropped {}+{}, shopper {:.0}%, jumps {}, transitions {}, allocations {}, rss {} MB, garments resident {} MB{}{}",
         st.fps(now),
         s.colour.dropped(),
         s.skeletons.dropped(),
@@ -565,11 +603,14 @@ fn log_stats(p: &Pipeline, s: &Sources, now: f64) {
         crate::alloc_count::allocations().unwrap_or(0),
         crate::alloc_count::rss_bytes().unwrap_or(0) >> 20,
         resident >> 20,
+        if s.is_udp { ", skeleton feed: " } else { "" },
+        if s.is_udp { feed.as_str() } else { "" },
     );
 }
 
-/// SIGHUP: re-read the file; refuse it (keeping everything) when invalid;
-/// otherwise rebuild the pipeline with the new settings and garments.
+/// SIGHUP: re-read the file; refuse it (keeping everything) when invalid or
+/// when it would leave no usable garment; otherwise rebuild the pipeline
+/// with the new settings and garments.
 /// Camera, skeleton and display settings need a restart (logged).
 fn reload(
     path: &Path,
@@ -620,8 +661,13 @@ fn reload(
             applied.raw.camera = cfg.raw.camera.clone();
             applied.raw.skeleton = cfg.raw.skeleton.clone();
             applied.raw.display = cfg.raw.display.clone();
-            let garments = open_garments(&applied);
-            match Pipeline::new(&applied, garments, now_ms(t0)) {
+            let (garments, skipped) = open_garments_reporting(&applied, true);
+            let next = if garments.is_empty() {
+                Err(anyhow::Error::new(no_usable_garment(&applied, &skipped)))
+            } else {
+                Pipeline::new(&applied, garments, now_ms(t0))
+            };
+            match next {
                 Ok(p) => {
                     let active = pipeline.active_index();
                     *pipeline = p;

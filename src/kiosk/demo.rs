@@ -213,12 +213,12 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
     let sheet = args.out.join("contact-sheet.png");
     let gif = args.out.join("preview.gif");
     preview::write_sheet_and_gif(&frames_dir, &sheet, &gif)?;
-    println!(
+    crate::outln!(
         "fitmirror demo: garments {}; garment switched at frame {switch_at}",
         names.join(", ")
     );
-    println!("{}", summary.describe());
-    println!(
+    crate::outln!("{}", summary.describe());
+    crate::outln!(
         "data ready in {prepared_s:.1} s; output in {} (frames/, screen.fb, {}, {})",
         args.out.display(),
         sheet.file_name().unwrap_or_default().to_string_lossy(),

@@ -28,6 +28,12 @@ use std::time::{Duration, Instant};
 /// bounds our buffer, and a status line longer than this is cut).
 pub const MAX_MESSAGE: usize = 512;
 
+/// Ping interval when `WATCHDOG_USEC`/`WATCHDOG_PID` cannot be read.
+pub const FALLBACK_PING: Duration = Duration::from_millis(500);
+/// Shortest watchdog the fallback interval feeds (systemd's `WatchdogSec=`
+/// of the unit is 10 s).
+pub const MIN_WATCHDOG: Duration = Duration::from_secs(1);
+
 /// Errors of the notification boundary.
 #[derive(Debug, thiserror::Error)]
 pub enum NotifyError {
@@ -176,14 +182,34 @@ impl Notifier {
     /// From `NOTIFY_SOCKET`, `WATCHDOG_USEC` and `WATCHDOG_PID`; disabled
     /// when `NOTIFY_SOCKET` is unset. The variables are left in the
     /// environment (removing them is `unsafe` in a threaded process).
-    pub fn from_env() -> Result<Notifier, NotifyError> {
-        let sock = std::env::var("NOTIFY_SOCKET").ok();
-        let usec = std::env::var("WATCHDOG_USEC").ok();
-        let pid = std::env::var("WATCHDOG_PID").ok();
-        let watchdog = watchdog_interval(usec.as_deref(), pid.as_deref(), std::process::id())?;
+    ///
+    /// A watchdog variable that cannot be read does not disable the
+    /// notifier (READY=1 must still go out, or systemd times the start
+    /// out): it is returned beside the notifier for the log, and the loop
+    /// pings every [`FALLBACK_PING`], which feeds any watchdog of
+    /// [`MIN_WATCHDOG`] or more and is ignored by systemd when none is on.
+    /// Only an unusable `NOTIFY_SOCKET` is an error.
+    pub fn from_env() -> Result<(Notifier, Option<NotifyError>), NotifyError> {
+        Notifier::from_vars(
+            std::env::var("NOTIFY_SOCKET").ok().as_deref(),
+            std::env::var("WATCHDOG_USEC").ok().as_deref(),
+            std::env::var("WATCHDOG_PID").ok().as_deref(),
+        )
+    }
+
+    /// [`Notifier::from_env`] on given values (tests).
+    pub fn from_vars(
+        sock: Option<&str>,
+        usec: Option<&str>,
+        pid: Option<&str>,
+    ) -> Result<(Notifier, Option<NotifyError>), NotifyError> {
+        let (watchdog, problem) = match watchdog_interval(usec, pid, std::process::id()) {
+            Ok(w) => (w, None),
+            Err(e) => (Some(FALLBACK_PING), Some(e)),
+        };
         match sock.filter(|s| !s.is_empty()) {
-            None => Ok(Notifier::disabled()),
-            Some(addr) => Notifier::connect(&addr, watchdog),
+            None => Ok((Notifier::disabled(), problem)),
+            Some(addr) => Ok((Notifier::connect(addr, watchdog)?, problem)),
         }
     }
 
@@ -333,6 +359,40 @@ mod tests {
             })
         ));
         assert!(watchdog_interval(Some("1"), Some("x"), me).is_err());
+    }
+
+    /// Regression: an unparsable WATCHDOG_USEC (abc, -5) turned off every
+    /// notification, READY=1 included (a start time-out under systemd).
+    #[test]
+    fn a_bad_watchdog_variable_still_sends_ready_and_pings() {
+        let dir = std::env::temp_dir().join(format!("fitmirror-notify-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("n.sock");
+        let _ = std::fs::remove_file(&path);
+        let rx = UnixDatagram::bind(&path).unwrap();
+        rx.set_nonblocking(true).unwrap();
+        let addr = path.to_str().unwrap();
+        for (usec, pid) in [
+            (Some("abc"), None),
+            (Some("-5"), None),
+            (Some("1000000"), Some("x")),
+        ] {
+            let (mut n, problem) = Notifier::from_vars(Some(addr), usec, pid).unwrap();
+            let problem = problem.expect("the bad variable is reported").to_string();
+            assert!(problem.contains("WATCHDOG_"), "{problem}");
+            assert_eq!(n.watchdog_interval(), Some(FALLBACK_PING));
+            assert!(FALLBACK_PING * 2 <= MIN_WATCHDOG);
+            n.ready().unwrap();
+            let mut buf = [0u8; 64];
+            let k = rx.recv(&mut buf).unwrap();
+            assert_eq!(&buf[..k], b"READY=1");
+            assert!(n.watchdog_tick(Instant::now()).unwrap());
+            let k = rx.recv(&mut buf).unwrap();
+            assert_eq!(&buf[..k], b"WATCHDOG=1");
+        }
+        let (_, problem) = Notifier::from_vars(Some(addr), Some("2000000"), None).unwrap();
+        assert!(problem.is_none());
+        let _ = std::fs::remove_dir_all(&dir);
     }
 
     #[test]

@@ -33,8 +33,9 @@
 use std::path::PathBuf;
 use std::time::Instant;
 
-use crate::config::Config;
-use crate::garment::{GarmentDb, OpenOptions};
+use crate::config::{Config, ConfigError};
+use crate::error_chain::ErrorChain;
+use crate::garment::{DbError, GarmentDb, OpenOptions};
 use crate::hw::SkeletonFrame;
 use crate::imaging::RgbaImage;
 use crate::imaging::blend;
@@ -196,26 +197,77 @@ pub fn simd_cap(s: &str) -> Option<SimdLevel> {
     }
 }
 
-/// Opens every configured garment; a bad one is logged and skipped.
+/// Where the daemon keeps the private copies of its garments (see
+/// `garment::reader`): the unit's cache folder (`CacheDirectory=` sets
+/// `CACHE_DIRECTORY`, its first entry), else anonymous memory.
+pub fn garment_copy_dir() -> Option<PathBuf> {
+    let v = std::env::var_os("CACHE_DIRECTORY")?;
+    let first = std::env::split_paths(&v).next()?;
+    (!first.as_os_str().is_empty()).then_some(first)
+}
+
+/// Opens every configured garment; a bad one is logged (with its OS error)
+/// and skipped.
 pub fn open_garments(cfg: &Config) -> Vec<LoadedGarment> {
+    open_garments_reporting(cfg, true).0
+}
+
+/// As [`open_garments`], also returning each skipped file's error; logs
+/// only when `log` (`check-config` prints instead).
+pub fn open_garments_reporting(cfg: &Config, log: bool) -> (Vec<LoadedGarment>, Vec<DbError>) {
     let opts = OpenOptions {
         preload: cfg.raw.garments.preload,
+        copy_dir: garment_copy_dir(),
         ..OpenOptions::default()
     };
     let mut out = Vec::new();
+    let mut bad = Vec::new();
     for path in &cfg.garment_files {
         match GarmentDb::open(path, &opts) {
             Ok(db) => {
-                tracing::info!(garment = db.name(), frames = db.len(), path = %path.display(), "garment opened");
+                if log {
+                    tracing::info!(garment = db.name(), frames = db.len(), path = %path.display(), copy = db.copy_kind(), "garment opened");
+                }
                 out.push(LoadedGarment {
                     path: path.clone(),
                     db,
                 });
             }
-            Err(e) => tracing::error!(path = %path.display(), "garment skipped: {e:#}"),
+            Err(e) => {
+                if log {
+                    tracing::error!(path = %path.display(), "garment skipped: {}", ErrorChain(&e));
+                }
+                bad.push(e);
+            }
         }
     }
-    out
+    (out, bad)
+}
+
+/// The error for a configuration that leaves no garment to show, at the
+/// key that chose the garments (`garments.dir`, or `garments.files`):
+/// the folder is missing or unreadable (with the OS error), holds no
+/// `.garment` file, or every one was refused (`skipped`).
+pub fn no_usable_garment(cfg: &Config, skipped: &[DbError]) -> ConfigError {
+    let g = &cfg.raw.garments;
+    let (key, why) = if g.files.is_empty() {
+        let d = g.dir.display();
+        let why = match std::fs::read_dir(&g.dir) {
+            Err(e) => format!("{d}: {e}"),
+            Ok(_) if skipped.is_empty() => format!("{d} holds no .garment file"),
+            Ok(_) => format!(
+                "none of the {} .garment files in {d} is valid",
+                skipped.len()
+            ),
+        };
+        ("garments.dir", why)
+    } else {
+        (
+            "garments.files",
+            format!("none of the {} files is a valid garment", g.files.len()),
+        )
+    };
+    cfg.error_at(key, format!("{key}: {why}: no garment to show"))
 }
 
 impl Pipeline {

@@ -254,13 +254,13 @@ pub fn run(a: &RenderArgs) -> anyhow::Result<()> {
     crate::hw::display_file::write_png_rgba(&a.out, sw, sh, &screen)
         .with_context(|| format!("{}: cannot write", a.out.display()))?;
     match s.settled_at {
-        Some(at) => println!(
+        Some(at) => crate::outln!(
             "{}: frame {} of {sw}x{sh}, state {}, settled at frame {at}",
             a.out.display(),
             s.frames,
             s.state
         ),
-        None => println!(
+        None => crate::outln!(
             "{}: frame {} of {sw}x{sh}, state {} (not settled)",
             a.out.display(),
             s.frames,

@@ -141,6 +141,6 @@ pub fn run(a: &ReplayArgs) -> anyhow::Result<()> {
         &[],
         a.max_frames,
     )?;
-    println!("{}", summary.describe());
+    crate::outln!("{}", summary.describe());
     Ok(())
 }

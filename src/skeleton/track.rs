@@ -9,12 +9,15 @@
 //! 0.000,0,0.012,-0.015,2.907,2,...
 //! ```
 //!
-//! * `t_ms`: capture time in milliseconds, a float, non-decreasing within a clip.
+//! * `t_ms`: capture time in milliseconds, a float, strictly increasing
+//!   within a clip (a repeated or earlier time is an error naming its line).
 //! * `clip`: a non-negative integer; it changes where a new contiguous
 //!   recording starts (the DP only continues runs within a clip).
 //! * then, for each of the 20 joints in SDK order, `x`, `y`, `z` in metres
 //!   (Kinect skeleton space) and `state` (0 not tracked, 1 inferred, 2 tracked).
-//!   `nan` coordinates are accepted and make the joint not tracked.
+//!   `nan` coordinates are accepted and make the joint not tracked; a
+//!   coordinate beyond [`MAX_COORD_M`] is an error; a joint at exactly
+//!   (0, 0, 0) is not tracked (the Kinect's own "no measurement").
 //!
 //! Blank lines and lines starting with `#` are ignored. Columns are matched by
 //! header name, so a file must carry every column exactly once.
@@ -26,13 +29,19 @@
 //! is assumed, and the whole file is one clip.
 //!
 //! [`Track::read`] picks the format from the first line. Every error names
-//! the file, the line and the column (1-based) and nothing panics.
+//! the file, the line and the column (1-based) and nothing panics. A file
+//! in which no frame has a single usable joint (all zero, or all not
+//! tracked) is an error naming its first frame's line.
 
 use std::fmt::Write as _;
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
 
 use super::{JOINT_COUNT, Joint, JointState, Skeleton};
+
+/// Largest plausible |coordinate| of a joint, metres (the Kinect sees up to
+/// about 4 m; 10 m leaves room for other trackers, as the UDP feed does).
+pub const MAX_COORD_M: f64 = 10.0;
 
 /// Frame period assumed for files without timestamps.
 pub const PRECOG_FRAME_MS: f64 = 1000.0 / 30.0;
@@ -70,6 +79,12 @@ impl Track {
     }
 
     /// True for a track without frames.
+    /// Frames whose torso is usable (`Skeleton::has_torso`): what the
+    /// pipeline can dress.
+    pub fn usable_frames(&self) -> usize {
+        self.frames.iter().filter(|s| s.has_torso()).count()
+    }
+
     pub fn is_empty(&self) -> bool {
         self.frames.is_empty()
     }
@@ -271,10 +286,15 @@ fn parse_csv(text: &str, path: &Path) -> Result<Track, TrackError> {
 
     let mut track = Track::default();
     let mut values = vec![0.0f64; slots_total];
+    let mut first_line = None;
+    // (clip, t_ms, line) of the previous frame.
+    let mut prev: Option<(u32, f64, usize)> = None;
     for (li, line) in lines {
         let lno = li + 1;
+        first_line.get_or_insert(lno);
         let mut n = 0;
         let mut end_col = 1;
+        let mut t_col = 1;
         for (col, f) in fields(line, ',') {
             end_col = col + f.len();
             if n >= slot_of_col.len() {
@@ -303,6 +323,17 @@ fn parse_csv(text: &str, path: &Path) -> Result<Track, TrackError> {
             if slot == 0 && !v.is_finite() {
                 return Err(perr(path, lno, col, format!("t_ms `{t}` is not finite")));
             }
+            if slot == 0 {
+                t_col = col;
+            }
+            if slot >= 2 && (slot - 2) % 4 != 3 && v.abs() > MAX_COORD_M {
+                return Err(perr(
+                    path,
+                    lno,
+                    col,
+                    format!("coordinate `{t}` m is beyond {MAX_COORD_M} m: not a body"),
+                ));
+            }
             if slot >= 2
                 && (slot - 2) % 4 == 3
                 && JointState::from_u8(v as u8)
@@ -326,6 +357,22 @@ fn parse_csv(text: &str, path: &Path) -> Result<Track, TrackError> {
                 format!("line has {n} fields, expected {}", slot_of_col.len()),
             ));
         }
+        let clip = values[1] as u32;
+        if let Some((pc, pt, pl)) = prev
+            && pc == clip
+            && values[0] <= pt
+        {
+            return Err(perr(
+                path,
+                lno,
+                t_col,
+                format!(
+                    "t_ms {} does not increase within clip {clip} (line {pl} has {pt})",
+                    values[0]
+                ),
+            ));
+        }
+        prev = Some((clip, values[0], lno));
         let mut s = Skeleton {
             t_ms: values[0],
             ..Skeleton::default()
@@ -335,10 +382,46 @@ fn parse_csv(text: &str, path: &Path) -> Result<Track, TrackError> {
             s.joints[j] = [values[b] as f32, values[b + 1] as f32, values[b + 2] as f32];
             s.states[j] = JointState::from_u8(values[b + 3] as u8).unwrap_or_default();
         }
-        s.sanitize();
-        track.push(values[1] as u32, s);
+        sanitize_read(&mut s);
+        track.push(clip, s);
     }
+    check_some_usable(&track, path, first_line)?;
     Ok(track)
+}
+
+/// NaN joints (`Skeleton::sanitize`) and joints at exactly (0, 0, 0) become
+/// not tracked.
+fn sanitize_read(s: &mut Skeleton) {
+    s.sanitize();
+    for (p, st) in s.joints.iter().zip(s.states.iter_mut()) {
+        if *p == [0.0; 3] {
+            *st = JointState::NotTracked;
+        }
+    }
+}
+
+/// A recording in which no frame has a usable joint is refused, at its
+/// first frame's line.
+fn check_some_usable(t: &Track, path: &Path, first_line: Option<usize>) -> Result<(), TrackError> {
+    match first_line {
+        Some(line)
+            if !t
+                .frames
+                .iter()
+                .any(|f| f.states.iter().any(|s| s.is_usable())) =>
+        {
+            Err(perr(
+                path,
+                line,
+                1,
+                format!(
+                    "none of the {} frames has a usable joint (all at (0, 0, 0) or not tracked)",
+                    t.len()
+                ),
+            ))
+        }
+        _ => Ok(()),
+    }
 }
 
 fn parse_precog(text: &str, path: &Path) -> Result<Track, TrackError> {
@@ -363,8 +446,10 @@ fn parse_precog(text: &str, path: &Path) -> Result<Track, TrackError> {
         }
     }
     let mut track = Track::default();
+    let mut first_line = None;
     for (frame, (li, line)) in lines.enumerate() {
         let lno = li + 1;
+        first_line.get_or_insert(lno);
         let mut s = Skeleton {
             t_ms: frame as f64 * PRECOG_FRAME_MS,
             ..Skeleton::default()
@@ -389,6 +474,14 @@ fn parse_precog(text: &str, path: &Path) -> Result<Track, TrackError> {
                     } else {
                         parse_f64(path, lno, sub, part, "coordinate")?
                     };
+                    if v.abs() > MAX_COORD_M {
+                        return Err(perr(
+                            path,
+                            lno,
+                            sub,
+                            format!("coordinate `{part}` m is beyond {MAX_COORD_M} m: not a body"),
+                        ));
+                    }
                     s.joints[n][k] = v as f32;
                     k += 1;
                     sub += part.len() + 1;
@@ -428,9 +521,10 @@ fn parse_precog(text: &str, path: &Path) -> Result<Track, TrackError> {
                 format!("line has {n} fields, expected 21 (20 joints and an action id)"),
             ));
         }
-        s.sanitize();
+        sanitize_read(&mut s);
         track.push(0, s);
     }
+    check_some_usable(&track, path, first_line)?;
     Ok(track)
 }
 

@@ -209,7 +209,7 @@ fn bar(quiet: bool) -> indicatif::ProgressBar {
 }
 
 fn report(s: &CaptureSummary) {
-    println!(
+    crate::outln!(
         "wrote {}: {} frames ({:.1} s, {} clips); cloth {:.2} s; render {:.2} ms + PNG {:.2} ms CPU per frame; wall {:.2} s ({:.1} frames/s on {} threads)",
         s.dir.display(),
         s.frames,
@@ -225,7 +225,7 @@ fn report(s: &CaptureSummary) {
     if !s.hem_radius_m.is_empty() {
         let max = s.hem_radius_m.iter().copied().fold(0.0f32, f32::max);
         let min = s.hem_radius_m.iter().copied().fold(f32::INFINITY, f32::min);
-        println!("hem radius {min:.3} .. {max:.3} m");
+        crate::outln!("hem radius {min:.3} .. {max:.3} m");
     }
 }
 
@@ -322,7 +322,7 @@ pub fn run(a: &SynthArgs) -> anyhow::Result<()> {
             })
             .map_err(studio_err)?;
             b.finish_and_clear();
-            println!(
+            crate::outln!(
                 "wrote {}: {} depth frames ({} empty) in {:.1} s",
                 d.common.out.display(),
                 s.frames,
@@ -336,7 +336,7 @@ pub fn run(a: &SynthArgs) -> anyhow::Result<()> {
                 return Err(usage(format!("{}: no frames/ folder", s.dir.display())));
             }
             capture::contact_sheet(&s.dir, &s.out, s.count, s.cols, s.tile).map_err(studio_err)?;
-            println!("wrote {}", s.out.display());
+            crate::outln!("wrote {}", s.out.display());
             Ok(())
         }
     }

@@ -683,9 +683,9 @@ fn report<R: serde::Serialize>(
     crate::skeleton::track::write_atomic(&p, json.as_bytes())
         .map_err(|source| TrackerEvalError::Io { path: p, source })?;
     if a.json {
-        println!("{json}");
+        crate::outln!("{json}");
     } else {
-        print!("{}", markdown());
+        crate::out!("{}", markdown());
     }
     Ok(())
 }

@@ -190,15 +190,24 @@ fn shipped(rel: &str) -> String {
 fn udev_rules_give_group_access_never_world() {
     let rules = shipped("systemd/99-fitmirror.rules");
     assert!(!rules.contains("0666"));
-    for pid in ["02b0", "02ad", "02ae"] {
-        let line = rules
+    // Only the motor device the daemon opens through libusb; the camera
+    // (V4L2 driver) and the microphone array keep root-only nodes.
+    let rule_for = |pid: &str| {
+        rules
             .lines()
+            .filter(|l| !l.trim_start().starts_with('#'))
             .find(|l| l.contains(&format!("ATTR{{idProduct}}==\"{pid}\"")))
-            .unwrap_or_else(|| panic!("no rule for 045e:{pid}"));
-        assert!(line.contains("ATTR{idVendor}==\"045e\""), "{line}");
+    };
+    let line = rule_for("02b0").expect("no rule for 045e:02b0");
+    assert!(line.contains("ATTR{idVendor}==\"045e\""), "{line}");
+    assert!(
+        line.contains("GROUP=\"plugdev\"") && line.contains("MODE=\"0660\""),
+        "{line}"
+    );
+    for pid in ["02ad", "02ae"] {
         assert!(
-            line.contains("GROUP=\"plugdev\"") && line.contains("MODE=\"0660\""),
-            "{line}"
+            rule_for(pid).is_none(),
+            "045e:{pid} is never opened by the daemon"
         );
     }
     for subsystem in ["video4linux", "graphics", "gpio"] {
@@ -223,6 +232,8 @@ fn service_unit_is_notify_and_hardened_within_exposure_2() {
         "DevicePolicy=closed",
         "CapabilityBoundingSet=\n",
         "SystemCallFilter=@system-service",
+        "MemoryMax=",
+        "TasksMax=",
     ] {
         assert!(unit.contains(key), "missing {key:?}");
     }

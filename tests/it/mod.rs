@@ -11,6 +11,7 @@ mod imaging_transition;
 mod kiosk;
 mod kiosk_devices;
 mod kiosk_gestures;
+mod reliability;
 mod rendering;
 mod sensors;
 mod studio;

@@ -23,7 +23,7 @@ fn body_frame(id: u32, x: f32) -> SkeletonFrame {
 
 fn binary(f: &SkeletonFrame, seq: u64) -> Vec<u8> {
     let mut buf = [0u8; MAX_BINARY_LEN];
-    let n = udp::encode_binary(f, seq, seq * 33_333, &mut buf).unwrap();
+    let n = udp::encode_binary(f, seq, seq.wrapping_mul(33_333), &mut buf).unwrap();
     buf[..n].to_vec()
 }
 
@@ -117,6 +117,130 @@ fn udp_sequences_are_tracked_per_sender() {
     let got = drain(&mut src, 3);
     assert_eq!(got.iter().map(|g| g.0).collect::<Vec<_>>(), [10, 1, 11]);
     assert_eq!(src.stats().rejected(RejectReason::StaleSequence), 1);
+}
+
+/// Regression (issue 18, item 3): one datagram far ahead (seq + 2^40, or
+/// u64::MAX) made every later valid datagram stale for 5 s. The sender is
+/// re-synchronised after `RESYNC_AFTER_STALE` stale datagrams in a row.
+#[test]
+fn udp_sequence_recovers_from_a_datagram_far_ahead() {
+    for far in [100 + (1u64 << 40), u64::MAX] {
+        let mut src = loopback_listener();
+        let to = src.local_addr();
+        let tx = UdpSocket::bind("127.0.0.1:0").unwrap();
+        for seq in 1..=3 {
+            tx.send_to(&binary(&body_frame(1, 0.1), seq), to).unwrap();
+        }
+        tx.send_to(&binary(&body_frame(1, 0.9), far), to).unwrap();
+        for seq in 4..=20 {
+            tx.send_to(&binary(&body_frame(1, 0.2), seq), to).unwrap();
+        }
+        let got = drain(&mut src, 30);
+        let seqs: Vec<u64> = got.iter().map(|g| g.0).collect();
+        let resync_at = 4 + udp::RESYNC_AFTER_STALE as u64 - 1;
+        let mut want: Vec<u64> = vec![1, 2, 3, far];
+        want.extend(resync_at..=20);
+        assert_eq!(seqs, want, "far = {far}");
+        let st = src.stats();
+        assert_eq!(st.resynced, 1);
+        assert_eq!(
+            st.rejected(RejectReason::StaleSequence),
+            udp::RESYNC_AFTER_STALE as u64 - 1
+        );
+        assert!(st.to_string().contains("stale_sequence 4"), "{st}");
+    }
+}
+
+/// Regression (issue 18, item 3): more than 8 sender sockets pushed the
+/// tracker out of the sequence table (its replays were then accepted as a
+/// new sender's). The sender with the most accepted frames is kept.
+#[test]
+fn udp_sender_table_keeps_the_tracked_sender() {
+    let mut src = loopback_listener();
+    let to = src.local_addr();
+    let tracker = UdpSocket::bind("127.0.0.1:0").unwrap();
+    for seq in 41..=50 {
+        tracker
+            .send_to(&binary(&body_frame(1, 0.1), seq), to)
+            .unwrap();
+    }
+    assert_eq!(drain(&mut src, 10).len(), 10);
+    // Many other senders, each newer than the tracker's last datagram.
+    let others: Vec<UdpSocket> = (0..3 * udp::MAX_SENDERS)
+        .map(|_| UdpSocket::bind("127.0.0.1:0").unwrap())
+        .collect();
+    for o in &others {
+        o.send_to(&binary(&body_frame(2, 0.5), 1), to).unwrap();
+        let got = drain(&mut src, 1);
+        assert_eq!(got.len(), 1);
+    }
+    // The tracker replays an old number: still known, so stale.
+    tracker
+        .send_to(&binary(&body_frame(1, 0.1), 49), to)
+        .unwrap();
+    tracker
+        .send_to(&binary(&body_frame(1, 0.3), 51), to)
+        .unwrap();
+    let got = drain(&mut src, 2);
+    assert_eq!(got.iter().map(|g| g.0).collect::<Vec<_>>(), [51]);
+    assert_eq!(src.stats().rejected(RejectReason::StaleSequence), 1);
+}
+
+/// Issue 18, item 3: only senders in the allow-list are heard.
+#[test]
+fn udp_allow_list_drops_other_senders() {
+    let mut src = UdpSkeletonSource::bind(UdpOptions {
+        bind: "127.0.0.1:0".parse().unwrap(),
+        allow: vec!["10.0.0.0/8".parse().unwrap()],
+        ..UdpOptions::default()
+    })
+    .unwrap();
+    let to = src.local_addr();
+    let tx = UdpSocket::bind("127.0.0.1:0").unwrap();
+    tx.send_to(&binary(&body_frame(1, 0.1), 1), to).unwrap();
+    tx.send_to(&binary(&body_frame(1, 0.1), 2), to).unwrap();
+    let mut f = SkeletonFrame::default();
+    assert!(!src.poll(&mut f, Duration::from_millis(300)).unwrap());
+    let st = src.stats();
+    assert_eq!(st.rejected(RejectReason::NotAllowed), 2);
+    assert_eq!(st.accepted, 0);
+    assert!(st.to_string().contains("not_allowed 2"), "{st}");
+    // The default list is loopback: the same sender is heard.
+    let mut src = loopback_listener();
+    tx.send_to(&binary(&body_frame(1, 0.1), 1), src.local_addr())
+        .unwrap();
+    assert_eq!(drain(&mut src, 1).len(), 1);
+}
+
+/// Regression (issue 18, item 3): the docs and the example said port 7150,
+/// the daemon listened on 7001. One port everywhere, read from the docs.
+#[test]
+fn the_documented_feed_port_is_the_one_used_everywhere() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let doc = std::fs::read_to_string(root.join("docs/skeleton-datagram.md")).unwrap();
+    let at = doc
+        .find("binds `127.0.0.1:")
+        .expect("the docs name the address");
+    let rest = &doc[at + "binds `127.0.0.1:".len()..];
+    let port: u16 = rest[..rest.find('`').unwrap()].parse().unwrap();
+    assert_eq!(port, udp::DEFAULT_PORT);
+    assert_eq!(udp::DEFAULT_BIND.port(), port);
+    let defaults = fitmirror::config::RawConfig::default();
+    assert_eq!(defaults.skeleton.udp_listen, format!("127.0.0.1:{port}"));
+    for f in ["config/fitmirror.toml", "config/kiosk-gpio.toml"] {
+        let text = std::fs::read_to_string(root.join(f)).unwrap();
+        let cfg: fitmirror::config::RawConfig = toml::from_str(&text).unwrap();
+        assert_eq!(cfg.skeleton.udp_listen, format!("127.0.0.1:{port}"), "{f}");
+    }
+    let example = std::fs::read_to_string(root.join("examples/send_skeletons.rs")).unwrap();
+    assert!(
+        example.contains("udp::DEFAULT_BIND"),
+        "the example's default target"
+    );
+    assert!(
+        example.contains(&format!("127.0.0.1:{port}")),
+        "the example's usage line"
+    );
 }
 
 #[test]

@@ -1,0 +1,417 @@
+//! Fault injection through the real binary: garment files changed, cut or
+//! swapped for special files under a running daemon, reloads and starts
+//! that would leave no garment, a bad watchdog variable, closed pipes.
+
+use std::os::fd::{FromRawFd as _, OwnedFd};
+use std::os::unix::net::UnixDatagram;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+use fitmirror::garment::{FrameMeta, GarmentMeta, GarmentWriter, Matte, WriteOptions};
+use fitmirror::imaging::RgbaImage;
+use fitmirror::skeleton::{Intrinsics, JOINT_COUNT, Track};
+
+use crate::util::{fitmirror_bin, tempdir};
+
+use super::garment::synth;
+
+const W: u32 = 160;
+const H: u32 = 120;
+
+/// Writes a small garment of `n` frames named `name` at `path`.
+pub(super) fn write_garment(path: &Path, name: &str, n: usize) {
+    let meta = GarmentMeta {
+        name: name.into(),
+        display_name: format!("Garment {name}"),
+        intrinsics: Intrinsics::default(),
+        matte: Matte::Blue,
+        created_unix_s: 1_700_000_000,
+    };
+    let mut w = GarmentWriter::create(path, meta, WriteOptions { pca_dims: 0 }, n as u32).unwrap();
+    let k = Intrinsics::default();
+    for i in 0..n {
+        let s = synth::skeleton_at(i);
+        let mut j2 = [[0f32; 2]; JOINT_COUNT];
+        for (o, p) in j2.iter_mut().zip(&s.joints) {
+            *o = k.project(*p).unwrap_or([0.0, 0.0]);
+        }
+        let mut crop = RgbaImage::new(40, 60);
+        for y in 0..60 {
+            for x in 0..40 {
+                crop.set_pixel(x, y, [(x * 5) as u8, (y * 3) as u8, 90, 255]);
+            }
+        }
+        w.push(
+            &FrameMeta {
+                clip: (i / 10) as u32,
+                index_in_clip: (i % 10) as u32,
+                skeleton: s,
+                joints_2d: j2,
+                origin: [280, 160],
+                source_frame: i as u32,
+            },
+            crop.view(),
+        )
+        .unwrap();
+    }
+    w.finish().unwrap();
+}
+
+fn mkfifo(p: &Path) {
+    let c = std::ffi::CString::new(p.as_os_str().as_encoded_bytes()).unwrap();
+    // SAFETY: mkfifo on a NUL-terminated path we own.
+    assert_eq!(unsafe { libc::mkfifo(c.as_ptr(), 0o600) }, 0);
+}
+
+/// A folder with garments a and b, a shopper track and a daemon config.
+struct Kiosk {
+    _tmp: tempfile::TempDir,
+    dir: PathBuf,
+    garments: PathBuf,
+    config: PathBuf,
+    log: PathBuf,
+}
+
+impl Kiosk {
+    fn new() -> Kiosk {
+        let tmp = tempdir();
+        let dir = tmp.path().to_path_buf();
+        let garments = dir.join("garments");
+        std::fs::create_dir(&garments).unwrap();
+        write_garment(&garments.join("a.garment"), "a", 30);
+        write_garment(&garments.join("b.garment"), "b", 20);
+        let mut t = Track::default();
+        for i in 0..60 {
+            let mut s = synth::skeleton_at(i);
+            s.t_ms = i as f64 * 33.3;
+            t.push(0, s);
+        }
+        let track = dir.join("shopper.csv");
+        t.write_csv(&track).unwrap();
+        let k = fitmirror::studio::capture::camera(W, H);
+        let text = format!(
+            "[garments]\ndir = \"{}\"\n\n[camera]\nsource = \"neutral\"\nwidth = {W}\nheight = {H}\n\n\
+             [camera.intrinsics]\nwidth = {W}\nheight = {H}\nfx = {}\nfy = {}\ncx = {}\ncy = {}\n\n\
+             [engagement]\nengage_after_ms = 100\n\n[transfer]\nlookahead_frames = 4\n\n\
+             [display]\nmirror = false\nkind = \"file\"\npath = \"{}\"\n\n\
+             [skeleton]\nsource = \"replay\"\nreplay_track = \"{}\"\n\n[kinect]\nenabled = false\n",
+            garments.display(),
+            k.fx,
+            k.fy,
+            k.cx,
+            k.cy,
+            dir.join("screen.fb").display(),
+            track.display(),
+        );
+        let config = dir.join("fitmirror.toml");
+        std::fs::write(&config, text).unwrap();
+        Kiosk {
+            log: dir.join("daemon.log"),
+            _tmp: tmp,
+            dir,
+            garments,
+            config,
+        }
+    }
+
+    fn logs(&self) -> String {
+        std::fs::read_to_string(&self.log).unwrap_or_default()
+    }
+
+    fn spawn(&self, notify: &Path, env: &[(&str, &str)]) -> Child {
+        let mut c = Command::new(fitmirror_bin());
+        c.args(["run", "--config"])
+            .arg(&self.config)
+            .env("NOTIFY_SOCKET", notify)
+            .env_remove("JOURNAL_STREAM")
+            .env_remove("WATCHDOG_USEC")
+            .env_remove("WATCHDOG_PID")
+            .env("CACHE_DIRECTORY", self.dir.join("cache"))
+            .stdout(Stdio::null())
+            .stderr(std::fs::File::create(&self.log).unwrap());
+        for (k, v) in env {
+            c.env(k, v);
+        }
+        std::fs::create_dir_all(self.dir.join("cache")).unwrap();
+        c.spawn().unwrap()
+    }
+
+    /// Waits until the log holds `n` occurrences of `what`.
+    fn wait_log(&self, what: &str, n: usize) -> bool {
+        let t0 = Instant::now();
+        while t0.elapsed() < Duration::from_secs(20) {
+            if self.logs().matches(what).count() >= n {
+                return true;
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        false
+    }
+}
+
+struct Notify {
+    sock: UnixDatagram,
+    path: PathBuf,
+}
+
+impl Notify {
+    fn new(dir: &Path) -> Notify {
+        let path = dir.join("notify.sock");
+        let sock = UnixDatagram::bind(&path).unwrap();
+        sock.set_read_timeout(Some(Duration::from_millis(200)))
+            .unwrap();
+        Notify { sock, path }
+    }
+
+    fn wait_for(&self, what: &str) -> bool {
+        let t0 = Instant::now();
+        let mut buf = [0u8; 4096];
+        while t0.elapsed() < Duration::from_secs(20) {
+            if let Ok(n) = self.sock.recv(&mut buf)
+                && String::from_utf8_lossy(&buf[..n])
+                    .lines()
+                    .any(|l| l == what)
+            {
+                return true;
+            }
+        }
+        false
+    }
+}
+
+fn signal(child: &Child, sig: i32) {
+    // SAFETY: kill(2) on our own child's pid.
+    unsafe { libc::kill(child.id() as i32, sig) };
+}
+
+fn stop(mut child: Child, k: &Kiosk) {
+    signal(&child, libc::SIGTERM);
+    let t0 = Instant::now();
+    let status = loop {
+        if let Some(s) = child.try_wait().unwrap() {
+            break s;
+        }
+        assert!(
+            t0.elapsed() < Duration::from_secs(10),
+            "no exit after SIGTERM; log:\n{}",
+            k.logs()
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    assert!(status.success(), "exit {status:?}; log:\n{}", k.logs());
+    assert!(!k.logs().contains("panicked"), "log:\n{}", k.logs());
+}
+
+/// Regression (issue 18, items 1, 2, 4, 10): under a running daemon, `cp
+/// b.garment a.garment` panicked it, `truncate` raised SIGBUS, a FIFO
+/// blocked it, a symlink to /dev/zero was read without limit, a reload
+/// leaving no garment blanked the mirror, and a bad WATCHDOG_USEC kept
+/// READY=1 from being sent. Now it keeps showing its garments through all
+/// of it, refuses the reload, and takes a garment installed by rename.
+#[test]
+fn daemon_survives_garment_files_changed_under_it() {
+    let k = Kiosk::new();
+    let notify = Notify::new(&k.dir);
+    let child = k.spawn(&notify.path, &[("WATCHDOG_USEC", "abc")]);
+    assert!(notify.wait_for("READY=1"), "no READY=1; log:\n{}", k.logs());
+    assert!(k.logs().contains("WATCHDOG_USEC"), "log:\n{}", k.logs());
+    assert!(k.wait_log("garment opened", 2), "log:\n{}", k.logs());
+    // The shopper is dressed (frames are read from the garment).
+    assert!(k.wait_log("state=fitting", 1), "log:\n{}", k.logs());
+    let a = k.garments.join("a.garment");
+    let b = k.garments.join("b.garment");
+    // In place, as cp does; then cut to nothing and to one page.
+    std::fs::copy(&b, &a).unwrap();
+    let f = std::fs::OpenOptions::new().write(true).open(&a).unwrap();
+    f.set_len(0).unwrap();
+    f.set_len(4096).unwrap();
+    drop(f);
+    std::fs::remove_file(&b).unwrap();
+    mkfifo(&b);
+    std::os::unix::fs::symlink("/dev/zero", k.garments.join("z.garment")).unwrap();
+    std::os::unix::fs::symlink("/dev/urandom", k.garments.join("u.garment")).unwrap();
+    // Frames keep coming from the private copies; switch garments too.
+    let screen = k.dir.join("screen.fb");
+    let before = std::fs::metadata(&screen).unwrap().modified().unwrap();
+    let t0 = Instant::now();
+    while std::fs::metadata(&screen).unwrap().modified().unwrap() == before
+        && t0.elapsed() < Duration::from_secs(10)
+    {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let mut child = child;
+    assert!(child.try_wait().unwrap().is_none(), "log:\n{}", k.logs());
+    // A reload now would leave nothing: refused, the running set kept.
+    signal(&child, libc::SIGHUP);
+    assert!(notify.wait_for("READY=1"), "log:\n{}", k.logs());
+    assert!(k.wait_log("reload refused", 1), "log:\n{}", k.logs());
+    let log = k.logs();
+    assert!(log.contains("no garment to show"), "log:\n{log}");
+    assert!(log.contains("a FIFO, not a regular file"), "log:\n{log}");
+    assert!(
+        log.contains("a character device, not a regular file"),
+        "log:\n{log}"
+    );
+    assert!(!log.contains("configuration reloaded"), "log:\n{log}");
+    assert!(child.try_wait().unwrap().is_none(), "log:\n{log}");
+    // Install by rename: the next reload takes it.
+    let tmp = k.garments.join(".c.garment.new");
+    write_garment(&tmp, "c", 12);
+    std::fs::rename(&tmp, k.garments.join("c.garment")).unwrap();
+    signal(&child, libc::SIGHUP);
+    assert!(notify.wait_for("READY=1"), "log:\n{}", k.logs());
+    assert!(
+        k.wait_log("configuration reloaded", 1),
+        "log:\n{}",
+        k.logs()
+    );
+    assert!(k.logs().contains("c.garment"), "log:\n{}", k.logs());
+    stop(child, &k);
+}
+
+/// Item 10: the OS error of a garment that cannot be opened is kept.
+#[test]
+fn skipped_garment_log_lines_keep_the_os_error() {
+    let k = Kiosk::new();
+    let bad = k.garments.join("dangling.garment");
+    std::os::unix::fs::symlink(k.dir.join("nowhere"), &bad).unwrap();
+    let out = check_config(&k.config);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let e = stderr(&out);
+    assert!(
+        e.contains("dangling.garment: open: No such file or directory"),
+        "{e}"
+    );
+}
+
+fn check_config(cfg: &Path) -> Output {
+    Command::new(fitmirror_bin())
+        .arg("check-config")
+        .arg(cfg)
+        .output()
+        .unwrap()
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// Item 2: check-config fails, with the position of `garments.dir`, when the
+/// folder is missing, not a folder, empty or holds no valid garment; the
+/// daemon refuses to start on it (exit 1) instead of showing "Out of order".
+#[test]
+fn no_usable_garment_fails_check_config_and_start() {
+    let k = Kiosk::new();
+    let text = std::fs::read_to_string(&k.config).unwrap();
+    let at = "fitmirror.toml:2:1: garments.dir: ";
+    let cases: [(&str, &dyn Fn()); 4] = [
+        ("holds no .garment file", &|| {
+            std::fs::remove_file(k.garments.join("a.garment")).unwrap();
+            std::fs::remove_file(k.garments.join("b.garment")).unwrap();
+        }),
+        ("none of the 2 .garment files", &|| {
+            mkfifo(&k.garments.join("a.garment"));
+            std::os::unix::fs::symlink("/dev/zero", k.garments.join("b.garment")).unwrap();
+        }),
+        ("No such file or directory", &|| {
+            std::fs::remove_dir_all(&k.garments).unwrap();
+        }),
+        ("Not a directory", &|| {
+            std::fs::write(&k.garments, "not a folder").unwrap();
+        }),
+    ];
+    for (why, make) in cases {
+        make();
+        let out = check_config(&k.config);
+        let e = stderr(&out);
+        assert_eq!(out.status.code(), Some(1), "{why}: {e}");
+        assert!(e.contains(at) && e.contains(why), "{why}: {e}");
+        let notify = Notify::new(&k.dir);
+        let st = Command::new(fitmirror_bin())
+            .args(["run", "--config"])
+            .arg(&k.config)
+            .env("NOTIFY_SOCKET", &notify.path)
+            .output()
+            .unwrap();
+        assert_eq!(st.status.code(), Some(1), "{why}: {}", stderr(&st));
+        assert!(stderr(&st).contains(why), "{why}: {}", stderr(&st));
+        std::fs::remove_file(&notify.path).unwrap();
+    }
+    // An empty configuration names the default folder, at 1:1.
+    std::fs::write(&k.config, "").unwrap();
+    let out = check_config(&k.config);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(
+        stderr(&out).contains("fitmirror.toml:1:1: garments.dir: /var/lib/fitmirror/garments"),
+        "{}",
+        stderr(&out)
+    );
+    let _ = text;
+}
+
+/// Runs the binary with its stdout a pipe whose reading end is closed.
+fn with_closed_stdout(args: &[&std::ffi::OsStr]) -> Output {
+    let mut fds = [0i32; 2];
+    // SAFETY: pipe(2) into a two-element array.
+    assert_eq!(unsafe { libc::pipe(fds.as_mut_ptr()) }, 0);
+    // SAFETY: both descriptors were just created and are owned here.
+    let (r, w) = unsafe { (OwnedFd::from_raw_fd(fds[0]), OwnedFd::from_raw_fd(fds[1])) };
+    drop(r);
+    Command::new(fitmirror_bin())
+        .args(args)
+        .stdout(Stdio::from(w))
+        .stderr(Stdio::piped())
+        .output()
+        .unwrap()
+}
+
+/// Item 5: `db inspect X | head -1`, `track X | true`, `db verify X | true`
+/// panicked with "failed printing to stdout". Every command now exits 0.
+#[test]
+fn commands_exit_quietly_on_a_closed_stdout() {
+    let k = Kiosk::new();
+    let a = k.garments.join("a.garment");
+    let track = k.dir.join("shopper.csv");
+    let os = |s: &str| std::ffi::OsString::from(s);
+    let runs: Vec<Vec<std::ffi::OsString>> = vec![
+        vec![os("db"), os("inspect"), a.clone().into()],
+        vec![os("db"), os("verify"), a.clone().into()],
+        vec![os("track"), track.into()],
+        vec![os("check-config"), k.config.clone().into()],
+        vec![os("doctor")],
+    ];
+    for args in runs {
+        let refs: Vec<&std::ffi::OsStr> = args.iter().map(|a| a.as_os_str()).collect();
+        let out = with_closed_stdout(&refs);
+        assert_eq!(out.status.code(), Some(0), "{args:?}: {}", stderr(&out));
+        assert!(
+            !stderr(&out).contains("panicked"),
+            "{args:?}: {}",
+            stderr(&out)
+        );
+    }
+}
+
+/// Items 1 and 5: the tools refuse special files without blocking or
+/// reading them.
+#[test]
+fn db_tools_refuse_special_files() {
+    let tmp = tempdir();
+    let fifo = tmp.path().join("f.garment");
+    mkfifo(&fifo);
+    let zero = tmp.path().join("z.garment");
+    std::os::unix::fs::symlink("/dev/zero", &zero).unwrap();
+    for p in [&fifo, &zero] {
+        for cmd in ["inspect", "verify"] {
+            let out = Command::new(fitmirror_bin())
+                .args(["db", cmd])
+                .arg(p)
+                .output()
+                .unwrap();
+            assert!(!out.status.success());
+            let all = format!("{}{}", String::from_utf8_lossy(&out.stdout), stderr(&out));
+            assert!(all.contains("not a regular file"), "{cmd}: {all}");
+        }
+    }
+}
