@@ -13,7 +13,10 @@
 //! one-line dashboard every second; SIGHUP reloads the configuration (an
 //! invalid file is refused, logged, and the old one kept); SIGUSR1 logs a
 //! stats snapshot; SIGTERM/SIGINT stop within a frame or two with exit 0 and
-//! a cleared screen.
+//! a cleared screen. A change in the garment folder (inotify, read without
+//! blocking by the loop, [`GarmentWatch`]) re-opens the garment set as a
+//! reload does. A start or reload that would leave no usable garment is
+//! refused (a start exits 1; a reload keeps the running set).
 //!
 //! Steady state: the loop reuses its buffers; the per-frame path allocates
 //! nothing (the stats line reports allocations since start).
@@ -53,6 +56,7 @@ use crate::kiosk::queue::ActionQueue;
 use crate::kiosk::signals::Signals;
 use crate::kiosk::state::State;
 use crate::kiosk::stats::Stage;
+use crate::kiosk::watch::GarmentWatch;
 
 /// Default configuration path of the installed daemon.
 pub const DEFAULT_CONFIG: &str = "/etc/fitmirror/fitmirror.toml";
@@ -424,13 +428,21 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
     if let Some(k) = kinect.as_mut() {
         k.set_light(light_of(state));
     }
+    let mut watch = watch_garments(&cfg);
     let _ = notifier.ready();
     tracing::info!("ready: state={state}");
 
     while !signals.is_stop_requested() {
         if signals.take_reload() {
+            let dir = cfg.raw.garments.dir.clone();
             reload(&a.config, &mut cfg, &mut pipeline, &mut notifier, &log, t0);
             gestures = GestureDetector::new(cfg.raw.selector.gestures.clone());
+            if cfg.raw.garments.dir != dir || watch.is_none() {
+                watch = watch_garments(&cfg);
+            }
+        }
+        if watch.as_mut().is_some_and(|w| w.poll(Instant::now())) {
+            reload_garments(&mut cfg, &mut pipeline, t0);
         }
         if signals.take_stats() {
             log_stats(&pipeline, &sources, now_ms(t0));
@@ -608,6 +620,66 @@ fn log_stats(p: &Pipeline, s: &Sources, now: f64) {
     );
 }
 
+/// An inotify watch of `garments.dir` (none when `garments.files` lists
+/// the garments, or when the folder cannot be watched: logged, SIGHUP
+/// still reloads).
+fn watch_garments(cfg: &Config) -> Option<GarmentWatch> {
+    if !cfg.raw.garments.files.is_empty() {
+        return None;
+    }
+    let dir = &cfg.raw.garments.dir;
+    GarmentWatch::new(dir)
+        .map_err(|e| {
+            tracing::warn!(
+                "garment folder {} not watched ({e}): changes need a reload",
+                dir.display()
+            )
+        })
+        .ok()
+}
+
+/// The garment folder changed: re-open the set with the running
+/// configuration and swap it in whole, or keep the shown set when nothing
+/// usable would be left (as a reload does).
+fn reload_garments(cfg: &mut Config, pipeline: &mut Pipeline, t0: Instant) {
+    let mut applied = cfg.clone();
+    match applied.raw.garment_files() {
+        Ok(files) => applied.garment_files = files,
+        Err(p) => {
+            tracing::error!("garment folder change ignored: {}: {}", p.key, p.msg);
+            return;
+        }
+    }
+    let (garments, skipped) = open_garments_reporting(&applied, true);
+    if garments.is_empty() {
+        tracing::error!(
+            "garment folder change refused, keeping the shown garments: {}",
+            no_usable_garment(&applied, &skipped)
+        );
+        return;
+    }
+    let n = garments.len();
+    match Pipeline::new(&applied, garments, now_ms(t0)) {
+        Ok(p) => {
+            swap_pipeline(pipeline, p, t0);
+            *cfg = applied;
+            tracing::info!(garments = n, "garment folder changed: garments reloaded");
+        }
+        Err(e) => tracing::error!("garment folder change refused: {e:#}"),
+    }
+}
+
+/// Replaces the pipeline, staying on the garment shown (by name) when the
+/// new set still has it.
+fn swap_pipeline(pipeline: &mut Pipeline, next: Pipeline, t0: Instant) {
+    let shown = pipeline.active_garment().map(|g| g.db.name().to_string());
+    let at = shown
+        .and_then(|name| next.garments().iter().position(|g| g.db.name() == name))
+        .unwrap_or(next.active_index());
+    *pipeline = next;
+    let _ = pipeline.switch_to(at, now_ms(t0));
+}
+
 /// SIGHUP: re-read the file; refuse it (keeping everything) when invalid or
 /// when it would leave no usable garment; otherwise rebuild the pipeline
 /// with the new settings and garments.
@@ -669,9 +741,7 @@ fn reload(
             };
             match next {
                 Ok(p) => {
-                    let active = pipeline.active_index();
-                    *pipeline = p;
-                    let _ = pipeline.switch_to(active, now_ms(t0));
+                    swap_pipeline(pipeline, p, t0);
                     if let Err(e) = log.set_level(&applied.raw.logging.level) {
                         tracing::warn!("reload: log level: {e}");
                     }

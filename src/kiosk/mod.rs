@@ -20,3 +20,4 @@ pub mod signals;
 pub mod state;
 pub mod stats;
 mod sys;
+pub mod watch;

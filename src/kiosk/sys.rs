@@ -1,5 +1,32 @@
 //! The `unsafe` of the daemon's operations side: reading the monotonic
-//! clock the way systemd expects it (`MONOTONIC_USEC=` in `sd_notify(3)`).
+//! clock the way systemd expects it (`MONOTONIC_USEC=` in `sd_notify(3)`),
+//! and creating the inotify watch of the garment folder (`inotify(7)`).
+
+use std::os::fd::{FromRawFd as _, OwnedFd};
+use std::path::Path;
+
+/// A non-blocking, close-on-exec inotify descriptor watching `dir` for
+/// `mask` events.
+pub fn inotify_watch(dir: &Path, mask: u32) -> std::io::Result<OwnedFd> {
+    let c = std::ffi::CString::new(dir.as_os_str().as_encoded_bytes())
+        .map_err(|_| std::io::Error::from(std::io::ErrorKind::InvalidInput))?;
+    // SAFETY: inotify_init1 takes only flags; a negative result is an error.
+    let fd = unsafe { libc::inotify_init1(libc::IN_NONBLOCK | libc::IN_CLOEXEC) };
+    if fd < 0 {
+        return Err(std::io::Error::last_os_error());
+    }
+    // SAFETY: `fd` was just returned by inotify_init1 and is owned by nothing
+    // else; OwnedFd closes it exactly once.
+    let fd = unsafe { OwnedFd::from_raw_fd(fd) };
+    use std::os::fd::AsRawFd as _;
+    // SAFETY: the descriptor is valid and `c` is a NUL-terminated path that
+    // outlives the call.
+    let wd = unsafe { libc::inotify_add_watch(fd.as_raw_fd(), c.as_ptr(), mask) };
+    if wd < 0 {
+        return Err(std::io::Error::last_os_error());
+    }
+    Ok(fd)
+}
 
 /// `CLOCK_MONOTONIC` now, in microseconds (`clock_gettime(2)`).
 pub fn monotonic_usec() -> u64 {

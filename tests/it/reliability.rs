@@ -415,3 +415,37 @@ fn db_tools_refuse_special_files() {
         }
     }
 }
+
+/// The garment folder is watched: a garment installed by rename is taken
+/// without a reload, and removing every garment is refused (the shown set
+/// stays) until a valid one arrives again.
+#[test]
+fn daemon_follows_the_garment_folder() {
+    let k = Kiosk::new();
+    let notify = Notify::new(&k.dir);
+    let child = k.spawn(&notify.path, &[]);
+    assert!(notify.wait_for("READY=1"), "no READY=1; log:\n{}", k.logs());
+    let tmp = k.garments.join(".c.garment.new");
+    write_garment(&tmp, "c", 12);
+    assert!(
+        !k.logs().contains("garments reloaded"),
+        "hidden files are not garments"
+    );
+    std::fs::rename(&tmp, k.garments.join("c.garment")).unwrap();
+    assert!(k.wait_log("garments reloaded", 1), "log:\n{}", k.logs());
+    assert!(k.logs().contains("c.garment"), "log:\n{}", k.logs());
+    for g in ["a", "b", "c"] {
+        std::fs::remove_file(k.garments.join(format!("{g}.garment"))).unwrap();
+    }
+    assert!(
+        k.wait_log("garment folder change refused", 1),
+        "log:\n{}",
+        k.logs()
+    );
+    let mut child = child;
+    assert!(child.try_wait().unwrap().is_none(), "log:\n{}", k.logs());
+    write_garment(&tmp, "d", 12);
+    std::fs::rename(&tmp, k.garments.join("d.garment")).unwrap();
+    assert!(k.wait_log("garments reloaded", 2), "log:\n{}", k.logs());
+    stop(child, &k);
+}
