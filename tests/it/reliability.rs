@@ -449,3 +449,80 @@ fn daemon_follows_the_garment_folder() {
     assert!(k.wait_log("garments reloaded", 2), "log:\n{}", k.logs());
     stop(child, &k);
 }
+
+/// Issue 18, item 3: the stats line carries the feed's counters per reject
+/// reason, and a datagram far ahead costs a few frames, not the shopper.
+#[test]
+fn daemon_stats_line_counts_feed_rejects_by_reason() {
+    use fitmirror::hw::udp::{self, MAX_BINARY_LEN};
+    use fitmirror::hw::{Body, SkeletonFrame};
+    let k = Kiosk::new();
+    let port = std::net::UdpSocket::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let text = std::fs::read_to_string(&k.config).unwrap();
+    let at = text.find("[skeleton]").unwrap();
+    let end = at + text[at..].find("\n\n").unwrap();
+    let text = format!(
+        "{}[skeleton]\nsource = \"udp\"\nudp_listen = \"127.0.0.1:{port}\"{}",
+        &text[..at],
+        &text[end..]
+    );
+    std::fs::write(&k.config, text).unwrap();
+    let notify = Notify::new(&k.dir);
+    let child = k.spawn(&notify.path, &[]);
+    assert!(notify.wait_for("READY=1"), "no READY=1; log:\n{}", k.logs());
+    assert!(
+        k.wait_log("skeleton source opened", 1),
+        "log:\n{}",
+        k.logs()
+    );
+    let tx = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+    let to = ("127.0.0.1", port);
+    let mut f = SkeletonFrame::default();
+    f.push(Body {
+        id: 1,
+        skeleton: synth::skeleton_at(0),
+    });
+    let mut buf = [0u8; MAX_BINARY_LEN];
+    let mut send = |seq: u64, edit: &dyn Fn(&mut [u8])| {
+        let n = udp::encode_binary(&f, seq, 0, &mut buf).unwrap();
+        edit(&mut buf[..n]);
+        tx.send_to(&buf[..n], to).unwrap();
+        std::thread::sleep(Duration::from_millis(5));
+    };
+    for seq in 1..=3 {
+        send(seq, &|_| {});
+    }
+    send(4, &|b| b[0] = b'X');
+    send(5, &|b| {
+        b[udp::HEADER_LEN + 4..udp::HEADER_LEN + 8].copy_from_slice(&f32::NAN.to_le_bytes())
+    });
+    send(u64::MAX, &|_| {});
+    for seq in 6..=12 {
+        send(seq, &|_| {});
+    }
+    signal(&child, libc::SIGUSR1);
+    assert!(
+        k.wait_log("skeleton feed: accepted", 1),
+        "log:\n{}",
+        k.logs()
+    );
+    let log = k.logs();
+    let line = log
+        .lines()
+        .find(|l| l.contains("skeleton feed: accepted"))
+        .unwrap();
+    for want in [
+        "accepted 7 of 13 datagrams",
+        "resynced 1",
+        "bad_magic 1",
+        "non_finite 1",
+        "stale_sequence 4",
+    ] {
+        assert!(line.contains(want), "{want:?} not in {line}");
+    }
+    stop(child, &k);
+}
