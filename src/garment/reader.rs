@@ -37,7 +37,9 @@
 //! A file rewritten while it is copied gives a copy whose checksums fail
 //! (refused, like any corrupt file); one shrinking then gives `Truncated`.
 //! The file on disk can then be replaced, rewritten or truncated at will:
-//! the shown garment stays what was validated.
+//! the shown garment stays what was validated. A reload shares the copy of
+//! a file whose identity ([`SourceId`]: device, inode, length, times) has
+//! not changed ([`GarmentDb::share`]) instead of copying it again.
 //!
 //! Each frame also carries its crop's block occupancy for the renderer
 //! (`imaging::warp::CropOccupancy`): the maps are allocated at open (one
@@ -51,6 +53,7 @@
 use std::fs::File;
 use std::ops::Range;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU8, AtomicU64, Ordering};
 
 use xxhash_rust::xxh3::xxh3_64;
@@ -116,6 +119,38 @@ impl OpenOptions {
     }
 }
 
+/// What identifies the contents of a garment file without reading it:
+/// device, inode, length, modification and status-change times. Any
+/// write, truncation, rename onto the path or `chmod` changes one of them
+/// (the status-change time cannot be set by an unprivileged process).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct SourceId {
+    dev: u64,
+    ino: u64,
+    len: u64,
+    mtime_ns: i128,
+    ctime_ns: i128,
+}
+
+impl SourceId {
+    fn of(m: &std::fs::Metadata) -> SourceId {
+        use std::os::unix::fs::MetadataExt as _;
+        let ns = |s: i64, n: i64| s as i128 * 1_000_000_000 + n as i128;
+        SourceId {
+            dev: m.dev(),
+            ino: m.ino(),
+            len: m.len(),
+            mtime_ns: ns(m.mtime(), m.mtime_nsec()),
+            ctime_ns: ns(m.ctime(), m.ctime_nsec()),
+        }
+    }
+
+    /// The identity of what `path` names now (following symlinks).
+    pub fn of_path(path: &Path) -> std::io::Result<SourceId> {
+        std::fs::metadata(path).map(|m| SourceId::of(&m))
+    }
+}
+
 const UNCHECKED: u8 = 0;
 const GOOD: u8 = 1;
 const BAD: u8 = 2;
@@ -123,8 +158,11 @@ const BAD: u8 = 2;
 /// An open garment database. See the module doc.
 pub struct GarmentDb {
     path: PathBuf,
-    /// The private copy: `map` plus what keeps it alive.
-    copy: sys::PrivateCopy,
+    /// The private copy: `map` plus what keeps it alive; shared by the
+    /// databases [`GarmentDb::share`] makes (it never changes).
+    copy: Arc<sys::PrivateCopy>,
+    /// The file the copy was taken from, as `fstat` saw it at open.
+    source: SourceId,
     header: Header,
     name: String,
     display_name: String,
@@ -364,7 +402,9 @@ impl GarmentDb {
             return Err(DbError::BigEndianHost { path: p() });
         }
         let file = open_regular(path)?;
-        let actual = file.metadata().map_err(|e| io("fstat", e))?.len();
+        let meta = file.metadata().map_err(|e| io("fstat", e))?;
+        let source = SourceId::of(&meta);
+        let actual = meta.len();
         // The first page only, so that junk is refused before anything is
         // copied; the checks run again on the copy (it is what is served).
         let mut first = vec![0u8; ALIGN as usize];
@@ -515,7 +555,8 @@ impl GarmentDb {
         let checked = (0..n).map(|_| AtomicU8::new(UNCHECKED)).collect();
         let mut db = GarmentDb {
             path: p(),
-            copy,
+            copy: Arc::new(copy),
+            source,
             header,
             name,
             display_name,
@@ -679,6 +720,50 @@ impl GarmentDb {
             .map
             .get(range)
             .ok_or_else(|| self.bad_frame(i as u32, "pixels outside the pixel section"))
+    }
+
+    /// The identity of the file at open (see [`SourceId`]).
+    pub fn source_id(&self) -> SourceId {
+        self.source
+    }
+
+    /// Another database over the same private copy, with what this one has
+    /// learnt (pixel verdicts, occupancy maps): what a reload uses for a
+    /// file whose [`SourceId`] has not changed, instead of copying and
+    /// validating it again.
+    pub fn share(&self) -> GarmentDb {
+        let atomic_u8 = |v: &AtomicU8| AtomicU8::new(v.load(Ordering::Acquire));
+        // Ready flags first (Acquire), then the words they publish, as
+        // `occupancy_of` reads them.
+        let occupancy_ready: Box<[AtomicBool]> = self
+            .occupancy_ready
+            .iter()
+            .map(|r| AtomicBool::new(r.load(Ordering::Acquire)))
+            .collect();
+        GarmentDb {
+            path: self.path.clone(),
+            copy: Arc::clone(&self.copy),
+            source: self.source,
+            header: self.header.clone(),
+            name: self.name.clone(),
+            display_name: self.display_name.clone(),
+            frames: self.frames.clone(),
+            pose: self.pose.clone(),
+            clip: self.clip.clone(),
+            index: self.index.clone(),
+            pixels: self.pixels.clone(),
+            pca_range: self.pca_range.clone(),
+            pca: self.pca.clone(),
+            checked: self.checked.iter().map(atomic_u8).collect(),
+            check_pixels: self.check_pixels,
+            occupancy: self
+                .occupancy
+                .iter()
+                .map(|w| AtomicU64::new(w.load(Ordering::Acquire)))
+                .collect(),
+            occupancy_at: self.occupancy_at.clone(),
+            occupancy_ready,
+        }
     }
 
     /// How the private copy served was made: "memory copy", "reflinked

@@ -51,7 +51,9 @@ use crate::kiosk::logging;
 use crate::kiosk::mailbox::{Mailbox, Take};
 use crate::kiosk::notify::Notifier;
 use crate::kiosk::output::Output;
-use crate::kiosk::pipeline::{Pipeline, no_usable_garment, open_garments_reporting, simd_cap};
+use crate::kiosk::pipeline::{
+    Pipeline, no_usable_garment, open_garments_reporting, open_garments_reusing, simd_cap,
+};
 use crate::kiosk::queue::ActionQueue;
 use crate::kiosk::signals::Signals;
 use crate::kiosk::state::State;
@@ -650,7 +652,7 @@ fn reload_garments(cfg: &mut Config, pipeline: &mut Pipeline, t0: Instant) {
             return;
         }
     }
-    let (garments, skipped) = open_garments_reporting(&applied, true);
+    let (garments, skipped) = open_garments_reusing(&applied, true, pipeline.garments());
     if garments.is_empty() {
         tracing::error!(
             "garment folder change refused, keeping the shown garments: {}",
@@ -733,7 +735,7 @@ fn reload(
             applied.raw.camera = cfg.raw.camera.clone();
             applied.raw.skeleton = cfg.raw.skeleton.clone();
             applied.raw.display = cfg.raw.display.clone();
-            let (garments, skipped) = open_garments_reporting(&applied, true);
+            let (garments, skipped) = open_garments_reusing(&applied, true, pipeline.garments());
             let next = if garments.is_empty() {
                 Err(anyhow::Error::new(no_usable_garment(&applied, &skipped)))
             } else {

@@ -35,7 +35,7 @@ use std::time::Instant;
 
 use crate::config::{Config, ConfigError};
 use crate::error_chain::ErrorChain;
-use crate::garment::{DbError, GarmentDb, OpenOptions};
+use crate::garment::{DbError, GarmentDb, OpenOptions, SourceId};
 use crate::hw::SkeletonFrame;
 use crate::imaging::RgbaImage;
 use crate::imaging::blend;
@@ -215,6 +215,18 @@ pub fn open_garments(cfg: &Config) -> Vec<LoadedGarment> {
 /// As [`open_garments`], also returning each skipped file's error; logs
 /// only when `log` (`check-config` prints instead).
 pub fn open_garments_reporting(cfg: &Config, log: bool) -> (Vec<LoadedGarment>, Vec<DbError>) {
+    open_garments_reusing(cfg, log, &[])
+}
+
+/// As [`open_garments_reporting`], sharing the private copy of every
+/// garment in `running` whose file has not changed since it was opened
+/// (same path and `SourceId`): a reload or a folder change then copies and
+/// validates only what changed.
+pub fn open_garments_reusing(
+    cfg: &Config,
+    log: bool,
+    running: &[LoadedGarment],
+) -> (Vec<LoadedGarment>, Vec<DbError>) {
     let opts = OpenOptions {
         preload: cfg.raw.garments.preload,
         copy_dir: garment_copy_dir(),
@@ -223,6 +235,21 @@ pub fn open_garments_reporting(cfg: &Config, log: bool) -> (Vec<LoadedGarment>, 
     let mut out = Vec::new();
     let mut bad = Vec::new();
     for path in &cfg.garment_files {
+        let unchanged = SourceId::of_path(path).ok().and_then(|id| {
+            running
+                .iter()
+                .find(|g| &g.path == path && g.db.source_id() == id)
+        });
+        if let Some(g) = unchanged {
+            if log {
+                tracing::debug!(path = %path.display(), "garment unchanged: its copy is kept");
+            }
+            out.push(LoadedGarment {
+                path: path.clone(),
+                db: g.db.share(),
+            });
+            continue;
+        }
         match GarmentDb::open(path, &opts) {
             Ok(db) => {
                 if log {

@@ -526,3 +526,40 @@ fn daemon_stats_line_counts_feed_rejects_by_reason() {
     }
     stop(child, &k);
 }
+
+/// A reload copies and validates only the garments whose files changed:
+/// an unchanged one shares the running copy (and what was verified of it).
+#[test]
+fn reopening_a_garment_set_reuses_unchanged_copies() {
+    use fitmirror::config::Config;
+    use fitmirror::kiosk::pipeline::{open_garments_reporting, open_garments_reusing};
+    let k = Kiosk::new();
+    let (cfg, _) = Config::load(&k.config).unwrap();
+    let (running, bad) = open_garments_reporting(&cfg, false);
+    assert!(bad.is_empty());
+    for g in &running {
+        for i in 0..g.db.len() as u32 {
+            g.db.frame(i).unwrap();
+        }
+        assert_eq!(g.db.verified_frames(), g.db.len());
+    }
+    // b changes (rewritten in place with c's bytes); a does not.
+    let c = k.dir.join("c.garment");
+    write_garment(&c, "c", 7);
+    std::fs::copy(&c, k.garments.join("b.garment")).unwrap();
+    let (next, bad) = open_garments_reusing(&cfg, false, &running);
+    assert!(bad.is_empty());
+    assert_eq!(next[0].db.name(), "a");
+    assert_eq!(
+        next[0].db.verified_frames(),
+        30,
+        "a: the running copy, shared"
+    );
+    assert_eq!(next[0].db.source_id(), running[0].db.source_id());
+    assert_eq!(next[1].db.name(), "c");
+    assert_eq!(next[1].db.verified_frames(), 0, "b: opened again");
+    assert_eq!(next[1].db.len(), 7);
+    // The running set still serves what it validated.
+    assert_eq!(running[1].db.name(), "b");
+    running[1].db.verify().unwrap();
+}
