@@ -17,6 +17,7 @@ pub mod cli;
 pub mod config;
 pub mod error_chain;
 pub mod eval;
+pub mod files;
 pub mod garment;
 pub mod hw;
 pub mod imaging;

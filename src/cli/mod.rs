@@ -102,7 +102,7 @@ pub struct CheckConfigArgs {
 fn run_check_config(a: &CheckConfigArgs) -> anyhow::Result<()> {
     let mut bad = 0;
     for f in &a.files {
-        let text = match std::fs::read_to_string(f) {
+        let text = match crate::files::read_regular_text(f, crate::config::MAX_CONFIG_BYTES) {
             Ok(t) => t,
             Err(e) => {
                 eprintln!("{}:0:0: cannot read: {e}", f.display());

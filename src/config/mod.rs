@@ -19,6 +19,10 @@ use std::path::{Path, PathBuf};
 
 pub use raw::RawConfig;
 
+/// Largest configuration file read (bytes): the documented file with every
+/// key is under 20 KB.
+pub const MAX_CONFIG_BYTES: u64 = 1 << 20;
+
 /// A configuration error with its position in the file.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 #[error("{}:{line}:{col}: {msg}", path.display())]
@@ -72,12 +76,13 @@ impl std::fmt::Display for Warning {
 impl Config {
     /// Reads and validates a configuration file.
     pub fn load(path: &Path) -> Result<(Config, Vec<Warning>), ConfigError> {
-        let text = std::fs::read_to_string(path).map_err(|e| ConfigError {
-            path: path.to_path_buf(),
-            line: 0,
-            col: 0,
-            msg: format!("cannot read: {e}"),
-        })?;
+        let text =
+            crate::files::read_regular_text(path, MAX_CONFIG_BYTES).map_err(|e| ConfigError {
+                path: path.to_path_buf(),
+                line: 0,
+                col: 0,
+                msg: format!("cannot read: {e}"),
+            })?;
         Config::from_str(&text, path)
     }
 

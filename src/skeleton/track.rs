@@ -43,6 +43,10 @@ use super::{JOINT_COUNT, Joint, JointState, Skeleton};
 /// about 4 m; 10 m leaves room for other trackers, as the UDP feed does).
 pub const MAX_COORD_M: f64 = 10.0;
 
+/// Largest track file read (bytes): about 180,000 frames of the project's
+/// CSV, an hour and a half at 30 Hz.
+pub const MAX_TRACK_BYTES: u64 = 256 << 20;
+
 /// Frame period assumed for files without timestamps.
 pub const PRECOG_FRAME_MS: f64 = 1000.0 / 30.0;
 
@@ -95,11 +99,14 @@ impl Track {
         self.clips.push(clip);
     }
 
-    /// Reads a track, choosing the format from the content.
+    /// Reads a track, choosing the format from the content. Only a regular
+    /// file of at most [`MAX_TRACK_BYTES`] is read.
     pub fn read(path: &Path) -> Result<Track, TrackError> {
-        let text = std::fs::read_to_string(path).map_err(|source| TrackError::Io {
-            path: path.to_path_buf(),
-            source,
+        let text = crate::files::read_regular_text(path, MAX_TRACK_BYTES).map_err(|source| {
+            TrackError::Io {
+                path: path.to_path_buf(),
+                source,
+            }
         })?;
         Track::parse(&text, path)
     }

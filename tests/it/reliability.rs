@@ -563,3 +563,50 @@ fn reopening_a_garment_set_reuses_unchanged_copies() {
     assert_eq!(running[1].db.name(), "b");
     running[1].db.verify().unwrap();
 }
+
+/// Configurations and tracks are read only from regular files and within a
+/// bound: `/dev/zero`, `/dev/urandom` or a FIFO behind the name is refused
+/// at once instead of being read without limit or blocking.
+#[test]
+fn config_and_track_reads_refuse_special_files() {
+    let tmp = tempdir();
+    let fifo = tmp.path().join("fifo");
+    mkfifo(&fifo);
+    for target in [
+        Path::new("/dev/zero"),
+        Path::new("/dev/urandom"),
+        fifo.as_path(),
+    ] {
+        let link = tmp.path().join("link");
+        let _ = std::fs::remove_file(&link);
+        std::os::unix::fs::symlink(target, &link).unwrap();
+        for args in [
+            vec!["check-config"],
+            vec!["track"],
+            vec!["run", "--config"],
+            vec!["db", "inspect"],
+        ] {
+            let out = Command::new(fitmirror_bin())
+                .args(&args)
+                .arg(&link)
+                .output()
+                .unwrap();
+            assert!(!out.status.success(), "{args:?} {}", target.display());
+            let all = format!("{}{}", String::from_utf8_lossy(&out.stdout), stderr(&out));
+            assert!(
+                all.contains("not a regular file"),
+                "{args:?} {}: {all}",
+                target.display()
+            );
+        }
+    }
+    let big = tmp.path().join("big.toml");
+    std::fs::write(&big, format!("# {}\n", "x".repeat(2 << 20))).unwrap();
+    let out = check_config(&big);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(
+        stderr(&out).contains("larger than 1048576 bytes"),
+        "{}",
+        stderr(&out)
+    );
+}
