@@ -30,8 +30,11 @@
 //!    [`MAX_FILE_LEN`];
 //! 3. copies exactly `file_len` bytes to a private copy (`sys::private_copy`):
 //!    an unnamed `O_TMPFILE` file in [`OpenOptions::copy_dir`] (the unit's
-//!    cache folder; a reflink where the file system offers one, so the copy
-//!    costs no disk space or time), else anonymous memory;
+//!    cache folder, else the system's temporary folder; a reflink where the
+//!    file system offers one, so the copy costs no disk space or time), or
+//!    anonymous memory when that folder has no `O_TMPFILE`. A file copy is
+//!    preferred to memory because its pages are page cache: a 2 GB
+//!    database does not become 2 GB of the daemon's own memory;
 //! 4. validates the copy, which nobody can change or truncate any more.
 //!
 //! A file rewritten while it is copied gives a copy whose checksums fail
@@ -95,9 +98,10 @@ pub struct OpenOptions {
     pub preload: Preload,
     /// Check each frame's pixel checksum at its first use (default: true).
     pub check_pixels: bool,
-    /// Folder for the private copy (an unnamed file; the daemon passes the
-    /// unit's `CACHE_DIRECTORY`). `None`, or a folder whose file system
-    /// has no `O_TMPFILE`: the copy is held in anonymous memory.
+    /// Folder for the private copy, an unnamed file (the daemon passes the
+    /// unit's `CACHE_DIRECTORY`); `None`: the system's temporary folder
+    /// (`std::env::temp_dir`). Where the file system has no `O_TMPFILE`
+    /// (or the folder is missing), the copy is held in anonymous memory.
     pub copy_dir: Option<PathBuf>,
 }
 
@@ -411,16 +415,15 @@ impl GarmentDb {
         let got = sys::read_full_at(&file, &mut first, 0).map_err(|e| io("read", e))?;
         first.truncate(got);
         let header = check_header(path, &first, actual)?;
-        let copy = sys::private_copy(&file, header.file_len, opts.copy_dir.as_deref()).map_err(
-            |e| match e {
-                sys::CopyError::Io(op, source) => io(op, source),
-                sys::CopyError::Short(actual) => DbError::Truncated {
-                    path: p(),
-                    expected: header.file_len,
-                    actual,
-                },
+        let dir = opts.copy_dir.clone().unwrap_or_else(std::env::temp_dir);
+        let copy = sys::private_copy(&file, header.file_len, Some(&dir)).map_err(|e| match e {
+            sys::CopyError::Io(op, source) => io(op, source),
+            sys::CopyError::Short(actual) => DbError::Truncated {
+                path: p(),
+                expected: header.file_len,
+                actual,
             },
-        )?;
+        })?;
         drop(file);
         let map = &copy.map;
         if check_header(path, map, map.len() as u64)? != header {

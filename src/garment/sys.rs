@@ -108,7 +108,8 @@ pub enum CopyError {
 
 /// Copies the first `len` bytes of `src` where no other process can reach
 /// them: an unnamed file in `dir` when given and the file system there
-/// supports `O_TMPFILE`, else anonymous memory. Reads at most `len` bytes.
+/// supports `O_TMPFILE` (page cache, reclaimable), else anonymous memory.
+/// Reads at most `len` bytes.
 pub fn private_copy(src: &File, len: u64, dir: Option<&Path>) -> Result<PrivateCopy, CopyError> {
     if let Some(dir) = dir
         && let Ok(tmp) = std::fs::OpenOptions::new()

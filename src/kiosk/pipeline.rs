@@ -199,7 +199,7 @@ pub fn simd_cap(s: &str) -> Option<SimdLevel> {
 
 /// Where the daemon keeps the private copies of its garments (see
 /// `garment::reader`): the unit's cache folder (`CacheDirectory=` sets
-/// `CACHE_DIRECTORY`, its first entry), else anonymous memory.
+/// `CACHE_DIRECTORY`, its first entry), else the system's temporary folder.
 pub fn garment_copy_dir() -> Option<PathBuf> {
     let v = std::env::var_os("CACHE_DIRECTORY")?;
     let first = std::env::split_paths(&v).next()?;

@@ -282,20 +282,26 @@ fn garment_rewritten_or_truncated_on_disk_keeps_serving_what_was_validated() {
     let b_dir = dir.path().join("b");
     std::fs::create_dir(&b_dir).unwrap();
     let other = write_small(&b_dir, 5, 0);
-    for copy_dir in [None, Some(cache.path().to_path_buf())] {
+    let no_such_dir = dir.path().join("no-such-dir");
+    for copy_dir in [
+        Some(no_such_dir.clone()),
+        None,
+        Some(cache.path().to_path_buf()),
+    ] {
         let w = write_small(dir.path(), 8, 2);
         let opts = OpenOptions {
             copy_dir: copy_dir.clone(),
             ..OpenOptions::default()
         };
         let db = GarmentDb::open(&w.path, &opts).unwrap();
-        match copy_dir {
-            None => assert_eq!(db.copy_kind(), "memory copy"),
-            Some(_) => assert!(
+        if copy_dir.as_ref() == Some(&no_such_dir) {
+            assert_eq!(db.copy_kind(), "memory copy");
+        } else if copy_dir.is_some() {
+            assert!(
                 ["reflinked copy", "file copy"].contains(&db.copy_kind()),
                 "{}",
                 db.copy_kind()
-            ),
+            );
         }
         db.frame(0).unwrap();
         // In place, as cp does (same inode: O_TRUNC then write).
