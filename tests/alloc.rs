@@ -648,3 +648,31 @@ fn transfer_compact_exact_search_allocates_nothing() {
         assert_eq!(n, 0, "{mode:?}: {n} allocations");
     }
 }
+
+#[test]
+fn garment_folder_watch_allocates_nothing_per_poll() {
+    use fitmirror::kiosk::watch::{GarmentWatch, SETTLE};
+    use std::time::Instant;
+    let dir = tempfile::tempdir().unwrap();
+    let mut w = GarmentWatch::new(dir.path()).unwrap();
+    let t0 = Instant::now();
+    // Events queued before the measured polls: a rename into place and noise.
+    std::fs::write(dir.path().join(".a.garment.new"), b"x").unwrap();
+    std::fs::rename(
+        dir.path().join(".a.garment.new"),
+        dir.path().join("a.garment"),
+    )
+    .unwrap();
+    std::fs::write(dir.path().join("notes.txt"), b"x").unwrap();
+    let (reported, n) = count_allocs(|| {
+        let mut reported = 0;
+        for i in 0..100u32 {
+            if w.poll(t0 + SETTLE * (i / 50)) {
+                reported += 1;
+            }
+        }
+        reported
+    });
+    assert_eq!(reported, 1);
+    assert_eq!(n, 0);
+}
