@@ -121,7 +121,8 @@ pub fn private_copy(src: &File, len: u64, dir: Option<&Path>) -> Result<PrivateC
     {
         return copy_to_unnamed_file(src, len, tmp);
     }
-    let size = usize::try_from(len).map_err(|_| CopyError::Short(0))?;
+    let size = usize::try_from(len)
+        .map_err(|_| CopyError::Io("mmap", std::io::ErrorKind::OutOfMemory.into()))?;
     let mut map = MmapMut::map_anon(size).map_err(|e| CopyError::Io("mmap", e))?;
     let got = read_full_at(src, &mut map, 0).map_err(|e| CopyError::Io("read", e))?;
     if got < size {
