@@ -19,6 +19,10 @@ use std::path::{Path, PathBuf};
 
 pub use raw::RawConfig;
 
+/// Largest configuration file read (bytes): the documented file with every
+/// key is under 20 KB.
+pub const MAX_CONFIG_BYTES: u64 = 1 << 20;
+
 /// A configuration error with its position in the file.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 #[error("{}:{line}:{col}: {msg}", path.display())]
@@ -55,6 +59,8 @@ pub struct Config {
     pub raw: RawConfig,
     /// Garment files in display order (resolved from `garments.dir` or `garments.files`).
     pub garment_files: Vec<PathBuf>,
+    /// The file's text, to place errors found after loading ([`Config::error_at`]).
+    pub text: String,
 }
 
 /// What `load` found that is not an error (missing devices).
@@ -70,13 +76,26 @@ impl std::fmt::Display for Warning {
 impl Config {
     /// Reads and validates a configuration file.
     pub fn load(path: &Path) -> Result<(Config, Vec<Warning>), ConfigError> {
-        let text = std::fs::read_to_string(path).map_err(|e| ConfigError {
-            path: path.to_path_buf(),
-            line: 0,
-            col: 0,
-            msg: format!("cannot read: {e}"),
-        })?;
+        let text =
+            crate::files::read_regular_text(path, MAX_CONFIG_BYTES).map_err(|e| ConfigError {
+                path: path.to_path_buf(),
+                line: 0,
+                col: 0,
+                msg: format!("cannot read: {e}"),
+            })?;
         Config::from_str(&text, path)
+    }
+
+    /// An error about `key` (dotted path) found after loading, placed at the
+    /// key in the file (or the nearest enclosing key; 1:1 when absent).
+    pub fn error_at(&self, key: &str, msg: impl Into<String>) -> ConfigError {
+        let (line, col) = locate::line_col(&self.text, locate::span_of(&self.text, key));
+        ConfigError {
+            path: self.source.clone().unwrap_or_default(),
+            line,
+            col,
+            msg: msg.into(),
+        }
     }
 
     /// Parses and validates configuration text; `path` names it in errors
@@ -133,6 +152,7 @@ impl Config {
                 source: Some(path.to_path_buf()),
                 raw,
                 garment_files,
+                text: text.to_string(),
             },
             warnings,
         ))

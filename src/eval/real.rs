@@ -777,10 +777,10 @@ pub fn run(a: &RealArgs) -> anyhow::Result<()> {
             .with_context(|| format!("{}: cannot write", p.display()))?;
     }
     if a.json {
-        println!("{}", serde_json::to_string_pretty(&report)?);
+        crate::outln!("{}", serde_json::to_string_pretty(&report)?);
     } else {
-        print!("{}\n{}", table(&report.tracks), overall);
-        println!(
+        crate::out!("{}\n{}", table(&report.tracks), overall);
+        crate::outln!(
             "\n{} tracks x {} garments; contact sheets and report.json in {}",
             tracks.len(),
             cfg.garment_files.len(),

@@ -13,7 +13,10 @@
 //! one-line dashboard every second; SIGHUP reloads the configuration (an
 //! invalid file is refused, logged, and the old one kept); SIGUSR1 logs a
 //! stats snapshot; SIGTERM/SIGINT stop within a frame or two with exit 0 and
-//! a cleared screen.
+//! a cleared screen. A change in the garment folder (inotify, read without
+//! blocking by the loop, [`GarmentWatch`]) re-opens the garment set as a
+//! reload does. A start or reload that would leave no usable garment is
+//! refused (a start exits 1; a reload keeps the running set).
 //!
 //! Steady state: the loop reuses its buffers; the per-frame path allocates
 //! nothing (the stats line reports allocations since start).
@@ -37,7 +40,7 @@ use crate::hw::reopen::Reopener;
 use crate::hw::replay::{
     NeutralColour, ReplayColour, ReplayOptions, ReplaySkeleton, TrackReplayOptions, frames_dir,
 };
-use crate::hw::udp::{UdpOptions, UdpSkeletonSource};
+use crate::hw::udp::{AllowedNet, FeedCounters, UdpOptions, UdpSkeletonSource};
 use crate::hw::{
     ColourSource, DeviceError, FrameMeta, SelectorAction, SkeletonFrame, SkeletonSource,
 };
@@ -48,11 +51,14 @@ use crate::kiosk::logging;
 use crate::kiosk::mailbox::{Mailbox, Take};
 use crate::kiosk::notify::Notifier;
 use crate::kiosk::output::Output;
-use crate::kiosk::pipeline::{Pipeline, open_garments, simd_cap};
+use crate::kiosk::pipeline::{
+    Pipeline, no_usable_garment, open_garments_reporting, open_garments_reusing, simd_cap,
+};
 use crate::kiosk::queue::ActionQueue;
 use crate::kiosk::signals::Signals;
 use crate::kiosk::state::State;
 use crate::kiosk::stats::Stage;
+use crate::kiosk::watch::GarmentWatch;
 
 /// Default configuration path of the installed daemon.
 pub const DEFAULT_CONFIG: &str = "/etc/fitmirror/fitmirror.toml";
@@ -153,7 +159,11 @@ pub fn open_colour(cfg: &Config) -> Result<Box<dyn ColourSource>, DeviceError> {
 }
 
 /// Opens the configured skeleton source.
-pub fn open_skeletons(cfg: &Config) -> Result<Box<dyn SkeletonSource>, DeviceError> {
+/// Opens the configured skeleton source; a UDP feed counts into `feed`.
+pub fn open_skeletons(
+    cfg: &Config,
+    feed: &Arc<FeedCounters>,
+) -> Result<Box<dyn SkeletonSource>, DeviceError> {
     let s = &cfg.raw.skeleton;
     Ok(match s.source {
         SkeletonKind::Udp => {
@@ -161,10 +171,23 @@ pub fn open_skeletons(cfg: &Config) -> Result<Box<dyn SkeletonSource>, DeviceErr
                 device: s.udp_listen.clone(),
                 reason: "not an address:port".into(),
             })?;
-            Box::new(UdpSkeletonSource::bind(UdpOptions {
-                bind,
-                ..UdpOptions::default()
-            })?)
+            let allow = s
+                .udp_allow
+                .iter()
+                .map(|a| a.parse())
+                .collect::<Result<Vec<AllowedNet>, String>>()
+                .map_err(|reason| DeviceError::Unsupported {
+                    device: s.udp_listen.clone(),
+                    reason,
+                })?;
+            Box::new(UdpSkeletonSource::bind_counted(
+                UdpOptions {
+                    bind,
+                    allow,
+                    ..UdpOptions::default()
+                },
+                feed.clone(),
+            )?)
         }
         SkeletonKind::Replay => Box::new(
             ReplaySkeleton::open(
@@ -261,6 +284,9 @@ struct Sources {
     colour_health: Arc<SourceHealth>,
     skeletons: Arc<Mailbox<SkeletonFrame>>,
     skeleton_health: Arc<SourceHealth>,
+    /// The UDP feed's counters (zero for other skeleton sources).
+    feed: Arc<FeedCounters>,
+    is_udp: bool,
     stop: Arc<AtomicBool>,
     threads: Vec<JoinHandle<()>>,
 }
@@ -293,9 +319,11 @@ impl Sources {
             stop.clone(),
         )?;
         let c = cfg.clone();
+        let feed = Arc::new(FeedCounters::default());
+        let f = feed.clone();
         let t2 = spawn_source(
             "skeleton",
-            move || open_skeletons(&c),
+            move || open_skeletons(&c, &f),
             |s: &mut (dyn SkeletonSource + 'static), buf: &mut SkeletonFrame| {
                 s.poll(buf, SOURCE_POLL)
             },
@@ -309,6 +337,8 @@ impl Sources {
             colour_health,
             skeletons,
             skeleton_health,
+            feed,
+            is_udp: cfg.raw.skeleton.source == SkeletonKind::Udp,
             stop,
             threads: vec![t1, t2],
         })
@@ -342,17 +372,29 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
         tracing::warn!("{w}");
     }
     let signals = Signals::install().context("signal handlers")?;
-    let mut notifier = Notifier::from_env().unwrap_or_else(|e| {
-        tracing::warn!("systemd notification disabled: {e}");
-        Notifier::disabled()
-    });
+    let mut notifier = match Notifier::from_env() {
+        Ok((n, None)) => n,
+        Ok((n, Some(e))) => {
+            tracing::warn!(
+                "systemd watchdog: {e}; pinging every {} ms instead",
+                crate::kiosk::notify::FALLBACK_PING.as_millis()
+            );
+            n
+        }
+        Err(e) => {
+            tracing::warn!("systemd notification disabled: {e}");
+            Notifier::disabled()
+        }
+    };
     let _ = notifier.extend_timeout(Duration::from_secs(60));
     let t0 = Instant::now();
     let level = SimdLevel::capped(simd_cap(&cfg.raw.kiosk.simd));
     tracing::info!(simd = level.name(), config = %a.config.display(), "fitmirror {} starting", env!("CARGO_PKG_VERSION"));
-    let garments = open_garments(&cfg);
+    // A start that would show no garment is a configuration problem
+    // (exit 1: systemd does not restart into the same failure).
+    let (garments, skipped) = open_garments_reporting(&cfg, true);
     if garments.is_empty() {
-        tracing::error!("no usable garment: showing the fault screen");
+        return Err(UsageError(no_usable_garment(&cfg, &skipped).to_string()).into());
     }
     let (w, h) = (cfg.raw.camera.width, cfg.raw.camera.height);
     let mut output = Output::open(&cfg, w, h, level).context("display")?;
@@ -388,13 +430,21 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
     if let Some(k) = kinect.as_mut() {
         k.set_light(light_of(state));
     }
+    let mut watch = watch_garments(&cfg);
     let _ = notifier.ready();
     tracing::info!("ready: state={state}");
 
     while !signals.is_stop_requested() {
         if signals.take_reload() {
+            let dir = cfg.raw.garments.dir.clone();
             reload(&a.config, &mut cfg, &mut pipeline, &mut notifier, &log, t0);
             gestures = GestureDetector::new(cfg.raw.selector.gestures.clone());
+            if cfg.raw.garments.dir != dir || watch.is_none() {
+                watch = watch_garments(&cfg);
+            }
+        }
+        if watch.as_mut().is_some_and(|w| w.poll(Instant::now())) {
+            reload_garments(&mut cfg, &mut pipeline, t0);
         }
         if signals.take_stats() {
             log_stats(&pipeline, &sources, now_ms(t0));
@@ -539,6 +589,7 @@ fn log_stats(p: &Pipeline, s: &Sources, now: f64) {
     let (c50, c99) = q(Stage::Composite);
     // In the steady state the converter composites: "display" holds it.
     let (d50, d99) = q(Stage::Display);
+    let feed = s.feed.snapshot().to_string();
     let resident: u64 = p
         .garments()
         .iter()
@@ -555,7 +606,8 @@ fn log_stats(p: &Pipeline, s: &Sources, now: f64) {
         allocations = crate::alloc_count::allocations().unwrap_or(0),
         rss_bytes = crate::alloc_count::rss_bytes().unwrap_or(0),
         db_resident_bytes = resident,
-        "stats: {:.1} fps, frame {f50:.2}/{f99:.2} ms, transfer {t50:.2}/{t99:.2}, render {r50:.2}/{r99:.2}, composite {c50:.2}/{c99:.2}, display {d50:.2}/{d99:.2} (p50/p99), dropped {}+{}, shopper {:.0}%, jumps {}, transitions {}, allocations {}, rss {} MB, garments resident {} MB",
+        skeleton_feed = %feed,
+        "stats: {:.1} fps, frame {f50:.2}/{f99:.2} ms, transfer {t50:.2}/{t99:.2}, render {r50:.2}/{r99:.2}, composite {c50:.2}/{c99:.2}, display {d50:.2}/{d99:.2} (p50/p99), dropped {}+{}, shopper {:.0}%, jumps {}, transitions {}, allocations {}, rss {} MB, garments resident {} MB{}{}",
         st.fps(now),
         s.colour.dropped(),
         s.skeletons.dropped(),
@@ -565,11 +617,74 @@ fn log_stats(p: &Pipeline, s: &Sources, now: f64) {
         crate::alloc_count::allocations().unwrap_or(0),
         crate::alloc_count::rss_bytes().unwrap_or(0) >> 20,
         resident >> 20,
+        if s.is_udp { ", skeleton feed: " } else { "" },
+        if s.is_udp { feed.as_str() } else { "" },
     );
 }
 
-/// SIGHUP: re-read the file; refuse it (keeping everything) when invalid;
-/// otherwise rebuild the pipeline with the new settings and garments.
+/// An inotify watch of `garments.dir` (none when `garments.files` lists
+/// the garments, or when the folder cannot be watched: logged, SIGHUP
+/// still reloads).
+fn watch_garments(cfg: &Config) -> Option<GarmentWatch> {
+    if !cfg.raw.garments.files.is_empty() {
+        return None;
+    }
+    let dir = &cfg.raw.garments.dir;
+    GarmentWatch::new(dir)
+        .map_err(|e| {
+            tracing::warn!(
+                "garment folder {} not watched ({e}): changes need a reload",
+                dir.display()
+            )
+        })
+        .ok()
+}
+
+/// The garment folder changed: re-open the set with the running
+/// configuration and swap it in whole, or keep the shown set when nothing
+/// usable would be left (as a reload does).
+fn reload_garments(cfg: &mut Config, pipeline: &mut Pipeline, t0: Instant) {
+    let mut applied = cfg.clone();
+    match applied.raw.garment_files() {
+        Ok(files) => applied.garment_files = files,
+        Err(p) => {
+            tracing::error!("garment folder change ignored: {}: {}", p.key, p.msg);
+            return;
+        }
+    }
+    let (garments, skipped) = open_garments_reusing(&applied, true, pipeline.garments());
+    if garments.is_empty() {
+        tracing::error!(
+            "garment folder change refused, keeping the shown garments: {}",
+            no_usable_garment(&applied, &skipped)
+        );
+        return;
+    }
+    let n = garments.len();
+    match Pipeline::new(&applied, garments, now_ms(t0)) {
+        Ok(p) => {
+            swap_pipeline(pipeline, p, t0);
+            *cfg = applied;
+            tracing::info!(garments = n, "garment folder changed: garments reloaded");
+        }
+        Err(e) => tracing::error!("garment folder change refused: {e:#}"),
+    }
+}
+
+/// Replaces the pipeline, staying on the garment shown (by name) when the
+/// new set still has it.
+fn swap_pipeline(pipeline: &mut Pipeline, next: Pipeline, t0: Instant) {
+    let shown = pipeline.active_garment().map(|g| g.db.name().to_string());
+    let at = shown
+        .and_then(|name| next.garments().iter().position(|g| g.db.name() == name))
+        .unwrap_or(next.active_index());
+    *pipeline = next;
+    let _ = pipeline.switch_to(at, now_ms(t0));
+}
+
+/// SIGHUP: re-read the file; refuse it (keeping everything) when invalid or
+/// when it would leave no usable garment; otherwise rebuild the pipeline
+/// with the new settings and garments.
 /// Camera, skeleton and display settings need a restart (logged).
 fn reload(
     path: &Path,
@@ -620,12 +735,15 @@ fn reload(
             applied.raw.camera = cfg.raw.camera.clone();
             applied.raw.skeleton = cfg.raw.skeleton.clone();
             applied.raw.display = cfg.raw.display.clone();
-            let garments = open_garments(&applied);
-            match Pipeline::new(&applied, garments, now_ms(t0)) {
+            let (garments, skipped) = open_garments_reusing(&applied, true, pipeline.garments());
+            let next = if garments.is_empty() {
+                Err(anyhow::Error::new(no_usable_garment(&applied, &skipped)))
+            } else {
+                Pipeline::new(&applied, garments, now_ms(t0))
+            };
+            match next {
                 Ok(p) => {
-                    let active = pipeline.active_index();
-                    *pipeline = p;
-                    let _ = pipeline.switch_to(active, now_ms(t0));
+                    swap_pipeline(pipeline, p, t0);
                     if let Err(e) = log.set_level(&applied.raw.logging.level) {
                         tracing::warn!("reload: log level: {e}");
                     }

@@ -232,7 +232,7 @@ fn bar(quiet: bool) -> indicatif::ProgressBar {
 }
 
 fn report(s: &CaptureSummary) {
-    println!(
+    crate::outln!(
         "wrote {}: {} frames ({:.1} s, {} clips); cloth {:.2} s; render {:.2} ms + PNG {:.2} ms CPU per frame; wall {:.2} s ({:.1} frames/s on {} threads)",
         s.dir.display(),
         s.frames,
@@ -248,7 +248,7 @@ fn report(s: &CaptureSummary) {
     if !s.hem_radius_m.is_empty() {
         let max = s.hem_radius_m.iter().copied().fold(0.0f32, f32::max);
         let min = s.hem_radius_m.iter().copied().fold(f32::INFINITY, f32::min);
-        println!("hem radius {min:.3} .. {max:.3} m");
+        crate::outln!("hem radius {min:.3} .. {max:.3} m");
     }
 }
 
@@ -345,7 +345,7 @@ pub fn run(a: &SynthArgs) -> anyhow::Result<()> {
             })
             .map_err(studio_err)?;
             b.finish_and_clear();
-            println!(
+            crate::outln!(
                 "wrote {}: {} depth frames ({} empty) in {:.1} s",
                 d.common.out.display(),
                 s.frames,
@@ -361,7 +361,7 @@ pub fn run(a: &SynthArgs) -> anyhow::Result<()> {
             }
             capture::contact_sheet(&s.dir, &s.out, s.count, s.cols, s.tile, s.skeleton)
                 .map_err(studio_err)?;
-            println!("wrote {}", s.out.display());
+            crate::outln!("wrote {}", s.out.display());
             Ok(())
         }
     }
@@ -401,12 +401,12 @@ fn proportions(p: &ProportionsArgs) -> anyhow::Result<()> {
         .map(|m| MotionSpec::parse(m).map_err(usage))
         .collect::<Result<Vec<_>, _>>()?;
     let (before, after) = sensor::measure_studio(&body, &motions, 1).map_err(studio_err)?;
-    println!(
+    crate::outln!(
         "| measure, metres | recorded ({} tracks) | studio before (h = {:.2}) | studio after |",
         files.len(),
         p.height
     );
-    println!("|---|---|---|---|");
+    crate::outln!("|---|---|---|---|");
     let cell = |v: f32| {
         if v.is_finite() {
             format!("{v:.3}")
@@ -415,7 +415,7 @@ fn proportions(p: &ProportionsArgs) -> anyhow::Result<()> {
         }
     };
     for (i, (name, what)) in MEASURES.iter().enumerate() {
-        println!(
+        crate::outln!(
             "| {name} ({what}) | {} | {} | {} |",
             cell(real[i]),
             cell(before[i]),
