@@ -108,8 +108,9 @@ pub struct RealScore {
     pub jumps_per_s: f64,
     /// Decisions that fell back to a neutral frame (out of repertoire).
     pub fallbacks: u64,
-    /// Median D of the decisions, mm.
+    /// Median and 95th percentile of D of the decisions, mm.
     pub d_median_mm: f64,
+    pub d_p95_mm: f64,
     #[serde(skip)]
     yaw_errs: Vec<f32>,
     #[serde(skip)]
@@ -174,6 +175,7 @@ impl RealScore {
         self.yaw_err_p95_deg = q(&mut self.yaw_errs, 0.95);
         self.scale_step_p99 = q(&mut self.steps, 0.99);
         self.d_median_mm = q(&mut self.ds, 0.5);
+        self.d_p95_mm = q(&mut self.ds, 0.95);
         self.hold_rate_moving = if self.moving == 0 {
             0.0
         } else {

@@ -160,7 +160,8 @@ pub struct TransferParams {
     /// A decision whose distance D (mm, RMS over the motion window in
     /// motion mode) is above this is out of the repertoire: the engine
     /// shows the database's most neutral frame of the shopper's facing
-    /// instead of a wild one (`inf` turns it off).
+    /// instead of a wild one (1500: about a third of a metre per joint;
+    /// `inf` turns it off).
     pub max_match_mm: f32,
     /// Leave each clip's last `dead_end_frames` frames out of the searched
     /// candidates (false). Continuations may still reach them.
@@ -194,7 +195,7 @@ impl Default for TransferParams {
             yaw_radius_mm: 500.0,
             max_yaw_error_deg: 20.0,
             motion_jump_weight: 1.0,
-            max_match_mm: f32::INFINITY,
+            max_match_mm: 1500.0,
             exclude_dead_ends: false,
             dead_end_frames: 10,
             continuation_candidates: true,

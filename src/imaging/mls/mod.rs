@@ -79,6 +79,12 @@ pub struct MlsParams {
     /// model's (with the joints alone the torso anchors pulled the middle
     /// of the sleeve off the arm). Default true.
     pub arm_midpoints: bool,
+    /// A limb bone of the shopper turned further than this from the
+    /// model's (degrees, in the image) does not pull the garment: its end
+    /// joint and the joints below it are left out, so a high kick does not
+    /// drag a skirt up to the chest and fold it (0..=180; 180 = never).
+    /// Default 75.
+    pub max_bone_turn_deg: f32,
 }
 
 impl Default for MlsParams {
@@ -91,6 +97,7 @@ impl Default for MlsParams {
             inferred_weight: 0.3,
             torso_anchors: true,
             arm_midpoints: true,
+            max_bone_turn_deg: 75.0,
         }
     }
 }
@@ -103,6 +110,12 @@ impl MlsParams {
         }
         if !(self.alpha.is_finite() && (0.25..=4.0).contains(&self.alpha)) {
             return Err(format!("mls.alpha = {}: must be 0.25..=4", self.alpha));
+        }
+        if !(0.0..=180.0).contains(&self.max_bone_turn_deg) {
+            return Err(format!(
+                "mls.max_bone_turn_deg = {}: must be 0..=180",
+                self.max_bone_turn_deg
+            ));
         }
         if !(self.inferred_weight.is_finite() && (0.0..=1.0).contains(&self.inferred_weight)) {
             return Err(format!(
@@ -258,6 +271,44 @@ impl ControlPoints {
         if !params.enabled {
             return cp;
         }
+        // Limbs turned too far from the model's pull nothing below them.
+        let mut mask = *mask;
+        if params.max_bone_turn_deg < 180.0 {
+            let cos_limit = params.max_bone_turn_deg.to_radians().cos();
+            for (k, &(a, b)) in LIMB_BONES.iter().enumerate() {
+                let (ia, ib) = (a.index(), b.index());
+                let usable =
+                    |st: &[JointState; JOINT_COUNT]| st[ia].is_usable() && st[ib].is_usable();
+                if !usable(shopper_states) || !usable(model_states) {
+                    continue;
+                }
+                let u = [
+                    shopper_2d[ib][0] - shopper_2d[ia][0],
+                    shopper_2d[ib][1] - shopper_2d[ia][1],
+                ];
+                let v = [
+                    model_2d[ib][0] - model_2d[ia][0],
+                    model_2d[ib][1] - model_2d[ia][1],
+                ];
+                let n = (u[0].hypot(u[1])) * (v[0].hypot(v[1]));
+                if !(n > 1e-6) {
+                    continue;
+                }
+                if (u[0] * v[0] + u[1] * v[1]) / n < cos_limit {
+                    // This bone's end and, for an upper bone, the next one's.
+                    mask.joint[ib] = false;
+                    if k % 2 == 0 {
+                        mask.joint[LIMB_BONES[k + 1].1.index()] = false;
+                    }
+                    for (m, bone) in ARM_BONES.iter().enumerate() {
+                        if *bone == (a, b) || (k % 2 == 0 && *bone == LIMB_BONES[k + 1]) {
+                            mask.arm_mid[m] = false;
+                        }
+                    }
+                }
+            }
+        }
+        let mask = &mask;
         let torso: &[Joint] = if params.torso_anchors {
             &TORSO_JOINTS
         } else {
