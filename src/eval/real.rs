@@ -589,13 +589,13 @@ fn run_track(
             }
             // The decision is for input frame `input_index` (M behind).
             let i = d.input_index as usize;
-            if i >= 1 && i < skels.len() {
-                if let Some(m) = mean_motion_mm(&skels[i], &skels[i - 1])
-                    && m > MOVING_MM
-                {
-                    sc.moving += 1;
-                    sc.held_moving += (prev_db == Some(d.db_frame)) as u64;
-                }
+            if i >= 1
+                && i < skels.len()
+                && let Some(m) = mean_motion_mm(&skels[i], &skels[i - 1])
+                && m > MOVING_MM
+            {
+                sc.moving += 1;
+                sc.held_moving += (prev_db == Some(d.db_frame)) as u64;
             }
             prev_db = Some(d.db_frame);
         }

@@ -93,6 +93,12 @@ pub struct KeyParams {
     pub spill_px: u32,
     /// Connected pieces of matte smaller than this are removed, pixels (64).
     pub min_speckle_px: u32,
+    /// Connected pieces of matte smaller than this share of the largest
+    /// piece are removed too (0.02; 0 = off): what keys beside the
+    /// garment (a shadow on the bodysuit's hood by the head, a fold of the
+    /// backdrop) is a patch of its own, larger than a speckle, that the
+    /// warp would carry around the shopper's head.
+    pub min_piece_share: f32,
     /// Enclosed holes smaller than this are filled, pixels (64).
     pub max_hole_px: u32,
     /// Margin added around the garment's bounding box when cropping (4).
@@ -117,6 +123,7 @@ impl Default for KeyParams {
             isolated_min: 0.35,
             spill_px: 4,
             min_speckle_px: 64,
+            min_piece_share: 0.02,
             max_hole_px: 64,
             margin_px: 4,
             thin_px: 2,
@@ -129,6 +136,12 @@ impl KeyParams {
     pub fn validate(&self) -> Result<(), String> {
         if self.thin_px > 16 {
             return Err(format!("thin_px = {} must be 0..=16", self.thin_px));
+        }
+        if !(0.0..=0.5).contains(&self.min_piece_share) {
+            return Err(format!(
+                "min_piece_share = {} must be 0..=0.5",
+                self.min_piece_share
+            ));
         }
         if !(1..=256).contains(&self.border_px) {
             return Err(format!("border_px = {} must be 1..=256", self.border_px));
@@ -717,6 +730,59 @@ fn clean_up(img: &mut RgbaImage, src: &Source<'_>, p: &KeyParams, reg: Region) {
             }
         }
     }
+    if p.min_piece_share > 0.0 {
+        drop_small_pieces(img, &la, w, h, p.min_piece_share, &at);
+    }
+}
+
+/// Removes the components of non-zero alpha (4-neighbour) smaller than
+/// `share` times the largest one.
+fn drop_small_pieces(
+    img: &mut RgbaImage,
+    la: &[u8],
+    w: usize,
+    h: usize,
+    share: f32,
+    at: &dyn Fn(usize, usize) -> usize,
+) {
+    let mut label = vec![u32::MAX; w * h];
+    let mut sizes: Vec<usize> = Vec::new();
+    let mut stack: Vec<usize> = Vec::new();
+    for start in 0..w * h {
+        if la[start] == 0 || label[start] != u32::MAX {
+            continue;
+        }
+        let id = sizes.len() as u32;
+        let mut n = 0usize;
+        label[start] = id;
+        stack.push(start);
+        while let Some(l) = stack.pop() {
+            n += 1;
+            let (x, y) = (l % w, l / w);
+            for (ok, j) in [
+                (x > 0, l.wrapping_sub(1)),
+                (x + 1 < w, l + 1),
+                (y > 0, l.wrapping_sub(w)),
+                (y + 1 < h, l + w),
+            ] {
+                if ok && la[j] != 0 && label[j] == u32::MAX {
+                    label[j] = id;
+                    stack.push(j);
+                }
+            }
+        }
+        sizes.push(n);
+    }
+    let Some(&largest) = sizes.iter().max() else {
+        return;
+    };
+    let min = (largest as f64 * f64::from(share)).ceil() as usize;
+    for (l, &id) in label.iter().enumerate() {
+        if id != u32::MAX && sizes[id as usize] < min {
+            let i = at(l % w, l / w);
+            img.data[i * 4..i * 4 + 4].copy_from_slice(&[0, 0, 0, 0]);
+        }
+    }
 }
 
 /// Applies a mask (8-bit grey, 255 = garment) instead of keying:
@@ -814,6 +880,39 @@ mod tests {
             assert_eq!(o, [18, 8]);
             assert_eq!((c.width, c.height), (24, 24));
         }
+    }
+
+    #[test]
+    fn a_patch_beside_the_garment_is_dropped_and_the_garment_stays() {
+        // A 100x100 garment and, apart from it, a 12x12 patch (larger than
+        // a speckle, 1.4 % of the garment).
+        let (w, h) = (160u32, 130u32);
+        let mut v = frame(w, h, [20, 40, 200]);
+        let mut put = |x0: u32, y0: u32, n: u32, c: [u8; 3]| {
+            for y in y0..y0 + n {
+                for x in x0..x0 + n {
+                    let i = ((y * w + x) * 3) as usize;
+                    v[i..i + 3].copy_from_slice(&c);
+                }
+            }
+        };
+        put(15, 15, 100, [200, 60, 50]);
+        put(135, 20, 12, [90, 90, 95]);
+        let src = Source {
+            width: w,
+            height: h,
+            channels: 3,
+            data: &v,
+        };
+        let k = key_frame(&src, &KeyParams::default()).unwrap();
+        assert_eq!(k.image.pixel(140, 25)[3], 0, "patch removed");
+        assert_eq!(k.image.pixel(60, 60)[3], 255, "garment kept");
+        let keep = KeyParams {
+            min_piece_share: 0.0,
+            ..KeyParams::default()
+        };
+        let k = key_frame(&src, &keep).unwrap();
+        assert!(k.image.pixel(140, 25)[3] > 0, "kept when turned off");
     }
 
     #[test]

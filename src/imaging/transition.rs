@@ -46,7 +46,8 @@ pub enum TransitionMode {
     Off,
     /// Blend without motion.
     Crossfade,
-    /// Interpolate along optical flow (cross-fade when it is unreliable).
+    /// Interpolate along optical flow (when it is unreliable: a cut, or a
+    /// cross-fade with `untrusted_crossfade`).
     #[default]
     Flow,
 }
@@ -67,6 +68,11 @@ pub struct TransitionParams {
     pub residual_floor: f32,
     /// Pixels added around the two layers' boxes for the flow. Default 8.
     pub margin_px: u32,
+    /// Flow mode, when the flow does not explain the change: cross-fade
+    /// (true) or cut (false, the default). On real shoppers the unexplained
+    /// jumps are between poses far apart, and their cross-fade is a
+    /// translucent double image of two garments; a cut is one clean step.
+    pub untrusted_crossfade: bool,
     /// Highest SIMD level (`None`: what the CPU has). Can only lower.
     pub max_simd: Option<SimdLevel>,
 }
@@ -80,6 +86,7 @@ impl Default for TransitionParams {
             max_residual_ratio: 0.7,
             residual_floor: 2.0,
             margin_px: 8,
+            untrusted_crossfade: false,
             max_simd: None,
         }
     }
@@ -241,7 +248,7 @@ impl Transition {
         let b = sub_view(&incoming.image, fb);
         if self.flow.compute_rgba(&a, &b).is_err() {
             // Too small a box for the pyramid: no motion to follow.
-            return start;
+            return self.untrusted(start);
         }
         self.flow_box = fb;
         let (rf, rs) = self.residuals(&a, &b);
@@ -257,10 +264,23 @@ impl Transition {
                 self.fu[q] = to(f.u[q]);
                 self.fv[q] = to(f.v[q]);
             }
+            start
         } else {
             self.flow_box = [0; 4];
+            self.untrusted(start)
         }
-        start
+    }
+
+    /// The flow did not explain the change: cross-fade or cut.
+    fn untrusted(&mut self, start: TransitionStart) -> TransitionStart {
+        if self.params.untrusted_crossfade {
+            return start;
+        }
+        self.kind = TransitionKind::Cut;
+        TransitionStart {
+            kind: TransitionKind::Cut,
+            ..start
+        }
     }
 
     fn residuals(&self, a: &RgbaView<'_>, b: &RgbaView<'_>) -> (f32, f32) {

@@ -128,9 +128,18 @@ fn unexplainable_change_falls_back_to_crossfade() {
             px[1] = (255 - v).min(px[3]);
         }
     }
-    let mut t = Transition::new(w, h, &TransitionParams::default());
+    let p = TransitionParams {
+        untrusted_crossfade: true,
+        ..TransitionParams::default()
+    };
+    let mut t = Transition::new(w, h, &p);
     let st = t.begin(&a, &b);
     assert_eq!(st.kind, TransitionKind::Crossfade, "{st:?}");
+    // By default such a change is a cut.
+    let mut c = Transition::new(w, h, &TransitionParams::default());
+    let sc = c.begin(&a, &b);
+    assert_eq!(sc.kind, TransitionKind::Cut, "{sc:?}");
+    assert!(sc.residual_flow > 0.0 && !c.is_active());
     let mut out = GarmentLayer::new(w, h);
     for _ in 0..5 {
         t.step(&b, &mut out);

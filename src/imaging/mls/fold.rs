@@ -59,7 +59,7 @@ impl GridMap {
             cross(sub(a, c), sub(d, c)),
             cross(sub(c, d), sub(b, d)),
         ];
-        dets.iter().any(|v| !(*v > min_det))
+        dets.iter().any(|v| v.is_nan() || *v <= min_det)
     }
 
     /// Folded cells of the grid as it stands (see the module doc).

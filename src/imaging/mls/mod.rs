@@ -291,7 +291,7 @@ impl ControlPoints {
                     model_2d[ib][1] - model_2d[ia][1],
                 ];
                 let n = (u[0].hypot(u[1])) * (v[0].hypot(v[1]));
-                if !(n > 1e-6) {
+                if n.is_nan() || n <= 1e-6 {
                     continue;
                 }
                 if (u[0] * v[0] + u[1] * v[1]) / n < cos_limit {
