@@ -79,9 +79,11 @@ impl GridMap {
         FOLD_MARGIN * a * a
     }
 
-    /// Marks (weight 1) the nodes within `radius` of a folded cell's nodes,
-    /// the others 0; false when no cell folds.
-    fn mark_folds(&mut self, radius: u32, min_det: f32) -> bool {
+    /// Weights the nodes within `radius` of a folded cell's nodes: 1, or
+    /// with `falloff = Some(k)` `k` at the cell falling linearly to 0 past
+    /// `radius` (the largest over the folded cells); the others 0. False
+    /// when no cell folds.
+    fn mark_folds(&mut self, radius: u32, min_det: f32, falloff: Option<f32>) -> bool {
         let (cols, rows) = (self.cols, self.rows);
         let count = (cols * rows) as usize;
         self.unfold_weights[..count].fill(0.0);
@@ -99,7 +101,20 @@ impl GridMap {
                 );
                 for y in j0..=j1 {
                     for x in i0..=i1 {
-                        self.unfold_weights[(y * cols + x) as usize] = 1.0;
+                        let k = match falloff {
+                            None => 1.0,
+                            Some(strength) => {
+                                // Distance in nodes from the cell's own nodes.
+                                let dx = x.saturating_sub(i + 1).max(i.saturating_sub(x));
+                                let dy = y.saturating_sub(j + 1).max(j.saturating_sub(y));
+                                let d = dx.max(dy) as f32;
+                                strength * (1.0 - d / (radius + 1) as f32)
+                            }
+                        };
+                        let w = &mut self.unfold_weights[(y * cols + x) as usize];
+                        if k > *w {
+                            *w = k;
+                        }
                     }
                 }
             }
@@ -127,9 +142,8 @@ impl GridMap {
         let o = [origin[0] as f32, origin[1] as f32];
         let min_det = self.min_det(placement);
         let (cols, rows) = (self.cols, self.rows);
-        let count = (cols * rows) as usize;
         for (radius, sweeps) in RELAX {
-            if !self.mark_folds(radius, min_det) {
+            if !self.mark_folds(radius, min_det, None) {
                 return folded;
             }
             for _ in 0..sweeps {
@@ -158,36 +172,7 @@ impl GridMap {
             }
         }
         for (radius, strength) in ROUNDS {
-            let w = &mut self.unfold_weights[..count];
-            w.fill(0.0);
-            let mut any = false;
-            for j in 0..rows - 1 {
-                for i in 0..cols - 1 {
-                    if !self.cell_folds(i, j, min_det) {
-                        continue;
-                    }
-                    any = true;
-                    let w = &mut self.unfold_weights[..count];
-                    let (i0, j0) = (i.saturating_sub(radius), j.saturating_sub(radius));
-                    let (i1, j1) = (
-                        (i + 1 + radius).min(cols - 1),
-                        (j + 1 + radius).min(rows - 1),
-                    );
-                    for y in j0..=j1 {
-                        for x in i0..=i1 {
-                            // Distance in nodes from the cell's own nodes.
-                            let dx = x.saturating_sub(i + 1).max(i.saturating_sub(x));
-                            let dy = y.saturating_sub(j + 1).max(j.saturating_sub(y));
-                            let d = dx.max(dy) as f32;
-                            let k = strength * (1.0 - d / (radius + 1) as f32);
-                            let at = (y * cols + x) as usize;
-                            if k > w[at] {
-                                w[at] = k;
-                            }
-                        }
-                    }
-                }
-            }
+            let any = self.mark_folds(radius, min_det, Some(strength));
             if !any {
                 return folded;
             }

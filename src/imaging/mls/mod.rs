@@ -314,47 +314,36 @@ impl ControlPoints {
         } else {
             &[]
         };
-        for &j in LIMB_JOINTS.iter().chain(torso) {
+        // The weight of joint `j` (0: left out).
+        let weight = |j: Joint| {
             let i = j.index();
             let (ss, ms) = (shopper_states[i], model_states[i]);
-            if !mask.joint[i] || !ss.is_usable() || !ms.is_usable() {
-                continue;
-            }
-            let (p, m) = (shopper_2d[i], model_2d[i]);
-            if !p.iter().chain(m.iter()).all(|v| v.is_finite()) {
-                continue;
-            }
-            let c = if ss == JointState::Inferred || ms == JointState::Inferred {
+            let ok = ss.is_usable()
+                && ms.is_usable()
+                && shopper_2d[i]
+                    .iter()
+                    .chain(model_2d[i].iter())
+                    .all(|v| v.is_finite());
+            if !ok {
+                0.0
+            } else if ss == JointState::Inferred || ms == JointState::Inferred {
                 params.inferred_weight
             } else {
                 1.0
-            };
-            if c <= 0.0 {
+            }
+        };
+        for &j in LIMB_JOINTS.iter().chain(torso) {
+            let i = j.index();
+            let c = weight(j);
+            if !mask.joint[i] || c <= 0.0 {
                 continue;
             }
-            cp.p[cp.n] = p;
-            cp.q[cp.n] = placement.apply(m);
+            cp.p[cp.n] = shopper_2d[i];
+            cp.q[cp.n] = placement.apply(model_2d[i]);
             cp.c[cp.n] = c;
             cp.n += 1;
         }
         if params.arm_midpoints {
-            let weight = |j: Joint| {
-                let i = j.index();
-                let (ss, ms) = (shopper_states[i], model_states[i]);
-                let ok = ss.is_usable()
-                    && ms.is_usable()
-                    && shopper_2d[i]
-                        .iter()
-                        .chain(model_2d[i].iter())
-                        .all(|v| v.is_finite());
-                if !ok {
-                    0.0
-                } else if ss == JointState::Inferred || ms == JointState::Inferred {
-                    params.inferred_weight
-                } else {
-                    1.0
-                }
-            };
             for (k, (a, b)) in ARM_BONES.into_iter().enumerate() {
                 if !mask.arm_mid[k] {
                     continue;
