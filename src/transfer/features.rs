@@ -240,7 +240,7 @@ pub fn torso_yaw(rel: &[f32]) -> Option<f32> {
 /// shoulders and the hips relative to each other is a convention of its
 /// tracker, not a pose, so the torso joints are placed from the torso's
 /// orientation alone.
-const TORSO_REST: [(Joint, [f32; 3]); 6] = [
+pub const TORSO_REST: [(Joint, [f32; 3]); 6] = [
     (Joint::Spine, [0.0, 64.0, 41.0]),
     (Joint::ShoulderCenter, [0.0, 424.0, 0.0]),
     (Joint::ShoulderLeft, [-166.0, 314.0, 0.0]),
