@@ -620,9 +620,17 @@ impl Pipeline {
             rep.stage_ms[Stage::Render as usize] = ms(t);
             let t = Instant::now();
             let jump = d.new_run && self.last_decision.is_some();
+            // A jump into, out of or between out-of-repertoire fallback
+            // frames joins unrelated poses: a cut, never an interpolation
+            // between them (which shows as a blurred double garment).
+            let fallback_edge = self.last_decision.is_some_and(|l| l.fallback || d.fallback);
             if jump {
                 self.stats.jumps += 1;
-                if self.transition.begin(&self.shown, &self.layer).kind != TransitionKind::Cut {
+                if fallback_edge {
+                    self.transition.cancel();
+                } else if self.transition.begin(&self.shown, &self.layer).kind
+                    != TransitionKind::Cut
+                {
                     self.stats.transitions += 1;
                 }
             }
