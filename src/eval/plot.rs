@@ -44,7 +44,8 @@ fn rect(img: &mut RgbaImage, x0: i64, y0: i64, x1: i64, y1: i64, c: [u8; 4]) {
     }
 }
 
-fn line(img: &mut RgbaImage, a: [f64; 2], b: [f64; 2], c: [u8; 4]) {
+/// A 2-pixel line onto an RGBA image (clipped).
+pub(super) fn line(img: &mut RgbaImage, a: [f64; 2], b: [f64; 2], c: [u8; 4]) {
     let n = ((b[0] - a[0]).abs().max((b[1] - a[1]).abs()).ceil() as usize).max(1);
     for i in 0..=n {
         let t = i as f64 / n as f64;

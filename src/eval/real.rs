@@ -389,21 +389,8 @@ fn mean_motion_mm(a: &Skeleton, b: &Skeleton) -> Option<f32> {
     (n > 0).then(|| 1000.0 * s / n as f32)
 }
 
-/// Draws a line (thickness 3) onto an RGBA frame.
-fn line(img: &mut RgbaImage, a: [f32; 2], b: [f32; 2], rgba: [u8; 4]) {
-    let steps = ((b[0] - a[0]).abs().max((b[1] - a[1]).abs()).ceil() as u32).clamp(1, 4000);
-    for k in 0..=steps {
-        let t = k as f32 / steps as f32;
-        let (x, y) = (a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1]));
-        for dy in -1..=1 {
-            for dx in -1..=1 {
-                let (px, py) = ((x + dx as f32).round(), (y + dy as f32).round());
-                if px >= 0.0 && py >= 0.0 && (px as u32) < img.width && (py as u32) < img.height {
-                    img.set_pixel(px as u32, py as u32, rgba);
-                }
-            }
-        }
-    }
+fn f64s(p: [f32; 2]) -> [f64; 2] {
+    [f64::from(p[0]), f64::from(p[1])]
 }
 
 /// The shopper's skeleton over a frame: tracked bones green, inferred
@@ -420,12 +407,12 @@ pub fn draw_skeleton(
             } else {
                 [250, 220, 40, 255]
             };
-            line(img, uv[a], uv[b], c);
+            super::plot::line(img, f64s(uv[a]), f64s(uv[b]), c);
         }
     }
     for j in 0..JOINT_COUNT {
         if st[j].is_usable() {
-            line(img, uv[j], uv[j], [255, 255, 255, 255]);
+            super::plot::line(img, f64s(uv[j]), f64s(uv[j]), [255, 255, 255, 255]);
         }
     }
 }

@@ -109,50 +109,56 @@ impl Placement {
         shopper_2d: &[[f32; 2]; JOINT_COUNT],
         shopper_states: &[JointState; JOINT_COUNT],
     ) -> Option<Placement> {
-        let usable = |j: Joint| {
-            let i = j.index();
-            model_states[i].is_usable()
-                && shopper_states[i].is_usable()
-                && model_2d[i]
-                    .iter()
-                    .chain(shopper_2d[i].iter())
-                    .all(|v| v.is_finite())
-        };
-        let (sl, sr) = (Joint::ShoulderLeft, Joint::ShoulderRight);
-        if !usable(sl) || !usable(sr) {
-            return None;
-        }
-        let width = |p: &[[f32; 2]; JOINT_COUNT]| {
-            let (a, b) = (p[sl.index()], p[sr.index()]);
-            ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt()
-        };
-        let wm = width(model_2d);
-        let ws = width(shopper_2d);
-        if wm < MIN_SHOULDER_WIDTH_PX {
-            return None;
-        }
-        let scale = ws / wm;
-        if !(1.0 / MAX_SCALE..=MAX_SCALE).contains(&scale) {
-            return None;
-        }
-        let (mut cm, mut cs, mut n) = ([0.0f64; 2], [0.0f64; 2], 0.0f64);
-        for j in ANCHOR_JOINTS {
-            if usable(j) {
-                let (m, s) = (model_2d[j.index()], shopper_2d[j.index()]);
-                cm[0] += m[0] as f64;
-                cm[1] += m[1] as f64;
-                cs[0] += s[0] as f64;
-                cs[1] += s[1] as f64;
-                n += 1.0;
-            }
-        }
-        let cm = [(cm[0] / n) as f32, (cm[1] / n) as f32];
-        let cs = [(cs[0] / n) as f32, (cs[1] / n) as f32];
-        Some(Placement {
+        let (scale, cm, cs) = fit_parts(model_2d, model_states, shopper_2d, shopper_states)?;
+        Some(Placement::anchored(scale, cm, cs))
+    }
+
+    /// The placement at `scale` that puts model point `cm` on shopper
+    /// point `cs`.
+    fn anchored(scale: f32, cm: [f32; 2], cs: [f32; 2]) -> Placement {
+        Placement {
             scale,
             translate: [cs[0] - scale * cm[0], cs[1] - scale * cm[1]],
-        })
+        }
     }
+}
+
+/// The paper's fit in parts: the shoulder-width scale and the anchor means
+/// of the model and the shopper (see [`Placement::fit`]).
+fn fit_parts(
+    model_2d: &[[f32; 2]; JOINT_COUNT],
+    model_states: &[JointState; JOINT_COUNT],
+    shopper_2d: &[[f32; 2]; JOINT_COUNT],
+    shopper_states: &[JointState; JOINT_COUNT],
+) -> Option<(f32, [f32; 2], [f32; 2])> {
+    let usable = |j: Joint| {
+        let i = j.index();
+        model_states[i].is_usable()
+            && shopper_states[i].is_usable()
+            && model_2d[i]
+                .iter()
+                .chain(shopper_2d[i].iter())
+                .all(|v| v.is_finite())
+    };
+    let (sl, sr) = (Joint::ShoulderLeft, Joint::ShoulderRight);
+    if !usable(sl) || !usable(sr) {
+        return None;
+    }
+    let width = |p: &[[f32; 2]; JOINT_COUNT]| {
+        let (a, b) = (p[sl.index()], p[sr.index()]);
+        ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt()
+    };
+    let wm = width(model_2d);
+    let ws = width(shopper_2d);
+    if wm < MIN_SHOULDER_WIDTH_PX {
+        return None;
+    }
+    let scale = ws / wm;
+    if !(1.0 / MAX_SCALE..=MAX_SCALE).contains(&scale) {
+        return None;
+    }
+    let (cm, cs) = anchors_2d(model_2d, model_states, shopper_2d, shopper_states)?;
+    Some((scale, cm, cs))
 }
 
 /// Largest relative change of the placement scale from one frame to the
@@ -286,9 +292,11 @@ impl Placer {
         extrinsics: &Extrinsics,
     ) -> Option<Placement> {
         let model_states = &model.skeleton.states;
-        let fit = Placement::fit(model.joints_2d, model_states, shopper_2d, shopper_states)?;
-        let target = self.target_scale(model, shopper, intrinsics, extrinsics);
-        let target = target.unwrap_or(fit.scale);
+        let (fit_scale, am, as_) =
+            fit_parts(model.joints_2d, model_states, shopper_2d, shopper_states)?;
+        let target = self
+            .target_scale(model, shopper, intrinsics, extrinsics)
+            .unwrap_or(fit_scale);
         let scale = match self.scale {
             None => target,
             Some(prev) => {
@@ -300,12 +308,8 @@ impl Placer {
             return None;
         }
         self.scale = Some(scale);
-        // The same anchor mean as the paper's fit, at the steady scale.
-        let (am, as_) = anchors_2d(model.joints_2d, model_states, shopper_2d, shopper_states)?;
-        Some(Placement {
-            scale,
-            translate: [as_[0] - scale * am[0], as_[1] - scale * am[1]],
-        })
+        // The paper's anchor means, at the steady scale.
+        Some(Placement::anchored(scale, am, as_))
     }
 
     /// Pixels per metre at the shopper's depth over those at the model's,

@@ -158,8 +158,8 @@ pub struct RenderInfo {
     /// Grid cells the MLS map folded and the fix-up mended (the last
     /// grid build's; see `mls::fold`): the screen never shows a fold.
     pub folds: u32,
-    /// Folded cells left after the fix-up (always 0; counted only when
-    /// `folds > 0`).
+    /// Folded cells left after the fix-up (0 unless the placement is
+    /// degenerate).
     pub folds_left: u32,
 }
 
@@ -312,12 +312,7 @@ impl GarmentRenderer {
         for _ in 0..3 {
             builds += 1;
             self.grid.build(est, &cp, mls, &pl, frame.origin);
-            folds = self.grid.unfold(&pl, frame.origin);
-            folds_left = if folds > 0 {
-                self.grid.folded_cells(&pl)
-            } else {
-                0
-            };
+            (folds, folds_left) = self.grid.unfold(&pl, frame.origin);
             bbox = self.tight_box(src, est);
             // Grow the estimate where the garment touches an edge that is
             // not the output's own border, and try again.

@@ -59,7 +59,8 @@
 use super::DbView;
 use super::dp::{WindowDp, is_continuation};
 use super::features::{
-    POSE_DIM, canonical_database, canonical_pose, median_torso_mm, pose_vector, torso_mm, torso_yaw,
+    POSE_DIM, canonical_database, canonical_pose, database_yaws, median_torso_mm, pose_vector,
+    torso_mm, torso_yaw,
 };
 use super::kdtree::{KdError, KdSearcher, axes_needed, fit_pca};
 use super::params::{FeatureMode, SearchMethod, TransferParams};
@@ -256,8 +257,9 @@ impl Engine {
         let weights = params.joint_weights.per_dim();
         let eligible = eligible_frames(&db, params.exclude_dead_ends, params.dead_end_frames);
         let raw_db = db;
+        let db_yaw = database_yaws(&db);
         let canon = if params.retarget {
-            canonical_database(&db, params.yaw_radius_mm)
+            canonical_database(&db, &db_yaw, params.yaw_radius_mm)
         } else {
             Vec::new()
         };
@@ -266,15 +268,6 @@ impl Engine {
         } else {
             db
         };
-        let mut db_yaw = Vec::with_capacity(n);
-        let mut prev = 0.0f32;
-        for j in 0..n {
-            if raw_db.index_in_clip[j] == 0 {
-                prev = 0.0;
-            }
-            prev = torso_yaw(raw_db.pose_of(j)).unwrap_or(prev);
-            db_yaw.push(prev);
-        }
         let mut yaw_order: Vec<u32> = (0..n as u32).collect();
         yaw_order.sort_unstable_by(|&a, &b| db_yaw[a as usize].total_cmp(&db_yaw[b as usize]));
         let neutral = neutral_frames(&db, &db_yaw, &weights, params.retarget);

@@ -126,11 +126,16 @@ pub fn median_torso_mm(db: &super::DbView<'_>) -> Option<f32> {
         })
         .filter(|l| l.is_finite() && *l > 0.0)
         .collect();
-    if lengths.is_empty() {
+    median(&mut lengths)
+}
+
+/// The median (upper middle) of `v`, `None` when empty; reorders `v`.
+fn median(v: &mut [f32]) -> Option<f32> {
+    if v.is_empty() {
         return None;
     }
-    let mid = lengths.len() / 2;
-    let (_, m, _) = lengths.select_nth_unstable_by(mid, f32::total_cmp);
+    let mid = v.len() / 2;
+    let (_, m, _) = v.select_nth_unstable_by(mid, f32::total_cmp);
     Some(*m)
 }
 
@@ -345,18 +350,30 @@ pub fn canonical_yaw(pose: &[f32]) -> f32 {
     pose[0].atan2(pose[2])
 }
 
+/// Torso yaw of every database frame ([`torso_yaw`]), a frame without one
+/// holding its clip's previous yaw (0 at a clip's start). Allocates.
+pub fn database_yaws(db: &super::DbView<'_>) -> Vec<f32> {
+    let mut prev = 0.0f32;
+    (0..db.len())
+        .map(|i| {
+            if db.index_in_clip[i] == 0 {
+                prev = 0.0;
+            }
+            prev = torso_yaw(db.pose_of(i)).unwrap_or(prev);
+            prev
+        })
+        .collect()
+}
+
 /// The whole database retargeted (see [`canonical_pose`]), frame-major,
-/// for the engine to search instead of the stored raw poses. Allocates the
-/// copy (call at start-up or at a garment switch).
-pub fn canonical_database(db: &super::DbView<'_>, yaw_radius_mm: f32) -> Vec<f32> {
+/// for the engine to search instead of the stored raw poses; `yaws` are
+/// the frames' yaws ([`database_yaws`]). Allocates the copy (call at
+/// start-up or at a garment switch).
+pub fn canonical_database(db: &super::DbView<'_>, yaws: &[f32], yaw_radius_mm: f32) -> Vec<f32> {
     let mut out = vec![0.0f32; db.len() * POSE_DIM];
-    let mut prev = 0.0;
     let mut one = [0.0f32; POSE_DIM];
     for (i, o) in out.chunks_exact_mut(POSE_DIM).enumerate() {
-        if db.index_in_clip[i] == 0 {
-            prev = 0.0;
-        }
-        prev = canonical_pose(db.pose_of(i), yaw_radius_mm, prev, &mut one);
+        canonical_pose(db.pose_of(i), yaw_radius_mm, yaws[i], &mut one);
         o.copy_from_slice(&one);
     }
     out
@@ -385,12 +402,7 @@ pub fn median_shoulder_mm(db: &super::DbView<'_>) -> Option<f32> {
             (d.is_finite() && d > 0.0).then_some(d)
         })
         .collect();
-    if w.is_empty() {
-        return None;
-    }
-    let mid = w.len() / 2;
-    let (_, m, _) = w.select_nth_unstable_by(mid, f32::total_cmp);
-    Some(*m)
+    median(&mut w)
 }
 
 #[cfg(test)]

@@ -133,18 +133,19 @@ impl GridMap {
     }
 
     /// Mends every folded cell (see the module doc); returns how many
-    /// cells were folded before.
-    pub fn unfold(&mut self, placement: &Placement, origin: [i32; 2]) -> u32 {
+    /// cells were folded before and how many are left after (0 unless the
+    /// placement itself is degenerate).
+    pub fn unfold(&mut self, placement: &Placement, origin: [i32; 2]) -> (u32, u32) {
         let folded = self.folded_cells(placement);
         if folded == 0 || self.cols < 2 || self.rows < 2 {
-            return folded;
+            return (folded, folded);
         }
         let o = [origin[0] as f32, origin[1] as f32];
         let min_det = self.min_det(placement);
         let (cols, rows) = (self.cols, self.rows);
         for (radius, sweeps) in RELAX {
             if !self.mark_folds(radius, min_det, None) {
-                return folded;
+                return (folded, 0);
             }
             for _ in 0..sweeps {
                 for y in 1..rows - 1 {
@@ -174,7 +175,7 @@ impl GridMap {
         for (radius, strength) in ROUNDS {
             let any = self.mark_folds(radius, min_det, Some(strength));
             if !any {
-                return folded;
+                return (folded, 0);
             }
             for y in 0..rows {
                 for x in 0..cols {
@@ -194,15 +195,16 @@ impl GridMap {
                 }
             }
         }
-        if self.folded_cells(placement) > 0 {
-            for y in 0..rows {
-                for x in 0..cols {
-                    let r = self.rigid_node(x, y, placement, o);
-                    self.nodes[(y * cols + x) as usize] = r;
-                }
+        if self.folded_cells(placement) == 0 {
+            return (folded, 0);
+        }
+        for y in 0..rows {
+            for x in 0..cols {
+                let r = self.rigid_node(x, y, placement, o);
+                self.nodes[(y * cols + x) as usize] = r;
             }
         }
-        folded
+        (folded, self.folded_cells(placement))
     }
 }
 
@@ -241,7 +243,7 @@ mod tests {
         ]);
         let mut g = build(&cp, &pl);
         let before = g.nodes().to_vec();
-        assert_eq!(g.unfold(&pl, [0, 0]), 0);
+        assert_eq!(g.unfold(&pl, [0, 0]), (0, 0));
         assert_eq!(g.nodes(), &before[..]);
     }
 
@@ -258,7 +260,7 @@ mod tests {
         let mut g = build(&cp, &pl);
         let folded = g.folded_cells(&pl);
         assert!(folded > 0, "the test warp should fold");
-        assert_eq!(g.unfold(&pl, [0, 0]), folded);
+        assert_eq!(g.unfold(&pl, [0, 0]), (folded, 0));
         assert_eq!(g.folded_cells(&pl), 0);
         // Far from the fold the warp is untouched: a corner node keeps
         // its MLS value, which is not the placement-only one here.
