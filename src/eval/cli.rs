@@ -6,7 +6,7 @@ use std::time::Instant;
 use super::EvalError;
 use super::ablation::{Setting, run_all};
 use super::data::{Scenario, prepare};
-use super::report::{EvalReport, REGION, markdown_table, write_all};
+use super::report::{EvalReport, REGION, markdown_table, per_shopper, shopper_table, write_all};
 
 /// Arguments of `fitmirror eval`.
 #[derive(Debug, clap::Args)]
@@ -65,13 +65,15 @@ pub fn evaluate(
     })?;
     let prep = prepare(sc, &data)?;
     let runs = run_all(sc, &prep, settings)?;
+    let shoppers: Vec<String> = prep.shoppers.iter().map(|s| s.name.clone()).collect();
     let report = EvalReport {
+        per_shopper: per_shopper(&runs, &shoppers, sc.fps as f64),
         scenario: name.to_string(),
         width: sc.width,
         height: sc.height,
         fps: sc.fps,
         capture_frames: prep.capture_frames,
-        shoppers: prep.shoppers.iter().map(|s| s.name.clone()).collect(),
+        shoppers,
         frames_per_shopper: prep.shoppers.iter().map(|s| s.frames.len()).collect(),
         region: REGION,
         ablations: runs.iter().map(|r| r.row.clone()).collect(),
@@ -114,6 +116,10 @@ pub fn run(a: &EvalArgs) -> anyhow::Result<()> {
         crate::outln!("{}", serde_json::to_string_pretty(&report)?);
     } else {
         crate::out!("{}", markdown_table(&report.ablations));
+        crate::out!(
+            "\nPer shopper:\n\n{}",
+            shopper_table(&report.per_shopper, &report.shoppers)
+        );
         crate::outln!(
             "\nPSNR and flicker region: {REGION}.\n{} shoppers x {:?} frames, capture {} frames, {}x{} at {} fps; {:.1} s ({:.1} s generating). Files in {}.",
             report.shoppers.len(),

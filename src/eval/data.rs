@@ -40,8 +40,9 @@ fn motions(list: &[&str]) -> Vec<MotionSpec> {
 
 impl Scenario {
     /// The full run: 320x240 at 30 fps, a fitting session captured (about
-    /// 2,760 frames), three held-out shoppers of 450 frames each (other
-    /// bodies, seeds, motions and speeds).
+    /// 2,760 frames), four held-out shoppers of 450 frames each (other
+    /// bodies and seeds; three with other motions and speeds, one with the
+    /// motions the capture holds at two speeds, at those speeds).
     pub fn full() -> Scenario {
         Scenario::build(
             320,
@@ -79,6 +80,20 @@ impl Scenario {
                         "walk-in-place:speed=1.1",
                         "turn-slow:speed=1.4",
                         "bow:speed=0.9",
+                    ][..],
+                    450,
+                ),
+                // The motions the capture holds at two speeds, at both of
+                // them: the same poses, told apart only by their speed.
+                (
+                    "shopper-d",
+                    5,
+                    14,
+                    &[
+                        "side-steps:speed=1.6",
+                        "arms-raise",
+                        "side-steps",
+                        "arms-raise:speed=1.6",
                     ][..],
                     450,
                 ),

@@ -24,10 +24,80 @@ pub struct EvalReport {
     /// How PSNR and flicker regions are defined.
     pub region: &'static str,
     pub ablations: Vec<Row>,
+    /// Every setting's row per shopper.
+    pub per_shopper: Vec<ShopperRow>,
     /// Seconds spent rendering studio data (0 when cached).
     pub generate_s: f64,
     /// Seconds of the whole run.
     pub total_s: f64,
+}
+
+/// One setting's figures on one shopper.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct ShopperRow {
+    pub setting: String,
+    pub shopper: String,
+    pub iou: f64,
+    pub jump_rate: f64,
+    pub frames_scored: usize,
+}
+
+/// The per-shopper rows of every run, in run order then shopper order.
+pub fn per_shopper(runs: &[SettingRun], shoppers: &[String], fps: f64) -> Vec<ShopperRow> {
+    let mut out = Vec::new();
+    for r in runs {
+        for sh in shoppers {
+            let frames: Vec<_> = r
+                .frames
+                .iter()
+                .filter(|(n, _)| n == sh)
+                .map(|(_, f)| *f)
+                .collect();
+            let row = super::ablation::aggregate(&r.row.setting, &frames, fps);
+            out.push(ShopperRow {
+                setting: r.row.setting.name.clone(),
+                shopper: sh.clone(),
+                iou: row.iou,
+                jump_rate: row.jump_rate,
+                frames_scored: row.frames_scored,
+            });
+        }
+    }
+    out
+}
+
+/// The markdown table of IoU (and jumps per second) per setting and
+/// shopper.
+pub fn shopper_table(rows: &[ShopperRow], shoppers: &[String]) -> String {
+    let mut s = String::from("| setting |");
+    for sh in shoppers {
+        let _ = write!(s, " {sh} IoU | jumps/s |");
+    }
+    s.push('\n');
+    s.push_str("|---|");
+    for _ in shoppers {
+        s.push_str("---|---|");
+    }
+    s.push('\n');
+    let mut settings: Vec<&str> = Vec::new();
+    for r in rows {
+        if !settings.contains(&r.setting.as_str()) {
+            settings.push(&r.setting);
+        }
+    }
+    for st in settings {
+        let _ = write!(s, "| {st} |");
+        for sh in shoppers {
+            match rows.iter().find(|r| r.setting == st && &r.shopper == sh) {
+                Some(r) => {
+                    let _ = write!(s, " {:.4} | {:.2} |", r.iou, r.jump_rate);
+                }
+                None => s.push_str(" | |"),
+            }
+        }
+        s.push('\n');
+    }
+    s
 }
 
 /// The files `eval --publish DIR` copies.
@@ -92,7 +162,12 @@ fn io<'a>(path: &'a Path, op: &'static str) -> impl FnOnce(std::io::Error) -> Ev
 /// `iou_per_frame.png`, `lookahead.png` and `lambda.png` into `dir`.
 pub fn write_all(dir: &Path, report: &EvalReport, runs: &[SettingRun]) -> Result<(), EvalError> {
     let md = dir.join("table.md");
-    std::fs::write(&md, markdown_table(&report.ablations)).map_err(io(&md, "write"))?;
+    let text = format!(
+        "{}\nPer shopper:\n\n{}",
+        markdown_table(&report.ablations),
+        shopper_table(&report.per_shopper, &report.shoppers)
+    );
+    std::fs::write(&md, text).map_err(io(&md, "write"))?;
     let js = dir.join("ablations.json");
     let text = serde_json::to_string_pretty(report).expect("rows serialise");
     std::fs::write(&js, text).map_err(io(&js, "write"))?;

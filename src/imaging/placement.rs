@@ -72,6 +72,13 @@ pub fn project_joints(
 pub struct Placement {
     pub scale: f32,
     pub translate: [f32; 2],
+    /// Length of the garment along the shopper's limbs, relative to the
+    /// shopper's own limbs: 1 stretches it to them (the paper), the steady
+    /// placer's model-to-shopper body ratio keeps the garment's real length
+    /// (a skirt ends higher on a taller shopper's legs, a sleeve higher up
+    /// a longer arm). Used by the warp's limb control points
+    /// (`mls::ControlPoints`), not by `apply`.
+    pub limb: f32,
 }
 
 impl Placement {
@@ -79,6 +86,7 @@ impl Placement {
     pub const IDENTITY: Placement = Placement {
         scale: 1.0,
         translate: [0.0, 0.0],
+        limb: 1.0,
     };
 
     /// Model pixel -> output pixel.
@@ -119,6 +127,7 @@ impl Placement {
         Placement {
             scale,
             translate: [cs[0] - scale * cm[0], cs[1] - scale * cm[1]],
+            limb: 1.0,
         }
     }
 }
@@ -164,6 +173,10 @@ fn fit_parts(
 /// Largest relative change of the placement scale from one frame to the
 /// next (the placer's bound).
 pub const MAX_SCALE_STEP: f32 = 0.025;
+/// Largest correction of the garment's length along the limbs
+/// ([`Placement::limb`]) either way: a body ratio past it is a wrong
+/// estimate, not a shopper of another size.
+const MAX_LIMB_RATIO: f32 = 1.3;
 /// Share of the gap to the target scale closed per frame.
 const SCALE_FOLLOW: f32 = 0.35;
 /// Share of a new body measurement taken into the shopper's estimate.
@@ -294,9 +307,9 @@ impl Placer {
         let model_states = &model.skeleton.states;
         let (fit_scale, am, as_) =
             fit_parts(model.joints_2d, model_states, shopper_2d, shopper_states)?;
-        let target = self
+        let (target, body) = self
             .target_scale(model, shopper, intrinsics, extrinsics)
-            .unwrap_or(fit_scale);
+            .unwrap_or((fit_scale, 1.0));
         let scale = match self.scale {
             None => target,
             Some(prev) => {
@@ -309,18 +322,20 @@ impl Placer {
         }
         self.scale = Some(scale);
         // The paper's anchor means, at the steady scale.
-        Some(Placement::anchored(scale, am, as_))
+        let mut pl = Placement::anchored(scale, am, as_);
+        pl.limb = (1.0 / body).clamp(1.0 / MAX_LIMB_RATIO, MAX_LIMB_RATIO);
+        Some(pl)
     }
 
     /// Pixels per metre at the shopper's depth over those at the model's,
-    /// times the ratio of body sizes.
+    /// times the ratio of body sizes; and that ratio (shopper over model).
     fn target_scale(
         &self,
         model: &ModelPose<'_>,
         shopper: &Skeleton,
         intrinsics: &Intrinsics,
         extrinsics: &Extrinsics,
-    ) -> Option<f32> {
+    ) -> Option<(f32, f32)> {
         let zs = extrinsics.apply(anchor_3d(shopper)?)[2];
         let zm = anchor_3d(model.skeleton)?[2];
         if !(zs > 0.3 && zm > 0.3 && model.capture_fx > 0.0) {
@@ -335,7 +350,7 @@ impl Placer {
             body = (t * w).sqrt();
         }
         let s = ppm * body;
-        s.is_finite().then_some(s)
+        (s.is_finite() && body.is_finite()).then_some((s, body))
     }
 }
 
@@ -423,5 +438,52 @@ mod tests {
         assert_eq!(st[4], JointState::NotTracked);
         assert_eq!(st[5], JointState::Inferred);
         assert!((uv[0][0] - (319.5 - 525.0 * 0.05)).abs() < 1e-4);
+    }
+
+    /// A standing body at `z` metres, `size` times the reference body.
+    fn body(size: f32, z: f32) -> Skeleton {
+        let mut j = [[0.0f32, 0.0, z]; JOINT_COUNT];
+        let at = |x: f32, y: f32| [size * x, size * y, z];
+        j[Joint::HipCenter.index()] = at(0.0, 0.0);
+        j[Joint::ShoulderCenter.index()] = at(0.0, 0.5);
+        j[Joint::ShoulderLeft.index()] = at(-0.2, 0.45);
+        j[Joint::ShoulderRight.index()] = at(0.2, 0.45);
+        j[Joint::HipLeft.index()] = at(-0.1, -0.05);
+        j[Joint::HipRight.index()] = at(0.1, -0.05);
+        j[Joint::KneeLeft.index()] = at(-0.1, -0.5);
+        j[Joint::KneeRight.index()] = at(0.1, -0.5);
+        Skeleton::tracked(0.0, j)
+    }
+
+    #[test]
+    fn placer_scales_by_body_and_keeps_the_garments_length_on_the_limbs() {
+        let k = Intrinsics::default();
+        let ext = Extrinsics::default();
+        let model = body(1.0, 2.5);
+        let (m2d, _) = project_joints(&model, &k, &ext);
+        let mp = ModelPose {
+            joints_2d: &m2d,
+            skeleton: &model,
+            capture_fx: k.fx,
+            body: BodySize {
+                torso_m: 0.5,
+                shoulder_m: 0.4,
+            },
+        };
+        // A shopper 10 % larger than the model at the same distance.
+        let shopper = body(1.1, 2.5);
+        let (s2d, sst) = project_joints(&shopper, &k, &ext);
+        let mut placer = Placer::default();
+        let mut last = None;
+        for _ in 0..200 {
+            placer.observe(&shopper);
+            last = placer.place(&mp, &s2d, &sst, &shopper, &k, &ext);
+        }
+        let pl = last.expect("placed");
+        assert!((pl.scale - 1.1).abs() < 1e-3, "scale {}", pl.scale);
+        assert!((pl.limb - 1.0 / 1.1).abs() < 1e-3, "limb {}", pl.limb);
+        // The paper's fit stretches the garment to the shopper's limbs.
+        let fit = Placement::fit(&m2d, &model.states, &s2d, &sst).expect("fit");
+        assert_eq!(fit.limb, 1.0);
     }
 }

@@ -1,15 +1,17 @@
 //! The evaluation: JSON shape of the report, and a quick run through the
 //! studio and the real pipeline (a 128x96 scenario: a few seconds).
 
-use fitmirror::eval::ablation::{FrameScore, Setting, aggregate};
+use fitmirror::eval::ablation::{FrameScore, Setting, SettingRun, aggregate};
 use fitmirror::eval::cli::evaluate;
 use fitmirror::eval::data::Scenario;
-use fitmirror::eval::report::{EvalReport, REGION, markdown_table};
+use fitmirror::eval::report::{EvalReport, REGION, markdown_table, per_shopper, shopper_table};
 
 const KEYS: [&str; 5] = ["iou", "psnr", "placement_px", "flicker", "jump_rate"];
 
 fn check_json(v: &serde_json::Value, rows: usize) {
     let ab = v["ablations"].as_array().expect("ablations is a list");
+    let per = v["per_shopper"].as_array().expect("per_shopper is a list");
+    assert!(per.len() >= rows, "a row per setting and shopper");
     assert_eq!(ab.len(), rows);
     for r in ab {
         assert!(r["setting"]["name"].is_string(), "{r}");
@@ -44,7 +46,24 @@ fn report_json_has_the_required_keys() {
         .map(|s| aggregate(s, &frames, 30.0))
         .collect();
     assert!((rows[0].jump_rate - 1.0).abs() < 1e-9);
+    let runs: Vec<SettingRun> = rows
+        .iter()
+        .map(|r| SettingRun {
+            row: r.clone(),
+            frames: frames.iter().map(|f| ("a".to_string(), *f)).collect(),
+        })
+        .collect();
+    let shoppers = vec!["a".to_string()];
+    let per = per_shopper(&runs, &shoppers, 30.0);
+    assert_eq!(per.len(), rows.len());
+    assert!(
+        per.iter()
+            .all(|r| (r.iou - 0.8).abs() < 1e-9 && r.frames_scored == 30)
+    );
+    let table = shopper_table(&per, &shoppers);
+    assert!(table.contains("| default | 0.8000 | 1.00 |"), "{table}");
     let report = EvalReport {
+        per_shopper: per,
         scenario: "test".into(),
         width: 64,
         height: 48,

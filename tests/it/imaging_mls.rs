@@ -93,6 +93,7 @@ fn mls_grid_levels_match_scalar() {
     let pl = Placement {
         scale: 1.13,
         translate: [-21.5, 13.25],
+        limb: 1.0,
     };
     let origin = [170, 40];
     // Odd node counts (not multiples of 4 or 8), the renderer's kind of box,
@@ -134,6 +135,7 @@ fn mls_nodes_on_control_points_equal_scalar() {
     let pl = Placement {
         scale: 1.13,
         translate: [-21.5, 13.25],
+        limb: 1.0,
     };
     let bbox = [3, 5, 61, 30];
     for mode in MODES {

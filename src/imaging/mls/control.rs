@@ -188,6 +188,24 @@ impl ControlPoints {
             }
         }
         let mask = &mask;
+        // The shopper-side points of the limb joints: along each of the
+        // shopper's bones, at the garment's own length (the parent first,
+        // so a forearm starts where the shortened upper arm ends).
+        let mut at = *shopper_2d;
+        let limb = placement.limb;
+        if params.keep_length && limb.is_finite() && limb > 0.0 && limb != 1.0 {
+            for (a, b) in LIMB_BONES {
+                let (ia, ib) = (a.index(), b.index());
+                if shopper_states[ia].is_usable() && shopper_states[ib].is_usable() {
+                    let d = [
+                        shopper_2d[ib][0] - shopper_2d[ia][0],
+                        shopper_2d[ib][1] - shopper_2d[ia][1],
+                    ];
+                    at[ib] = [at[ia][0] + limb * d[0], at[ia][1] + limb * d[1]];
+                }
+            }
+        }
+        let shopper_2d = &at;
         let torso: &[Joint] = if params.torso_anchors {
             &TORSO_JOINTS
         } else {
@@ -250,5 +268,88 @@ impl ControlPoints {
             c: self.c,
             n: self.n,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A shopper with arms and legs down, pixels.
+    fn shopper() -> [[f32; 2]; JOINT_COUNT] {
+        let mut p = [[200.0f32, 200.0]; JOINT_COUNT];
+        let mut set = |j: Joint, x: f32, y: f32| p[j.index()] = [x, y];
+        set(Joint::ShoulderCenter, 200.0, 100.0);
+        set(Joint::Spine, 200.0, 150.0);
+        set(Joint::HipCenter, 200.0, 200.0);
+        set(Joint::ShoulderLeft, 170.0, 105.0);
+        set(Joint::ElbowLeft, 160.0, 150.0);
+        set(Joint::WristLeft, 155.0, 190.0);
+        set(Joint::ShoulderRight, 230.0, 105.0);
+        set(Joint::ElbowRight, 240.0, 150.0);
+        set(Joint::WristRight, 245.0, 190.0);
+        set(Joint::HipLeft, 185.0, 205.0);
+        set(Joint::KneeLeft, 183.0, 280.0);
+        set(Joint::AnkleLeft, 182.0, 350.0);
+        set(Joint::HipRight, 215.0, 205.0);
+        set(Joint::KneeRight, 217.0, 280.0);
+        set(Joint::AnkleRight, 218.0, 350.0);
+        p
+    }
+
+    fn point_of(cp: &ControlPoints, q: [f32; 2]) -> [f32; 2] {
+        let k = (0..cp.n).find(|&k| cp.q[k] == q).expect("control point");
+        cp.p[k]
+    }
+
+    #[test]
+    fn keep_length_pulls_limb_joints_along_the_shoppers_bones() {
+        let s = shopper();
+        let st = [JointState::Tracked; JOINT_COUNT];
+        // The model is the shopper itself, placed at identity: only the
+        // limb ratio moves the points.
+        let pl = Placement {
+            limb: 0.8,
+            ..Placement::IDENTITY
+        };
+        let params = MlsParams::default();
+        let cp = ControlPoints::from_joints(&s, &st, &s, &st, &pl, &params);
+        let lerp = |a: [f32; 2], d: [f32; 2]| [a[0] + 0.8 * d[0], a[1] + 0.8 * d[1]];
+        let sub = |a: [f32; 2], b: [f32; 2]| [a[0] - b[0], a[1] - b[1]];
+        let (hl, kl, al) = (
+            s[Joint::HipLeft.index()],
+            s[Joint::KneeLeft.index()],
+            s[Joint::AnkleLeft.index()],
+        );
+        let knee = lerp(hl, sub(kl, hl));
+        let ankle = lerp(knee, sub(al, kl));
+        let close =
+            |a: [f32; 2], b: [f32; 2]| (a[0] - b[0]).abs() < 1e-4 && (a[1] - b[1]).abs() < 1e-4;
+        assert!(close(point_of(&cp, kl), knee));
+        assert!(close(point_of(&cp, al), ankle));
+        // Shoulders, hips and the torso stay on the shopper's joints.
+        for j in [Joint::ShoulderLeft, Joint::HipRight, Joint::Spine] {
+            let q = s[j.index()];
+            assert_eq!(point_of(&cp, q), q);
+        }
+        // The forearm's midpoint starts where the shortened upper arm ends.
+        let (sl, el, wl) = (
+            s[Joint::ShoulderLeft.index()],
+            s[Joint::ElbowLeft.index()],
+            s[Joint::WristLeft.index()],
+        );
+        let elbow = lerp(sl, sub(el, sl));
+        let wrist = lerp(elbow, sub(wl, el));
+        let mid_q = [(el[0] + wl[0]) * 0.5, (el[1] + wl[1]) * 0.5];
+        let mid_p = [(elbow[0] + wrist[0]) * 0.5, (elbow[1] + wrist[1]) * 0.5];
+        assert!(close(point_of(&cp, mid_q), mid_p));
+
+        // Off: every point on the shopper's own joint (the paper).
+        let off = MlsParams {
+            keep_length: false,
+            ..MlsParams::default()
+        };
+        let cp = ControlPoints::from_joints(&s, &st, &s, &st, &pl, &off);
+        assert!((0..cp.n).all(|k| cp.p[k] == cp.q[k]));
     }
 }

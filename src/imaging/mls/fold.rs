@@ -235,6 +235,7 @@ mod tests {
         let pl = Placement {
             scale: 1.2,
             translate: [10.0, -4.0],
+            limb: 1.0,
         };
         let cp = points(&[
             ([100.0, 100.0], [104.0, 98.0]),

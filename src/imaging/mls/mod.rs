@@ -92,6 +92,15 @@ pub struct MlsParams {
     /// drag a skirt up to the chest and fold it (0..=180; 180 = never).
     /// Default 75.
     pub max_bone_turn_deg: f32,
+    /// The garment keeps its real length along the limbs: each limb joint
+    /// pulls the garment to the point along the shopper's bone where the
+    /// model's bone would end on the shopper's body ([`Placement::limb`]),
+    /// so a dress ends higher on a taller shopper's legs instead of being
+    /// stretched to them. False: to the shopper's joints (the paper).
+    /// Default true.
+    ///
+    /// [`Placement::limb`]: crate::imaging::placement::Placement::limb
+    pub keep_length: bool,
 }
 
 impl Default for MlsParams {
@@ -105,6 +114,7 @@ impl Default for MlsParams {
             torso_anchors: true,
             arm_midpoints: true,
             max_bone_turn_deg: 75.0,
+            keep_length: true,
         }
     }
 }
