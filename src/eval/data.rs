@@ -207,7 +207,7 @@ pub fn prepare(sc: &Scenario, root: &Path) -> Result<Prepared, EvalError> {
         sc.capture
     );
     let db_path = root.join("dress.garment");
-    if !is_cached(&cap_dir, &cap_stamp) || !db_path.is_file() {
+    if !is_cached(&cap_dir, &cap_stamp) {
         generated = true;
         std::fs::create_dir_all(&cap_dir).map_err(|source| EvalError::Io {
             path: cap_dir.clone(),
@@ -219,6 +219,21 @@ pub fn prepare(sc: &Scenario, root: &Path) -> Result<Prepared, EvalError> {
             cap_dir.display()
         );
         capture::render_capture(&sc.capture, &cap_dir, &quiet).map_err(EvalError::Studio)?;
+        write_stamp(&cap_dir, &cap_stamp)?;
+    }
+    // The database is built again when the capture or the keying changed.
+    let mut params = BuildParams::default();
+    params.key.key = KeyColour::Blue;
+    let db_stamp = format!(
+        "{cap_stamp}\nkeying revision {} {:?}",
+        crate::garment::key::KEY_REVISION,
+        params
+    );
+    let db_stamp_path = root.join("dress.garment.stamp");
+    let db_cached = db_path.is_file()
+        && std::fs::read_to_string(&db_stamp_path).is_ok_and(|s| s == db_stamp);
+    if !db_cached {
+        generated = true;
         let inputs = BuildInputs {
             frames_dir: cap_dir.join("frames"),
             skeleton: cap_dir.join("skeleton.csv"),
@@ -229,11 +244,13 @@ pub fn prepare(sc: &Scenario, root: &Path) -> Result<Prepared, EvalError> {
             intrinsics: Some(sc.intrinsics()),
             created_unix_s: 0,
         };
-        let mut params = BuildParams::default();
-        params.key.key = KeyColour::Blue;
         eprintln!("eval: building {}", db_path.display());
         crate::garment::build::build(&inputs, &params, false).map_err(EvalError::Build)?;
-        write_stamp(&cap_dir, &cap_stamp)?;
+        std::fs::write(&db_stamp_path, &db_stamp).map_err(|source| EvalError::Io {
+            path: db_stamp_path.clone(),
+            op: "write cache stamp",
+            source,
+        })?;
     }
     let capture_frames = crate::garment::build::list_frames(&cap_dir.join("frames"))
         .map_err(EvalError::Build)?

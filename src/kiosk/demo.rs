@@ -73,8 +73,9 @@ const GARMENTS: [(&str, GarmentKind, &str, usize); 2] = [
 /// again.
 fn cache_stamp(frames: usize, capture_frames: Option<usize>) -> String {
     format!(
-        "studio output v{}; garments {:?}; shopper frames {frames}\n",
+        "studio output v{}; keying revision {}; garments {:?}; shopper frames {frames}\n",
         crate::studio::OUTPUT_VERSION,
+        crate::garment::key::KEY_REVISION,
         GARMENTS.map(|g| (g.0, capture_frames.unwrap_or(g.3)))
     )
 }

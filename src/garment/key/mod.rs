@@ -7,7 +7,11 @@
 //!    the channel that dominates most border pixels).
 //! 2. Raw alpha, a colour-difference key: with `k(c) = c[key] - max(other
 //!    two)`, `alpha = 1 - k(c) / k(backdrop)`, clamped, with small values
-//!    clipped to 0 (backdrop noise) and values near 1 to 1.
+//!    clipped to 0 (backdrop noise) and values near 1 to 1. A pixel of the
+//!    backdrop's hue in shadow (darker, same hue: the bodysuit where the
+//!    light does not reach) also gets the alpha of its strength relative
+//!    to its own key-channel level, and the lower alpha wins
+//!    ([`KeyParams::shadow_level`]).
 //! 3. Edge refinement: for every pixel with a raw alpha strictly between 0
 //!    and 1, the garment colour `F` is estimated as the mean of the nearby
 //!    opaque "core" pixels (box window, integral images), and alpha is
@@ -63,6 +67,12 @@ impl KeyColour {
     }
 }
 
+/// Revision of what the keying produces from the same frames and
+/// parameters: raised whenever a change of this module changes its output,
+/// so caches of built databases (the demo's, the evaluation's) are built
+/// again. 2: the shadow key ([`KeyParams::shadow_level`]).
+pub const KEY_REVISION: u32 = 2;
+
 /// Keying parameters (the documented defaults are `Default`).
 #[derive(Clone, Copy, Debug, PartialEq, serde::Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -103,6 +113,15 @@ pub struct KeyParams {
     pub max_hole_px: u32,
     /// Margin added around the garment's bounding box when cropping (4).
     pub margin_px: u32,
+    /// Pixels of the backdrop's hue in shadow key out by their hue (0.35;
+    /// 0 = off): for a pixel whose key channel is at least this share of
+    /// the backdrop's, alpha is also taken from its key strength relative
+    /// to its own key-channel level, and the lower of the two alphas wins.
+    /// The bodysuit where the light does not reach (a raised fist, the far
+    /// side of the hood) is a darker shade of the backdrop: the plain key
+    /// gave it 0.4-0.6 alpha and it showed as dark fragments on the
+    /// shopper. Darker pixels (black fabric) keep the plain key.
+    pub shadow_level: f32,
     /// Strands of matte at most about twice this wide that do not belong to
     /// the garment's body are removed, pixels; 0 = off (2). The bodysuit's
     /// silhouette rim, darkened by grazing light, keys to such thin dark
@@ -127,6 +146,7 @@ impl Default for KeyParams {
             max_hole_px: 64,
             margin_px: 4,
             thin_px: 2,
+            shadow_level: 0.35,
         }
     }
 }
@@ -136,6 +156,12 @@ impl KeyParams {
     pub fn validate(&self) -> Result<(), String> {
         if self.thin_px > 16 {
             return Err(format!("thin_px = {} must be 0..=16", self.thin_px));
+        }
+        if !(0.0..=1.0).contains(&self.shadow_level) {
+            return Err(format!(
+                "shadow_level = {} must be 0..=1",
+                self.shadow_level
+            ));
         }
         if !(0.0..=0.5).contains(&self.min_piece_share) {
             return Err(format!(
@@ -347,6 +373,14 @@ pub fn key_frame(src: &Source<'_>, p: &KeyParams) -> Result<Keyed, KeyError> {
     let (w, h) = (src.width as usize, src.height as usize);
     let n = w * h;
     let kb = strength(bg, kc).max(1) as f32;
+    // The backdrop's strength per level of its key channel, and the
+    // darkest key channel the shadow key applies to.
+    let kb_rel = kb / f32::from(bg[kc].max(1));
+    let shadow_from = if p.shadow_level > 0.0 {
+        (p.shadow_level * f32::from(bg[kc])).max(1.0)
+    } else {
+        f32::INFINITY
+    };
     let (o1, o2) = others(kc);
 
     // 2. Raw alpha, and the region holding all of it (later passes only
@@ -354,8 +388,13 @@ pub fn key_frame(src: &Source<'_>, p: &KeyParams) -> Result<Keyed, KeyError> {
     let mut alpha = vec![0f32; n];
     let (mut bx0, mut by0, mut bx1, mut by1) = (usize::MAX, usize::MAX, 0usize, 0usize);
     for (i, a) in alpha.iter_mut().enumerate() {
-        let k = strength(src.rgb(i), kc) as f32;
-        let v = (1.0 - k / kb).clamp(0.0, 1.0);
+        let c = src.rgb(i);
+        let k = strength(c, kc) as f32;
+        let mut v = (1.0 - k / kb).clamp(0.0, 1.0);
+        let level = f32::from(c[kc]);
+        if level >= shadow_from && k > 0.0 {
+            v = v.min((1.0 - k / (level * kb_rel)).clamp(0.0, 1.0));
+        }
         *a = if v < p.black_clip {
             0.0
         } else if v > p.white_clip {

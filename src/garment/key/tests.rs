@@ -183,3 +183,45 @@ fn mask_premultiplies() {
     assert_eq!(m.pixel(0, 0), [100, 50, 25, 128]);
     assert_eq!(m.pixel(1, 0), [0, 0, 0, 0]);
 }
+
+#[test]
+fn the_backdrop_in_shadow_keys_out_and_black_fabric_stays() {
+    // A garment; a patch of the backdrop's hue at half its brightness with
+    // a small near-black core (the bodysuit in shadow: a raised fist); and
+    // a black square: each apart from the others.
+    let (w, h) = (200u32, 100u32);
+    let bg = [22u8, 55, 154];
+    let mut v = frame(w, h, bg);
+    let mut put = |x0: u32, y0: u32, n: u32, c: [u8; 3]| {
+        for y in y0..y0 + n {
+            for x in x0..x0 + n {
+                let i = ((y * w + x) * 3) as usize;
+                v[i..i + 3].copy_from_slice(&c);
+            }
+        }
+    };
+    put(20, 30, 40, [200, 60, 50]);
+    put(90, 35, 30, [11, 28, 77]);
+    put(102, 47, 6, [1, 1, 4]);
+    put(150, 35, 30, [12, 12, 14]);
+    let src = Source {
+        width: w,
+        height: h,
+        channels: 3,
+        data: &v,
+    };
+    let k = key_frame(&src, &KeyParams::default()).unwrap();
+    assert_eq!(k.image.pixel(40, 50)[3], 255, "garment kept");
+    for (x, y) in [(105, 50), (100, 45), (93, 38)] {
+        assert_eq!(k.image.pixel(x, y)[3], 0, "shadowed backdrop at ({x}, {y}) keyed out");
+    }
+    assert_eq!(k.image.pixel(165, 50)[3], 255, "black fabric kept");
+    // The plain key alone keeps the patch, opaque at its core.
+    let plain = KeyParams {
+        shadow_level: 0.0,
+        ..KeyParams::default()
+    };
+    let k = key_frame(&src, &plain).unwrap();
+    let a = k.image.pixel(105, 50)[3];
+    assert!(a > 64, "plain key keeps the shadow: {a}");
+}
