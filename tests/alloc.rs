@@ -421,6 +421,16 @@ fn camera_conversions_allocate_nothing() {
     assert_eq!(n, 0);
 }
 
+/// Read plus write system calls of this thread so far (`syscr + syscw` of
+/// `/proc/thread-self/io`).
+fn thread_io_calls() -> u64 {
+    let s = std::fs::read_to_string("/proc/thread-self/io").expect("/proc/thread-self/io");
+    s.lines()
+        .filter(|l| l.starts_with("syscr:") || l.starts_with("syscw:"))
+        .filter_map(|l| l.split_whitespace().nth(1)?.parse::<u64>().ok())
+        .sum()
+}
+
 #[test]
 fn kiosk_pipeline_steady_state_allocates_nothing() {
     use fitmirror::config::Config;
@@ -513,6 +523,16 @@ fn kiosk_pipeline_steady_state_allocates_nothing() {
     }
     let mut drawn = 0;
     let mut transitions = 0;
+    // System calls: the read-ahead's `madvise` calls (counted on this
+    // thread where they are made) and the read/write calls the kernel
+    // counts for this thread (`/proc/thread-self/io`, whose own read is
+    // measured by two reads in a row and subtracted).
+    let io = || thread_io_calls();
+    let (io_a, io_b) = (io(), io());
+    let io_self = io_b - io_a;
+    let advice0 = fitmirror::garment::advice_calls();
+    let pipeline_advice0 = p.advice_calls();
+    let io0 = io();
     let (_, n) = count_allocs(|| {
         for i in 60..260 {
             let r = step(&mut p, i);
@@ -520,6 +540,21 @@ fn kiosk_pipeline_steady_state_allocates_nothing() {
             transitions += r.transition as u32;
         }
     });
+    let io_calls = io() - io0 - io_self;
+    let advice = fitmirror::garment::advice_calls() - advice0;
+    assert!(
+        pipeline_advice0 > 0,
+        "the warm-up advised no block (the read-ahead is not wired)"
+    );
+    assert_eq!(
+        advice, 0,
+        "{advice} madvise calls in 200 steady-state frames"
+    );
+    assert_eq!(p.advice_calls(), pipeline_advice0);
+    assert_eq!(
+        io_calls, 0,
+        "{io_calls} read/write system calls in 200 steady-state frames"
+    );
     assert!(
         drawn > 150,
         "the garment was drawn in only {drawn} of 200 frames"

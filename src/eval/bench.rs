@@ -1,19 +1,44 @@
 //! `fitmirror bench`: the whole kiosk pipeline on synthetic garment
-//! databases of growing size, one thread, after warm-up.
+//! databases of growing size, one thread, after warm-up, measured two ways
+//! in the same run, interleaved (`--rounds`, medians reported):
+//!
+//! - **daemon**: the daemon's frame. Garment crops of the demo's size
+//!   (`--crop`, 144x172 = 24,768 pixels by default, the mean of the demo
+//!   dress's crops on its 640x480 captures), the camera frame handed over
+//!   by swapping buffers as the daemon's mailbox does, the delay line,
+//!   `Pipeline::step`, the text overlay and the display conversion
+//!   (XRGB8888, mirrored, 640x480) of [`Pipeline::screen`] into a
+//!   framebuffer-sized buffer. The frame's cost is this thread's CPU time
+//!   (`CLOCK_THREAD_CPUTIME_ID`) from the hand-over to the converted
+//!   screen, p50 and p99; user and system time per frame come from
+//!   `getrusage(RUSAGE_THREAD)` over the measured frames.
+//! - **old**: what this bench measured before: 64x80 crops (`--old-crop`),
+//!   each frame's own pixels, `step` only (no display), the frame as the
+//!   pipeline's own wall-clock `frame` stage. Kept so that figures stay
+//!   comparable with earlier runs.
 //!
 //! Databases: the skeletons of [`SyntheticDb::standard`] (random gestures
 //! at speeds 0.5 to 2 in clips of 100 to 300 frames, so every frame's
 //! transfer features are distinct and move like a capture), projected into
-//! a 640x480 capture camera, each with its own garment crop. Crops are
-//! small (`--crop`, 64x80 by default) because the garment writer stores
-//! every frame's pixels: 100,000 crops of 300x400 would be 48 GB. The
-//! transfer stage, which is what grows with the database, is measured at
-//! full size; the render and transition stages here reflect small crops
-//! (the imaging benches measure them on 300x400 crops). The files are
-//! cached under `--out` (they are regenerated when their size or crop
-//! differ) and only ever written there.
+//! a 640x480 capture camera. The garment writer stores every frame's pixels
+//! and 100,000 crops of the demo's size would be 10 GB (and as much again
+//! for the reader's private copy), so the daemon-style databases hold
+//! [`DISTINCT_CROPS`] distinct crops (25 MB at the default size, more
+//! than the last-level cache) and every other frame's record points at one
+//! of them ([`GarmentWriter::push_sharing`]); the old-style databases store
+//! every frame's crop as before. The files are cached under `--out` (they
+//! are regenerated when their size, crop or kind differ) and only ever
+//! written there.
 //!
-//! Measured per database: open time (`GarmentDb::open`), pipeline
+//! Jumps: the bench counts the decisions that start a new run (as the
+//! pipeline's stats do) and splits them into jumps into, out of or between
+//! out-of-repertoire fallback frames (the decision's distance above
+//! `transfer.max_match_mm`, shown as the database's neutral frame; a cut)
+//! and jumps between matched runs. The synthetic shopper performs gestures
+//! of another seed than the database's, so some of its frames match
+//! nothing within the limit.
+//!
+//! Also measured per database: open time (`GarmentDb::open`), pipeline
 //! construction (the transfer engine's index), frames per second of the
 //! steady-state loop, per-stage p50/p99 from [`crate::kiosk::stats`],
 //! allocations per steady-state frame (the counting allocator of the
@@ -49,15 +74,41 @@ pub struct BenchArgs {
     /// Database sizes in frames.
     #[arg(long, value_delimiter = ',', default_value = "5000,20000,100000")]
     pub sizes: Vec<usize>,
-    /// Garment crop size WxH of every database frame.
-    #[arg(long, allow_hyphen_values = true, default_value = "64x80")]
+    /// Garment crop size WxH of the daemon-style databases.
+    #[arg(long, allow_hyphen_values = true, default_value = "144x172")]
     pub crop: String,
+    /// Garment crop size WxH of the old-style databases.
+    #[arg(long, allow_hyphen_values = true, default_value = "64x80")]
+    pub old_crop: String,
+    /// Which measurements: "both" (old and daemon, interleaved), "daemon", "old".
+    #[arg(long, default_value = "both")]
+    pub styles: String,
+    /// Rounds of every (size, style) run, interleaved; medians are reported.
+    #[arg(long, default_value_t = 3)]
+    pub rounds: usize,
     /// Frames measured per database (after the warm-up).
     #[arg(long, default_value_t = 900)]
     pub frames: usize,
     /// Warm-up frames (engagement, look-ahead, page cache) before measuring.
     #[arg(long, default_value_t = 150)]
     pub warmup: usize,
+}
+
+/// What one run measures (see the module doc).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Style {
+    Old,
+    Daemon,
+}
+
+impl Style {
+    pub fn name(self) -> &'static str {
+        match self {
+            Style::Old => "old",
+            Style::Daemon => "daemon",
+        }
+    }
 }
 
 /// Latency of one stage.
@@ -69,18 +120,36 @@ pub struct StageLatency {
     pub mean_ms: f64,
 }
 
-/// Results for one database size.
+/// Results for one database size and style (one round, or the medians).
 #[derive(Clone, Debug, Serialize)]
 pub struct SizeResult {
+    pub style: Style,
     pub db_frames: usize,
     pub db_bytes: u64,
     pub crop: [u32; 2],
     pub open_ms: f64,
     pub pipeline_new_ms: f64,
     pub fps: f64,
+    /// The measured frame (see the module doc): thread CPU time per frame
+    /// for the daemon style, the pipeline's wall-clock `frame` stage for
+    /// the old one.
+    pub frame_p50_ms: f64,
+    pub frame_p99_ms: f64,
+    /// Thread CPU time per frame, p50 / p99 (both styles).
+    pub cpu_p50_ms: f64,
+    pub cpu_p99_ms: f64,
+    /// `getrusage(RUSAGE_THREAD)` over the measured frames, per frame.
+    pub user_ms_per_frame: f64,
+    pub sys_ms_per_frame: f64,
     pub allocations_per_frame: Option<f64>,
+    /// `madvise` calls of the read-ahead hints per measured frame.
+    pub advice_calls_per_frame: f64,
     pub rss_bytes: Option<u64>,
     pub jumps: u64,
+    /// Jumps into, out of or between out-of-repertoire fallback frames.
+    pub jumps_fallback: u64,
+    /// Frames whose decision was a fallback (distance above the limit).
+    pub fallback_frames: u64,
     pub transitions: u64,
     pub stages: Vec<StageLatency>,
 }
@@ -92,8 +161,12 @@ pub struct BenchReport {
     pub frames_measured: usize,
     pub warmup: usize,
     pub threads: usize,
+    pub rounds: usize,
     pub output: [u32; 2],
+    /// Per (size, style), the median of the rounds of every figure.
     pub results: Vec<SizeResult>,
+    /// Every round, in the order run.
+    pub runs: Vec<SizeResult>,
 }
 
 /// What the numbers were measured on.
@@ -124,9 +197,11 @@ impl Machine {
 
 const OUT_W: u32 = 640;
 const OUT_H: u32 = 480;
-/// Distinct crop shades; every frame gets one (the pixels themselves do not
-/// matter to the cost, only their size).
+/// Distinct crop shades of the old-style databases; every frame gets one
+/// (the pixels themselves do not matter to the cost, only their size).
 const SHADES: u32 = 16;
+/// Distinct crops of a daemon-style database (see the module doc).
+pub const DISTINCT_CROPS: usize = 256;
 
 fn parse_crop(s: &str) -> Option<[u32; 2]> {
     let (w, h) = s.split_once('x')?;
@@ -157,18 +232,35 @@ fn crop_pixels(w: u32, h: u32, shade: u32) -> RgbaImage {
     img
 }
 
-fn stamp_of(n: usize, crop: [u32; 2]) -> String {
-    format!(
-        "synthetic standard({n}, seed 7), crop {}x{}\n",
-        crop[0], crop[1]
-    )
+fn stamp_of(n: usize, crop: [u32; 2], style: Style) -> String {
+    match style {
+        Style::Old => format!(
+            "synthetic standard({n}, seed 7), crop {}x{}\n",
+            crop[0], crop[1]
+        ),
+        Style::Daemon => format!(
+            "synthetic standard({n}, seed 7), crop {}x{}, {DISTINCT_CROPS} distinct crops\n",
+            crop[0], crop[1]
+        ),
+    }
 }
 
-/// Writes (or reuses) the synthetic database of `n` frames.
-pub fn synthetic_db(dir: &Path, n: usize, crop: [u32; 2]) -> Result<PathBuf, EvalError> {
-    let path = dir.join(format!("synthetic-{n}.garment"));
-    let stamp_path = dir.join(format!("synthetic-{n}.txt"));
-    let stamp = stamp_of(n, crop);
+/// Writes (or reuses) the synthetic database of `n` frames: every frame
+/// with its own crop (`Style::Old`), or [`DISTINCT_CROPS`] crops shared by
+/// all frames (`Style::Daemon`).
+pub fn synthetic_db(
+    dir: &Path,
+    n: usize,
+    crop: [u32; 2],
+    style: Style,
+) -> Result<PathBuf, EvalError> {
+    let stem = match style {
+        Style::Old => format!("synthetic-{n}"),
+        Style::Daemon => format!("synthetic-{n}-{}x{}", crop[0], crop[1]),
+    };
+    let path = dir.join(format!("{stem}.garment"));
+    let stamp_path = dir.join(format!("{stem}.txt"));
+    let stamp = stamp_of(n, crop, style);
     if path.is_file() && std::fs::read_to_string(&stamp_path).is_ok_and(|s| s == stamp) {
         return Ok(path);
     }
@@ -184,7 +276,11 @@ pub fn synthetic_db(dir: &Path, n: usize, crop: [u32; 2]) -> Result<PathBuf, Eva
     };
     let mut w = GarmentWriter::create(&path, meta, WriteOptions::default(), n as u32)
         .map_err(EvalError::Synthetic)?;
-    let crops: Vec<RgbaImage> = (0..SHADES)
+    let shades = match style {
+        Style::Old => SHADES,
+        Style::Daemon => DISTINCT_CROPS as u32,
+    };
+    let crops: Vec<RgbaImage> = (0..shades.min(n as u32))
         .map(|s| crop_pixels(crop[0], crop[1], s))
         .collect();
     for i in 0..db.len() {
@@ -201,8 +297,12 @@ pub fn synthetic_db(dir: &Path, n: usize, crop: [u32; 2]) -> Result<PathBuf, Eva
             origin: [ox, oy],
             source_frame: i as u32,
         };
-        w.push(&f, crops[i % SHADES as usize].view())
-            .map_err(EvalError::Synthetic)?;
+        let r = if style == Style::Daemon && i >= crops.len() {
+            w.push_sharing(&f, i % crops.len())
+        } else {
+            w.push(&f, crops[i % crops.len()].view())
+        };
+        r.map_err(EvalError::Synthetic)?;
     }
     w.finish().map_err(EvalError::Synthetic)?;
     std::fs::write(&stamp_path, stamp).map_err(|source| EvalError::Io {
@@ -215,7 +315,7 @@ pub fn synthetic_db(dir: &Path, n: usize, crop: [u32; 2]) -> Result<PathBuf, Eva
 
 fn bench_config(db: &Path) -> Result<Config, EvalError> {
     let text = format!(
-        "[garments]\nfiles = [{:?}]\n\n[camera]\nsource = \"neutral\"\n\n[display]\nkind = \"none\"\n\n[logging]\nlevel = \"warn\"\n",
+        "[garments]\nfiles = [{:?}]\n\n[camera]\nsource = \"neutral\"\n\n[display]\nkind = \"none\"\nmirror = true\n\n[logging]\nlevel = \"warn\"\n",
         db.display().to_string()
     );
     Config::from_str(&text, Path::new("<bench>"))
@@ -223,8 +323,37 @@ fn bench_config(db: &Path) -> Result<Config, EvalError> {
         .map_err(|e| EvalError::Config(Box::new(e)))
 }
 
-/// Benchmarks one database.
-pub fn bench_one(path: &Path, warmup: usize, frames: usize) -> Result<SizeResult, EvalError> {
+/// This thread's user and system CPU time, seconds (`getrusage(RUSAGE_THREAD)`;
+/// zeros if unavailable).
+pub fn thread_user_sys_s() -> (f64, f64) {
+    // SAFETY: an all-zero rusage is a valid value of this plain C struct.
+    let mut ru: libc::rusage = unsafe { std::mem::zeroed() };
+    // SAFETY: `ru` is valid and writable for the duration of the call.
+    let rc = unsafe { libc::getrusage(libc::RUSAGE_THREAD, &mut ru) };
+    if rc != 0 {
+        return (0.0, 0.0);
+    }
+    let s = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
+    (s(ru.ru_utime), s(ru.ru_stime))
+}
+
+/// The `q` quantile of `v` (sorted in place; nearest rank).
+fn quantile(v: &mut [f64], q: f64) -> f64 {
+    if v.is_empty() {
+        return 0.0;
+    }
+    v.sort_unstable_by(f64::total_cmp);
+    let i = ((v.len() as f64 * q).ceil() as usize).clamp(1, v.len()) - 1;
+    v[i]
+}
+
+/// Benchmarks one database in one style.
+pub fn bench_one(
+    path: &Path,
+    warmup: usize,
+    frames: usize,
+    style: Style,
+) -> Result<SizeResult, EvalError> {
     let cfg = bench_config(path)?;
     let t = Instant::now();
     let db = GarmentDb::open(path, &OpenOptions::default()).map_err(|source| EvalError::Db {
@@ -243,6 +372,19 @@ pub fn bench_one(path: &Path, warmup: usize, frames: usize) -> Result<SizeResult
     }];
     let mut p = Pipeline::new(&cfg, garments, 0.0).map_err(EvalError::Pipeline)?;
     let pipeline_new_ms = t.elapsed().as_secs_f64() * 1000.0;
+    let level = crate::imaging::simd::SimdLevel::capped(crate::kiosk::pipeline::simd_cap(
+        &cfg.raw.kiosk.simd,
+    ));
+    let layout = crate::imaging::pixfmt::FrameLayout::xrgb8888(OUT_W, OUT_H);
+    let conv = crate::imaging::convert::Converter::new(
+        OUT_W,
+        OUT_H,
+        &layout,
+        &crate::kiosk::output::convert_params(&cfg),
+        level,
+    )
+    .map_err(|e| EvalError::Pipeline(anyhow::anyhow!("display converter: {e}")))?;
+    let mut fb = vec![0u8; (OUT_W * OUT_H * 4) as usize];
     // The shopper: gestures the database never saw (other seed), a slightly
     // larger body, then another gesture.
     let mut rng = Rng(99);
@@ -250,31 +392,69 @@ pub fn bench_one(path: &Path, warmup: usize, frames: usize) -> Result<SizeResult
     let total = warmup + frames;
     let mut skels = track(&g1, 1.3, 3.0, total / 2, 1.06);
     skels.extend(track(&g2, 0.8, 7.0, total - total / 2, 1.06));
+    // The camera's frame (the daemon's loop holds one and the mailbox swaps
+    // a fresh one into it every frame).
     let colour = RgbaImage::filled(OUT_W, OUT_H, [120, 110, 100, 255]);
+    let mut camera = colour.clone();
     let dt = 1000.0 / 30.0;
     let mut sf = SkeletonFrame::default();
     let mut allocs0 = None;
+    let mut cpu = Vec::with_capacity(frames);
+    let (mut jumps_fallback, mut fallback_frames) = (0u64, 0u64);
+    let mut last: Option<crate::transfer::Decision> = None;
     let mut t0 = Instant::now();
+    let mut ru0 = (0.0, 0.0);
+    let mut advice0 = 0;
     for (i, s) in skels.iter().enumerate() {
         if i == warmup {
             p.stats.reset(i as f64 * dt);
             allocs0 = crate::alloc_count::allocations();
+            advice0 = p.advice_calls();
+            ru0 = thread_user_sys_s();
             t0 = Instant::now();
         }
+        let c0 = crate::studio::sys::thread_cpu_s();
         let mut s = *s;
         s.t_ms = i as f64 * dt;
         sf.t_ms = s.t_ms;
         sf.seq = i as u64;
         sf.count = 0;
         sf.push(Body { id: 1, skeleton: s });
-        let _ = p.step(&colour, &sf, i as f64 * dt, true);
+        let rep = match style {
+            Style::Old => p.step(&colour, &sf, i as f64 * dt, true),
+            Style::Daemon => {
+                let rep = p.step_swap(&mut camera, &sf, i as f64 * dt, true);
+                p.overlay();
+                let t_show = Instant::now();
+                if let Err(e) = p.screen().convert(&conv, &mut fb) {
+                    return Err(EvalError::Pipeline(anyhow::anyhow!("display: {e}")));
+                }
+                p.stats
+                    .record(Stage::Display, t_show.elapsed().as_secs_f64() * 1000.0);
+                rep
+            }
+        };
+        if i >= warmup {
+            cpu.push((crate::studio::sys::thread_cpu_s() - c0) * 1000.0);
+            if let Some(d) = rep.decision {
+                fallback_frames += u64::from(d.fallback);
+                if d.new_run && last.is_some_and(|l| l.fallback || d.fallback) {
+                    jumps_fallback += 1;
+                }
+            }
+        }
+        if rep.decision.is_some() {
+            last = rep.decision;
+        }
     }
     let secs = t0.elapsed().as_secs_f64();
+    let ru1 = thread_user_sys_s();
+    std::hint::black_box(&fb);
     let allocs = match (allocs0, crate::alloc_count::allocations()) {
         (Some(a), Some(b)) => Some((b - a) as f64 / frames as f64),
         _ => None,
     };
-    let stages = Stage::ALL
+    let stages: Vec<StageLatency> = Stage::ALL
         .iter()
         .filter(|s| p.stats.stage(**s).count() > 0)
         .map(|&s| {
@@ -287,56 +467,129 @@ pub fn bench_one(path: &Path, warmup: usize, frames: usize) -> Result<SizeResult
             }
         })
         .collect();
+    let cpu_p50_ms = quantile(&mut cpu, 0.5);
+    let cpu_p99_ms = quantile(&mut cpu, 0.99);
+    let (frame_p50_ms, frame_p99_ms) = match style {
+        Style::Daemon => (cpu_p50_ms, cpu_p99_ms),
+        Style::Old => stages
+            .iter()
+            .find(|s| s.stage == Stage::Frame.name())
+            .map_or((0.0, 0.0), |s| (s.p50_ms, s.p99_ms)),
+    };
+    let per = |a: f64, b: f64| (b - a) * 1000.0 / frames as f64;
     Ok(SizeResult {
+        style,
         db_frames,
         db_bytes,
         crop,
         open_ms,
         pipeline_new_ms,
         fps: frames as f64 / secs,
+        frame_p50_ms,
+        frame_p99_ms,
+        cpu_p50_ms,
+        cpu_p99_ms,
+        user_ms_per_frame: per(ru0.0, ru1.0),
+        sys_ms_per_frame: per(ru0.1, ru1.1),
         allocations_per_frame: allocs,
+        advice_calls_per_frame: (p.advice_calls() - advice0) as f64 / frames as f64,
         rss_bytes: crate::alloc_count::rss_bytes(),
         jumps: p.stats.jumps,
+        jumps_fallback,
+        fallback_frames,
         transitions: p.stats.transitions,
         stages,
     })
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_unstable_by(f64::total_cmp);
+    match v.len() {
+        0 => 0.0,
+        n if n % 2 == 1 => v[n / 2],
+        n => 0.5 * (v[n / 2 - 1] + v[n / 2]),
+    }
+}
+
+/// The median of every figure over the rounds of one (size, style).
+fn median_result(runs: &[&SizeResult]) -> SizeResult {
+    let m = |f: &dyn Fn(&SizeResult) -> f64| median(runs.iter().map(|r| f(r)).collect());
+    let mut out = runs[0].clone();
+    out.open_ms = m(&|r| r.open_ms);
+    out.pipeline_new_ms = m(&|r| r.pipeline_new_ms);
+    out.fps = m(&|r| r.fps);
+    out.frame_p50_ms = m(&|r| r.frame_p50_ms);
+    out.frame_p99_ms = m(&|r| r.frame_p99_ms);
+    out.cpu_p50_ms = m(&|r| r.cpu_p50_ms);
+    out.cpu_p99_ms = m(&|r| r.cpu_p99_ms);
+    out.user_ms_per_frame = m(&|r| r.user_ms_per_frame);
+    out.sys_ms_per_frame = m(&|r| r.sys_ms_per_frame);
+    out.advice_calls_per_frame = m(&|r| r.advice_calls_per_frame);
+    for (k, st) in out.stages.iter_mut().enumerate() {
+        let f = |r: &SizeResult, q: fn(&StageLatency) -> f64| r.stages.get(k).map_or(0.0, q);
+        st.p50_ms = median(runs.iter().map(|r| f(r, |s| s.p50_ms)).collect());
+        st.p99_ms = median(runs.iter().map(|r| f(r, |s| s.p99_ms)).collect());
+        st.mean_ms = median(runs.iter().map(|r| f(r, |s| s.mean_ms)).collect());
+    }
+    out
 }
 
 /// The table of a report.
 pub fn table(r: &BenchReport) -> String {
     use std::fmt::Write as _;
     let mut s = String::new();
-    let names: Vec<&str> = r
-        .results
-        .first()
-        .map(|x| x.stages.iter().map(|s| s.stage).collect())
-        .unwrap_or_default();
-    s.push_str("| DB frames | file MB | open ms | new ms | fps | allocs/frame | RSS MB |");
-    for n in &names {
-        let _ = write!(s, " {n} p50/p99 ms |");
+    s.push_str(
+        "| style | DB frames | crop | file MB | open ms | new ms | fps | frame p50/p99 ms | CPU p50/p99 ms | user/sys ms/frame | allocs/frame | madvise/frame | jumps (fallback) | RSS MB |\n",
+    );
+    s.push_str("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
+    for x in &r.results {
+        let _ = writeln!(
+            s,
+            "| {} | {} | {}x{} | {:.0} | {:.2} | {:.1} | {:.0} | {:.3} / {:.3} | {:.3} / {:.3} | {:.3} / {:.3} | {} | {:.3} | {} ({}) | {} |",
+            x.style.name(),
+            x.db_frames,
+            x.crop[0],
+            x.crop[1],
+            x.db_bytes as f64 / 1e6,
+            x.open_ms,
+            x.pipeline_new_ms,
+            x.fps,
+            x.frame_p50_ms,
+            x.frame_p99_ms,
+            x.cpu_p50_ms,
+            x.cpu_p99_ms,
+            x.user_ms_per_frame,
+            x.sys_ms_per_frame,
+            x.allocations_per_frame
+                .map_or("n/a".into(), |a| format!("{a:.2}")),
+            x.advice_calls_per_frame,
+            x.jumps,
+            x.jumps_fallback,
+            x.rss_bytes
+                .map_or("n/a".into(), |b| format!("{:.0}", b as f64 / 1e6)),
+        );
     }
-    s.push('\n');
-    s.push_str("|---|---|---|---|---|---|---|");
+    s.push_str(
+        "\nStages, p50 / p99 ms (wall clock, the pipeline's histograms):\n\n| style | DB frames |",
+    );
+    let names: Vec<&str> = Stage::ALL.iter().map(|s| s.name()).collect();
+    for n in &names {
+        let _ = write!(s, " {n} |");
+    }
+    s.push_str("\n|---|---|");
     for _ in &names {
         s.push_str("---|");
     }
     s.push('\n');
     for x in &r.results {
-        let _ = write!(
-            s,
-            "| {} | {:.0} | {:.2} | {:.1} | {:.0} | {} | {} |",
-            x.db_frames,
-            x.db_bytes as f64 / 1e6,
-            x.open_ms,
-            x.pipeline_new_ms,
-            x.fps,
-            x.allocations_per_frame
-                .map_or("n/a".into(), |a| format!("{a:.2}")),
-            x.rss_bytes
-                .map_or("n/a".into(), |b| format!("{:.0}", b as f64 / 1e6)),
-        );
-        for st in &x.stages {
-            let _ = write!(s, " {:.3} / {:.3} |", st.p50_ms, st.p99_ms);
+        let _ = write!(s, "| {} | {} |", x.style.name(), x.db_frames);
+        for n in &names {
+            match x.stages.iter().find(|st| st.stage == *n) {
+                Some(st) => {
+                    let _ = write!(s, " {:.3} / {:.3} |", st.p50_ms, st.p99_ms);
+                }
+                None => s.push_str(" - |"),
+            }
         }
         s.push('\n');
     }
@@ -345,17 +598,31 @@ pub fn table(r: &BenchReport) -> String {
 
 /// Entry point of `fitmirror bench`.
 pub fn run(a: &BenchArgs) -> anyhow::Result<()> {
-    let crop = parse_crop(&a.crop).ok_or_else(|| {
-        crate::cli::UsageError(format!(
-            "--crop {}: expected WxH within 8x8..=320x400",
-            a.crop
-        ))
-    })?;
+    let crop_of = |flag: &str, v: &str| {
+        parse_crop(v).ok_or_else(|| {
+            crate::cli::UsageError(format!("--{flag} {v}: expected WxH within 8x8..=320x400"))
+        })
+    };
+    let crop = crop_of("crop", &a.crop)?;
+    let old_crop = crop_of("old-crop", &a.old_crop)?;
+    let styles: &[Style] = match a.styles.as_str() {
+        "both" => &[Style::Old, Style::Daemon],
+        "daemon" => &[Style::Daemon],
+        "old" => &[Style::Old],
+        other => {
+            return Err(crate::cli::UsageError(format!(
+                "--styles {other}: expected both, daemon or old"
+            ))
+            .into());
+        }
+    };
     if a.sizes.is_empty() || a.sizes.iter().any(|&n| !(100..=1_000_000).contains(&n)) {
         return Err(crate::cli::UsageError("--sizes: each must be 100..=1000000".into()).into());
     }
-    if a.frames == 0 {
-        return Err(crate::cli::UsageError("--frames must be at least 1".into()).into());
+    if a.frames == 0 || a.rounds == 0 {
+        return Err(
+            crate::cli::UsageError("--frames and --rounds must be at least 1".into()).into(),
+        );
     }
     // One thread for everything the pipeline might hand to rayon.
     let _ = rayon::ThreadPoolBuilder::new()
@@ -367,40 +634,71 @@ pub fn run(a: &BenchArgs) -> anyhow::Result<()> {
         source,
     })?;
     let out = a.out.canonicalize()?;
-    let mut results = Vec::new();
+    let mut paths = Vec::new();
     for &n in &a.sizes {
-        let t = Instant::now();
-        let path = synthetic_db(&out, n, crop)?;
-        eprintln!(
-            "bench: database of {n} frames ready ({:.1} s)",
-            t.elapsed().as_secs_f64()
-        );
-        let r = bench_one(&path, a.warmup, a.frames)?;
-        eprintln!("bench: {n} frames: {:.0} fps", r.fps);
-        results.push(r);
+        for &style in styles {
+            let t = Instant::now();
+            let c = if style == Style::Old { old_crop } else { crop };
+            let path = synthetic_db(&out, n, c, style)?;
+            eprintln!(
+                "bench: {} database of {n} frames ready ({:.1} s)",
+                style.name(),
+                t.elapsed().as_secs_f64()
+            );
+            paths.push((n, style, path));
+        }
     }
+    let mut runs = Vec::new();
+    for round in 0..a.rounds {
+        for (n, style, path) in &paths {
+            let r = bench_one(path, a.warmup, a.frames, *style)?;
+            eprintln!(
+                "bench: round {} {n} frames {}: frame p50 {:.3} ms, p99 {:.3} ms",
+                round + 1,
+                style.name(),
+                r.frame_p50_ms,
+                r.frame_p99_ms
+            );
+            runs.push(r);
+        }
+    }
+    let results = paths
+        .iter()
+        .map(|(n, style, _)| {
+            let mine: Vec<&SizeResult> = runs
+                .iter()
+                .filter(|r| r.db_frames == *n && r.style == *style)
+                .collect();
+            median_result(&mine)
+        })
+        .collect();
     let report = BenchReport {
         machine: Machine::here(),
         frames_measured: a.frames,
         warmup: a.warmup,
         threads: 1,
+        rounds: a.rounds,
         output: [OUT_W, OUT_H],
         results,
+        runs,
     };
     if a.json {
         crate::outln!("{}", serde_json::to_string_pretty(&report)?);
     } else {
         crate::out!("{}", table(&report));
         crate::outln!(
-            "\n{} ({} CPUs), one thread, {}x{} output, {} frames after {} warm-up; crops {}x{}.",
+            "\n{} ({} CPUs), one thread, {}x{} output (XRGB8888 mirrored for the daemon style), {} frames after {} warm-up, medians of {} interleaved rounds; crops {}x{} (daemon), {}x{} (old).",
             report.machine.cpu_model,
             report.machine.nproc,
             OUT_W,
             OUT_H,
             a.frames,
             a.warmup,
+            a.rounds,
             crop[0],
-            crop[1]
+            crop[1],
+            old_crop[0],
+            old_crop[1]
         );
     }
     Ok(())

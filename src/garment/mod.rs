@@ -24,5 +24,6 @@ pub mod writer;
 pub use error::DbError;
 pub use format::Matte;
 pub use frame::GarmentFrame;
-pub use reader::{GarmentDb, OpenOptions, Preload, SourceId, evict_from_page_cache};
+pub use reader::{GarmentDb, OpenOptions, Preload, ReadAhead, SourceId, evict_from_page_cache};
+pub use sys::advice_calls;
 pub use writer::{FrameMeta, GarmentMeta, GarmentWriter, WriteOptions, WriteSummary};

@@ -729,6 +729,23 @@ impl GarmentDb {
         }
     }
 
+    /// One `madvise(WILLNEED)` over the pixels of frames `first..end`
+    /// (the union of their byte ranges); for [`ReadAhead`].
+    fn advise_frames(&self, first: usize, end: usize) {
+        let end = end.min(self.len());
+        let (mut lo, mut hi) = (usize::MAX, 0usize);
+        for i in first..end {
+            let r = self.pixel_range(&self.record(i));
+            if r.end <= self.pixels.end && !r.is_empty() {
+                lo = lo.min(r.start);
+                hi = hi.max(r.end);
+            }
+        }
+        if lo < hi {
+            let _ = sys::will_need(&self.copy.map, lo, hi - lo);
+        }
+    }
+
     /// Faults pages in now: the metadata and features, or the whole file
     /// (then also every frame's block occupancy, see
     /// [`GarmentDb::scan_all_occupancy`]).
@@ -795,5 +812,87 @@ impl GarmentDb {
             .iter()
             .filter(|c| c.load(Ordering::Relaxed) == GOOD)
             .count()
+    }
+}
+
+/// Read-ahead hints for the frames a pipeline is about to draw, without a
+/// system call per frame: the database is cut into blocks of
+/// [`ReadAhead::BLOCK_FRAMES`] consecutive frames, and a block is advised
+/// (`madvise(WILLNEED)` over its pixels) the first time one of its frames
+/// is a candidate, with the blocks new in one call merged into runs, one
+/// call per run. Consecutive frames are stored consecutively, so the
+/// chosen path and its look-ahead stay inside advised blocks for 64
+/// frames at a time; a steady shopper whose candidates stay in blocks
+/// already advised makes no call at all. [`ReadAhead::reset`] (a new
+/// shopper) forgets what was advised, since the kernel may have dropped
+/// pages since. Allocates only in `new`.
+#[derive(Clone, Debug)]
+pub struct ReadAhead {
+    advised: Vec<u64>,
+    blocks: usize,
+    /// Blocks new in the current call (capacity: every block).
+    fresh: Vec<u32>,
+    calls: u64,
+}
+
+impl ReadAhead {
+    /// Frames per advised block.
+    pub const BLOCK_FRAMES: usize = 64;
+
+    /// Hints for a database of `frames` frames.
+    pub fn new(frames: usize) -> ReadAhead {
+        let blocks = frames.div_ceil(Self::BLOCK_FRAMES);
+        ReadAhead {
+            advised: vec![0; blocks.div_ceil(64)],
+            blocks,
+            fresh: Vec::with_capacity(blocks),
+            calls: 0,
+        }
+    }
+
+    /// Forgets which blocks were advised.
+    pub fn reset(&mut self) {
+        self.advised.fill(0);
+    }
+
+    /// `madvise` calls made since `new`.
+    pub fn calls(&self) -> u64 {
+        self.calls
+    }
+
+    /// Advises the blocks of `frames` not advised yet (frames beyond the
+    /// database are ignored); returns the number of system calls made.
+    pub fn advise(&mut self, db: &GarmentDb, frames: &[u32]) -> usize {
+        self.fresh.clear();
+        for &f in frames {
+            let b = f as usize / Self::BLOCK_FRAMES;
+            if (f as usize) >= db.len() || b >= self.blocks {
+                continue;
+            }
+            let (word, bit) = (b / 64, 1u64 << (b % 64));
+            if self.advised[word] & bit == 0 {
+                self.advised[word] |= bit;
+                self.fresh.push(b as u32);
+            }
+        }
+        if self.fresh.is_empty() {
+            return 0;
+        }
+        self.fresh.sort_unstable();
+        let mut calls = 0;
+        let mut k = 0;
+        while k < self.fresh.len() {
+            let start = self.fresh[k] as usize;
+            let mut end = start + 1;
+            k += 1;
+            while k < self.fresh.len() && self.fresh[k] as usize == end {
+                end += 1;
+                k += 1;
+            }
+            db.advise_frames(start * Self::BLOCK_FRAMES, end * Self::BLOCK_FRAMES);
+            calls += 1;
+        }
+        self.calls += calls as u64;
+        calls
     }
 }

@@ -235,7 +235,18 @@ pub fn will_need(map: &Mmap, offset: usize, len: usize) -> std::io::Result<()> {
     if len == 0 {
         return Ok(());
     }
+    ADVICE_CALLS.with(|c| c.set(c.get() + 1));
     map.advise_range(Advice::WillNeed, offset, len)
+}
+
+thread_local! {
+    static ADVICE_CALLS: std::cell::Cell<u64> = const { std::cell::Cell::new(0) };
+}
+
+/// `madvise` calls [`will_need`] made on the calling thread since it
+/// started (for the tests that count system calls per frame).
+pub fn advice_calls() -> u64 {
+    ADVICE_CALLS.with(|c| c.get())
 }
 
 /// Bytes of the mapping currently resident in memory (mincore), counted

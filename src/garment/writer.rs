@@ -259,6 +259,63 @@ impl GarmentWriter {
     /// Appends one frame: its metadata and its premultiplied crop. The crop
     /// must lie inside the capture image; an empty crop is allowed.
     pub fn push(&mut self, f: &FrameMeta, pixels: RgbaView<'_>) -> Result<(), DbError> {
+        let (w, h) = (pixels.width, pixels.height);
+        self.check_frame(f, [w, h])?;
+        if h > 0
+            && (pixels.stride < w as usize * 4
+                || pixels.data.len() < (h as usize - 1) * pixels.stride + w as usize * 4)
+        {
+            return Err(DbError::InvalidInput {
+                path: self.path.clone(),
+                what: format!(
+                    "frame {}: pixel view is smaller than its size",
+                    self.records.len()
+                ),
+            });
+        }
+        self.note_clip(f);
+        let pixel_offset = self.pos - self.layout[5];
+        let mut hasher = Xxh3::new();
+        for row in 0..h as usize {
+            let s = row * pixels.stride;
+            let r = &pixels.data[s..s + w as usize * 4];
+            hasher.update(r);
+            self.write_bytes(r)?;
+        }
+        let pixel_len = w as u64 * h as u64 * 4;
+        self.pad_to_align()?;
+        self.push_record(f, [w, h], pixel_offset, pixel_len, hasher.digest());
+        Ok(())
+    }
+
+    /// Appends one frame whose crop is the same pixels as the earlier frame
+    /// `earlier` (same size, its own origin): the record points at those
+    /// pixels and nothing is written to the pixel section. For synthetic
+    /// databases of many frames (`fitmirror bench`), whose crops repeat.
+    pub fn push_sharing(&mut self, f: &FrameMeta, earlier: usize) -> Result<(), DbError> {
+        let Some(src) = self.records.get(earlier) else {
+            return Err(DbError::InvalidInput {
+                path: self.path.clone(),
+                what: format!(
+                    "frame {}: shares the pixels of frame {earlier}, which is not written yet",
+                    self.records.len()
+                ),
+            });
+        };
+        let (size, off, len, sum) = (
+            src.size,
+            src.pixel_offset,
+            src.pixel_len,
+            src.pixel_checksum,
+        );
+        self.check_frame(f, size)?;
+        self.note_clip(f);
+        self.push_record(f, size, off, len, sum);
+        Ok(())
+    }
+
+    /// The checks of one frame before anything of it is written.
+    fn check_frame(&self, f: &FrameMeta, [w, h]: [u32; 2]) -> Result<(), DbError> {
         let frame = self.records.len();
         if frame >= self.capacity as usize {
             return Err(DbError::InvalidInput {
@@ -270,7 +327,6 @@ impl GarmentWriter {
             path: self.path.clone(),
             what: format!("frame {frame}: {what}"),
         };
-        let (w, h) = (pixels.width, pixels.height);
         let k = self.meta.intrinsics;
         let [x, y] = f.origin;
         if x < 0
@@ -282,12 +338,6 @@ impl GarmentWriter {
                 "crop {w}x{h} at ({x}, {y}) is outside the {}x{} image",
                 k.width, k.height
             )));
-        }
-        if h > 0
-            && (pixels.stride < w as usize * 4
-                || pixels.data.len() < (h as usize - 1) * pixels.stride + w as usize * 4)
-        {
-            return Err(bad("pixel view is smaller than its size".into()));
         }
         if !f.skeleton.joints.iter().flatten().all(|v| v.is_finite())
             || !f.joints_2d.iter().flatten().all(|v| v.is_finite())
@@ -303,21 +353,24 @@ impl GarmentWriter {
                 crate::transfer::CLIP_RULE
             )));
         }
+        Ok(())
+    }
+
+    fn note_clip(&mut self, f: &FrameMeta) {
         if self.last_clip.is_none_or(|(c, _)| c != f.clip) {
             self.clips += 1;
         }
         self.last_clip = Some((f.clip, f.index_in_clip));
+    }
 
-        let pixel_offset = self.pos - self.layout[5];
-        let mut hasher = Xxh3::new();
-        for row in 0..h as usize {
-            let s = row * pixels.stride;
-            let r = &pixels.data[s..s + w as usize * 4];
-            hasher.update(r);
-            self.write_bytes(r)?;
-        }
-        let pixel_len = w as u64 * h as u64 * 4;
-        self.pad_to_align()?;
+    fn push_record(
+        &mut self,
+        f: &FrameMeta,
+        size: [u32; 2],
+        pixel_offset: u64,
+        pixel_len: u64,
+        pixel_checksum: u64,
+    ) {
         let mut states = [0u8; JOINT_COUNT];
         for (s, st) in states.iter_mut().zip(&f.skeleton.states) {
             *s = *st as u8;
@@ -327,10 +380,10 @@ impl GarmentWriter {
             index_in_clip: f.index_in_clip,
             t_ms: f.skeleton.t_ms,
             origin: f.origin,
-            size: [w, h],
+            size,
             pixel_offset,
             pixel_len,
-            pixel_checksum: hasher.digest(),
+            pixel_checksum,
             source_frame: f.source_frame,
             flags: 0,
             joints_3d: f.skeleton.joints,
@@ -341,7 +394,6 @@ impl GarmentWriter {
         let mut pv = [0f32; POSE_DIM];
         pose_vector(&f.skeleton, &mut pv);
         self.pose.extend_from_slice(&pv);
-        Ok(())
     }
 
     /// Writes the metadata sections and the header, fsyncs and renames the

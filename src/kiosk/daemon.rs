@@ -506,7 +506,11 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
         if signals.take_stats() {
             log_stats(&pipeline, &sources, now_ms(t0));
         }
-        if sources.colour.take(&mut colour, period * 2) == Take::Fresh {
+        // A fresh frame is swapped into the delay line (no copy); `colour`
+        // then holds a spent buffer, which the next `take` hands back to
+        // the camera thread. Without one, the line holds its newest frame.
+        let fresh_colour = sources.colour.take(&mut colour, period * 2) == Take::Fresh;
+        if fresh_colour {
             last_colour = Instant::now();
         }
         if sources.skeletons.take(&mut skel, Duration::ZERO) == Take::Fresh {
@@ -536,7 +540,11 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
         } else {
             &empty
         };
-        let rep = pipeline.step(&colour.0, skeletons, now, sensors_ok);
+        let rep = if fresh_colour {
+            pipeline.step_swap(&mut colour.0, skeletons, now, sensors_ok)
+        } else {
+            pipeline.step_repeat(skeletons, now, sensors_ok)
+        };
         if let Some((old, new)) = rep.changed {
             tracing::info!(state = new.name(), previous = old.name(), "state={new}");
             state = new;

@@ -34,7 +34,7 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use crate::config::Config;
-use crate::garment::GarmentDb;
+use crate::garment::{GarmentDb, ReadAhead};
 use crate::hw::SkeletonFrame;
 use crate::imaging::RgbaImage;
 use crate::imaging::blend;
@@ -155,6 +155,9 @@ pub struct Pipeline {
     /// The active garment's model: body size and capture focal length.
     model_body: BodySize,
     capture_fx: f32,
+    /// Read-ahead hints for the active garment's candidates (one system
+    /// call per newly reached block of frames, none in the steady state).
+    read_ahead: ReadAhead,
     pub stats: Stats,
 }
 
@@ -204,6 +207,7 @@ impl Pipeline {
                 shoulder_m: 0.0,
             },
             capture_fx: 0.0,
+            read_ahead: ReadAhead::new(0),
             stats: Stats::default(),
         };
         p.stats.reset(now_ms);
@@ -230,6 +234,7 @@ impl Pipeline {
         let engine = Engine::new(g.db.view(), &self.cfg.raw.transfer, pca.as_ref())
             .map_err(|e| anyhow::anyhow!("{}: transfer engine: {e}", g.path.display()))?;
         self.engine = Some(engine);
+        self.read_ahead = ReadAhead::new(g.db.len());
         let view = g.db.view();
         self.model_body = BodySize {
             torso_m: crate::transfer::features::median_torso_mm(&view).unwrap_or(0.0) / 1000.0,
@@ -315,6 +320,11 @@ impl Pipeline {
         })
     }
 
+    /// `madvise` calls of the read-ahead hints since the garment was opened.
+    pub fn advice_calls(&self) -> u64 {
+        self.read_ahead.calls()
+    }
+
     /// The look-ahead M in frames (the delay of the shown colour frame).
     pub fn delay_frames(&self) -> usize {
         self.delay.delay()
@@ -386,13 +396,60 @@ impl Pipeline {
     }
 }
 
+/// How [`Pipeline`] takes the newest camera frame into its delay line.
+enum Colour<'a> {
+    /// Copied (the caller keeps its frame).
+    Copy(&'a RgbaImage),
+    /// Swapped with a buffer of the delay line (no copy).
+    Swap(&'a mut RgbaImage),
+    /// The newest frame held again (no fresh camera frame).
+    Repeat,
+}
+
 impl Pipeline {
     /// Runs one frame: `colour` is the newest camera frame, `skel` the newest
     /// skeleton frame, `now_ms` the caller's clock, `sensors_ok` false while a
     /// device is being reopened. The result is in [`Pipeline::composed`].
+    /// The camera frame is copied into the delay line; the daemon uses
+    /// [`Pipeline::step_swap`], which does not copy.
     pub fn step(
         &mut self,
         colour: &RgbaImage,
+        skel: &SkeletonFrame,
+        now_ms: f64,
+        sensors_ok: bool,
+    ) -> FrameReport {
+        self.step_with(Colour::Copy(colour), skel, now_ms, sensors_ok)
+    }
+
+    /// As [`Pipeline::step`], swapping `colour`'s buffer into the delay
+    /// line instead of copying it: `colour` comes back holding the buffer
+    /// of a frame that left the line (stale pixels, the right size for
+    /// the camera to refill; the mailbox hand-over does exactly that).
+    pub fn step_swap(
+        &mut self,
+        colour: &mut RgbaImage,
+        skel: &SkeletonFrame,
+        now_ms: f64,
+        sensors_ok: bool,
+    ) -> FrameReport {
+        self.step_with(Colour::Swap(colour), skel, now_ms, sensors_ok)
+    }
+
+    /// As [`Pipeline::step`] for a loop step without a fresh camera frame:
+    /// the newest frame in the delay line is held (copied) again.
+    pub fn step_repeat(
+        &mut self,
+        skel: &SkeletonFrame,
+        now_ms: f64,
+        sensors_ok: bool,
+    ) -> FrameReport {
+        self.step_with(Colour::Repeat, skel, now_ms, sensors_ok)
+    }
+
+    fn step_with(
+        &mut self,
+        colour: Colour<'_>,
         skel: &SkeletonFrame,
         now_ms: f64,
         sensors_ok: bool,
@@ -427,6 +484,7 @@ impl Pipeline {
                         if let Some(e) = self.engine.as_mut() {
                             e.reset();
                         }
+                        self.read_ahead.reset();
                         self.engine_offset = self.pushed;
                         self.last_decision = None;
                         self.transition.cancel();
@@ -457,14 +515,18 @@ impl Pipeline {
                 let g = &self.garments[self.active];
                 let engine = self.engine.as_mut().expect("garments_ok");
                 decision = engine.push(g.db.view(), &s);
-                g.db.advise(engine.candidates());
+                self.read_ahead.advise(&g.db, engine.candidates());
             }
         }
         rep.stage_ms[Stage::Transfer as usize] = ms(t);
 
         // Colour: delayed by M frames so the decision for frame i lands on frame i.
         let t = Instant::now();
-        let (_, shown_frame) = self.delay.push(colour, self.frames);
+        let (_, shown_frame) = match colour {
+            Colour::Copy(c) => self.delay.push(c, self.frames),
+            Colour::Swap(c) => self.delay.push_swap(c, self.frames),
+            Colour::Repeat => self.delay.push_repeat(self.frames),
+        };
         rep.shown_frame = shown_frame;
         self.frames += 1;
         rep.stage_ms[Stage::Capture as usize] = ms(t);

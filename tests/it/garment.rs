@@ -157,6 +157,64 @@ fn writer_reader_round_trip_and_view_from_mapping() {
     );
 }
 
+#[test]
+fn frames_sharing_pixels_read_back_and_verify() {
+    let dir = tempdir();
+    let path = dir.path().join("shared.garment");
+    let mut w = GarmentWriter::create(&path, meta("shared"), WriteOptions { pca_dims: 0 }, 8)
+        .expect("create");
+    let k = Intrinsics::default();
+    let crops = [crop_for(0), crop_for(1)];
+    for i in 0..8usize {
+        let s = synth::skeleton_at(i);
+        let mut j2 = [[0f32; 2]; JOINT_COUNT];
+        for (o, p) in j2.iter_mut().zip(&s.joints) {
+            *o = k.project(*p).unwrap_or([0.0, 0.0]);
+        }
+        let f = FrameMeta {
+            clip: 0,
+            index_in_clip: i as u32,
+            skeleton: s,
+            joints_2d: j2,
+            origin: [i as i32 * 3, i as i32 * 2],
+            source_frame: i as u32,
+        };
+        if i < 2 {
+            w.push(&f, crops[i % 2].view()).expect("push");
+        } else {
+            w.push_sharing(&f, i % 2).expect("push_sharing");
+        }
+    }
+    // A frame not written yet cannot be shared.
+    let f = FrameMeta {
+        clip: 0,
+        index_in_clip: 8,
+        skeleton: synth::skeleton_at(8),
+        joints_2d: [[0.0; 2]; JOINT_COUNT],
+        origin: [0, 0],
+        source_frame: 8,
+    };
+    let err = w.push_sharing(&f, 20).unwrap_err().to_string();
+    assert!(err.contains("frame 20"), "{err}");
+    let sum = w.finish().expect("finish");
+    let db = open(&path).expect("open");
+    assert_eq!(db.len(), 8);
+    for i in 0..8u32 {
+        let fr = db.frame(i).expect("frame");
+        let c = &crops[i as usize % 2];
+        assert_eq!((fr.pixels.width, fr.pixels.height), (c.width, c.height));
+        assert_eq!(fr.pixels.data, &c.data[..], "frame {i}");
+        assert_eq!(fr.origin, [i as i32 * 3, i as i32 * 2]);
+    }
+    db.verify().expect("verify");
+    // Only the two distinct crops are stored.
+    let one = |c: &RgbaImage| (c.data.len() as u64).div_ceil(4096) * 4096;
+    assert!(
+        db.file_len() < 3 * 4096 + one(&crops[0]) + one(&crops[1]) + 64 * 1024,
+        "{sum:?}"
+    );
+}
+
 /// Returns the section entries of a file.
 fn sections(bytes: &[u8]) -> Vec<SectionEntry> {
     let n = u32::from_le_bytes(bytes[80..84].try_into().unwrap()) as usize;
