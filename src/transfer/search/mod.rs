@@ -17,22 +17,28 @@
 //! [`super::features`], so the result is the explicit 660-D distance (up to
 //! float summation order; bit for bit at the scalar level).
 //!
-//! Compact store (from [`COMPACT_MIN_FRAMES`] frames, or forced with
-//! [`ExactSearch::with_store`]): a large database is streamed from memory
-//! once per query (100k frames are 24 MB of `f32`), so the scan reads a
-//! copy with `sqrt(w) * scale` folded into each coordinate, taken relative
-//! to the coordinate's mid-range and rounded to `i16` within
-//! [`COMPACT_MAX`] (12.8 MB). Its distances are integers, summed exactly
-//! (`pmaddwd`), so every level gives the same values and the motion sums
-//! slide along the diagonals exactly (three arrays read per query, not
-//! eleven). Rounding moves every frame by at most `E` in the weighted
-//! space (the largest rounding error of any frame, measured when the copy
-//! is made; about a millimetre, the step being the widest half-range over
-//! 4,095), so by the triangle inequality every true top-N frame has
-//! `sqrt(approx) <= sqrt(approx N-th) + 2 E'` (`E'` summed over the 11
-//! window frames for motion, with each query's own rounding): the frames
-//! within that bound are re-ranked with exact `f32` distances from the
-//! database. The result is the exact top N, ties included.
+//! Lower-bound store (from [`COMPACT_MIN_FRAMES`] frames, or forced with
+//! [`ExactSearch::with_store`]): a large database would be streamed from
+//! memory once per query (100k frames are 24 MB of `f32`), so the scan
+//! reads instead each frame's weighted pose projected onto the 16 leading
+//! principal axes of the database's weighted poses ([`BOUND_STRIDE`]
+//! orthonormal axes, fitted at construction), taken relative to each
+//! coordinate's mid-range and rounded to `i16` within [`COMPACT_MAX`]
+//! (32 bytes a frame, 3.2 MB at 100k). A projection onto orthonormal axes
+//! never lengthens a vector, so these distances are lower bounds of the
+//! exact weighted distances (pose or motion: a sum of pose distances is
+//! bounded by the sum of their bounds). They are integers, summed exactly,
+//! so the motion sums slide along the diagonals exactly (three arrays read
+//! per query, not eleven). Rounding moves every frame by at most `E` in
+//! the projected space (the largest rounding error of any frame, measured
+//! when the store is made; the query's own rounding is added per window
+//! frame). Selection: the N frames of smallest bound are scored exactly;
+//! the largest of those exact distances, `u`, is at least the true N-th
+//! smallest; every frame whose bound is within `sqrt(u) + 2E` is scored
+//! exactly with `f32` distances from the database, every other one is
+//! skipped (it cannot be in the top N). The result is the exact top N,
+//! ties included, identical to a naive scan of the exact distances
+//! ([`ExactSearch::rescored`] tells how many frames were scored).
 //!
 //! Top-N selection is [`TopK`], a bounded max-heap with ties broken by the
 //! lower frame index; the scan offers only items not above its current
@@ -53,7 +59,7 @@ use super::features::{MOTION_FRAMES, POSE_DIM, motion_source_frame};
 use super::params::FeatureMode;
 
 pub use crate::simd::SimdLevel;
-pub use scalar::{COMPACT_MAX, COMPACT_STRIDE};
+pub use scalar::{BOUND_STRIDE, COMPACT_MAX, COMPACT_STRIDE};
 
 /// The distance kernels of one [`SimdLevel`]; a level the CPU lacks is never
 /// stored (construction clamps it), which is what makes the calls sound.
@@ -319,6 +325,8 @@ pub struct ExactSearch {
     /// approximations and the top N are re-ranked exactly).
     compact: Option<Box<Compact>>,
     exact_topk: TopK,
+    /// Frames scored exactly by the last `top_n` (lower-bound store).
+    rescored: usize,
 }
 
 /// Database sizes from which [`ExactSearch::new`] scans the compact `i16`
@@ -327,23 +335,27 @@ pub struct ExactSearch {
 /// to 65 us; smaller databases keep the `f32` rows, not measured below).
 pub const COMPACT_MIN_FRAMES: usize = 4_096;
 
-/// The database poses, each coordinate multiplied by `sqrt(w) * scale`
-/// and rounded to `i16` within [`COMPACT_MAX`] (half the bytes of `f32`,
-/// weights folded in, distances summed exactly in integers), and the bound
-/// on what the rounding can change in a pose distance.
+/// The lower-bound store: every database pose in the weighted space
+/// (`sqrt(w)` per coordinate) projected onto [`BOUND_STRIDE`] orthonormal
+/// axes (the leading principal axes of the database's weighted poses),
+/// scaled and rounded to `i16` within [`COMPACT_MAX`]. A projection onto
+/// orthonormal axes never lengthens a vector, so the integer distances are
+/// lower bounds of the exact ones (up to the rounding bound `pose_err`),
+/// computed on 16 values a frame instead of 60.
 #[derive(Clone, Debug)]
 struct Compact {
     rows: Vec<i16>,
-    /// Per coordinate `sqrt(w) * scale` (0 in the padding).
-    fold: [f32; COMPACT_STRIDE],
+    /// The projection with `sqrt(w)` folded in: row `d` maps a pose
+    /// vector to coordinate `d` (mm).
+    axes: [[f64; POSE_DIM]; BOUND_STRIDE],
     /// Per coordinate the middle of its range, in the store's units
     /// (subtracted from rows and queries alike).
-    center: [f64; COMPACT_STRIDE],
+    center: [f64; BOUND_STRIDE],
     scale: f32,
-    /// Bound on `|sqrt(d~) - sqrt(d)|` of one pose distance from the rows'
-    /// rounding (mm): the largest weighted rounding error of any frame.
+    /// Bound on `|sqrt(d~) - sqrt(d)|` of one projected pose distance from
+    /// the rows' rounding (mm): the largest rounding error of any frame.
     pose_err: f32,
-    /// Integer pose distances of the last queries: [`COMPACT_SLOTS`]
+    /// Integer pose bounds of the last queries: [`COMPACT_SLOTS`]
     /// arrays of one value per frame in motion mode (slot `query % 12`),
     /// one in pose mode.
     ring: Vec<u32>,
@@ -359,61 +371,122 @@ struct Compact {
 /// one that leaves the window.
 const COMPACT_SLOTS: usize = MOTION_FRAMES + 1;
 
-impl Compact {
-    fn new(db: &DbView<'_>, weights: &[f32; POSE_DIM], mode: FeatureMode) -> Compact {
-        let mut sw = [0f32; COMPACT_STRIDE];
-        for (o, &w) in sw.iter_mut().zip(weights) {
-            *o = w.max(0.0).sqrt();
+/// Frames the principal axes of the lower-bound store are fitted on (an
+/// even subsample of larger databases; any orthonormal axes give a valid
+/// bound, the fit only makes it tight).
+const AXES_FIT_FRAMES: usize = 20_000;
+
+/// Orthonormal axes of the weighted poses (`sqrt(w)` folded in): the
+/// leading principal axes, re-orthonormalized in `f64`.
+fn bound_axes(db: &DbView<'_>, sw: &[f32; POSE_DIM]) -> [[f64; POSE_DIM]; BOUND_STRIDE] {
+    let n = db.len();
+    let step = n.div_ceil(AXES_FIT_FRAMES).max(1);
+    let mut data = Vec::with_capacity(n / step * POSE_DIM + POSE_DIM);
+    for j in (0..n).step_by(step) {
+        let p = db.pose_of(j);
+        if p.len() == POSE_DIM && p.iter().all(|v| v.is_finite()) {
+            data.extend(p.iter().zip(sw).map(|(&x, &s)| x * s));
         }
-        // Per coordinate the range of `x * sqrt(w)`; values are stored
-        // relative to the range's middle (distances do not change), so the
-        // common scale fills [-COMPACT_MAX, COMPACT_MAX] with the widest
-        // half-range.
-        let (mut lo, mut hi) = (
-            [f32::INFINITY; COMPACT_STRIDE],
-            [f32::NEG_INFINITY; COMPACT_STRIDE],
-        );
-        for j in 0..db.len() {
-            for (d, (&x, &s)) in db.pose_of(j).iter().zip(&sw).enumerate() {
-                let v = x * s;
-                if v.is_finite() {
-                    lo[d] = lo[d].min(v);
-                    hi[d] = hi[d].max(v);
+    }
+    let mut axes = [[0f64; POSE_DIM]; BOUND_STRIDE];
+    if data.is_empty() {
+        return axes;
+    }
+    let pca = super::pca::Pca::fit(&data, POSE_DIM, BOUND_STRIDE);
+    let mut ortho: Vec<[f64; POSE_DIM]> = Vec::with_capacity(BOUND_STRIDE);
+    for row in pca.basis.chunks_exact(POSE_DIM) {
+        let mut v = [0f64; POSE_DIM];
+        for (o, &x) in v.iter_mut().zip(row) {
+            *o = x as f64;
+        }
+        // Gram-Schmidt, twice, against the axes kept so far.
+        for _ in 0..2 {
+            for u in &ortho {
+                let dot: f64 = v.iter().zip(u).map(|(a, b)| a * b).sum();
+                for (a, b) in v.iter_mut().zip(u) {
+                    *a -= dot * b;
                 }
             }
         }
-        let mut half = 0f32;
-        let mut mid = [0f64; COMPACT_STRIDE];
-        for d in 0..COMPACT_STRIDE {
-            if lo[d] <= hi[d] {
-                half = half.max((hi[d] - lo[d]) * 0.5);
-                mid[d] = (lo[d] as f64 + hi[d] as f64) * 0.5;
+        let norm = v.iter().map(|a| a * a).sum::<f64>().sqrt();
+        if norm > 0.5 && norm.is_finite() {
+            for a in &mut v {
+                *a /= norm;
+            }
+            ortho.push(v);
+        }
+    }
+    for (o, u) in axes.iter_mut().zip(&ortho) {
+        for ((a, &b), &s) in o.iter_mut().zip(u).zip(sw) {
+            *a = b * s as f64;
+        }
+    }
+    axes
+}
+
+fn project(axes: &[[f64; POSE_DIM]; BOUND_STRIDE], p: &[f32], out: &mut [f64; BOUND_STRIDE]) {
+    for (o, a) in out.iter_mut().zip(axes) {
+        *o = a.iter().zip(p).map(|(&a, &x)| a * x as f64).sum();
+    }
+}
+
+impl Compact {
+    fn new(db: &DbView<'_>, weights: &[f32; POSE_DIM], mode: FeatureMode) -> Compact {
+        let mut sw = [0f32; POSE_DIM];
+        for (o, &w) in sw.iter_mut().zip(weights) {
+            *o = w.max(0.0).sqrt();
+        }
+        let axes = bound_axes(db, &sw);
+        let n = db.len();
+        // Per coordinate the range of the projections; values are stored
+        // relative to the range's middle (distances do not change), so the
+        // common scale fills [-COMPACT_MAX, COMPACT_MAX] with the widest
+        // half-range.
+        let mut z = vec![[0f64; BOUND_STRIDE]; n];
+        let (mut lo, mut hi) = (
+            [f64::INFINITY; BOUND_STRIDE],
+            [f64::NEG_INFINITY; BOUND_STRIDE],
+        );
+        for (j, zj) in z.iter_mut().enumerate() {
+            project(&axes, db.pose_of(j), zj);
+            for d in 0..BOUND_STRIDE {
+                if zj[d].is_finite() {
+                    lo[d] = lo[d].min(zj[d]);
+                    hi[d] = hi[d].max(zj[d]);
+                }
             }
         }
-        let top = COMPACT_MAX as f32;
+        let mut half = 0f64;
+        let mut mid = [0f64; BOUND_STRIDE];
+        for d in 0..BOUND_STRIDE {
+            if lo[d] <= hi[d] {
+                half = half.max((hi[d] - lo[d]) * 0.5);
+                mid[d] = (lo[d] + hi[d]) * 0.5;
+            }
+        }
+        let top = COMPACT_MAX as f64;
         // A little below the full range, for the rounding of the scaled
         // middle.
-        let scale = if half > 0.0 { top * 0.999 / half } else { 1.0 };
-        let mut fold = [0f32; COMPACT_STRIDE];
-        for (o, &s) in fold.iter_mut().zip(&sw) {
-            *o = s * scale;
-        }
-        let mut center = [0f64; COMPACT_STRIDE];
+        let scale = if half > 0.0 {
+            (top * 0.999 / half) as f32
+        } else {
+            1.0
+        };
+        let mut center = [0f64; BOUND_STRIDE];
         for (c, &m) in center.iter_mut().zip(&mid) {
             *c = m * scale as f64;
         }
-        let n = db.len();
-        let mut rows = vec![0i16; n * COMPACT_STRIDE];
+        let mut rows = vec![0i16; n * BOUND_STRIDE];
         let mut worst = 0f64;
-        for j in 0..n {
+        for (j, zj) in z.iter().enumerate() {
             let mut e = 0f64;
-            for (d, (&x, &f)) in db.pose_of(j).iter().zip(&fold).enumerate() {
-                let exact = x as f64 * f as f64 - center[d];
-                let v = exact.round().clamp(-(top as f64), top as f64);
+            for d in 0..BOUND_STRIDE {
+                let exact = zj[d] * scale as f64 - center[d];
+                let v = exact.round().clamp(-top, top);
                 // A NaN coordinate is 0 here and makes the bound infinite
                 // (every frame is then re-ranked exactly).
                 let v = if v.is_nan() { 0.0 } else { v };
-                rows[j * COMPACT_STRIDE + d] = v as i16;
+                rows[j * BOUND_STRIDE + d] = v as i16;
                 let err = (exact - v) / scale as f64;
                 e += err * err;
             }
@@ -425,7 +498,7 @@ impl Compact {
         };
         Compact {
             rows,
-            fold,
+            axes,
             center,
             scale,
             pose_err: (worst.sqrt() * 1.001) as f32,
@@ -497,7 +570,14 @@ impl ExactSearch {
             query_err: vec![0.0; slots],
             compact: compact.then(|| Box::new(Compact::new(db, &weights, mode))),
             exact_topk: TopK::new(n),
+            rescored: 0,
         }
+    }
+
+    /// Frames whose exact distance the last [`ExactSearch::top_n`]
+    /// computed after the lower bounds (0 without the compact store).
+    pub fn rescored(&self) -> usize {
+        self.rescored
     }
 
     /// True when the compact store is scanned.
@@ -505,18 +585,20 @@ impl ExactSearch {
         self.compact.is_some()
     }
 
-    /// The compact store's query: rounded like the rows; its own rounding
-    /// (and any clamping, for a pose beyond the database's range) goes into
-    /// the re-ranking bound of its slot.
-    fn compact_query(&mut self, q: &[f32; POSE_DIM], slot: usize) -> [i16; COMPACT_STRIDE] {
-        let mut qs = [0i16; COMPACT_STRIDE];
+    /// The lower-bound store's query: projected and rounded like the rows;
+    /// its own rounding (and any clamping, for a pose beyond the
+    /// database's range) goes into the re-ranking bound of its slot.
+    fn compact_query(&mut self, q: &[f32; POSE_DIM], slot: usize) -> [i16; BOUND_STRIDE] {
+        let mut qs = [0i16; BOUND_STRIDE];
         let Some(c) = &self.compact else {
             return qs;
         };
+        let mut z = [0f64; BOUND_STRIDE];
+        project(&c.axes, q, &mut z);
         let top = COMPACT_MAX as f64;
         let mut e = 0f64;
-        for (((o, &v), &f), &m) in qs.iter_mut().zip(q).zip(&c.fold).zip(&c.center) {
-            let exact = v as f64 * f as f64 - m;
+        for ((o, &v), &m) in qs.iter_mut().zip(&z).zip(&c.center) {
+            let exact = v * c.scale as f64 - m;
             let r = exact.round().clamp(-top, top);
             let r = if r.is_nan() { 0.0 } else { r };
             *o = r as i16;
@@ -529,15 +611,14 @@ impl ExactSearch {
 
     /// The compact store's distances of the newest query (`self.t` queries
     /// pushed) into `sums`, in the store's units (mm^2 * scale^2).
-    fn push_compact(&mut self, db: &DbView<'_>, qs: &[i16; COMPACT_STRIDE], n: usize) {
-        const S: usize = COMPACT_STRIDE;
-        let kernels = self.kernels;
+    fn push_compact(&mut self, db: &DbView<'_>, qs: &[i16; BOUND_STRIDE], n: usize) {
+        const S: usize = BOUND_STRIDE;
         let len = self.frames_len;
         let Some(c) = self.compact.as_deref_mut() else {
             return;
         };
         if self.mode == FeatureMode::Pose {
-            kernels.scan_i16(qs, &c.rows[..n * S], &mut c.ring[..n]);
+            scalar::scan_i16_bound(qs, &c.rows[..n * S], &mut c.ring[..n]);
             for (o, &d) in self.sums[..n].iter_mut().zip(&c.ring[..n]) {
                 *o = d as f32;
             }
@@ -555,7 +636,7 @@ impl ExactSearch {
             let mut carry = 0i64;
             for s in (0..n).step_by(BLOCK) {
                 let e = (s + BLOCK).min(n);
-                kernels.scan_i16(qs, &c.rows[s * S..e * S], &mut c.ring[cur + s..cur + e]);
+                scalar::scan_i16_bound(qs, &c.rows[s * S..e * S], &mut c.ring[cur + s..cur + e]);
                 for j in s..e {
                     let drop = if j >= MOTION_FRAMES {
                         c.ring[old + j - MOTION_FRAMES] as i64
@@ -572,7 +653,7 @@ impl ExactSearch {
             // The first 11 queries: summed in full (clamped to the first
             // query, as the explicit definition); the 11th leaves `run`
             // complete for the sliding sums.
-            kernels.scan_i16(qs, &c.rows[..n * S], &mut c.ring[cur..cur + n]);
+            scalar::scan_i16_bound(qs, &c.rows[..n * S], &mut c.ring[cur..cur + n]);
             for s in (0..n).step_by(BLOCK) {
                 let e = (s + BLOCK).min(n);
                 for (o, &d) in c.run[s..e].iter_mut().zip(&c.ring[cur + s..cur + e]) {
@@ -760,11 +841,15 @@ impl ExactSearch {
             }
             return;
         };
-        // Compact store: `bound` is the N-th smallest approximation (in
-        // the store's units, `scale^2` per mm^2). With `E` the bound on
-        // what the rounding of rows and queries changes in a (pose or
-        // motion) distance, every true top-N frame has sqrt(approx) <=
-        // sqrt(bound) + 2E: re-rank exactly everything within that.
+        // Lower-bound store: `dist` holds bounds (in the store's units,
+        // `scale^2` per mm^2) and `topk` the N frames of smallest bound.
+        // The N-th smallest exact distance is at most the largest exact
+        // distance `u` of those N frames. With `E` the bound on what the
+        // rounding of rows and queries changes in a (pose or motion)
+        // bound, every true top-N frame j has sqrt(bound~(j)) <=
+        // sqrt(bound(j)) + E <= sqrt(exact(j)) + E <= sqrt(u) + E (the
+        // projection never lengthens): re-rank exactly everything within
+        // sqrt(u) + 2E, skip the rest.
         let e = self
             .query_err
             .iter()
@@ -772,23 +857,32 @@ impl ExactSearch {
             .sum::<f32>()
             .sqrt();
         let scale = c.scale;
-        let limit = if bound.is_finite() && e.is_finite() {
-            let r = bound.max(0.0).sqrt() / scale + 2.0 * e;
+        let full = bound.is_finite();
+        let mut u = 0f32;
+        for i in 0..self.topk.heap.len() {
+            let j = self.topk.heap[i].1 as usize;
+            u = u.max(self.exact_sq(db, j));
+        }
+        let limit = if full && u.is_finite() && e.is_finite() {
+            let r = u.max(0.0).sqrt() + 2.0 * e;
             (r * r * (1.0 + 1e-4) + 1e-3) * scale * scale
         } else {
             f32::INFINITY
         };
+        let mut rescored = 0;
         let mut exact = std::mem::replace(&mut self.exact_topk, TopK::new(0));
         exact.clear();
         for (j, (&d, &ok)) in dist.iter().zip(&self.eligible).enumerate() {
             if ok && d.partial_cmp(&limit) != Some(std::cmp::Ordering::Greater) {
                 exact.offer(self.exact_sq(db, j), j as u32);
+                rescored += 1;
             }
         }
         for &(d, j) in exact.finish() {
             out.push(j, d);
         }
         self.exact_topk = exact;
+        self.rescored = rescored;
     }
 }
 

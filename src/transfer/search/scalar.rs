@@ -95,6 +95,26 @@ pub const COMPACT_STRIDE: usize = 64;
 /// its order (integer adds modulo `2^32`).
 pub const COMPACT_MAX: i16 = 4_095;
 
+/// Values per row of the lower-bound store: the database poses projected
+/// onto their leading principal axes (see `ExactSearch`).
+pub const BOUND_STRIDE: usize = 16;
+
+/// For each `BOUND_STRIDE`-value `i16` row of `rows`, writes
+/// `sum_d (q[d] - row[d])^2` into `out` (as many rows as `out` and `rows`
+/// hold). Integers, exact for values within `COMPACT_MAX` (16 squared
+/// differences of at most 8190 sum below `2^31`); written so that the
+/// compiler vectorizes it (`pmaddwd`) at any target level.
+pub fn scan_i16_bound(q: &[i16; BOUND_STRIDE], rows: &[i16], out: &mut [u32]) {
+    for (o, row) in out.iter_mut().zip(rows.chunks_exact(BOUND_STRIDE)) {
+        let mut acc = 0i32;
+        for (&x, &qd) in row.iter().zip(q) {
+            let d = qd.wrapping_sub(x) as i32;
+            acc = acc.wrapping_add(d * d);
+        }
+        *o = acc as u32;
+    }
+}
+
 /// For each `COMPACT_STRIDE`-value `i16` row of `rows`, writes
 /// `sum_d (q[d] - row[d])^2` (in the rows' integer units; the weights are
 /// folded into both) into `out` (as many rows as `out` and `rows` hold).
