@@ -711,3 +711,56 @@ fn garment_folder_watch_allocates_nothing_per_poll() {
     assert_eq!(reported, 1);
     assert_eq!(n, 0);
 }
+
+#[test]
+fn keying_with_reused_scratch_allocates_nothing() {
+    use fitmirror::garment::key::{KeyParams, KeyScratch, Source, key_frame, key_frame_into};
+    use fitmirror::imaging::RgbaImage;
+
+    // A 640x480 blue backdrop with a garment (soft-edged disc, a hole, a
+    // speckle, a thin strand): every pass of the keyer has work.
+    let (w, h) = (640u32, 480u32);
+    let mut data = Vec::with_capacity((w * h * 3) as usize);
+    for y in 0..h {
+        for x in 0..w {
+            let (dx, dy) = (x as f32 - 320.0, y as f32 - 250.0);
+            let r = (dx * dx + dy * dy).sqrt();
+            let hole = ((x as f32 - 330.0).powi(2) + (y as f32 - 240.0).powi(2)).sqrt() < 3.0;
+            let speckle = (40..42).contains(&x) && (40..42).contains(&y);
+            let strand = (100..160).contains(&x) && y == 250;
+            let t = ((140.0 - r) / 2.0).clamp(0.0, 1.0);
+            let t = if hole {
+                0.0
+            } else if speckle || strand {
+                1.0
+            } else {
+                t
+            };
+            let bg = [20.0, 40.0, 200.0];
+            let fg = [180.0, 60.0, 50.0];
+            for c in 0..3 {
+                data.push((bg[c] * (1.0 - t) + fg[c] * t) as u8);
+            }
+        }
+    }
+    let src = Source {
+        width: w,
+        height: h,
+        channels: 3,
+        data: &data,
+    };
+    let p = KeyParams::default();
+    let mut scratch = KeyScratch::default();
+    let mut out = RgbaImage::new(0, 0);
+    key_frame_into(&src, &p, &mut scratch, &mut out).unwrap();
+    let (_, n) = count_allocs(|| {
+        for _ in 0..3 {
+            key_frame_into(&src, &p, &mut scratch, &mut out).unwrap();
+        }
+    });
+    assert_eq!(n, 0, "{n} allocations keying 3 frames with reused scratch");
+    // The same matte as the one-shot call.
+    let once = key_frame(&src, &p).unwrap();
+    assert_eq!(once.image.data, out.data);
+    assert!(out.data.chunks_exact(4).any(|px| px[3] == 255));
+}

@@ -270,18 +270,49 @@ struct Prepared {
     key: Option<KeyColour>,
 }
 
-fn load_rgb(path: &Path) -> Result<(u32, u32, usize, Vec<u8>), image::ImageError> {
-    let img = image::ImageReader::open(path)
+/// Decodes `path` into `buf` (reused: no allocation once it has grown to
+/// a frame's size, for 8-bit RGB and RGBA images); returns width, height
+/// and channels (3 or 4).
+fn load_rgb_into(path: &Path, buf: &mut Vec<u8>) -> Result<(u32, u32, usize), image::ImageError> {
+    use image::ImageDecoder as _;
+    let dec = image::ImageReader::open(path)
         .map_err(image::ImageError::IoError)?
         .with_guessed_format()
         .map_err(image::ImageError::IoError)?
-        .decode()?;
-    let (w, h) = (img.width(), img.height());
-    Ok(match img {
-        image::DynamicImage::ImageRgb8(b) => (w, h, 3, b.into_raw()),
-        image::DynamicImage::ImageRgba8(b) => (w, h, 4, b.into_raw()),
-        other => (w, h, 3, other.into_rgb8().into_raw()),
-    })
+        .into_decoder()?;
+    let (w, h) = dec.dimensions();
+    let channels = match dec.color_type() {
+        image::ColorType::Rgb8 => 3,
+        image::ColorType::Rgba8 => 4,
+        _ => {
+            let rgb = image::DynamicImage::from_decoder(dec)?.into_rgb8();
+            buf.clear();
+            buf.extend_from_slice(rgb.as_raw());
+            return Ok((w, h, 3));
+        }
+    };
+    let len = usize::try_from(dec.total_bytes()).unwrap_or(usize::MAX);
+    buf.clear();
+    buf.resize(len, 0);
+    dec.read_image(buf)?;
+    Ok((w, h, channels))
+}
+
+/// One ingest worker's reusable buffers: the decoded frame, the keyer's
+/// working buffers and the keyed full frame (so that a frame allocates
+/// only its crop).
+struct Scratch {
+    rgb: Vec<u8>,
+    key: key::KeyScratch,
+    keyed: crate::imaging::RgbaImage,
+}
+
+thread_local! {
+    static SCRATCH: std::cell::RefCell<Scratch> = std::cell::RefCell::new(Scratch {
+        rgb: Vec::new(),
+        key: key::KeyScratch::default(),
+        keyed: crate::imaging::RgbaImage::new(0, 0),
+    });
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -306,7 +337,39 @@ fn prepare(
             })?;
         }
     }
-    let (w, h, channels, data) = load_rgb(path).map_err(FrameError::Read)?;
+    SCRATCH.with(|cell| {
+        let mut guard = cell.borrow_mut();
+        let scratch = &mut *guard;
+        prepare_with(
+            index,
+            path,
+            (s, clip, index_in_clip),
+            j2,
+            mask,
+            k,
+            params,
+            scratch,
+        )
+    })
+}
+
+#[allow(clippy::too_many_arguments)]
+fn prepare_with(
+    index: usize,
+    path: &Path,
+    (s, clip, index_in_clip): (&Skeleton, u32, u32),
+    j2: [[f32; 2]; JOINT_COUNT],
+    mask: Option<PathBuf>,
+    k: &Intrinsics,
+    params: &BuildParams,
+    scratch: &mut Scratch,
+) -> Result<Prepared, FrameError> {
+    let Scratch {
+        rgb: data,
+        key: key_scratch,
+        keyed,
+    } = scratch;
+    let (w, h, channels) = load_rgb_into(path, data).map_err(FrameError::Read)?;
     if (w, h) != (k.width, k.height) {
         return Err(FrameError::Size {
             got_w: w,
@@ -319,9 +382,9 @@ fn prepare(
         width: w,
         height: h,
         channels,
-        data: &data,
+        data: &data[..],
     };
-    let (full, key) = match mask {
+    let (origin, crop, key) = match mask {
         Some(mp) => {
             let m = image::ImageReader::open(&mp)
                 .map_err(image::ImageError::IoError)
@@ -341,17 +404,17 @@ fn prepare(
                     want_h: h,
                 });
             }
-            (
-                key::apply_mask(&src, m.as_raw()).map_err(FrameError::Key)?,
-                None,
-            )
+            let full = key::apply_mask(&src, m.as_raw()).map_err(FrameError::Key)?;
+            let (origin, crop) = key::crop_to_garment(&full, params.key.margin_px);
+            (origin, crop, None)
         }
         None => {
-            let keyed = key::key_frame(&src, &params.key).map_err(FrameError::Key)?;
-            (keyed.image, Some(keyed.key))
+            let (kc, _) = key::key_frame_into(&src, &params.key, key_scratch, keyed)
+                .map_err(FrameError::Key)?;
+            let (origin, crop) = key::crop_to_garment(keyed, params.key.margin_px);
+            (origin, crop, Some(kc))
         }
     };
-    let (origin, crop) = key::crop_to_garment(&full, params.key.margin_px);
     Ok(Prepared {
         meta: FrameMeta {
             clip,

@@ -285,10 +285,25 @@ fn median(v: &mut [u8]) -> u8 {
 
 /// Estimates the key channel and the backdrop colour from the border band.
 pub fn estimate_backdrop(src: &Source<'_>, p: &KeyParams) -> Result<(usize, [u8; 3]), KeyError> {
+    estimate_backdrop_with(src, p, &mut KeyScratch::default())
+}
+
+/// [`estimate_backdrop`] with the border samples in `scratch`.
+fn estimate_backdrop_with(
+    src: &Source<'_>,
+    p: &KeyParams,
+    scratch: &mut KeyScratch,
+) -> Result<(usize, [u8; 3]), KeyError> {
     src.check()?;
     let (w, h) = (src.width as usize, src.height as usize);
     let b = (p.border_px as usize).min(w / 2).min(h / 2).max(1);
-    let mut border: Vec<[u8; 3]> = Vec::new();
+    let KeyScratch {
+        border,
+        keyed,
+        channel,
+        ..
+    } = scratch;
+    border.clear();
     for y in 0..h {
         let edge_row = y < b || y + b >= h;
         let mut x = 0;
@@ -301,11 +316,12 @@ pub fn estimate_backdrop(src: &Source<'_>, p: &KeyParams) -> Result<(usize, [u8;
             }
         }
     }
-    let all_median = |px: &[[u8; 3]]| {
+    let mut all_median = |px: &[[u8; 3]]| {
         let mut out = [0u8; 3];
         for (c, o) in out.iter_mut().enumerate() {
-            let mut v: Vec<u8> = px.iter().map(|p| p[c]).collect();
-            *o = median(&mut v);
+            channel.clear();
+            channel.extend(px.iter().map(|p| p[c]));
+            *o = median(channel);
         }
         out
     };
@@ -316,20 +332,17 @@ pub fn estimate_backdrop(src: &Source<'_>, p: &KeyParams) -> Result<(usize, [u8;
             let green = border.iter().filter(|c| strength(**c, 1) >= min).count();
             let blue = border.iter().filter(|c| strength(**c, 2) >= min).count();
             if green.max(blue) * 4 < border.len() {
-                return Err(KeyError::NoBackdrop(all_median(&border)));
+                return Err(KeyError::NoBackdrop(all_median(border)));
             }
             if blue >= green { 2 } else { 1 }
         }
     };
-    let keyed: Vec<[u8; 3]> = border
-        .iter()
-        .copied()
-        .filter(|c| strength(*c, kc) >= min)
-        .collect();
+    keyed.clear();
+    keyed.extend(border.iter().copied().filter(|c| strength(*c, kc) >= min));
     // At least a quarter of the border must be backdrop; the garment may
     // touch the border elsewhere.
     if keyed.len() * 4 < border.len() {
-        let found = all_median(&border);
+        let found = all_median(border);
         return Err(match p.key {
             KeyColour::Auto => KeyError::NoBackdrop(found),
             k => KeyError::WrongBackdrop {
@@ -338,20 +351,73 @@ pub fn estimate_backdrop(src: &Source<'_>, p: &KeyParams) -> Result<(usize, [u8;
             },
         });
     }
-    Ok((kc, all_median(&keyed)))
+    Ok((kc, all_median(keyed)))
 }
 
 /// Keys one frame. See the module doc for the method.
 pub fn key_frame(src: &Source<'_>, p: &KeyParams) -> Result<Keyed, KeyError> {
-    let (kc, bg) = estimate_backdrop(src, p)?;
+    let mut image = RgbaImage::new(0, 0);
+    let (key, backdrop) = key_frame_into(src, p, &mut KeyScratch::default(), &mut image)?;
+    Ok(Keyed {
+        key,
+        backdrop,
+        image,
+    })
+}
+
+/// Working buffers of [`key_frame_into`], kept by a caller that keys many
+/// frames (one per ingest worker) so that keying a frame allocates
+/// nothing once they have grown to the frame's size.
+#[derive(Clone, Debug, Default)]
+pub struct KeyScratch {
+    alpha: Vec<f32>,
+    integ: Vec<[u32; 4]>,
+    opaque: Vec<u32>,
+    deep: Vec<bool>,
+    masks: [Vec<u8>; 4],
+    cols: Vec<u32>,
+    border: Vec<[u8; 3]>,
+    keyed: Vec<[u8; 3]>,
+    channel: Vec<u8>,
+    la: Vec<u8>,
+    seen: Vec<bool>,
+    label: Vec<u32>,
+    stack: Vec<u32>,
+    members: Vec<u32>,
+    sizes: Vec<usize>,
+}
+
+/// `v` cleared and refilled with `n` copies of `x` (no allocation once
+/// its capacity suffices).
+fn refill<T: Clone>(v: &mut Vec<T>, n: usize, x: T) -> &mut [T] {
+    v.clear();
+    v.resize(n, x);
+    v
+}
+
+/// As [`key_frame`], into `out` (resized to the source's size, every pixel
+/// written) with the working buffers of `scratch`; returns the key used
+/// and the backdrop colour.
+pub fn key_frame_into(
+    src: &Source<'_>,
+    p: &KeyParams,
+    scratch: &mut KeyScratch,
+    out: &mut RgbaImage,
+) -> Result<(KeyColour, [u8; 3]), KeyError> {
+    let (kc, bg) = estimate_backdrop_with(src, p, scratch)?;
     let (w, h) = (src.width as usize, src.height as usize);
     let n = w * h;
     let kb = strength(bg, kc).max(1) as f32;
     let (o1, o2) = others(kc);
+    if out.width != src.width || out.height != src.height {
+        *out = RgbaImage::new(src.width, src.height);
+    } else {
+        out.data.fill(0);
+    }
 
     // 2. Raw alpha, and the region holding all of it (later passes only
     // visit that region, padded by the windows' reach).
-    let mut alpha = vec![0f32; n];
+    let alpha = refill(&mut scratch.alpha, n, 0f32);
     let (mut bx0, mut by0, mut bx1, mut by1) = (usize::MAX, usize::MAX, 0usize, 0usize);
     for (i, a) in alpha.iter_mut().enumerate() {
         let k = strength(src.rgb(i), kc) as f32;
@@ -377,11 +443,7 @@ pub fn key_frame(src: &Source<'_>, p: &KeyParams) -> Result<Keyed, KeyError> {
         KeyColour::Green
     };
     if bx0 == usize::MAX {
-        return Ok(Keyed {
-            key,
-            backdrop: bg,
-            image: RgbaImage::new(src.width, src.height),
-        });
+        return Ok((key, bg));
     }
     let pad = (p.edge_radius_px.max(p.spill_px + 3) + 1) as usize;
     let reg = Region {
@@ -395,7 +457,7 @@ pub fn key_frame(src: &Source<'_>, p: &KeyParams) -> Result<Keyed, KeyError> {
     // over the region (local coordinates).
     let (rw, rh) = (reg.x1 - reg.x0, reg.y1 - reg.y0);
     let iw = rw + 1;
-    let mut integ = vec![[0u32; 4]; iw * (rh + 1)];
+    let integ = refill(&mut scratch.integ, iw * (rh + 1), [0u32; 4]);
     for y in 0..rh {
         let mut row = [0u32; 4];
         for x in 0..rw {
@@ -434,7 +496,6 @@ pub fn key_frame(src: &Source<'_>, p: &KeyParams) -> Result<Keyed, KeyError> {
 
     // 3-4. Refine edge alpha, unmix the backdrop, suppress spill.
     let bgf = [bg[0] as f32, bg[1] as f32, bg[2] as f32];
-    let mut out = RgbaImage::new(src.width, src.height);
     let min_sep2 = p.min_colour_separation * p.min_colour_separation;
     for y in reg.y0..reg.y1 {
         for x in reg.x0..reg.x1 {
@@ -484,16 +545,18 @@ pub fn key_frame(src: &Source<'_>, p: &KeyParams) -> Result<Keyed, KeyError> {
     }
 
     // 4b. Spill suppression on the rim.
-    suppress_spill(&mut out, kc, p.spill_px as usize, reg);
+    suppress_spill(out, kc, p.spill_px as usize, reg, scratch);
 
     // 5. Speckles and holes.
-    remove_thin_strands(&mut out, p.thin_px as usize, reg);
-    clean_up(&mut out, src, p, reg);
-    Ok(Keyed {
-        key,
-        backdrop: bg,
-        image: out,
-    })
+    remove_thin_strands(
+        out,
+        p.thin_px as usize,
+        reg,
+        &mut scratch.masks,
+        &mut scratch.cols,
+    );
+    clean_up(out, src, p, reg, scratch);
+    Ok((key, bg))
 }
 
 /// A rectangle of the image, `x0..x1` by `y0..y1`, outside which the matte
@@ -515,7 +578,7 @@ struct Region {
 /// Where no deep pixel of a matching colour is near (thin parts, colours
 /// found only on the rim), the classic limit applies: the key channel may
 /// not exceed the larger of the other two.
-fn suppress_spill(img: &mut RgbaImage, kc: usize, band: usize, reg: Region) {
+fn suppress_spill(img: &mut RgbaImage, kc: usize, band: usize, reg: Region, s: &mut KeyScratch) {
     if band == 0 {
         return;
     }
@@ -524,7 +587,7 @@ fn suppress_spill(img: &mut RgbaImage, kc: usize, band: usize, reg: Region) {
     let (w, h) = (reg.x1 - reg.x0, reg.y1 - reg.y0);
     let at = |x: usize, y: usize| ((reg.y0 + y) * stride + reg.x0 + x) * 4;
     let iw = w + 1;
-    let mut opaque = vec![0u32; iw * (h + 1)];
+    let opaque = refill(&mut s.opaque, iw * (h + 1), 0u32);
     for y in 0..h {
         let mut row = 0u32;
         for x in 0..w {
@@ -542,7 +605,11 @@ fn suppress_spill(img: &mut RgbaImage, kc: usize, band: usize, reg: Region) {
             - opaque[y1 * iw + x0];
         s as usize == (2 * r + 1) * (2 * r + 1)
     };
-    let deep: Vec<bool> = (0..w * h).map(|i| full(i % w, i / w, band)).collect();
+    let deep = refill(&mut s.deep, w * h, false);
+    for (i, d) in deep.iter_mut().enumerate() {
+        *d = full(i % w, i / w, band);
+    }
+    let deep = &*deep;
     let (o1, o2) = others(kc);
     let reach = band + 3;
     for y in 0..h {
@@ -579,8 +646,77 @@ fn suppress_spill(img: &mut RgbaImage, kc: usize, band: usize, reg: Region) {
     }
 }
 
+/// [`square_filter`] for masks of 0 and 1 only, in time independent of
+/// `r`: a pixel's window (outside the mask counting as 1 for min, 0 for
+/// max, as there) is summed by a running count along the rows, then along
+/// the columns (`cols` holds one count per column); min is "all ones",
+/// max "any one". Gives the same mask as `square_filter` on such input.
+#[allow(clippy::too_many_arguments)]
+fn binary_square_filter(
+    m: &[u8],
+    w: usize,
+    h: usize,
+    r: usize,
+    grow: bool,
+    tmp: &mut [u8],
+    out: &mut [u8],
+    cols: &mut Vec<u32>,
+) {
+    let full = (2 * r + 1) as u32;
+    let edge = u32::from(!grow);
+    let decide = |ones: u32| -> u8 {
+        if grow {
+            u8::from(ones > 0)
+        } else {
+            u8::from(ones == full)
+        }
+    };
+    // Ones of `line[i]` for i in [c - r, c + r], the outside counting `edge`.
+    let outside = |c: usize, len: usize| -> u32 {
+        (r.saturating_sub(c) + (c + r + 1).saturating_sub(len)) as u32 * edge
+    };
+    for y in 0..h {
+        let row = &m[y * w..(y + 1) * w];
+        let mut sum: u32 = row[..(r + 1).min(w)].iter().map(|&v| v as u32).sum();
+        for x in 0..w {
+            tmp[y * w + x] = decide(sum + outside(x, w));
+            if x + r + 1 < w {
+                sum += row[x + r + 1] as u32;
+            }
+            if x >= r {
+                sum -= row[x - r] as u32;
+            }
+        }
+    }
+    cols.clear();
+    cols.resize(w, 0);
+    for y in 0..(r + 1).min(h) {
+        for (c, &v) in cols.iter_mut().zip(&tmp[y * w..(y + 1) * w]) {
+            *c += v as u32;
+        }
+    }
+    for y in 0..h {
+        let o = outside(y, h);
+        for (x, &c) in cols.iter().enumerate() {
+            out[y * w + x] = decide(c + o);
+        }
+        if y + r + 1 < h {
+            for (c, &v) in cols.iter_mut().zip(&tmp[(y + r + 1) * w..(y + r + 2) * w]) {
+                *c += v as u32;
+            }
+        }
+        if y >= r {
+            for (c, &v) in cols.iter_mut().zip(&tmp[(y - r) * w..(y - r + 1) * w]) {
+                *c -= v as u32;
+            }
+        }
+    }
+}
+
 /// Square min (`grow = false`) or max filter of radius `r` over a `w x h`
-/// mask, separable: rows into `tmp`, then columns back into `out`.
+/// mask, separable: rows into `tmp`, then columns back into `out` (the
+/// reference of [`binary_square_filter`]).
+#[cfg(test)]
 fn square_filter(
     m: &[u8],
     w: usize,
@@ -623,25 +759,32 @@ fn square_filter(
 /// Removes thin strands: the opaque matte is opened (eroded, then dilated,
 /// by `r`), and every pixel farther than `r + 2` from the opened body is
 /// cleared, soft edges near the body kept.
-fn remove_thin_strands(img: &mut RgbaImage, r: usize, reg: Region) {
+fn remove_thin_strands(
+    img: &mut RgbaImage,
+    r: usize,
+    reg: Region,
+    masks: &mut [Vec<u8>; 4],
+    cols: &mut Vec<u32>,
+) {
     if r == 0 {
         return;
     }
     let stride = img.width as usize;
     let (w, h) = (reg.x1 - reg.x0, reg.y1 - reg.y0);
     let at = |x: usize, y: usize| (reg.y0 + y) * stride + reg.x0 + x;
-    let mut hard = vec![0u8; w * h];
+    let [hard, tmp, a, b] = masks;
+    let hard = refill(hard, w * h, 0u8);
     for y in 0..h {
         for x in 0..w {
             hard[y * w + x] = (img.data[at(x, y) * 4 + 3] >= 128) as u8;
         }
     }
-    let mut tmp = vec![0u8; w * h];
-    let mut a = vec![0u8; w * h];
-    let mut b = vec![0u8; w * h];
-    square_filter(&hard, w, h, r, false, &mut tmp, &mut a);
-    square_filter(&a, w, h, r, true, &mut tmp, &mut b);
-    square_filter(&b, w, h, r + 2, true, &mut tmp, &mut a);
+    let tmp = refill(tmp, w * h, 0u8);
+    let a = refill(a, w * h, 0u8);
+    let b = refill(b, w * h, 0u8);
+    binary_square_filter(hard, w, h, r, false, tmp, a, cols);
+    binary_square_filter(a, w, h, r, true, tmp, b, cols);
+    binary_square_filter(b, w, h, r + 2, true, tmp, a, cols);
     for y in 0..h {
         for x in 0..w {
             if a[y * w + x] == 0 {
@@ -655,20 +798,27 @@ fn remove_thin_strands(img: &mut RgbaImage, r: usize, reg: Region) {
 /// Removes small matte pieces and fills small enclosed holes, inside the
 /// region (whose one-pixel rim is matte-free, so a background piece that
 /// reaches the rim is connected to the backdrop outside).
-fn clean_up(img: &mut RgbaImage, src: &Source<'_>, p: &KeyParams, reg: Region) {
+fn clean_up(img: &mut RgbaImage, src: &Source<'_>, p: &KeyParams, reg: Region, s: &mut KeyScratch) {
     let stride = img.width as usize;
     let (w, h) = (reg.x1 - reg.x0, reg.y1 - reg.y0);
     let at = |x: usize, y: usize| (reg.y0 + y) * stride + reg.x0 + x;
     // Local copy of the region's alpha: the flood fills index it directly.
-    let mut la = vec![0u8; w * h];
+    let KeyScratch {
+        la,
+        seen,
+        label,
+        stack,
+        members,
+        sizes,
+        ..
+    } = s;
+    let la = refill(la, w * h, 0u8);
     for y in 0..h {
         for x in 0..w {
             la[y * w + x] = img.data[at(x, y) * 4 + 3];
         }
     }
-    let mut stack: Vec<u32> = Vec::new();
-    let mut members: Vec<u32> = Vec::new();
-    let mut seen = vec![false; w * h];
+    let seen = refill(seen, w * h, false);
     // Pass 1: speckles (components of alpha > 0).
     // Pass 2: holes (components of alpha < 128 not touching the rim).
     for pass in 0..2 {
@@ -715,7 +865,7 @@ fn clean_up(img: &mut RgbaImage, src: &Source<'_>, p: &KeyParams, reg: Region) {
             if members.len() >= limit {
                 continue;
             }
-            for &l in &members {
+            for &l in members.iter() {
                 let l = l as usize;
                 let i = at(l % w, l / w);
                 let px = &mut img.data[i * 4..i * 4 + 4];
@@ -731,7 +881,8 @@ fn clean_up(img: &mut RgbaImage, src: &Source<'_>, p: &KeyParams, reg: Region) {
         }
     }
     if p.min_piece_share > 0.0 {
-        drop_small_pieces(img, &la, w, h, p.min_piece_share, &at);
+        let bufs = (label, sizes, stack);
+        drop_small_pieces(img, la, w, h, p.min_piece_share, &at, bufs);
     }
 }
 
@@ -744,10 +895,11 @@ fn drop_small_pieces(
     h: usize,
     share: f32,
     at: &dyn Fn(usize, usize) -> usize,
+    (label, sizes, stack): (&mut Vec<u32>, &mut Vec<usize>, &mut Vec<u32>),
 ) {
-    let mut label = vec![u32::MAX; w * h];
-    let mut sizes: Vec<usize> = Vec::new();
-    let mut stack: Vec<usize> = Vec::new();
+    let label = refill(label, w * h, u32::MAX);
+    sizes.clear();
+    stack.clear();
     for start in 0..w * h {
         if la[start] == 0 || label[start] != u32::MAX {
             continue;
@@ -755,8 +907,9 @@ fn drop_small_pieces(
         let id = sizes.len() as u32;
         let mut n = 0usize;
         label[start] = id;
-        stack.push(start);
+        stack.push(start as u32);
         while let Some(l) = stack.pop() {
+            let l = l as usize;
             n += 1;
             let (x, y) = (l % w, l / w);
             for (ok, j) in [
@@ -767,7 +920,7 @@ fn drop_small_pieces(
             ] {
                 if ok && la[j] != 0 && label[j] == u32::MAX {
                     label[j] = id;
-                    stack.push(j);
+                    stack.push(j as u32);
                 }
             }
         }

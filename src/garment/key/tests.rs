@@ -162,7 +162,8 @@ fn thin_strands_go_and_the_body_stays() {
         x1: w,
         y1: h,
     };
-    remove_thin_strands(&mut img, 2, reg);
+    let mut s = KeyScratch::default();
+    remove_thin_strands(&mut img, 2, reg, &mut s.masks, &mut s.cols);
     let a = |x: usize, y: usize| img.data[(y * w + x) * 4 + 3];
     assert_eq!(a(10, 10), 255);
     assert_eq!(a(5, 5), 255, "corners of the body survive the opening");
@@ -182,4 +183,32 @@ fn mask_premultiplies() {
     let m = apply_mask(&src, &[128, 0]).unwrap();
     assert_eq!(m.pixel(0, 0), [100, 50, 25, 128]);
     assert_eq!(m.pixel(1, 0), [0, 0, 0, 0]);
+}
+
+#[test]
+fn binary_square_filter_equals_the_reference() {
+    let mut seed = 12345u64;
+    let mut next = || {
+        seed ^= seed << 13;
+        seed ^= seed >> 7;
+        seed ^= seed << 17;
+        seed
+    };
+    for (w, h) in [(1, 1), (7, 3), (13, 17), (40, 25)] {
+        for density in [2u64, 5, 9] {
+            let m: Vec<u8> = (0..w * h)
+                .map(|_| u8::from(next() % 10 < density))
+                .collect();
+            for r in 0..6 {
+                for grow in [false, true] {
+                    let (mut t1, mut o1) = (vec![0u8; w * h], vec![0u8; w * h]);
+                    let (mut t2, mut o2) = (vec![0u8; w * h], vec![0u8; w * h]);
+                    let mut cols = Vec::new();
+                    square_filter(&m, w, h, r, grow, &mut t1, &mut o1);
+                    binary_square_filter(&m, w, h, r, grow, &mut t2, &mut o2, &mut cols);
+                    assert_eq!(o1, o2, "{w}x{h} r {r} grow {grow} density {density}");
+                }
+            }
+        }
+    }
 }
