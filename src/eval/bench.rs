@@ -92,6 +92,10 @@ pub struct BenchArgs {
     /// Warm-up frames (engagement, look-ahead, page cache) before measuring.
     #[arg(long, default_value_t = 150)]
     pub warmup: usize,
+    /// Extra keys of the configuration's `[transfer]` table, TOML, for
+    /// experiments (e.g. "continuation_max_ratio = 1000.0").
+    #[arg(long, default_value = "")]
+    pub transfer: String,
 }
 
 /// What one run measures (see the module doc).
@@ -138,6 +142,9 @@ pub struct SizeResult {
     /// Thread CPU time per frame, p50 / p99 (both styles).
     pub cpu_p50_ms: f64,
     pub cpu_p99_ms: f64,
+    /// Thread CPU p99 of the frames that neither jumped nor interpolated a
+    /// transition (where the tail of `cpu_p99_ms` comes from).
+    pub cpu_p99_no_jump_ms: f64,
     /// `getrusage(RUSAGE_THREAD)` over the measured frames, per frame.
     pub user_ms_per_frame: f64,
     pub sys_ms_per_frame: f64,
@@ -313,10 +320,11 @@ pub fn synthetic_db(
     Ok(path)
 }
 
-fn bench_config(db: &Path) -> Result<Config, EvalError> {
+fn bench_config(db: &Path, transfer: &str) -> Result<Config, EvalError> {
     let text = format!(
-        "[garments]\nfiles = [{:?}]\n\n[camera]\nsource = \"neutral\"\n\n[display]\nkind = \"none\"\nmirror = true\n\n[logging]\nlevel = \"warn\"\n",
-        db.display().to_string()
+        "[garments]\nfiles = [{:?}]\n\n[camera]\nsource = \"neutral\"\n\n[display]\nkind = \"none\"\nmirror = true\n\n[logging]\nlevel = \"warn\"\n\n[transfer]\n{}\n",
+        db.display().to_string(),
+        transfer.replace(';', "\n")
     );
     Config::from_str(&text, Path::new("<bench>"))
         .map(|(c, _)| c)
@@ -353,8 +361,9 @@ pub fn bench_one(
     warmup: usize,
     frames: usize,
     style: Style,
+    transfer: &str,
 ) -> Result<SizeResult, EvalError> {
-    let cfg = bench_config(path)?;
+    let cfg = bench_config(path, transfer)?;
     let t = Instant::now();
     let db = GarmentDb::open(path, &OpenOptions::default()).map_err(|source| EvalError::Db {
         path: path.to_path_buf(),
@@ -400,6 +409,7 @@ pub fn bench_one(
     let mut sf = SkeletonFrame::default();
     let mut allocs0 = None;
     let mut cpu = Vec::with_capacity(frames);
+    let mut cpu_no_jump = Vec::with_capacity(frames);
     let (mut jumps_fallback, mut fallback_frames) = (0u64, 0u64);
     let mut last: Option<crate::transfer::Decision> = None;
     let mut t0 = Instant::now();
@@ -435,7 +445,12 @@ pub fn bench_one(
             }
         };
         if i >= warmup {
-            cpu.push((crate::studio::sys::thread_cpu_s() - c0) * 1000.0);
+            let c = (crate::studio::sys::thread_cpu_s() - c0) * 1000.0;
+            cpu.push(c);
+            let jumped = rep.decision.is_some_and(|d| d.new_run && last.is_some());
+            if !jumped && !rep.transition {
+                cpu_no_jump.push(c);
+            }
             if let Some(d) = rep.decision {
                 fallback_frames += u64::from(d.fallback);
                 if d.new_run && last.is_some_and(|l| l.fallback || d.fallback) {
@@ -469,6 +484,7 @@ pub fn bench_one(
         .collect();
     let cpu_p50_ms = quantile(&mut cpu, 0.5);
     let cpu_p99_ms = quantile(&mut cpu, 0.99);
+    let cpu_p99_no_jump_ms = quantile(&mut cpu_no_jump, 0.99);
     let (frame_p50_ms, frame_p99_ms) = match style {
         Style::Daemon => (cpu_p50_ms, cpu_p99_ms),
         Style::Old => stages
@@ -489,6 +505,7 @@ pub fn bench_one(
         frame_p99_ms,
         cpu_p50_ms,
         cpu_p99_ms,
+        cpu_p99_no_jump_ms,
         user_ms_per_frame: per(ru0.0, ru1.0),
         sys_ms_per_frame: per(ru0.1, ru1.1),
         allocations_per_frame: allocs,
@@ -522,6 +539,7 @@ fn median_result(runs: &[&SizeResult]) -> SizeResult {
     out.frame_p99_ms = m(&|r| r.frame_p99_ms);
     out.cpu_p50_ms = m(&|r| r.cpu_p50_ms);
     out.cpu_p99_ms = m(&|r| r.cpu_p99_ms);
+    out.cpu_p99_no_jump_ms = m(&|r| r.cpu_p99_no_jump_ms);
     out.user_ms_per_frame = m(&|r| r.user_ms_per_frame);
     out.sys_ms_per_frame = m(&|r| r.sys_ms_per_frame);
     out.advice_calls_per_frame = m(&|r| r.advice_calls_per_frame);
@@ -539,13 +557,13 @@ pub fn table(r: &BenchReport) -> String {
     use std::fmt::Write as _;
     let mut s = String::new();
     s.push_str(
-        "| style | DB frames | crop | file MB | open ms | new ms | fps | frame p50/p99 ms | CPU p50/p99 ms | user/sys ms/frame | allocs/frame | madvise/frame | jumps (fallback) | RSS MB |\n",
+        "| style | DB frames | crop | file MB | open ms | new ms | fps | frame p50/p99 ms | CPU p50/p99 ms | CPU p99 w/o jumps | user/sys ms/frame | allocs/frame | madvise/frame | jumps (fallback) | RSS MB |\n",
     );
-    s.push_str("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
+    s.push_str("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
     for x in &r.results {
         let _ = writeln!(
             s,
-            "| {} | {} | {}x{} | {:.0} | {:.2} | {:.1} | {:.0} | {:.3} / {:.3} | {:.3} / {:.3} | {:.3} / {:.3} | {} | {:.3} | {} ({}) | {} |",
+            "| {} | {} | {}x{} | {:.0} | {:.2} | {:.1} | {:.0} | {:.3} / {:.3} | {:.3} / {:.3} | {:.3} | {:.3} / {:.3} | {} | {:.3} | {} ({}) | {} |",
             x.style.name(),
             x.db_frames,
             x.crop[0],
@@ -558,6 +576,7 @@ pub fn table(r: &BenchReport) -> String {
             x.frame_p99_ms,
             x.cpu_p50_ms,
             x.cpu_p99_ms,
+            x.cpu_p99_no_jump_ms,
             x.user_ms_per_frame,
             x.sys_ms_per_frame,
             x.allocations_per_frame
@@ -651,7 +670,7 @@ pub fn run(a: &BenchArgs) -> anyhow::Result<()> {
     let mut runs = Vec::new();
     for round in 0..a.rounds {
         for (n, style, path) in &paths {
-            let r = bench_one(path, a.warmup, a.frames, *style)?;
+            let r = bench_one(path, a.warmup, a.frames, *style, &a.transfer)?;
             eprintln!(
                 "bench: round {} {n} frames {}: frame p50 {:.3} ms, p99 {:.3} ms",
                 round + 1,

@@ -817,11 +817,12 @@ impl GarmentDb {
 
 /// Read-ahead hints for the frames a pipeline is about to draw, without a
 /// system call per frame: the database is cut into blocks of
-/// [`ReadAhead::BLOCK_FRAMES`] consecutive frames, and a block is advised
+/// [`ReadAhead::BLOCK_FRAMES`] consecutive frames (25 MB at the demo's
+/// crop sizes), and a block is advised
 /// (`madvise(WILLNEED)` over its pixels) the first time one of its frames
 /// is a candidate, with the blocks new in one call merged into runs, one
 /// call per run. Consecutive frames are stored consecutively, so the
-/// chosen path and its look-ahead stay inside advised blocks for 64
+/// chosen path and its look-ahead stay inside advised blocks for 256
 /// frames at a time; a steady shopper whose candidates stay in blocks
 /// already advised makes no call at all. [`ReadAhead::reset`] (a new
 /// shopper) forgets what was advised, since the kernel may have dropped
@@ -837,7 +838,7 @@ pub struct ReadAhead {
 
 impl ReadAhead {
     /// Frames per advised block.
-    pub const BLOCK_FRAMES: usize = 64;
+    pub const BLOCK_FRAMES: usize = 256;
 
     /// Hints for a database of `frames` frames.
     pub fn new(frames: usize) -> ReadAhead {
