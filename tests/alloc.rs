@@ -421,6 +421,16 @@ fn camera_conversions_allocate_nothing() {
     assert_eq!(n, 0);
 }
 
+/// Read plus write system calls of this thread so far (`syscr + syscw` of
+/// `/proc/thread-self/io`).
+fn thread_io_calls() -> u64 {
+    let s = std::fs::read_to_string("/proc/thread-self/io").expect("/proc/thread-self/io");
+    s.lines()
+        .filter(|l| l.starts_with("syscr:") || l.starts_with("syscw:"))
+        .filter_map(|l| l.split_whitespace().nth(1)?.parse::<u64>().ok())
+        .sum()
+}
+
 #[test]
 fn kiosk_pipeline_steady_state_allocates_nothing() {
     use fitmirror::config::Config;
@@ -513,6 +523,16 @@ fn kiosk_pipeline_steady_state_allocates_nothing() {
     }
     let mut drawn = 0;
     let mut transitions = 0;
+    // System calls: the read-ahead's `madvise` calls (counted on this
+    // thread where they are made) and the read/write calls the kernel
+    // counts for this thread (`/proc/thread-self/io`, whose own read is
+    // measured by two reads in a row and subtracted).
+    let io = || thread_io_calls();
+    let (io_a, io_b) = (io(), io());
+    let io_self = io_b - io_a;
+    let advice0 = fitmirror::garment::advice_calls();
+    let pipeline_advice0 = p.advice_calls();
+    let io0 = io();
     let (_, n) = count_allocs(|| {
         for i in 60..260 {
             let r = step(&mut p, i);
@@ -520,6 +540,21 @@ fn kiosk_pipeline_steady_state_allocates_nothing() {
             transitions += r.transition as u32;
         }
     });
+    let io_calls = io() - io0 - io_self;
+    let advice = fitmirror::garment::advice_calls() - advice0;
+    assert!(
+        pipeline_advice0 > 0,
+        "the warm-up advised no block (the read-ahead is not wired)"
+    );
+    assert_eq!(
+        advice, 0,
+        "{advice} madvise calls in 200 steady-state frames"
+    );
+    assert_eq!(p.advice_calls(), pipeline_advice0);
+    assert_eq!(
+        io_calls, 0,
+        "{io_calls} read/write system calls in 200 steady-state frames"
+    );
     assert!(
         drawn > 150,
         "the garment was drawn in only {drawn} of 200 frames"
@@ -675,4 +710,57 @@ fn garment_folder_watch_allocates_nothing_per_poll() {
     });
     assert_eq!(reported, 1);
     assert_eq!(n, 0);
+}
+
+#[test]
+fn keying_with_reused_scratch_allocates_nothing() {
+    use fitmirror::garment::key::{KeyParams, KeyScratch, Source, key_frame, key_frame_into};
+    use fitmirror::imaging::RgbaImage;
+
+    // A 640x480 blue backdrop with a garment (soft-edged disc, a hole, a
+    // speckle, a thin strand): every pass of the keyer has work.
+    let (w, h) = (640u32, 480u32);
+    let mut data = Vec::with_capacity((w * h * 3) as usize);
+    for y in 0..h {
+        for x in 0..w {
+            let (dx, dy) = (x as f32 - 320.0, y as f32 - 250.0);
+            let r = (dx * dx + dy * dy).sqrt();
+            let hole = ((x as f32 - 330.0).powi(2) + (y as f32 - 240.0).powi(2)).sqrt() < 3.0;
+            let speckle = (40..42).contains(&x) && (40..42).contains(&y);
+            let strand = (100..160).contains(&x) && y == 250;
+            let t = ((140.0 - r) / 2.0).clamp(0.0, 1.0);
+            let t = if hole {
+                0.0
+            } else if speckle || strand {
+                1.0
+            } else {
+                t
+            };
+            let bg = [20.0, 40.0, 200.0];
+            let fg = [180.0, 60.0, 50.0];
+            for c in 0..3 {
+                data.push((bg[c] * (1.0 - t) + fg[c] * t) as u8);
+            }
+        }
+    }
+    let src = Source {
+        width: w,
+        height: h,
+        channels: 3,
+        data: &data,
+    };
+    let p = KeyParams::default();
+    let mut scratch = KeyScratch::default();
+    let mut out = RgbaImage::new(0, 0);
+    key_frame_into(&src, &p, &mut scratch, &mut out).unwrap();
+    let (_, n) = count_allocs(|| {
+        for _ in 0..3 {
+            key_frame_into(&src, &p, &mut scratch, &mut out).unwrap();
+        }
+    });
+    assert_eq!(n, 0, "{n} allocations keying 3 frames with reused scratch");
+    // The same matte as the one-shot call.
+    let once = key_frame(&src, &p).unwrap();
+    assert_eq!(once.image.data, out.data);
+    assert!(out.data.chunks_exact(4).any(|px| px[3] == 255));
 }
