@@ -230,8 +230,8 @@ pub fn prepare(sc: &Scenario, root: &Path) -> Result<Prepared, EvalError> {
         params
     );
     let db_stamp_path = root.join("dress.garment.stamp");
-    let db_cached = db_path.is_file()
-        && std::fs::read_to_string(&db_stamp_path).is_ok_and(|s| s == db_stamp);
+    let db_cached =
+        db_path.is_file() && std::fs::read_to_string(&db_stamp_path).is_ok_and(|s| s == db_stamp);
     if !db_cached {
         generated = true;
         let inputs = BuildInputs {

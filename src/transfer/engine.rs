@@ -249,7 +249,7 @@ impl Engine {
         let raw_db = db;
         let db_yaw = database_yaws(&db);
         let canon = if params.retarget {
-            canonical_database(&db, &db_yaw, params.yaw_radius_mm)
+            canonical_database(&db, &db_yaw, params.yaw_radius_mm, params.twist_radius_mm)
         } else {
             Vec::new()
         };
@@ -427,6 +427,7 @@ impl Engine {
             self.query_yaw = canonical_pose(
                 &raw,
                 self.params.yaw_radius_mm,
+                self.params.twist_radius_mm,
                 self.query_yaw,
                 &mut self.query,
             );
@@ -762,14 +763,14 @@ fn neutral_frames(
     canonical: bool,
 ) -> [u32; NEUTRAL_BINS] {
     let mut rest = [0.0f32; POSE_DIM];
-    canonical_pose(&[0.0; POSE_DIM], 0.0, 0.0, &mut rest);
+    canonical_pose(&[0.0; POSE_DIM], 0.0, 0.0, 0.0, &mut rest);
     let mut best = [(f32::INFINITY, u32::MAX); NEUTRAL_BINS];
     let mut pose = [0.0f32; POSE_DIM];
     for (j, &y) in db_yaw.iter().enumerate() {
         if canonical {
             pose.copy_from_slice(db.pose_of(j));
         } else {
-            canonical_pose(db.pose_of(j), 0.0, y, &mut pose);
+            canonical_pose(db.pose_of(j), 0.0, 0.0, y, &mut pose);
         }
         // Joints only (the yaw coordinates are the bins' business).
         let d: f32 = (3..POSE_DIM)

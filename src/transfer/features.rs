@@ -238,6 +238,30 @@ pub fn torso_yaw(rel: &[f32]) -> Option<f32> {
     Some(lz.atan2(lx))
 }
 
+/// Twist of the torso: the yaw of the shoulder line minus that of the hip
+/// line (same convention as [`torso_yaw`]), wrapped to +-90 degrees;
+/// `None` without both pairs. Radians.
+pub fn torso_twist(rel: &[f32]) -> Option<f32> {
+    let line = |l: Joint, r: Joint| {
+        let (l, r) = (l.index(), r.index());
+        if !(present(rel, l) && present(rel, r)) {
+            return None;
+        }
+        let (dx, dz) = (rel[r * 3] - rel[l * 3], rel[r * 3 + 2] - rel[l * 3 + 2]);
+        (dx.hypot(dz) >= 20.0).then(|| dz.atan2(dx))
+    };
+    let s = line(Joint::ShoulderLeft, Joint::ShoulderRight)?;
+    let h = line(Joint::HipLeft, Joint::HipRight)?;
+    let mut d = s - h;
+    while d > std::f32::consts::PI {
+        d -= std::f32::consts::TAU;
+    }
+    while d < -std::f32::consts::PI {
+        d += std::f32::consts::TAU;
+    }
+    Some(d.clamp(-std::f32::consts::FRAC_PI_2, std::f32::consts::FRAC_PI_2))
+}
+
 /// The canonical torso in the body's own axes (lateral towards its right,
 /// up from HipCenter to ShoulderCenter, back away from its front), mm: the
 /// SDK's own layout (medians of the real recordings; see
@@ -273,7 +297,12 @@ fn norm3(v: [f32; 3]) -> Option<[f32; 3]> {
 ///   pose vector) as the point `yaw_radius_mm * (sin yaw, 0, cos yaw)`, so
 ///   the ordinary weighted distance compares facing too: two yaws `a`
 ///   apart differ by `2 r sin(a / 2)` mm there (r = 500: 87 mm at 10
-///   degrees, 216 mm at 25).
+///   degrees, 216 mm at 25);
+/// - the torso's twist ([`torso_twist`], shoulders against hips), which
+///   the canonical torso does not show, goes into the middle one as
+///   `twist_radius_mm * sin twist` (500: 87 mm at 10 degrees): a clothing
+///   model twisting at the waist is not a match for a shopper standing
+///   square, whose bodice and skirt it would show turned apart.
 ///
 /// A tall shopper and a short model in the same pose and facing are at
 /// distance 0, whatever their tracker's joint conventions. `fallback_yaw`
@@ -283,6 +312,7 @@ fn norm3(v: [f32; 3]) -> Option<[f32; 3]> {
 pub fn canonical_pose(
     rel: &[f32],
     yaw_radius_mm: f32,
+    twist_radius_mm: f32,
     fallback_yaw: f32,
     out: &mut [f32; POSE_DIM],
 ) -> f32 {
@@ -338,7 +368,7 @@ pub fn canonical_pose(
         out[j * 3..j * 3 + 3].copy_from_slice(&pos[j]);
     }
     out[0] = yaw_radius_mm * s;
-    out[1] = 0.0;
+    out[1] = twist_radius_mm * torso_twist(rel).unwrap_or(0.0).sin();
     out[2] = yaw_radius_mm * c;
     yaw
 }
@@ -369,11 +399,22 @@ pub fn database_yaws(db: &super::DbView<'_>) -> Vec<f32> {
 /// for the engine to search instead of the stored raw poses; `yaws` are
 /// the frames' yaws ([`database_yaws`]). Allocates the copy (call at
 /// start-up or at a garment switch).
-pub fn canonical_database(db: &super::DbView<'_>, yaws: &[f32], yaw_radius_mm: f32) -> Vec<f32> {
+pub fn canonical_database(
+    db: &super::DbView<'_>,
+    yaws: &[f32],
+    yaw_radius_mm: f32,
+    twist_radius_mm: f32,
+) -> Vec<f32> {
     let mut out = vec![0.0f32; db.len() * POSE_DIM];
     let mut one = [0.0f32; POSE_DIM];
     for (i, o) in out.chunks_exact_mut(POSE_DIM).enumerate() {
-        canonical_pose(db.pose_of(i), yaw_radius_mm, yaws[i], &mut one);
+        canonical_pose(
+            db.pose_of(i),
+            yaw_radius_mm,
+            twist_radius_mm,
+            yaws[i],
+            &mut one,
+        );
         o.copy_from_slice(&one);
     }
     out
@@ -443,7 +484,7 @@ mod tests {
         let mut raw = [0.0; POSE_DIM];
         pose_vector(s, &mut raw);
         let mut out = [0.0; POSE_DIM];
-        let yaw = canonical_pose(&raw, 500.0, 0.0, &mut out);
+        let yaw = canonical_pose(&raw, 500.0, 500.0, 0.0, &mut out);
         (out, yaw)
     }
 
@@ -487,6 +528,40 @@ mod tests {
             let chord = 2.0 * 500.0 * (deg.to_radians() / 2.0).sin().abs();
             assert!((dist(&p[..3], &front[..3]) - chord).abs() < 0.5);
         }
+    }
+
+    #[test]
+    fn twist_is_measured_and_costs_in_its_own_term() {
+        let square = body(1.0, 1.0, 0.0, false);
+        let (p0, _) = canon(&square);
+        assert!(p0[1].abs() < 1e-3, "no twist standing square: {}", p0[1]);
+        for deg in [-30.0f32, 15.0, 40.0] {
+            // The shoulders turned about the spine against the hips.
+            let mut s = square;
+            let (sn, cs) = deg.to_radians().sin_cos();
+            let hc = s.joint(Joint::HipCenter);
+            for j in [Joint::ShoulderLeft, Joint::ShoulderRight] {
+                let p = s.joint(j);
+                let (x, z) = (p[0] - hc[0], p[2] - hc[2]);
+                s.joints[j.index()] = [hc[0] + x * cs - z * sn, p[1], hc[2] + x * sn + z * cs];
+            }
+            let mut raw = [0.0; POSE_DIM];
+            pose_vector(&s, &mut raw);
+            let t = torso_twist(&raw).expect("both lines");
+            assert!(
+                (t.to_degrees() - deg).abs() < 0.01,
+                "{deg}: {}",
+                t.to_degrees()
+            );
+            let (p, _) = canon(&s);
+            assert!((p[1] - 500.0 * t.sin()).abs() < 1e-2);
+        }
+        // Without the hips there is no twist to measure.
+        let mut s = square;
+        s.states[Joint::HipLeft.index()] = crate::skeleton::JointState::NotTracked;
+        let mut raw = [0.0; POSE_DIM];
+        pose_vector(&s, &mut raw);
+        assert_eq!(torso_twist(&raw), None);
     }
 
     #[test]

@@ -147,6 +147,11 @@ pub struct TransferParams {
     /// `yaw_radius_mm * (sin yaw, 0, cos yaw)` in the HipCenter
     /// coordinates, so 25 degrees of yaw cost 0.43 times this in mm (500).
     pub yaw_radius_mm: f32,
+    /// Weight of the torso's twist (shoulder line against hip line) in the
+    /// canonical pose: `twist_radius_mm * sin twist` in the middle HipCenter
+    /// coordinate, so 20 degrees of twist cost 0.34 times this in mm (500).
+    /// The canonical torso itself is untwisted.
+    pub twist_radius_mm: f32,
     /// A candidate whose torso yaw differs from the shopper's by more than
     /// this is dropped whenever a candidate within it exists; when none of
     /// the searched candidates is, the database's frames within it are
@@ -193,6 +198,7 @@ impl Default for TransferParams {
             body_size_normalisation: true,
             retarget: true,
             yaw_radius_mm: 500.0,
+            twist_radius_mm: 500.0,
             max_yaw_error_deg: 20.0,
             motion_jump_weight: 1.0,
             max_match_mm: 1500.0,
@@ -246,6 +252,9 @@ impl TransferParams {
         }
         if !(self.yaw_radius_mm.is_finite() && (0.0..=5000.0).contains(&self.yaw_radius_mm)) {
             return Err("yaw_radius_mm must be within 0..=5000");
+        }
+        if !(self.twist_radius_mm.is_finite() && (0.0..=5000.0).contains(&self.twist_radius_mm)) {
+            return Err("twist_radius_mm must be within 0..=5000");
         }
         if !(0.0..=180.0).contains(&self.max_yaw_error_deg) {
             return Err("max_yaw_error_deg must be within 0..=180");

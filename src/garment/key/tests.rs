@@ -214,7 +214,11 @@ fn the_backdrop_in_shadow_keys_out_and_black_fabric_stays() {
     let k = key_frame(&src, &KeyParams::default()).unwrap();
     assert_eq!(k.image.pixel(40, 50)[3], 255, "garment kept");
     for (x, y) in [(105, 50), (100, 45), (93, 38)] {
-        assert_eq!(k.image.pixel(x, y)[3], 0, "shadowed backdrop at ({x}, {y}) keyed out");
+        assert_eq!(
+            k.image.pixel(x, y)[3],
+            0,
+            "shadowed backdrop at ({x}, {y}) keyed out"
+        );
     }
     assert_eq!(k.image.pixel(165, 50)[3], 255, "black fabric kept");
     // The plain key alone keeps the patch, opaque at its core.
