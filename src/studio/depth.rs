@@ -36,6 +36,21 @@
 //! * Pixels at depth discontinuities lose their reading with probability
 //!   `edge_dropout`, any pixel with probability `speckle_dropout`, and
 //!   nothing nearer than 0.4 m or farther than [`MAX_RANGE_M`] is read.
+//! * Flying pixels: an edge pixel that keeps a reading gets, with
+//!   probability `flying_pixels`, a depth between its own and its farthest
+//!   neighbour's (the correlation window straddles both surfaces).
+//! * Hair scatters the projector's pattern and dark fabric absorbs it:
+//!   hair pixels lose their reading with probability `hair_dropout`, and
+//!   body pixels of a dark material (luminance under 80 of 255) with up to
+//!   `dark_dropout` (more the darker), in 3x3-pixel patches.
+//!
+//! The recording may also be taken with the sensor pitched down by
+//! `tilt_deg` (the scene and the body seen through the rotated camera; the
+//! ground truth is in the camera's frame, as a Kinect reports it), written
+//! as a mirror image (`mirrored`, `u = cx + f x / z`; `depth.toml` says so),
+//! in a furnished room ([`Room::Furnished`]: a side wall, a table, a chair,
+//! stacked boxes, a tall shelf and a coat stand) and with a passer-by
+//! walking across behind the shopper.
 //!
 //! Frames are rendered in parallel with one scratch set per worker; each
 //! frame's randomness comes from the stream (seed, frame), so the bytes do
@@ -90,6 +105,13 @@ pub struct DepthNoise {
     pub speckle_dropout: f32,
     /// Simulate the projector's shadow.
     pub shadow: bool,
+    /// Chance that an edge pixel with a reading reads between the two
+    /// surfaces (0..=1).
+    pub flying_pixels: f32,
+    /// Chance that a hair pixel has no reading (0..=1).
+    pub hair_dropout: f32,
+    /// Chance that a patch of the darkest fabric has no reading (0..=1).
+    pub dark_dropout: f32,
 }
 
 impl Default for DepthNoise {
@@ -99,6 +121,9 @@ impl Default for DepthNoise {
             edge_dropout: 0.5,
             speckle_dropout: 0.002,
             shadow: true,
+            flying_pixels: 0.0,
+            hair_dropout: 0.0,
+            dark_dropout: 0.0,
         }
     }
 }
@@ -111,6 +136,20 @@ impl DepthNoise {
             edge_dropout: 0.0,
             speckle_dropout: 0.0,
             shadow: false,
+            flying_pixels: 0.0,
+            hair_dropout: 0.0,
+            dark_dropout: 0.0,
+        }
+    }
+
+    /// Every Kinect v1 fault on: the default faults plus flying pixels at
+    /// the edges, holes on hair and on dark clothes.
+    pub fn kinect() -> DepthNoise {
+        DepthNoise {
+            flying_pixels: 0.3,
+            hair_dropout: 0.6,
+            dark_dropout: 0.5,
+            ..DepthNoise::default()
         }
     }
 
@@ -134,6 +173,15 @@ impl DepthNoise {
                 self.speckle_dropout
             ));
         }
+        for (name, v) in [
+            ("flying_pixels", self.flying_pixels),
+            ("hair_dropout", self.hair_dropout),
+            ("dark_dropout", self.dark_dropout),
+        ] {
+            if !(0.0..=1.0).contains(&v) {
+                return Err(format!("{name} = {v} is outside 0..=1"));
+            }
+        }
         Ok(())
     }
 }
@@ -156,6 +204,59 @@ pub struct DepthSpec {
     pub offset_m: [f32; 2],
     /// BVH root travel (default: kept, fitted into the engagement zone).
     pub travel: Travel,
+    /// The room around the shopper.
+    pub room: Room,
+    /// The sensor pitched down by this much, degrees (-15..=15).
+    pub tilt_deg: f32,
+    /// Write the frames as mirror images (`u = cx + f x / z`).
+    pub mirrored: bool,
+    /// Somebody walks across behind the shopper (about 4 m from the
+    /// sensor), from the first frame on.
+    pub passer_by: bool,
+}
+
+/// The room of a depth recording.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Room {
+    /// The floor, the back wall and a cabinet.
+    #[default]
+    Plain,
+    /// Also a side wall, a table, a chair, stacked boxes, a tall shelf and
+    /// a coat stand (the boxes and the chair inside the engagement zone).
+    Furnished,
+}
+
+/// The boxes (min, max corners, metres, the studio's frame) of `room`.
+pub fn room_boxes(room: Room) -> &'static [([f32; 3], [f32; 3])] {
+    const F: f32 = FLOOR_Y;
+    const PLAIN: [([f32; 3], [f32; 3]); 1] = [([0.95, F, 3.3], [1.45, F + 1.05, WALL_Z])];
+    const FURNISHED: [([f32; 3], [f32; 3]); 15] = [
+        ([0.95, F, 3.3], [1.45, F + 1.05, WALL_Z]),
+        // Side wall on the image's left (+x).
+        ([1.9, F, 0.5], [2.1, F + 2.6, WALL_Z]),
+        // Table: top and two leg panels.
+        ([-1.5, F + 0.72, 2.1], [-0.85, F + 0.76, 2.9]),
+        ([-1.48, F, 2.12], [-1.44, F + 0.72, 2.88]),
+        ([-0.91, F, 2.12], [-0.87, F + 0.72, 2.88]),
+        // Chair: seat, back, front legs.
+        ([-1.25, F + 0.43, 1.6], [-0.85, F + 0.47, 2.0]),
+        ([-1.25, F + 0.47, 1.96], [-0.85, F + 0.98, 2.0]),
+        ([-1.25, F, 1.6], [-1.22, F + 0.43, 1.63]),
+        ([-0.88, F, 1.6], [-0.85, F + 0.43, 1.63]),
+        // Stacked boxes.
+        ([0.8, F, 1.9], [1.25, F + 0.5, 2.35]),
+        ([0.85, F + 0.5, 1.95], [1.2, F + 0.92, 2.3]),
+        // Tall shelf.
+        ([-1.9, F, 3.5], [-1.1, F + 1.95, 3.9]),
+        // Coat stand: pole, hooks.
+        ([1.05, F, 3.0], [1.09, F + 1.75, 3.04]),
+        ([0.95, F + 1.6, 2.94], [1.19, F + 1.68, 3.1]),
+        ([1.0, F, 2.95], [1.14, F + 0.03, 3.09]),
+    ];
+    match room {
+        Room::Plain => &PLAIN,
+        Room::Furnished => &FURNISHED,
+    }
 }
 
 impl DepthSpec {
@@ -174,45 +275,73 @@ impl DepthSpec {
             noise: DepthNoise::default(),
             offset_m: [0.0, 0.0],
             travel: Travel::Zone,
+            room: Room::Plain,
+            tilt_deg: 0.0,
+            mirrored: false,
+            passer_by: false,
         }
     }
 }
 
+/// The direction in the studio's frame of the camera ray `d` of a sensor
+/// pitched down by `tilt` radians.
+#[inline]
+fn camera_to_world(d: Vec3, tilt: f32) -> Vec3 {
+    let (st, ct) = tilt.sin_cos();
+    [d[0], d[1] * ct - d[2] * st, d[1] * st + d[2] * ct]
+}
+
+/// A point of the studio's frame in the frame of a sensor pitched down by
+/// `tilt` radians (the inverse of [`camera_to_world`]).
+#[inline]
+pub fn world_to_camera(p: Vec3, tilt: f32) -> Vec3 {
+    let (st, ct) = tilt.sin_cos();
+    [p[0], p[1] * ct + p[2] * st, -p[1] * st + p[2] * ct]
+}
+
 /// Depth of the empty scene along the ray through pixel (u, v), metres.
-fn scene_depth(k: &Intrinsics, u: f32, v: f32) -> f32 {
-    let d = k.unproject([u, v], 1.0); // z = 1 along the ray
-    let mut z = WALL_Z;
+fn scene_depth(k: &Intrinsics, u: f32, v: f32, room: Room, tilt: f32) -> f32 {
+    // z = 1 along the camera ray: the ray parameter is the camera depth.
+    let d = camera_to_world(k.unproject([u, v], 1.0), tilt);
+    let mut z = if d[2] > 1e-6 { WALL_Z / d[2] } else { 1e3 };
     if d[1] < -1e-6 {
         z = z.min(FLOOR_Y / d[1]);
     }
-    // A cabinet against the wall on the shopper's right (+x side).
-    let (lo, hi) = ([0.95f32, FLOOR_Y, 3.3], [1.45f32, FLOOR_Y + 1.05, WALL_Z]);
-    let mut t0 = 0.0f32;
-    let mut t1 = f32::INFINITY;
-    for a in 0..3 {
-        if d[a].abs() < 1e-9 {
-            if 0.0 < lo[a] || 0.0 > hi[a] {
-                t1 = -1.0;
+    for (lo, hi) in room_boxes(room) {
+        let mut t0 = 0.0f32;
+        let mut t1 = f32::INFINITY;
+        for a in 0..3 {
+            if d[a].abs() < 1e-9 {
+                if 0.0 < lo[a] || 0.0 > hi[a] {
+                    t1 = -1.0;
+                }
+                continue;
             }
-            continue;
+            let (ta, tb) = (lo[a] / d[a], hi[a] / d[a]);
+            t0 = t0.max(ta.min(tb));
+            t1 = t1.min(ta.max(tb));
         }
-        let (ta, tb) = (lo[a] / d[a], hi[a] / d[a]);
-        t0 = t0.max(ta.min(tb));
-        t1 = t1.min(ta.max(tb));
-    }
-    if t1 >= t0 && t0 > 0.0 {
-        z = z.min(t0);
+        if t1 >= t0 && t0 > 0.0 {
+            z = z.min(t0);
+        }
     }
     z
 }
 
 /// The depth of the empty scene, metres per pixel.
 pub fn scene(k: &Intrinsics) -> Vec<f32> {
+    scene_of(k, Room::Plain, 0.0)
+}
+
+/// The depth of the empty `room` seen by a sensor pitched down by
+/// `tilt_deg`, metres per pixel.
+pub fn scene_of(k: &Intrinsics, room: Room, tilt_deg: f32) -> Vec<f32> {
     let (w, h) = (k.width as usize, k.height as usize);
+    let t = tilt_deg.to_radians();
     let mut out = vec![0.0; w * h];
     for y in 0..h {
         for x in 0..w {
-            out[y * w + x] = scene_depth(k, x as f32, y as f32);
+            out[y * w + x] = scene_depth(k, x as f32, y as f32, room, t);
         }
     }
     out
@@ -228,18 +357,31 @@ pub struct DepthRenderer {
     pub mm: Vec<u16>,
     /// Depth of the empty scene, metres.
     pub scene: Vec<f32>,
+    /// What each pixel shows: 0 the room, 1 hair, 2 other body surface.
+    kind: Vec<u8>,
+    /// Luminance of the body surface at each pixel (0..255).
+    lum: Vec<u8>,
 }
 
 impl DepthRenderer {
     /// Scratch for camera `k`.
     pub fn new(k: Intrinsics) -> DepthRenderer {
+        DepthRenderer::with_room(k, Room::Plain, 0.0)
+    }
+
+    /// Scratch for camera `k` in `room`, the sensor pitched down by
+    /// `tilt_deg` (joints given to [`DepthRenderer::frame`] are then in the
+    /// camera's frame).
+    pub fn with_room(k: Intrinsics, room: Room, tilt_deg: f32) -> DepthRenderer {
         let n = k.width as usize * k.height as usize;
         DepthRenderer {
             k,
             mb: MeshBuilder::default(),
             z: vec![0.0; n],
             mm: vec![0; n],
-            scene: scene(&k),
+            scene: scene_of(&k, room, tilt_deg),
+            kind: vec![0; n],
+            lum: vec![0; n],
         }
     }
 
@@ -258,20 +400,60 @@ impl DepthRenderer {
         seed: u64,
         frame: u64,
     ) {
+        self.frame_with(joints, body, None, noise, seed, frame);
+    }
+
+    /// As [`DepthRenderer::frame`], with somebody else (`other`: joints
+    /// and body) in the room too.
+    pub fn frame_with(
+        &mut self,
+        joints: Option<&[Vec3; JOINT_COUNT]>,
+        body: &BodyParams,
+        other: Option<(&[Vec3; JOINT_COUNT], &BodyParams)>,
+        noise: &DepthNoise,
+        seed: u64,
+        frame: u64,
+    ) {
         self.z.copy_from_slice(&self.scene);
-        if let Some(j) = joints {
+        self.kind.fill(0);
+        let mut hairs = [None; 2];
+        if joints.is_some() || other.is_some() {
             self.mb.clear();
-            build_body(&mut self.mb, j, &body.rig(), &BodyLook::plain(body));
-            self.rasterise();
+            if let Some(j) = joints {
+                build_body(&mut self.mb, j, &body.rig(), &BodyLook::plain(body));
+                hairs[0] = Some(body.hair);
+            }
+            if let Some((j, b)) = other {
+                build_body(&mut self.mb, j, &b.rig(), &BodyLook::plain(b));
+                hairs[1] = Some(b.hair);
+            }
+            self.rasterise(hairs);
         }
         self.sensor(noise, seed, frame);
     }
 
-    /// Z-buffers the mesh's triangles into `self.z` (nearest wins).
-    fn rasterise(&mut self) {
+    /// Z-buffers the mesh's triangles into `self.z` (nearest wins), with
+    /// each pixel's kind (hair: a material of one of the `hairs` colours)
+    /// and luminance.
+    fn rasterise(&mut self, hairs: [Option<[u8; 3]>; 2]) {
         let k = self.k;
         let (w, h) = (k.width as i32, k.height as i32);
-        for t in &self.mb.tris {
+        for (ti, t) in self.mb.tris.iter().enumerate() {
+            let m = self
+                .mb
+                .tri_mat
+                .get(ti)
+                .and_then(|&m| self.mb.materials.get(m as usize));
+            let (kind, lum) = match m {
+                Some(m) => {
+                    let c = m.a;
+                    let l = (0.299 * f32::from(c[0])
+                        + 0.587 * f32::from(c[1])
+                        + 0.114 * f32::from(c[2])) as u8;
+                    (if hairs.contains(&Some(c)) { 1u8 } else { 2 }, l)
+                }
+                None => (2, 128),
+            };
             let p = t.map(|i| self.mb.verts[i as usize].p);
             let (Some(a), Some(b), Some(c)) = (k.project(p[0]), k.project(p[1]), k.project(p[2]))
             else {
@@ -299,6 +481,8 @@ impl DepthRenderer {
                     let i = (y * w + x) as usize;
                     if inv > 0.0 && 1.0 / inv < self.z[i] {
                         self.z[i] = 1.0 / inv;
+                        self.kind[i] = kind;
+                        self.lum[i] = lum;
                     }
                 }
             }
@@ -333,11 +517,50 @@ impl DepthRenderer {
                 let r1 = rng.uniform();
                 let r2 = rng.uniform();
                 let g = rng.normal();
+                // Draws for the optional faults only when they are on, so
+                // that the default faults keep their random stream.
+                let r3 = if noise.hair_dropout > 0.0 {
+                    rng.uniform()
+                } else {
+                    1.0
+                };
+                let fly = noise.flying_pixels > 0.0 && edge && rng.uniform() < noise.flying_pixels;
+                let i = y * w + x;
+                let surface = match self.kind[i] {
+                    1 => r3 < noise.hair_dropout,
+                    2 if self.lum[i] < 80 => {
+                        // Patches: one draw per 3x3 block and frame.
+                        let mut pr = Rng::new(seed ^ 0xDA2C, frame, ((y / 3) * w + x / 3) as u64);
+                        let dark = f32::from(80 - self.lum[i]) / 60.0;
+                        pr.uniform() < noise.dark_dropout * dark.min(1.0)
+                    }
+                    _ => false,
+                };
                 let drop = shadowed
+                    || surface
                     || (edge && r1 < noise.edge_dropout)
                     || r2 < noise.speckle_dropout
                     || !(MIN_RANGE_M..=MAX_RANGE_M).contains(&z);
-                self.mm[y * w + x] = if drop {
+                // A flying pixel: between this surface and the farthest
+                // neighbour's.
+                let z = if fly {
+                    let n = [
+                        (x > 0).then(|| row[x - 1]),
+                        (x + 1 < w).then(|| row[x + 1]),
+                        (y > 0).then(|| self.z[(y - 1) * w + x]),
+                        (y + 1 < h).then(|| self.z[(y + 1) * w + x]),
+                    ];
+                    let far = n
+                        .iter()
+                        .flatten()
+                        .copied()
+                        .max_by(|a, b| (a - z).abs().total_cmp(&(b - z).abs()))
+                        .unwrap_or(z);
+                    z + (far - z) * rng.uniform()
+                } else {
+                    z
+                };
+                self.mm[i] = if drop {
                     0
                 } else {
                     let d = (1.0 / f64::from(z) - DISPARITY_FIT_OFFSET) / DISPARITY_FIT_SLOPE;
@@ -431,6 +654,9 @@ pub fn render_depth(
     {
         return Err(inv("offset_m must be within +-1.5 m".into()));
     }
+    if !(spec.tilt_deg.is_finite() && spec.tilt_deg.abs() <= 15.0) {
+        return Err(inv("tilt_deg must be within +-15 degrees".into()));
+    }
     spec.body.validate().map_err(inv)?;
     spec.noise.validate().map_err(inv)?;
     let t0 = std::time::Instant::now();
@@ -441,15 +667,50 @@ pub fn render_depth(
         .unwrap_or_else(|| perf.frame_count(f64::from(spec.fps)));
     let mut joints = Vec::with_capacity(n);
     let mut clips = Vec::with_capacity(n);
+    let tilt = spec.tilt_deg.to_radians();
     for i in 0..n {
         let (mut j, c) = perf.sample(i as f64 / f64::from(spec.fps));
         for p in &mut j {
             p[0] += spec.offset_m[0];
             p[2] += spec.offset_m[1];
+            *p = world_to_camera(*p, tilt);
         }
         joints.push(j);
         clips.push(c);
     }
+    // The passer-by walks across at 4 m, 0.9 m/s, turned sideways, from
+    // the image's one side to the other and back.
+    let passer_body = BodyParams::shopper(spec.seed as u32 % 1000 + 500);
+    let passer = if spec.passer_by {
+        let walk = [MotionSpec::parse("walk-in-place").map_err(inv)?];
+        let pp = Performance::new(&walk, &passer_body.rig(), spec.seed ^ 0x9A55)?;
+        let total = spec.empty_frames + n;
+        let mut v = Vec::with_capacity(total);
+        for i in 0..total {
+            let t = i as f64 / f64::from(spec.fps);
+            let (mut j, _) = pp.sample(t % pp.duration().max(0.1));
+            let span = 4.4;
+            let s = (t * 0.9 / span) as f32;
+            let phase = s - s.floor();
+            let x = if (s as u32).is_multiple_of(2) {
+                -2.2 + span as f32 * phase
+            } else {
+                2.2 - span as f32 * phase
+            };
+            let hc = j[0];
+            for p in &mut j {
+                // Turned a quarter: walking across the view.
+                let (dx, dz) = (p[0] - hc[0], p[2] - hc[2]);
+                p[0] = x + dz;
+                p[2] = 4.0 - dx;
+                *p = world_to_camera(*p, tilt);
+            }
+            v.push(j);
+        }
+        Some(v)
+    } else {
+        None
+    };
     let dir = out.join("depth");
     std::fs::create_dir_all(&dir).map_err(io_err(&dir))?;
     for e in std::fs::read_dir(&dir).map_err(io_err(&dir))? {
@@ -467,10 +728,16 @@ pub fn render_depth(
     let total = spec.empty_frames + n;
     let done = std::sync::atomic::AtomicUsize::new(0);
     (0..total).into_par_iter().try_for_each_init(
-        || DepthRenderer::new(k),
+        || DepthRenderer::with_room(k, spec.room, spec.tilt_deg),
         |r, i| -> Result<(), StudioError> {
             let j = i.checked_sub(spec.empty_frames).map(|m| &joints[m]);
-            r.frame(j, &spec.body, &spec.noise, spec.seed, i as u64);
+            let other = passer.as_ref().map(|v| (&v[i], &passer_body));
+            r.frame_with(j, &spec.body, other, &spec.noise, spec.seed, i as u64);
+            if spec.mirrored {
+                for row in r.mm.chunks_exact_mut(k.width as usize) {
+                    row.reverse();
+                }
+            }
             write_png16(&dir.join(format!("{i:06}.png")), &r.mm, k.width, k.height)?;
             progress(
                 done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1,
@@ -482,7 +749,7 @@ pub fn render_depth(
     truth_track(&joints, &clips, spec.empty_frames, spec.fps)
         .write_csv(&out.join("truth_skeleton.csv"))?;
     let toml = format!(
-        "# fitmirror synthetic depth recording (Kinect v1 model)\n[depth]\nwidth = {}\nheight = {}\nfx = {:?}\nfy = {:?}\ncx = {:?}\ncy = {:?}\nfps = {}\nempty_frames = {}\nseed = {}\nheight_m = {:?}\n\n[depth.noise]\n{}",
+        "# fitmirror synthetic depth recording (Kinect v1 model)\n[depth]\nwidth = {}\nheight = {}\nfx = {:?}\nfy = {:?}\ncx = {:?}\ncy = {:?}\nfps = {}\nempty_frames = {}\nseed = {}\nheight_m = {:?}\nmirrored = {}\ntilt_deg = {:?}\n\n[depth.noise]\n{}",
         k.width,
         k.height,
         k.fx,
@@ -493,6 +760,8 @@ pub fn render_depth(
         spec.empty_frames,
         spec.seed,
         spec.body.height_m,
+        spec.mirrored,
+        spec.tilt_deg,
         toml::to_string(&spec.noise).unwrap_or_default()
     );
     let p = out.join("depth.toml");

@@ -228,7 +228,7 @@ pub fn initial_pose(ex: &Extremities, shape: &Shape, yaw: f32, floor_y: Option<f
     let mut p = neutral([ex.centre[0], y, ex.centre[2] + 0.08 * k]);
     p[YAW] = yaw;
     let j = joints(&p, shape);
-    let (pel, chest) = frames(&p);
+    let (pel, _) = frames(&p);
     let inv = |m: &Mat3, v: Vec3| -> Vec3 {
         // The frames are rotations: the transpose inverts them.
         [
@@ -240,23 +240,10 @@ pub fn initial_pose(ex: &Extremities, shape: &Shape, yaw: f32, floor_y: Option<f
     // The extremities are labelled as if the shopper faced the sensor; from
     // behind, their left is on the image's other side.
     let away = yaw.cos() < 0.0;
-    let lim = limits();
     let side = |s: usize| if away { 1 - s } else { s };
-    for (s, (sg, sh)) in [(1.0, Joint::ShoulderLeft), (-1.0, Joint::ShoulderRight)]
-        .into_iter()
-        .enumerate()
-    {
+    for s in 0..2 {
         if let Some(h) = ex.hands[side(s)] {
-            let d = norm_or(sub(h, j[sh.index()]), [0.0, -1.0, 0.0]);
-            let local = inv(&chest, d);
-            let ua = UPPER_ARM + 2 * s;
-            let (a, f) = limb_angles_within(local, sg, lim[ua], lim[ua + 1]);
-            p[ua] = a;
-            p[ua + 1] = f;
-            let fa = FOREARM + 2 * s;
-            let (a, f) = limb_angles_within(local, sg, lim[fa], lim[fa + 1]);
-            p[fa] = a;
-            p[fa + 1] = f;
+            aim_arm(&mut p, shape, s, h);
         }
     }
     for (s, (sg, hip)) in [(1.0, Joint::HipLeft), (-1.0, Joint::HipRight)]
@@ -272,6 +259,37 @@ pub fn initial_pose(ex: &Extremities, shape: &Shape, yaw: f32, floor_y: Option<f
         }
     }
     p
+}
+
+/// Points arm `s` (0 left, 1 right) of `p` straight at `target` from its
+/// shoulder (upper arm and forearm along the same direction, the angles
+/// with the most room to the joint limits).
+pub fn aim_arm(p: &mut Pose, shape: &Shape, s: usize, target: Vec3) {
+    let j = joints(p, shape);
+    let (_, chest) = frames(p);
+    let sh = if s == 0 {
+        Joint::ShoulderLeft
+    } else {
+        Joint::ShoulderRight
+    };
+    let sg = if s == 0 { 1.0 } else { -1.0 };
+    let d = norm_or(sub(target, j[sh.index()]), [0.0, -1.0, 0.0]);
+    // The frame is a rotation: its transpose inverts it.
+    let m = &chest;
+    let local = [
+        m[0][0] * d[0] + m[1][0] * d[1] + m[2][0] * d[2],
+        m[0][1] * d[0] + m[1][1] * d[1] + m[2][1] * d[2],
+        m[0][2] * d[0] + m[1][2] * d[1] + m[2][2] * d[2],
+    ];
+    let lim = limits();
+    let ua = UPPER_ARM + 2 * s;
+    let (a, f) = limb_angles_within(local, sg, lim[ua], lim[ua + 1]);
+    p[ua] = a;
+    p[ua + 1] = f;
+    let fa = FOREARM + 2 * s;
+    let (a, f) = limb_angles_within(local, sg, lim[fa], lim[fa + 1]);
+    p[fa] = a;
+    p[fa + 1] = f;
 }
 
 #[cfg(test)]

@@ -1,12 +1,21 @@
 //! `fitmirror eval tracker`: the tracker against the studio's ground truth
-//! on held-out shoppers (body presets and seeds no test tunes on), each
-//! recording an empty room, the calibration gesture (arms raised), then
-//! turns, a wave, walking in place and a bow.
+//! on held-out shoppers (body presets and seeds no test tunes on), with
+//! every Kinect v1 fault of the depth model on ([`DepthNoise::kinect`]):
+//! three recordings of an empty room, then arms raised, turns, a wave,
+//! walking in place and a bow (`b11`-`b13`); one with the shopper in view
+//! from the first frame and no gesture at all (`n14`); one in a furnished
+//! room with a passer-by behind, the room shown empty first (`f15`); and
+//! one at 15 frames/s, mirror-image frames and the sensor tilted 4 degrees
+//! (`q16`). Nothing tells the tracker about the room or the shopper; it
+//! locks without a gesture. `--dev` runs the same kinds of recordings on
+//! other bodies and seeds (presets 21-26), the set tuned on.
 //!
 //! Figures: mean joint error (cm) over the frames the tracker reports a
 //! skeleton, the share of joints within 10 cm, a per-joint breakdown, the
-//! share of motion frames with a skeleton, the time from the start of the
-//! calibration gesture to the first skeleton, natural losses and
+//! share of motion frames with a skeleton, the time from the shopper's
+//! first frame in view to the first skeleton, frames with a skeleton not on
+//! the shopper (nobody there, or the HipCenter over 0.4 m from theirs: a
+//! lock on furniture or the passer-by), natural losses and
 //! recoveries, and forced losses (every [`FORCE_LOSS_EVERY_S`] seconds the
 //! depth stream goes dark for [`BLACKOUT_MS`] while the shopper moves on)
 //! with the time from the first frame back to the next skeleton, and the
@@ -19,7 +28,7 @@ use serde::Serialize;
 use super::{DepthRecording, Tracker, TrackerParams, TrackerState};
 use crate::config::raw::EngagementSection;
 use crate::skeleton::{JOINT_COUNT, Joint, Track};
-use crate::studio::depth::{DepthSpec, render_depth};
+use crate::studio::depth::{DepthNoise, DepthSpec, Room, render_depth};
 use crate::studio::motion::{MotionSpec, Performance};
 use crate::studio::{StudioError, body::BodyParams};
 
@@ -49,10 +58,15 @@ pub struct TrackerEvalArgs {
     #[arg(long)]
     pub through_mirror: bool,
     /// Only the recordings with these names, comma separated (`b11`,
-    /// `b12`, `b13`; with `--through-mirror` the shoppers `shopper-b`,
-    /// `shopper-a-cal`, `shopper-c-cal`); all when absent.
+    /// `b12`, `b13`, `n14`, `f15`, `q16`; with `--dev` `d21`..`d26`; with
+    /// `--through-mirror` the shoppers `shopper-b`, `shopper-a-cal`,
+    /// `shopper-c-cal`); all when absent.
     #[arg(long, value_delimiter = ',')]
     pub only: Vec<String>,
+    /// The development set (other bodies and seeds, the same kinds of
+    /// recordings): what the tracker's settings were tuned on.
+    #[arg(long)]
+    pub dev: bool,
 }
 
 /// What can go wrong in the evaluation.
@@ -88,9 +102,91 @@ pub struct Case {
     pub seed: u64,
     pub motions: Vec<String>,
     pub offset_m: [f32; 2],
+    /// Frames of the room without the shopper first (0: in view at once).
+    pub empty_frames: usize,
+    pub fps: u32,
+    pub room: Room,
+    pub passer_by: bool,
+    pub mirrored: bool,
+    pub tilt_deg: f32,
 }
 
-/// The evaluation set: held-out shoppers (presets 11..=13).
+impl Case {
+    fn new(name: &str, body: u32, seed: u64, motions: &[&str], offset_m: [f32; 2]) -> Case {
+        Case {
+            name: name.into(),
+            body,
+            seed,
+            motions: motions.iter().map(|s| s.to_string()).collect(),
+            offset_m,
+            empty_frames: 30,
+            fps: 30,
+            room: Room::Plain,
+            passer_by: false,
+            mirrored: false,
+            tilt_deg: 0.0,
+        }
+    }
+}
+
+/// The evaluation set: held-out shoppers (presets 11..=16), or with `dev`
+/// the development set (presets 21..=26).
+pub fn cases_of(quick: bool, dev: bool) -> Vec<Case> {
+    if quick || !dev {
+        return cases(quick);
+    }
+    let all = [
+        "arms-raise",
+        "turn-slow",
+        "wave",
+        "walk-in-place",
+        "bow",
+        "turn-fast",
+    ];
+    let free = [
+        "wave",
+        "reach",
+        "arms-forward",
+        "turn-slow",
+        "walk-in-place",
+    ];
+    vec![
+        Case::new("d21", 21, 201, &all, [0.1, 0.6]),
+        Case::new("d22", 22, 202, &all, [-0.2, 0.3]),
+        Case::new("d23", 23, 203, &all, [0.25, 0.7]),
+        Case {
+            empty_frames: 0,
+            ..Case::new("d24", 24, 204, &free, [-0.1, 0.5])
+        },
+        Case {
+            room: Room::Furnished,
+            passer_by: true,
+            empty_frames: 45,
+            ..Case::new(
+                "d25",
+                25,
+                205,
+                &["reach", "wave", "turn-slow", "bow"],
+                [0.1, 0.5],
+            )
+        },
+        Case {
+            fps: 15,
+            mirrored: true,
+            tilt_deg: -3.0,
+            empty_frames: 0,
+            ..Case::new(
+                "d26",
+                26,
+                206,
+                &["wave", "arms-raise", "reach", "turn-fast"],
+                [-0.15, 0.4],
+            )
+        },
+    ]
+}
+
+/// The evaluation set: held-out shoppers (presets 11..=16).
 pub fn cases(quick: bool) -> Vec<Case> {
     let all = [
         "arms-raise",
@@ -101,35 +197,53 @@ pub fn cases(quick: bool) -> Vec<Case> {
         "turn-fast",
     ];
     if quick {
-        return vec![Case {
-            name: "quick".into(),
-            body: 11,
-            seed: 11,
-            motions: vec!["arms-raise".into(), "wave".into()],
-            offset_m: [0.0, 0.5],
-        }];
+        return vec![Case::new(
+            "quick",
+            11,
+            11,
+            &["arms-raise", "wave"],
+            [0.0, 0.5],
+        )];
     }
+    let free = [
+        "wave",
+        "reach",
+        "arms-forward",
+        "turn-slow",
+        "walk-in-place",
+    ];
     vec![
+        Case::new("b11", 11, 101, &all, [0.0, 0.5]),
+        Case::new("b12", 12, 102, &all, [-0.25, 0.8]),
+        Case::new("b13", 13, 103, &all, [0.2, 0.2]),
         Case {
-            name: "b11".into(),
-            body: 11,
-            seed: 101,
-            motions: all.iter().map(|s| s.to_string()).collect(),
-            offset_m: [0.0, 0.5],
+            empty_frames: 0,
+            ..Case::new("n14", 14, 104, &free, [0.1, 0.4])
         },
         Case {
-            name: "b12".into(),
-            body: 12,
-            seed: 102,
-            motions: all.iter().map(|s| s.to_string()).collect(),
-            offset_m: [-0.25, 0.8],
+            room: Room::Furnished,
+            passer_by: true,
+            empty_frames: 45,
+            ..Case::new(
+                "f15",
+                15,
+                105,
+                &["arm-directions", "wave", "turn-slow", "bow"],
+                [-0.1, 0.6],
+            )
         },
         Case {
-            name: "b13".into(),
-            body: 13,
-            seed: 103,
-            motions: all.iter().map(|s| s.to_string()).collect(),
-            offset_m: [0.2, 0.2],
+            fps: 15,
+            mirrored: true,
+            tilt_deg: 4.0,
+            empty_frames: 0,
+            ..Case::new(
+                "q16",
+                16,
+                106,
+                &["arms-raise", "wave", "reach", "turn-fast"],
+                [0.15, 0.3],
+            )
         },
     ]
 }
@@ -150,6 +264,8 @@ pub struct SegmentFigure {
     pub segment: String,
     /// Frames of the segment with a tracker skeleton.
     pub frames: usize,
+    /// Frames of the segment (with the shopper in view).
+    pub segment_frames: usize,
     pub mean_cm: f64,
     pub within_10cm: f64,
     /// Mean error of each joint ([`Joint`] order), cm.
@@ -187,8 +303,15 @@ pub struct TrackerReport {
     pub per_joint: Vec<JointFigure>,
     /// The same per recording and motion segment.
     pub per_segment: Vec<SegmentFigure>,
-    /// Calibration gesture start to first skeleton, ms, per recording.
+    /// The shopper's first frame in view to the first skeleton, ms, per
+    /// recording (no gesture needed).
     pub first_lock_ms: Vec<Option<f64>>,
+    /// Frames with a skeleton not on the shopper: nobody in view, or the
+    /// HipCenter over 0.4 m from the shopper's (furniture, the passer-by).
+    pub wrong_lock_frames: usize,
+    /// Frames with an arm lost (its joints inferred) and arm re-detections.
+    pub arm_lost_frames: usize,
+    pub arm_redetections: u32,
     pub losses: u32,
     pub recoveries: u32,
     pub forced_losses: u32,
@@ -196,7 +319,9 @@ pub struct TrackerReport {
     /// Recovery times of the forced losses, ms: mean and worst.
     pub recovery_mean_ms: f64,
     pub recovery_max_ms: f64,
-    /// Tracker CPU time per frame with a shopper, ms: mean and 95th percentile.
+    /// Tracker CPU time per frame with a shopper, ms: median, mean and
+    /// 95th percentile.
+    pub ms_per_frame_median: f64,
     pub ms_per_frame_mean: f64,
     pub ms_per_frame_p95: f64,
     /// The slowest frame with a shopper, the slowest calibration frame
@@ -221,7 +346,7 @@ pub const BLACKOUT_MS: f64 = 400.0;
 /// Renders (or reuses) the recording of `c` under `out`.
 pub fn prepare(c: &Case, out: &Path, w: u32, h: u32) -> Result<PathBuf, TrackerEvalError> {
     let dir = out.join(format!(
-        "depth-{}-{w}x{h}-z{:.0}",
+        "depth-{}-{w}x{h}-z{:.0}-v2",
         c.name,
         c.offset_m[1] * 100.0
     ));
@@ -242,6 +367,13 @@ pub fn prepare(c: &Case, out: &Path, w: u32, h: u32) -> Result<PathBuf, TrackerE
     spec.width = w;
     spec.height = h;
     spec.offset_m = c.offset_m;
+    spec.noise = DepthNoise::kinect();
+    spec.empty_frames = c.empty_frames;
+    spec.fps = c.fps;
+    spec.room = c.room;
+    spec.passer_by = c.passer_by;
+    spec.mirrored = c.mirrored;
+    spec.tilt_deg = c.tilt_deg;
     render_depth(&spec, &dir, &|_, _| {}).map_err(TrackerEvalError::Studio)?;
     Ok(dir)
 }
@@ -276,7 +408,8 @@ pub fn evaluate(a: &TrackerEvalArgs) -> Result<TrackerReport, TrackerEvalError> 
     let mut names = Vec::new();
     let mut per_segment = Vec::new();
     let mut shapes = Vec::new();
-    let chosen = cases(a.quick)
+    let (mut wrong_lock, mut arm_lost_frames, mut arm_redetections) = (0usize, 0usize, 0u32);
+    let chosen = cases_of(a.quick, a.dev)
         .into_iter()
         .filter(|c| a.only.is_empty() || a.only.contains(&c.name));
     for c in chosen {
@@ -292,7 +425,7 @@ pub fn evaluate(a: &TrackerEvalArgs) -> Result<TrackerReport, TrackerEvalError> 
             .map_err(TrackerEvalError::Studio)?;
         let seg_names = perf.segment_names();
         // Per segment: frames, error sums per joint, joints within 10 cm.
-        let mut seg_acc = vec![(0usize, [0.0f64; JOINT_COUNT], 0u64); seg_names.len()];
+        let mut seg_acc = vec![(0usize, [0.0f64; JOINT_COUNT], 0u64, 0usize); seg_names.len()];
         let mut est_track = Track::default();
         names.push(c.name.clone());
         let rec = DepthRecording::open(&dir).map_err(TrackerEvalError::Recording)?;
@@ -301,14 +434,14 @@ pub fn evaluate(a: &TrackerEvalArgs) -> Result<TrackerReport, TrackerEvalError> 
             path: tp.clone(),
             source,
         })?;
-        let mut tr = Tracker::new(
-            rec.intrinsics,
-            TrackerParams::default(),
-            &EngagementSection::default(),
-        )
-        .map_err(TrackerEvalError::Tracker)?;
+        let params = TrackerParams {
+            mirrored: rec.mirrored.unwrap_or(false),
+            ..TrackerParams::default()
+        };
+        let mut tr = Tracker::new(rec.intrinsics, params, &EngagementSection::default())
+            .map_err(TrackerEvalError::Tracker)?;
         let mut buf = Vec::new();
-        let mut gesture_at: Option<f64> = None;
+        let mut entered_at: Option<f64> = None;
         let mut locked_at: Option<f64> = None;
         let mut forced_at: Option<f64> = None;
         let mut next_force: Option<f64> = None;
@@ -322,14 +455,9 @@ pub fn evaluate(a: &TrackerEvalArgs) -> Result<TrackerReport, TrackerEvalError> 
             let present = gt.states.iter().all(|s| s.is_usable());
             if present {
                 motion_frames += 1;
-                let (l, r, hd) = (
-                    gt.joint(Joint::HandLeft),
-                    gt.joint(Joint::HandRight),
-                    gt.joint(Joint::Head),
-                );
-                if gesture_at.is_none() && l[1] > hd[1] + 0.05 && r[1] > hd[1] + 0.05 {
-                    gesture_at = Some(t);
-                }
+                entered_at.get_or_insert(t);
+                let motion_s = i.saturating_sub(rec.empty_frames) as f64 / rec.fps;
+                seg_acc[perf.segment_at(motion_s)].3 += 1;
             }
             // Forced loss: the sensor delivers nothing for BLACKOUT_MS (a
             // cable glitch, somebody walking between), while the shopper
@@ -369,6 +497,16 @@ pub fn evaluate(a: &TrackerEvalArgs) -> Result<TrackerReport, TrackerEvalError> 
             if present {
                 ms.push(spent);
             }
+            if let Some(s) = &o.skeleton {
+                let hc = Joint::HipCenter.index();
+                let off = !present || {
+                    let (p, q) = (s.joints[hc], gt.joints[hc]);
+                    ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)).sqrt()
+                        > 0.4
+                };
+                wrong_lock += usize::from(off);
+            }
+            arm_lost_frames += usize::from(o.arm_lost.iter().any(|&l| l));
             if forced_pending
                 && o.skeleton.is_some()
                 && let Some(fa) = forced_at.take()
@@ -426,12 +564,13 @@ pub fn evaluate(a: &TrackerEvalArgs) -> Result<TrackerReport, TrackerEvalError> 
         est_track
             .write_csv(&tp)
             .map_err(|source| TrackerEvalError::Track { path: tp, source })?;
-        for (segment, (frames, sums, inside)) in seg_names.into_iter().zip(&seg_acc) {
+        for (segment, (frames, sums, inside, all)) in seg_names.into_iter().zip(&seg_acc) {
             let n = (*frames).max(1) as f64;
             per_segment.push(SegmentFigure {
                 recording: c.name.clone(),
                 segment,
                 frames: *frames,
+                segment_frames: *all,
                 mean_cm: sums.iter().sum::<f64>() / (n * JOINT_COUNT as f64) * 100.0,
                 within_10cm: *inside as f64 / (n * JOINT_COUNT as f64),
                 joint_cm: sums.iter().map(|e| e / n * 100.0).collect(),
@@ -441,10 +580,11 @@ pub fn evaluate(a: &TrackerEvalArgs) -> Result<TrackerReport, TrackerEvalError> 
             // Not recovered by the end of the recording: count it as the rest.
             rec_times.push(f64::INFINITY);
         }
-        first_lock.push(match (gesture_at, locked_at) {
+        first_lock.push(match (entered_at, locked_at) {
             (Some(g), Some(l)) => Some(l - g),
             _ => None,
         });
+        arm_redetections += tr.counters.arm_redetections;
         losses += tr.counters.losses;
         recoveries += tr.counters.recoveries;
         if let Some(s) = tr.shape() {
@@ -498,12 +638,16 @@ pub fn evaluate(a: &TrackerEvalArgs) -> Result<TrackerReport, TrackerEvalError> 
         per_joint,
         per_segment,
         first_lock_ms: first_lock,
+        wrong_lock_frames: wrong_lock,
+        arm_lost_frames,
+        arm_redetections,
         losses,
         recoveries,
         forced_losses: forced,
         forced_recovered: forced_ok,
         recovery_mean_ms: finite.iter().sum::<f64>() / finite.len().max(1) as f64,
         recovery_max_ms: rec_times.iter().copied().fold(0.0, f64::max),
+        ms_per_frame_median: ms.get(ms.len() / 2).copied().unwrap_or(0.0),
         ms_per_frame_mean: ms.iter().sum::<f64>() / ms.len().max(1) as f64,
         ms_per_frame_p95: ms.get(ms.len() * 95 / 100).copied().unwrap_or(0.0),
         ms_per_frame_max: ms.last().copied().unwrap_or(0.0),
@@ -592,7 +736,18 @@ pub fn markdown(r: &TrackerReport) -> String {
             "frames with a skeleton after lock",
             format!("{:.1} %", r.coverage * 100.0),
         ),
-        ("first lock after the gesture", lock.join(", ")),
+        (
+            "first skeleton after entering (no gesture)",
+            lock.join(", "),
+        ),
+        (
+            "frames with a skeleton not on the shopper",
+            format!("{}", r.wrong_lock_frames),
+        ),
+        (
+            "frames with an arm lost / arm re-detections",
+            format!("{} / {}", r.arm_lost_frames, r.arm_redetections),
+        ),
         (
             "losses / recoveries (natural)",
             format!("{} / {}", r.losses, r.recoveries),
@@ -606,8 +761,11 @@ pub fn markdown(r: &TrackerReport) -> String {
             format!("{:.0} / {:.0} ms", r.recovery_mean_ms, r.recovery_max_ms),
         ),
         (
-            "tracker CPU per frame mean / p95",
-            format!("{:.2} / {:.2} ms", r.ms_per_frame_mean, r.ms_per_frame_p95),
+            "tracker CPU per frame median / mean / p95",
+            format!(
+                "{:.2} / {:.2} / {:.2} ms",
+                r.ms_per_frame_median, r.ms_per_frame_mean, r.ms_per_frame_p95
+            ),
         ),
         (
             "slowest frame: any / calibration / tracking or lost / re-detection",
@@ -647,7 +805,7 @@ pub fn markdown(r: &TrackerReport) -> String {
             x.girth
         );
     }
-    s += "\n| recording | motion segment | frames | mean cm | within 10 cm | elbows L / R cm | wrists L / R cm | worst joint |\n|---|---|---|---|---|---|---|---|\n";
+    s += "\n| recording | motion segment | frames with a skeleton | mean cm | within 10 cm | elbows L / R cm | wrists L / R cm | worst joint |\n|---|---|---|---|---|---|---|---|\n";
     for g in &r.per_segment {
         let jc = |j: Joint| g.joint_cm[j.index()];
         let worst = Joint::ALL
@@ -655,10 +813,11 @@ pub fn markdown(r: &TrackerReport) -> String {
             .max_by(|a, b| jc(**a).total_cmp(&jc(**b)))
             .map_or(String::new(), |j| format!("{} {:.1}", j.name(), jc(*j)));
         s += &format!(
-            "| {} | {} | {} | {:.2} | {:.1} % | {:.1} / {:.1} | {:.1} / {:.1} | {worst} |\n",
+            "| {} | {} | {} of {} | {:.2} | {:.1} % | {:.1} / {:.1} | {:.1} / {:.1} | {worst} |\n",
             g.recording,
             g.segment,
             g.frames,
+            g.segment_frames,
             g.mean_cm,
             g.within_10cm * 100.0,
             jc(Joint::ElbowLeft),
@@ -703,7 +862,10 @@ pub fn run(a: &TrackerEvalArgs) -> anyhow::Result<()> {
             .map(|(n, _)| n)
             .collect()
     } else {
-        cases(a.quick).into_iter().map(|c| c.name).collect()
+        cases_of(a.quick, a.dev)
+            .into_iter()
+            .map(|c| c.name)
+            .collect()
     };
     if let Some(bad) = a.only.iter().find(|n| !known.contains(n)) {
         return Err(crate::cli::UsageError(format!(

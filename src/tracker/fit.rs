@@ -137,6 +137,11 @@ pub struct FitStats {
     pub mean_abs_m: f32,
     /// Share of the axis samples more than 3 px outside the silhouette.
     pub outside_share: f32,
+    /// The same over the torso and head capsules only (a limb that lost
+    /// its depth does not count against the body).
+    pub torso_outside_share: f32,
+    /// Axis samples more than 3 px outside the silhouette, per capsule.
+    pub outside: [u8; NC],
     /// Points within 4 cm of each capsule.
     pub support: [u16; NC],
     pub iterations: u32,
@@ -156,6 +161,9 @@ pub struct Problem<'a> {
 /// Scratch and statistics of the fitter.
 pub struct Fitter {
     p: FitParams,
+    /// Scale of the temporal prior's deviations: the frame interval over
+    /// 1/30 s (a 15 frames/s camera moves twice as far between frames).
+    pub prior_scale: f32,
     assign: Vec<u8>,
     dist: Vec<f32>,
     pub stats: FitStats,
@@ -189,6 +197,7 @@ impl Fitter {
     pub fn new(p: FitParams) -> Fitter {
         Fitter {
             p,
+            prior_scale: 1.0,
             assign: vec![0; p.max_points],
             dist: vec![0.0; p.max_points],
             stats: FitStats::default(),
@@ -202,11 +211,27 @@ impl Fitter {
     }
 
     fn sigma(&self, v: usize) -> f32 {
-        match v {
-            0..=2 => self.p.prior_root_m,
-            YAW => self.p.prior_angle_rad * 0.6,
-            _ => self.p.prior_angle_rad,
-        }
+        self.prior_scale
+            * match v {
+                0..=2 => self.p.prior_root_m,
+                YAW => self.p.prior_angle_rad * 0.6,
+                _ => self.p.prior_angle_rad,
+            }
+    }
+
+    /// The energy per point of `pose` on `shape` for the problem (no
+    /// fitting); fills [`Fitter::stats`] for that pose.
+    pub fn evaluate(&mut self, pr: &Problem<'_>, pose: &Pose, shape: &Shape) -> f32 {
+        let n = pr.points.len().min(self.assign.len());
+        let pr = &Problem {
+            points: &pr.points[..n],
+            ..*pr
+        };
+        let m = Model::new(pose, shape);
+        let e = self.energy(pr, pose, shape, &m);
+        let it = self.stats.iterations;
+        self.finish_stats(pr, &m, e, it);
+        self.stats.energy
     }
 
     /// Energy of `pose`/`shape`; assigns every point to its nearest capsule.
@@ -553,7 +578,8 @@ impl Fitter {
         }
         let k = pr.seg.intrinsics();
         let mut out = 0;
-        for cap in &m.caps {
+        let mut per = [0u8; NC];
+        for (c, cap) in m.caps.iter().enumerate() {
             for t in 0..SIL_SAMPLES {
                 let q =
                     crate::studio::math::lerp(cap.a, cap.b, t as f32 / (SIL_SAMPLES - 1) as f32);
@@ -561,13 +587,17 @@ impl Fitter {
                     .project(q)
                     .is_none_or(|uv| pr.seg.silhouette_distance(uv) > 3.0);
                 out += usize::from(far);
+                per[c] += u8::from(far);
             }
         }
+        let torso_out: u32 = per[..3].iter().map(|&v| u32::from(v)).sum();
         self.stats = FitStats {
             energy: (e / n as f64) as f32,
             inlier_share: inl as f32 / n as f32,
             mean_abs_m: if inl > 0 { sum / inl as f32 } else { 0.0 },
             outside_share: out as f32 / (NC * SIL_SAMPLES) as f32,
+            torso_outside_share: torso_out as f32 / (3 * SIL_SAMPLES) as f32,
+            outside: per,
             support,
             iterations: it,
         };

@@ -68,6 +68,9 @@ struct DepthHeader {
     fps: f64,
     #[serde(default)]
     empty_frames: usize,
+    /// Mirror-image frames (`u = cx + f x / z`); absent: not known.
+    #[serde(default)]
+    mirrored: Option<bool>,
 }
 
 /// A depth recording folder.
@@ -78,6 +81,9 @@ pub struct DepthRecording {
     pub fps: f64,
     /// Frames of the empty scene at the start (as the studio wrote them).
     pub empty_frames: usize,
+    /// The frames are mirror images (`depth.toml`'s `mirrored`; `None`:
+    /// not said, the tracker's configuration decides).
+    pub mirrored: Option<bool>,
     frames: Vec<PathBuf>,
 }
 
@@ -133,6 +139,7 @@ impl DepthRecording {
             },
             fps: d.fps,
             empty_frames: d.empty_frames,
+            mirrored: d.mirrored,
             frames,
         })
     }
@@ -201,6 +208,8 @@ impl TrackerSource {
         looping: bool,
     ) -> Result<TrackerSource, RecordingError> {
         let rec = DepthRecording::open(dir)?;
+        let mut params = params;
+        params.mirrored = rec.mirrored.unwrap_or(params.mirrored);
         let tracker =
             Tracker::new(rec.intrinsics, params, zone).map_err(RecordingError::Tracker)?;
         let n = rec.intrinsics.width as usize * rec.intrinsics.height as usize;

@@ -3,13 +3,25 @@
 //! components and the choice of the shopper's blob, then the blob's point
 //! cloud and the distance transform of its silhouette.
 //!
-//! The background holds, per pixel, the depth of the empty scene: learned
-//! from frames without anybody in the engagement zone (the farthest stable
-//! reading wins, readings average in), and updated slowly outside the
-//! shopper while tracking, so a moved chair fades in. The floor is a plane
-//! fitted to the background (deterministic RANSAC on a pixel grid) once the
-//! background is complete enough; foreground within `floor_margin_m` of it
-//! is dropped (shoes touching the floor do not differ from it in depth).
+//! No empty room is needed. The floor is a plane fitted to the frame
+//! (deterministic RANSAC on a pixel grid of the image's lower half, on the
+//! background where one is known); foreground within `floor_margin_m` of
+//! it is dropped (shoes touching the floor do not differ from it in depth).
+//! The remaining pixels are joined into components by depth, and each
+//! component big enough is measured against a standing person
+//! ([`Blob::person`]): its top 1.25-2.3 m above the floor, its bottom near
+//! the floor, a head (the top 25 cm no wider than 0.42 m), a torso (at
+//! 45-65 % of its height at least 0.22 m wide), at most 1.2 m deep and
+//! not cut by the image's top or sides. Walls, tables, chairs, boxes and
+//! shelves fail one of these; a passer-by behind the shopper is a person
+//! but outside the engagement zone.
+//!
+//! The background model is a help, not a requirement: a pixel whose
+//! reading has held still for `stable_frames` frames outside any
+//! person-like component becomes background (a moved chair fades in after
+//! that long, the room behind a shopper who steps aside at once where it
+//! is farther), and pixels matching the background are not foreground, so
+//! a shopper touching furniture separates from it.
 //!
 //! Invariants: every buffer is sized in [`Segmenter::new`]; nothing
 //! allocates afterwards. Bad depth (zeros, out of range) is "no reading",
@@ -18,7 +30,7 @@
 use crate::skeleton::{Intrinsics, Vec3};
 
 /// Most blobs considered per frame.
-pub const MAX_BLOBS: usize = 64;
+pub const MAX_BLOBS: usize = 128;
 /// Components smaller than this are speckle and dropped, pixels.
 pub const MIN_COMPONENT_PIXELS: u32 = 8;
 
@@ -35,6 +47,19 @@ pub struct Blob {
     pub bottom_y: f32,
     /// Pixel bounding box [x0, y0, x1, y1] (inclusive).
     pub bbox: [u32; 4],
+    /// Highest and lowest point above the floor plane, metres (0 without
+    /// a floor).
+    pub top_h: f32,
+    pub bottom_h: f32,
+    /// Nearest and farthest depth, metres.
+    pub z_min: f32,
+    pub z_max: f32,
+    /// Widths (metres) of the top 25 cm (the head) and of the band at
+    /// 45-65 % of the height (the torso); 0 when not measured.
+    pub head_w: f32,
+    pub torso_w: f32,
+    /// Shaped like a standing person (module docs).
+    pub person: bool,
 }
 
 /// Segmentation parameters (part of [`super::TrackerParams`]).
@@ -52,6 +77,10 @@ pub struct SegmentParams {
     pub update_rate: f32,
     /// Smallest shopper blob, as a share of the image's pixels.
     pub min_blob_share: f32,
+    /// Frames a reading must hold still (outside any person) before it
+    /// becomes background: set from [`super::TrackerParams::learn_frames`].
+    #[serde(skip)]
+    pub stable_frames: u32,
 }
 
 impl Default for SegmentParams {
@@ -62,6 +91,7 @@ impl Default for SegmentParams {
             connect_m: 0.08,
             update_rate: 0.01,
             min_blob_share: 0.01,
+            stable_frames: 45,
         }
     }
 }
@@ -84,6 +114,9 @@ impl SegmentParams {
         if !(0.0001..=0.5).contains(&self.min_blob_share) {
             return Err("min_blob_share must be 0.0001..=0.5".into());
         }
+        if !(1..=10_000).contains(&self.stable_frames) {
+            return Err("stable_frames must be 1..=10000".into());
+        }
         Ok(())
     }
 }
@@ -96,6 +129,10 @@ pub struct Segmenter {
     h: usize,
     /// Background depth, metres (0: not seen yet).
     pub bg: Vec<f32>,
+    /// A reading differing from the background and how many frames in a
+    /// row it held (it becomes background at `stable_frames`).
+    cand: Vec<f32>,
+    cand_count: Vec<u16>,
     /// The current frame, metres (0: no reading).
     pub z: Vec<f32>,
     /// Component label per pixel (u32::MAX: background).
@@ -137,6 +174,8 @@ impl Segmenter {
             w,
             h,
             bg: vec![0.0; w * h],
+            cand: vec![0.0; w * h],
+            cand_count: vec![0; w * h],
             z: vec![0.0; w * h],
             labels: vec![NONE; w * h],
             parent: vec![0; w * h],
@@ -160,15 +199,34 @@ impl Segmenter {
     /// Loads a frame of millimetres (0 = no reading) into [`Segmenter::z`].
     /// Returns false when the frame has the wrong size.
     pub fn load(&mut self, depth_mm: &[u16]) -> bool {
+        self.load_oriented(depth_mm, false)
+    }
+
+    /// As [`Segmenter::load`]; with `mirrored` the frame is a mirror image
+    /// (`u = cx + f x / z`, as some recording tools write it) and each row
+    /// is flipped back.
+    pub fn load_oriented(&mut self, depth_mm: &[u16], mirrored: bool) -> bool {
         if depth_mm.len() != self.z.len() {
             return false;
         }
-        for (z, &d) in self.z.iter_mut().zip(depth_mm) {
-            *z = if (300..=9000).contains(&d) {
+        let mm = |d: u16| {
+            if (300..=9000).contains(&d) {
                 f32::from(d) * 0.001
             } else {
                 0.0
-            };
+            }
+        };
+        let w = self.w;
+        for (zr, dr) in self.z.chunks_exact_mut(w).zip(depth_mm.chunks_exact(w)) {
+            if mirrored {
+                for (z, &d) in zr.iter_mut().zip(dr.iter().rev()) {
+                    *z = mm(d);
+                }
+            } else {
+                for (z, &d) in zr.iter_mut().zip(dr) {
+                    *z = mm(d);
+                }
+            }
         }
         true
     }
@@ -186,31 +244,73 @@ impl Segmenter {
         self.p.min_difference_m.max(0.0125 * z * z)
     }
 
-    /// Learns the loaded frame into the background; `mask_label` (a blob
-    /// label) is skipped, and `rate` is the averaging weight.
+    /// Learns the loaded frame into the background: pixels of blob
+    /// `skip_label` and of every person-like blob of the last
+    /// [`Segmenter::segment`] are skipped; a reading matching the
+    /// background averages in with weight `rate`, one differing from it
+    /// becomes background once it has held for `stable_frames` frames (at
+    /// once with `rate >= 1`: the frame is known to show the empty scene).
     pub fn learn(&mut self, skip_label: Option<u32>, rate: f32) {
+        let stable = self.p.stable_frames.min(u32::from(u16::MAX)) as u16;
         for i in 0..self.z.len() {
             let z = self.z[i];
-            if z <= 0.0 || skip_label.is_some_and(|l| self.labels[i] == l) {
+            let l = self.labels[i];
+            if z <= 0.0 || (l != NONE && skip_label == Some(l)) {
                 continue;
             }
+            if l != NONE {
+                let s = self.slot[l as usize];
+                if s != u16::MAX && (s as usize) < self.blob_count && self.blobs[s as usize].person
+                {
+                    continue;
+                }
+            }
             let b = self.bg[i];
-            if b <= 0.0 || z > b + self.tolerance(b) {
+            if b > 0.0 && (z - b).abs() <= self.tolerance(b) {
+                self.bg[i] = b + (z - b) * rate.min(1.0);
+                self.cand_count[i] = 0;
+                continue;
+            }
+            if rate >= 1.0 {
                 self.bg[i] = z;
-            } else if (z - b).abs() <= self.tolerance(b) {
-                self.bg[i] = b + (z - b) * rate;
+                self.cand_count[i] = 0;
+                continue;
+            }
+            let c = self.cand[i];
+            if self.cand_count[i] > 0 && (z - c).abs() <= self.tolerance(c) {
+                self.cand[i] = c + (z - c) * 0.2;
+                self.cand_count[i] = self.cand_count[i].saturating_add(1);
+            } else {
+                self.cand[i] = z;
+                self.cand_count[i] = 1;
+            }
+            if self.cand_count[i] >= stable {
+                self.bg[i] = self.cand[i];
+                self.cand_count[i] = 0;
             }
         }
         self.learned_frames = self.learned_frames.saturating_add(1);
     }
 
-    /// Fits the floor plane to the background; returns whether one was found.
+    /// Height of `p` above the floor plane (0 without one).
+    #[inline]
+    pub fn height_of(&self, p: Vec3) -> f32 {
+        self.floor
+            .map_or(0.0, |f| f[0] * p[0] + f[1] * p[1] + f[2] * p[2] + f[3])
+    }
+
+    /// Fits the floor plane to the background where known, the loaded
+    /// frame elsewhere; returns whether one was found.
     pub fn fit_floor(&mut self) -> bool {
         self.floor_pts.clear();
         for y in (self.h / 2..self.h).step_by(4) {
             for x in (0..self.w).step_by(4) {
                 let i = y * self.w + x;
-                let z = self.bg[i];
+                let z = if self.bg[i] > 0.0 {
+                    self.bg[i]
+                } else {
+                    self.z[i]
+                };
                 if z > 0.0 && self.floor_pts.len() < self.floor_pts.capacity() {
                     let r = self.rays[i];
                     self.floor_pts.push([r[0] * z, r[1] * z, z]);
@@ -335,6 +435,13 @@ impl Segmenter {
                     top_y: f32::NEG_INFINITY,
                     bottom_y: f32::INFINITY,
                     bbox: [x, y, x, y],
+                    top_h: f32::NEG_INFINITY,
+                    bottom_h: f32::INFINITY,
+                    z_min: f32::INFINITY,
+                    z_max: 0.0,
+                    head_w: 0.0,
+                    torso_w: 0.0,
+                    person: false,
                 };
                 sums[self.blob_count] = [0.0; 3];
                 self.blob_count += 1;
@@ -344,6 +451,7 @@ impl Segmenter {
                 continue;
             };
             let p = self.point(i);
+            let hp = self.height_of(p);
             let b = &mut self.blobs[slot];
             b.pixels += 1;
             for a in 0..3 {
@@ -351,6 +459,10 @@ impl Segmenter {
             }
             b.top_y = b.top_y.max(p[1]);
             b.bottom_y = b.bottom_y.min(p[1]);
+            b.top_h = b.top_h.max(hp);
+            b.bottom_h = b.bottom_h.min(hp);
+            b.z_min = b.z_min.min(p[2]);
+            b.z_max = b.z_max.max(p[2]);
             let (x, y) = ((i % w) as u32, (i / w) as u32);
             b.bbox = [
                 b.bbox[0].min(x),
@@ -363,7 +475,62 @@ impl Segmenter {
             let n = f64::from(b.pixels.max(1));
             b.centroid = [(s[0] / n) as f32, (s[1] / n) as f32, (s[2] / n) as f32];
         }
+        let min_px = self.min_pixels();
+        for k in 0..self.blob_count {
+            if self.blobs[k].pixels >= min_px {
+                self.measure_person(k);
+            }
+        }
         self.blob_count
+    }
+
+    fn min_pixels(&self) -> u32 {
+        ((self.p.min_blob_share * (self.w * self.h) as f32) as u32).max(MIN_COMPONENT_PIXELS)
+    }
+
+    /// Measures the head and torso widths of blob `k` and decides whether
+    /// it is shaped like a standing person (module docs).
+    fn measure_person(&mut self, k: usize) {
+        let b = self.blobs[k];
+        if self.floor.is_none() {
+            return;
+        }
+        let tall = b.top_h;
+        let (mut head, mut torso) = (
+            [f32::INFINITY, f32::NEG_INFINITY],
+            [f32::INFINITY, f32::NEG_INFINITY],
+        );
+        let (t0, t1) = (0.45 * tall, 0.65 * tall);
+        for y in b.bbox[1] as usize..=b.bbox[3] as usize {
+            for x in b.bbox[0] as usize..=b.bbox[2] as usize {
+                let i = y * self.w + x;
+                if self.labels[i] != b.label {
+                    continue;
+                }
+                let p = self.point(i);
+                let hp = self.height_of(p);
+                if hp > tall - 0.25 {
+                    head = [head[0].min(p[0]), head[1].max(p[0])];
+                } else if hp > t0 && hp < t1 {
+                    torso = [torso[0].min(p[0]), torso[1].max(p[0])];
+                }
+            }
+        }
+        let wdt = |r: [f32; 2]| if r[1] >= r[0] { r[1] - r[0] } else { 0.0 };
+        let (hw, tw) = (wdt(head), wdt(torso));
+        let bb = b.bbox;
+        let person = (1.25..=2.3).contains(&tall)
+            && b.bottom_h <= 0.35
+            && (0.08..=0.42).contains(&hw)
+            && (0.22..=1.2).contains(&tw)
+            && b.z_max - b.z_min <= 1.2
+            && bb[1] > 0
+            && bb[0] > 0
+            && (bb[2] as usize) < self.w - 1;
+        let m = &mut self.blobs[k];
+        m.head_w = hw;
+        m.torso_w = tw;
+        m.person = person;
     }
 
     fn find(&mut self, mut i: usize) -> u32 {
@@ -391,13 +558,15 @@ impl Segmenter {
     /// The shopper's blob by the engagement rules: big enough, centroid
     /// inside the zone (distance range, lateral window; widened by
     /// `hysteresis_m` for the blob nearest `previous`); the blob continuing
-    /// `previous` wins, otherwise the nearest to the sensor.
+    /// `previous` wins (whatever its shape: a shopper bending or raising
+    /// the arms is still the shopper), otherwise the nearest person-like
+    /// blob ([`Blob::person`]).
     pub fn choose(
         &self,
         zone: &crate::config::raw::EngagementSection,
         previous: Option<Vec3>,
     ) -> Option<Blob> {
-        let min_px = (self.p.min_blob_share * (self.w * self.h) as f32) as u32;
+        let min_px = self.min_pixels();
         let in_zone = |c: Vec3, m: f32| {
             c[2] >= zone.min_distance_m - m
                 && c[2] <= zone.max_distance_m + m
@@ -415,7 +584,7 @@ impl Segmenter {
                 return Some(*b);
             }
         }
-        big.filter(|b| in_zone(b.centroid, 0.0))
+        big.filter(|b| b.person && in_zone(b.centroid, 0.0))
             .min_by(|a, b| a.centroid[2].total_cmp(&b.centroid[2]))
             .copied()
     }
@@ -437,6 +606,11 @@ impl Segmenter {
         for k in 0..self.blob_count {
             let b = self.blobs[k];
             if b.label == main.label || b.pixels < 8 {
+                continue;
+            }
+            // Something standing on the floor beside the shopper (a chair,
+            // a box) is not a cut-off limb; small pieces (a foot) are.
+            if self.floor.is_some() && b.bottom_h < 0.12 && b.pixels * 20 > main.pixels {
                 continue;
             }
             let touches = b.bbox[0] <= bb[2]
