@@ -31,6 +31,8 @@ use crate::skeleton::{Intrinsics, Vec3};
 
 /// Most blobs considered per frame.
 pub const MAX_BLOBS: usize = 128;
+/// Longest run of missing readings filled from its two ends, pixels.
+pub const MAX_HOLE: usize = 3;
 /// Components smaller than this are speckle and dropped, pixels.
 pub const MIN_COMPONENT_PIXELS: u32 = 8;
 
@@ -228,7 +230,45 @@ impl Segmenter {
                 }
             }
         }
+        self.fill_holes();
         true
+    }
+
+    /// Fills runs of up to [`MAX_HOLE`] missing readings along rows, then
+    /// columns, where the readings on both sides agree within 5 cm (speckle,
+    /// dark fabric, hair inside the head's outline), linearly between them.
+    /// A hole between surfaces at different depths (the projector's shadow,
+    /// an edge) stays a hole.
+    fn fill_holes(&mut self) {
+        let (w, h) = (self.w, self.h);
+        let z = &mut self.z;
+        let mut fill = |at: &dyn Fn(usize) -> usize, n: usize, z: &mut Vec<f32>| {
+            let mut last: Option<usize> = None;
+            for k in 0..n {
+                if z[at(k)] <= 0.0 {
+                    continue;
+                }
+                if let Some(l) = last
+                    && k - l > 1
+                    && k - l <= MAX_HOLE + 1
+                {
+                    let (a, b) = (z[at(l)], z[at(k)]);
+                    if (a - b).abs() < 0.05 {
+                        for m in l + 1..k {
+                            let t = (m - l) as f32 / (k - l) as f32;
+                            z[at(m)] = a + (b - a) * t;
+                        }
+                    }
+                }
+                last = Some(k);
+            }
+        };
+        for y in 0..h {
+            fill(&|k| y * w + k, w, z);
+        }
+        for x in 0..w {
+            fill(&|k| k * w + x, h, z);
+        }
     }
 
     /// The point seen at pixel `i` (its depth must be non-zero).
