@@ -247,8 +247,10 @@ fn check_garment_set(text: &str, f: &std::path::Path) -> Result<(), crate::confi
 #[derive(Debug, clap::Args)]
 pub struct TrackArgs {
     /// Track file: the project's CSV, PRECOG, UTKinect-Action3D, MSR Action3D
-    /// (`_skeleton3D.txt`), NTU RGB+D (`.skeleton`) or a CSV with a sidecar
-    /// `NAME.mapping.toml` (docs/skeleton-formats.md).
+    /// (`_skeleton3D.txt`), NTU RGB+D (`.skeleton`), a CSV with a sidecar
+    /// `NAME.mapping.toml` (docs/skeleton-formats.md), or the `.jsonl` trace
+    /// of `fitmirror replay --depth DIR --trace F.jsonl` (the depth
+    /// tracker's skeletons).
     pub input: std::path::PathBuf,
     /// Write the track in the project's CSV format here.
     #[arg(long)]
@@ -256,7 +258,12 @@ pub struct TrackArgs {
 }
 
 fn run_track(a: &TrackArgs) -> anyhow::Result<()> {
-    let t = crate::skeleton::Track::read(&a.input).map_err(|e| UsageError(e.to_string()))?;
+    let t = if a.input.extension().is_some_and(|e| e == "jsonl") {
+        crate::tracker::recording::trace_track(&a.input)
+            .map_err(|e| UsageError(format!("{e:#}")))?
+    } else {
+        crate::skeleton::Track::read(&a.input).map_err(|e| UsageError(e.to_string()))?
+    };
     let clips = t.clips.windows(2).filter(|w| w[0] != w[1]).count() + usize::from(!t.is_empty());
     let tracked: usize = t
         .frames

@@ -133,6 +133,12 @@ pub trait SkeletonSource: Send {
     fn poll(&mut self, out: &mut SkeletonFrame, timeout: Duration) -> Result<bool, DeviceError>;
     /// A one-line description for logs.
     fn describe(&self) -> String;
+    /// The source's own tracker after the last frame polled, as a JSON
+    /// object (state, joints; `replay --trace` writes it); `None`: the
+    /// source has no tracker.
+    fn tracker_trace(&self) -> Option<serde_json::Value> {
+        None
+    }
 }
 
 /// A screen (or a file standing in for one) that shows composed frames.

@@ -93,10 +93,15 @@ impl Trace {
         })
     }
 
-    fn write(&mut self, frame: u64, r: &FrameReport) -> anyhow::Result<()> {
+    fn write(
+        &mut self,
+        frame: u64,
+        r: &FrameReport,
+        tracker: Option<serde_json::Value>,
+    ) -> anyhow::Result<()> {
         let d = r.decision;
         let ri = r.render;
-        let obj = serde_json::json!({
+        let mut obj = serde_json::json!({
             "frame": frame,
             "shown_frame": r.shown_frame,
             "state": r.state.map(|s| s.name()),
@@ -115,6 +120,9 @@ impl Trace {
             "transition": r.transition,
             "ms": Stage::ALL.iter().map(|s| (s.name().to_string(), serde_json::Value::from(r.stage_ms[*s as usize]))).collect::<serde_json::Map<_, _>>(),
         });
+        if let (Some(t), Some(o)) = (tracker, obj.as_object_mut()) {
+            o.insert("tracker".into(), t);
+        }
         writeln!(self.file, "{obj}").with_context(|| format!("{}: write", self.path.display()))
     }
 
@@ -189,7 +197,7 @@ pub fn run(
             summary.frames_with_garment += 1;
         }
         if let Some(t) = trace.as_mut() {
-            t.write(frame, &rep)?;
+            t.write(frame, &rep, skeletons.tracker_trace())?;
         }
         frame += 1;
     }

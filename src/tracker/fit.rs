@@ -54,6 +54,8 @@ const SHAPE_SIGMA: [f32; NS] = [0.08, 0.08, 0.03, 0.05, 0.05, 0.08, 0.08, 0.08, 
 /// [`Fitter::unfold_arms`] tries only forearms bent at least this far
 /// (sum of the two angle differences to the upper arm), radians.
 const UNFOLD_MIN_BEND_RAD: f32 = 1.2;
+/// ... and only knees bent at least this far.
+const UNFOLD_MIN_KNEE_RAD: f32 = 0.7;
 
 /// Most unknowns: pose and shape.
 pub const NT: usize = NP + NS;
@@ -503,8 +505,10 @@ impl Fitter {
     /// left out of the comparison). A forearm folded back over its
     /// upper arm is a local minimum of the fit: the folded capsule lies
     /// inside the silhouette and the points of the real forearm are mere
-    /// outliers to it, so no step leaves it. Returns the arms changed (bit
-    /// 0 left, bit 1 right); updates [`Fitter::stats`] when one was.
+    /// outliers to it, so no step leaves it. The same for each knee bent
+    /// well (the shank folded up behind the thigh). Returns the limbs
+    /// changed (bit 0 left arm, 1 right arm, 2 left leg, 3 right leg);
+    /// updates [`Fitter::stats`] when one was.
     pub fn unfold_arms(&mut self, pr: &Problem<'_>, pose: &mut Pose, shape: &Shape) -> u8 {
         let n = pr.points.len().min(self.assign.len());
         let pr = &Problem {
@@ -513,23 +517,37 @@ impl Fitter {
         };
         let mut changed = 0u8;
         let mut best = Model::new(pose, shape);
-        for s in 0..2 {
-            let (ua, fa) = (UPPER_ARM + 2 * s, FOREARM + 2 * s);
-            // Only forearms bent well away from their upper arm.
-            let bend = (pose[ua] - pose[fa]).abs() + (pose[ua + 1] - pose[fa + 1]).abs();
-            if bend < UNFOLD_MIN_BEND_RAD {
-                continue;
-            }
+        // Arms 0 and 1: the forearm along the upper arm; legs 2 and 3: the
+        // knee straight (a shank folded up behind the thigh is the same
+        // kind of minimum, seen where dark trousers leave holes).
+        for limb in 0..4 {
             let mut cand = *pose;
-            cand[fa] = pose[ua];
-            cand[fa + 1] = pose[ua + 1];
-            // The prediction of a folded forearm is folded too: both poses
+            let freed: [usize; 2] = if limb < 2 {
+                let (ua, fa) = (UPPER_ARM + 2 * limb, FOREARM + 2 * limb);
+                // Only forearms bent well away from their upper arm.
+                let bend = (pose[ua] - pose[fa]).abs() + (pose[ua + 1] - pose[fa + 1]).abs();
+                if bend < UNFOLD_MIN_BEND_RAD {
+                    continue;
+                }
+                cand[fa] = pose[ua];
+                cand[fa + 1] = pose[ua + 1];
+                [fa, fa + 1]
+            } else {
+                let knee = LEG + 3 * (limb - 2) + 2;
+                if pose[knee] < UNFOLD_MIN_KNEE_RAD {
+                    continue;
+                }
+                cand[knee] = 0.0;
+                [knee, knee]
+            };
+            // The prediction of a folded limb is folded too: both poses
             // are scored without its prior terms.
             let free = |p: &Pose| {
                 pr.prior.map(|q| {
                     let mut q = *q;
-                    q[fa] = p[fa];
-                    q[fa + 1] = p[fa + 1];
+                    for v in freed {
+                        q[v] = p[v];
+                    }
                     q
                 })
             };
@@ -548,7 +566,7 @@ impl Fitter {
             if e1 < e0 {
                 *pose = cand;
                 best = m;
-                changed |= 1 << s;
+                changed |= 1 << limb;
             }
         }
         // Restore the assignment of the kept pose (the trials moved it).

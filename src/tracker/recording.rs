@@ -189,6 +189,8 @@ impl DepthRecording {
 pub struct TrackerSource {
     rec: DepthRecording,
     tracker: Tracker,
+    /// The last frame's output and its index and time (for the trace).
+    last: Option<(super::TrackerOutput, u64, f64)>,
     buf: Vec<u16>,
     next: usize,
     looping: bool,
@@ -216,6 +218,7 @@ impl TrackerSource {
         Ok(TrackerSource {
             rec,
             tracker,
+            last: None,
             buf: Vec::with_capacity(n),
             next: 0,
             looping,
@@ -258,6 +261,7 @@ impl SkeletonSource for TrackerSource {
                 what: "depth frame",
                 source: Box::new(e),
             })?;
+        self.last = Some((*o, self.next as u64, t_ms));
         out.t_ms = t_ms;
         out.seq = self.next as u64;
         out.count = 0;
@@ -271,6 +275,11 @@ impl SkeletonSource for TrackerSource {
         Ok(true)
     }
 
+    fn tracker_trace(&self) -> Option<serde_json::Value> {
+        let (o, frame, t_ms) = self.last.as_ref()?;
+        Some(trace_json(o, *frame, *t_ms))
+    }
+
     fn describe(&self) -> String {
         format!(
             "depth tracker on {} ({} frames, {}x{})",
@@ -280,6 +289,118 @@ impl SkeletonSource for TrackerSource {
             self.rec.intrinsics.height
         )
     }
+}
+
+/// The JSON object of one tracker frame in a `replay --trace` file (the
+/// `tracker` member of each line): the depth frame's index and time, the
+/// state, the tracking id, the fit's inlier share, the arms lost, and with
+/// a skeleton its 20 joints (metres, SDK order) and their states
+/// (`tracked`, `inferred`). [`trace_track`] reads such a file back.
+pub fn trace_json(o: &super::TrackerOutput, frame: u64, t_ms: f64) -> serde_json::Value {
+    let mut v = serde_json::json!({
+        "depth_frame": frame,
+        "t_ms": t_ms,
+        "state": o.state.name(),
+        "id": o.id,
+        "inlier_share": o.stats.inlier_share,
+        "arm_lost": o.arm_lost,
+        "joints": serde_json::Value::Null,
+    });
+    if let (Some(s), Some(m)) = (&o.skeleton, v.as_object_mut()) {
+        let r = |x: f32| (f64::from(x) * 1e4).round() / 1e4;
+        let joints: Vec<[f64; 3]> = s
+            .joints
+            .iter()
+            .map(|j| [r(j[0]), r(j[1]), r(j[2])])
+            .collect();
+        let states: Vec<&str> = s
+            .states
+            .iter()
+            .map(|st| match st {
+                crate::skeleton::JointState::Tracked => "tracked",
+                crate::skeleton::JointState::Inferred => "inferred",
+                crate::skeleton::JointState::NotTracked => "not_tracked",
+            })
+            .collect();
+        m.insert("joints".into(), serde_json::json!(joints));
+        m.insert("joint_states".into(), serde_json::json!(states));
+    }
+    v
+}
+
+/// Reads the tracker's frames of a `replay --trace` file (JSON lines with
+/// a `tracker` member, or the bare objects of [`trace_json`]) as a track:
+/// one skeleton per depth frame, nobody (every joint not tracked) where
+/// the tracker reported no skeleton. A line that is not such an object is
+/// an error naming the line.
+pub fn trace_track(path: &Path) -> Result<crate::skeleton::Track, RecordingError> {
+    use crate::skeleton::JointState;
+    let text = std::fs::read_to_string(path).map_err(|source| RecordingError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let bad = |line: usize, what: &str| RecordingError::Bad {
+        path: path.to_path_buf(),
+        what: format!("line {line}: {what}"),
+    };
+    let mut t = crate::skeleton::Track::default();
+    for (n, line) in text.lines().enumerate() {
+        let n = n + 1;
+        if line.trim().is_empty() {
+            continue;
+        }
+        let v: serde_json::Value =
+            serde_json::from_str(line).map_err(|e| bad(n, &format!("not JSON ({e})")))?;
+        let o = v.get("tracker").unwrap_or(&v);
+        let Some(t_ms) = o.get("t_ms").and_then(|x| x.as_f64()) else {
+            return Err(bad(
+                n,
+                "no tracker frame (t_ms) on this line: was the replay run with --depth?",
+            ));
+        };
+        let mut s = Skeleton {
+            t_ms,
+            ..Skeleton::default()
+        };
+        if let Some(js) = o.get("joints").and_then(|x| x.as_array()) {
+            if js.len() != JOINT_COUNT {
+                return Err(bad(
+                    n,
+                    &format!("{} joints, expected {JOINT_COUNT}", js.len()),
+                ));
+            }
+            for (k, j) in js.iter().enumerate() {
+                let c: Option<Vec<f64>> = j
+                    .as_array()
+                    .map(|a| a.iter().filter_map(|x| x.as_f64()).collect());
+                match c {
+                    Some(c) if c.len() == 3 && c.iter().all(|x| x.is_finite()) => {
+                        s.joints[k] = [c[0] as f32, c[1] as f32, c[2] as f32];
+                    }
+                    _ => return Err(bad(n, &format!("joint {k} is not [x, y, z]"))),
+                }
+                s.states[k] = JointState::Tracked;
+            }
+            if let Some(st) = o.get("joint_states").and_then(|x| x.as_array()) {
+                for (k, v) in st.iter().enumerate().take(JOINT_COUNT) {
+                    s.states[k] = match v.as_str() {
+                        Some("tracked") => JointState::Tracked,
+                        Some("inferred") => JointState::Inferred,
+                        Some("not_tracked") => JointState::NotTracked,
+                        _ => return Err(bad(n, &format!("joint state {k} unknown"))),
+                    };
+                }
+            }
+        }
+        t.push(0, s);
+    }
+    if t.is_empty() {
+        return Err(RecordingError::Bad {
+            path: path.to_path_buf(),
+            what: "no tracker frames".into(),
+        });
+    }
+    Ok(t)
 }
 
 /// A live depth camera that delivers no frame for this long has failed
@@ -527,6 +648,53 @@ mod tests {
         assert_eq!(TraceRow::parse(&line[..line.len() - 7]), None);
         assert_eq!(TraceRow::parse(&format!("{line},1.0")), None);
         assert_eq!(TraceRow::parse("x,1,tracking"), None);
+    }
+
+    #[test]
+    fn a_replay_trace_reads_back_as_a_track() {
+        let mut s = Skeleton::default();
+        for (k, j) in s.joints.iter_mut().enumerate() {
+            *j = [k as f32 * 0.01, 0.5 - k as f32 * 0.02, 2.5];
+        }
+        s.states = [crate::skeleton::JointState::Tracked; JOINT_COUNT];
+        s.states[7] = crate::skeleton::JointState::Inferred;
+        let mut o = super::super::TrackerOutput {
+            state: TrackerState::Waiting,
+            skeleton: None,
+            id: 0,
+            recovered: false,
+            lost: false,
+            arm_lost: [false; 2],
+            arm_redetected: [false; 2],
+            stats: Default::default(),
+        };
+        let first = trace_json(&o, 0, 0.0);
+        o.state = TrackerState::Tracking;
+        o.skeleton = Some(s);
+        let second = trace_json(&o, 1, 66.7);
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("t.jsonl");
+        // As replay writes them: the pipeline's fields and `tracker`.
+        let text = format!(
+            "{}\n{}\n",
+            serde_json::json!({"frame": 0, "tracker": first}),
+            serde_json::json!({"frame": 1, "tracker": second})
+        );
+        std::fs::write(&p, text).unwrap();
+        let t = trace_track(&p).unwrap();
+        assert_eq!(t.len(), 2);
+        assert!(!t.frames[0].states.iter().any(|s| s.is_usable()));
+        assert_eq!(t.frames[1].t_ms, 66.7);
+        assert_eq!(t.frames[1].states[7], crate::skeleton::JointState::Inferred);
+        for (a, b) in t.frames[1].joints.iter().zip(&s.joints) {
+            for c in 0..3 {
+                assert!((a[c] - b[c]).abs() < 1e-4, "{a:?} vs {b:?}");
+            }
+        }
+        // A pipeline trace without the tracker is refused, naming the line.
+        std::fs::write(&p, "{\"frame\": 0}\n").unwrap();
+        let e = trace_track(&p).unwrap_err().to_string();
+        assert!(e.contains("line 1") && e.contains("--depth"), "{e}");
     }
 
     #[test]

@@ -242,7 +242,7 @@ impl Segmenter {
     fn fill_holes(&mut self) {
         let (w, h) = (self.w, self.h);
         let z = &mut self.z;
-        let mut fill = |at: &dyn Fn(usize) -> usize, n: usize, z: &mut Vec<f32>| {
+        let fill = |at: &dyn Fn(usize) -> usize, n: usize, z: &mut [f32]| {
             let mut last: Option<usize> = None;
             for k in 0..n {
                 if z[at(k)] <= 0.0 {

@@ -37,11 +37,16 @@ fn tracker_frames_allocate_nothing() {
         frames.push(r.mm.clone());
     }
     let mut t = 0.0;
-    for f in &frames[..115] {
-        t += 33.3;
-        tr.process(f, t).unwrap();
-    }
+    // From the first frame on: finding the floor, the empty room, the
+    // lock without a gesture, the gesture's refinement and tracking.
+    let (_, n) = count_allocs(|| {
+        for f in &frames[..115] {
+            t += 33.3;
+            tr.process(f, t).unwrap();
+        }
+    });
     assert_eq!(tr.state(), TrackerState::Tracking);
+    assert_eq!(n, 0, "locking on allocated {n} times");
     let (_, n) = count_allocs(|| {
         for f in &frames[115..120] {
             t += 33.3;
