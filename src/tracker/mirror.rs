@@ -15,9 +15,11 @@
 //! colour frame they belong to (depth frame minus the empty-room frames).
 //! A depth frame without a tracker skeleton gives the pipeline no body.
 //!
-//! The tracker locks only after the calibration gesture (`arms-raise`):
-//! the garment evaluation's shoppers whose motions begin with it are used
-//! as they are, the others with the gesture put in front (`<name>-cal`). The headline
+//! The tracker no longer needs the calibration gesture (`arms-raise`) to
+//! lock, but it still refines the bone lengths on it: the garment
+//! evaluation's shoppers whose motions begin with it are used as they are,
+//! the others with the gesture put in front (`<name>-cal`), as when these
+//! figures were first taken. The headline
 //! difference compares the frames both runs score (the pipeline shows a
 //! garment in both); the frames the tracker run never shows are counted
 //! separately. Nothing here is on the kiosk's frame path; it allocates freely

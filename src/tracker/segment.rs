@@ -832,7 +832,9 @@ mod tests {
             "bottom {}",
             b.bottom_y
         );
-        // Almost every body pixel belongs to this blob, no wall pixel does.
+        // Almost every body pixel belongs to this blob, no wall pixel with a
+        // reading does (a missing reading in a gap of up to MAX_HOLE pixels
+        // between body parts is filled from them).
         let mut on = 0;
         let mut body_px = 0;
         for i in 0..160 * 120 {
@@ -840,7 +842,7 @@ mod tests {
             if ideal < r.scene[i] - 0.1 && r.mm[i] != 0 && s.point(i)[1] > -0.82 {
                 body_px += 1;
                 on += usize::from(s.labels[i] == b.label);
-            } else if ideal >= r.scene[i] - 1e-4 {
+            } else if ideal >= r.scene[i] - 1e-4 && r.mm[i] != 0 {
                 assert_ne!(s.labels[i], b.label, "background pixel {i} in the blob");
             }
         }
