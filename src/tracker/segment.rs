@@ -159,6 +159,31 @@ pub struct Segmenter {
 
 const NONE: u32 = u32::MAX;
 
+/// [`Segmenter::fill_holes`] along one line of `n` pixels of `z` from
+/// `start`, `stride` apart.
+fn fill_line(z: &mut [f32], start: usize, stride: usize, n: usize) {
+    let at = |k: usize| start + k * stride;
+    let mut last: Option<usize> = None;
+    for k in 0..n {
+        if z[at(k)] <= 0.0 {
+            continue;
+        }
+        if let Some(l) = last
+            && k - l > 1
+            && k - l <= MAX_HOLE + 1
+        {
+            let (a, b) = (z[at(l)], z[at(k)]);
+            if (a - b).abs() < 0.05 {
+                for m in l + 1..k {
+                    let t = (m - l) as f32 / (k - l) as f32;
+                    z[at(m)] = a + (b - a) * t;
+                }
+            }
+        }
+        last = Some(k);
+    }
+}
+
 impl Segmenter {
     /// Buffers for camera `k`.
     pub fn new(k: Intrinsics, p: SegmentParams) -> Segmenter {
@@ -241,33 +266,11 @@ impl Segmenter {
     /// an edge) stays a hole.
     fn fill_holes(&mut self) {
         let (w, h) = (self.w, self.h);
-        let z = &mut self.z;
-        let fill = |at: &dyn Fn(usize) -> usize, n: usize, z: &mut [f32]| {
-            let mut last: Option<usize> = None;
-            for k in 0..n {
-                if z[at(k)] <= 0.0 {
-                    continue;
-                }
-                if let Some(l) = last
-                    && k - l > 1
-                    && k - l <= MAX_HOLE + 1
-                {
-                    let (a, b) = (z[at(l)], z[at(k)]);
-                    if (a - b).abs() < 0.05 {
-                        for m in l + 1..k {
-                            let t = (m - l) as f32 / (k - l) as f32;
-                            z[at(m)] = a + (b - a) * t;
-                        }
-                    }
-                }
-                last = Some(k);
-            }
-        };
         for y in 0..h {
-            fill(&|k| y * w + k, w, z);
+            fill_line(&mut self.z, y * w, 1, w);
         }
         for x in 0..w {
-            fill(&|k| k * w + x, h, z);
+            fill_line(&mut self.z, x, w, h);
         }
     }
 
