@@ -412,6 +412,24 @@ mod tests {
         try_parse_from(std::iter::once("fitmirror").chain(args.split_whitespace()))
     }
 
+    #[test]
+    fn synth_depth_takes_the_kinect_quirks() {
+        let Command::Synth(s) = parse(
+            "synth depth --kinect --furnished --passer-by --mirrored --tilt -4 --fps 15 --motion wave --out o",
+        )
+        .expect("quirks")
+        .command
+        else {
+            panic!("not synth");
+        };
+        let crate::studio::cli::SynthCommand::Depth(d) = s.command else {
+            panic!("not depth");
+        };
+        assert!(d.kinect && d.furnished && d.passer_by && d.mirrored);
+        assert_eq!((d.tilt, d.fps), (-4.0, 15));
+        assert!(parse("synth depth --kinect --no-noise --motion wave --out o").is_err());
+    }
+
     /// Regression: `--offset -0.19,0.26` was refused with "unexpected
     /// argument '-0'"; only `--offset=-0.19,0.26` worked.
     #[test]

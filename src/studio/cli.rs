@@ -69,6 +69,25 @@ pub struct DepthArgs {
     /// Shift of the shopper from the standing spot, metres: X,Z.
     #[arg(long, allow_hyphen_values = true, default_value = "0,0")]
     pub offset: String,
+    /// Every Kinect v1 fault: also flying pixels at edges and holes on hair
+    /// and dark clothes (docs/capture-layout.md).
+    #[arg(long, conflicts_with = "no_noise")]
+    pub kinect: bool,
+    /// A furnished room: side wall, table, chair, boxes, shelf, coat stand.
+    #[arg(long)]
+    pub furnished: bool,
+    /// Somebody walks across behind the shopper.
+    #[arg(long)]
+    pub passer_by: bool,
+    /// Write mirror-image frames (u = cx + f x / z).
+    #[arg(long)]
+    pub mirrored: bool,
+    /// The sensor pitched down by this many degrees (-15..=15).
+    #[arg(long, allow_hyphen_values = true, default_value_t = 0.0)]
+    pub tilt: f32,
+    /// Frames per second (15 or 30 for a Kinect v1).
+    #[arg(long, default_value_t = 30)]
+    pub fps: u32,
     #[command(flatten)]
     pub common: CommonArgs,
 }
@@ -345,6 +364,16 @@ pub fn run(a: &SynthArgs) -> anyhow::Result<()> {
             if d.no_noise {
                 spec.noise = super::depth::DepthNoise::none();
             }
+            if d.kinect {
+                spec.noise = super::depth::DepthNoise::kinect();
+            }
+            if d.furnished {
+                spec.room = super::depth::Room::Furnished;
+            }
+            spec.passer_by = d.passer_by;
+            spec.mirrored = d.mirrored;
+            spec.tilt_deg = d.tilt;
+            spec.fps = d.fps;
             let off: Vec<f32> = d
                 .offset
                 .split(',')
