@@ -208,3 +208,53 @@ fn garment_iou_through_the_mirror_with_tracker_skeletons() {
     let md = fitmirror::tracker::mirror::markdown(&r);
     assert!(md.contains("shopper-cal"), "{md}");
 }
+
+/// A furnished room (table, chair, boxes, shelf, coat stand, side wall)
+/// with somebody walking across behind, no empty room learnt and no
+/// gesture: nothing is tracked until the shopper steps in, then they are
+/// locked within a second and the skeleton is on them, not on the
+/// furniture or the passer-by.
+#[test]
+fn furnished_room_locks_on_the_shopper_only_and_without_a_gesture() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut spec = DepthSpec::new(vec![MotionSpec::parse("wave").unwrap()]);
+    spec.body = BodyParams::shopper(31);
+    spec.seed = 31;
+    spec.empty_frames = 40;
+    spec.frames = Some(30);
+    spec.noise = DepthNoise::kinect();
+    spec.room = fitmirror::studio::depth::Room::Furnished;
+    spec.passer_by = true;
+    spec.offset_m = [0.1, 0.4];
+    render_depth(&spec, dir.path(), &|_, _| {}).unwrap();
+    let rec = fitmirror::tracker::DepthRecording::open(dir.path()).unwrap();
+    let truth = fitmirror::skeleton::Track::read(&dir.path().join("truth_skeleton.csv")).unwrap();
+    let mut tr = Tracker::new(
+        rec.intrinsics,
+        TrackerParams::default(),
+        &EngagementSection::default(),
+    )
+    .unwrap();
+    let mut buf = Vec::new();
+    let mut first = None;
+    for i in 0..rec.len() {
+        rec.read(i, &mut buf).unwrap();
+        let o = *tr.process(&buf, i as f64 * 1000.0 / 30.0).unwrap();
+        let Some(s) = o.skeleton else { continue };
+        assert!(i >= 40, "a skeleton at frame {i}, before the shopper came");
+        first.get_or_insert(i);
+        let (p, q) = (
+            s.joint(Joint::HipCenter),
+            truth.frames[i].joint(Joint::HipCenter),
+        );
+        let d = ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)).sqrt();
+        assert!(d < 0.3, "frame {i}: HipCenter {d} m from the shopper's");
+    }
+    let first = first.expect("the shopper was never locked");
+    assert!(
+        first - 40 < 30,
+        "locked {} frames after entering",
+        first - 40
+    );
+    assert!(tr.counters.gesture_calibrations == 0, "no gesture was made");
+}
