@@ -247,8 +247,10 @@ fn check_garment_set(text: &str, f: &std::path::Path) -> Result<(), crate::confi
 #[derive(Debug, clap::Args)]
 pub struct TrackArgs {
     /// Track file: the project's CSV, PRECOG, UTKinect-Action3D, MSR Action3D
-    /// (`_skeleton3D.txt`), NTU RGB+D (`.skeleton`) or a CSV with a sidecar
-    /// `NAME.mapping.toml` (docs/skeleton-formats.md).
+    /// (`_skeleton3D.txt`), NTU RGB+D (`.skeleton`), a CSV with a sidecar
+    /// `NAME.mapping.toml` (docs/skeleton-formats.md), or the `.jsonl` trace
+    /// of `fitmirror replay --depth DIR --trace F.jsonl` (the depth
+    /// tracker's skeletons).
     pub input: std::path::PathBuf,
     /// Write the track in the project's CSV format here.
     #[arg(long)]
@@ -256,7 +258,12 @@ pub struct TrackArgs {
 }
 
 fn run_track(a: &TrackArgs) -> anyhow::Result<()> {
-    let t = crate::skeleton::Track::read(&a.input).map_err(|e| UsageError(e.to_string()))?;
+    let t = if a.input.extension().is_some_and(|e| e == "jsonl") {
+        crate::tracker::recording::trace_track(&a.input)
+            .map_err(|e| UsageError(format!("{e:#}")))?
+    } else {
+        crate::skeleton::Track::read(&a.input).map_err(|e| UsageError(e.to_string()))?
+    };
     let clips = t.clips.windows(2).filter(|w| w[0] != w[1]).count() + usize::from(!t.is_empty());
     let tracked: usize = t
         .frames
@@ -403,6 +410,24 @@ mod tests {
 
     fn parse(args: &str) -> Result<Cli, clap::Error> {
         try_parse_from(std::iter::once("fitmirror").chain(args.split_whitespace()))
+    }
+
+    #[test]
+    fn synth_depth_takes_the_kinect_quirks() {
+        let Command::Synth(s) = parse(
+            "synth depth --kinect --furnished --passer-by --mirrored --tilt -4 --fps 15 --motion wave --out o",
+        )
+        .expect("quirks")
+        .command
+        else {
+            panic!("not synth");
+        };
+        let crate::studio::cli::SynthCommand::Depth(d) = s.command else {
+            panic!("not depth");
+        };
+        assert!(d.kinect && d.furnished && d.passer_by && d.mirrored);
+        assert_eq!((d.tilt, d.fps), (-4.0, 15));
+        assert!(parse("synth depth --kinect --no-noise --motion wave --out o").is_err());
     }
 
     /// Regression: `--offset -0.19,0.26` was refused with "unexpected

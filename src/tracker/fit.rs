@@ -54,6 +54,8 @@ const SHAPE_SIGMA: [f32; NS] = [0.08, 0.08, 0.03, 0.05, 0.05, 0.08, 0.08, 0.08, 
 /// [`Fitter::unfold_arms`] tries only forearms bent at least this far
 /// (sum of the two angle differences to the upper arm), radians.
 const UNFOLD_MIN_BEND_RAD: f32 = 1.2;
+/// ... and only knees bent at least this far.
+const UNFOLD_MIN_KNEE_RAD: f32 = 0.7;
 
 /// Most unknowns: pose and shape.
 pub const NT: usize = NP + NS;
@@ -137,6 +139,11 @@ pub struct FitStats {
     pub mean_abs_m: f32,
     /// Share of the axis samples more than 3 px outside the silhouette.
     pub outside_share: f32,
+    /// The same over the torso and head capsules only (a limb that lost
+    /// its depth does not count against the body).
+    pub torso_outside_share: f32,
+    /// Axis samples more than 3 px outside the silhouette, per capsule.
+    pub outside: [u8; NC],
     /// Points within 4 cm of each capsule.
     pub support: [u16; NC],
     pub iterations: u32,
@@ -156,6 +163,9 @@ pub struct Problem<'a> {
 /// Scratch and statistics of the fitter.
 pub struct Fitter {
     p: FitParams,
+    /// Scale of the temporal prior's deviations: the frame interval over
+    /// 1/30 s (a 15 frames/s camera moves twice as far between frames).
+    pub prior_scale: f32,
     assign: Vec<u8>,
     dist: Vec<f32>,
     pub stats: FitStats,
@@ -189,6 +199,7 @@ impl Fitter {
     pub fn new(p: FitParams) -> Fitter {
         Fitter {
             p,
+            prior_scale: 1.0,
             assign: vec![0; p.max_points],
             dist: vec![0.0; p.max_points],
             stats: FitStats::default(),
@@ -202,11 +213,27 @@ impl Fitter {
     }
 
     fn sigma(&self, v: usize) -> f32 {
-        match v {
-            0..=2 => self.p.prior_root_m,
-            YAW => self.p.prior_angle_rad * 0.6,
-            _ => self.p.prior_angle_rad,
-        }
+        self.prior_scale
+            * match v {
+                0..=2 => self.p.prior_root_m,
+                YAW => self.p.prior_angle_rad * 0.6,
+                _ => self.p.prior_angle_rad,
+            }
+    }
+
+    /// The energy per point of `pose` on `shape` for the problem (no
+    /// fitting); fills [`Fitter::stats`] for that pose.
+    pub fn evaluate(&mut self, pr: &Problem<'_>, pose: &Pose, shape: &Shape) -> f32 {
+        let n = pr.points.len().min(self.assign.len());
+        let pr = &Problem {
+            points: &pr.points[..n],
+            ..*pr
+        };
+        let m = Model::new(pose, shape);
+        let e = self.energy(pr, pose, shape, &m);
+        let it = self.stats.iterations;
+        self.finish_stats(pr, &m, e, it);
+        self.stats.energy
     }
 
     /// Energy of `pose`/`shape`; assigns every point to its nearest capsule.
@@ -478,8 +505,10 @@ impl Fitter {
     /// left out of the comparison). A forearm folded back over its
     /// upper arm is a local minimum of the fit: the folded capsule lies
     /// inside the silhouette and the points of the real forearm are mere
-    /// outliers to it, so no step leaves it. Returns the arms changed (bit
-    /// 0 left, bit 1 right); updates [`Fitter::stats`] when one was.
+    /// outliers to it, so no step leaves it. The same for each knee bent
+    /// well (the shank folded up behind the thigh). Returns the limbs
+    /// changed (bit 0 left arm, 1 right arm, 2 left leg, 3 right leg);
+    /// updates [`Fitter::stats`] when one was.
     pub fn unfold_arms(&mut self, pr: &Problem<'_>, pose: &mut Pose, shape: &Shape) -> u8 {
         let n = pr.points.len().min(self.assign.len());
         let pr = &Problem {
@@ -488,23 +517,37 @@ impl Fitter {
         };
         let mut changed = 0u8;
         let mut best = Model::new(pose, shape);
-        for s in 0..2 {
-            let (ua, fa) = (UPPER_ARM + 2 * s, FOREARM + 2 * s);
-            // Only forearms bent well away from their upper arm.
-            let bend = (pose[ua] - pose[fa]).abs() + (pose[ua + 1] - pose[fa + 1]).abs();
-            if bend < UNFOLD_MIN_BEND_RAD {
-                continue;
-            }
+        // Arms 0 and 1: the forearm along the upper arm; legs 2 and 3: the
+        // knee straight (a shank folded up behind the thigh is the same
+        // kind of minimum, seen where dark trousers leave holes).
+        for limb in 0..4 {
             let mut cand = *pose;
-            cand[fa] = pose[ua];
-            cand[fa + 1] = pose[ua + 1];
-            // The prediction of a folded forearm is folded too: both poses
+            let freed: [usize; 2] = if limb < 2 {
+                let (ua, fa) = (UPPER_ARM + 2 * limb, FOREARM + 2 * limb);
+                // Only forearms bent well away from their upper arm.
+                let bend = (pose[ua] - pose[fa]).abs() + (pose[ua + 1] - pose[fa + 1]).abs();
+                if bend < UNFOLD_MIN_BEND_RAD {
+                    continue;
+                }
+                cand[fa] = pose[ua];
+                cand[fa + 1] = pose[ua + 1];
+                [fa, fa + 1]
+            } else {
+                let knee = LEG + 3 * (limb - 2) + 2;
+                if pose[knee] < UNFOLD_MIN_KNEE_RAD {
+                    continue;
+                }
+                cand[knee] = 0.0;
+                [knee, knee]
+            };
+            // The prediction of a folded limb is folded too: both poses
             // are scored without its prior terms.
             let free = |p: &Pose| {
                 pr.prior.map(|q| {
                     let mut q = *q;
-                    q[fa] = p[fa];
-                    q[fa + 1] = p[fa + 1];
+                    for v in freed {
+                        q[v] = p[v];
+                    }
                     q
                 })
             };
@@ -523,7 +566,7 @@ impl Fitter {
             if e1 < e0 {
                 *pose = cand;
                 best = m;
-                changed |= 1 << s;
+                changed |= 1 << limb;
             }
         }
         // Restore the assignment of the kept pose (the trials moved it).
@@ -553,7 +596,8 @@ impl Fitter {
         }
         let k = pr.seg.intrinsics();
         let mut out = 0;
-        for cap in &m.caps {
+        let mut per = [0u8; NC];
+        for (c, cap) in m.caps.iter().enumerate() {
             for t in 0..SIL_SAMPLES {
                 let q =
                     crate::studio::math::lerp(cap.a, cap.b, t as f32 / (SIL_SAMPLES - 1) as f32);
@@ -561,13 +605,17 @@ impl Fitter {
                     .project(q)
                     .is_none_or(|uv| pr.seg.silhouette_distance(uv) > 3.0);
                 out += usize::from(far);
+                per[c] += u8::from(far);
             }
         }
+        let torso_out: u32 = per[..3].iter().map(|&v| u32::from(v)).sum();
         self.stats = FitStats {
             energy: (e / n as f64) as f32,
             inlier_share: inl as f32 / n as f32,
             mean_abs_m: if inl > 0 { sum / inl as f32 } else { 0.0 },
             outside_share: out as f32 / (NC * SIL_SAMPLES) as f32,
+            torso_outside_share: torso_out as f32 / (3 * SIL_SAMPLES) as f32,
+            outside: per,
             support,
             iterations: it,
         };
