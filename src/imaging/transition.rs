@@ -183,6 +183,11 @@ impl Transition {
         }
     }
 
+    /// The SIMD levels of the sampling and of the optical flow.
+    pub fn levels(&self) -> (SimdLevel, SimdLevel) {
+        (self.level, self.flow.level())
+    }
+
     /// Forces a SIMD level for the sampling (tests, benches).
     pub fn set_level(&mut self, level: SimdLevel) {
         self.level = level.min(SimdLevel::detect());

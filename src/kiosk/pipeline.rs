@@ -40,10 +40,10 @@ use crate::imaging::RgbaImage;
 use crate::imaging::blend;
 use crate::imaging::convert::{ConvertError, Converter, Layer, MAX_LAYERS};
 use crate::imaging::placement::{BodySize, ModelPose, Placer, project_joints};
-use crate::imaging::render::{GarmentLayer, GarmentRenderer, RenderInfo};
+use crate::imaging::render::{GarmentLayer, GarmentRenderer, RenderInfo, RenderParams};
 use crate::imaging::simd::SimdLevel;
 use crate::imaging::text::{Anchor, KioskScreen, TextPainter, TextStyle};
-use crate::imaging::transition::{Transition, TransitionKind};
+use crate::imaging::transition::{Transition, TransitionKind, TransitionParams};
 use crate::kiosk::delay::DelayLine;
 use crate::kiosk::engagement::{Choice, Engagement};
 use crate::kiosk::state::{Observation, State, StateMachine};
@@ -186,8 +186,24 @@ impl Pipeline {
             frames: 0,
             bad_frames: 0,
             painter: TextPainter::new(c.display.mirror),
-            renderer: GarmentRenderer::new(w, h, &c.render),
-            transition: Transition::new(w, h, &c.transition),
+            // `kiosk.simd` caps every stage; a stage's own `max_simd` can
+            // only lower it further.
+            renderer: GarmentRenderer::new(
+                w,
+                h,
+                &RenderParams {
+                    max_simd: lowered(c.render.max_simd, level),
+                    ..c.render
+                },
+            ),
+            transition: Transition::new(
+                w,
+                h,
+                &TransitionParams {
+                    max_simd: lowered(c.transition.max_simd, level),
+                    ..c.transition
+                },
+            ),
             layer: GarmentLayer::new(w, h),
             shown: GarmentLayer::new(w, h),
             outgoing: GarmentLayer::new(w, h),
@@ -218,6 +234,26 @@ impl Pipeline {
     }
 }
 
+/// The SIMD level each stage runs at; every one is at most
+/// `kiosk.simd` (and each stage's own `max_simd`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct StageLevels {
+    /// Composite and display conversion.
+    pub composite: SimdLevel,
+    /// The transfer engine's search and DP (`None` without a garment).
+    pub search: Option<SimdLevel>,
+    /// The warp's resampling.
+    pub render: SimdLevel,
+    /// The transition's sampling and its optical flow.
+    pub transition: SimdLevel,
+    pub flow: SimdLevel,
+}
+
+/// A stage's own SIMD cap lowered to the kiosk's `level`.
+fn lowered(own: Option<SimdLevel>, level: SimdLevel) -> Option<SimdLevel> {
+    Some(own.map_or(level, |o| o.min(level)))
+}
+
 pub fn simd_cap(s: &str) -> Option<SimdLevel> {
     match s {
         "scalar" => Some(SimdLevel::Scalar),
@@ -228,11 +264,28 @@ pub fn simd_cap(s: &str) -> Option<SimdLevel> {
 }
 
 impl Pipeline {
+    /// The SIMD level of every stage (see [`StageLevels`]).
+    pub fn simd_levels(&self) -> StageLevels {
+        let (transition, flow) = self.transition.levels();
+        StageLevels {
+            composite: self.level,
+            search: self.engine.as_ref().map(Engine::simd_level),
+            render: self.renderer.level(),
+            transition,
+            flow,
+        }
+    }
+
     fn build_engine(&mut self) -> anyhow::Result<()> {
         let g = &self.garments[self.active];
         let pca = g.db.pca();
-        let engine = Engine::new(g.db.view(), &self.cfg.raw.transfer, pca.as_ref())
-            .map_err(|e| anyhow::anyhow!("{}: transfer engine: {e}", g.path.display()))?;
+        let engine = Engine::with_simd_level(
+            g.db.view(),
+            &self.cfg.raw.transfer,
+            pca.as_ref(),
+            self.level,
+        )
+        .map_err(|e| anyhow::anyhow!("{}: transfer engine: {e}", g.path.display()))?;
         self.engine = Some(engine);
         self.read_ahead = ReadAhead::new(g.db.len());
         let view = g.db.view();

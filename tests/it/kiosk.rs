@@ -373,6 +373,40 @@ fn render_writes_the_settled_screen_frame() {
     assert!(String::from_utf8_lossy(&st.stderr).contains("camera.width/height"));
 }
 
+/// `kiosk.simd` caps every stage: search, DP, warp, transition and flow
+/// as well as the composite (they used to detect the CPU on their own).
+#[test]
+fn kiosk_simd_caps_every_stage() {
+    use fitmirror::config::Config;
+    use fitmirror::imaging::SimdLevel;
+    use fitmirror::kiosk::pipeline::{Pipeline, open_garments};
+
+    let tmp = tempdir();
+    let (garments, _, _) = fixture(tmp.path());
+    let k = camera(W, H);
+    for (name, cap) in [("scalar", SimdLevel::Scalar), ("sse41", SimdLevel::Sse41)] {
+        let text = format!(
+            "[garments]\ndir = \"{}\"\n[camera]\nsource = \"neutral\"\nwidth = {W}\nheight = {H}\n\
+             [camera.intrinsics]\nwidth = {W}\nheight = {H}\nfx = {}\nfy = {}\ncx = {}\ncy = {}\n\
+             [kiosk]\nsimd = \"{name}\"\n[display]\nkind = \"none\"\n",
+            garments.display(),
+            k.fx,
+            k.fy,
+            k.cx,
+            k.cy
+        );
+        let (cfg, _) = Config::from_str(&text, &tmp.path().join("c.toml")).unwrap();
+        let p = Pipeline::new(&cfg, open_garments(&cfg), 0.0).unwrap();
+        let l = p.simd_levels();
+        let want = cap.min(SimdLevel::detect());
+        assert_eq!(l.composite, want, "{name}");
+        assert_eq!(l.search, Some(want), "{name}: search");
+        assert!(l.render <= want, "{name}: render {:?}", l.render);
+        assert_eq!(l.transition, want, "{name}: transition");
+        assert_eq!(l.flow, want, "{name}: flow");
+    }
+}
+
 /// The steady state's screen (the delayed camera frame with the garment and
 /// the name layers, composited by the converter) is byte for byte the
 /// composed frame with its text, converted; for every output layout,
