@@ -243,7 +243,7 @@ thread_local! {
     static ADVICE_CALLS: std::cell::Cell<u64> = const { std::cell::Cell::new(0) };
 }
 
-/// `madvise` calls [`will_need`] made on the calling thread since it
+/// `madvise` calls `will_need` made on the calling thread since it
 /// started (for the tests that count system calls per frame).
 pub fn advice_calls() -> u64 {
     ADVICE_CALLS.with(|c| c.get())

@@ -292,7 +292,7 @@ fn camera_to_world(d: Vec3, tilt: f32) -> Vec3 {
 }
 
 /// A point of the studio's frame in the frame of a sensor pitched down by
-/// `tilt` radians (the inverse of [`camera_to_world`]).
+/// `tilt` radians (the inverse of `camera_to_world`).
 #[inline]
 pub fn world_to_camera(p: Vec3, tilt: f32) -> Vec3 {
     let (st, ct) = tilt.sin_cos();
