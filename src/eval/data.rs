@@ -180,14 +180,15 @@ pub struct Prepared {
     pub capture_frames: usize,
 }
 
-fn is_cached(dir: &Path, stamp: &str) -> bool {
-    std::fs::read_to_string(dir.join("spec.txt")).is_ok_and(|s| s == stamp)
+/// True when the stamp file `p` holds `stamp` (what the cached output
+/// was made from).
+fn is_cached(p: &Path, stamp: &str) -> bool {
+    std::fs::read_to_string(p).is_ok_and(|s| s == stamp)
 }
 
-fn write_stamp(dir: &Path, stamp: &str) -> Result<(), EvalError> {
-    let p = dir.join("spec.txt");
-    std::fs::write(&p, stamp).map_err(|source| EvalError::Io {
-        path: p,
+fn write_stamp(p: &Path, stamp: &str) -> Result<(), EvalError> {
+    std::fs::write(p, stamp).map_err(|source| EvalError::Io {
+        path: p.to_path_buf(),
         op: "write cache stamp",
         source,
     })
@@ -207,7 +208,7 @@ pub fn prepare(sc: &Scenario, root: &Path) -> Result<Prepared, EvalError> {
         sc.capture
     );
     let db_path = root.join("dress.garment");
-    if !is_cached(&cap_dir, &cap_stamp) {
+    if !is_cached(&cap_dir.join("spec.txt"), &cap_stamp) {
         generated = true;
         std::fs::create_dir_all(&cap_dir).map_err(|source| EvalError::Io {
             path: cap_dir.clone(),
@@ -219,7 +220,7 @@ pub fn prepare(sc: &Scenario, root: &Path) -> Result<Prepared, EvalError> {
             cap_dir.display()
         );
         capture::render_capture(&sc.capture, &cap_dir, &quiet).map_err(EvalError::Studio)?;
-        write_stamp(&cap_dir, &cap_stamp)?;
+        write_stamp(&cap_dir.join("spec.txt"), &cap_stamp)?;
     }
     // The database is built again when the capture or the keying changed.
     let mut params = BuildParams::default();
@@ -230,9 +231,7 @@ pub fn prepare(sc: &Scenario, root: &Path) -> Result<Prepared, EvalError> {
         params
     );
     let db_stamp_path = root.join("dress.garment.stamp");
-    let db_cached =
-        db_path.is_file() && std::fs::read_to_string(&db_stamp_path).is_ok_and(|s| s == db_stamp);
-    if !db_cached {
+    if !(db_path.is_file() && is_cached(&db_stamp_path, &db_stamp)) {
         generated = true;
         let inputs = BuildInputs {
             frames_dir: cap_dir.join("frames"),
@@ -246,11 +245,7 @@ pub fn prepare(sc: &Scenario, root: &Path) -> Result<Prepared, EvalError> {
         };
         eprintln!("eval: building {}", db_path.display());
         crate::garment::build::build(&inputs, &params, false).map_err(EvalError::Build)?;
-        std::fs::write(&db_stamp_path, &db_stamp).map_err(|source| EvalError::Io {
-            path: db_stamp_path.clone(),
-            op: "write cache stamp",
-            source,
-        })?;
+        write_stamp(&db_stamp_path, &db_stamp)?;
     }
     let capture_frames = crate::garment::build::list_frames(&cap_dir.join("frames"))
         .map_err(EvalError::Build)?
@@ -259,7 +254,7 @@ pub fn prepare(sc: &Scenario, root: &Path) -> Result<Prepared, EvalError> {
     for (name, spec) in &sc.shoppers {
         let dir = root.join(name);
         let stamp = format!("studio output v{} {spec:?}", crate::studio::OUTPUT_VERSION);
-        if !is_cached(&dir, &stamp) {
+        if !is_cached(&dir.join("spec.txt"), &stamp) {
             generated = true;
             std::fs::create_dir_all(&dir).map_err(|source| EvalError::Io {
                 path: dir.clone(),
@@ -268,7 +263,7 @@ pub fn prepare(sc: &Scenario, root: &Path) -> Result<Prepared, EvalError> {
             })?;
             eprintln!("eval: rendering {name} into {}", dir.display());
             capture::render_shopper(spec, &dir, &quiet).map_err(EvalError::Studio)?;
-            write_stamp(&dir, &stamp)?;
+            write_stamp(&dir.join("spec.txt"), &stamp)?;
         }
         shoppers.push(load_shopper(name, &dir)?);
     }

@@ -8,6 +8,16 @@ fn frame(w: u32, h: u32, bg: [u8; 3]) -> Vec<u8> {
     v
 }
 
+/// Paints the `n x n` square at (`x0`, `y0`) of an RGB frame `w` wide.
+fn square(v: &mut [u8], w: u32, x0: u32, y0: u32, n: u32, c: [u8; 3]) {
+    for y in y0..y0 + n {
+        for x in x0..x0 + n {
+            let i = ((y * w + x) * 3) as usize;
+            v[i..i + 3].copy_from_slice(&c);
+        }
+    }
+}
+
 #[test]
 fn detects_key_and_keys_a_square() {
     let (w, h) = (64u32, 48u32);
@@ -45,14 +55,7 @@ fn a_patch_beside_the_garment_is_dropped_and_the_garment_stays() {
     // a speckle, 1.4 % of the garment).
     let (w, h) = (160u32, 130u32);
     let mut v = frame(w, h, [20, 40, 200]);
-    let mut put = |x0: u32, y0: u32, n: u32, c: [u8; 3]| {
-        for y in y0..y0 + n {
-            for x in x0..x0 + n {
-                let i = ((y * w + x) * 3) as usize;
-                v[i..i + 3].copy_from_slice(&c);
-            }
-        }
-    };
+    let mut put = |x0, y0, n, c| square(&mut v, w, x0, y0, n, c);
     put(15, 15, 100, [200, 60, 50]);
     put(135, 20, 12, [90, 90, 95]);
     let src = Source {
@@ -193,14 +196,7 @@ fn the_backdrop_in_shadow_keys_out_and_black_fabric_stays() {
     let (w, h) = (200u32, 100u32);
     let bg = [22u8, 55, 154];
     let mut v = frame(w, h, bg);
-    let mut put = |x0: u32, y0: u32, n: u32, c: [u8; 3]| {
-        for y in y0..y0 + n {
-            for x in x0..x0 + n {
-                let i = ((y * w + x) * 3) as usize;
-                v[i..i + 3].copy_from_slice(&c);
-            }
-        }
-    };
+    let mut put = |x0, y0, n, c| square(&mut v, w, x0, y0, n, c);
     put(20, 30, 40, [200, 60, 50]);
     put(90, 35, 30, [11, 28, 77]);
     put(102, 47, 6, [1, 1, 4]);
