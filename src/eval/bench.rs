@@ -145,6 +145,13 @@ pub struct SizeResult {
     /// Thread CPU p99 of the frames that neither jumped nor interpolated a
     /// transition (where the tail of `cpu_p99_ms` comes from).
     pub cpu_p99_no_jump_ms: f64,
+    /// Thread CPU p50 / max of the frames that jumped (where a transition
+    /// starts or the selection cuts), and p50 / max of the frames that
+    /// interpolated a running transition without jumping.
+    pub cpu_jump_p50_ms: f64,
+    pub cpu_jump_max_ms: f64,
+    pub cpu_transition_p50_ms: f64,
+    pub cpu_transition_max_ms: f64,
     /// `getrusage(RUSAGE_THREAD)` over the measured frames, per frame.
     pub user_ms_per_frame: f64,
     pub sys_ms_per_frame: f64,
@@ -410,6 +417,8 @@ pub fn bench_one(
     let mut allocs0 = None;
     let mut cpu = Vec::with_capacity(frames);
     let mut cpu_no_jump = Vec::with_capacity(frames);
+    let mut cpu_jump = Vec::with_capacity(frames);
+    let mut cpu_trans = Vec::with_capacity(frames);
     let (mut jumps_fallback, mut fallback_frames) = (0u64, 0u64);
     let mut last: Option<crate::transfer::Decision> = None;
     let mut t0 = Instant::now();
@@ -448,7 +457,11 @@ pub fn bench_one(
             let c = (crate::studio::sys::thread_cpu_s() - c0) * 1000.0;
             cpu.push(c);
             let jumped = rep.decision.is_some_and(|d| d.new_run && last.is_some());
-            if !jumped && !rep.transition {
+            if jumped {
+                cpu_jump.push(c);
+            } else if rep.transition {
+                cpu_trans.push(c);
+            } else {
                 cpu_no_jump.push(c);
             }
             if let Some(d) = rep.decision {
@@ -485,6 +498,10 @@ pub fn bench_one(
     let cpu_p50_ms = quantile(&mut cpu, 0.5);
     let cpu_p99_ms = quantile(&mut cpu, 0.99);
     let cpu_p99_no_jump_ms = quantile(&mut cpu_no_jump, 0.99);
+    let cpu_jump_p50_ms = quantile(&mut cpu_jump, 0.5);
+    let cpu_jump_max_ms = quantile(&mut cpu_jump, 1.0);
+    let cpu_transition_p50_ms = quantile(&mut cpu_trans, 0.5);
+    let cpu_transition_max_ms = quantile(&mut cpu_trans, 1.0);
     let (frame_p50_ms, frame_p99_ms) = match style {
         Style::Daemon => (cpu_p50_ms, cpu_p99_ms),
         Style::Old => stages
@@ -506,6 +523,10 @@ pub fn bench_one(
         cpu_p50_ms,
         cpu_p99_ms,
         cpu_p99_no_jump_ms,
+        cpu_jump_p50_ms,
+        cpu_jump_max_ms,
+        cpu_transition_p50_ms,
+        cpu_transition_max_ms,
         user_ms_per_frame: per(ru0.0, ru1.0),
         sys_ms_per_frame: per(ru0.1, ru1.1),
         allocations_per_frame: allocs,
@@ -540,6 +561,11 @@ fn median_result(runs: &[&SizeResult]) -> SizeResult {
     out.cpu_p50_ms = m(&|r| r.cpu_p50_ms);
     out.cpu_p99_ms = m(&|r| r.cpu_p99_ms);
     out.cpu_p99_no_jump_ms = m(&|r| r.cpu_p99_no_jump_ms);
+    out.cpu_jump_p50_ms = m(&|r| r.cpu_jump_p50_ms);
+    out.cpu_jump_max_ms = m(&|r| r.cpu_jump_max_ms);
+    out.cpu_transition_p50_ms = m(&|r| r.cpu_transition_p50_ms);
+    out.cpu_transition_max_ms = m(&|r| r.cpu_transition_max_ms);
+    out.transitions = median(runs.iter().map(|r| r.transitions as f64).collect()) as u64;
     out.user_ms_per_frame = m(&|r| r.user_ms_per_frame);
     out.sys_ms_per_frame = m(&|r| r.sys_ms_per_frame);
     out.advice_calls_per_frame = m(&|r| r.advice_calls_per_frame);
@@ -557,13 +583,13 @@ pub fn table(r: &BenchReport) -> String {
     use std::fmt::Write as _;
     let mut s = String::new();
     s.push_str(
-        "| style | DB frames | crop | file MB | open ms | new ms | fps | frame p50/p99 ms | CPU p50/p99 ms | CPU p99 w/o jumps | user/sys ms/frame | allocs/frame | madvise/frame | jumps (fallback) | RSS MB |\n",
+        "| style | DB frames | crop | file MB | open ms | new ms | fps | frame p50/p99 ms | CPU p50/p99 ms | CPU p99 w/o jumps | CPU jump frames p50/max | CPU transition frames p50/max | user/sys ms/frame | allocs/frame | madvise/frame | jumps (fallback) | transitions | RSS MB |\n",
     );
-    s.push_str("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
+    s.push_str("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
     for x in &r.results {
         let _ = writeln!(
             s,
-            "| {} | {} | {}x{} | {:.0} | {:.2} | {:.1} | {:.0} | {:.3} / {:.3} | {:.3} / {:.3} | {:.3} | {:.3} / {:.3} | {} | {:.3} | {} ({}) | {} |",
+            "| {} | {} | {}x{} | {:.0} | {:.2} | {:.1} | {:.0} | {:.3} / {:.3} | {:.3} / {:.3} | {:.3} | {:.3} / {:.3} | {:.3} / {:.3} | {:.3} / {:.3} | {} | {:.3} | {} ({}) | {} | {} |",
             x.style.name(),
             x.db_frames,
             x.crop[0],
@@ -577,6 +603,10 @@ pub fn table(r: &BenchReport) -> String {
             x.cpu_p50_ms,
             x.cpu_p99_ms,
             x.cpu_p99_no_jump_ms,
+            x.cpu_jump_p50_ms,
+            x.cpu_jump_max_ms,
+            x.cpu_transition_p50_ms,
+            x.cpu_transition_max_ms,
             x.user_ms_per_frame,
             x.sys_ms_per_frame,
             x.allocations_per_frame
@@ -584,6 +614,7 @@ pub fn table(r: &BenchReport) -> String {
             x.advice_calls_per_frame,
             x.jumps,
             x.jumps_fallback,
+            x.transitions,
             x.rss_bytes
                 .map_or("n/a".into(), |b| format!("{:.0}", b as f64 / 1e6)),
         );

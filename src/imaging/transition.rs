@@ -16,10 +16,19 @@
 //! so `s_K = 1` and the K-th frame is exactly `B_K`. The cross-fade is the
 //! same recursion with `F = 0`.
 //!
+//! The flow is computed at the flow settings' finest level only: `begin`
+//! reduces the two layers' box straight to that resolution (luma averaged
+//! over blocks of `2^finest_level` pixels, one pass over the layers) and
+//! runs the pyramid from there, so no full-resolution grey image, pyramid
+//! level or upsampled field is built to decide. The full-resolution flow
+//! the steps sample is interpolated only once the flow is trusted.
+//!
 //! When is the flow trusted? At `begin`, the photometric residual of the
 //! premultiplied RGBA layers (mean absolute difference over pixels where
-//! either layer is not transparent, on a 2-pixel lattice) is measured with
-//! the flow, `|A(x) - B(x + F(x))|`, and without, `|A(x) - B(x)|`. The
+//! either layer is not transparent, on a lattice of the flow's sample
+//! spacing, `2^finest_level` pixels and at least 2) is measured with
+//! the flow (bilinear from the coarse field), `|A(x) - B(x + F(x))|`, and
+//! without, `|A(x) - B(x)|`. The
 //! flow is used when it explains the change: the flow residual is at most
 //! `max_residual_ratio` times the plain one, or below `residual_floor`
 //! (levels out of 255; the layers already agree). Otherwise (a jump to a
@@ -32,7 +41,7 @@
 
 use serde::Deserialize;
 
-use super::flow::{DisFlow, FlowParams};
+use super::flow::{DisFlow, FlowField, FlowParams, GrayView};
 use super::render::{GarmentLayer, union_box};
 use super::simd::SimdLevel;
 use super::warp::{self, COORD_FRAC_BITS, scalar as wscalar};
@@ -137,7 +146,25 @@ pub struct Transition {
     width: u32,
     height: u32,
     level: SimdLevel,
+    /// The flow runs on the layers reduced by `2^shift` (the flow settings'
+    /// finest level), from its own level 0.
+    shift: u32,
     flow: DisFlow,
+    /// The two layers' boxes reduced to grey at the flow's resolution.
+    gray_a: Vec<u8>,
+    gray_b: Vec<u8>,
+    /// Per reduced column, the luma sum of one block row; one row's luma.
+    sums: Vec<u32>,
+    luma: Vec<u16>,
+    /// Per full-resolution column, the coarse field's bilinear taps.
+    taps: Vec<(u32, u32, f32)>,
+    /// Largest displacement of the trusted flow, whole pixels, plus the
+    /// sampler's one-pixel reach: output pixels farther than this from
+    /// every opaque-ish pixel of both layers stay transparent.
+    reach: u32,
+    /// Per row, the `[first, last + 1)` columns of non-zero pixels of the
+    /// two layers a step samples (empty: `[u32::MAX, 0]`).
+    spans: Vec<[u32; 2]>,
     /// `B'_{k-1}` and the buffer `B'_k` is written into.
     prev: GarmentLayer,
     next: GarmentLayer,
@@ -163,12 +190,23 @@ impl Transition {
             (Some(a), Some(b)) => Some(a.min(b)),
             (a, b) => a.or(b),
         };
+        let shift = fp.finest_level.min(31);
+        fp.finest_level = 0;
+        let (lw, lh) = ((w >> shift).max(1), (h >> shift).max(1));
         Transition {
             params: *params,
             width: w,
             height: h,
             level: SimdLevel::capped(params.max_simd),
-            flow: DisFlow::new(w, h, &fp),
+            shift,
+            flow: DisFlow::new(lw, lh, &fp),
+            gray_a: vec![0; lw as usize * lh as usize],
+            gray_b: vec![0; lw as usize * lh as usize],
+            sums: vec![0; lw as usize],
+            luma: vec![0; w as usize],
+            taps: vec![(0, 0, 0.0); w as usize],
+            reach: 0,
+            spans: vec![[u32::MAX, 0]; h as usize],
             prev: GarmentLayer::new(w, h),
             next: GarmentLayer::new(w, h),
             flow_box: [0; 4],
@@ -249,26 +287,43 @@ impl Transition {
             (work[2] + m).min(self.width),
             (work[3] + m).min(self.height),
         ];
-        let a = sub_view(&outgoing.image, fb);
-        let b = sub_view(&incoming.image, fb);
-        if self.flow.compute_rgba(&a, &b).is_err() {
+        let sh = self.shift;
+        let (lw, lh) = ((fb[2] - fb[0]) >> sh, (fb[3] - fb[1]) >> sh);
+        if lw < 8 || lh < 8 {
             // Too small a box for the pyramid: no motion to follow.
             return self.untrusted(start);
         }
+        let nl = lw as usize * lh as usize;
+        let (sums, luma) = (&mut self.sums, &mut self.luma);
+        reduce_gray(&outgoing.image, fb, sh, sums, luma, &mut self.gray_a[..nl]);
+        reduce_gray(&incoming.image, fb, sh, sums, luma, &mut self.gray_b[..nl]);
+        let ga = GrayView {
+            width: lw,
+            height: lh,
+            stride: lw as usize,
+            data: &self.gray_a[..nl],
+        };
+        let gb = GrayView {
+            data: &self.gray_b[..nl],
+            ..ga
+        };
+        if self.flow.compute(&ga, &gb).is_err() {
+            return self.untrusted(start);
+        }
         self.flow_box = fb;
-        let (rf, rs) = self.residuals(&a, &b);
+        let a = sub_view(&outgoing.image, fb);
+        let b = sub_view(&incoming.image, fb);
+        let f = self.flow.flow();
+        fill_taps(sh, f.width as usize, &mut self.taps[..a.width as usize]);
+        let (rf, rs) = residuals(f, sh, &self.taps, &a, &b);
         start.residual_flow = rf;
         start.residual_still = rs;
         if rf <= self.params.max_residual_ratio * rs || rf <= self.params.residual_floor {
             self.kind = TransitionKind::Flow;
             start.kind = TransitionKind::Flow;
-            let f = self.flow.flow();
-            let n = f.width as usize * f.height as usize;
-            let to = |v: f32| (v.clamp(-warp::COORD_LIMIT_PX, warp::COORD_LIMIT_PX) * 256.0) as i32;
-            for q in 0..n {
-                self.fu[q] = to(f.u[q]);
-                self.fv[q] = to(f.v[q]);
-            }
+            let (fw, fh) = (a.width as usize, a.height as usize);
+            let most = upsample_fixed(f, sh, &self.taps, fw, fh, &mut self.fu, &mut self.fv);
+            self.reach = (most as u32).div_ceil(256) + 1;
             start
         } else {
             self.flow_box = [0; 4];
@@ -286,33 +341,6 @@ impl Transition {
             kind: TransitionKind::Cut,
             ..start
         }
-    }
-
-    fn residuals(&self, a: &RgbaView<'_>, b: &RgbaView<'_>) -> (f32, f32) {
-        let f = self.flow.flow();
-        let (mut rf, mut rs, mut n) = (0u64, 0u64, 0u64);
-        let one = (1i32 << COORD_FRAC_BITS) as f32;
-        for y in (0..a.height).step_by(2) {
-            for x in (0..a.width).step_by(2) {
-                let i = y as usize * a.stride + x as usize * 4;
-                let pa = &a.data[i..i + 4];
-                let pb = &b.data[i..i + 4];
-                if pa[3] == 0 && pb[3] == 0 {
-                    continue;
-                }
-                let [u, v] = f.at(x, y);
-                let q = wscalar::sample_px(b, fixed(x as f32 + u, one), fixed(y as f32 + v, one));
-                for c in 0..4 {
-                    rf += (pa[c] as i32 - q[c] as i32).unsigned_abs() as u64;
-                    rs += (pa[c] as i32 - pb[c] as i32).unsigned_abs() as u64;
-                }
-                n += 4;
-            }
-        }
-        if n == 0 {
-            return (0.0, 0.0);
-        }
-        (rf as f32 / n as f32, rs as f32 / n as f32)
     }
 
     /// Produces the next shown frame from `incoming_k` (B_k rendered at the
@@ -353,6 +381,15 @@ impl Transition {
         let inc_view = incoming_k.image.view();
         let stride = self.next.image.stride();
         let is_flow = self.kind == TransitionKind::Flow;
+        if is_flow {
+            let (prev, inc) = (&self.prev, incoming_k);
+            for y in work[1]..work[3] {
+                let a = alpha_span(&prev.image, prev.bbox, y);
+                let b = alpha_span(&inc.image, inc.bbox, y);
+                self.spans[y as usize] = [a[0].min(b[0]), a[1].max(b[1])];
+            }
+        }
+        let reach = self.reach;
         for y in work[1]..work[3] {
             if !is_flow {
                 // Zero motion: sampling at pixel centres is the identity.
@@ -362,6 +399,27 @@ impl Transition {
                 mix_row(pa, pb, s8, &mut self.next.image.data[o..o + 4 * n]);
                 continue;
             }
+            // The columns whose samples can reach a non-transparent pixel
+            // of either layer; the rest of the row stays transparent.
+            let (r0, r1) = (
+                y.saturating_sub(reach).max(work[1]),
+                (y + reach + 1).min(work[3]),
+            );
+            let mut span = [u32::MAX, 0u32];
+            for sp in &self.spans[r0 as usize..r1 as usize] {
+                span = [span[0].min(sp[0]), span[1].max(sp[1])];
+            }
+            if span[0] >= span[1] {
+                continue;
+            }
+            let (x0, x1) = (
+                span[0].saturating_sub(reach).max(x0),
+                (span[1] + reach).min(x1),
+            );
+            if x0 >= x1 {
+                continue;
+            }
+            let n = (x1 - x0) as usize;
             let yf = (y as i32) << COORD_FRAC_BITS;
             for (j, x) in (x0..x1).enumerate() {
                 let xf = (x as i32) << COORD_FRAC_BITS;
@@ -411,6 +469,179 @@ impl Transition {
         copy_box(&self.prev.image, &mut out.image, work);
         out.bbox = work;
         self.is_active()
+    }
+}
+
+/// For each full-resolution column `x` of `taps`, where it sits on an
+/// axis of `n` samples of a field reduced by `2^shift`: the two samples
+/// around it and the weight of the second (clamped to the edge samples).
+fn fill_taps(shift: u32, n: usize, taps: &mut [(u32, u32, f32)]) {
+    for (p, t) in taps.iter_mut().enumerate() {
+        *t = tap(p as u32, shift, n);
+    }
+}
+
+#[inline(always)]
+fn tap(p: u32, shift: u32, n: usize) -> (u32, u32, f32) {
+    let inv = 1.0 / (1u32 << shift) as f32;
+    let c = ((p as f32 + 0.5) * inv - 0.5).clamp(0.0, (n - 1) as f32);
+    let i0 = (c as usize).min(n.saturating_sub(2));
+    (i0 as u32, (i0 + 1).min(n - 1) as u32, c - i0 as f32)
+}
+
+/// One row of the coarse field `f`, interpolated at full-resolution row
+/// `y`: the two source rows and the weight of the second.
+#[inline(always)]
+fn row_taps(f: &FlowField, shift: u32, y: u32) -> ([&[f32]; 4], f32) {
+    let fw = f.width as usize;
+    let (y0, y1, ty) = tap(y, shift, f.height as usize);
+    let (y0, y1) = (y0 as usize * fw, y1 as usize * fw);
+    (
+        [
+            &f.u[y0..y0 + fw],
+            &f.u[y1..y1 + fw],
+            &f.v[y0..y0 + fw],
+            &f.v[y1..y1 + fw],
+        ],
+        ty,
+    )
+}
+
+/// The field at a column of `taps`, from the rows of [`row_taps`], in
+/// full-resolution pixels.
+#[inline(always)]
+fn flow_at(rows: &[&[f32]; 4], ty: f32, t: (u32, u32, f32), k: f32) -> [f32; 2] {
+    let (x0, x1, tx) = (t.0 as usize, t.1 as usize, t.2);
+    let bil = |r0: &[f32], r1: &[f32]| {
+        let a = r0[x0] + tx * (r0[x1] - r0[x0]);
+        let b = r1[x0] + tx * (r1[x1] - r1[x0]);
+        k * (a + ty * (b - a))
+    };
+    [bil(rows[0], rows[1]), bil(rows[2], rows[3])]
+}
+
+/// Mean absolute residual of `a` against `b` moved by the flow and
+/// unmoved, over the pixels of a lattice of the flow's sample spacing
+/// (`2^shift` pixels, at least 2) where either layer is not transparent
+/// (levels of 255; zero when there are none).
+fn residuals(
+    f: &FlowField,
+    shift: u32,
+    taps: &[(u32, u32, f32)],
+    a: &RgbaView<'_>,
+    b: &RgbaView<'_>,
+) -> (f32, f32) {
+    let (mut rf, mut rs, mut n) = (0u64, 0u64, 0u64);
+    let one = (1i32 << COORD_FRAC_BITS) as f32;
+    let k = (1u32 << shift) as f32;
+    let every = (1usize << shift).max(2);
+    for y in (0..a.height).step_by(every) {
+        let (rows, ty) = row_taps(f, shift, y);
+        let o = y as usize * a.stride;
+        let ra = &a.data[o..o + a.width as usize * 4];
+        let rb = &b.data[o..o + a.width as usize * 4];
+        for x in (0..a.width as usize).step_by(every) {
+            let (pa, pb) = (&ra[x * 4..x * 4 + 4], &rb[x * 4..x * 4 + 4]);
+            if pa[3] == 0 && pb[3] == 0 {
+                continue;
+            }
+            let [u, v] = flow_at(&rows, ty, taps[x], k);
+            let q = wscalar::sample_px(b, fixed(x as f32 + u, one), fixed(y as f32 + v, one));
+            for c in 0..4 {
+                rf += (pa[c] as i32 - q[c] as i32).unsigned_abs() as u64;
+                rs += (pa[c] as i32 - pb[c] as i32).unsigned_abs() as u64;
+            }
+            n += 4;
+        }
+    }
+    if n == 0 {
+        return (0.0, 0.0);
+    }
+    (rf as f32 / n as f32, rs as f32 / n as f32)
+}
+
+/// The coarse field `f` interpolated to `w x h` full-resolution pixels in
+/// 1/256 px (rows packed), clamped to the sampler's coordinate range;
+/// returns the largest magnitude of a component written.
+fn upsample_fixed(
+    f: &FlowField,
+    shift: u32,
+    taps: &[(u32, u32, f32)],
+    w: usize,
+    h: usize,
+    fu: &mut [i32],
+    fv: &mut [i32],
+) -> i32 {
+    let to = |v: f32| (v.clamp(-warp::COORD_LIMIT_PX, warp::COORD_LIMIT_PX) * 256.0) as i32;
+    let k = (1u32 << shift) as f32;
+    let mut most = 0i32;
+    for y in 0..h {
+        let (rows, ty) = row_taps(f, shift, y as u32);
+        let (ou, ov) = (&mut fu[y * w..(y + 1) * w], &mut fv[y * w..(y + 1) * w]);
+        for ((u, v), &t) in ou.iter_mut().zip(ov.iter_mut()).zip(&taps[..w]) {
+            let [a, b] = flow_at(&rows, ty, t, k);
+            *u = to(a);
+            *v = to(b);
+            most = most.max(u.abs()).max(v.abs());
+        }
+    }
+    most
+}
+
+/// The box `b` of `img` reduced to grey at `2^shift` times less resolution:
+/// the integer luma of `flow::rgba_to_gray` averaged over each whole block
+/// (rounded), `out` rows packed, partial blocks at the right and bottom
+/// dropped (as the flow's pyramid drops odd rows and columns).
+fn reduce_gray(
+    img: &RgbaImage,
+    b: [u32; 4],
+    shift: u32,
+    sums: &mut [u32],
+    luma: &mut [u16],
+    out: &mut [u8],
+) {
+    let stride = img.stride();
+    let n = 1usize << shift;
+    let (lw, lh) = (
+        ((b[2] - b[0]) >> shift) as usize,
+        ((b[3] - b[1]) >> shift) as usize,
+    );
+    let sums = &mut sums[..lw];
+    let luma = &mut luma[..lw * n];
+    let half = (n * n / 2) as u32;
+    for y in 0..lh {
+        sums.fill(0);
+        for dy in 0..n {
+            let s = (b[1] as usize + y * n + dy) * stride + b[0] as usize * 4;
+            let row = &img.data[s..s + lw * n * 4];
+            for (l, p) in luma.iter_mut().zip(row.chunks_exact(4)) {
+                *l = ((77 * p[0] as u32 + 150 * p[1] as u32 + 29 * p[2] as u32 + 128) >> 8) as u16;
+            }
+            for (sum, block) in sums.iter_mut().zip(luma.chunks_exact(n)) {
+                *sum += block.iter().map(|&v| u32::from(v)).sum::<u32>();
+            }
+        }
+        for (o, &sum) in out[y * lw..(y + 1) * lw].iter_mut().zip(sums.iter()) {
+            *o = ((sum + half) >> (2 * shift)) as u8;
+        }
+    }
+}
+
+/// The `[first, last + 1)` columns of row `y` with a non-zero pixel, inside
+/// the layer's box (`[u32::MAX, 0]` for none).
+fn alpha_span(img: &RgbaImage, bbox: [u32; 4], y: u32) -> [u32; 2] {
+    if y < bbox[1] || y >= bbox[3] || bbox[0] >= bbox[2] {
+        return [u32::MAX, 0];
+    }
+    let o = y as usize * img.stride();
+    let row = &img.data[o + bbox[0] as usize * 4..o + bbox[2] as usize * 4];
+    let lit = |p: &[u8]| p != [0, 0, 0, 0];
+    match row.chunks_exact(4).position(lit) {
+        None => [u32::MAX, 0],
+        Some(f) => {
+            let l = row.chunks_exact(4).rposition(lit).unwrap_or(f);
+            [bbox[0] + f as u32, bbox[0] + l as u32 + 1]
+        }
     }
 }
 

@@ -36,6 +36,9 @@
 //! never on the kiosk's frame path). Never panics on any image content.
 
 use crate::imaging::RgbaImage;
+use crate::simd::SimdLevel;
+
+mod nearest;
 
 /// Which backdrop colour to key.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Deserialize, clap::ValueEnum)]
@@ -286,6 +289,20 @@ impl Source<'_> {
     }
 }
 
+/// The key strength and key-channel level of a row of `C`-channel pixels
+/// keyed on channel `K`, as `f32`.
+fn strength_row<const C: usize, const K: usize>(row: &[u8], ks: &mut [f32], levels: &mut [f32]) {
+    for ((k, l), c) in ks
+        .iter_mut()
+        .zip(levels.iter_mut())
+        .zip(row.chunks_exact(C))
+    {
+        let c = [c[0], c[1], c[2]];
+        *k = strength(c, K) as f32;
+        *l = f32::from(c[K]);
+    }
+}
+
 #[inline]
 fn strength(c: [u8; 3], kc: usize) -> i32 {
     let (o1, o2) = others(kc);
@@ -400,17 +417,33 @@ pub struct KeyScratch {
     integ: Vec<[u32; 4]>,
     opaque: Vec<u32>,
     deep: Vec<bool>,
+    deep_counts: Vec<u32>,
+    /// The deep pixels' non-key channels (infinite elsewhere) and key
+    /// channel, planar, for the spill search.
+    near1: Vec<f32>,
+    near2: Vec<f32>,
+    near_key: Vec<u8>,
+    /// The spill search's SIMD level (`None`: what the CPU has).
+    simd: Option<SimdLevel>,
     masks: [Vec<u8>; 4],
     cols: Vec<u32>,
     border: Vec<[u8; 3]>,
     keyed: Vec<[u8; 3]>,
     channel: Vec<u8>,
     la: Vec<u8>,
-    seen: Vec<bool>,
-    label: Vec<u32>,
-    stack: Vec<u32>,
-    members: Vec<u32>,
-    sizes: Vec<usize>,
+    ks: Vec<f32>,
+    levels: Vec<f32>,
+    runs: Vec<Run>,
+    parent: Vec<u32>,
+    comps: Vec<Comp>,
+}
+
+impl KeyScratch {
+    /// Forces the SIMD level of the keyer's kernels (tests, benches),
+    /// lowered to what the CPU has. Every level keys the same output.
+    pub fn set_simd(&mut self, level: SimdLevel) {
+        self.simd = Some(level.clamp_to_cpu());
+    }
 }
 
 /// `v` cleared and refilled with `n` copies of `x` (no allocation once
@@ -451,27 +484,45 @@ pub fn key_frame_into(
 
     // 2. Raw alpha, and the region holding all of it (later passes only
     // visit that region, padded by the windows' reach).
-    let alpha = refill(&mut scratch.alpha, n, 0f32);
+    // Every entry is written below: no clearing.
+    scratch.alpha.resize(n, 0f32);
+    let alpha = &mut scratch.alpha[..n];
     let (mut bx0, mut by0, mut bx1, mut by1) = (usize::MAX, usize::MAX, 0usize, 0usize);
-    for (i, a) in alpha.iter_mut().enumerate() {
-        let c = src.rgb(i);
-        let k = strength(c, kc) as f32;
-        let mut v = (1.0 - k / kb).clamp(0.0, 1.0);
-        let level = f32::from(c[kc]);
-        if level >= shadow_from && k > 0.0 {
-            v = v.min((1.0 - k / (level * kb_rel)).clamp(0.0, 1.0));
+    let KeyScratch { ks, levels, .. } = scratch;
+    let ks = refill(ks, w, 0f32);
+    let levels = refill(levels, w, 0f32);
+    for (y, arow) in alpha.chunks_exact_mut(w.max(1)).enumerate() {
+        // The row's key strength and key-channel level, then alpha in
+        // branch-free lanes (the same operations, pixel by pixel).
+        let srow = &src.data[y * w * src.channels..(y + 1) * w * src.channels];
+        match (src.channels, kc) {
+            (3, 2) => strength_row::<3, 2>(srow, ks, levels),
+            (3, 1) => strength_row::<3, 1>(srow, ks, levels),
+            (3, _) => strength_row::<3, 0>(srow, ks, levels),
+            (_, 2) => strength_row::<4, 2>(srow, ks, levels),
+            (_, 1) => strength_row::<4, 1>(srow, ks, levels),
+            _ => strength_row::<4, 0>(srow, ks, levels),
         }
-        *a = if v < p.black_clip {
-            0.0
-        } else if v > p.white_clip {
-            1.0
-        } else {
-            v
-        };
-        if *a > 0.0 {
-            let (x, y) = (i % w, i / w);
-            bx0 = bx0.min(x);
-            bx1 = bx1.max(x + 1);
+        for ((a, &k), &level) in arow.iter_mut().zip(ks.iter()).zip(levels.iter()) {
+            let plain = (1.0 - k / kb).clamp(0.0, 1.0);
+            let shadow = (1.0 - k / (level * kb_rel)).clamp(0.0, 1.0);
+            let v = if level >= shadow_from && k > 0.0 {
+                plain.min(shadow)
+            } else {
+                plain
+            };
+            *a = if v < p.black_clip {
+                0.0
+            } else if v > p.white_clip {
+                1.0
+            } else {
+                v
+            };
+        }
+        if let Some(first) = arow.iter().position(|&a| a > 0.0) {
+            let last = arow.iter().rposition(|&a| a > 0.0).unwrap_or(first);
+            bx0 = bx0.min(first);
+            bx1 = bx1.max(last + 1);
             by0 = by0.min(y);
             by1 = by1.max(y + 1);
         }
@@ -634,22 +685,55 @@ fn suppress_spill(img: &mut RgbaImage, kc: usize, band: usize, reg: Region, s: &
             opaque[(y + 1) * iw + x + 1] = opaque[y * iw + x + 1] + row;
         }
     }
-    let full = |x: usize, y: usize, r: usize| -> bool {
-        if x < r || y < r || x + r >= w || y + r >= h {
-            return false;
-        }
-        let (x0, y0, x1, y1) = (x - r, y - r, x + r + 1, y + r + 1);
-        let s = opaque[y1 * iw + x1] + opaque[y0 * iw + x0]
-            - opaque[y0 * iw + x1]
-            - opaque[y1 * iw + x0];
-        s as usize == (2 * r + 1) * (2 * r + 1)
-    };
+    // Deep: the whole (2 band + 1)^2 window inside the region and opaque
+    // (rows and columns within `band` of the region's edge never are).
     let deep = refill(&mut s.deep, w * h, false);
-    for (i, d) in deep.iter_mut().enumerate() {
-        *d = full(i % w, i / w, band);
+    let r = band;
+    let area = ((2 * r + 1) * (2 * r + 1)) as u32;
+    if w > 2 * r && h > 2 * r {
+        for y in r..h - r {
+            let (top, bot) = (&opaque[(y - r) * iw..], &opaque[(y + r + 1) * iw..]);
+            let n = w - 2 * r;
+            let d = &mut deep[y * w + r..y * w + r + n];
+            let (tl, tr) = (&top[..n], &top[2 * r + 1..2 * r + 1 + n]);
+            let (bl, br) = (&bot[..n], &bot[2 * r + 1..2 * r + 1 + n]);
+            for i in 0..n {
+                let s = br[i]
+                    .wrapping_add(tl[i])
+                    .wrapping_sub(tr[i])
+                    .wrapping_sub(bl[i]);
+                d[i] = s == area;
+            }
+        }
+    }
+    // Per row, the running count of deep pixels (`w + 1` entries a row):
+    // window rows without one are skipped.
+    let counts = refill(&mut s.deep_counts, (w + 1) * h, 0u32);
+    for y in 0..h {
+        let mut c = 0u32;
+        let row = &mut counts[y * (w + 1) + 1..(y + 1) * (w + 1)];
+        for (o, &d) in row.iter_mut().zip(&deep[y * w..(y + 1) * w]) {
+            c += u32::from(d);
+            *o = c;
+        }
     }
     let deep = &*deep;
+    let counts = &*counts;
     let (o1, o2) = others(kc);
+    let level = s.simd.unwrap_or_else(SimdLevel::detect);
+    let near1 = refill(&mut s.near1, w * h, f32::INFINITY);
+    let near2 = refill(&mut s.near2, w * h, f32::INFINITY);
+    let near_key = refill(&mut s.near_key, w * h, 0u8);
+    for y in 0..h {
+        for x in 0..w {
+            if deep[y * w + x] {
+                let j = at(x, y);
+                near1[y * w + x] = img.data[j + o1] as f32;
+                near2[y * w + x] = img.data[j + o2] as f32;
+                near_key[y * w + x] = img.data[j + kc];
+            }
+        }
+    }
     let reach = band + 3;
     for y in 0..h {
         for x in 0..w {
@@ -662,23 +746,33 @@ fn suppress_spill(img: &mut RgbaImage, kc: usize, band: usize, reg: Region, s: &
             // alone) match this pixel's best gives the key channel's limit.
             let af = a as f32 / 255.0;
             let (c1, c2) = (img.data[i + o1] as f32 / af, img.data[i + o2] as f32 / af);
-            let mut best: Option<(f32, u8)> = None;
+            // The first smallest distance in row-major order, row by row.
+            let (mut best, mut best_key) = (f32::INFINITY, 0u8);
+            let (xa, xb) = (x.saturating_sub(reach), (x + reach + 1).min(w));
             for yy in y.saturating_sub(reach)..(y + reach + 1).min(h) {
-                for xx in x.saturating_sub(reach)..(x + reach + 1).min(w) {
-                    if deep[yy * w + xx] {
-                        let j = at(xx, yy);
-                        let d = (img.data[j + o1] as f32 - c1).powi(2)
-                            + (img.data[j + o2] as f32 - c2).powi(2);
-                        if best.is_none_or(|(bd, _)| d < bd) {
-                            best = Some((d, img.data[j + kc]));
-                        }
-                    }
+                let cr = &counts[yy * (w + 1)..];
+                if cr[xb] == cr[xa] {
+                    continue;
+                }
+                let row = yy * w;
+                let (d, k) = nearest::row_min(
+                    level,
+                    &near1[row + xa..row + xb],
+                    &near2[row + xa..row + xb],
+                    c1,
+                    c2,
+                );
+                if d < best {
+                    best = d;
+                    best_key = near_key[row + xa + k];
                 }
             }
-            // A match farther than 20 levels per channel is another colour.
-            let limit = match best.filter(|(d, _)| *d <= 800.0) {
-                Some((_, m)) => ((m as u32 * a as u32 + 127) / 255) as u8,
-                None => img.data[i + o1].max(img.data[i + o2]),
+            // A match farther than 20 levels per channel is another colour
+            // (no deep pixel near: infinite).
+            let limit = if best <= 800.0 {
+                ((best_key as u32 * a as u32 + 127) / 255) as u8
+            } else {
+                img.data[i + o1].max(img.data[i + o2])
             };
             img.data[i + kc] = img.data[i + kc].min(limit);
         }
@@ -714,16 +808,36 @@ fn binary_square_filter(
     let outside = |c: usize, len: usize| -> u32 {
         (r.saturating_sub(c) + (c + r + 1).saturating_sub(len)) as u32 * edge
     };
+    // Rows: a prefix count of the row's ones; the window sum is a
+    // difference of two of its entries (the edges add the outside).
     for y in 0..h {
         let row = &m[y * w..(y + 1) * w];
-        let mut sum: u32 = row[..(r + 1).min(w)].iter().map(|&v| v as u32).sum();
-        for x in 0..w {
-            tmp[y * w + x] = decide(sum + outside(x, w));
-            if x + r + 1 < w {
-                sum += row[x + r + 1] as u32;
+        cols.clear();
+        cols.push(0);
+        let mut acc = 0u32;
+        cols.extend(row.iter().map(|&v| {
+            acc += v as u32;
+            acc
+        }));
+        let pre = &cols[..w + 1];
+        let t = &mut tmp[y * w..(y + 1) * w];
+        let general = |x: usize| {
+            let (lo, hi) = (x.saturating_sub(r), (x + r + 1).min(w));
+            decide(pre[hi] - pre[lo] + outside(x, w))
+        };
+        if w > 2 * r {
+            for (x, o) in t[..r].iter_mut().enumerate() {
+                *o = general(x);
             }
-            if x >= r {
-                sum -= row[x - r] as u32;
+            for ((o, &hi), &lo) in t[r..w - r].iter_mut().zip(&pre[2 * r + 1..]).zip(pre) {
+                *o = decide(hi - lo);
+            }
+            for (x, o) in t.iter_mut().enumerate().skip(w - r) {
+                *o = general(x);
+            }
+        } else {
+            for (x, o) in t.iter_mut().enumerate() {
+                *o = general(x);
             }
         }
     }
@@ -841,28 +955,24 @@ fn clean_up(img: &mut RgbaImage, src: &Source<'_>, p: &KeyParams, reg: Region, s
     let stride = img.width as usize;
     let (w, h) = (reg.x1 - reg.x0, reg.y1 - reg.y0);
     let at = |x: usize, y: usize| (reg.y0 + y) * stride + reg.x0 + x;
-    // Local copy of the region's alpha: the flood fills index it directly.
+    // Local copy of the region's alpha: the labelling reads it directly.
     let KeyScratch {
         la,
-        seen,
-        label,
-        stack,
-        members,
-        sizes,
+        runs,
+        parent,
+        comps,
         ..
     } = s;
     let la = refill(la, w * h, 0u8);
     for y in 0..h {
-        for x in 0..w {
-            la[y * w + x] = img.data[at(x, y) * 4 + 3];
+        let row = &img.data[at(0, y) * 4..at(w, y) * 4];
+        for (o, px) in la[y * w..(y + 1) * w].iter_mut().zip(row.chunks_exact(4)) {
+            *o = px[3];
         }
     }
-    let seen = refill(seen, w * h, false);
     // Pass 1: speckles (components of alpha > 0).
     // Pass 2: holes (components of alpha < 128 not touching the rim).
     for pass in 0..2 {
-        seen.iter_mut().for_each(|s| *s = false);
-        let inside = |a: u8| if pass == 0 { a > 0 } else { a < 128 };
         let limit = if pass == 0 {
             p.min_speckle_px
         } else {
@@ -871,109 +981,145 @@ fn clean_up(img: &mut RgbaImage, src: &Source<'_>, p: &KeyParams, reg: Region, s
         if limit == 0 {
             continue;
         }
-        for start in 0..w * h {
-            if seen[start] || !inside(la[start]) {
+        if pass == 0 {
+            label_runs(la, w, h, |a| a > 0, runs, parent, comps);
+        } else {
+            label_runs(la, w, h, |a| a < 128, runs, parent, comps);
+        }
+        for r in runs.iter() {
+            let c = comps[parent[r.id as usize] as usize];
+            if c.size as usize >= limit || (pass == 1 && c.rim) {
                 continue;
             }
-            seen[start] = true;
-            stack.clear();
-            members.clear();
-            stack.push(start as u32);
-            let mut touches_rim = false;
-            while let Some(l) = stack.pop() {
-                let l = l as usize;
-                if members.len() <= limit {
-                    members.push(l as u32);
-                }
-                let (x, y) = (l % w, l / w);
-                if x == 0 || y == 0 || x + 1 == w || y + 1 == h {
-                    touches_rim = true;
-                }
-                for (ok, j) in [
-                    (x > 0, l.wrapping_sub(1)),
-                    (x + 1 < w, l + 1),
-                    (y > 0, l.wrapping_sub(w)),
-                    (y + 1 < h, l + w),
-                ] {
-                    if ok && !seen[j] && inside(la[j]) {
-                        seen[j] = true;
-                        stack.push(j as u32);
-                    }
-                }
-            }
-            if members.len() >= limit {
-                continue;
-            }
-            for &l in members.iter() {
-                let l = l as usize;
-                let i = at(l % w, l / w);
-                let px = &mut img.data[i * 4..i * 4 + 4];
-                if pass == 0 {
-                    px.copy_from_slice(&[0, 0, 0, 0]);
-                    la[l] = 0;
-                } else if !touches_rim {
+            let (y, x0, x1) = (r.y as usize, r.x0 as usize, r.x1 as usize);
+            if pass == 0 {
+                img.data[at(x0, y) * 4..at(x1, y) * 4].fill(0);
+                la[y * w + x0..y * w + x1].fill(0);
+            } else {
+                for x in x0..x1 {
+                    let i = at(x, y);
                     let c = src.rgb(i);
-                    px.copy_from_slice(&[c[0], c[1], c[2], 255]);
-                    la[l] = 255;
+                    img.data[i * 4..i * 4 + 4].copy_from_slice(&[c[0], c[1], c[2], 255]);
                 }
+                la[y * w + x0..y * w + x1].fill(255);
             }
         }
     }
     if p.min_piece_share > 0.0 {
-        let bufs = (label, sizes, stack);
-        drop_small_pieces(img, la, w, h, p.min_piece_share, &at, bufs);
+        // The components of non-zero alpha smaller than the share of the
+        // largest one go.
+        label_runs(la, w, h, |a| a > 0, runs, parent, comps);
+        let Some(largest) = runs
+            .iter()
+            .map(|r| comps[parent[r.id as usize] as usize].size)
+            .max()
+        else {
+            return;
+        };
+        let min = (largest as f64 * f64::from(p.min_piece_share)).ceil() as usize;
+        for r in runs.iter() {
+            if (comps[parent[r.id as usize] as usize].size as usize) < min {
+                let (y, x0, x1) = (r.y as usize, r.x0 as usize, r.x1 as usize);
+                img.data[at(x0, y) * 4..at(x1, y) * 4].fill(0);
+            }
+        }
     }
 }
 
-/// Removes the components of non-zero alpha (4-neighbour) smaller than
-/// `share` times the largest one.
-fn drop_small_pieces(
-    img: &mut RgbaImage,
+/// A horizontal run of pixels `x0..x1` of row `y`, `id` its index.
+#[derive(Clone, Copy, Debug, Default)]
+struct Run {
+    y: u32,
+    x0: u32,
+    x1: u32,
+    id: u32,
+}
+
+/// A connected component: its pixel count and whether it touches the
+/// region's rim.
+#[derive(Clone, Copy, Debug, Default)]
+struct Comp {
+    size: u32,
+    rim: bool,
+}
+
+fn find(parent: &mut [u32], mut a: u32) -> u32 {
+    while parent[a as usize] != a {
+        let g = parent[parent[a as usize] as usize];
+        parent[a as usize] = g;
+        a = g;
+    }
+    a
+}
+
+/// The 4-neighbour connected components of the pixels of `la` (`w x h`,
+/// rows packed) where `inside` holds, as row runs: `runs` in row order,
+/// `parent[run.id]` the id of the component's root run after the call, and
+/// `comps[root]` the component's size and rim contact.
+fn label_runs(
     la: &[u8],
     w: usize,
     h: usize,
-    share: f32,
-    at: &dyn Fn(usize, usize) -> usize,
-    (label, sizes, stack): (&mut Vec<u32>, &mut Vec<usize>, &mut Vec<u32>),
+    inside: impl Fn(u8) -> bool,
+    runs: &mut Vec<Run>,
+    parent: &mut Vec<u32>,
+    comps: &mut Vec<Comp>,
 ) {
-    let label = refill(label, w * h, u32::MAX);
-    sizes.clear();
-    stack.clear();
-    for start in 0..w * h {
-        if la[start] == 0 || label[start] != u32::MAX {
-            continue;
+    runs.clear();
+    parent.clear();
+    let mut prev = 0..0;
+    for y in 0..h {
+        let row = &la[y * w..(y + 1) * w];
+        let start = runs.len();
+        let mut x = 0;
+        while x < w {
+            if !inside(row[x]) {
+                x += 1;
+                continue;
+            }
+            let x0 = x;
+            while x < w && inside(row[x]) {
+                x += 1;
+            }
+            let id = runs.len() as u32;
+            runs.push(Run {
+                y: y as u32,
+                x0: x0 as u32,
+                x1: x as u32,
+                id,
+            });
+            parent.push(id);
         }
-        let id = sizes.len() as u32;
-        let mut n = 0usize;
-        label[start] = id;
-        stack.push(start as u32);
-        while let Some(l) = stack.pop() {
-            let l = l as usize;
-            n += 1;
-            let (x, y) = (l % w, l / w);
-            for (ok, j) in [
-                (x > 0, l.wrapping_sub(1)),
-                (x + 1 < w, l + 1),
-                (y > 0, l.wrapping_sub(w)),
-                (y + 1 < h, l + w),
-            ] {
-                if ok && la[j] != 0 && label[j] == u32::MAX {
-                    label[j] = id;
-                    stack.push(j as u32);
+        // Runs of this row sharing a column with runs of the row above join
+        // their components (both lists are sorted by x).
+        let cur = start..runs.len();
+        let (mut a, mut b) = (prev.start, cur.start);
+        while a < prev.end && b < cur.end {
+            let (ra, rb) = (runs[a], runs[b]);
+            if ra.x0 < rb.x1 && rb.x0 < ra.x1 {
+                let (pa, pb) = (find(parent, ra.id), find(parent, rb.id));
+                if pa != pb {
+                    let (lo, hi) = (pa.min(pb), pa.max(pb));
+                    parent[hi as usize] = lo;
                 }
             }
+            if ra.x1 <= rb.x1 {
+                a += 1;
+            } else {
+                b += 1;
+            }
         }
-        sizes.push(n);
+        prev = cur;
     }
-    let Some(&largest) = sizes.iter().max() else {
-        return;
-    };
-    let min = (largest as f64 * f64::from(share)).ceil() as usize;
-    for (l, &id) in label.iter().enumerate() {
-        if id != u32::MAX && sizes[id as usize] < min {
-            let i = at(l % w, l / w);
-            img.data[i * 4..i * 4 + 4].copy_from_slice(&[0, 0, 0, 0]);
-        }
+    comps.clear();
+    comps.resize(runs.len(), Comp::default());
+    for k in 0..runs.len() {
+        let r = runs[k];
+        let root = find(parent, r.id);
+        parent[k] = root;
+        let c = &mut comps[root as usize];
+        c.size += r.x1 - r.x0;
+        c.rim |= r.y == 0 || r.y as usize + 1 == h || r.x0 == 0 || r.x1 as usize == w;
     }
 }
 

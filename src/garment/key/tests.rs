@@ -254,3 +254,49 @@ fn binary_square_filter_equals_the_reference() {
         }
     }
 }
+
+#[test]
+fn every_simd_level_keys_the_same_frame() {
+    // A textured disc with a soft, blue-spilled rim on a blue backdrop.
+    let (w, h) = (160u32, 120u32);
+    let bg = [30u8, 60, 200];
+    let mut v = frame(w, h, bg);
+    for y in 0..h {
+        for x in 0..w {
+            let (dx, dy) = (x as f32 - 80.0, y as f32 - 60.0);
+            let a = (40.0 - (dx * dx + dy * dy).sqrt()).clamp(0.0, 3.0) / 3.0;
+            if a == 0.0 {
+                continue;
+            }
+            let g = [
+                150.0 + 60.0 * (0.3 * dx).sin(),
+                90.0 + 40.0 * (0.2 * dy).cos(),
+                40.0 + 20.0 * (1.0 - a),
+            ];
+            let i = ((y * w + x) * 3) as usize;
+            for c in 0..3 {
+                v[i + c] = (a * g[c] + (1.0 - a) * bg[c] as f32).round() as u8;
+            }
+        }
+    }
+    let src = Source {
+        width: w,
+        height: h,
+        channels: 3,
+        data: &v,
+    };
+    let p = KeyParams::default();
+    let mut want = RgbaImage::new(0, 0);
+    let mut s = KeyScratch::default();
+    s.set_simd(SimdLevel::Scalar);
+    key_frame_into(&src, &p, &mut s, &mut want).unwrap();
+    assert!(want.data.chunks_exact(4).any(|px| px[3] == 255));
+    assert!(want.data.chunks_exact(4).any(|px| px[3] > 0 && px[3] < 255));
+    for &level in SimdLevel::available() {
+        let mut got = RgbaImage::new(0, 0);
+        let mut s = KeyScratch::default();
+        s.set_simd(level);
+        key_frame_into(&src, &p, &mut s, &mut got).unwrap();
+        assert!(got == want, "{level:?} keys differently from scalar");
+    }
+}
