@@ -22,6 +22,7 @@ pub mod garment;
 pub mod hw;
 pub mod imaging;
 pub mod kiosk;
+pub mod param;
 pub mod simd;
 pub mod skeleton;
 pub mod studio;

@@ -200,6 +200,34 @@ mod tests {
     }
 
     #[test]
+    fn nested_parameter_errors_name_the_whole_key() {
+        let e = err("[render.mls]\nalpha = 9.0\n");
+        assert_eq!((e.line, e.col), (2, 1), "{e}");
+        assert!(
+            e.to_string().starts_with("t.toml:2:1: render.mls.alpha: "),
+            "{e}"
+        );
+        let e = err("[transition.flow]\niterations = 900\n");
+        assert!(
+            e.to_string()
+                .starts_with("t.toml:2:1: transition.flow.iterations: "),
+            "{e}"
+        );
+        let e = err("[tracker.segment]\nconnect_m = 9.0\n");
+        assert!(
+            e.to_string()
+                .starts_with("t.toml:2:1: tracker.segment.connect_m: "),
+            "{e}"
+        );
+        let e = err("[[selector.gpio.buttons]]\nchip = \"\"\nline = 3\naction = \"next\"\n");
+        assert!(
+            e.to_string()
+                .starts_with("t.toml:2:1: selector.gpio.buttons.0.chip: "),
+            "{e}"
+        );
+    }
+
+    #[test]
     fn missing_named_files_are_errors_devices_only_warnings() {
         let e = err("[garments]\nfiles = [\"/nonexistent/a.garment\"]\n");
         assert_eq!(e.line, 2, "{e}");

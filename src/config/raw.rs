@@ -14,6 +14,7 @@ use crate::hw::kinect_usb::KinectMotorOptions;
 use crate::imaging::render::RenderParams;
 use crate::imaging::transition::TransitionParams;
 use crate::kiosk::gesture::GestureParams;
+use crate::param::ParamError;
 use crate::skeleton::filter::HoltParams;
 use crate::skeleton::{Extrinsics, Intrinsics};
 use crate::transfer::TransferParams;
@@ -375,27 +376,6 @@ impl Default for StatusSection {
     }
 }
 
-/// The dotted key a section's validation message is about: the message
-/// starts with the field (`lambda must be ...`, `mls.grid_px = 1: ...`,
-/// `devices[0].keys.KEY_X: ...`).
-fn key_of(section: &str, msg: &str) -> String {
-    let first = msg.split([' ', ':', '=']).next().unwrap_or("");
-    let field = first.replace('[', ".").replace(']', "");
-    let field = field.trim_matches('.');
-    let top = section.rsplit('.').next().unwrap_or(section);
-    if field.is_empty()
-        || !field
-            .chars()
-            .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '.')
-    {
-        section.to_string()
-    } else if let Some(rest) = field.strip_prefix(top).and_then(|r| r.strip_prefix('.')) {
-        format!("{section}.{rest}")
-    } else {
-        format!("{section}.{field}")
-    }
-}
-
 fn resolve(base: &Path, p: &mut PathBuf) {
     if !p.as_os_str().is_empty() && p.is_relative() {
         *p = base.join(&*p);
@@ -714,24 +694,22 @@ impl RawConfig {
                 }
             }
         }
-        let sections: [(&str, Result<(), String>); 10] = [
+        let sections: [(&str, Result<(), ParamError>); 10] = [
             ("tracker", self.tracker.validate()),
             ("camera.extrinsics", self.camera.extrinsics.validate()),
-            ("filter", self.filter.validate().map_err(String::from)),
-            ("transfer", self.transfer.validate().map_err(String::from)),
+            ("filter", self.filter.validate()),
+            ("transfer", self.transfer.validate()),
             ("render", self.render.validate()),
             ("transition", self.transition.validate()),
             ("selector.gpio", self.selector.gpio.validate()),
             ("selector.keys", self.selector.keys.validate()),
-            (
-                "selector.gestures",
-                self.selector.gestures.validate().map_err(String::from),
-            ),
+            ("selector.gestures", self.selector.gestures.validate()),
             ("kinect", self.kinect.validate()),
         ];
         for (section, r) in sections {
-            if let Err(m) = r {
-                out.push(Invalid::new(key_of(section, &m), m));
+            if let Err(e) = r {
+                let e = e.within(section);
+                out.push(Invalid::new(e.key, e.msg));
             }
         }
         let d = &self.display;

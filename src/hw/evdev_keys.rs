@@ -21,6 +21,7 @@
 
 mod sys;
 
+use crate::param::ParamError;
 use std::collections::BTreeMap;
 use std::os::fd::AsFd;
 use std::path::{Path, PathBuf};
@@ -85,21 +86,33 @@ pub struct KeyOptions {
 
 impl KeyOptions {
     /// Checks the values; the message names the bad field.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), ParamError> {
         for (i, d) in self.devices.iter().enumerate() {
             if d.device.trim().is_empty() {
-                return Err(format!("devices[{i}].device must not be empty"));
+                return Err(ParamError::new(
+                    format!("devices.{i}.device"),
+                    format!("devices[{i}].device must not be empty"),
+                ));
             }
             if d.keys.is_empty() {
-                return Err(format!("devices[{i}].keys must map at least one key"));
+                return Err(ParamError::new(
+                    format!("devices.{i}.keys"),
+                    format!("devices[{i}].keys must map at least one key"),
+                ));
             }
             if d.debounce_ms > MAX_KEY_DEBOUNCE_MS {
-                return Err(format!(
-                    "devices[{i}].debounce_ms must be at most {MAX_KEY_DEBOUNCE_MS}"
+                return Err(ParamError::new(
+                    format!("devices.{i}.debounce_ms"),
+                    format!("devices[{i}].debounce_ms must be at most {MAX_KEY_DEBOUNCE_MS}"),
                 ));
             }
             for k in d.keys.keys() {
-                parse_key_name(k).map_err(|e| format!("devices[{i}].keys.{k}: {e}"))?;
+                parse_key_name(k).map_err(|e| {
+                    ParamError::new(
+                        format!("devices.{i}.keys.{k}"),
+                        format!("devices[{i}].keys.{k}: {e}"),
+                    )
+                })?;
             }
         }
         Ok(())
@@ -136,7 +149,7 @@ struct Binding {
 #[derive(Debug, thiserror::Error)]
 pub enum KeyError {
     #[error("key configuration: {0}")]
-    Config(String),
+    Config(ParamError),
     #[error("{path}: open failed")]
     Open {
         path: PathBuf,
@@ -195,11 +208,13 @@ impl KeySelector {
             stop: Arc::clone(&stop),
             threads: Vec::new(),
         };
-        for d in &opts.devices {
+        for (i, d) in opts.devices.iter().enumerate() {
             let period = Duration::from_millis(u64::from(d.debounce_ms));
             let mut bindings = Vec::with_capacity(d.keys.len());
             for (name, action) in &d.keys {
-                let code = parse_key_name(name).map_err(KeyError::Config)?;
+                let code = parse_key_name(name).map_err(|m| {
+                    KeyError::Config(ParamError::new(format!("devices.{i}.keys.{name}"), m))
+                })?;
                 bindings.push(Binding {
                     code,
                     action: action.0,
@@ -403,10 +418,17 @@ mod tests {
         assert!(
             bad.validate()
                 .unwrap_err()
+                .msg
                 .starts_with("devices[0].keys.KEY_NOPE")
         );
         let empty: KeyOptions = toml::from_str("[[devices]]\ndevice = \"x\"\nkeys = {}").unwrap();
-        assert!(empty.validate().unwrap_err().starts_with("devices[0].keys"));
+        assert!(
+            empty
+                .validate()
+                .unwrap_err()
+                .msg
+                .starts_with("devices[0].keys")
+        );
         assert!(
             toml::from_str::<KeyOptions>("[[devices]]\ndevice = \"x\"\nkeys = {}\ngrb = 1")
                 .is_err()

@@ -18,6 +18,7 @@
 //! and retried, never panicked on. Lines are requested as inputs only: this
 //! module never drives a GPIO.
 
+use crate::param::ParamError;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -107,23 +108,30 @@ pub struct GpioOptions {
 
 impl GpioOptions {
     /// Checks the values; the message names the bad field.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), ParamError> {
         for (i, b) in self.buttons.iter().enumerate() {
             if b.chip.trim().is_empty() {
-                return Err(format!("buttons[{i}].chip must not be empty"));
+                return Err(ParamError::new(
+                    format!("buttons.{i}.chip"),
+                    format!("buttons[{i}].chip must not be empty"),
+                ));
             }
             if b.debounce_ms > MAX_DEBOUNCE_MS {
-                return Err(format!(
-                    "buttons[{i}].debounce_ms must be at most {MAX_DEBOUNCE_MS}"
+                return Err(ParamError::new(
+                    format!("buttons.{i}.debounce_ms"),
+                    format!("buttons[{i}].debounce_ms must be at most {MAX_DEBOUNCE_MS}"),
                 ));
             }
             if let Some(j) = self.buttons[..i]
                 .iter()
                 .position(|o| o.chip == b.chip && o.line == b.line)
             {
-                return Err(format!(
-                    "buttons[{i}].line: {} line {} is already buttons[{j}]",
-                    b.chip, b.line
+                return Err(ParamError::new(
+                    format!("buttons.{i}.line"),
+                    format!(
+                        "buttons[{i}].line: {} line {} is already buttons[{j}]",
+                        b.chip, b.line
+                    ),
                 ));
             }
         }
@@ -183,7 +191,7 @@ impl ChipSpec {
 #[derive(Debug, thiserror::Error)]
 pub enum GpioError {
     #[error("gpio configuration: {0}")]
-    Config(String),
+    Config(ParamError),
     #[error("no GPIO chip is labelled {label:?}")]
     NoSuchLabel { label: String },
     #[error("GPIO chip {chip}")]
@@ -475,12 +483,13 @@ mod tests {
         );
         let mut o: GpioOptions =
             toml::from_str("[[buttons]]\nchip = \"c\"\nline = 1\naction = \"next\"\n[[buttons]]\nchip = \"c\"\nline = 1\naction = \"previous\"").unwrap();
-        assert!(o.validate().unwrap_err().starts_with("buttons[1].line"));
+        assert!(o.validate().unwrap_err().msg.starts_with("buttons[1].line"));
         o.buttons.pop();
         o.buttons[0].debounce_ms = 5000;
         assert!(
             o.validate()
                 .unwrap_err()
+                .msg
                 .starts_with("buttons[0].debounce_ms")
         );
     }

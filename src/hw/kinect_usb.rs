@@ -25,6 +25,7 @@
 //! LED is only written when the requested mode changes; no call panics on a
 //! USB error. Must never: make a missing Kinect an error for the daemon.
 
+use crate::param::ParamError;
 use std::time::{Duration, Instant};
 
 use super::reopen::Reopener;
@@ -387,10 +388,11 @@ impl Default for KinectMotorOptions {
 
 impl KinectMotorOptions {
     /// Checks the values; the message names the bad field.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), ParamError> {
         match self.tilt_deg {
-            Some(t) if !(MIN_TILT_DEG..=MAX_TILT_DEG).contains(&t) => Err(format!(
-                "tilt_deg = {t}: must be between {MIN_TILT_DEG} and {MAX_TILT_DEG}"
+            Some(t) if !(MIN_TILT_DEG..=MAX_TILT_DEG).contains(&t) => Err(ParamError::new(
+                "tilt_deg",
+                format!("tilt_deg = {t}: must be between {MIN_TILT_DEG} and {MAX_TILT_DEG}"),
             )),
             _ => Ok(()),
         }
@@ -757,6 +759,6 @@ mod tests {
             tilt_deg: Some(40.0),
             ..KinectMotorOptions::default()
         };
-        assert!(bad.validate().unwrap_err().contains("tilt_deg"));
+        assert!(bad.validate().unwrap_err().msg.contains("tilt_deg"));
     }
 }

@@ -24,6 +24,7 @@
 //! never panic: the layer comes back empty and [`RenderInfo::placed`] is
 //! false.
 
+use crate::param::ParamError;
 use serde::Deserialize;
 
 use super::mls::{ControlMask, ControlPoints, GridMap, LIMB_BONES, MlsParams, deform};
@@ -45,8 +46,8 @@ pub struct RenderParams {
 
 impl RenderParams {
     /// Checks ranges; the message names the bad field.
-    pub fn validate(&self) -> Result<(), String> {
-        self.mls.validate()
+    pub fn validate(&self) -> Result<(), ParamError> {
+        self.mls.validate().map_err(|e| e.within("mls"))
     }
 }
 

@@ -30,6 +30,7 @@
 //! and the row scratch for the output size; `begin` and `step` allocate
 //! nothing.
 
+use crate::param::ParamError;
 use serde::Deserialize;
 
 use super::flow::{DisFlow, FlowParams};
@@ -94,20 +95,26 @@ impl Default for TransitionParams {
 
 impl TransitionParams {
     /// Checks ranges; the message names the bad field.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), ParamError> {
         if !(1..=60).contains(&self.frames) {
-            return Err(format!(
-                "transition.frames = {}: must be 1..=60",
-                self.frames
+            return Err(ParamError::new(
+                "frames",
+                format!("transition.frames = {}: must be 1..=60", self.frames),
             ));
         }
         if !(self.max_residual_ratio.is_finite() && self.max_residual_ratio > 0.0) {
-            return Err("transition.max_residual_ratio must be > 0".into());
+            return Err(ParamError::new(
+                "max_residual_ratio",
+                "transition.max_residual_ratio must be > 0",
+            ));
         }
         if !(self.residual_floor.is_finite() && self.residual_floor >= 0.0) {
-            return Err("transition.residual_floor must be >= 0".into());
+            return Err(ParamError::new(
+                "residual_floor",
+                "transition.residual_floor must be >= 0",
+            ));
         }
-        self.flow.validate()
+        self.flow.validate().map_err(|e| e.within("flow"))
     }
 }
 

@@ -47,6 +47,7 @@
 //! per hand) and never panics on any skeleton (untracked, inferred or
 //! non-finite joints only abort strokes).
 
+use crate::param::ParamError;
 use serde::Deserialize;
 
 use crate::hw::SelectorAction;
@@ -166,68 +167,122 @@ impl Default for GestureParams {
 
 impl GestureParams {
     /// Checks the values; the message names the bad field.
-    pub fn validate(&self) -> Result<(), &'static str> {
+    pub fn validate(&self) -> Result<(), ParamError> {
         let pos = |v: f32| v.is_finite() && v > 0.0;
         let nonneg = |v: f32| v.is_finite() && v >= 0.0;
         if !(pos(self.swipe_min_distance_m) && self.swipe_min_distance_m <= 2.0) {
-            return Err("swipe_min_distance_m must be within (0, 2]");
+            return Err(ParamError::new(
+                "swipe_min_distance_m",
+                "swipe_min_distance_m must be within (0, 2]",
+            ));
         }
         if !(pos(self.swipe_min_speed_mps) && self.swipe_min_speed_mps <= 10.0) {
-            return Err("swipe_min_speed_mps must be within (0, 10]");
+            return Err(ParamError::new(
+                "swipe_min_speed_mps",
+                "swipe_min_speed_mps must be within (0, 10]",
+            ));
         }
         if !nonneg(self.swipe_min_ms) {
-            return Err("swipe_min_ms must be at least 0");
+            return Err(ParamError::new(
+                "swipe_min_ms",
+                "swipe_min_ms must be at least 0",
+            ));
         }
         if !(self.swipe_max_ms > self.swipe_min_ms && self.swipe_max_ms <= 3000.0) {
-            return Err("swipe_max_ms must be above swipe_min_ms and at most 3000");
+            return Err(ParamError::new(
+                "swipe_max_ms",
+                "swipe_max_ms must be above swipe_min_ms and at most 3000",
+            ));
         }
         if !(self.swipe_max_reversal_m.is_finite()
             && self.swipe_max_reversal_m >= 0.0
             && self.swipe_max_reversal_m < self.swipe_min_distance_m)
         {
-            return Err("swipe_max_reversal_m must be within [0, swipe_min_distance_m)");
+            return Err(ParamError::new(
+                "swipe_max_reversal_m",
+                "swipe_max_reversal_m must be within [0, swipe_min_distance_m)",
+            ));
         }
         if !pos(self.swipe_max_off_axis) {
-            return Err("swipe_max_off_axis must be above 0");
+            return Err(ParamError::new(
+                "swipe_max_off_axis",
+                "swipe_max_off_axis must be above 0",
+            ));
         }
         if !(self.band_low.is_finite()
             && self.band_high.is_finite()
             && self.band_low < self.band_high)
         {
-            return Err("band_low must be below band_high");
+            return Err(ParamError::new(
+                "band_low",
+                "band_low must be below band_high",
+            ));
         }
         if !(self.min_reach_m.is_finite() && self.min_reach_m >= -0.5) {
-            return Err("min_reach_m must be at least -0.5");
+            return Err(ParamError::new(
+                "min_reach_m",
+                "min_reach_m must be at least -0.5",
+            ));
         }
         if !(pos(self.max_turn_deg) && self.max_turn_deg < 90.0) {
-            return Err("max_turn_deg must be within (0, 90)");
+            return Err(ParamError::new(
+                "max_turn_deg",
+                "max_turn_deg must be within (0, 90)",
+            ));
         }
         if !(pos(self.max_torso_turn_deg) && self.max_torso_turn_deg <= 180.0) {
-            return Err("max_torso_turn_deg must be within (0, 180]");
+            return Err(ParamError::new(
+                "max_torso_turn_deg",
+                "max_torso_turn_deg must be within (0, 180]",
+            ));
         }
         if !pos(self.max_body_travel_m) {
-            return Err("max_body_travel_m must be above 0");
+            return Err(ParamError::new(
+                "max_body_travel_m",
+                "max_body_travel_m must be above 0",
+            ));
         }
         if !(pos(self.rest_speed_mps) && self.rest_speed_mps < self.swipe_min_speed_mps * 4.0) {
-            return Err("rest_speed_mps must be above 0 and well below a swipe");
+            return Err(ParamError::new(
+                "rest_speed_mps",
+                "rest_speed_mps must be above 0 and well below a swipe",
+            ));
         }
         if !nonneg(self.rest_before_ms) {
-            return Err("rest_before_ms must be at least 0");
+            return Err(ParamError::new(
+                "rest_before_ms",
+                "rest_before_ms must be at least 0",
+            ));
         }
         if !(pos(self.max_hand_speed_mps) && self.max_hand_speed_mps > self.swipe_min_speed_mps) {
-            return Err("max_hand_speed_mps must be above swipe_min_speed_mps");
+            return Err(ParamError::new(
+                "max_hand_speed_mps",
+                "max_hand_speed_mps must be above swipe_min_speed_mps",
+            ));
         }
         if !nonneg(self.raise_margin_m) {
-            return Err("raise_margin_m must be at least 0");
+            return Err(ParamError::new(
+                "raise_margin_m",
+                "raise_margin_m must be at least 0",
+            ));
         }
         if !(self.raise_hold_ms.is_finite() && self.raise_hold_ms >= 100.0) {
-            return Err("raise_hold_ms must be at least 100");
+            return Err(ParamError::new(
+                "raise_hold_ms",
+                "raise_hold_ms must be at least 100",
+            ));
         }
         if !nonneg(self.raise_grace_ms) {
-            return Err("raise_grace_ms must be at least 0");
+            return Err(ParamError::new(
+                "raise_grace_ms",
+                "raise_grace_ms must be at least 0",
+            ));
         }
         if !nonneg(self.cooldown_ms) {
-            return Err("cooldown_ms must be at least 0");
+            return Err(ParamError::new(
+                "cooldown_ms",
+                "cooldown_ms must be at least 0",
+            ));
         }
         Ok(())
     }
@@ -658,17 +713,17 @@ mod tests {
             band_low: 2.0,
             ..Default::default()
         };
-        assert!(p.validate().unwrap_err().starts_with("band_low"));
+        assert!(p.validate().unwrap_err().msg.starts_with("band_low"));
         let p = GestureParams {
             swipe_max_ms: 50.0,
             ..Default::default()
         };
-        assert!(p.validate().unwrap_err().starts_with("swipe_max_ms"));
+        assert!(p.validate().unwrap_err().msg.starts_with("swipe_max_ms"));
         let p = GestureParams {
             cooldown_ms: f32::NAN,
             ..Default::default()
         };
-        assert!(p.validate().unwrap_err().starts_with("cooldown_ms"));
+        assert!(p.validate().unwrap_err().msg.starts_with("cooldown_ms"));
         let p: GestureParams = toml::from_str("enabled = true\ncooldown_ms = 500").unwrap();
         assert!(p.enabled && p.cooldown_ms == 500.0 && p.validate().is_ok());
         assert!(toml::from_str::<GestureParams>("cooldown = 1").is_err());

@@ -11,6 +11,7 @@
 //!
 //! Allocates nothing: the state is a fixed array inside the struct.
 
+use crate::param::ParamError;
 use serde::{Deserialize, Serialize};
 
 use super::{JOINT_COUNT, JointState, Skeleton, Vec3};
@@ -41,21 +42,36 @@ impl Default for HoltParams {
 impl HoltParams {
     /// Checks the ranges the SDK documents (smoothing, correction in [0, 1],
     /// radii positive). Returns the name of the first bad field.
-    pub fn validate(&self) -> Result<(), &'static str> {
+    pub fn validate(&self) -> Result<(), ParamError> {
         if !(0.0..=1.0).contains(&self.smoothing) {
-            return Err("smoothing must be within 0..=1");
+            return Err(ParamError::new(
+                "smoothing",
+                "smoothing must be within 0..=1",
+            ));
         }
         if !(0.0..=1.0).contains(&self.correction) {
-            return Err("correction must be within 0..=1");
+            return Err(ParamError::new(
+                "correction",
+                "correction must be within 0..=1",
+            ));
         }
         if !(self.prediction >= 0.0 && self.prediction <= 10.0) {
-            return Err("prediction must be within 0..=10");
+            return Err(ParamError::new(
+                "prediction",
+                "prediction must be within 0..=10",
+            ));
         }
         if !(self.jitter_radius_m > 0.0 && self.jitter_radius_m <= 1.0) {
-            return Err("jitter_radius_m must be within (0, 1]");
+            return Err(ParamError::new(
+                "jitter_radius_m",
+                "jitter_radius_m must be within (0, 1]",
+            ));
         }
         if !(self.max_deviation_radius_m > 0.0 && self.max_deviation_radius_m <= 1.0) {
-            return Err("max_deviation_radius_m must be within (0, 1]");
+            return Err(ParamError::new(
+                "max_deviation_radius_m",
+                "max_deviation_radius_m must be within (0, 1]",
+            ));
         }
         Ok(())
     }

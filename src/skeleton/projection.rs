@@ -4,6 +4,7 @@
 //! +u to the right and +v down, as a camera beside the depth sensor sees it
 //! (not mirrored: the mirror flip happens once, at display time).
 
+use crate::param::ParamError;
 use serde::{Deserialize, Serialize};
 
 use super::Vec3;
@@ -112,7 +113,7 @@ impl Extrinsics {
 
     /// Checks that the values are finite and the rotation is orthonormal
     /// (to 1e-3); the message names the bad field.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), ParamError> {
         let r = &self.rotation;
         if !r
             .iter()
@@ -120,15 +121,21 @@ impl Extrinsics {
             .chain(self.translation_m.iter())
             .all(|v| v.is_finite())
         {
-            return Err("extrinsics: rotation and translation_m must be finite".into());
+            return Err(ParamError::new(
+                "",
+                "extrinsics: rotation and translation_m must be finite",
+            ));
         }
         for i in 0..3 {
             for j in 0..3 {
                 let d: f32 = (0..3).map(|k| r[i][k] * r[j][k]).sum();
                 let want = if i == j { 1.0 } else { 0.0 };
                 if (d - want).abs() > 1e-3 {
-                    return Err(format!(
-                        "extrinsics.rotation: rows {i} and {j} are not orthonormal (dot {d:.4})"
+                    return Err(ParamError::new(
+                        "rotation",
+                        format!(
+                            "extrinsics.rotation: rows {i} and {j} are not orthonormal (dot {d:.4})"
+                        ),
                     ));
                 }
             }
@@ -171,6 +178,6 @@ mod tests {
             rotation: [[2.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
             ..Extrinsics::default()
         };
-        assert!(bad.validate().unwrap_err().contains("rotation"));
+        assert!(bad.validate().unwrap_err().msg.contains("rotation"));
     }
 }

@@ -29,6 +29,7 @@
 
 use super::model::*;
 use super::segment::Segmenter;
+use crate::param::ParamError;
 use crate::skeleton::Vec3;
 
 /// Shape values whose split is not measurable from the calibration
@@ -104,25 +105,40 @@ impl Default for FitParams {
 
 impl FitParams {
     /// Checks the ranges; the message names the bad field.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), ParamError> {
         if !(1..=50).contains(&self.iterations) {
-            return Err("iterations must be 1..=50".into());
+            return Err(ParamError::new("iterations", "iterations must be 1..=50"));
         }
         if !(50..=4000).contains(&self.max_points) {
-            return Err("max_points must be 50..=4000".into());
+            return Err(ParamError::new(
+                "max_points",
+                "max_points must be 50..=4000",
+            ));
         }
         let pos = |v: f32| v.is_finite() && v > 0.0;
         if !pos(self.sigma_data_m) || !pos(self.outlier_m) {
-            return Err("sigma_data_m and outlier_m must be > 0".into());
+            return Err(ParamError::new(
+                "sigma_data_m",
+                "sigma_data_m and outlier_m must be > 0",
+            ));
         }
         if !(self.silhouette_weight.is_finite() && self.silhouette_weight >= 0.0) {
-            return Err("silhouette_weight must be >= 0".into());
+            return Err(ParamError::new(
+                "silhouette_weight",
+                "silhouette_weight must be >= 0",
+            ));
         }
         if !pos(self.prior_root_m) || !pos(self.prior_angle_rad) {
-            return Err("prior_root_m and prior_angle_rad must be > 0".into());
+            return Err(ParamError::new(
+                "prior_root_m",
+                "prior_root_m and prior_angle_rad must be > 0",
+            ));
         }
         if !(0.0..=0.1).contains(&self.converged_share) {
-            return Err("converged_share must be 0..=0.1".into());
+            return Err(ParamError::new(
+                "converged_share",
+                "converged_share must be 0..=0.1",
+            ));
         }
         Ok(())
     }

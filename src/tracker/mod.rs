@@ -62,6 +62,7 @@ pub use recording::{DepthRecording, TrackerSource};
 pub use segment::{SegmentParams, Segmenter};
 
 use crate::config::raw::EngagementSection;
+use crate::param::ParamError;
 use crate::skeleton::{Intrinsics, JOINT_COUNT, Joint, JointState, Skeleton, Vec3};
 
 /// What went wrong in the tracker.
@@ -70,7 +71,7 @@ pub enum TrackerError {
     #[error("depth frame holds {got} pixels, the tracker expects {expected}")]
     FrameSize { got: usize, expected: usize },
     #[error("tracker parameter {0}")]
-    Invalid(String),
+    Invalid(ParamError),
 }
 
 /// Share of the last frame's yaw change the prediction carries on (the
@@ -142,41 +143,71 @@ impl Default for TrackerParams {
 
 impl TrackerParams {
     /// Checks the ranges; the message names the bad field.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), ParamError> {
         if !(1..=1000).contains(&self.learn_frames) {
-            return Err("learn_frames must be 1..=1000".into());
+            return Err(ParamError::new(
+                "learn_frames",
+                "learn_frames must be 1..=1000",
+            ));
         }
         if !(1..=60).contains(&self.calibration_frames) {
-            return Err("calibration_frames must be 1..=60".into());
+            return Err(ParamError::new(
+                "calibration_frames",
+                "calibration_frames must be 1..=60",
+            ));
         }
         if !(1..=30).contains(&self.bad_frames_to_lose) {
-            return Err("bad_frames_to_lose must be 1..=30".into());
+            return Err(ParamError::new(
+                "bad_frames_to_lose",
+                "bad_frames_to_lose must be 1..=30",
+            ));
         }
         if !(0.0..=1.0).contains(&self.min_inlier_share) {
-            return Err("min_inlier_share must be 0..=1".into());
+            return Err(ParamError::new(
+                "min_inlier_share",
+                "min_inlier_share must be 0..=1",
+            ));
         }
         if !(0.0..=1.0).contains(&self.max_outside_share) {
-            return Err("max_outside_share must be 0..=1".into());
+            return Err(ParamError::new(
+                "max_outside_share",
+                "max_outside_share must be 0..=1",
+            ));
         }
         if !(self.forget_after_ms >= 0.0 && self.forget_after_ms <= 600_000.0) {
-            return Err("forget_after_ms must be 0..=600000".into());
+            return Err(ParamError::new(
+                "forget_after_ms",
+                "forget_after_ms must be 0..=600000",
+            ));
         }
         if !(1..=100).contains(&self.recovery_iterations) {
-            return Err("recovery_iterations must be 1..=100".into());
+            return Err(ParamError::new(
+                "recovery_iterations",
+                "recovery_iterations must be 1..=100",
+            ));
         }
         if !(1..=60).contains(&self.lock_frames) {
-            return Err("lock_frames must be 1..=60".into());
+            return Err(ParamError::new("lock_frames", "lock_frames must be 1..=60"));
         }
         if self.refine_frames > 1000 {
-            return Err("refine_frames must be 0..=1000".into());
+            return Err(ParamError::new(
+                "refine_frames",
+                "refine_frames must be 0..=1000",
+            ));
         }
         if !(1..=100).contains(&self.refine_every) {
-            return Err("refine_every must be 1..=100".into());
+            return Err(ParamError::new(
+                "refine_every",
+                "refine_every must be 1..=100",
+            ));
         }
-        self.segment
-            .validate()
-            .map_err(|m| format!("segment.{m}"))?;
-        self.fit.validate().map_err(|m| format!("fit.{m}"))
+        // The messages name the key from `[tracker]` as well.
+        let nested = |table: &str, e: ParamError| ParamError {
+            msg: format!("{table}.{}", e.msg),
+            ..e.within(table)
+        };
+        self.segment.validate().map_err(|e| nested("segment", e))?;
+        self.fit.validate().map_err(|e| nested("fit", e))
     }
 }
 

@@ -27,6 +27,7 @@
 //! allocates afterwards. Bad depth (zeros, out of range) is "no reading",
 //! never a panic.
 
+use crate::param::ParamError;
 use crate::skeleton::{Intrinsics, Vec3};
 
 /// Most blobs considered per frame.
@@ -100,24 +101,36 @@ impl Default for SegmentParams {
 
 impl SegmentParams {
     /// Checks the ranges; the message names the bad field.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), ParamError> {
         if !(0.02..=1.0).contains(&self.min_difference_m) {
-            return Err("min_difference_m must be 0.02..=1".into());
+            return Err(ParamError::new(
+                "min_difference_m",
+                "min_difference_m must be 0.02..=1",
+            ));
         }
         if !(0.0..=0.2).contains(&self.floor_margin_m) {
-            return Err("floor_margin_m must be 0..=0.2".into());
+            return Err(ParamError::new(
+                "floor_margin_m",
+                "floor_margin_m must be 0..=0.2",
+            ));
         }
         if !(0.01..=0.5).contains(&self.connect_m) {
-            return Err("connect_m must be 0.01..=0.5".into());
+            return Err(ParamError::new("connect_m", "connect_m must be 0.01..=0.5"));
         }
         if !(0.0..=1.0).contains(&self.update_rate) {
-            return Err("update_rate must be 0..=1".into());
+            return Err(ParamError::new("update_rate", "update_rate must be 0..=1"));
         }
         if !(0.0001..=0.5).contains(&self.min_blob_share) {
-            return Err("min_blob_share must be 0.0001..=0.5".into());
+            return Err(ParamError::new(
+                "min_blob_share",
+                "min_blob_share must be 0.0001..=0.5",
+            ));
         }
         if !(1..=10_000).contains(&self.stable_frames) {
-            return Err("stable_frames must be 1..=10000".into());
+            return Err(ParamError::new(
+                "stable_frames",
+                "stable_frames must be 1..=10000",
+            ));
         }
         Ok(())
     }

@@ -97,7 +97,7 @@ pub struct Decision {
 #[derive(Debug, thiserror::Error)]
 pub enum TransferError {
     #[error("invalid transfer parameter: {0}")]
-    Params(&'static str),
+    Params(crate::param::ParamError),
     #[error("the garment database has no frames")]
     EmptyDatabase,
     #[error(

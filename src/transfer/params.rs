@@ -4,6 +4,7 @@
 //! exact search, hands and feet down-weighted); [`TransferParams::validate`]
 //! names the first bad field.
 
+use crate::param::ParamError;
 use serde::{Deserialize, Deserializer, Serialize};
 
 use crate::skeleton::{JOINT_COUNT, Joint};
@@ -217,24 +218,36 @@ pub const MAX_LOOKAHEAD_FRAMES: usize = 120;
 
 impl TransferParams {
     /// Checks every field; the message names the first bad one.
-    pub fn validate(&self) -> Result<(), &'static str> {
+    pub fn validate(&self) -> Result<(), ParamError> {
         if self.candidates == 0 || self.candidates > MAX_CANDIDATES {
-            return Err("candidates must be within 1..=1024");
+            return Err(ParamError::new(
+                "candidates",
+                "candidates must be within 1..=1024",
+            ));
         }
         if self.lookahead_frames > MAX_LOOKAHEAD_FRAMES {
-            return Err("lookahead_frames must be within 0..=120");
+            return Err(ParamError::new(
+                "lookahead_frames",
+                "lookahead_frames must be within 0..=120",
+            ));
         }
         if !(self.lambda.is_finite() && self.lambda >= 0.0) {
-            return Err("lambda must be finite and >= 0");
+            return Err(ParamError::new("lambda", "lambda must be finite and >= 0"));
         }
         if self.max_skip_frames > 30 {
-            return Err("max_skip_frames must be within 0..=30");
+            return Err(ParamError::new(
+                "max_skip_frames",
+                "max_skip_frames must be within 0..=30",
+            ));
         }
         if ![8, 12, 16].contains(&self.kd_dim) {
-            return Err("kd_dim must be 8, 12 or 16");
+            return Err(ParamError::new("kd_dim", "kd_dim must be 8, 12 or 16"));
         }
         if self.kd_over_fetch == 0 || self.kd_over_fetch > 64 {
-            return Err("kd_over_fetch must be within 1..=64");
+            return Err(ParamError::new(
+                "kd_over_fetch",
+                "kd_over_fetch must be within 1..=64",
+            ));
         }
         if !self
             .joint_weights
@@ -242,31 +255,58 @@ impl TransferParams {
             .iter()
             .all(|w| w.is_finite() && *w >= 0.0)
         {
-            return Err("joint_weights must all be finite and >= 0");
+            return Err(ParamError::new(
+                "joint_weights",
+                "joint_weights must all be finite and >= 0",
+            ));
         }
         if self.joint_weights.0.iter().all(|w| *w == 0.0) {
-            return Err("joint_weights must not all be zero");
+            return Err(ParamError::new(
+                "joint_weights",
+                "joint_weights must not all be zero",
+            ));
         }
         if self.continuation_max_ratio.is_nan() || self.continuation_max_ratio < 1.0 {
-            return Err("continuation_max_ratio must be >= 1");
+            return Err(ParamError::new(
+                "continuation_max_ratio",
+                "continuation_max_ratio must be >= 1",
+            ));
         }
         if !(self.yaw_radius_mm.is_finite() && (0.0..=5000.0).contains(&self.yaw_radius_mm)) {
-            return Err("yaw_radius_mm must be within 0..=5000");
+            return Err(ParamError::new(
+                "yaw_radius_mm",
+                "yaw_radius_mm must be within 0..=5000",
+            ));
         }
         if !(self.twist_radius_mm.is_finite() && (0.0..=5000.0).contains(&self.twist_radius_mm)) {
-            return Err("twist_radius_mm must be within 0..=5000");
+            return Err(ParamError::new(
+                "twist_radius_mm",
+                "twist_radius_mm must be within 0..=5000",
+            ));
         }
         if !(0.0..=180.0).contains(&self.max_yaw_error_deg) {
-            return Err("max_yaw_error_deg must be within 0..=180");
+            return Err(ParamError::new(
+                "max_yaw_error_deg",
+                "max_yaw_error_deg must be within 0..=180",
+            ));
         }
         if !(self.motion_jump_weight.is_finite() && self.motion_jump_weight >= 0.0) {
-            return Err("motion_jump_weight must be finite and >= 0");
+            return Err(ParamError::new(
+                "motion_jump_weight",
+                "motion_jump_weight must be finite and >= 0",
+            ));
         }
         if self.max_match_mm.is_nan() || self.max_match_mm <= 0.0 {
-            return Err("max_match_mm must be > 0 (inf turns it off)");
+            return Err(ParamError::new(
+                "max_match_mm",
+                "max_match_mm must be > 0 (inf turns it off)",
+            ));
         }
         if self.dead_end_frames > 1000 {
-            return Err("dead_end_frames must be within 0..=1000");
+            return Err(ParamError::new(
+                "dead_end_frames",
+                "dead_end_frames must be within 0..=1000",
+            ));
         }
         Ok(())
     }
@@ -318,16 +358,16 @@ mod tests {
             kd_dim: 10,
             ..Default::default()
         };
-        assert!(p.validate().unwrap_err().starts_with("kd_dim"));
+        assert!(p.validate().unwrap_err().msg.starts_with("kd_dim"));
         let p = TransferParams {
             lambda: f32::NAN,
             ..Default::default()
         };
-        assert!(p.validate().unwrap_err().starts_with("lambda"));
+        assert!(p.validate().unwrap_err().msg.starts_with("lambda"));
         let p = TransferParams {
             candidates: 0,
             ..Default::default()
         };
-        assert!(p.validate().unwrap_err().starts_with("candidates"));
+        assert!(p.validate().unwrap_err().msg.starts_with("candidates"));
     }
 }

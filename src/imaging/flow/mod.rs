@@ -35,6 +35,7 @@ pub mod scalar;
 #[cfg(target_arch = "x86_64")]
 pub mod sse41;
 
+use crate::param::ParamError;
 use serde::Deserialize;
 
 use super::RgbaView;
@@ -185,54 +186,60 @@ impl FlowParams {
     }
 
     /// Checks ranges; the message names the bad field.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), ParamError> {
         if !(1..=PS as u32).contains(&self.patch_stride) {
-            return Err(format!(
-                "flow.patch_stride = {}: must be 1..=8",
-                self.patch_stride
+            return Err(ParamError::new(
+                "patch_stride",
+                format!("flow.patch_stride = {}: must be 1..=8", self.patch_stride),
             ));
         }
         if self.finest_level > 6 {
-            return Err(format!(
-                "flow.finest_level = {}: must be 0..=6",
-                self.finest_level
+            return Err(ParamError::new(
+                "finest_level",
+                format!("flow.finest_level = {}: must be 0..=6", self.finest_level),
             ));
         }
         if self.coarse_stride > PS as u32 {
-            return Err(format!(
-                "flow.coarse_stride = {}: must be 0..=8",
-                self.coarse_stride
+            return Err(ParamError::new(
+                "coarse_stride",
+                format!("flow.coarse_stride = {}: must be 0..=8", self.coarse_stride),
             ));
         }
         if !(self.step_fraction > 0.0 && self.step_fraction <= 1.0) {
-            return Err(format!(
-                "flow.step_fraction = {}: must be in (0, 1]",
-                self.step_fraction
+            return Err(ParamError::new(
+                "step_fraction",
+                format!(
+                    "flow.step_fraction = {}: must be in (0, 1]",
+                    self.step_fraction
+                ),
             ));
         }
         if self.smoothing > MAX_SMOOTHING {
-            return Err(format!(
-                "flow.smoothing = {}: must be 0..={MAX_SMOOTHING}",
-                self.smoothing
+            return Err(ParamError::new(
+                "smoothing",
+                format!(
+                    "flow.smoothing = {}: must be 0..={MAX_SMOOTHING}",
+                    self.smoothing
+                ),
             ));
         }
         if self.iterations > 200 {
-            return Err(format!(
-                "flow.iterations = {}: at most 200",
-                self.iterations
+            return Err(ParamError::new(
+                "iterations",
+                format!("flow.iterations = {}: at most 200", self.iterations),
             ));
         }
         let v = &self.variational;
         if !(v.alpha > 0.0 && v.delta >= 0.0 && v.gamma >= 0.0 && v.epsilon > 0.0 && v.zeta > 0.0) {
-            return Err(
-                "flow.variational: alpha, epsilon and zeta must be > 0, delta and gamma >= 0"
-                    .into(),
-            );
+            return Err(ParamError::new(
+                "variational",
+                "flow.variational: alpha, epsilon and zeta must be > 0, delta and gamma >= 0",
+            ));
         }
         if !(1.0..2.0).contains(&v.omega) {
-            return Err(format!(
-                "flow.variational.omega = {}: must be in [1, 2)",
-                v.omega
+            return Err(ParamError::new(
+                "variational.omega",
+                format!("flow.variational.omega = {}: must be in [1, 2)", v.omega),
             ));
         }
         Ok(())

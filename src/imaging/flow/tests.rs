@@ -98,7 +98,7 @@ fn validate_names_the_bad_field() {
     assert!(FlowParams::refined().validate().is_ok());
     let bad = |p: FlowParams, field: &str| {
         let e = p.validate().unwrap_err();
-        assert!(e.contains(field), "{e:?} does not name {field}");
+        assert!(e.msg.contains(field), "{e:?} does not name {field}");
     };
     bad(
         FlowParams {

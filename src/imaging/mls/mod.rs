@@ -34,6 +34,7 @@
 //! nothing at any level (the vector kernels keep their per-node scratch on
 //! the stack).
 
+use crate::param::ParamError;
 use serde::Deserialize;
 
 use super::placement::Placement;
@@ -121,23 +122,35 @@ impl Default for MlsParams {
 
 impl MlsParams {
     /// Checks ranges; the message names the bad field.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), ParamError> {
         if !(2..=64).contains(&self.grid_px) {
-            return Err(format!("mls.grid_px = {}: must be 2..=64", self.grid_px));
+            return Err(ParamError::new(
+                "grid_px",
+                format!("mls.grid_px = {}: must be 2..=64", self.grid_px),
+            ));
         }
         if !(self.alpha.is_finite() && (0.25..=4.0).contains(&self.alpha)) {
-            return Err(format!("mls.alpha = {}: must be 0.25..=4", self.alpha));
+            return Err(ParamError::new(
+                "alpha",
+                format!("mls.alpha = {}: must be 0.25..=4", self.alpha),
+            ));
         }
         if !(0.0..=180.0).contains(&self.max_bone_turn_deg) {
-            return Err(format!(
-                "mls.max_bone_turn_deg = {}: must be 0..=180",
-                self.max_bone_turn_deg
+            return Err(ParamError::new(
+                "max_bone_turn_deg",
+                format!(
+                    "mls.max_bone_turn_deg = {}: must be 0..=180",
+                    self.max_bone_turn_deg
+                ),
             ));
         }
         if !(self.inferred_weight.is_finite() && (0.0..=1.0).contains(&self.inferred_weight)) {
-            return Err(format!(
-                "mls.inferred_weight = {}: must be 0..=1",
-                self.inferred_weight
+            return Err(ParamError::new(
+                "inferred_weight",
+                format!(
+                    "mls.inferred_weight = {}: must be 0..=1",
+                    self.inferred_weight
+                ),
             ));
         }
         Ok(())
