@@ -3,6 +3,7 @@
 //! `config/fitmirror.toml`.
 
 use std::path::{Path, PathBuf};
+use std::time::Duration;
 
 use serde::Deserialize;
 
@@ -16,7 +17,7 @@ use crate::imaging::transition::TransitionParams;
 use crate::kiosk::gesture::GestureParams;
 use crate::param::ParamError;
 use crate::skeleton::filter::HoltParams;
-use crate::skeleton::{Extrinsics, Intrinsics};
+use crate::skeleton::{EngagementZone, Extrinsics, Intrinsics};
 use crate::transfer::TransferParams;
 
 /// The whole file.
@@ -140,6 +141,20 @@ pub struct EngagementSection {
     /// A newcomer must stay in the zone this long before the mirror engages
     /// (people walking past are ignored).
     pub engage_after_ms: u32,
+}
+
+impl EngagementSection {
+    /// The zone these values describe.
+    pub fn zone(&self) -> EngagementZone {
+        EngagementZone {
+            min_distance_m: self.min_distance_m,
+            max_distance_m: self.max_distance_m,
+            half_width_m: self.half_width_m,
+            hysteresis_m: self.hysteresis_m,
+            lost_after: Duration::from_millis(self.lost_after_ms.into()),
+            engage_after: Duration::from_millis(self.engage_after_ms.into()),
+        }
+    }
 }
 
 impl Default for EngagementSection {

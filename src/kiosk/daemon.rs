@@ -240,7 +240,7 @@ pub fn open_skeletons(
             crate::tracker::TrackerSource::open(
                 &s.depth_dir,
                 cfg.raw.tracker.clone(),
-                &cfg.raw.engagement,
+                &cfg.raw.engagement.zone(),
                 s.replay_loop,
             )
             .map_err(|e| DeviceError::Gone {
@@ -251,7 +251,7 @@ pub fn open_skeletons(
         SkeletonKind::Tracker => Box::new(crate::tracker::recording::LiveTrackerSource::open(
             &s.depth_device,
             cfg.raw.tracker.clone(),
-            &cfg.raw.engagement,
+            &cfg.raw.engagement.zone(),
             (!s.tracker_trace.as_os_str().is_empty()).then_some(s.tracker_trace.as_path()),
         )?),
     })

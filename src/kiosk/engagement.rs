@@ -10,8 +10,8 @@
 //!
 //! Allocates nothing: candidates are tracked in a fixed array.
 
-use crate::config::raw::EngagementSection;
 use crate::hw::{Body, MAX_BODIES, SkeletonFrame};
+use crate::skeleton::EngagementZone;
 use crate::skeleton::Joint;
 
 /// What the engagement rules decided for one skeleton frame.
@@ -39,16 +39,16 @@ struct Dweller {
 /// The engagement state across frames.
 #[derive(Clone, Debug)]
 pub struct Engagement {
-    zone: EngagementSection,
+    zone: EngagementZone,
     shopper: Option<u32>,
     shopper_seen_ms: f64,
     dwellers: [Dweller; MAX_BODIES],
 }
 
 impl Engagement {
-    pub fn new(zone: &EngagementSection) -> Self {
+    pub fn new(zone: &EngagementZone) -> Self {
         Engagement {
-            zone: zone.clone(),
+            zone: *zone,
             shopper: None,
             shopper_seen_ms: 0.0,
             dwellers: [Dweller::default(); MAX_BODIES],
@@ -56,8 +56,8 @@ impl Engagement {
     }
 
     /// Replaces the zone (live reload); keeps the engaged shopper.
-    pub fn set_zone(&mut self, zone: &EngagementSection) {
-        self.zone = zone.clone();
+    pub fn set_zone(&mut self, zone: &EngagementZone) {
+        self.zone = *zone;
     }
 
     /// The engaged shopper's tracking id.
@@ -125,7 +125,7 @@ impl Engagement {
                 closest = Some((i, b, z, since));
             }
         }
-        let dwelt = |since: f64| now_ms - since >= self.zone.engage_after_ms as f64;
+        let dwelt = |since: f64| now_ms - since >= self.zone.engage_after_ms();
         if let Some((ci, cur)) = current {
             self.shopper_seen_ms = now_ms;
             let cz = cur.skeleton.joint(Joint::HipCenter)[2];
@@ -148,7 +148,7 @@ impl Engagement {
             };
         }
         if self.shopper.is_some() {
-            if now_ms - self.shopper_seen_ms < self.zone.lost_after_ms as f64 {
+            if now_ms - self.shopper_seen_ms < self.zone.lost_after_ms() {
                 return Choice::Missing;
             }
             self.shopper = None;
@@ -194,7 +194,7 @@ mod tests {
 
     #[test]
     fn passer_by_is_ignored_and_dweller_engages() {
-        let mut e = Engagement::new(&EngagementSection::default());
+        let mut e = Engagement::new(&EngagementZone::default());
         // Walks across the window in 200 ms: never engaged.
         for i in 0..7 {
             let c = e.update(
@@ -203,7 +203,7 @@ mod tests {
             );
             assert!(!matches!(c, Choice::Shopper { .. }), "frame {i}: {c:?}");
         }
-        let mut e = Engagement::new(&EngagementSection::default());
+        let mut e = Engagement::new(&EngagementZone::default());
         let mut engaged_at = None;
         for i in 0..20 {
             if let Choice::Shopper { is_new: true, .. } =
@@ -217,9 +217,9 @@ mod tests {
 
     #[test]
     fn hysteresis_keeps_the_shopper_and_loss_is_reported() {
-        let z = EngagementSection {
-            engage_after_ms: 0,
-            ..EngagementSection::default()
+        let z = EngagementZone {
+            engage_after: std::time::Duration::ZERO,
+            ..EngagementZone::default()
         };
         let mut e = Engagement::new(&z);
         assert!(matches!(

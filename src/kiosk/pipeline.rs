@@ -177,7 +177,7 @@ impl Pipeline {
             engine: None,
             filter: HoltFilter::new(c.filter),
             clock: LiveClock::new(f64::from(c.engagement.lost_after_ms)),
-            engagement: Engagement::new(&c.engagement),
+            engagement: Engagement::new(&c.engagement.zone()),
             machine: StateMachine::new(c.kiosk.lost_hold_ms, c.kiosk.lost_fade_ms, now_ms),
             delay: DelayLine::new(m, w, h),
             pending: vec![Pending::default(); WARM_FRAMES + m + 1],

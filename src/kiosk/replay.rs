@@ -114,7 +114,7 @@ pub fn run(a: &ReplayArgs) -> anyhow::Result<()> {
         (None, Some(d)) => Box::new(crate::tracker::TrackerSource::open(
             d,
             cfg.raw.tracker.clone(),
-            &cfg.raw.engagement,
+            &cfg.raw.engagement.zone(),
             false,
         )?),
         (None, None) => return Err(UsageError("give --skeleton or --depth".into()).into()),

@@ -12,9 +12,11 @@ pub mod formats;
 pub mod projection;
 pub mod resample;
 pub mod track;
+pub mod zone;
 
 pub use projection::{Extrinsics, Intrinsics};
 pub use track::{Track, TrackError};
+pub use zone::EngagementZone;
 
 /// Number of joints of a Kinect v1 skeleton.
 pub const JOINT_COUNT: usize = 20;

@@ -303,7 +303,7 @@ impl TravelZone {
     /// at the front to [`NEAREST_JOINT_M`] + [`REACH_M`] (or the zone's own
     /// front, if farther).
     pub fn studio() -> TravelZone {
-        let e = crate::config::raw::EngagementSection::default();
+        let e = crate::skeleton::EngagementZone::default();
         let half = (e.half_width_m - 0.2).max(0.0);
         let near = e.min_distance_m.max(NEAREST_JOINT_M + REACH_M);
         let far = (e.max_distance_m - 0.3).max(near);

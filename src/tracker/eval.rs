@@ -26,7 +26,7 @@ use std::path::{Path, PathBuf};
 use serde::Serialize;
 
 use super::{DepthRecording, Tracker, TrackerParams, TrackerState};
-use crate::config::raw::EngagementSection;
+use crate::skeleton::EngagementZone;
 use crate::skeleton::{JOINT_COUNT, Joint, Track};
 use crate::studio::depth::{DepthNoise, DepthSpec, Room, render_depth};
 use crate::studio::motion::{MotionSpec, Performance};
@@ -438,7 +438,7 @@ pub fn evaluate(a: &TrackerEvalArgs) -> Result<TrackerReport, TrackerEvalError> 
             mirrored: rec.mirrored.unwrap_or(false),
             ..TrackerParams::default()
         };
-        let mut tr = Tracker::new(rec.intrinsics, params, &EngagementSection::default())
+        let mut tr = Tracker::new(rec.intrinsics, params, &EngagementZone::default())
             .map_err(TrackerEvalError::Tracker)?;
         let mut buf = Vec::new();
         let mut entered_at: Option<f64> = None;

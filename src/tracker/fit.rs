@@ -701,7 +701,7 @@ mod tests {
 #[cfg(test)]
 mod fit_tests {
     use super::*;
-    use crate::config::raw::EngagementSection;
+    use crate::skeleton::EngagementZone;
     use crate::skeleton::JOINT_COUNT;
     use crate::studio::body::BodyParams;
     use crate::studio::depth::{DepthNoise, DepthRenderer, depth_camera};
@@ -730,7 +730,7 @@ mod fit_tests {
         r.frame(Some(&j), &body, &DepthNoise::default(), 1, 1);
         seg.load(&r.mm);
         seg.segment();
-        let mut b = seg.choose(&EngagementSection::default(), None).unwrap();
+        let mut b = seg.choose(&EngagementZone::default(), None).unwrap();
         seg.merge_near(&mut b, 1.2);
         let mut pts = Vec::with_capacity(500);
         seg.sample(&b, &mut pts);

@@ -31,10 +31,10 @@ use serde::Serialize;
 
 use super::eval::TrackerEvalError;
 use super::{DepthRecording, Tracker, TrackerParams};
-use crate::config::raw::EngagementSection;
 use crate::eval::ablation::{FrameScore, Setting, run_shopper};
 use crate::eval::data::{Scenario, prepare};
 use crate::eval::metrics::mean;
+use crate::skeleton::EngagementZone;
 use crate::skeleton::{Skeleton, Track};
 use crate::studio::StudioError;
 use crate::studio::depth::{DepthSpec, render_depth};
@@ -172,7 +172,7 @@ pub fn tracker_track(dir: &Path, frames: usize, fps: u32) -> Result<Track, Track
     let mut tr = Tracker::new(
         rec.intrinsics,
         TrackerParams::default(),
-        &EngagementSection::default(),
+        &EngagementZone::default(),
     )
     .map_err(TrackerEvalError::Tracker)?;
     let dt_depth = 1000.0 / rec.fps;

@@ -61,8 +61,8 @@ pub use model::{Pose, Shape};
 pub use recording::{DepthRecording, TrackerSource};
 pub use segment::{SegmentParams, Segmenter};
 
-use crate::config::raw::EngagementSection;
 use crate::param::ParamError;
+use crate::skeleton::EngagementZone;
 use crate::skeleton::{Intrinsics, JOINT_COUNT, Joint, JointState, Skeleton, Vec3};
 
 /// What went wrong in the tracker.
@@ -272,7 +272,7 @@ pub struct TrackerCounters {
 /// The tracker of one depth camera.
 pub struct Tracker {
     p: TrackerParams,
-    zone: EngagementSection,
+    zone: EngagementZone,
     seg: Segmenter,
     fitter: Fitter,
     geo: Geodesic,
@@ -314,7 +314,7 @@ impl Tracker {
     pub fn new(
         k: Intrinsics,
         p: TrackerParams,
-        zone: &EngagementSection,
+        zone: &EngagementZone,
     ) -> Result<Tracker, TrackerError> {
         p.validate().map_err(TrackerError::Invalid)?;
         let mut sp = p.segment;
@@ -324,7 +324,7 @@ impl Tracker {
             fitter: Fitter::new(p.fit),
             geo: Geodesic::new(k.width, k.height),
             points: Vec::with_capacity(p.fit.max_points),
-            zone: zone.clone(),
+            zone: *zone,
             state: TrackerState::Learning,
             pose: model::neutral([0.0, 0.0, 2.5]),
             prev_pose: model::neutral([0.0, 0.0, 2.5]),
@@ -863,7 +863,7 @@ mod tests {
 
     fn tracker() -> Tracker {
         let k = crate::studio::depth::depth_camera(160, 120);
-        Tracker::new(k, TrackerParams::default(), &EngagementSection::default()).unwrap()
+        Tracker::new(k, TrackerParams::default(), &EngagementZone::default()).unwrap()
     }
 
     #[test]

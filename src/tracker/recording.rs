@@ -21,8 +21,8 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use super::{Tracker, TrackerError, TrackerParams, TrackerState};
-use crate::config::raw::EngagementSection;
 use crate::hw::{Body, DeviceError, SkeletonFrame, SkeletonSource};
+use crate::skeleton::EngagementZone;
 use crate::skeleton::{Intrinsics, JOINT_COUNT, Skeleton};
 
 /// What can go wrong with a depth recording.
@@ -206,7 +206,7 @@ impl TrackerSource {
     pub fn open(
         dir: &Path,
         params: TrackerParams,
-        zone: &EngagementSection,
+        zone: &EngagementZone,
         looping: bool,
     ) -> Result<TrackerSource, RecordingError> {
         let rec = DepthRecording::open(dir)?;
@@ -501,7 +501,7 @@ impl LiveTrackerSource {
     pub fn open(
         device: &Path,
         params: TrackerParams,
-        zone: &EngagementSection,
+        zone: &EngagementZone,
         trace: Option<&Path>,
     ) -> Result<LiveTrackerSource, DeviceError> {
         let cam = crate::hw::v4l2::V4l2Depth::open(&crate::hw::capture::DepthCaptureOptions {

@@ -619,7 +619,7 @@ impl Segmenter {
     /// blob ([`Blob::person`]).
     pub fn choose(
         &self,
-        zone: &crate::config::raw::EngagementSection,
+        zone: &crate::skeleton::EngagementZone,
         previous: Option<Vec3>,
     ) -> Option<Blob> {
         let min_px = self.min_pixels();
@@ -810,7 +810,7 @@ impl Segmenter {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::config::raw::EngagementSection;
+    use crate::skeleton::EngagementZone;
     use crate::studio::body::BodyParams;
     use crate::studio::depth::{DepthNoise, DepthRenderer, depth_camera};
     use crate::studio::motion::Pose;
@@ -835,7 +835,7 @@ mod tests {
         s.load(&r.mm);
         s.segment();
         let b = s
-            .choose(&EngagementSection::default(), None)
+            .choose(&EngagementZone::default(), None)
             .expect("a shopper blob");
         // The blob centre lies on the body, a little in front of HipCenter.
         let hc = j[0];
