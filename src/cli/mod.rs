@@ -221,12 +221,8 @@ fn check_garment_set(text: &str, f: &std::path::Path) -> Result<(), crate::confi
             crate::error_chain::ErrorChain(e)
         );
     }
-    if cfg.raw.garments.files.is_empty() {
-        let path = cfg
-            .raw
-            .garments
-            .dir
-            .join(crate::garment::catalogue::INSTALLED);
+    if cfg.garments.files.is_empty() {
+        let path = cfg.garments.dir.join(crate::garment::catalogue::INSTALLED);
         if path.exists()
             && let Err(e) = crate::garment::catalogue::Catalogue::read(&path)
         {
@@ -318,8 +314,8 @@ fn run_track(a: &TrackArgs) -> anyhow::Result<()> {
 
 /// The devices and files a configuration names, for `doctor --config`.
 fn config_device_paths(cfg: &crate::config::Config) -> Vec<std::path::PathBuf> {
-    use crate::config::raw::{CameraKind, DisplayKind, SkeletonKind};
-    let r = &cfg.raw;
+    use crate::config::{CameraKind, DisplayKind, SkeletonKind};
+    let r = cfg;
     let mut v = Vec::new();
     match r.camera.source {
         CameraKind::V4l2 => v.push(r.camera.device.clone()),

@@ -3,8 +3,10 @@
 //! 1. [`raw`]: serde structs that mirror the file, `deny_unknown_fields`,
 //!    every key optional with its documented default. Syntax errors, unknown
 //!    keys and wrong types come out of this step with the span serde reports.
-//! 2. [`Config`]: the validated, resolved values (paths made absolute
-//!    relative to the file's folder, durations, the garment table). Range
+//! 2. [`Config`]: the validated, resolved values, one typed section per
+//!    table (paths made absolute relative to the file's folder, durations,
+//!    the SIMD cap, addresses, the garment table). [`RawConfig`] is only the
+//!    file's shape; nothing after loading reads it. Range
 //!    checks name the dotted key; [`locate`] turns that key into a line and
 //!    column, so every error reads `FILE:LINE:COL: message`.
 //!
@@ -14,10 +16,23 @@
 
 pub mod locate;
 pub mod raw;
+mod sections;
 
 use std::path::{Path, PathBuf};
 
 pub use raw::RawConfig;
+pub use sections::{
+    Camera, CameraKind, Display, DisplayKind, Garments, Kiosk, Logging, Metrics, ScaleKind,
+    Selector, Skeleton, SkeletonKind, Status, UdpFeed,
+};
+
+use crate::hw::kinect_usb::KinectMotorOptions;
+use crate::imaging::render::RenderParams;
+use crate::imaging::transition::TransitionParams;
+use crate::skeleton::EngagementZone;
+use crate::skeleton::filter::HoltParams;
+use crate::tracker::TrackerParams;
+use crate::transfer::TransferParams;
 
 /// Largest configuration file read (bytes): the documented file with every
 /// key is under 20 KB.
@@ -25,16 +40,22 @@ pub const MAX_CONFIG_BYTES: u64 = 1 << 20;
 
 /// A configuration error with its position in the file.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("{}:{line}:{col}: {msg}", path.display())]
+#[error("{}:{line}:{col}: {}{msg}", path.display(), key.as_deref().map(|k| format!("{k}: ")).unwrap_or_default())]
 pub struct ConfigError {
     pub path: PathBuf,
+    /// Position in the file (1-based; 0:0 when the file could not be read).
     pub line: usize,
     pub col: usize,
+    /// The dotted key the problem is about (`render.mls.alpha`), when the
+    /// problem is a value's rather than the file's syntax.
+    pub key: Option<String>,
+    /// What is wrong.
     pub msg: String,
 }
 
 /// A problem found by validation, before it is given a position.
-#[derive(Debug, Clone, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{key}: {msg}")]
 pub struct Invalid {
     /// Dotted key, e.g. `transfer.lambda` or `selector.gpio.0.line`.
     pub key: String,
@@ -50,13 +71,35 @@ impl Invalid {
     }
 }
 
-/// The validated configuration.
-#[derive(Debug, Clone)]
+/// The validated configuration: one typed value per table of the file,
+/// every default filled in, paths resolved against the file's folder.
+#[derive(Debug, Clone, PartialEq)]
 pub struct Config {
     /// The file it came from (for reloads and messages), if any.
     pub source: Option<PathBuf>,
-    /// The raw values, every default filled in, paths resolved.
-    pub raw: RawConfig,
+    pub kiosk: Kiosk,
+    pub garments: Garments,
+    /// `[engagement]`: who counts as the shopper.
+    pub engagement: EngagementZone,
+    pub camera: Camera,
+    pub skeleton: Skeleton,
+    /// `[filter]`: the pose filter.
+    pub filter: HoltParams,
+    /// `[transfer]`: the garment-frame search.
+    pub transfer: TransferParams,
+    /// `[render]`: placement and warp.
+    pub render: RenderParams,
+    /// `[transition]`: garment-frame transitions.
+    pub transition: TransitionParams,
+    pub display: Display,
+    pub selector: Selector,
+    /// `[kinect]`: the Kinect's motor and LED.
+    pub kinect: KinectMotorOptions,
+    pub logging: Logging,
+    pub metrics: Metrics,
+    pub status: Status,
+    /// `[tracker]`: the depth tracker.
+    pub tracker: TrackerParams,
     /// Garment files in display order (resolved from `garments.dir` or `garments.files`).
     pub garment_files: Vec<PathBuf>,
     /// The file's text, to place errors found after loading ([`Config::error_at`]).
@@ -81,6 +124,7 @@ impl Config {
                 path: path.to_path_buf(),
                 line: 0,
                 col: 0,
+                key: None,
                 msg: format!("cannot read: {e}"),
             })?;
         Config::from_str(&text, path)
@@ -94,8 +138,16 @@ impl Config {
             path: self.source.clone().unwrap_or_default(),
             line,
             col,
+            key: Some(key.to_string()),
             msg: msg.into(),
         }
+    }
+
+    /// Calls `f` with the dotted key and the value of every path the file
+    /// can hold (`garments.files` once per entry): the paths resolved
+    /// against the file's folder.
+    pub fn for_each_path(&mut self, f: impl FnMut(&'static str, &mut PathBuf)) {
+        sections::for_each_path(self, f);
     }
 
     /// Parses and validates configuration text; `path` names it in errors
@@ -112,18 +164,20 @@ impl Config {
     /// Both steps; on failure every problem, in file order of detection
     /// (never empty).
     fn parse(text: &str, path: &Path) -> Result<(Config, Vec<Warning>), Vec<ConfigError>> {
-        let at = |pos: usize, msg: String| {
+        let at = |pos: usize, key: Option<String>, msg: String| {
             let (line, col) = locate::line_col(text, pos);
             ConfigError {
                 path: path.to_path_buf(),
                 line,
                 col,
+                key,
                 msg,
             }
         };
         let mut raw: RawConfig = toml::from_str(text).map_err(|e: toml::de::Error| {
             vec![at(
                 e.span().map_or(0, |s| s.start),
+                None,
                 e.message().trim().replace('\n', "; "),
             )]
         })?;
@@ -132,25 +186,36 @@ impl Config {
         let mut problems = Vec::new();
         let mut warnings = Vec::new();
         raw.validate(&mut problems, &mut warnings);
-        let garment_files = raw.garment_files().unwrap_or_else(|p| {
+        let s = raw.into_sections();
+        let garment_files = s.garments.in_order().unwrap_or_else(|p| {
             problems.push(p);
             Vec::new()
         });
         if !problems.is_empty() {
             return Err(problems
                 .into_iter()
-                .map(|p| {
-                    at(
-                        locate::span_of(text, &p.key),
-                        format!("{}: {}", p.key, p.msg),
-                    )
-                })
+                .map(|p| at(locate::span_of(text, &p.key), Some(p.key), p.msg))
                 .collect());
         }
         Ok((
             Config {
                 source: Some(path.to_path_buf()),
-                raw,
+                kiosk: s.kiosk,
+                garments: s.garments,
+                engagement: s.engagement,
+                camera: s.camera,
+                skeleton: s.skeleton,
+                filter: s.filter,
+                transfer: s.transfer,
+                render: s.render,
+                transition: s.transition,
+                display: s.display,
+                selector: s.selector,
+                kinect: s.kinect,
+                logging: s.logging,
+                metrics: s.metrics,
+                status: s.status,
+                tracker: s.tracker,
                 garment_files,
                 text: text.to_string(),
             },
@@ -172,7 +237,7 @@ mod tests {
     #[test]
     fn defaults_are_valid() {
         let (c, _w) = Config::from_str("", Path::new("/etc/fitmirror/t.toml")).unwrap();
-        assert_eq!(c.raw.kiosk.fps, 30.0);
+        assert_eq!(c.kiosk.fps, 30.0);
         assert!(c.garment_files.is_empty());
     }
 

@@ -7,7 +7,7 @@ use std::time::Duration;
 
 use serde::Deserialize;
 
-use super::{Invalid, Warning};
+use super::{Invalid, Warning, sections};
 use crate::garment::Preload;
 use crate::hw::evdev_keys::KeyOptions;
 use crate::hw::gpio::GpioOptions;
@@ -472,7 +472,7 @@ impl RawConfig {
     /// Calls `f` with the dotted key and the value of every path the file
     /// can hold (`garments.files` once per entry): the paths
     /// [`resolve_paths`](Self::resolve_paths) anchors at the file's folder.
-    pub fn for_each_path(&mut self, mut f: impl FnMut(&'static str, &mut PathBuf)) {
+    fn for_each_path(&mut self, mut f: impl FnMut(&'static str, &mut PathBuf)) {
         f("kiosk.snapshot_dir", &mut self.kiosk.snapshot_dir);
         f("garments.dir", &mut self.garments.dir);
         for p in &mut self.garments.files {
@@ -490,11 +490,8 @@ impl RawConfig {
     pub fn validate(&self, out: &mut Vec<Invalid>, warn: &mut Vec<Warning>) {
         let k = &self.kiosk;
         range(out, "kiosk.fps", k.fps, 1.0, 240.0);
-        if !["auto", "avx2", "sse41", "sse4.1", "scalar"].contains(&k.simd.as_str()) {
-            out.push(Invalid::new(
-                "kiosk.simd",
-                format!("`{}`: expected auto, avx2, sse41 or scalar", k.simd),
-            ));
+        if let Err(m) = sections::simd_cap(&k.simd) {
+            out.push(Invalid::new("kiosk.simd", m));
         }
         range(out, "kiosk.lost_hold_ms", k.lost_hold_ms, 0, 60_000);
         range(out, "kiosk.lost_fade_ms", k.lost_fade_ms, 0, 10_000);
@@ -598,14 +595,8 @@ impl RawConfig {
         range(out, "camera.width", c.width, 16, 4096);
         range(out, "camera.height", c.height, 16, 4096);
         range(out, "camera.fps", c.fps, 1.0, 240.0);
-        if !["auto", "yuyv", "mjpeg", "rgb24", "bgr24", "grbg"].contains(&c.format.as_str()) {
-            out.push(Invalid::new(
-                "camera.format",
-                format!(
-                    "`{}`: expected auto, yuyv, mjpeg, rgb24, bgr24 or grbg",
-                    c.format
-                ),
-            ));
+        if let Err(m) = sections::camera_format(&c.format) {
+            out.push(Invalid::new("camera.format", m));
         }
         let ki = &c.intrinsics;
         if ki.width != c.width || ki.height != c.height {
@@ -767,47 +758,130 @@ impl RawConfig {
         }
     }
 
-    /// The garment files in display order: `garments.files` (each must
-    /// exist), else the `*.garment` files of `garments.dir` in name order
-    /// (not hidden ones, at most [`MAX_GARMENTS`]).
-    /// A missing folder yields no garments (the daemon shows its fault screen).
-    pub fn garment_files(&self) -> Result<Vec<PathBuf>, Invalid> {
-        let g = &self.garments;
-        if !g.files.is_empty() {
-            for (i, f) in g.files.iter().enumerate() {
-                if !f.is_file() {
-                    return Err(Invalid::new(
-                        format!("garments.files.{i}"),
-                        format!("{} does not exist", f.display()),
-                    ));
-                }
-            }
-            return Ok(g.files.clone());
+    /// The validated configuration these values describe; call after
+    /// [`validate`](Self::validate) found no problem (a value it would
+    /// refuse falls back to its default here).
+    pub(super) fn into_sections(self) -> Sections {
+        let RawConfig {
+            kiosk: k,
+            garments: g,
+            engagement,
+            camera: c,
+            skeleton: s,
+            filter,
+            transfer,
+            render,
+            transition,
+            display: d,
+            selector,
+            kinect,
+            logging,
+            metrics,
+            status,
+            tracker,
+        } = self;
+        let ms = |v: u32| Duration::from_millis(v.into());
+        let udp = (s.source == SkeletonKind::Udp).then(|| sections::UdpFeed {
+            listen: s.udp_listen.parse().unwrap_or(crate::hw::udp::DEFAULT_BIND),
+            allow: s.udp_allow.iter().filter_map(|a| a.parse().ok()).collect(),
+        });
+        Sections {
+            kiosk: sections::Kiosk {
+                fps: k.fps,
+                simd: sections::simd_cap(&k.simd).unwrap_or(None),
+                lost_hold: ms(k.lost_hold_ms),
+                lost_fade: ms(k.lost_fade_ms),
+                switch_fade: ms(k.switch_fade_ms),
+                attract_text: k.attract_text,
+                fault_text: k.fault_text,
+                stats_interval: Duration::from_secs(k.stats_interval_s.into()),
+                snapshots: k.snapshots,
+                snapshot_dir: k.snapshot_dir,
+            },
+            garments: sections::Garments {
+                dir: g.dir,
+                files: g.files,
+                start: g.start,
+                preload: g.preload,
+            },
+            engagement: engagement.zone(),
+            camera: sections::Camera {
+                source: c.source,
+                device: c.device,
+                format: sections::camera_format(&c.format).unwrap_or(None),
+                width: c.width,
+                height: c.height,
+                fps: c.fps,
+                replay_dir: c.replay_dir,
+                replay_loop: c.replay_loop,
+                intrinsics: c.intrinsics,
+                extrinsics: c.extrinsics,
+            },
+            skeleton: sections::Skeleton {
+                source: s.source,
+                udp,
+                replay_track: s.replay_track,
+                replay_loop: s.replay_loop,
+                depth_dir: s.depth_dir,
+                depth_device: s.depth_device,
+                tracker_trace: s.tracker_trace,
+            },
+            filter,
+            transfer,
+            render,
+            transition,
+            display: sections::Display {
+                kind: d.kind,
+                device: d.device,
+                path: d.path,
+                every_n: d.every_n,
+                width: d.width,
+                height: d.height,
+                rotation: d.rotation,
+                mirror: d.mirror,
+                scale: d.scale,
+                vsync: d.vsync,
+            },
+            selector: sections::Selector {
+                gpio: selector.gpio,
+                keys: selector.keys,
+                gestures: selector.gestures,
+            },
+            kinect,
+            logging: sections::Logging {
+                level: logging.level,
+            },
+            metrics: sections::Metrics {
+                enabled: metrics.enabled,
+                dir: metrics.dir,
+                interval: Duration::from_secs(metrics.interval_s.into()),
+            },
+            status: sections::Status {
+                enabled: status.enabled,
+                path: status.path,
+            },
+            tracker,
         }
-        let Ok(rd) = std::fs::read_dir(&g.dir) else {
-            return Ok(Vec::new());
-        };
-        let mut v: Vec<PathBuf> = Vec::new();
-        for p in rd.filter_map(|e| e.ok().map(|e| e.path())) {
-            // Hidden files are skipped: an install copies to `.x.garment`
-            // first and renames it into place (deployment notes).
-            let hidden = p
-                .file_name()
-                .is_some_and(|n| n.as_encoded_bytes().starts_with(b"."));
-            if p.extension().is_some_and(|e| e == "garment") && !hidden {
-                if v.len() == MAX_GARMENTS {
-                    return Err(Invalid::new(
-                        "garments.dir",
-                        format!(
-                            "{} holds more than {MAX_GARMENTS} .garment files",
-                            g.dir.display()
-                        ),
-                    ));
-                }
-                v.push(p);
-            }
-        }
-        v.sort();
-        Ok(v)
     }
+}
+
+/// Every validated section, before [`Config`](super::Config) adds the
+/// file's own facts.
+pub(super) struct Sections {
+    pub kiosk: sections::Kiosk,
+    pub garments: sections::Garments,
+    pub engagement: EngagementZone,
+    pub camera: sections::Camera,
+    pub skeleton: sections::Skeleton,
+    pub filter: HoltParams,
+    pub transfer: TransferParams,
+    pub render: RenderParams,
+    pub transition: TransitionParams,
+    pub display: sections::Display,
+    pub selector: sections::Selector,
+    pub kinect: KinectMotorOptions,
+    pub logging: sections::Logging,
+    pub metrics: sections::Metrics,
+    pub status: sections::Status,
+    pub tracker: crate::tracker::TrackerParams,
 }

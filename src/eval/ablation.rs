@@ -190,7 +190,7 @@ pub fn config_for(sc: &Scenario, db: &std::path::Path, s: &Setting) -> Result<Co
     );
     let (mut cfg, _) = Config::from_str(&text, std::path::Path::new("<eval>"))
         .map_err(|e| EvalError::Config(Box::new(e)))?;
-    let r = &mut cfg.raw;
+    let r = &mut cfg;
     r.camera.extrinsics = Extrinsics::default();
     r.transfer.mode = s.query;
     r.transfer.lookahead_frames = s.lookahead;

@@ -381,9 +381,7 @@ pub fn bench_one(
     }];
     let mut p = Pipeline::new(&cfg, garments, 0.0).map_err(EvalError::Pipeline)?;
     let pipeline_new_ms = t.elapsed().as_secs_f64() * 1000.0;
-    let level = crate::imaging::simd::SimdLevel::capped(crate::kiosk::pipeline::simd_cap(
-        &cfg.raw.kiosk.simd,
-    ));
+    let level = cfg.kiosk.simd_level();
     let layout = crate::imaging::pixfmt::FrameLayout::xrgb8888(OUT_W, OUT_H);
     let conv = crate::imaging::convert::Converter::new(
         OUT_W,

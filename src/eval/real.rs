@@ -517,9 +517,9 @@ fn run_track(
         garment_file.display()
     );
     let gname = garments[0].db.name().to_string();
-    let (w, h) = (cfg.raw.camera.width, cfg.raw.camera.height);
-    let k = cfg.raw.camera.intrinsics;
-    let ext = cfg.raw.camera.extrinsics;
+    let (w, h) = (cfg.camera.width, cfg.camera.height);
+    let k = cfg.camera.intrinsics;
+    let ext = cfg.camera.extrinsics;
     let mut pipeline = Pipeline::new(&cfg, garments, 0.0)?;
     let opts = ReplayOptions {
         paced: false,
@@ -531,7 +531,7 @@ fn run_track(
         track,
         TrackReplayOptions {
             paced: false,
-            max_gap_ms: f64::from(cfg.raw.engagement.lost_after_ms),
+            max_gap_ms: cfg.engagement.lost_after_ms(),
             ..TrackReplayOptions::default()
         },
     )

@@ -330,7 +330,7 @@ pub fn run(a: &RecordArgs) -> anyhow::Result<()> {
     };
     let opts = RecordOptions {
         seconds: a.seconds,
-        camera: cfg.as_ref().map(|c| c.raw.camera.intrinsics),
+        camera: cfg.as_ref().map(|c| c.camera.intrinsics),
     };
     opts.validate()
         .map_err(|m| UsageError(format!("--seconds: {m}")))?;

@@ -36,7 +36,7 @@ use anyhow::Context as _;
 
 use crate::cli::UsageError;
 use crate::config::Config;
-use crate::config::raw::{CameraKind, SkeletonKind};
+use crate::config::{CameraKind, SkeletonKind};
 use crate::hw::capture::{CaptureOptions, PixelFormat};
 use crate::hw::evdev_keys::KeySelector;
 use crate::hw::gpio::GpioSelector;
@@ -45,12 +45,11 @@ use crate::hw::reopen::Reopener;
 use crate::hw::replay::{
     NeutralColour, ReplayColour, ReplayOptions, ReplaySkeleton, TrackReplayOptions, frames_dir,
 };
-use crate::hw::udp::{AllowedNet, FeedCounters, UdpOptions, UdpSkeletonSource};
+use crate::hw::udp::{FeedCounters, UdpOptions, UdpSkeletonSource};
 use crate::hw::{
     ColourSource, DeviceError, FrameMeta, SelectorAction, SkeletonFrame, SkeletonSource,
 };
 use crate::imaging::RgbaImage;
-use crate::imaging::simd::SimdLevel;
 use crate::kiosk::gesture::GestureDetector;
 use crate::kiosk::logging;
 use crate::kiosk::mailbox::{Mailbox, Take};
@@ -58,7 +57,7 @@ use crate::kiosk::metrics::{DeviceReport, DeviceSide};
 use crate::kiosk::notify::Notifier;
 use crate::kiosk::output::Output;
 use crate::kiosk::pipeline::{
-    Pipeline, no_usable_garment, open_garments_reporting, open_garments_reusing, simd_cap,
+    Pipeline, no_usable_garment, open_garments_reporting, open_garments_reusing,
 };
 use crate::kiosk::queue::ActionQueue;
 use crate::kiosk::signals::Signals;
@@ -128,21 +127,18 @@ impl SourceHealth {
     }
 }
 
-fn pixel_formats(name: &str) -> Vec<PixelFormat> {
-    let all = CaptureOptions::default().formats;
-    match name {
-        "yuyv" => vec![PixelFormat::Yuyv],
-        "mjpeg" => vec![PixelFormat::Mjpeg],
-        "rgb24" => vec![PixelFormat::Rgb24],
-        "bgr24" => vec![PixelFormat::Bgr24],
-        "grbg" => vec![PixelFormat::Grbg],
-        _ => all,
+/// The formats to ask the camera for: the configured one, or (auto) every
+/// format the capture code reads.
+fn pixel_formats(format: Option<PixelFormat>) -> Vec<PixelFormat> {
+    match format {
+        Some(f) => vec![f],
+        None => CaptureOptions::default().formats,
     }
 }
 
 /// Opens the configured colour source.
 pub fn open_colour(cfg: &Config) -> Result<Box<dyn ColourSource>, DeviceError> {
-    let c = &cfg.raw.camera;
+    let c = &cfg.camera;
     let paced = ReplayOptions {
         fps: c.fps as f64,
         paced: true,
@@ -159,7 +155,7 @@ pub fn open_colour(cfg: &Config) -> Result<Box<dyn ColourSource>, DeviceError> {
             width: c.width,
             height: c.height,
             fps: c.fps.round() as u32,
-            formats: pixel_formats(&c.format),
+            formats: pixel_formats(c.format),
             ..CaptureOptions::default()
         })?),
         CameraKind::Replay => Box::new(
@@ -179,30 +175,25 @@ pub fn open_skeletons(
     cfg: &Config,
     feed: &Arc<FeedCounters>,
 ) -> Result<Box<dyn SkeletonSource>, DeviceError> {
-    let s = &cfg.raw.skeleton;
+    let s = &cfg.skeleton;
     Ok(match s.source {
         SkeletonKind::Udp => {
-            let bind = s.udp_listen.parse().map_err(|_| DeviceError::Unsupported {
-                device: s.udp_listen.clone(),
-                reason: "not an address:port".into(),
-            })?;
-            let allow = s
-                .udp_allow
-                .iter()
-                .map(|a| a.parse())
-                .collect::<Result<Vec<AllowedNet>, String>>()
-                .map_err(|reason| DeviceError::Unsupported {
-                    device: s.udp_listen.clone(),
-                    reason,
-                })?;
+            // Loading fills `udp` for this source.
+            let Some(udp) = &s.udp else {
+                return Err(DeviceError::Unsupported {
+                    device: "skeleton.udp_listen".into(),
+                    reason: "no address configured".into(),
+                });
+            };
+            let bind = udp.listen;
             let opts = UdpOptions {
                 bind,
-                allow,
+                allow: udp.allow.clone(),
                 ..UdpOptions::default()
             };
             match crate::hw::activation::inherited_udp().map_err(|reason| {
                 DeviceError::Unsupported {
-                    device: s.udp_listen.clone(),
+                    device: bind.to_string(),
                     reason,
                 }
             })? {
@@ -227,7 +218,7 @@ pub fn open_skeletons(
                 TrackReplayOptions {
                     paced: true,
                     looping: s.replay_loop,
-                    max_gap_ms: f64::from(cfg.raw.engagement.lost_after_ms),
+                    max_gap_ms: cfg.engagement.lost_after_ms(),
                     ..TrackReplayOptions::default()
                 },
             )
@@ -239,8 +230,8 @@ pub fn open_skeletons(
         SkeletonKind::Tracker if !s.depth_dir.as_os_str().is_empty() => Box::new(
             crate::tracker::TrackerSource::open(
                 &s.depth_dir,
-                cfg.raw.tracker.clone(),
-                &cfg.raw.engagement.zone(),
+                cfg.tracker.clone(),
+                &cfg.engagement,
                 s.replay_loop,
             )
             .map_err(|e| DeviceError::Gone {
@@ -250,8 +241,8 @@ pub fn open_skeletons(
         ),
         SkeletonKind::Tracker => Box::new(crate::tracker::recording::LiveTrackerSource::open(
             &s.depth_device,
-            cfg.raw.tracker.clone(),
-            &cfg.raw.engagement.zone(),
+            cfg.tracker.clone(),
+            &cfg.engagement,
             (!s.tracker_trace.as_os_str().is_empty()).then_some(s.tracker_trace.as_path()),
         )?),
     })
@@ -326,7 +317,7 @@ struct Sources {
 
 impl Sources {
     fn start(cfg: &Config) -> anyhow::Result<Sources> {
-        let (w, h) = (cfg.raw.camera.width, cfg.raw.camera.height);
+        let (w, h) = (cfg.camera.width, cfg.camera.height);
         let stop = Arc::new(AtomicBool::new(false));
         let colour = Arc::new(Mailbox::new((RgbaImage::new(w, h), FrameMeta::default())));
         let skeletons = Arc::new(Mailbox::new(SkeletonFrame::default()));
@@ -371,7 +362,7 @@ impl Sources {
             skeletons,
             skeleton_health,
             feed,
-            is_udp: cfg.raw.skeleton.source == SkeletonKind::Udp,
+            is_udp: cfg.skeleton.source == SkeletonKind::Udp,
             stop,
             threads: vec![t1, t2],
         })
@@ -420,7 +411,7 @@ fn light_of(state: State) -> KioskLight {
 /// Runs the daemon until SIGTERM/SIGINT.
 pub fn run(a: &RunArgs) -> anyhow::Result<()> {
     let (cfg, warnings) = Config::load(&a.config).map_err(|e| UsageError(e.to_string()))?;
-    let log = logging::init(&cfg.raw.logging.level).context("logging")?;
+    let log = logging::init(&cfg.logging.level).context("logging")?;
     for w in warnings {
         tracing::warn!("{w}");
     }
@@ -441,7 +432,7 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
     };
     let _ = notifier.extend_timeout(Duration::from_secs(60));
     let t0 = Instant::now();
-    let level = SimdLevel::capped(simd_cap(&cfg.raw.kiosk.simd));
+    let level = cfg.kiosk.simd_level();
     tracing::info!(simd = level.name(), config = %a.config.display(), "fitmirror {} starting", env!("CARGO_PKG_VERSION"));
     // A start that would show no garment is a configuration problem
     // (exit 1: systemd does not restart into the same failure).
@@ -452,25 +443,24 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
     tracing::info!("garments in order: {}", display_order(&garments));
     let mut telemetry = Telemetry::new(&cfg, log.recent(), now_ms(t0));
     telemetry.on_garment_load_failures(skipped.len());
-    let (w, h) = (cfg.raw.camera.width, cfg.raw.camera.height);
+    let (w, h) = (cfg.camera.width, cfg.camera.height);
     let mut output = Output::open(&cfg, w, h, level).context("display")?;
     tracing::info!(display = %output.describe(), "display open");
     let mut pipeline = Pipeline::new(&cfg, garments, now_ms(t0))?;
     let mut cfg = cfg;
     let sources = Sources::start(&cfg)?;
     let actions = Arc::new(ActionQueue::new(ACTION_QUEUE));
-    let _gpio = GpioSelector::spawn(&cfg.raw.selector.gpio, actions.clone())
+    let _gpio = GpioSelector::spawn(&cfg.selector.gpio, actions.clone())
         .map_err(|e| tracing::error!("GPIO buttons disabled: {e}"))
         .ok();
-    let _keys = KeySelector::spawn(&cfg.raw.selector.keys, actions.clone())
+    let _keys = KeySelector::spawn(&cfg.selector.keys, actions.clone())
         .map_err(|e| tracing::error!("key inputs disabled: {e}"))
         .ok();
-    let mut gestures = GestureDetector::new(cfg.raw.selector.gestures.clone());
+    let mut gestures = GestureDetector::new(cfg.selector.gestures.clone());
     let mut kinect = cfg
-        .raw
         .kinect
         .enabled
-        .then(|| KinectMotor::open(cfg.raw.kinect.clone()));
+        .then(|| KinectMotor::open(cfg.kinect.clone()));
 
     // The loop's own camera buffer, swapped with the source thread's.
     let mut colour = (RgbaImage::new(w, h), FrameMeta::default());
@@ -482,7 +472,7 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
     let mut last_stats = Instant::now();
     let mut display_errors = 0u64;
     let mut state = pipeline.state();
-    let period = Duration::from_secs_f64(1.0 / cfg.raw.kiosk.fps.max(1.0) as f64);
+    let period = Duration::from_secs_f64(1.0 / cfg.kiosk.fps.max(1.0) as f64);
     if let Some(k) = kinect.as_mut() {
         k.set_light(light_of(state));
     }
@@ -492,11 +482,11 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
 
     while !signals.is_stop_requested() {
         if signals.take_reload() {
-            let dir = cfg.raw.garments.dir.clone();
+            let dir = cfg.garments.dir.clone();
             let hooks = (&mut notifier, &mut telemetry);
             reload(&a.config, &mut cfg, &mut pipeline, hooks, &log, t0);
-            gestures = GestureDetector::new(cfg.raw.selector.gestures.clone());
-            if cfg.raw.garments.dir != dir || watch.is_none() {
+            gestures = GestureDetector::new(cfg.selector.gestures.clone());
+            if cfg.garments.dir != dir || watch.is_none() {
                 watch = watch_garments(&cfg);
             }
         }
@@ -588,7 +578,7 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
                 },
             ));
         }
-        if last_stats.elapsed() >= Duration::from_secs(cfg.raw.kiosk.stats_interval_s as u64) {
+        if last_stats.elapsed() >= cfg.kiosk.stats_interval {
             last_stats = Instant::now();
             log_stats(&pipeline, &sources, now);
             pipeline.stats.reset(now);
@@ -615,8 +605,8 @@ fn apply_action(a: SelectorAction, p: &mut Pipeline, cfg: &Config, now: f64) -> 
         SelectorAction::Previous => p.previous_garment(now),
         SelectorAction::Select(i) => p.switch_to(i as usize, now),
         SelectorAction::Snapshot => {
-            if cfg.raw.kiosk.snapshots {
-                snapshot(p, &cfg.raw.kiosk.snapshot_dir);
+            if cfg.kiosk.snapshots {
+                snapshot(p, &cfg.kiosk.snapshot_dir);
             } else {
                 tracing::info!("snapshot requested but kiosk.snapshots is off");
             }
@@ -701,10 +691,10 @@ fn log_stats(p: &Pipeline, s: &Sources, now: f64) {
 /// the garments, or when the folder cannot be watched: logged, SIGHUP
 /// still reloads).
 fn watch_garments(cfg: &Config) -> Option<GarmentWatch> {
-    if !cfg.raw.garments.files.is_empty() {
+    if !cfg.garments.files.is_empty() {
         return None;
     }
-    let dir = &cfg.raw.garments.dir;
+    let dir = &cfg.garments.dir;
     GarmentWatch::new(dir)
         .map_err(|e| {
             tracing::warn!(
@@ -720,10 +710,10 @@ fn watch_garments(cfg: &Config) -> Option<GarmentWatch> {
 /// usable would be left (as a reload does).
 fn reload_garments(cfg: &mut Config, pipeline: &mut Pipeline, tel: &mut Telemetry, t0: Instant) {
     let mut applied = cfg.clone();
-    match applied.raw.garment_files() {
+    match applied.garments.in_order() {
         Ok(files) => applied.garment_files = files,
         Err(p) => {
-            tracing::error!("garment folder change ignored: {}: {}", p.key, p.msg);
+            tracing::error!("garment folder change ignored: {p}");
             return;
         }
     }
@@ -789,24 +779,13 @@ fn reload(
                 tracing::warn!("{w}");
             }
             let restart: Vec<&str> = [
-                (
-                    "camera",
-                    format!("{:?}", new.raw.camera) != format!("{:?}", cfg.raw.camera),
-                ),
-                (
-                    "skeleton",
-                    format!("{:?}", new.raw.skeleton) != format!("{:?}", cfg.raw.skeleton),
-                ),
-                (
-                    "display",
-                    format!("{:?}", new.raw.display) != format!("{:?}", cfg.raw.display),
-                ),
+                ("camera", new.camera != cfg.camera),
+                ("skeleton", new.skeleton != cfg.skeleton),
+                ("display", new.display != cfg.display),
                 (
                     "selector",
-                    format!("{:?}", new.raw.selector.gpio)
-                        != format!("{:?}", cfg.raw.selector.gpio)
-                        || format!("{:?}", new.raw.selector.keys)
-                            != format!("{:?}", cfg.raw.selector.keys),
+                    new.selector.gpio != cfg.selector.gpio
+                        || new.selector.keys != cfg.selector.keys,
                 ),
             ]
             .into_iter()
@@ -819,9 +798,9 @@ fn reload(
                 );
             }
             let mut applied = new.clone();
-            applied.raw.camera = cfg.raw.camera.clone();
-            applied.raw.skeleton = cfg.raw.skeleton.clone();
-            applied.raw.display = cfg.raw.display.clone();
+            applied.camera = cfg.camera.clone();
+            applied.skeleton = cfg.skeleton.clone();
+            applied.display = cfg.display.clone();
             let (garments, skipped) = open_garments_reusing(&applied, true, pipeline.garments());
             tel.on_garment_load_failures(skipped.len());
             let next = if garments.is_empty() {
@@ -834,7 +813,7 @@ fn reload(
                     swap_pipeline(pipeline, p, t0);
                     tel.on_pipeline_rebuilt(pipeline, now_ms(t0));
                     tel.configure(&applied);
-                    if let Err(e) = log.set_level(&applied.raw.logging.level) {
+                    if let Err(e) = log.set_level(&applied.logging.level) {
                         tracing::warn!("reload: log level: {e}");
                     }
                     *cfg = applied;

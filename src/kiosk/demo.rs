@@ -19,7 +19,7 @@ use std::path::{Path, PathBuf};
 use anyhow::Context as _;
 
 use crate::config::Config;
-use crate::config::raw::DisplayKind;
+use crate::config::DisplayKind;
 use crate::garment::build::{BuildInputs, BuildParams, build};
 use crate::hw::display_file::FileDisplay;
 use crate::hw::replay::{ReplayColour, ReplayOptions, ReplaySkeleton, TrackReplayOptions};
@@ -92,7 +92,7 @@ fn load_config(args: &DemoArgs) -> anyhow::Result<Config> {
                 // Without a config/ folder here, `config/..` means this
                 // folder: creating `config/../demo-cache` would leave an
                 // empty config/ behind.
-                cfg.raw.for_each_path(|_, p| {
+                cfg.for_each_path(|_, p| {
                     if let Ok(rest) = p.strip_prefix("config/..") {
                         *p = rest.to_path_buf();
                     }
@@ -199,16 +199,13 @@ pub fn demo_garments(config: Option<&Path>) -> anyhow::Result<Config> {
         capture_frames: None,
     };
     let mut cfg = load_config(&args)?;
-    let garments_dir = cfg.raw.garments.dir.clone();
+    let garments_dir = cfg.garments.dir.clone();
     let cache = garments_dir
         .parent()
         .map(Path::to_path_buf)
         .unwrap_or_else(|| PathBuf::from("."));
     ensure_data(&garments_dir, &cache, false, args.frames, None)?;
-    cfg.garment_files = cfg
-        .raw
-        .garment_files()
-        .map_err(|p| anyhow::anyhow!("{}: {}", p.key, p.msg))?;
+    cfg.garment_files = cfg.garments.in_order()?;
     Ok(cfg)
 }
 
@@ -216,7 +213,7 @@ pub fn demo_garments(config: Option<&Path>) -> anyhow::Result<Config> {
 pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
     let t0 = std::time::Instant::now();
     let mut cfg = load_config(args)?;
-    let garments_dir = cfg.raw.garments.dir.clone();
+    let garments_dir = cfg.garments.dir.clone();
     let cache = garments_dir
         .parent()
         .map(Path::to_path_buf)
@@ -228,10 +225,7 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
         args.frames,
         args.capture_frames,
     )?;
-    cfg.garment_files = cfg
-        .raw
-        .garment_files()
-        .map_err(|p| anyhow::anyhow!("{}: {}", p.key, p.msg))?;
+    cfg.garment_files = cfg.garments.in_order()?;
     let prepared_s = t0.elapsed().as_secs_f64();
 
     let frames_dir = args.out.join("frames");
@@ -242,9 +236,9 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
             }
         }
     }
-    cfg.raw.display.kind = DisplayKind::Png;
-    cfg.raw.display.path = frames_dir.clone();
-    let (w, h) = (cfg.raw.camera.width, cfg.raw.camera.height);
+    cfg.display.kind = DisplayKind::Png;
+    cfg.display.path = frames_dir.clone();
+    let (w, h) = (cfg.camera.width, cfg.camera.height);
     let level = SimdLevel::detect();
     let mut outputs = vec![Output::open(&cfg, w, h, level)?];
     let fb = FileDisplay::create(&args.out.join("screen.fb"), FrameLayout::xrgb8888(w, h))?;
@@ -332,7 +326,7 @@ fn shell_word(p: &Path) -> String {
 fn write_replay_config(cfg: &Config, out: &Path, shopper: &Path) -> anyhow::Result<String> {
     let mut table: toml::Table =
         toml::from_str(&cfg.text).context("the demo configuration is not a TOML table")?;
-    let mut raw = cfg.raw.clone();
+    let mut raw = cfg.clone();
     let mut files = Vec::new();
     let mut problem = None;
     raw.for_each_path(|key, p| {

@@ -22,11 +22,11 @@ use crate::kiosk::pipeline::LoadedGarment;
 /// display name of each it lists (module doc).
 pub fn display_order(cfg: &Config, log: bool) -> (Vec<PathBuf>, Vec<Option<String>>) {
     let mut files = cfg.garment_files.clone();
-    if !cfg.raw.garments.files.is_empty() {
+    if !cfg.garments.files.is_empty() {
         let n = files.len();
         return (files, vec![None; n]);
     }
-    let path = cfg.raw.garments.dir.join(INSTALLED);
+    let path = cfg.garments.dir.join(INSTALLED);
     match Catalogue::read(&path) {
         Ok((cat, _)) => {
             let names = cat.arrange(&mut files);
@@ -78,7 +78,7 @@ pub fn open_garments_reusing(
     running: &[LoadedGarment],
 ) -> (Vec<LoadedGarment>, Vec<DbError>) {
     let opts = OpenOptions {
-        preload: cfg.raw.garments.preload,
+        preload: cfg.garments.preload,
         copy_dir: garment_copy_dir(),
         ..OpenOptions::default()
     };
@@ -129,7 +129,7 @@ pub fn open_garments_reusing(
 /// the folder is missing or unreadable (with the OS error), holds no
 /// `.garment` file, or every one was refused (`skipped`).
 pub fn no_usable_garment(cfg: &Config, skipped: &[DbError]) -> ConfigError {
-    let g = &cfg.raw.garments;
+    let g = &cfg.garments;
     let (key, why) = if g.files.is_empty() {
         let d = g.dir.display();
         let why = match std::fs::read_dir(&g.dir) {
@@ -147,5 +147,5 @@ pub fn no_usable_garment(cfg: &Config, skipped: &[DbError]) -> ConfigError {
             format!("none of the {} files is a valid garment", g.files.len()),
         )
     };
-    cfg.error_at(key, format!("{key}: {why}: no garment to show"))
+    cfg.error_at(key, format!("{why}: no garment to show"))
 }

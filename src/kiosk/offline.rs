@@ -145,7 +145,7 @@ pub fn run(
     script: &[(u64, Scripted)],
     max_frames: Option<u64>,
 ) -> anyhow::Result<OfflineSummary> {
-    let (w, h) = (cfg.raw.camera.width, cfg.raw.camera.height);
+    let (w, h) = (cfg.camera.width, cfg.camera.height);
     let mut img = RgbaImage::new(w, h);
     let mut skel = SkeletonFrame::default();
     let mut summary = OfflineSummary::default();

@@ -13,7 +13,7 @@
 //! garment and text layers) and writes the back buffer in one pass.
 
 use crate::config::Config;
-use crate::config::raw::{DisplayKind, ScaleKind};
+use crate::config::{DisplayKind, ScaleKind};
 use crate::hw::DeviceError;
 use crate::hw::Display;
 use crate::hw::display_file::{FileDisplay, NullDisplay, PngDisplay, PngOptions};
@@ -45,7 +45,7 @@ pub struct Output {
 
 /// The converter settings the configuration asks for.
 pub fn convert_params(cfg: &Config) -> ConvertParams {
-    let d = &cfg.raw.display;
+    let d = &cfg.display;
     ConvertParams {
         rotation_deg: d.rotation as u16,
         mirror: d.mirror,
@@ -65,7 +65,7 @@ impl Output {
         src_h: u32,
         level: SimdLevel,
     ) -> Result<Output, OutputError> {
-        let d = &cfg.raw.display;
+        let d = &cfg.display;
         let (sw, sh) = if d.width == 0 || d.height == 0 {
             match d.rotation {
                 90 | 270 => (src_h, src_w),

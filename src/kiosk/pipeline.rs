@@ -165,10 +165,10 @@ impl Pipeline {
     /// Builds the pipeline for `cfg` with the garments already opened
     /// (see [`open_garments`]). Allocates every buffer.
     pub fn new(cfg: &Config, garments: Vec<LoadedGarment>, now_ms: f64) -> anyhow::Result<Self> {
-        let c = &cfg.raw;
+        let c = cfg;
         let (w, h) = (c.camera.width, c.camera.height);
         let m = c.transfer.lookahead_frames;
-        let level = SimdLevel::capped(simd_cap(&c.kiosk.simd));
+        let level = c.kiosk.simd_level();
         let mut p = Pipeline {
             width: w,
             cfg: cfg.clone(),
@@ -176,9 +176,9 @@ impl Pipeline {
             garments,
             engine: None,
             filter: HoltFilter::new(c.filter),
-            clock: LiveClock::new(f64::from(c.engagement.lost_after_ms)),
-            engagement: Engagement::new(&c.engagement.zone()),
-            machine: StateMachine::new(c.kiosk.lost_hold_ms, c.kiosk.lost_fade_ms, now_ms),
+            clock: LiveClock::new(c.engagement.lost_after_ms()),
+            engagement: Engagement::new(&c.engagement),
+            machine: StateMachine::new(c.kiosk.lost_hold, c.kiosk.lost_fade, now_ms),
             delay: DelayLine::new(m, w, h),
             pending: vec![Pending::default(); WARM_FRAMES + m + 1],
             pushed: 0,
@@ -254,15 +254,6 @@ fn lowered(own: Option<SimdLevel>, level: SimdLevel) -> Option<SimdLevel> {
     Some(own.map_or(level, |o| o.min(level)))
 }
 
-pub fn simd_cap(s: &str) -> Option<SimdLevel> {
-    match s {
-        "scalar" => Some(SimdLevel::Scalar),
-        "sse41" | "sse4.1" => Some(SimdLevel::Sse41),
-        "avx2" => Some(SimdLevel::Avx2),
-        _ => None,
-    }
-}
-
 impl Pipeline {
     /// The SIMD level of every stage (see [`StageLevels`]).
     pub fn simd_levels(&self) -> StageLevels {
@@ -279,13 +270,9 @@ impl Pipeline {
     fn build_engine(&mut self) -> anyhow::Result<()> {
         let g = &self.garments[self.active];
         let pca = g.db.pca();
-        let engine = Engine::with_simd_level(
-            g.db.view(),
-            &self.cfg.raw.transfer,
-            pca.as_ref(),
-            self.level,
-        )
-        .map_err(|e| anyhow::anyhow!("{}: transfer engine: {e}", g.path.display()))?;
+        let engine =
+            Engine::with_simd_level(g.db.view(), &self.cfg.transfer, pca.as_ref(), self.level)
+                .map_err(|e| anyhow::anyhow!("{}: transfer engine: {e}", g.path.display()))?;
         self.engine = Some(engine);
         self.read_ahead = ReadAhead::new(g.db.len());
         let view = g.db.view();
@@ -552,11 +539,8 @@ impl Pipeline {
                 }),
             };
             if let Some(s) = body {
-                let (uv, st) = project_joints(
-                    &s,
-                    &self.cfg.raw.camera.intrinsics,
-                    &self.cfg.raw.camera.extrinsics,
-                );
+                let (uv, st) =
+                    project_joints(&s, &self.cfg.camera.intrinsics, &self.cfg.camera.extrinsics);
                 let len = self.pending.len() as u64;
                 self.pending[(self.pushed % len) as usize] = Pending {
                     input_index: self.pushed,
@@ -616,8 +600,8 @@ impl Pipeline {
                             &pend.joints_2d,
                             &pend.states,
                             &pend.skeleton,
-                            &self.cfg.raw.camera.intrinsics,
-                            &self.cfg.raw.camera.extrinsics,
+                            &self.cfg.camera.intrinsics,
+                            &self.cfg.camera.extrinsics,
                         )
                     } else {
                         rep.hidden = true;
@@ -676,7 +660,7 @@ impl Pipeline {
         let mut opacity = self.machine.garment_opacity(now_ms);
         let mut switch_k = None;
         if let Some(t0) = self.switch_started_ms {
-            let fade = self.cfg.raw.kiosk.switch_fade_ms as f64;
+            let fade = self.cfg.kiosk.switch_fade.as_millis() as f64;
             let k = if fade <= 0.0 {
                 1.0
             } else {
@@ -889,7 +873,7 @@ fn draw_state_text(
             let margin = h / 12;
             painter.draw_in(
                 img,
-                &cfg.raw.kiosk.attract_text,
+                &cfg.kiosk.attract_text,
                 [0, margin, w, h],
                 Anchor::TopCenter,
                 &big,

@@ -22,15 +22,14 @@ use anyhow::Context as _;
 
 use crate::cli::UsageError;
 use crate::config::Config;
-use crate::config::raw::SkeletonKind;
+use crate::config::SkeletonKind;
 use crate::hw::replay::{ReplaySkeleton, TrackReplayOptions};
 use crate::hw::{SkeletonFrame, SkeletonSource};
 use crate::imaging::RgbaImage;
 use crate::imaging::convert::Converter;
 use crate::imaging::pixfmt::FrameLayout;
-use crate::imaging::simd::SimdLevel;
 use crate::kiosk::output::convert_params;
-use crate::kiosk::pipeline::{Pipeline, open_garments, simd_cap};
+use crate::kiosk::pipeline::{Pipeline, open_garments};
 use crate::kiosk::state::State;
 
 /// The composed frame must stay unchanged for this many frames in a row
@@ -84,8 +83,8 @@ fn parse_size(s: &str) -> Result<(u32, u32), String> {
 /// The screen size `run` would use for a file or PNG display: the
 /// configured size, else the camera size turned by the rotation.
 pub fn screen_size(cfg: &Config) -> (u32, u32) {
-    let d = &cfg.raw.display;
-    let (w, h) = (cfg.raw.camera.width, cfg.raw.camera.height);
+    let d = &cfg.display;
+    let (w, h) = (cfg.camera.width, cfg.camera.height);
     if d.width != 0 && d.height != 0 {
         (d.width, d.height)
     } else if matches!(d.rotation, 90 | 270) {
@@ -183,9 +182,9 @@ pub fn run(a: &RenderArgs) -> anyhow::Result<()> {
     if a.frames == Some(0) {
         return Err(UsageError("--frames: must be at least 1".into()).into());
     }
-    let track = match (&a.skeleton, cfg.raw.skeleton.source) {
+    let track = match (&a.skeleton, cfg.skeleton.source) {
         (Some(t), _) => t.clone(),
-        (None, SkeletonKind::Replay) => cfg.raw.skeleton.replay_track.clone(),
+        (None, SkeletonKind::Replay) => cfg.skeleton.replay_track.clone(),
         (None, SkeletonKind::Udp) => {
             return Err(UsageError(format!(
                 "{}: skeleton.source is \"udp\": give a track with --skeleton",
@@ -204,14 +203,14 @@ pub fn run(a: &RenderArgs) -> anyhow::Result<()> {
     if !track.is_file() {
         return Err(UsageError(format!("{}: no such track file", track.display())).into());
     }
-    let (w, h) = (cfg.raw.camera.width, cfg.raw.camera.height);
+    let (w, h) = (cfg.camera.width, cfg.camera.height);
     let camera = load_camera_frame(&a.camera_frame, w, h)?;
     let garments = open_garments(&cfg);
     if garments.is_empty() {
         return Err(UsageError(format!(
             "{}: no usable garment database (garments.dir = {})",
             a.config.display(),
-            cfg.raw.garments.dir.display()
+            cfg.garments.dir.display()
         ))
         .into());
     }
@@ -219,14 +218,14 @@ pub fn run(a: &RenderArgs) -> anyhow::Result<()> {
         &track,
         TrackReplayOptions {
             paced: false,
-            looping: cfg.raw.skeleton.replay_loop,
-            max_gap_ms: f64::from(cfg.raw.engagement.lost_after_ms),
+            looping: cfg.skeleton.replay_loop,
+            max_gap_ms: cfg.engagement.lost_after_ms(),
             ..TrackReplayOptions::default()
         },
     )
     .map_err(|e| UsageError(format!("{}: {e}", track.display())))?;
     let (sw, sh) = a.screen.unwrap_or_else(|| screen_size(&cfg));
-    let level = SimdLevel::capped(simd_cap(&cfg.raw.kiosk.simd));
+    let level = cfg.kiosk.simd_level();
     let layout = FrameLayout::rgba8888(sw, sh);
     let converter = Converter::new(w, h, &layout, &convert_params(&cfg), level)
         .map_err(|e| UsageError(format!("screen {sw}x{sh}: {e}")))?;

@@ -7,12 +7,11 @@ use std::path::PathBuf;
 
 use crate::cli::UsageError;
 use crate::config::Config;
-use crate::config::raw::DisplayKind;
+use crate::config::DisplayKind;
 use crate::hw::ColourSource;
 use crate::hw::replay::{
     NeutralColour, ReplayColour, ReplayOptions, ReplaySkeleton, TrackReplayOptions, frames_dir,
 };
-use crate::imaging::simd::SimdLevel;
 use crate::kiosk::offline::{self, Trace};
 use crate::kiosk::output::Output;
 use crate::kiosk::pipeline::{Pipeline, open_garments};
@@ -68,12 +67,12 @@ pub fn run(a: &ReplayArgs) -> anyhow::Result<()> {
         ))
         .into());
     }
-    cfg.raw.display.kind = DisplayKind::Png;
-    cfg.raw.display.path = a.out.clone();
+    cfg.display.kind = DisplayKind::Png;
+    cfg.display.path = a.out.clone();
     if let Some(n) = a.every {
-        cfg.raw.display.every_n = n.max(1);
+        cfg.display.every_n = n.max(1);
     }
-    let (w, h) = (cfg.raw.camera.width, cfg.raw.camera.height);
+    let (w, h) = (cfg.camera.width, cfg.camera.height);
     let fast = ReplayOptions {
         paced: false,
         ..ReplayOptions::default()
@@ -107,14 +106,14 @@ pub fn run(a: &ReplayArgs) -> anyhow::Result<()> {
             sk,
             TrackReplayOptions {
                 paced: false,
-                max_gap_ms: f64::from(cfg.raw.engagement.lost_after_ms),
+                max_gap_ms: cfg.engagement.lost_after_ms(),
                 ..TrackReplayOptions::default()
             },
         )?),
         (None, Some(d)) => Box::new(crate::tracker::TrackerSource::open(
             d,
-            cfg.raw.tracker.clone(),
-            &cfg.raw.engagement.zone(),
+            cfg.tracker.clone(),
+            &cfg.engagement,
             false,
         )?),
         (None, None) => return Err(UsageError("give --skeleton or --depth".into()).into()),
@@ -124,11 +123,11 @@ pub fn run(a: &ReplayArgs) -> anyhow::Result<()> {
         return Err(UsageError(format!(
             "{}: no usable garment database (garments.dir = {})",
             a.config.display(),
-            cfg.raw.garments.dir.display()
+            cfg.garments.dir.display()
         ))
         .into());
     }
-    let level = SimdLevel::capped(crate::kiosk::pipeline::simd_cap(&cfg.raw.kiosk.simd));
+    let level = cfg.kiosk.simd_level();
     let mut outputs = vec![Output::open(&cfg, w, h, level)?];
     let mut pipeline = Pipeline::new(&cfg, garments, 0.0)?;
     let trace = a.trace.as_deref().map(Trace::create).transpose()?;

@@ -10,6 +10,8 @@
 //! Pure logic, no I/O, no allocation: the pipeline feeds it what it saw and
 //! asks it how opaque the garment should be.
 
+use std::time::Duration;
+
 /// The kiosk state.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum State {
@@ -59,12 +61,12 @@ pub struct StateMachine {
 }
 
 impl StateMachine {
-    pub fn new(lost_hold_ms: u32, lost_fade_ms: u32, now_ms: f64) -> Self {
+    pub fn new(lost_hold: Duration, lost_fade: Duration, now_ms: f64) -> Self {
         StateMachine {
             state: State::Attract,
             entered_ms: now_ms,
-            lost_hold_ms: lost_hold_ms as f64,
-            lost_fade_ms: lost_fade_ms as f64,
+            lost_hold_ms: lost_hold.as_millis() as f64,
+            lost_fade_ms: lost_fade.as_millis() as f64,
         }
     }
 
@@ -141,7 +143,7 @@ mod tests {
 
     #[test]
     fn fitting_lost_fade_attract() {
-        let mut m = StateMachine::new(1000, 500, 0.0);
+        let mut m = StateMachine::new(Duration::from_millis(1000), Duration::from_millis(500), 0.0);
         assert_eq!(
             m.update(
                 Observation {
@@ -172,7 +174,7 @@ mod tests {
 
     #[test]
     fn fault_wins_and_clears() {
-        let mut m = StateMachine::new(1000, 500, 0.0);
+        let mut m = StateMachine::new(Duration::from_millis(1000), Duration::from_millis(500), 0.0);
         m.update(
             Observation {
                 shopper: true,

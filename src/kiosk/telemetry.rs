@@ -110,11 +110,14 @@ impl Telemetry {
 
     /// Applies `[metrics]` and `[status]` (at start and on a reload).
     pub fn configure(&mut self, cfg: &Config) {
-        let m = &cfg.raw.metrics;
+        let m = &cfg.metrics;
         let path = m.dir.join(METRICS_FILE);
         self.metrics = m.enabled.then(|| AtomicFile::new(&path, 0o644)).flatten();
-        self.metrics_period_ms = f64::from(m.interval_s.max(1)) * 1000.0;
-        let s = &cfg.raw.status;
+        self.metrics_period_ms = m
+            .interval
+            .max(std::time::Duration::from_secs(1))
+            .as_millis() as f64;
+        let s = &cfg.status;
         if !s.enabled {
             self.status = None;
         } else if self.status.as_ref().is_none_or(|f| f.path() != s.path) {

@@ -91,8 +91,8 @@ fn events_matter(b: &[u8]) -> bool {
         let mask = u32_at(at + 4);
         let len = u32_at(at + 12) as usize;
         let name_end = (at + EVENT_HEADER + len).min(b.len());
-        let raw = &b[at + EVENT_HEADER..name_end];
-        let name = &raw[..raw.iter().position(|&c| c == 0).unwrap_or(raw.len())];
+        let padded = &b[at + EVENT_HEADER..name_end];
+        let name = &padded[..padded.iter().position(|&c| c == 0).unwrap_or(padded.len())];
         if mask
             & (libc::IN_Q_OVERFLOW | libc::IN_DELETE_SELF | libc::IN_MOVE_SELF | libc::IN_IGNORED)
             != 0

@@ -236,7 +236,7 @@ impl RawStream {
 
 /// A V4L2 colour camera.
 pub struct V4l2Colour {
-    raw: RawStream,
+    stream: RawStream,
     conv: ColourConverter,
 }
 
@@ -264,18 +264,18 @@ impl V4l2Colour {
                 }
             })?;
         tracing::info!(camera = %raw.describe(), "colour camera open");
-        Ok(V4l2Colour { raw, conv })
+        Ok(V4l2Colour { stream: raw, conv })
     }
 
     /// The negotiated format.
     pub fn format(&self) -> PixelFormat {
-        self.raw.format
+        self.stream.format
     }
 }
 
 impl ColourSource for V4l2Colour {
     fn size(&self) -> (u32, u32) {
-        (self.raw.width, self.raw.height)
+        (self.stream.width, self.stream.height)
     }
 
     fn next_frame(
@@ -284,7 +284,7 @@ impl ColourSource for V4l2Colour {
         timeout: Duration,
     ) -> Result<Option<FrameMeta>, DeviceError> {
         let conv = &mut self.conv;
-        self.raw.next(timeout, |raw, meta, path| {
+        self.stream.next(timeout, |raw, meta, path| {
             conv.convert(raw, out).map_err(|e| DeviceError::Data {
                 device: path.display().to_string(),
                 what: "frame conversion",
@@ -295,13 +295,13 @@ impl ColourSource for V4l2Colour {
     }
 
     fn describe(&self) -> String {
-        self.raw.describe()
+        self.stream.describe()
     }
 }
 
 /// A V4L2 depth camera (Kinect v1 via `gspca_kinect depth_mode=1`, or Z16).
 pub struct V4l2Depth {
-    raw: RawStream,
+    stream: RawStream,
     conv: DepthConverter,
 }
 
@@ -329,17 +329,17 @@ impl V4l2Depth {
                 }
             })?;
         tracing::info!(camera = %raw.describe(), "depth camera open");
-        Ok(V4l2Depth { raw, conv })
+        Ok(V4l2Depth { stream: raw, conv })
     }
 
     /// Frame size in pixels.
     pub fn size(&self) -> (u32, u32) {
-        (self.raw.width, self.raw.height)
+        (self.stream.width, self.stream.height)
     }
 
     /// The negotiated format.
     pub fn format(&self) -> PixelFormat {
-        self.raw.format
+        self.stream.format
     }
 
     /// Waits up to `timeout` for a frame and writes millimetres (0 = no
@@ -350,7 +350,7 @@ impl V4l2Depth {
         timeout: Duration,
     ) -> Result<Option<FrameMeta>, DeviceError> {
         let conv = &self.conv;
-        self.raw.next(timeout, |raw, meta, path| {
+        self.stream.next(timeout, |raw, meta, path| {
             conv.convert(raw, out).map_err(|e| DeviceError::Data {
                 device: path.display().to_string(),
                 what: "depth conversion",
@@ -362,7 +362,7 @@ impl V4l2Depth {
 
     /// A one-line description for logs.
     pub fn describe(&self) -> String {
-        self.raw.describe()
+        self.stream.describe()
     }
 }
 
