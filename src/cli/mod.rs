@@ -44,10 +44,45 @@ pub fn write_stdout(args: std::fmt::Arguments<'_>) {
 }
 
 /// An error that means "the configuration or the request is wrong" (exit 1)
-/// rather than "something failed while running" (exit 2).
+/// rather than "something failed while running" (exit 2). It keeps the
+/// error that showed the problem, when there is one, as its source.
 #[derive(Debug, thiserror::Error)]
-#[error("{0}")]
-pub struct UsageError(pub String);
+pub enum UsageError {
+    /// The request itself is wrong.
+    #[error("{0}")]
+    Request(String),
+    /// `context` (the file or option) is wrong, as `source` found.
+    #[error("{context}")]
+    Caused {
+        context: String,
+        #[source]
+        source: Box<dyn std::error::Error + Send + Sync>,
+    },
+    /// An error that is itself the explanation (a configuration error
+    /// with its file and line).
+    #[error(transparent)]
+    Refused(Box<dyn std::error::Error + Send + Sync>),
+}
+
+impl UsageError {
+    pub fn new(msg: impl Into<String>) -> Self {
+        UsageError::Request(msg.into())
+    }
+
+    pub fn caused(
+        context: impl Into<String>,
+        source: impl Into<Box<dyn std::error::Error + Send + Sync>>,
+    ) -> Self {
+        UsageError::Caused {
+            context: context.into(),
+            source: source.into(),
+        }
+    }
+
+    pub fn of(e: impl Into<Box<dyn std::error::Error + Send + Sync>>) -> Self {
+        UsageError::Refused(e.into())
+    }
+}
 
 /// Image-based virtual fitting mirror for store kiosks.
 #[derive(Debug, Parser)]
@@ -198,7 +233,7 @@ fn run_check_config(a: &CheckConfigArgs) -> anyhow::Result<()> {
         }
     }
     if bad > 0 {
-        return Err(UsageError(format!(
+        return Err(UsageError::new(format!(
             "{bad} of {} configuration files are invalid",
             a.files.len()
         ))
@@ -255,10 +290,9 @@ pub struct TrackArgs {
 
 fn run_track(a: &TrackArgs) -> anyhow::Result<()> {
     let t = if a.input.extension().is_some_and(|e| e == "jsonl") {
-        crate::tracker::recording::trace_track(&a.input)
-            .map_err(|e| UsageError(format!("{e:#}")))?
+        crate::tracker::recording::trace_track(&a.input).map_err(UsageError::of)?
     } else {
-        crate::skeleton::Track::read(&a.input).map_err(|e| UsageError(e.to_string()))?
+        crate::skeleton::Track::read(&a.input).map_err(UsageError::of)?
     };
     let clips = t.clips.windows(2).filter(|w| w[0] != w[1]).count() + usize::from(!t.is_empty());
     let tracked: usize = t
@@ -359,11 +393,9 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Synth(a) => crate::studio::cli::run(&a),
         Command::Doctor(a) => {
             let paths = match &a.config {
-                Some(p) => config_device_paths(
-                    &crate::config::Config::load(p)
-                        .map_err(|e| UsageError(e.to_string()))?
-                        .0,
-                ),
+                Some(p) => {
+                    config_device_paths(&crate::config::Config::load(p).map_err(UsageError::of)?.0)
+                }
                 None => Vec::new(),
             };
             crate::hw::doctor::run(&a, &paths)

@@ -238,7 +238,7 @@ pub fn run_shopper(
             source,
         }
     })?;
-    let mut p = Pipeline::new(&cfg, garments, 0.0).map_err(EvalError::Pipeline)?;
+    let mut p = Pipeline::new(&cfg, garments, 0.0).map_err(|e| EvalError::Pipeline(e.into()))?;
     let k = sc.intrinsics();
     let ext = Extrinsics::default();
     let mut out = Vec::new();

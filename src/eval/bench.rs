@@ -379,7 +379,7 @@ pub fn bench_one(
         display_name: db.display_name().to_string(),
         db,
     }];
-    let mut p = Pipeline::new(&cfg, garments, 0.0).map_err(EvalError::Pipeline)?;
+    let mut p = Pipeline::new(&cfg, garments, 0.0).map_err(|e| EvalError::Pipeline(e.into()))?;
     let pipeline_new_ms = t.elapsed().as_secs_f64() * 1000.0;
     let level = cfg.kiosk.simd_level();
     let layout = crate::imaging::pixfmt::FrameLayout::xrgb8888(OUT_W, OUT_H);
@@ -390,7 +390,7 @@ pub fn bench_one(
         &crate::kiosk::output::convert_params(&cfg),
         level,
     )
-    .map_err(|e| EvalError::Pipeline(anyhow::anyhow!("display converter: {e}")))?;
+    .map_err(|e| EvalError::Pipeline(anyhow::Error::new(e).context("display converter")))?;
     let mut fb = vec![0u8; (OUT_W * OUT_H * 4) as usize];
     // The shopper: gestures the database never saw (other seed), a slightly
     // larger body, then another gesture.
@@ -435,7 +435,9 @@ pub fn bench_one(
                 p.overlay();
                 let t_show = Instant::now();
                 if let Err(e) = p.screen().convert(&conv, &mut fb) {
-                    return Err(EvalError::Pipeline(anyhow::anyhow!("display: {e}")));
+                    return Err(EvalError::Pipeline(
+                        anyhow::Error::new(e).context("display"),
+                    ));
                 }
                 p.stats
                     .record(Stage::Display, t_show.elapsed().as_secs_f64() * 1000.0);
@@ -617,7 +619,7 @@ pub fn table(r: &BenchReport) -> String {
 pub fn run(a: &BenchArgs) -> anyhow::Result<()> {
     let crop_of = |flag: &str, v: &str| {
         parse_crop(v).ok_or_else(|| {
-            crate::cli::UsageError(format!("--{flag} {v}: expected WxH within 8x8..=320x400"))
+            crate::cli::UsageError::new(format!("--{flag} {v}: expected WxH within 8x8..=320x400"))
         })
     };
     let crop = crop_of("crop", &a.crop)?;
@@ -627,19 +629,17 @@ pub fn run(a: &BenchArgs) -> anyhow::Result<()> {
         "daemon" => &[Style::Daemon],
         "old" => &[Style::Old],
         other => {
-            return Err(crate::cli::UsageError(format!(
+            return Err(crate::cli::UsageError::new(format!(
                 "--styles {other}: expected both, daemon or old"
             ))
             .into());
         }
     };
     if a.sizes.is_empty() || a.sizes.iter().any(|&n| !(100..=1_000_000).contains(&n)) {
-        return Err(crate::cli::UsageError("--sizes: each must be 100..=1000000".into()).into());
+        return Err(crate::cli::UsageError::new("--sizes: each must be 100..=1000000").into());
     }
     if a.frames == 0 || a.rounds == 0 {
-        return Err(
-            crate::cli::UsageError("--frames and --rounds must be at least 1".into()).into(),
-        );
+        return Err(crate::cli::UsageError::new("--frames and --rounds must be at least 1").into());
     }
     // One thread for everything the pipeline might hand to rayon.
     let _ = rayon::ThreadPoolBuilder::new()

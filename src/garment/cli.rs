@@ -184,7 +184,7 @@ pub fn read_capture_toml(path: &Path) -> anyhow::Result<CaptureToml> {
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(CaptureToml::default()),
         Err(e) => return Err(e).with_context(|| format!("{}: read", path.display())),
     };
-    toml::from_str(&text).map_err(|e| UsageError(format!("{}: {e}", path.display())).into())
+    toml::from_str(&text).map_err(|e| UsageError::caused(path.display().to_string(), e).into())
 }
 
 fn slug(stem: &str) -> String {
@@ -227,8 +227,8 @@ fn run_build(a: &BuildArgs) -> anyhow::Result<()> {
             (f.clone(), s.clone(), toml, a.masks.clone())
         }
         _ => {
-            return Err(UsageError(
-                "db build needs --capture DIR, or --frames DIR and --skeleton TRACK".into(),
+            return Err(UsageError::new(
+                "db build needs --capture DIR, or --frames DIR and --skeleton TRACK",
             )
             .into());
         }
@@ -241,14 +241,14 @@ fn run_build(a: &BuildArgs) -> anyhow::Result<()> {
         ..BuildParams::default()
     };
     params.key.key = a.key.or(ct.capture.key).unwrap_or(KeyColour::Auto);
-    params.validate().map_err(UsageError)?;
+    params.validate().map_err(UsageError::new)?;
     let name = a
         .name
         .clone()
         .or(ct.capture.garment.clone())
         .unwrap_or_else(|| slug(&a.out.file_stem().unwrap_or_default().to_string_lossy()));
     if !super::format::is_valid_name(&name) {
-        return Err(UsageError(format!(
+        return Err(UsageError::new(format!(
             "garment name `{name}`: use 1-63 of a-z, 0-9, `.`, `_`, `-`, starting with a letter or digit"
         ))
         .into());
@@ -273,7 +273,7 @@ fn run_build(a: &BuildArgs) -> anyhow::Result<()> {
                     .with_context(|| format!("{}: read image size", first[0].display()))?
             }
             _ => {
-                return Err(UsageError(format!(
+                return Err(UsageError::new(format!(
                     "{}: [camera] needs both width and height, or neither",
                     toml_path.display()
                 ))
@@ -435,7 +435,7 @@ fn run_verify(a: &VerifyArgs) -> anyhow::Result<()> {
 /// mismatched garment and I/O failures are runtime failures (exit 2).
 fn sync_error(e: SyncError) -> anyhow::Error {
     match e {
-        SyncError::Catalogue(_) | SyncError::Record { .. } => UsageError(chain(&e)).into(),
+        SyncError::Catalogue(_) | SyncError::Record { .. } => UsageError::of(e).into(),
         other => other.into(),
     }
 }

@@ -39,8 +39,15 @@ pub const MAX_BODIES: usize = 6;
 #[derive(Debug, thiserror::Error)]
 pub enum DeviceError {
     /// The device disappeared (unplugged, driver unloaded): reopen later.
+    /// `reason` is the call that failed (the OS error is the source) or,
+    /// without a source, what was seen.
     #[error("{device}: device gone: {reason}")]
-    Gone { device: String, reason: String },
+    Gone {
+        device: String,
+        reason: String,
+        #[source]
+        source: Option<Box<dyn std::error::Error + Send + Sync>>,
+    },
     /// The device exists but cannot be used as configured.
     #[error("{device}: {reason}")]
     Unsupported { device: String, reason: String },

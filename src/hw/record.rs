@@ -321,11 +321,7 @@ pub struct RecordArgs {
 pub fn run(a: &RecordArgs) -> anyhow::Result<()> {
     use crate::cli::UsageError;
     let cfg = match &a.config {
-        Some(p) => Some(
-            crate::config::Config::load(p)
-                .map_err(|e| UsageError(e.to_string()))?
-                .0,
-        ),
+        Some(p) => Some(crate::config::Config::load(p).map_err(UsageError::of)?.0),
         None => None,
     };
     let opts = RecordOptions {
@@ -333,7 +329,7 @@ pub fn run(a: &RecordArgs) -> anyhow::Result<()> {
         camera: cfg.as_ref().map(|c| c.camera.intrinsics),
     };
     opts.validate()
-        .map_err(|m| UsageError(format!("--seconds: {m}")))?;
+        .map_err(|m| UsageError::new(format!("--seconds: {m}")))?;
     let mut colour: Box<dyn ColourSource> = match (&a.video, &a.replay_frames) {
         (Some(dev), _) => Box::new(super::v4l2::V4l2Colour::open(
             &super::capture::CaptureOptions {
@@ -352,12 +348,12 @@ pub fn run(a: &RecordArgs) -> anyhow::Result<()> {
                     ..super::replay::ReplayOptions::default()
                 },
             )
-            .map_err(|e| UsageError(format!("--replay-frames: {e}")))?,
+            .map_err(|e| UsageError::caused("--replay-frames", e))?,
         ),
         (None, None) => match &cfg {
             Some(c) => crate::kiosk::daemon::open_colour(c)?,
             None => {
-                return Err(UsageError("give --video, --replay-frames or --config".into()).into());
+                return Err(UsageError::new("give --video, --replay-frames or --config").into());
             }
         },
     };
@@ -376,17 +372,17 @@ pub fn run(a: &RecordArgs) -> anyhow::Result<()> {
                     ..super::replay::TrackReplayOptions::default()
                 },
             )
-            .map_err(|e| UsageError(format!("--replay-skeleton: {e}")))?,
+            .map_err(|e| UsageError::caused("--replay-skeleton", e))?,
         ),
         (None, None) => match &cfg {
             Some(c) => crate::kiosk::daemon::open_skeletons(c, &Default::default())?,
             None => {
-                return Err(UsageError("give --udp, --replay-skeleton or --config".into()).into());
+                return Err(UsageError::new("give --udp, --replay-skeleton or --config").into());
             }
         },
     };
     let mut rec = Recorder::new(&a.out, opts).map_err(|e| match e {
-        RecordError::NotEmpty { .. } => anyhow::Error::new(UsageError(e.to_string())),
+        RecordError::NotEmpty { .. } => anyhow::Error::new(UsageError::of(e)),
         other => other.into(),
     })?;
     eprintln!(

@@ -37,13 +37,15 @@ use anyhow::Context as _;
 use crate::cli::UsageError;
 use crate::config::Config;
 use crate::config::{CameraKind, SkeletonKind};
+use crate::error_chain::ErrorChain;
 use crate::hw::capture::{CaptureOptions, PixelFormat};
 use crate::hw::evdev_keys::KeySelector;
 use crate::hw::gpio::GpioSelector;
 use crate::hw::kinect_usb::{KinectMotor, KioskLight};
 use crate::hw::reopen::Reopener;
 use crate::hw::replay::{
-    NeutralColour, ReplayColour, ReplayOptions, ReplaySkeleton, TrackReplayOptions, frames_dir,
+    NeutralColour, ReplayColour, ReplayError, ReplayOptions, ReplaySkeleton, TrackReplayOptions,
+    frames_dir,
 };
 use crate::hw::udp::{FeedCounters, UdpOptions, UdpSkeletonSource};
 use crate::hw::{
@@ -145,9 +147,10 @@ pub fn open_colour(cfg: &Config) -> Result<Box<dyn ColourSource>, DeviceError> {
         looping: c.replay_loop,
         ..ReplayOptions::default()
     };
-    let gone = |e: &dyn std::fmt::Display, dev: &Path| DeviceError::Gone {
+    let gone = |e: ReplayError, dev: &Path| DeviceError::Gone {
         device: dev.display().to_string(),
-        reason: e.to_string(),
+        reason: "open".into(),
+        source: Some(Box::new(e)),
     };
     Ok(match c.source {
         CameraKind::V4l2 => Box::new(crate::hw::v4l2::V4l2Colour::open(&CaptureOptions {
@@ -160,11 +163,11 @@ pub fn open_colour(cfg: &Config) -> Result<Box<dyn ColourSource>, DeviceError> {
         })?),
         CameraKind::Replay => Box::new(
             ReplayColour::open(&frames_dir(&c.replay_dir), paced)
-                .map_err(|e| gone(&e, &c.replay_dir))?,
+                .map_err(|e| gone(e, &c.replay_dir))?,
         ),
         CameraKind::Neutral => Box::new(
             NeutralColour::grey(c.width, c.height, paced)
-                .map_err(|e| gone(&e, Path::new("neutral")))?,
+                .map_err(|e| gone(e, Path::new("neutral")))?,
         ),
     })
 }
@@ -224,7 +227,8 @@ pub fn open_skeletons(
             )
             .map_err(|e| DeviceError::Gone {
                 device: s.replay_track.display().to_string(),
-                reason: e.to_string(),
+                reason: "open".into(),
+                source: Some(Box::new(e)),
             })?,
         ),
         SkeletonKind::Tracker if !s.depth_dir.as_os_str().is_empty() => Box::new(
@@ -236,7 +240,8 @@ pub fn open_skeletons(
             )
             .map_err(|e| DeviceError::Gone {
                 device: s.depth_dir.display().to_string(),
-                reason: e.to_string(),
+                reason: "open".into(),
+                source: Some(Box::new(e)),
             })?,
         ),
         SkeletonKind::Tracker => Box::new(crate::tracker::recording::LiveTrackerSource::open(
@@ -279,7 +284,8 @@ fn spawn_source<T: Send + 'static, S: ?Sized + Send + 'static>(
                             if !logged {
                                 tracing::error!(
                                     source = name,
-                                    "{name} source unavailable, retrying with back-off: {e}"
+                                    "{name} source unavailable, retrying with back-off: {}",
+                                    ErrorChain(&e)
                                 );
                                 logged = true;
                             }
@@ -292,7 +298,11 @@ fn spawn_source<T: Send + 'static, S: ?Sized + Send + 'static>(
                     Ok(true) => mailbox.put(&mut buf),
                     Ok(false) => {}
                     Err(e) => {
-                        tracing::error!(source = name, "{name} source failed, reopening: {e}");
+                        tracing::error!(
+                            source = name,
+                            "{name} source failed, reopening: {}",
+                            ErrorChain(&e)
+                        );
                         health.set(false);
                         src = None;
                         reopen.failed(Instant::now());
@@ -410,7 +420,7 @@ fn light_of(state: State) -> KioskLight {
 
 /// Runs the daemon until SIGTERM/SIGINT.
 pub fn run(a: &RunArgs) -> anyhow::Result<()> {
-    let (cfg, warnings) = Config::load(&a.config).map_err(|e| UsageError(e.to_string()))?;
+    let (cfg, warnings) = Config::load(&a.config).map_err(UsageError::of)?;
     let log = logging::init(&cfg.logging.level).context("logging")?;
     for w in warnings {
         tracing::warn!("{w}");
@@ -438,7 +448,7 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
     // (exit 1: systemd does not restart into the same failure).
     let (garments, skipped) = open_garments_reporting(&cfg, true);
     if garments.is_empty() {
-        return Err(UsageError(no_usable_garment(&cfg, &skipped).to_string()).into());
+        return Err(UsageError::new(no_usable_garment(&cfg, &skipped).to_string()).into());
     }
     tracing::info!("garments in order: {}", display_order(&garments));
     let mut telemetry = Telemetry::new(&cfg, log.recent(), now_ms(t0));
@@ -549,7 +559,7 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
         if let Err(e) = output.show_screen(&pipeline.screen()) {
             display_errors += 1;
             if display_errors.is_power_of_two() {
-                tracing::error!(count = display_errors, "display: {e}");
+                tracing::error!(count = display_errors, "display: {}", ErrorChain(&e));
             }
         }
         let show_ms = t_show.elapsed().as_secs_f64() * 1000.0;
@@ -806,7 +816,7 @@ fn reload(
             let next = if garments.is_empty() {
                 Err(anyhow::Error::new(no_usable_garment(&applied, &skipped)))
             } else {
-                Pipeline::new(&applied, garments, now_ms(t0))
+                Pipeline::new(&applied, garments, now_ms(t0)).map_err(anyhow::Error::new)
             };
             match next {
                 Ok(p) => {

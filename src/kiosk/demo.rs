@@ -101,7 +101,7 @@ fn load_config(args: &DemoArgs) -> anyhow::Result<Config> {
             },
         ),
     }
-    .map_err(|e| crate::cli::UsageError(e.to_string()))?;
+    .map_err(crate::cli::UsageError::of)?;
     Ok(cfg)
 }
 
@@ -398,7 +398,7 @@ mod preview {
 
     pub fn write_sheet_and_gif(frames_dir: &Path, sheet: &Path, gif: &Path) -> anyhow::Result<()> {
         let mut files: Vec<_> = std::fs::read_dir(frames_dir)
-            .with_context(|| format!("{}", frames_dir.display()))?
+            .with_context(|| frames_dir.display().to_string())?
             .flatten()
             .map(|e| e.path())
             .filter(|p| p.extension().is_some_and(|x| x == "png"))
@@ -421,7 +421,7 @@ mod preview {
         );
         for (i, f) in picks.iter().enumerate() {
             let img = image::open(f)
-                .with_context(|| format!("{}", f.display()))?
+                .with_context(|| f.display().to_string())?
                 .to_rgba8();
             let t = image::imageops::resize(&img, tw, th, FilterType::Triangle);
             let (x, y) = (4 + (i as u32 % 4) * (tw + 4), 4 + (i as u32 / 4) * (th + 4));
@@ -429,15 +429,15 @@ mod preview {
         }
         sheet_img
             .save(sheet)
-            .with_context(|| format!("{}", sheet.display()))?;
+            .with_context(|| sheet.display().to_string())?;
         // Animated preview: every second frame at 240 px wide, 15 frames/s.
-        let file = std::fs::File::create(gif).with_context(|| format!("{}", gif.display()))?;
+        let file = std::fs::File::create(gif).with_context(|| gif.display().to_string())?;
         let mut enc =
             image::codecs::gif::GifEncoder::new_with_speed(std::io::BufWriter::new(file), 20);
         enc.set_repeat(image::codecs::gif::Repeat::Infinite)?;
         for f in files.iter().step_by(2) {
             let img = image::open(f)
-                .with_context(|| format!("{}", f.display()))?
+                .with_context(|| f.display().to_string())?
                 .to_rgba8();
             let small = image::imageops::resize(&img, 240, 180, FilterType::Triangle);
             enc.encode_frame(Frame::from_parts(

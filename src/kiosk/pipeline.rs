@@ -51,7 +51,7 @@ use crate::kiosk::stats::{Stage, Stats};
 use crate::skeleton::filter::HoltFilter;
 use crate::skeleton::resample::LiveClock;
 use crate::skeleton::{JOINT_COUNT, Joint, JointState, Skeleton};
-use crate::transfer::{Decision, Engine};
+use crate::transfer::{Decision, Engine, TransferError};
 
 /// Frames of skeleton history kept to warm a new engine at a garment switch
 /// (the motion window needs 11 frames; the look-ahead adds M).
@@ -161,10 +161,26 @@ pub struct Pipeline {
     pub stats: Stats,
 }
 
+/// Why a pipeline could not be built, or a garment switch failed.
+#[derive(Debug, thiserror::Error)]
+pub enum PipelineError {
+    /// The transfer engine refused the garment's database.
+    #[error("{}: transfer engine", garment.display())]
+    Engine {
+        garment: PathBuf,
+        #[source]
+        source: TransferError,
+    },
+}
+
 impl Pipeline {
     /// Builds the pipeline for `cfg` with the garments already opened
     /// (see [`open_garments`]). Allocates every buffer.
-    pub fn new(cfg: &Config, garments: Vec<LoadedGarment>, now_ms: f64) -> anyhow::Result<Self> {
+    pub fn new(
+        cfg: &Config,
+        garments: Vec<LoadedGarment>,
+        now_ms: f64,
+    ) -> Result<Self, PipelineError> {
         let c = cfg;
         let (w, h) = (c.camera.width, c.camera.height);
         let m = c.transfer.lookahead_frames;
@@ -267,12 +283,15 @@ impl Pipeline {
         }
     }
 
-    fn build_engine(&mut self) -> anyhow::Result<()> {
+    fn build_engine(&mut self) -> Result<(), PipelineError> {
         let g = &self.garments[self.active];
         let pca = g.db.pca();
         let engine =
             Engine::with_simd_level(g.db.view(), &self.cfg.transfer, pca.as_ref(), self.level)
-                .map_err(|e| anyhow::anyhow!("{}: transfer engine: {e}", g.path.display()))?;
+                .map_err(|source| PipelineError::Engine {
+                    garment: g.path.clone(),
+                    source,
+                })?;
         self.engine = Some(engine);
         self.read_ahead = ReadAhead::new(g.db.len());
         let view = g.db.view();
@@ -389,7 +408,7 @@ impl Pipeline {
     /// Switches to garment `index` (wrapping), cross-fading from the current one.
     /// Builds a new transfer engine (allocates) and warms it with the recent
     /// skeleton history so the new garment follows at once.
-    pub fn switch_to(&mut self, index: usize, now_ms: f64) -> anyhow::Result<()> {
+    pub fn switch_to(&mut self, index: usize, now_ms: f64) -> Result<(), PipelineError> {
         if self.garments.is_empty() {
             return Ok(());
         }
@@ -426,11 +445,11 @@ impl Pipeline {
         Ok(())
     }
 
-    pub fn next_garment(&mut self, now_ms: f64) -> anyhow::Result<()> {
+    pub fn next_garment(&mut self, now_ms: f64) -> Result<(), PipelineError> {
         self.switch_to(self.active + 1, now_ms)
     }
 
-    pub fn previous_garment(&mut self, now_ms: f64) -> anyhow::Result<()> {
+    pub fn previous_garment(&mut self, now_ms: f64) -> Result<(), PipelineError> {
         let n = self.garments.len().max(1);
         self.switch_to(self.active + n - 1, now_ms)
     }

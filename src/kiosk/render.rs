@@ -108,10 +108,10 @@ pub struct RenderSummary {
 /// Loads a picture as an opaque premultiplied frame of exactly `w` x `h`.
 pub fn load_camera_frame(path: &Path, w: u32, h: u32) -> anyhow::Result<RgbaImage> {
     let img = image::open(path)
-        .map_err(|e| UsageError(format!("{}: cannot read the picture: {e}", path.display())))?
+        .map_err(|e| UsageError::caused(format!("{}: cannot read the picture", path.display()), e))?
         .to_rgba8();
     if img.dimensions() != (w, h) {
-        return Err(UsageError(format!(
+        return Err(UsageError::new(format!(
             "{}: the picture is {}x{}, camera.width/height say {w}x{h}",
             path.display(),
             img.width(),
@@ -175,25 +175,25 @@ pub fn compose(
 
 /// Runs `fitmirror render`.
 pub fn run(a: &RenderArgs) -> anyhow::Result<()> {
-    let (cfg, warnings) = Config::load(&a.config).map_err(|e| UsageError(e.to_string()))?;
+    let (cfg, warnings) = Config::load(&a.config).map_err(UsageError::of)?;
     for w in warnings {
         tracing::debug!("{w}");
     }
     if a.frames == Some(0) {
-        return Err(UsageError("--frames: must be at least 1".into()).into());
+        return Err(UsageError::new("--frames: must be at least 1").into());
     }
     let track = match (&a.skeleton, cfg.skeleton.source) {
         (Some(t), _) => t.clone(),
         (None, SkeletonKind::Replay) => cfg.skeleton.replay_track.clone(),
         (None, SkeletonKind::Udp) => {
-            return Err(UsageError(format!(
+            return Err(UsageError::new(format!(
                 "{}: skeleton.source is \"udp\": give a track with --skeleton",
                 a.config.display()
             ))
             .into());
         }
         (None, SkeletonKind::Tracker) => {
-            return Err(UsageError(format!(
+            return Err(UsageError::new(format!(
                 "{}: skeleton.source is \"tracker\": give a track with --skeleton",
                 a.config.display()
             ))
@@ -201,13 +201,13 @@ pub fn run(a: &RenderArgs) -> anyhow::Result<()> {
         }
     };
     if !track.is_file() {
-        return Err(UsageError(format!("{}: no such track file", track.display())).into());
+        return Err(UsageError::new(format!("{}: no such track file", track.display())).into());
     }
     let (w, h) = (cfg.camera.width, cfg.camera.height);
     let camera = load_camera_frame(&a.camera_frame, w, h)?;
     let garments = open_garments(&cfg);
     if garments.is_empty() {
-        return Err(UsageError(format!(
+        return Err(UsageError::new(format!(
             "{}: no usable garment database (garments.dir = {})",
             a.config.display(),
             cfg.garments.dir.display()
@@ -223,12 +223,12 @@ pub fn run(a: &RenderArgs) -> anyhow::Result<()> {
             ..TrackReplayOptions::default()
         },
     )
-    .map_err(|e| UsageError(format!("{}: {e}", track.display())))?;
+    .map_err(|e| UsageError::caused(track.display().to_string(), e))?;
     let (sw, sh) = a.screen.unwrap_or_else(|| screen_size(&cfg));
     let level = cfg.kiosk.simd_level();
     let layout = FrameLayout::rgba8888(sw, sh);
     let converter = Converter::new(w, h, &layout, &convert_params(&cfg), level)
-        .map_err(|e| UsageError(format!("screen {sw}x{sh}: {e}")))?;
+        .map_err(|e| UsageError::caused(format!("screen {sw}x{sh}"), e))?;
     let mut pipeline = Pipeline::new(&cfg, garments, 0.0)?;
     let s = compose(&mut pipeline, &camera, &mut skeletons, a.frames)?;
     if a.frames.is_some_and(|want| s.frames < want) {

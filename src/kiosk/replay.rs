@@ -49,19 +49,19 @@ pub struct ReplayArgs {
 
 /// Runs a replay.
 pub fn run(a: &ReplayArgs) -> anyhow::Result<()> {
-    let (mut cfg, warnings) = Config::load(&a.config).map_err(|e| UsageError(e.to_string()))?;
+    let (mut cfg, warnings) = Config::load(&a.config).map_err(UsageError::of)?;
     for w in warnings {
         tracing::debug!("{w}");
     }
     if let Some(sk) = &a.skeleton
         && !sk.is_file()
     {
-        return Err(UsageError(format!("{}: no such track file", sk.display())).into());
+        return Err(UsageError::new(format!("{}: no such track file", sk.display())).into());
     }
     if let Some(d) = &a.depth
         && !d.join("depth.toml").is_file()
     {
-        return Err(UsageError(format!(
+        return Err(UsageError::new(format!(
             "{}: not a depth recording (no depth.toml)",
             d.display()
         ))
@@ -81,7 +81,7 @@ pub fn run(a: &ReplayArgs) -> anyhow::Result<()> {
         Some(v) => {
             let c = ReplayColour::open(&frames_dir(v), fast)?;
             if c.size() != (w, h) {
-                return Err(UsageError(format!(
+                return Err(UsageError::new(format!(
                     "{}: frames are {}x{}, camera.width/height in {} say {w}x{h}",
                     v.display(),
                     c.size().0,
@@ -116,11 +116,11 @@ pub fn run(a: &ReplayArgs) -> anyhow::Result<()> {
             &cfg.engagement,
             false,
         )?),
-        (None, None) => return Err(UsageError("give --skeleton or --depth".into()).into()),
+        (None, None) => return Err(UsageError::new("give --skeleton or --depth").into()),
     };
     let garments = open_garments(&cfg);
     if garments.is_empty() {
-        return Err(UsageError(format!(
+        return Err(UsageError::new(format!(
             "{}: no usable garment database (garments.dir = {})",
             a.config.display(),
             cfg.garments.dir.display()

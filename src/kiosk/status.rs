@@ -364,12 +364,12 @@ fn status_path(a: &StatusArgs) -> anyhow::Result<PathBuf> {
         Ok(t) => t,
         Err(_) if !explicit => return Ok(PathBuf::from(DEFAULT_STATUS_FILE)),
         Err(e) => {
-            return Err(UsageError(format!("{}: cannot read: {e}", cfg.display())).into());
+            return Err(UsageError::caused(format!("{}: cannot read", cfg.display()), e).into());
         }
     };
     // Unknown tables are fine here: only [status] matters.
     let only: Only = toml::from_str(&text).map_err(|e| {
-        UsageError(format!(
+        UsageError::new(format!(
             "{}: {}",
             cfg.display(),
             e.message().trim().replace('\n', "; ")

@@ -192,7 +192,7 @@ pub struct SheetArgs {
 }
 
 fn usage(msg: impl Into<String>) -> anyhow::Error {
-    UsageError(msg.into()).into()
+    UsageError::new(msg.into()).into()
 }
 
 fn studio_err(e: StudioError) -> anyhow::Error {

@@ -868,7 +868,7 @@ pub fn run(a: &TrackerEvalArgs) -> anyhow::Result<()> {
             .collect()
     };
     if let Some(bad) = a.only.iter().find(|n| !known.contains(n)) {
-        return Err(crate::cli::UsageError(format!(
+        return Err(crate::cli::UsageError::new(format!(
             "--only {bad}: no such recording (there are {})",
             known.join(", ")
         ))

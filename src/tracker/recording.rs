@@ -552,6 +552,7 @@ fn stalled(device: String, idle: Duration) -> DeviceError {
     DeviceError::Gone {
         device,
         reason: format!("no depth frame for {} ms", idle.as_millis()),
+        source: None,
     }
 }
 

@@ -831,6 +831,7 @@ mod record_faults {
                 return Err(DeviceError::Gone {
                     device: "/dev/video0".into(),
                     reason: "unplugged".into(),
+                    source: None,
                 });
             }
             self.left -= 1;

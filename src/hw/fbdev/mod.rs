@@ -295,7 +295,8 @@ fn io_err(path: &Path, call: &'static str, source: std::io::Error) -> DeviceErro
     match source.raw_os_error() {
         Some(libc::ENODEV) | Some(libc::ENXIO) => DeviceError::Gone {
             device: path.display().to_string(),
-            reason: format!("{call}: {source}"),
+            reason: call.to_string(),
+            source: Some(Box::new(source)),
         },
         _ => DeviceError::Io {
             device: path.display().to_string(),

@@ -49,7 +49,8 @@ fn io_err(path: &Path, call: &'static str, source: std::io::Error) -> DeviceErro
     if source.raw_os_error() == Some(libc::ENODEV) {
         DeviceError::Gone {
             device: path.display().to_string(),
-            reason: format!("{call}: {source}"),
+            reason: call.to_string(),
+            source: Some(Box::new(source)),
         }
     } else {
         DeviceError::Io {
