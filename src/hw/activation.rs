@@ -41,7 +41,7 @@ pub enum Passed {
 }
 
 /// Why the environment's `LISTEN_*` variables were not usable.
-#[derive(Debug, PartialEq, Eq, thiserror::Error)]
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum ActivationError {
     #[error("LISTEN_FDS `{0}` is not a count of descriptors")]
     BadCount(String),
@@ -49,6 +49,21 @@ pub enum ActivationError {
     TooMany(u32),
     #[error("LISTEN_PID `{0}` is not a process id")]
     BadPid(String),
+}
+
+/// Why the passed socket could not be handed out.
+#[derive(Debug, thiserror::Error)]
+pub enum InheritError {
+    /// The `LISTEN_*` variables are not usable.
+    #[error(transparent)]
+    Environment(ActivationError),
+    /// A call on the passed socket failed (descriptor limit).
+    #[error("inherited skeleton socket: {call}")]
+    Socket {
+        call: &'static str,
+        #[source]
+        source: std::io::Error,
+    },
 }
 
 /// Reads `LISTEN_PID`/`LISTEN_FDS` as given (`None` = unset) for process
@@ -146,22 +161,24 @@ static INHERITED: OnceLock<Result<Option<UdpSocket>, ActivationError>> = OnceLoc
 /// A duplicate of the UDP socket the service manager passed, if any, with
 /// its address. Errors name the bad variable; a socket that cannot be
 /// duplicated (descriptor limit) is an I/O error for the caller to report.
-pub fn inherited_udp() -> Result<Option<(UdpSocket, SocketAddr)>, String> {
+pub fn inherited_udp() -> Result<Option<(UdpSocket, SocketAddr)>, InheritError> {
     let kept = INHERITED.get_or_init(|| {
         let pid = std::env::var("LISTEN_PID").ok();
         let fds = std::env::var("LISTEN_FDS").ok();
         parse_passed(pid.as_deref(), fds.as_deref(), std::process::id()).map(take_udp)
     });
     match kept {
-        Err(e) => Err(e.to_string()),
+        Err(e) => Err(InheritError::Environment(e.clone())),
         Ok(None) => Ok(None),
         Ok(Some(socket)) => {
-            let dup = socket
-                .try_clone()
-                .map_err(|e| format!("inherited skeleton socket: dup: {e}"))?;
-            let local = dup
-                .local_addr()
-                .map_err(|e| format!("inherited skeleton socket: getsockname: {e}"))?;
+            let dup = socket.try_clone().map_err(|source| InheritError::Socket {
+                call: "dup",
+                source,
+            })?;
+            let local = dup.local_addr().map_err(|source| InheritError::Socket {
+                call: "getsockname",
+                source,
+            })?;
             Ok(Some((dup, local)))
         }
     }

@@ -51,6 +51,14 @@ pub enum DeviceError {
     /// The device exists but cannot be used as configured.
     #[error("{device}: {reason}")]
     Unsupported { device: String, reason: String },
+    /// The device cannot be used as configured, for the reason `source`
+    /// gives (a parameter refused, the service manager's socket unusable).
+    #[error("{device}")]
+    Refused {
+        device: String,
+        #[source]
+        source: Box<dyn std::error::Error + Send + Sync>,
+    },
     /// An OS call failed.
     #[error("{device}: {call} failed")]
     Io {

@@ -194,11 +194,9 @@ pub fn open_skeletons(
                 allow: udp.allow.clone(),
                 ..UdpOptions::default()
             };
-            match crate::hw::activation::inherited_udp().map_err(|reason| {
-                DeviceError::Unsupported {
-                    device: bind.to_string(),
-                    reason,
-                }
+            match crate::hw::activation::inherited_udp().map_err(|e| DeviceError::Refused {
+                device: bind.to_string(),
+                source: Box::new(e),
             })? {
                 Some((socket, local)) => {
                     if local == bind {

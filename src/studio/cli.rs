@@ -422,7 +422,7 @@ fn proportions(p: &ProportionsArgs) -> anyhow::Result<()> {
     for t in &p.tracks {
         if t.is_dir() {
             let mut v: Vec<PathBuf> = std::fs::read_dir(t)
-                .map_err(|e| usage(format!("{}: {e}", t.display())))?
+                .map_err(|e| anyhow::Error::new(UsageError::caused(t.display().to_string(), e)))?
                 .filter_map(|e| e.ok().map(|e| e.path()))
                 .filter(|f| crate::skeleton::formats::is_track_file_name(f))
                 .collect();
@@ -435,7 +435,7 @@ fn proportions(p: &ProportionsArgs) -> anyhow::Result<()> {
     let mut real = Vec::new();
     for f in &files {
         let track = crate::skeleton::Track::read(f)
-            .map_err(|e| usage(format!("{}: {e:#}", f.display())))?;
+            .map_err(|e| anyhow::Error::new(UsageError::caused(f.display().to_string(), e)))?;
         real.push(sensor::measure(&track.frames));
     }
     let real = sensor::median_over(&real);

@@ -512,9 +512,9 @@ impl LiveTrackerSource {
         let step = if w >= 640 { 2 } else { 1 };
         let (tw, th) = (w / step as u32, h / step as u32);
         let k = crate::studio::depth::depth_camera(tw, th);
-        let tracker = Tracker::new(k, params, zone).map_err(|e| DeviceError::Unsupported {
+        let tracker = Tracker::new(k, params, zone).map_err(|e| DeviceError::Refused {
             device: device.display().to_string(),
-            reason: e.to_string(),
+            source: Box::new(e),
         })?;
         let trace_err = |p: &Path, call, source| DeviceError::Io {
             device: p.display().to_string(),
