@@ -51,17 +51,26 @@ impl Default for BuildParams {
 
 impl BuildParams {
     /// Checks ranges; the message names the bad field.
-    pub fn validate(&self) -> Result<(), String> {
-        self.key.validate().map_err(|e| format!("key.{e}"))?;
+    pub fn validate(&self) -> Result<(), crate::param::ParamError> {
+        self.key.validate().map_err(|e| crate::param::ParamError {
+            msg: format!("key.{}", e.msg),
+            ..e.within("key")
+        })?;
         if self.pca_dims > crate::transfer::POSE_DIM as u32 {
-            return Err(format!(
-                "pca_dims = {} must be at most {}",
-                self.pca_dims,
-                crate::transfer::POSE_DIM
+            return Err(crate::param::ParamError::new(
+                "pca_dims",
+                format!(
+                    "pca_dims = {} must be at most {}",
+                    self.pca_dims,
+                    crate::transfer::POSE_DIM
+                ),
             ));
         }
         if self.jobs > 256 {
-            return Err(format!("jobs = {} must be at most 256", self.jobs));
+            return Err(crate::param::ParamError::new(
+                "jobs",
+                format!("jobs = {} must be at most 256", self.jobs),
+            ));
         }
         Ok(())
     }
@@ -151,7 +160,9 @@ pub enum BuildError {
     #[error("every frame was bad ({skipped} skipped); nothing to write")]
     AllSkipped { skipped: usize },
     #[error("invalid build parameters: {0}")]
-    Params(String),
+    Params(crate::param::ParamError),
+    #[error("build threads")]
+    Jobs(#[source] rayon::ThreadPoolBuildError),
     #[error("writing the database")]
     Db(#[source] DbError),
 }
@@ -597,7 +608,7 @@ pub fn build(
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(params.jobs as usize)
         .build()
-        .map_err(|e| BuildError::Params(format!("jobs: {e}")))?;
+        .map_err(BuildError::Jobs)?;
     let mut clips = ClipSplitter::new(&track.clips, &index_in_clip);
     let chunk = 8 * pool.current_num_threads().max(1);
     let mut skipped = Vec::new();
@@ -736,6 +747,6 @@ mod tests {
             pca_dims: 99,
             ..BuildParams::default()
         };
-        assert!(p.validate().unwrap_err().contains("pca_dims"));
+        assert!(p.validate().unwrap_err().msg.contains("pca_dims"));
     }
 }

@@ -241,7 +241,7 @@ fn run_build(a: &BuildArgs) -> anyhow::Result<()> {
         ..BuildParams::default()
     };
     params.key.key = a.key.or(ct.capture.key).unwrap_or(KeyColour::Auto);
-    params.validate().map_err(UsageError::new)?;
+    params.validate().map_err(UsageError::of)?;
     let name = a
         .name
         .clone()

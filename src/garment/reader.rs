@@ -121,7 +121,7 @@ impl Default for OpenOptions {
 impl OpenOptions {
     /// Every combination of values is valid; kept for the configuration
     /// layer's uniform `validate()` step.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), crate::param::ParamError> {
         Ok(())
     }
 }

@@ -145,28 +145,48 @@ impl Default for CaptureOptions {
     }
 }
 
-fn check_size(width: u32, height: u32, fps: u32, buffers: u32) -> Result<(), String> {
+fn check_size(
+    width: u32,
+    height: u32,
+    fps: u32,
+    buffers: u32,
+) -> Result<(), crate::param::ParamError> {
     if !(2..=8192).contains(&width) || !(2..=8192).contains(&height) {
-        return Err(format!("width/height = {width}x{height}: must be 2..=8192"));
+        return Err(crate::param::ParamError::new(
+            "width",
+            format!("width/height = {width}x{height}: must be 2..=8192"),
+        ));
     }
     if !(1..=240).contains(&fps) {
-        return Err(format!("fps = {fps}: must be 1..=240"));
+        return Err(crate::param::ParamError::new(
+            "fps",
+            format!("fps = {fps}: must be 1..=240"),
+        ));
     }
     if !(2..=32).contains(&buffers) {
-        return Err(format!("buffers = {buffers}: must be 2..=32"));
+        return Err(crate::param::ParamError::new(
+            "buffers",
+            format!("buffers = {buffers}: must be 2..=32"),
+        ));
     }
     Ok(())
 }
 
 impl CaptureOptions {
     /// Checks the values; the message names the bad field.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), crate::param::ParamError> {
         check_size(self.width, self.height, self.fps, self.buffers)?;
         if self.formats.is_empty() {
-            return Err("formats: must name at least one format".into());
+            return Err(crate::param::ParamError::new(
+                "formats",
+                "formats: must name at least one format",
+            ));
         }
         if let Some(f) = self.formats.iter().find(|f| f.is_depth()) {
-            return Err(format!("formats: {f:?} is a depth format"));
+            return Err(crate::param::ParamError::new(
+                "formats",
+                format!("formats: {f:?} is a depth format"),
+            ));
         }
         Ok(())
     }
@@ -200,13 +220,19 @@ impl Default for DepthCaptureOptions {
 
 impl DepthCaptureOptions {
     /// Checks the values; the message names the bad field.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), crate::param::ParamError> {
         check_size(self.width, self.height, self.fps, self.buffers)?;
         if self.formats.is_empty() {
-            return Err("formats: must name at least one format".into());
+            return Err(crate::param::ParamError::new(
+                "formats",
+                "formats: must name at least one format",
+            ));
         }
         if let Some(f) = self.formats.iter().find(|f| !f.is_depth()) {
-            return Err(format!("formats: {f:?} is not a depth format"));
+            return Err(crate::param::ParamError::new(
+                "formats",
+                format!("formats: {f:?} is not a depth format"),
+            ));
         }
         Ok(())
     }
@@ -393,12 +419,12 @@ mod tests {
             fps: 0,
             ..CaptureOptions::default()
         };
-        assert!(bad.validate().unwrap_err().starts_with("fps"));
+        assert!(bad.validate().unwrap_err().msg.starts_with("fps"));
         let bad = CaptureOptions {
             formats: vec![PixelFormat::Z16],
             ..CaptureOptions::default()
         };
-        assert!(bad.validate().unwrap_err().starts_with("formats"));
+        assert!(bad.validate().unwrap_err().msg.starts_with("formats"));
         let opts: CaptureOptions =
             toml::from_str("device = \"/dev/video2\"\nformats = [\"MJPEG\", \"GRBG\"]").unwrap();
         assert_eq!(opts.formats, [PixelFormat::Mjpeg, PixelFormat::Grbg]);

@@ -356,15 +356,21 @@ impl Default for PngOptions {
 
 impl PngOptions {
     /// Checks the values; the message names the bad field.
-    pub fn validate(&self) -> Result<(), &'static str> {
+    pub fn validate(&self) -> Result<(), crate::param::ParamError> {
         if self.every == 0 {
-            return Err("every must be at least 1");
+            return Err(crate::param::ParamError::new(
+                "every",
+                "every must be at least 1",
+            ));
         }
         if self.prefix.is_empty()
             || self.prefix.starts_with('.')
             || self.prefix.contains(['/', '\\', '\0'])
         {
-            return Err("prefix must be a plain, non-empty file name part");
+            return Err(crate::param::ParamError::new(
+                "prefix",
+                "prefix must be a plain, non-empty file name part",
+            ));
         }
         Ok(())
     }
@@ -593,11 +599,11 @@ mod tests {
             every: 0,
             ..Default::default()
         };
-        assert!(o.validate().unwrap_err().contains("every"));
+        assert!(o.validate().unwrap_err().msg.contains("every"));
         let o = PngOptions {
             prefix: "../x".into(),
             ..Default::default()
         };
-        assert!(o.validate().unwrap_err().contains("prefix"));
+        assert!(o.validate().unwrap_err().msg.contains("prefix"));
     }
 }

@@ -69,7 +69,7 @@ pub enum RecordError {
     #[error("capture.toml")]
     Toml(#[source] toml::ser::Error),
     #[error("invalid record options: {0}")]
-    Options(String),
+    Options(crate::param::ParamError),
 }
 
 /// How long and with which camera model to record.
@@ -94,11 +94,14 @@ impl Default for RecordOptions {
 
 impl RecordOptions {
     /// Checks the values; the message names the bad field.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), crate::param::ParamError> {
         if !(self.seconds.is_finite() && self.seconds > 0.0 && self.seconds <= 24.0 * 3600.0) {
-            return Err(format!(
-                "seconds = {}: must be above 0 and at most a day",
-                self.seconds
+            return Err(crate::param::ParamError::new(
+                "seconds",
+                format!(
+                    "seconds = {}: must be above 0 and at most a day",
+                    self.seconds
+                ),
             ));
         }
         Ok(())

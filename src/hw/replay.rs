@@ -77,6 +77,8 @@ pub enum ReplayError {
     EmptyTrack { path: PathBuf },
     #[error("invalid replay options: {0}")]
     Options(String),
+    #[error("invalid replay options: {0}")]
+    Param(crate::param::ParamError),
 }
 
 /// How a colour replay plays.
@@ -107,11 +109,14 @@ impl Default for ReplayOptions {
 
 impl ReplayOptions {
     /// Checks the values; the message names the bad field.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), crate::param::ParamError> {
         if !(self.fps.is_finite() && self.fps > 0.0 && self.fps <= MAX_REPLAY_FPS) {
-            return Err(format!(
-                "fps = {}: must be above 0 and at most {MAX_REPLAY_FPS}",
-                self.fps
+            return Err(crate::param::ParamError::new(
+                "fps",
+                format!(
+                    "fps = {}: must be above 0 and at most {MAX_REPLAY_FPS}",
+                    self.fps
+                ),
             ));
         }
         Ok(())
@@ -201,7 +206,7 @@ impl ReplayColour {
     /// Opens a recording: `dir` is a capture folder (with `frames/`) or the
     /// frames folder itself. Every frame's header is checked for its size.
     pub fn open(dir: &Path, opts: ReplayOptions) -> Result<Self, ReplayError> {
-        opts.validate().map_err(ReplayError::Options)?;
+        opts.validate().map_err(ReplayError::Param)?;
         let fdir = frames_dir(dir);
         let files = list_frames(&fdir)?;
         let mut file_buf = Vec::new();
@@ -417,21 +422,24 @@ impl Default for TrackReplayOptions {
 
 impl TrackReplayOptions {
     /// Checks the values; the message names the bad field.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), crate::param::ParamError> {
         if !(self.speed.is_finite() && self.speed > 0.0 && self.speed <= 100.0) {
-            return Err(format!(
-                "speed = {}: must be above 0 and at most 100",
-                self.speed
+            return Err(crate::param::ParamError::new(
+                "speed",
+                format!("speed = {}: must be above 0 and at most 100", self.speed),
             ));
         }
         if !(self.rate_hz.is_finite() && (0.0..=240.0).contains(&self.rate_hz)) {
-            return Err(format!(
-                "rate_hz = {}: must be 0 (as recorded) to 240",
-                self.rate_hz
+            return Err(crate::param::ParamError::new(
+                "rate_hz",
+                format!("rate_hz = {}: must be 0 (as recorded) to 240", self.rate_hz),
             ));
         }
         if !(self.max_gap_ms.is_finite() && self.max_gap_ms > 0.0) {
-            return Err(format!("max_gap_ms = {}: must be above 0", self.max_gap_ms));
+            return Err(crate::param::ParamError::new(
+                "max_gap_ms",
+                format!("max_gap_ms = {}: must be above 0", self.max_gap_ms),
+            ));
         }
         Ok(())
     }
@@ -464,7 +472,7 @@ impl ReplaySkeleton {
         path: &Path,
         opts: TrackReplayOptions,
     ) -> Result<Self, ReplayError> {
-        opts.validate().map_err(ReplayError::Options)?;
+        opts.validate().map_err(ReplayError::Param)?;
         if track.is_empty() {
             return Err(ReplayError::EmptyTrack {
                 path: path.to_path_buf(),
@@ -606,7 +614,7 @@ impl NeutralColour {
         rgb: [u8; 3],
         opts: ReplayOptions,
     ) -> Result<Self, ReplayError> {
-        opts.validate().map_err(ReplayError::Options)?;
+        opts.validate().map_err(ReplayError::Param)?;
         if width == 0 || height == 0 {
             return Err(ReplayError::Options(format!(
                 "width/height = {width}x{height}: must not be zero"
@@ -805,6 +813,6 @@ mod tests {
             fps: f64::NAN,
             ..unpaced()
         };
-        assert!(bad.validate().unwrap_err().contains("fps"));
+        assert!(bad.validate().unwrap_err().msg.contains("fps"));
     }
 }

@@ -78,15 +78,18 @@ const BOTTOMS: [[u8; 3]; 4] = [[50, 55, 75], [40, 40, 42], [110, 95, 75], [70, 8
 
 impl BodyParams {
     /// Checks the ranges; the message names the bad field.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), crate::param::ParamError> {
         if !(1.45..=2.05).contains(&self.height_m) {
-            return Err(format!(
-                "height_m = {} is outside 1.45..=2.05",
-                self.height_m
+            return Err(crate::param::ParamError::new(
+                "height_m",
+                format!("height_m = {} is outside 1.45..=2.05", self.height_m),
             ));
         }
         if !(0.8..=1.25).contains(&self.width) {
-            return Err(format!("width = {} is outside 0.8..=1.25", self.width));
+            return Err(crate::param::ParamError::new(
+                "width",
+                format!("width = {} is outside 0.8..=1.25", self.width),
+            ));
         }
         Ok(())
     }
@@ -521,5 +524,5 @@ pub fn build_body(mb: &mut MeshBuilder, j: &[Vec3; JOINT_COUNT], rig: &Rig, look
 
 /// Checks a body's parameters and turns a failure into the studio's error.
 pub fn check(p: &BodyParams) -> Result<(), StudioError> {
-    p.validate().map_err(StudioError::Invalid)
+    p.validate().map_err(StudioError::Param)
 }

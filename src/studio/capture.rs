@@ -125,26 +125,29 @@ impl FaultParams {
     }
 
     /// Checks the ranges; the message names the bad field.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), crate::param::ParamError> {
         if !(0.0..=0.9).contains(&self.light_falloff) {
-            return Err(format!(
-                "light_falloff = {} is outside 0..=0.9",
-                self.light_falloff
+            return Err(crate::param::ParamError::new(
+                "light_falloff",
+                format!("light_falloff = {} is outside 0..=0.9", self.light_falloff),
             ));
         }
         if !(0.0..=40.0).contains(&self.noise_sigma) {
-            return Err(format!(
-                "noise_sigma = {} is outside 0..=40",
-                self.noise_sigma
+            return Err(crate::param::ParamError::new(
+                "noise_sigma",
+                format!("noise_sigma = {} is outside 0..=40", self.noise_sigma),
             ));
         }
         if !(0.0..=1.0).contains(&self.spill) {
-            return Err(format!("spill = {} is outside 0..=1", self.spill));
+            return Err(crate::param::ParamError::new(
+                "spill",
+                format!("spill = {} is outside 0..=1", self.spill),
+            ));
         }
         if self.spill_radius_px > 32 {
-            return Err(format!(
-                "spill_radius_px = {} is above 32",
-                self.spill_radius_px
+            return Err(crate::param::ParamError::new(
+                "spill_radius_px",
+                format!("spill_radius_px = {} is above 32", self.spill_radius_px),
             ));
         }
         Ok(())
@@ -608,9 +611,9 @@ pub fn render_capture(
     progress: &(dyn Fn(usize, usize) + Sync),
 ) -> Result<CaptureSummary, StudioError> {
     check_size(spec.width, spec.height, spec.fps, spec.frames)?;
-    spec.body.validate().map_err(StudioError::Invalid)?;
-    spec.render.validate().map_err(StudioError::Invalid)?;
-    spec.faults.validate().map_err(StudioError::Invalid)?;
+    spec.body.validate().map_err(StudioError::Param)?;
+    spec.render.validate().map_err(StudioError::Param)?;
+    spec.faults.validate().map_err(StudioError::Param)?;
     let rig = spec.body.rig();
     let perf = Performance::with_travel(&spec.motions, &rig, spec.seed, spec.travel)?;
     let n = spec
@@ -727,9 +730,9 @@ pub fn render_shopper(
     progress: &(dyn Fn(usize, usize) + Sync),
 ) -> Result<CaptureSummary, StudioError> {
     check_size(spec.width, spec.height, spec.fps, spec.frames)?;
-    spec.body.validate().map_err(StudioError::Invalid)?;
-    spec.render.validate().map_err(StudioError::Invalid)?;
-    spec.noise.validate().map_err(StudioError::Invalid)?;
+    spec.body.validate().map_err(StudioError::Param)?;
+    spec.render.validate().map_err(StudioError::Param)?;
+    spec.noise.validate().map_err(StudioError::Param)?;
     check((0.0..=40.0).contains(&spec.camera_noise_sigma), || {
         format!(
             "camera_noise_sigma = {} is outside 0..=40",

@@ -327,7 +327,7 @@ pub fn run(a: &SynthArgs) -> anyhow::Result<()> {
             if let Some(s) = &c.hair {
                 body.hair = parse_rgb(s, "hair").map_err(usage)?;
             }
-            body.validate().map_err(usage)?;
+            body.validate().map_err(UsageError::of)?;
             let mut spec = ShopperSpec::new(motions(&c.common)?);
             spec.travel = travel(&c.common, spec.travel)?;
             spec.body = body;
@@ -444,7 +444,7 @@ fn proportions(p: &ProportionsArgs) -> anyhow::Result<()> {
         width: p.build,
         ..BodyParams::default()
     };
-    body.validate().map_err(usage)?;
+    body.validate().map_err(UsageError::of)?;
     let motions = sensor::FRONT_FACING_MOTIONS
         .iter()
         .map(|m| MotionSpec::parse(m).map_err(usage))

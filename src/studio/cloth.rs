@@ -82,32 +82,47 @@ impl Default for ClothParams {
 
 impl ClothParams {
     /// Checks the ranges; the message names the bad field.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), crate::param::ParamError> {
         if !(3..=64).contains(&self.rows) {
-            return Err(format!("rows = {} is outside 3..=64", self.rows));
+            return Err(crate::param::ParamError::new(
+                "rows",
+                format!("rows = {} is outside 3..=64", self.rows),
+            ));
         }
         if !(8..=256).contains(&self.cols) {
-            return Err(format!("cols = {} is outside 8..=256", self.cols));
+            return Err(crate::param::ParamError::new(
+                "cols",
+                format!("cols = {} is outside 8..=256", self.cols),
+            ));
         }
         if !(0.02..=1.5).contains(&self.length_m) {
-            return Err(format!(
-                "length_m = {} is outside 0.02..=1.5",
-                self.length_m
+            return Err(crate::param::ParamError::new(
+                "length_m",
+                format!("length_m = {} is outside 0.02..=1.5", self.length_m),
             ));
         }
         if !(0.0..=90.0).contains(&self.flare_deg) {
-            return Err(format!("flare_deg = {} is outside 0..=90", self.flare_deg));
+            return Err(crate::param::ParamError::new(
+                "flare_deg",
+                format!("flare_deg = {} is outside 0..=90", self.flare_deg),
+            ));
         }
         if !(0.0..=1.0).contains(&self.attach_s) {
-            return Err(format!("attach_s = {} is outside 0..=1", self.attach_s));
+            return Err(crate::param::ParamError::new(
+                "attach_s",
+                format!("attach_s = {} is outside 0..=1", self.attach_s),
+            ));
         }
         if !(30.0..=2000.0).contains(&self.rate_hz) {
-            return Err(format!("rate_hz = {} is outside 30..=2000", self.rate_hz));
+            return Err(crate::param::ParamError::new(
+                "rate_hz",
+                format!("rate_hz = {} is outside 30..=2000", self.rate_hz),
+            ));
         }
         if !(1..=50).contains(&self.iterations) {
-            return Err(format!(
-                "iterations = {} is outside 1..=50",
-                self.iterations
+            return Err(crate::param::ParamError::new(
+                "iterations",
+                format!("iterations = {} is outside 1..=50", self.iterations),
             ));
         }
         for (name, v) in [
@@ -115,14 +130,23 @@ impl ClothParams {
             ("bend_stiffness", self.bend_stiffness),
         ] {
             if !(0.0..=1.0).contains(&v) {
-                return Err(format!("{name} = {v} is outside 0..=1"));
+                return Err(crate::param::ParamError::new(
+                    name,
+                    format!("{name} = {v} is outside 0..=1"),
+                ));
             }
         }
         if !(0.0..=20.0).contains(&self.damping) {
-            return Err(format!("damping = {} is outside 0..=20", self.damping));
+            return Err(crate::param::ParamError::new(
+                "damping",
+                format!("damping = {} is outside 0..=20", self.damping),
+            ));
         }
         if !(0.0..=5.0).contains(&self.settle_s) {
-            return Err(format!("settle_s = {} is outside 0..=5", self.settle_s));
+            return Err(crate::param::ParamError::new(
+                "settle_s",
+                format!("settle_s = {} is outside 0..=5", self.settle_s),
+            ));
         }
         Ok(())
     }

@@ -154,23 +154,29 @@ impl DepthNoise {
     }
 
     /// Checks the ranges; the message names the bad field.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), crate::param::ParamError> {
         if !(0.0..=3.0).contains(&self.disparity_sigma) {
-            return Err(format!(
-                "disparity_sigma = {} is outside 0..=3",
-                self.disparity_sigma
+            return Err(crate::param::ParamError::new(
+                "disparity_sigma",
+                format!(
+                    "disparity_sigma = {} is outside 0..=3",
+                    self.disparity_sigma
+                ),
             ));
         }
         if !(0.0..=1.0).contains(&self.edge_dropout) {
-            return Err(format!(
-                "edge_dropout = {} is outside 0..=1",
-                self.edge_dropout
+            return Err(crate::param::ParamError::new(
+                "edge_dropout",
+                format!("edge_dropout = {} is outside 0..=1", self.edge_dropout),
             ));
         }
         if !(0.0..=0.2).contains(&self.speckle_dropout) {
-            return Err(format!(
-                "speckle_dropout = {} is outside 0..=0.2",
-                self.speckle_dropout
+            return Err(crate::param::ParamError::new(
+                "speckle_dropout",
+                format!(
+                    "speckle_dropout = {} is outside 0..=0.2",
+                    self.speckle_dropout
+                ),
             ));
         }
         for (name, v) in [
@@ -179,7 +185,10 @@ impl DepthNoise {
             ("dark_dropout", self.dark_dropout),
         ] {
             if !(0.0..=1.0).contains(&v) {
-                return Err(format!("{name} = {v} is outside 0..=1"));
+                return Err(crate::param::ParamError::new(
+                    name,
+                    format!("{name} = {v} is outside 0..=1"),
+                ));
             }
         }
         Ok(())
@@ -657,8 +666,8 @@ pub fn render_depth(
     if !(spec.tilt_deg.is_finite() && spec.tilt_deg.abs() <= 15.0) {
         return Err(inv("tilt_deg must be within +-15 degrees".into()));
     }
-    spec.body.validate().map_err(inv)?;
-    spec.noise.validate().map_err(inv)?;
+    spec.body.validate().map_err(StudioError::Param)?;
+    spec.noise.validate().map_err(StudioError::Param)?;
     let t0 = std::time::Instant::now();
     let rig = spec.body.rig();
     let perf = Performance::with_travel(&spec.motions, &rig, spec.seed, spec.travel)?;

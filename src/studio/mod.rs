@@ -53,6 +53,9 @@ pub enum StudioError {
     /// A spec or parameter is out of range (the message names the field).
     #[error("{0}")]
     Invalid(String),
+    /// A parameter table's value is out of range.
+    #[error("{0}")]
+    Param(crate::param::ParamError),
     #[error(transparent)]
     Bvh(#[from] bvh::BvhError),
     #[error(
@@ -90,6 +93,7 @@ impl StudioError {
         matches!(
             self,
             StudioError::Invalid(_)
+                | StudioError::Param(_)
                 | StudioError::Bvh(_)
                 | StudioError::UnknownSkeleton { .. }
                 | StudioError::Retarget { .. }

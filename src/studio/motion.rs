@@ -390,17 +390,23 @@ impl MotionSpec {
             speed,
             amplitude: amp,
         };
-        spec.validate()?;
+        spec.validate().map_err(|e| e.msg)?;
         Ok(spec)
     }
 
     /// Checks the factors; the message names the bad field.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), crate::param::ParamError> {
         if !(0.2..=4.0).contains(&self.speed) {
-            return Err(format!("speed = {} is outside 0.2..=4", self.speed));
+            return Err(crate::param::ParamError::new(
+                "speed",
+                format!("speed = {} is outside 0.2..=4", self.speed),
+            ));
         }
         if !(0.2..=2.0).contains(&self.amplitude) {
-            return Err(format!("amplitude = {} is outside 0.2..=2", self.amplitude));
+            return Err(crate::param::ParamError::new(
+                "amplitude",
+                format!("amplitude = {} is outside 0.2..=2", self.amplitude),
+            ));
         }
         Ok(())
     }
@@ -738,7 +744,7 @@ impl Performance {
             *t += dur;
         };
         for spec in specs {
-            spec.validate().map_err(StudioError::Invalid)?;
+            spec.validate().map_err(StudioError::Param)?;
             match &spec.source {
                 MotionSource::Procedural(Procedural::FittingSession) => {
                     for (m, k) in Procedural::SESSION {

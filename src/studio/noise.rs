@@ -61,20 +61,26 @@ impl Default for NoiseParams {
 
 impl NoiseParams {
     /// Checks the ranges; the message names the bad field.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), crate::param::ParamError> {
         if !(0.0..=0.1).contains(&self.jitter_m) {
-            return Err(format!("jitter_m = {} is outside 0..=0.1", self.jitter_m));
+            return Err(crate::param::ParamError::new(
+                "jitter_m",
+                format!("jitter_m = {} is outside 0..=0.1", self.jitter_m),
+            ));
         }
         if !(0.0..=10.0).contains(&self.extremity_factor) {
-            return Err(format!(
-                "extremity_factor = {} is outside 0..=10",
-                self.extremity_factor
+            return Err(crate::param::ParamError::new(
+                "extremity_factor",
+                format!(
+                    "extremity_factor = {} is outside 0..=10",
+                    self.extremity_factor
+                ),
             ));
         }
         if !(0.0..1.0).contains(&self.correlation) {
-            return Err(format!(
-                "correlation = {} is outside 0..1",
-                self.correlation
+            return Err(crate::param::ParamError::new(
+                "correlation",
+                format!("correlation = {} is outside 0..1", self.correlation),
             ));
         }
         for (n, v) in [
@@ -82,25 +88,37 @@ impl NoiseParams {
             ("lost_rate", self.lost_rate),
         ] {
             if !(0.0..=0.5).contains(&v) {
-                return Err(format!("{n} = {v} is outside 0..=0.5"));
+                return Err(crate::param::ParamError::new(
+                    n,
+                    format!("{n} = {v} is outside 0..=0.5"),
+                ));
             }
         }
         if self.episode_frames[0] == 0 || self.episode_frames[0] > self.episode_frames[1] {
-            return Err(format!(
-                "episode_frames = {:?} is not 1 <= min <= max",
-                self.episode_frames
+            return Err(crate::param::ParamError::new(
+                "episode_frames",
+                format!(
+                    "episode_frames = {:?} is not 1 <= min <= max",
+                    self.episode_frames
+                ),
             ));
         }
         if !(0.0..=0.5).contains(&self.inferred_offset_m) {
-            return Err(format!(
-                "inferred_offset_m = {} is outside 0..=0.5",
-                self.inferred_offset_m
+            return Err(crate::param::ParamError::new(
+                "inferred_offset_m",
+                format!(
+                    "inferred_offset_m = {} is outside 0..=0.5",
+                    self.inferred_offset_m
+                ),
             ));
         }
         if !(1.0..=10.0).contains(&self.inferred_jitter_factor) {
-            return Err(format!(
-                "inferred_jitter_factor = {} is outside 1..=10",
-                self.inferred_jitter_factor
+            return Err(crate::param::ParamError::new(
+                "inferred_jitter_factor",
+                format!(
+                    "inferred_jitter_factor = {} is outside 1..=10",
+                    self.inferred_jitter_factor
+                ),
             ));
         }
         Ok(())

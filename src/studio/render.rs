@@ -52,21 +52,30 @@ impl Default for RenderParams {
 
 impl RenderParams {
     /// Checks the ranges; the message names the bad field.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), crate::param::ParamError> {
         if !(1..=4).contains(&self.supersample) {
-            return Err(format!(
-                "supersample = {} is outside 1..=4",
-                self.supersample
+            return Err(crate::param::ParamError::new(
+                "supersample",
+                format!("supersample = {} is outside 1..=4", self.supersample),
             ));
         }
         if !(0.0..=1.0).contains(&self.ambient) {
-            return Err(format!("ambient = {} is outside 0..=1", self.ambient));
+            return Err(crate::param::ParamError::new(
+                "ambient",
+                format!("ambient = {} is outside 0..=1", self.ambient),
+            ));
         }
         if !(0.0..=1.5).contains(&self.diffuse) {
-            return Err(format!("diffuse = {} is outside 0..=1.5", self.diffuse));
+            return Err(crate::param::ParamError::new(
+                "diffuse",
+                format!("diffuse = {} is outside 0..=1.5", self.diffuse),
+            ));
         }
         if len(self.light_dir) < 1e-6 {
-            return Err("light_dir is a zero vector".into());
+            return Err(crate::param::ParamError::new(
+                "light_dir",
+                "light_dir is a zero vector",
+            ));
         }
         Ok(())
     }

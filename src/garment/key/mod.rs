@@ -153,68 +153,83 @@ impl Default for KeyParams {
 
 impl KeyParams {
     /// Checks ranges; the message names the bad field.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), crate::param::ParamError> {
         if self.thin_px > 16 {
-            return Err(format!("thin_px = {} must be 0..=16", self.thin_px));
+            return Err(crate::param::ParamError::new(
+                "thin_px",
+                format!("thin_px = {} must be 0..=16", self.thin_px),
+            ));
         }
         if !(0.0..=1.0).contains(&self.shadow_level) {
-            return Err(format!(
-                "shadow_level = {} must be 0..=1",
-                self.shadow_level
+            return Err(crate::param::ParamError::new(
+                "shadow_level",
+                format!("shadow_level = {} must be 0..=1", self.shadow_level),
             ));
         }
         if !(0.0..=0.5).contains(&self.min_piece_share) {
-            return Err(format!(
-                "min_piece_share = {} must be 0..=0.5",
-                self.min_piece_share
+            return Err(crate::param::ParamError::new(
+                "min_piece_share",
+                format!("min_piece_share = {} must be 0..=0.5", self.min_piece_share),
             ));
         }
         if !(1..=256).contains(&self.border_px) {
-            return Err(format!("border_px = {} must be 1..=256", self.border_px));
+            return Err(crate::param::ParamError::new(
+                "border_px",
+                format!("border_px = {} must be 1..=256", self.border_px),
+            ));
         }
         if !(1..=255).contains(&self.min_backdrop_strength) {
-            return Err(format!(
-                "min_backdrop_strength = {} must be 1..=255",
-                self.min_backdrop_strength
+            return Err(crate::param::ParamError::new(
+                "min_backdrop_strength",
+                format!(
+                    "min_backdrop_strength = {} must be 1..=255",
+                    self.min_backdrop_strength
+                ),
             ));
         }
         if !(0.0..0.5).contains(&self.black_clip) {
-            return Err(format!(
-                "black_clip = {} must be in [0, 0.5)",
-                self.black_clip
+            return Err(crate::param::ParamError::new(
+                "black_clip",
+                format!("black_clip = {} must be in [0, 0.5)", self.black_clip),
             ));
         }
         if !(self.white_clip > 0.5 && self.white_clip <= 1.0) {
-            return Err(format!(
-                "white_clip = {} must be in (0.5, 1]",
-                self.white_clip
+            return Err(crate::param::ParamError::new(
+                "white_clip",
+                format!("white_clip = {} must be in (0.5, 1]", self.white_clip),
             ));
         }
         if !(1..=64).contains(&self.edge_radius_px) {
-            return Err(format!(
-                "edge_radius_px = {} must be 1..=64",
-                self.edge_radius_px
+            return Err(crate::param::ParamError::new(
+                "edge_radius_px",
+                format!("edge_radius_px = {} must be 1..=64", self.edge_radius_px),
             ));
         }
         if !(self.min_colour_separation >= 1.0 && self.min_colour_separation <= 255.0) {
-            return Err(format!(
-                "min_colour_separation = {} must be in [1, 255]",
-                self.min_colour_separation
+            return Err(crate::param::ParamError::new(
+                "min_colour_separation",
+                format!(
+                    "min_colour_separation = {} must be in [1, 255]",
+                    self.min_colour_separation
+                ),
             ));
         }
         if !(0.0..=1.0).contains(&self.isolated_min) {
-            return Err(format!(
-                "isolated_min = {} must be in [0, 1]",
-                self.isolated_min
+            return Err(crate::param::ParamError::new(
+                "isolated_min",
+                format!("isolated_min = {} must be in [0, 1]", self.isolated_min),
             ));
         }
         if self.spill_px > 32 {
-            return Err(format!("spill_px = {} must be at most 32", self.spill_px));
+            return Err(crate::param::ParamError::new(
+                "spill_px",
+                format!("spill_px = {} must be at most 32", self.spill_px),
+            ));
         }
         if self.margin_px > 1024 {
-            return Err(format!(
-                "margin_px = {} must be at most 1024",
-                self.margin_px
+            return Err(crate::param::ParamError::new(
+                "margin_px",
+                format!("margin_px = {} must be at most 1024", self.margin_px),
             ));
         }
         Ok(())

@@ -140,7 +140,7 @@ fn refuses_non_backdrop_and_cleans_speckles_and_holes() {
         white_clip: 0.2,
         ..KeyParams::default()
     };
-    assert!(bad.validate().unwrap_err().contains("white_clip"));
+    assert!(bad.validate().unwrap_err().msg.contains("white_clip"));
 }
 
 #[test]

@@ -66,9 +66,12 @@ impl Default for FbOptions {
 
 impl FbOptions {
     /// Checks the values; the message names the bad field.
-    pub fn validate(&self) -> Result<(), &'static str> {
+    pub fn validate(&self) -> Result<(), crate::param::ParamError> {
         if !(1..=2).contains(&self.buffers) {
-            return Err("buffers must be 1 or 2");
+            return Err(crate::param::ParamError::new(
+                "buffers",
+                "buffers must be 1 or 2",
+            ));
         }
         Ok(())
     }
@@ -694,7 +697,7 @@ mod tests {
         assert!(!o.vsync && o.enlarge_virtual);
         assert!(o.validate().is_ok());
         let o: FbOptions = toml::from_str("buffers = 3").unwrap();
-        assert!(o.validate().unwrap_err().contains("buffers"));
+        assert!(o.validate().unwrap_err().msg.contains("buffers"));
         assert!(toml::from_str::<FbOptions>("bufers = 1").is_err());
     }
 

@@ -332,20 +332,29 @@ impl Default for UdpOptions {
 
 impl UdpOptions {
     /// Checks the values; the message names the bad field.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), crate::param::ParamError> {
         if self.bind.ip().is_multicast() {
-            return Err(format!(
-                "bind = {}: multicast addresses are not supported",
-                self.bind
+            return Err(crate::param::ParamError::new(
+                "bind",
+                format!(
+                    "bind = {}: multicast addresses are not supported",
+                    self.bind
+                ),
             ));
         }
         if self.allow.is_empty() {
-            return Err("allow: empty, no sender could be heard".into());
+            return Err(crate::param::ParamError::new(
+                "allow",
+                "allow: empty, no sender could be heard",
+            ));
         }
         if self.allow.len() > MAX_ALLOWED_NETS {
-            return Err(format!(
-                "allow: {} networks, at most {MAX_ALLOWED_NETS}",
-                self.allow.len()
+            return Err(crate::param::ParamError::new(
+                "allow",
+                format!(
+                    "allow: {} networks, at most {MAX_ALLOWED_NETS}",
+                    self.allow.len()
+                ),
             ));
         }
         Ok(())
@@ -355,9 +364,9 @@ impl UdpOptions {
 impl UdpOptions {
     /// [`UdpOptions::validate`] as the device error the constructors return.
     fn checked(&self) -> Result<(), DeviceError> {
-        self.validate().map_err(|reason| DeviceError::Unsupported {
+        self.validate().map_err(|e| DeviceError::Refused {
             device: format!("udp {}", self.bind),
-            reason,
+            source: Box::new(e),
         })
     }
 }

@@ -122,11 +122,14 @@ impl Default for ConvertParams {
 
 impl ConvertParams {
     /// Checks ranges; the message names the bad field.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), crate::param::ParamError> {
         if ![0, 90, 180, 270].contains(&self.rotation_deg) {
-            return Err(format!(
-                "display.rotation_deg = {}: must be 0, 90, 180 or 270",
-                self.rotation_deg
+            return Err(crate::param::ParamError::new(
+                "display.rotation_deg",
+                format!(
+                    "display.rotation_deg = {}: must be 0, 90, 180 or 270",
+                    self.rotation_deg
+                ),
             ));
         }
         Ok(())
