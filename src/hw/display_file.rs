@@ -403,7 +403,10 @@ impl PngDisplay {
             device: dir.display().to_string(),
             reason,
         };
-        opts.validate().map_err(|r| unsupported(r.to_string()))?;
+        opts.validate().map_err(|e| DeviceError::Refused {
+            device: dir.display().to_string(),
+            source: Box::new(e),
+        })?;
         let layout = FrameLayout::rgba8888(width, height);
         check_layout(&layout).map_err(unsupported)?;
         std::fs::create_dir_all(dir).map_err(|e| io_err(dir, "create_dir_all", e))?;

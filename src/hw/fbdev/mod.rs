@@ -316,7 +316,10 @@ impl FbDisplay {
             device: path.display().to_string(),
             reason,
         };
-        opts.validate().map_err(|r| unsupported(r.to_string()))?;
+        opts.validate().map_err(|e| DeviceError::Refused {
+            device: path.display().to_string(),
+            source: Box::new(e),
+        })?;
         let file = OpenOptions::new()
             .read(true)
             .write(true)

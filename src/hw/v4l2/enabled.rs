@@ -244,9 +244,9 @@ pub struct V4l2Colour {
 impl V4l2Colour {
     /// Opens and negotiates the device; streaming starts with the first frame.
     pub fn open(opts: &CaptureOptions) -> Result<Self, DeviceError> {
-        opts.validate().map_err(|reason| DeviceError::Unsupported {
+        opts.validate().map_err(|e| DeviceError::Refused {
             device: opts.device.display().to_string(),
-            reason,
+            source: Box::new(e),
         })?;
         let raw = RawStream::open(
             &opts.device,
@@ -309,9 +309,9 @@ pub struct V4l2Depth {
 impl V4l2Depth {
     /// Opens and negotiates the device.
     pub fn open(opts: &DepthCaptureOptions) -> Result<Self, DeviceError> {
-        opts.validate().map_err(|reason| DeviceError::Unsupported {
+        opts.validate().map_err(|e| DeviceError::Refused {
             device: opts.device.display().to_string(),
-            reason,
+            source: Box::new(e),
         })?;
         let raw = RawStream::open(
             &opts.device,
