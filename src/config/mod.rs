@@ -39,7 +39,7 @@ use crate::transfer::TransferParams;
 pub const MAX_CONFIG_BYTES: u64 = 1 << 20;
 
 /// A configuration error with its position in the file.
-#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[derive(Debug, Clone, thiserror::Error)]
 #[error("{}:{line}:{col}: {}{msg}", path.display(), key.as_deref().map(|k| format!("{k}: ")).unwrap_or_default())]
 pub struct ConfigError {
     pub path: PathBuf,
@@ -51,6 +51,9 @@ pub struct ConfigError {
     pub key: Option<String>,
     /// What is wrong.
     pub msg: String,
+    /// The error that found it (the file could not be read).
+    #[source]
+    pub source: Option<std::sync::Arc<std::io::Error>>,
 }
 
 /// A problem found by validation, before it is given a position.
@@ -125,7 +128,8 @@ impl Config {
                 line: 0,
                 col: 0,
                 key: None,
-                msg: format!("cannot read: {e}"),
+                msg: "cannot read".into(),
+                source: Some(std::sync::Arc::new(e)),
             })?;
         Config::from_str(&text, path)
     }
@@ -140,6 +144,7 @@ impl Config {
             col,
             key: Some(key.to_string()),
             msg: msg.into(),
+            source: None,
         }
     }
 
@@ -172,6 +177,7 @@ impl Config {
                 col,
                 key,
                 msg,
+                source: None,
             }
         };
         let mut raw: RawConfig = toml::from_str(text).map_err(|e: toml::de::Error| {
@@ -262,6 +268,18 @@ mod tests {
         assert_eq!(e.line, 2, "{e}");
         let e = err("[kiosk\nfps = 1\n");
         assert_eq!(e.line, 1, "{e}");
+    }
+
+    #[test]
+    fn an_unreadable_file_keeps_the_os_error() {
+        let e = Config::load(Path::new("/nonexistent/fitmirror.toml")).unwrap_err();
+        assert_eq!((e.line, e.col, e.key.as_deref()), (0, 0, None));
+        assert!(std::error::Error::source(&e).is_some(), "{e:?}");
+        let shown = crate::error_chain::ErrorChain(&e).to_string();
+        assert!(
+            shown.starts_with("/nonexistent/fitmirror.toml:0:0: cannot read: "),
+            "{shown}"
+        );
     }
 
     #[test]

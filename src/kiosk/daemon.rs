@@ -781,7 +781,10 @@ fn reload(
 ) {
     let _ = n.reloading();
     match Config::load(path) {
-        Err(e) => tracing::error!("reload refused, keeping the running configuration: {e}"),
+        Err(e) => tracing::error!(
+            "reload refused, keeping the running configuration: {}",
+            ErrorChain(&e)
+        ),
         Ok((new, warnings)) => {
             for w in warnings {
                 tracing::warn!("{w}");
