@@ -36,21 +36,22 @@ use anyhow::Context as _;
 
 use crate::cli::UsageError;
 use crate::config::Config;
-use crate::config::raw::{CameraKind, SkeletonKind};
+use crate::config::{CameraKind, SkeletonKind};
+use crate::error_chain::ErrorChain;
 use crate::hw::capture::{CaptureOptions, PixelFormat};
 use crate::hw::evdev_keys::KeySelector;
 use crate::hw::gpio::GpioSelector;
 use crate::hw::kinect_usb::{KinectMotor, KioskLight};
 use crate::hw::reopen::Reopener;
 use crate::hw::replay::{
-    NeutralColour, ReplayColour, ReplayOptions, ReplaySkeleton, TrackReplayOptions, frames_dir,
+    NeutralColour, ReplayColour, ReplayError, ReplayOptions, ReplaySkeleton, TrackReplayOptions,
+    frames_dir,
 };
-use crate::hw::udp::{AllowedNet, FeedCounters, UdpOptions, UdpSkeletonSource};
+use crate::hw::udp::{FeedCounters, UdpOptions, UdpSkeletonSource};
 use crate::hw::{
     ColourSource, DeviceError, FrameMeta, SelectorAction, SkeletonFrame, SkeletonSource,
 };
 use crate::imaging::RgbaImage;
-use crate::imaging::simd::SimdLevel;
 use crate::kiosk::gesture::GestureDetector;
 use crate::kiosk::logging;
 use crate::kiosk::mailbox::{Mailbox, Take};
@@ -58,7 +59,7 @@ use crate::kiosk::metrics::{DeviceReport, DeviceSide};
 use crate::kiosk::notify::Notifier;
 use crate::kiosk::output::Output;
 use crate::kiosk::pipeline::{
-    Pipeline, no_usable_garment, open_garments_reporting, open_garments_reusing, simd_cap,
+    Pipeline, no_usable_garment, open_garments_reporting, open_garments_reusing,
 };
 use crate::kiosk::queue::ActionQueue;
 use crate::kiosk::signals::Signals;
@@ -128,30 +129,28 @@ impl SourceHealth {
     }
 }
 
-fn pixel_formats(name: &str) -> Vec<PixelFormat> {
-    let all = CaptureOptions::default().formats;
-    match name {
-        "yuyv" => vec![PixelFormat::Yuyv],
-        "mjpeg" => vec![PixelFormat::Mjpeg],
-        "rgb24" => vec![PixelFormat::Rgb24],
-        "bgr24" => vec![PixelFormat::Bgr24],
-        "grbg" => vec![PixelFormat::Grbg],
-        _ => all,
+/// The formats to ask the camera for: the configured one, or (auto) every
+/// format the capture code reads.
+fn pixel_formats(format: Option<PixelFormat>) -> Vec<PixelFormat> {
+    match format {
+        Some(f) => vec![f],
+        None => CaptureOptions::default().formats,
     }
 }
 
 /// Opens the configured colour source.
 pub fn open_colour(cfg: &Config) -> Result<Box<dyn ColourSource>, DeviceError> {
-    let c = &cfg.raw.camera;
+    let c = &cfg.camera;
     let paced = ReplayOptions {
         fps: c.fps as f64,
         paced: true,
         looping: c.replay_loop,
         ..ReplayOptions::default()
     };
-    let gone = |e: &dyn std::fmt::Display, dev: &Path| DeviceError::Gone {
+    let gone = |e: ReplayError, dev: &Path| DeviceError::Gone {
         device: dev.display().to_string(),
-        reason: e.to_string(),
+        reason: "open".into(),
+        source: Some(Box::new(e)),
     };
     Ok(match c.source {
         CameraKind::V4l2 => Box::new(crate::hw::v4l2::V4l2Colour::open(&CaptureOptions {
@@ -159,16 +158,16 @@ pub fn open_colour(cfg: &Config) -> Result<Box<dyn ColourSource>, DeviceError> {
             width: c.width,
             height: c.height,
             fps: c.fps.round() as u32,
-            formats: pixel_formats(&c.format),
+            formats: pixel_formats(c.format),
             ..CaptureOptions::default()
         })?),
         CameraKind::Replay => Box::new(
             ReplayColour::open(&frames_dir(&c.replay_dir), paced)
-                .map_err(|e| gone(&e, &c.replay_dir))?,
+                .map_err(|e| gone(e, &c.replay_dir))?,
         ),
         CameraKind::Neutral => Box::new(
             NeutralColour::grey(c.width, c.height, paced)
-                .map_err(|e| gone(&e, Path::new("neutral")))?,
+                .map_err(|e| gone(e, Path::new("neutral")))?,
         ),
     })
 }
@@ -179,32 +178,25 @@ pub fn open_skeletons(
     cfg: &Config,
     feed: &Arc<FeedCounters>,
 ) -> Result<Box<dyn SkeletonSource>, DeviceError> {
-    let s = &cfg.raw.skeleton;
+    let s = &cfg.skeleton;
     Ok(match s.source {
         SkeletonKind::Udp => {
-            let bind = s.udp_listen.parse().map_err(|_| DeviceError::Unsupported {
-                device: s.udp_listen.clone(),
-                reason: "not an address:port".into(),
-            })?;
-            let allow = s
-                .udp_allow
-                .iter()
-                .map(|a| a.parse())
-                .collect::<Result<Vec<AllowedNet>, String>>()
-                .map_err(|reason| DeviceError::Unsupported {
-                    device: s.udp_listen.clone(),
-                    reason,
-                })?;
+            // Loading fills `udp` for this source.
+            let Some(udp) = &s.udp else {
+                return Err(DeviceError::Unsupported {
+                    device: "skeleton.udp_listen".into(),
+                    reason: "no address configured".into(),
+                });
+            };
+            let bind = udp.listen;
             let opts = UdpOptions {
                 bind,
-                allow,
+                allow: udp.allow.clone(),
                 ..UdpOptions::default()
             };
-            match crate::hw::activation::inherited_udp().map_err(|reason| {
-                DeviceError::Unsupported {
-                    device: s.udp_listen.clone(),
-                    reason,
-                }
+            match crate::hw::activation::inherited_udp().map_err(|e| DeviceError::Refused {
+                device: bind.to_string(),
+                source: Box::new(e),
             })? {
                 Some((socket, local)) => {
                     if local == bind {
@@ -227,31 +219,33 @@ pub fn open_skeletons(
                 TrackReplayOptions {
                     paced: true,
                     looping: s.replay_loop,
-                    max_gap_ms: f64::from(cfg.raw.engagement.lost_after_ms),
+                    max_gap_ms: cfg.engagement.lost_after_ms(),
                     ..TrackReplayOptions::default()
                 },
             )
             .map_err(|e| DeviceError::Gone {
                 device: s.replay_track.display().to_string(),
-                reason: e.to_string(),
+                reason: "open".into(),
+                source: Some(Box::new(e)),
             })?,
         ),
         SkeletonKind::Tracker if !s.depth_dir.as_os_str().is_empty() => Box::new(
             crate::tracker::TrackerSource::open(
                 &s.depth_dir,
-                cfg.raw.tracker.clone(),
-                &cfg.raw.engagement,
+                cfg.tracker.clone(),
+                &cfg.engagement,
                 s.replay_loop,
             )
             .map_err(|e| DeviceError::Gone {
                 device: s.depth_dir.display().to_string(),
-                reason: e.to_string(),
+                reason: "open".into(),
+                source: Some(Box::new(e)),
             })?,
         ),
         SkeletonKind::Tracker => Box::new(crate::tracker::recording::LiveTrackerSource::open(
             &s.depth_device,
-            cfg.raw.tracker.clone(),
-            &cfg.raw.engagement,
+            cfg.tracker.clone(),
+            &cfg.engagement,
             (!s.tracker_trace.as_os_str().is_empty()).then_some(s.tracker_trace.as_path()),
         )?),
     })
@@ -288,7 +282,8 @@ fn spawn_source<T: Send + 'static, S: ?Sized + Send + 'static>(
                             if !logged {
                                 tracing::error!(
                                     source = name,
-                                    "{name} source unavailable, retrying with back-off: {e}"
+                                    "{name} source unavailable, retrying with back-off: {}",
+                                    ErrorChain(&e)
                                 );
                                 logged = true;
                             }
@@ -301,7 +296,11 @@ fn spawn_source<T: Send + 'static, S: ?Sized + Send + 'static>(
                     Ok(true) => mailbox.put(&mut buf),
                     Ok(false) => {}
                     Err(e) => {
-                        tracing::error!(source = name, "{name} source failed, reopening: {e}");
+                        tracing::error!(
+                            source = name,
+                            "{name} source failed, reopening: {}",
+                            ErrorChain(&e)
+                        );
                         health.set(false);
                         src = None;
                         reopen.failed(Instant::now());
@@ -326,7 +325,7 @@ struct Sources {
 
 impl Sources {
     fn start(cfg: &Config) -> anyhow::Result<Sources> {
-        let (w, h) = (cfg.raw.camera.width, cfg.raw.camera.height);
+        let (w, h) = (cfg.camera.width, cfg.camera.height);
         let stop = Arc::new(AtomicBool::new(false));
         let colour = Arc::new(Mailbox::new((RgbaImage::new(w, h), FrameMeta::default())));
         let skeletons = Arc::new(Mailbox::new(SkeletonFrame::default()));
@@ -371,7 +370,7 @@ impl Sources {
             skeletons,
             skeleton_health,
             feed,
-            is_udp: cfg.raw.skeleton.source == SkeletonKind::Udp,
+            is_udp: cfg.skeleton.source == SkeletonKind::Udp,
             stop,
             threads: vec![t1, t2],
         })
@@ -419,8 +418,8 @@ fn light_of(state: State) -> KioskLight {
 
 /// Runs the daemon until SIGTERM/SIGINT.
 pub fn run(a: &RunArgs) -> anyhow::Result<()> {
-    let (cfg, warnings) = Config::load(&a.config).map_err(|e| UsageError(e.to_string()))?;
-    let log = logging::init(&cfg.raw.logging.level).context("logging")?;
+    let (cfg, warnings) = Config::load(&a.config).map_err(UsageError::of)?;
+    let log = logging::init(&cfg.logging.level).context("logging")?;
     for w in warnings {
         tracing::warn!("{w}");
     }
@@ -441,36 +440,35 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
     };
     let _ = notifier.extend_timeout(Duration::from_secs(60));
     let t0 = Instant::now();
-    let level = SimdLevel::capped(simd_cap(&cfg.raw.kiosk.simd));
+    let level = cfg.kiosk.simd_level();
     tracing::info!(simd = level.name(), config = %a.config.display(), "fitmirror {} starting", env!("CARGO_PKG_VERSION"));
     // A start that would show no garment is a configuration problem
     // (exit 1: systemd does not restart into the same failure).
     let (garments, skipped) = open_garments_reporting(&cfg, true);
     if garments.is_empty() {
-        return Err(UsageError(no_usable_garment(&cfg, &skipped).to_string()).into());
+        return Err(UsageError::new(no_usable_garment(&cfg, &skipped).to_string()).into());
     }
     tracing::info!("garments in order: {}", display_order(&garments));
     let mut telemetry = Telemetry::new(&cfg, log.recent(), now_ms(t0));
     telemetry.on_garment_load_failures(skipped.len());
-    let (w, h) = (cfg.raw.camera.width, cfg.raw.camera.height);
+    let (w, h) = (cfg.camera.width, cfg.camera.height);
     let mut output = Output::open(&cfg, w, h, level).context("display")?;
     tracing::info!(display = %output.describe(), "display open");
     let mut pipeline = Pipeline::new(&cfg, garments, now_ms(t0))?;
     let mut cfg = cfg;
     let sources = Sources::start(&cfg)?;
     let actions = Arc::new(ActionQueue::new(ACTION_QUEUE));
-    let _gpio = GpioSelector::spawn(&cfg.raw.selector.gpio, actions.clone())
+    let _gpio = GpioSelector::spawn(&cfg.selector.gpio, actions.clone())
         .map_err(|e| tracing::error!("GPIO buttons disabled: {e}"))
         .ok();
-    let _keys = KeySelector::spawn(&cfg.raw.selector.keys, actions.clone())
+    let _keys = KeySelector::spawn(&cfg.selector.keys, actions.clone())
         .map_err(|e| tracing::error!("key inputs disabled: {e}"))
         .ok();
-    let mut gestures = GestureDetector::new(cfg.raw.selector.gestures.clone());
+    let mut gestures = GestureDetector::new(cfg.selector.gestures.clone());
     let mut kinect = cfg
-        .raw
         .kinect
         .enabled
-        .then(|| KinectMotor::open(cfg.raw.kinect.clone()));
+        .then(|| KinectMotor::open(cfg.kinect.clone()));
 
     // The loop's own camera buffer, swapped with the source thread's.
     let mut colour = (RgbaImage::new(w, h), FrameMeta::default());
@@ -482,7 +480,7 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
     let mut last_stats = Instant::now();
     let mut display_errors = 0u64;
     let mut state = pipeline.state();
-    let period = Duration::from_secs_f64(1.0 / cfg.raw.kiosk.fps.max(1.0) as f64);
+    let period = Duration::from_secs_f64(1.0 / cfg.kiosk.fps.max(1.0) as f64);
     if let Some(k) = kinect.as_mut() {
         k.set_light(light_of(state));
     }
@@ -492,11 +490,11 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
 
     while !signals.is_stop_requested() {
         if signals.take_reload() {
-            let dir = cfg.raw.garments.dir.clone();
+            let dir = cfg.garments.dir.clone();
             let hooks = (&mut notifier, &mut telemetry);
             reload(&a.config, &mut cfg, &mut pipeline, hooks, &log, t0);
-            gestures = GestureDetector::new(cfg.raw.selector.gestures.clone());
-            if cfg.raw.garments.dir != dir || watch.is_none() {
+            gestures = GestureDetector::new(cfg.selector.gestures.clone());
+            if cfg.garments.dir != dir || watch.is_none() {
                 watch = watch_garments(&cfg);
             }
         }
@@ -559,7 +557,7 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
         if let Err(e) = output.show_screen(&pipeline.screen()) {
             display_errors += 1;
             if display_errors.is_power_of_two() {
-                tracing::error!(count = display_errors, "display: {e}");
+                tracing::error!(count = display_errors, "display: {}", ErrorChain(&e));
             }
         }
         let show_ms = t_show.elapsed().as_secs_f64() * 1000.0;
@@ -588,7 +586,7 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
                 },
             ));
         }
-        if last_stats.elapsed() >= Duration::from_secs(cfg.raw.kiosk.stats_interval_s as u64) {
+        if last_stats.elapsed() >= cfg.kiosk.stats_interval {
             last_stats = Instant::now();
             log_stats(&pipeline, &sources, now);
             pipeline.stats.reset(now);
@@ -615,8 +613,8 @@ fn apply_action(a: SelectorAction, p: &mut Pipeline, cfg: &Config, now: f64) -> 
         SelectorAction::Previous => p.previous_garment(now),
         SelectorAction::Select(i) => p.switch_to(i as usize, now),
         SelectorAction::Snapshot => {
-            if cfg.raw.kiosk.snapshots {
-                snapshot(p, &cfg.raw.kiosk.snapshot_dir);
+            if cfg.kiosk.snapshots {
+                snapshot(p, &cfg.kiosk.snapshot_dir);
             } else {
                 tracing::info!("snapshot requested but kiosk.snapshots is off");
             }
@@ -701,10 +699,10 @@ fn log_stats(p: &Pipeline, s: &Sources, now: f64) {
 /// the garments, or when the folder cannot be watched: logged, SIGHUP
 /// still reloads).
 fn watch_garments(cfg: &Config) -> Option<GarmentWatch> {
-    if !cfg.raw.garments.files.is_empty() {
+    if !cfg.garments.files.is_empty() {
         return None;
     }
-    let dir = &cfg.raw.garments.dir;
+    let dir = &cfg.garments.dir;
     GarmentWatch::new(dir)
         .map_err(|e| {
             tracing::warn!(
@@ -720,10 +718,10 @@ fn watch_garments(cfg: &Config) -> Option<GarmentWatch> {
 /// usable would be left (as a reload does).
 fn reload_garments(cfg: &mut Config, pipeline: &mut Pipeline, tel: &mut Telemetry, t0: Instant) {
     let mut applied = cfg.clone();
-    match applied.raw.garment_files() {
+    match applied.garments.in_order() {
         Ok(files) => applied.garment_files = files,
         Err(p) => {
-            tracing::error!("garment folder change ignored: {}: {}", p.key, p.msg);
+            tracing::error!("garment folder change ignored: {p}");
             return;
         }
     }
@@ -783,30 +781,22 @@ fn reload(
 ) {
     let _ = n.reloading();
     match Config::load(path) {
-        Err(e) => tracing::error!("reload refused, keeping the running configuration: {e}"),
+        Err(e) => tracing::error!(
+            "reload refused, keeping the running configuration: {}",
+            ErrorChain(&e)
+        ),
         Ok((new, warnings)) => {
             for w in warnings {
                 tracing::warn!("{w}");
             }
             let restart: Vec<&str> = [
-                (
-                    "camera",
-                    format!("{:?}", new.raw.camera) != format!("{:?}", cfg.raw.camera),
-                ),
-                (
-                    "skeleton",
-                    format!("{:?}", new.raw.skeleton) != format!("{:?}", cfg.raw.skeleton),
-                ),
-                (
-                    "display",
-                    format!("{:?}", new.raw.display) != format!("{:?}", cfg.raw.display),
-                ),
+                ("camera", new.camera != cfg.camera),
+                ("skeleton", new.skeleton != cfg.skeleton),
+                ("display", new.display != cfg.display),
                 (
                     "selector",
-                    format!("{:?}", new.raw.selector.gpio)
-                        != format!("{:?}", cfg.raw.selector.gpio)
-                        || format!("{:?}", new.raw.selector.keys)
-                            != format!("{:?}", cfg.raw.selector.keys),
+                    new.selector.gpio != cfg.selector.gpio
+                        || new.selector.keys != cfg.selector.keys,
                 ),
             ]
             .into_iter()
@@ -819,22 +809,22 @@ fn reload(
                 );
             }
             let mut applied = new.clone();
-            applied.raw.camera = cfg.raw.camera.clone();
-            applied.raw.skeleton = cfg.raw.skeleton.clone();
-            applied.raw.display = cfg.raw.display.clone();
+            applied.camera = cfg.camera.clone();
+            applied.skeleton = cfg.skeleton.clone();
+            applied.display = cfg.display.clone();
             let (garments, skipped) = open_garments_reusing(&applied, true, pipeline.garments());
             tel.on_garment_load_failures(skipped.len());
             let next = if garments.is_empty() {
                 Err(anyhow::Error::new(no_usable_garment(&applied, &skipped)))
             } else {
-                Pipeline::new(&applied, garments, now_ms(t0))
+                Pipeline::new(&applied, garments, now_ms(t0)).map_err(anyhow::Error::new)
             };
             match next {
                 Ok(p) => {
                     swap_pipeline(pipeline, p, t0);
                     tel.on_pipeline_rebuilt(pipeline, now_ms(t0));
                     tel.configure(&applied);
-                    if let Err(e) = log.set_level(&applied.raw.logging.level) {
+                    if let Err(e) = log.set_level(&applied.logging.level) {
                         tracing::warn!("reload: log level: {e}");
                     }
                     *cfg = applied;

@@ -19,7 +19,7 @@ use std::path::{Path, PathBuf};
 use anyhow::Context as _;
 
 use crate::config::Config;
-use crate::config::raw::DisplayKind;
+use crate::config::DisplayKind;
 use crate::garment::build::{BuildInputs, BuildParams, build};
 use crate::hw::display_file::FileDisplay;
 use crate::hw::replay::{ReplayColour, ReplayOptions, ReplaySkeleton, TrackReplayOptions};
@@ -92,7 +92,7 @@ fn load_config(args: &DemoArgs) -> anyhow::Result<Config> {
                 // Without a config/ folder here, `config/..` means this
                 // folder: creating `config/../demo-cache` would leave an
                 // empty config/ behind.
-                cfg.raw.for_each_path(|_, p| {
+                cfg.for_each_path(|_, p| {
                     if let Ok(rest) = p.strip_prefix("config/..") {
                         *p = rest.to_path_buf();
                     }
@@ -101,7 +101,7 @@ fn load_config(args: &DemoArgs) -> anyhow::Result<Config> {
             },
         ),
     }
-    .map_err(|e| crate::cli::UsageError(e.to_string()))?;
+    .map_err(crate::cli::UsageError::of)?;
     Ok(cfg)
 }
 
@@ -199,16 +199,13 @@ pub fn demo_garments(config: Option<&Path>) -> anyhow::Result<Config> {
         capture_frames: None,
     };
     let mut cfg = load_config(&args)?;
-    let garments_dir = cfg.raw.garments.dir.clone();
+    let garments_dir = cfg.garments.dir.clone();
     let cache = garments_dir
         .parent()
         .map(Path::to_path_buf)
         .unwrap_or_else(|| PathBuf::from("."));
     ensure_data(&garments_dir, &cache, false, args.frames, None)?;
-    cfg.garment_files = cfg
-        .raw
-        .garment_files()
-        .map_err(|p| anyhow::anyhow!("{}: {}", p.key, p.msg))?;
+    cfg.garment_files = cfg.garments.in_order()?;
     Ok(cfg)
 }
 
@@ -216,7 +213,7 @@ pub fn demo_garments(config: Option<&Path>) -> anyhow::Result<Config> {
 pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
     let t0 = std::time::Instant::now();
     let mut cfg = load_config(args)?;
-    let garments_dir = cfg.raw.garments.dir.clone();
+    let garments_dir = cfg.garments.dir.clone();
     let cache = garments_dir
         .parent()
         .map(Path::to_path_buf)
@@ -228,10 +225,7 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
         args.frames,
         args.capture_frames,
     )?;
-    cfg.garment_files = cfg
-        .raw
-        .garment_files()
-        .map_err(|p| anyhow::anyhow!("{}: {}", p.key, p.msg))?;
+    cfg.garment_files = cfg.garments.in_order()?;
     let prepared_s = t0.elapsed().as_secs_f64();
 
     let frames_dir = args.out.join("frames");
@@ -242,9 +236,9 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
             }
         }
     }
-    cfg.raw.display.kind = DisplayKind::Png;
-    cfg.raw.display.path = frames_dir.clone();
-    let (w, h) = (cfg.raw.camera.width, cfg.raw.camera.height);
+    cfg.display.kind = DisplayKind::Png;
+    cfg.display.path = frames_dir.clone();
+    let (w, h) = (cfg.camera.width, cfg.camera.height);
     let level = SimdLevel::detect();
     let mut outputs = vec![Output::open(&cfg, w, h, level)?];
     let fb = FileDisplay::create(&args.out.join("screen.fb"), FrameLayout::xrgb8888(w, h))?;
@@ -332,7 +326,7 @@ fn shell_word(p: &Path) -> String {
 fn write_replay_config(cfg: &Config, out: &Path, shopper: &Path) -> anyhow::Result<String> {
     let mut table: toml::Table =
         toml::from_str(&cfg.text).context("the demo configuration is not a TOML table")?;
-    let mut raw = cfg.raw.clone();
+    let mut raw = cfg.clone();
     let mut files = Vec::new();
     let mut problem = None;
     raw.for_each_path(|key, p| {
@@ -404,7 +398,7 @@ mod preview {
 
     pub fn write_sheet_and_gif(frames_dir: &Path, sheet: &Path, gif: &Path) -> anyhow::Result<()> {
         let mut files: Vec<_> = std::fs::read_dir(frames_dir)
-            .with_context(|| format!("{}", frames_dir.display()))?
+            .with_context(|| frames_dir.display().to_string())?
             .flatten()
             .map(|e| e.path())
             .filter(|p| p.extension().is_some_and(|x| x == "png"))
@@ -427,7 +421,7 @@ mod preview {
         );
         for (i, f) in picks.iter().enumerate() {
             let img = image::open(f)
-                .with_context(|| format!("{}", f.display()))?
+                .with_context(|| f.display().to_string())?
                 .to_rgba8();
             let t = image::imageops::resize(&img, tw, th, FilterType::Triangle);
             let (x, y) = (4 + (i as u32 % 4) * (tw + 4), 4 + (i as u32 / 4) * (th + 4));
@@ -435,15 +429,15 @@ mod preview {
         }
         sheet_img
             .save(sheet)
-            .with_context(|| format!("{}", sheet.display()))?;
+            .with_context(|| sheet.display().to_string())?;
         // Animated preview: every second frame at 240 px wide, 15 frames/s.
-        let file = std::fs::File::create(gif).with_context(|| format!("{}", gif.display()))?;
+        let file = std::fs::File::create(gif).with_context(|| gif.display().to_string())?;
         let mut enc =
             image::codecs::gif::GifEncoder::new_with_speed(std::io::BufWriter::new(file), 20);
         enc.set_repeat(image::codecs::gif::Repeat::Infinite)?;
         for f in files.iter().step_by(2) {
             let img = image::open(f)
-                .with_context(|| format!("{}", f.display()))?
+                .with_context(|| f.display().to_string())?
                 .to_rgba8();
             let small = image::imageops::resize(&img, 240, 180, FilterType::Triangle);
             enc.encode_frame(Frame::from_parts(

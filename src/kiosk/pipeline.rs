@@ -51,7 +51,7 @@ use crate::kiosk::stats::{Stage, Stats};
 use crate::skeleton::filter::HoltFilter;
 use crate::skeleton::resample::LiveClock;
 use crate::skeleton::{JOINT_COUNT, Joint, JointState, Skeleton};
-use crate::transfer::{Decision, Engine};
+use crate::transfer::{Decision, Engine, TransferError};
 
 /// Frames of skeleton history kept to warm a new engine at a garment switch
 /// (the motion window needs 11 frames; the look-ahead adds M).
@@ -161,14 +161,30 @@ pub struct Pipeline {
     pub stats: Stats,
 }
 
+/// Why a pipeline could not be built, or a garment switch failed.
+#[derive(Debug, thiserror::Error)]
+pub enum PipelineError {
+    /// The transfer engine refused the garment's database.
+    #[error("{}: transfer engine", garment.display())]
+    Engine {
+        garment: PathBuf,
+        #[source]
+        source: TransferError,
+    },
+}
+
 impl Pipeline {
     /// Builds the pipeline for `cfg` with the garments already opened
     /// (see [`open_garments`]). Allocates every buffer.
-    pub fn new(cfg: &Config, garments: Vec<LoadedGarment>, now_ms: f64) -> anyhow::Result<Self> {
-        let c = &cfg.raw;
+    pub fn new(
+        cfg: &Config,
+        garments: Vec<LoadedGarment>,
+        now_ms: f64,
+    ) -> Result<Self, PipelineError> {
+        let c = cfg;
         let (w, h) = (c.camera.width, c.camera.height);
         let m = c.transfer.lookahead_frames;
-        let level = SimdLevel::capped(simd_cap(&c.kiosk.simd));
+        let level = c.kiosk.simd_level();
         let mut p = Pipeline {
             width: w,
             cfg: cfg.clone(),
@@ -176,9 +192,9 @@ impl Pipeline {
             garments,
             engine: None,
             filter: HoltFilter::new(c.filter),
-            clock: LiveClock::new(f64::from(c.engagement.lost_after_ms)),
+            clock: LiveClock::new(c.engagement.lost_after_ms()),
             engagement: Engagement::new(&c.engagement),
-            machine: StateMachine::new(c.kiosk.lost_hold_ms, c.kiosk.lost_fade_ms, now_ms),
+            machine: StateMachine::new(c.kiosk.lost_hold, c.kiosk.lost_fade, now_ms),
             delay: DelayLine::new(m, w, h),
             pending: vec![Pending::default(); WARM_FRAMES + m + 1],
             pushed: 0,
@@ -254,15 +270,6 @@ fn lowered(own: Option<SimdLevel>, level: SimdLevel) -> Option<SimdLevel> {
     Some(own.map_or(level, |o| o.min(level)))
 }
 
-pub fn simd_cap(s: &str) -> Option<SimdLevel> {
-    match s {
-        "scalar" => Some(SimdLevel::Scalar),
-        "sse41" | "sse4.1" => Some(SimdLevel::Sse41),
-        "avx2" => Some(SimdLevel::Avx2),
-        _ => None,
-    }
-}
-
 impl Pipeline {
     /// The SIMD level of every stage (see [`StageLevels`]).
     pub fn simd_levels(&self) -> StageLevels {
@@ -276,16 +283,15 @@ impl Pipeline {
         }
     }
 
-    fn build_engine(&mut self) -> anyhow::Result<()> {
+    fn build_engine(&mut self) -> Result<(), PipelineError> {
         let g = &self.garments[self.active];
         let pca = g.db.pca();
-        let engine = Engine::with_simd_level(
-            g.db.view(),
-            &self.cfg.raw.transfer,
-            pca.as_ref(),
-            self.level,
-        )
-        .map_err(|e| anyhow::anyhow!("{}: transfer engine: {e}", g.path.display()))?;
+        let engine =
+            Engine::with_simd_level(g.db.view(), &self.cfg.transfer, pca.as_ref(), self.level)
+                .map_err(|source| PipelineError::Engine {
+                    garment: g.path.clone(),
+                    source,
+                })?;
         self.engine = Some(engine);
         self.read_ahead = ReadAhead::new(g.db.len());
         let view = g.db.view();
@@ -402,7 +408,7 @@ impl Pipeline {
     /// Switches to garment `index` (wrapping), cross-fading from the current one.
     /// Builds a new transfer engine (allocates) and warms it with the recent
     /// skeleton history so the new garment follows at once.
-    pub fn switch_to(&mut self, index: usize, now_ms: f64) -> anyhow::Result<()> {
+    pub fn switch_to(&mut self, index: usize, now_ms: f64) -> Result<(), PipelineError> {
         if self.garments.is_empty() {
             return Ok(());
         }
@@ -439,11 +445,11 @@ impl Pipeline {
         Ok(())
     }
 
-    pub fn next_garment(&mut self, now_ms: f64) -> anyhow::Result<()> {
+    pub fn next_garment(&mut self, now_ms: f64) -> Result<(), PipelineError> {
         self.switch_to(self.active + 1, now_ms)
     }
 
-    pub fn previous_garment(&mut self, now_ms: f64) -> anyhow::Result<()> {
+    pub fn previous_garment(&mut self, now_ms: f64) -> Result<(), PipelineError> {
         let n = self.garments.len().max(1);
         self.switch_to(self.active + n - 1, now_ms)
     }
@@ -552,11 +558,8 @@ impl Pipeline {
                 }),
             };
             if let Some(s) = body {
-                let (uv, st) = project_joints(
-                    &s,
-                    &self.cfg.raw.camera.intrinsics,
-                    &self.cfg.raw.camera.extrinsics,
-                );
+                let (uv, st) =
+                    project_joints(&s, &self.cfg.camera.intrinsics, &self.cfg.camera.extrinsics);
                 let len = self.pending.len() as u64;
                 self.pending[(self.pushed % len) as usize] = Pending {
                     input_index: self.pushed,
@@ -616,8 +619,8 @@ impl Pipeline {
                             &pend.joints_2d,
                             &pend.states,
                             &pend.skeleton,
-                            &self.cfg.raw.camera.intrinsics,
-                            &self.cfg.raw.camera.extrinsics,
+                            &self.cfg.camera.intrinsics,
+                            &self.cfg.camera.extrinsics,
                         )
                     } else {
                         rep.hidden = true;
@@ -676,7 +679,7 @@ impl Pipeline {
         let mut opacity = self.machine.garment_opacity(now_ms);
         let mut switch_k = None;
         if let Some(t0) = self.switch_started_ms {
-            let fade = self.cfg.raw.kiosk.switch_fade_ms as f64;
+            let fade = self.cfg.kiosk.switch_fade.as_millis() as f64;
             let k = if fade <= 0.0 {
                 1.0
             } else {
@@ -889,7 +892,7 @@ fn draw_state_text(
             let margin = h / 12;
             painter.draw_in(
                 img,
-                &cfg.raw.kiosk.attract_text,
+                &cfg.kiosk.attract_text,
                 [0, margin, w, h],
                 Anchor::TopCenter,
                 &big,

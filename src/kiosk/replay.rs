@@ -7,12 +7,11 @@ use std::path::PathBuf;
 
 use crate::cli::UsageError;
 use crate::config::Config;
-use crate::config::raw::DisplayKind;
+use crate::config::DisplayKind;
 use crate::hw::ColourSource;
 use crate::hw::replay::{
     NeutralColour, ReplayColour, ReplayOptions, ReplaySkeleton, TrackReplayOptions, frames_dir,
 };
-use crate::imaging::simd::SimdLevel;
 use crate::kiosk::offline::{self, Trace};
 use crate::kiosk::output::Output;
 use crate::kiosk::pipeline::{Pipeline, open_garments};
@@ -50,30 +49,30 @@ pub struct ReplayArgs {
 
 /// Runs a replay.
 pub fn run(a: &ReplayArgs) -> anyhow::Result<()> {
-    let (mut cfg, warnings) = Config::load(&a.config).map_err(|e| UsageError(e.to_string()))?;
+    let (mut cfg, warnings) = Config::load(&a.config).map_err(UsageError::of)?;
     for w in warnings {
         tracing::debug!("{w}");
     }
     if let Some(sk) = &a.skeleton
         && !sk.is_file()
     {
-        return Err(UsageError(format!("{}: no such track file", sk.display())).into());
+        return Err(UsageError::new(format!("{}: no such track file", sk.display())).into());
     }
     if let Some(d) = &a.depth
         && !d.join("depth.toml").is_file()
     {
-        return Err(UsageError(format!(
+        return Err(UsageError::new(format!(
             "{}: not a depth recording (no depth.toml)",
             d.display()
         ))
         .into());
     }
-    cfg.raw.display.kind = DisplayKind::Png;
-    cfg.raw.display.path = a.out.clone();
+    cfg.display.kind = DisplayKind::Png;
+    cfg.display.path = a.out.clone();
     if let Some(n) = a.every {
-        cfg.raw.display.every_n = n.max(1);
+        cfg.display.every_n = n.max(1);
     }
-    let (w, h) = (cfg.raw.camera.width, cfg.raw.camera.height);
+    let (w, h) = (cfg.camera.width, cfg.camera.height);
     let fast = ReplayOptions {
         paced: false,
         ..ReplayOptions::default()
@@ -82,7 +81,7 @@ pub fn run(a: &ReplayArgs) -> anyhow::Result<()> {
         Some(v) => {
             let c = ReplayColour::open(&frames_dir(v), fast)?;
             if c.size() != (w, h) {
-                return Err(UsageError(format!(
+                return Err(UsageError::new(format!(
                     "{}: frames are {}x{}, camera.width/height in {} say {w}x{h}",
                     v.display(),
                     c.size().0,
@@ -107,28 +106,28 @@ pub fn run(a: &ReplayArgs) -> anyhow::Result<()> {
             sk,
             TrackReplayOptions {
                 paced: false,
-                max_gap_ms: f64::from(cfg.raw.engagement.lost_after_ms),
+                max_gap_ms: cfg.engagement.lost_after_ms(),
                 ..TrackReplayOptions::default()
             },
         )?),
         (None, Some(d)) => Box::new(crate::tracker::TrackerSource::open(
             d,
-            cfg.raw.tracker.clone(),
-            &cfg.raw.engagement,
+            cfg.tracker.clone(),
+            &cfg.engagement,
             false,
         )?),
-        (None, None) => return Err(UsageError("give --skeleton or --depth".into()).into()),
+        (None, None) => return Err(UsageError::new("give --skeleton or --depth").into()),
     };
     let garments = open_garments(&cfg);
     if garments.is_empty() {
-        return Err(UsageError(format!(
+        return Err(UsageError::new(format!(
             "{}: no usable garment database (garments.dir = {})",
             a.config.display(),
-            cfg.raw.garments.dir.display()
+            cfg.garments.dir.display()
         ))
         .into());
     }
-    let level = SimdLevel::capped(crate::kiosk::pipeline::simd_cap(&cfg.raw.kiosk.simd));
+    let level = cfg.kiosk.simd_level();
     let mut outputs = vec![Output::open(&cfg, w, h, level)?];
     let mut pipeline = Pipeline::new(&cfg, garments, 0.0)?;
     let trace = a.trace.as_deref().map(Trace::create).transpose()?;

@@ -192,7 +192,7 @@ pub struct SheetArgs {
 }
 
 fn usage(msg: impl Into<String>) -> anyhow::Error {
-    UsageError(msg.into()).into()
+    UsageError::new(msg.into()).into()
 }
 
 fn studio_err(e: StudioError) -> anyhow::Error {
@@ -327,7 +327,7 @@ pub fn run(a: &SynthArgs) -> anyhow::Result<()> {
             if let Some(s) = &c.hair {
                 body.hair = parse_rgb(s, "hair").map_err(usage)?;
             }
-            body.validate().map_err(usage)?;
+            body.validate().map_err(UsageError::of)?;
             let mut spec = ShopperSpec::new(motions(&c.common)?);
             spec.travel = travel(&c.common, spec.travel)?;
             spec.body = body;
@@ -422,7 +422,7 @@ fn proportions(p: &ProportionsArgs) -> anyhow::Result<()> {
     for t in &p.tracks {
         if t.is_dir() {
             let mut v: Vec<PathBuf> = std::fs::read_dir(t)
-                .map_err(|e| usage(format!("{}: {e}", t.display())))?
+                .map_err(|e| anyhow::Error::new(UsageError::caused(t.display().to_string(), e)))?
                 .filter_map(|e| e.ok().map(|e| e.path()))
                 .filter(|f| crate::skeleton::formats::is_track_file_name(f))
                 .collect();
@@ -435,7 +435,7 @@ fn proportions(p: &ProportionsArgs) -> anyhow::Result<()> {
     let mut real = Vec::new();
     for f in &files {
         let track = crate::skeleton::Track::read(f)
-            .map_err(|e| usage(format!("{}: {e:#}", f.display())))?;
+            .map_err(|e| anyhow::Error::new(UsageError::caused(f.display().to_string(), e)))?;
         real.push(sensor::measure(&track.frames));
     }
     let real = sensor::median_over(&real);
@@ -444,7 +444,7 @@ fn proportions(p: &ProportionsArgs) -> anyhow::Result<()> {
         width: p.build,
         ..BodyParams::default()
     };
-    body.validate().map_err(usage)?;
+    body.validate().map_err(UsageError::of)?;
     let motions = sensor::FRONT_FACING_MOTIONS
         .iter()
         .map(|m| MotionSpec::parse(m).map_err(usage))

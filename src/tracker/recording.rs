@@ -21,8 +21,8 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use super::{Tracker, TrackerError, TrackerParams, TrackerState};
-use crate::config::raw::EngagementSection;
 use crate::hw::{Body, DeviceError, SkeletonFrame, SkeletonSource};
+use crate::skeleton::EngagementZone;
 use crate::skeleton::{Intrinsics, JOINT_COUNT, Skeleton};
 
 /// What can go wrong with a depth recording.
@@ -206,7 +206,7 @@ impl TrackerSource {
     pub fn open(
         dir: &Path,
         params: TrackerParams,
-        zone: &EngagementSection,
+        zone: &EngagementZone,
         looping: bool,
     ) -> Result<TrackerSource, RecordingError> {
         let rec = DepthRecording::open(dir)?;
@@ -501,7 +501,7 @@ impl LiveTrackerSource {
     pub fn open(
         device: &Path,
         params: TrackerParams,
-        zone: &EngagementSection,
+        zone: &EngagementZone,
         trace: Option<&Path>,
     ) -> Result<LiveTrackerSource, DeviceError> {
         let cam = crate::hw::v4l2::V4l2Depth::open(&crate::hw::capture::DepthCaptureOptions {
@@ -512,9 +512,9 @@ impl LiveTrackerSource {
         let step = if w >= 640 { 2 } else { 1 };
         let (tw, th) = (w / step as u32, h / step as u32);
         let k = crate::studio::depth::depth_camera(tw, th);
-        let tracker = Tracker::new(k, params, zone).map_err(|e| DeviceError::Unsupported {
+        let tracker = Tracker::new(k, params, zone).map_err(|e| DeviceError::Refused {
             device: device.display().to_string(),
-            reason: e.to_string(),
+            source: Box::new(e),
         })?;
         let trace_err = |p: &Path, call, source| DeviceError::Io {
             device: p.display().to_string(),
@@ -552,6 +552,7 @@ fn stalled(device: String, idle: Duration) -> DeviceError {
     DeviceError::Gone {
         device,
         reason: format!("no depth frame for {} ms", idle.as_millis()),
+        source: None,
     }
 }
 

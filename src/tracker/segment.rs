@@ -27,6 +27,7 @@
 //! allocates afterwards. Bad depth (zeros, out of range) is "no reading",
 //! never a panic.
 
+use crate::param::ParamError;
 use crate::skeleton::{Intrinsics, Vec3};
 
 /// Most blobs considered per frame.
@@ -100,24 +101,36 @@ impl Default for SegmentParams {
 
 impl SegmentParams {
     /// Checks the ranges; the message names the bad field.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), ParamError> {
         if !(0.02..=1.0).contains(&self.min_difference_m) {
-            return Err("min_difference_m must be 0.02..=1".into());
+            return Err(ParamError::new(
+                "min_difference_m",
+                "min_difference_m must be 0.02..=1",
+            ));
         }
         if !(0.0..=0.2).contains(&self.floor_margin_m) {
-            return Err("floor_margin_m must be 0..=0.2".into());
+            return Err(ParamError::new(
+                "floor_margin_m",
+                "floor_margin_m must be 0..=0.2",
+            ));
         }
         if !(0.01..=0.5).contains(&self.connect_m) {
-            return Err("connect_m must be 0.01..=0.5".into());
+            return Err(ParamError::new("connect_m", "connect_m must be 0.01..=0.5"));
         }
         if !(0.0..=1.0).contains(&self.update_rate) {
-            return Err("update_rate must be 0..=1".into());
+            return Err(ParamError::new("update_rate", "update_rate must be 0..=1"));
         }
         if !(0.0001..=0.5).contains(&self.min_blob_share) {
-            return Err("min_blob_share must be 0.0001..=0.5".into());
+            return Err(ParamError::new(
+                "min_blob_share",
+                "min_blob_share must be 0.0001..=0.5",
+            ));
         }
         if !(1..=10_000).contains(&self.stable_frames) {
-            return Err("stable_frames must be 1..=10000".into());
+            return Err(ParamError::new(
+                "stable_frames",
+                "stable_frames must be 1..=10000",
+            ));
         }
         Ok(())
     }
@@ -606,7 +619,7 @@ impl Segmenter {
     /// blob ([`Blob::person`]).
     pub fn choose(
         &self,
-        zone: &crate::config::raw::EngagementSection,
+        zone: &crate::skeleton::EngagementZone,
         previous: Option<Vec3>,
     ) -> Option<Blob> {
         let min_px = self.min_pixels();
@@ -797,7 +810,7 @@ impl Segmenter {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::config::raw::EngagementSection;
+    use crate::skeleton::EngagementZone;
     use crate::studio::body::BodyParams;
     use crate::studio::depth::{DepthNoise, DepthRenderer, depth_camera};
     use crate::studio::motion::Pose;
@@ -822,7 +835,7 @@ mod tests {
         s.load(&r.mm);
         s.segment();
         let b = s
-            .choose(&EngagementSection::default(), None)
+            .choose(&EngagementZone::default(), None)
             .expect("a shopper blob");
         // The blob centre lies on the body, a little in front of HipCenter.
         let hc = j[0];

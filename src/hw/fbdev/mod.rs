@@ -66,9 +66,12 @@ impl Default for FbOptions {
 
 impl FbOptions {
     /// Checks the values; the message names the bad field.
-    pub fn validate(&self) -> Result<(), &'static str> {
+    pub fn validate(&self) -> Result<(), crate::param::ParamError> {
         if !(1..=2).contains(&self.buffers) {
-            return Err("buffers must be 1 or 2");
+            return Err(crate::param::ParamError::new(
+                "buffers",
+                "buffers must be 1 or 2",
+            ));
         }
         Ok(())
     }
@@ -295,7 +298,8 @@ fn io_err(path: &Path, call: &'static str, source: std::io::Error) -> DeviceErro
     match source.raw_os_error() {
         Some(libc::ENODEV) | Some(libc::ENXIO) => DeviceError::Gone {
             device: path.display().to_string(),
-            reason: format!("{call}: {source}"),
+            reason: call.to_string(),
+            source: Some(Box::new(source)),
         },
         _ => DeviceError::Io {
             device: path.display().to_string(),
@@ -312,7 +316,10 @@ impl FbDisplay {
             device: path.display().to_string(),
             reason,
         };
-        opts.validate().map_err(|r| unsupported(r.to_string()))?;
+        opts.validate().map_err(|e| DeviceError::Refused {
+            device: path.display().to_string(),
+            source: Box::new(e),
+        })?;
         let file = OpenOptions::new()
             .read(true)
             .write(true)
@@ -693,7 +700,7 @@ mod tests {
         assert!(!o.vsync && o.enlarge_virtual);
         assert!(o.validate().is_ok());
         let o: FbOptions = toml::from_str("buffers = 3").unwrap();
-        assert!(o.validate().unwrap_err().contains("buffers"));
+        assert!(o.validate().unwrap_err().msg.contains("buffers"));
         assert!(toml::from_str::<FbOptions>("bufers = 1").is_err());
     }
 

@@ -49,7 +49,8 @@ fn io_err(path: &Path, call: &'static str, source: std::io::Error) -> DeviceErro
     if source.raw_os_error() == Some(libc::ENODEV) {
         DeviceError::Gone {
             device: path.display().to_string(),
-            reason: format!("{call}: {source}"),
+            reason: call.to_string(),
+            source: Some(Box::new(source)),
         }
     } else {
         DeviceError::Io {
@@ -236,16 +237,16 @@ impl RawStream {
 
 /// A V4L2 colour camera.
 pub struct V4l2Colour {
-    raw: RawStream,
+    stream: RawStream,
     conv: ColourConverter,
 }
 
 impl V4l2Colour {
     /// Opens and negotiates the device; streaming starts with the first frame.
     pub fn open(opts: &CaptureOptions) -> Result<Self, DeviceError> {
-        opts.validate().map_err(|reason| DeviceError::Unsupported {
+        opts.validate().map_err(|e| DeviceError::Refused {
             device: opts.device.display().to_string(),
-            reason,
+            source: Box::new(e),
         })?;
         let raw = RawStream::open(
             &opts.device,
@@ -264,18 +265,18 @@ impl V4l2Colour {
                 }
             })?;
         tracing::info!(camera = %raw.describe(), "colour camera open");
-        Ok(V4l2Colour { raw, conv })
+        Ok(V4l2Colour { stream: raw, conv })
     }
 
     /// The negotiated format.
     pub fn format(&self) -> PixelFormat {
-        self.raw.format
+        self.stream.format
     }
 }
 
 impl ColourSource for V4l2Colour {
     fn size(&self) -> (u32, u32) {
-        (self.raw.width, self.raw.height)
+        (self.stream.width, self.stream.height)
     }
 
     fn next_frame(
@@ -284,7 +285,7 @@ impl ColourSource for V4l2Colour {
         timeout: Duration,
     ) -> Result<Option<FrameMeta>, DeviceError> {
         let conv = &mut self.conv;
-        self.raw.next(timeout, |raw, meta, path| {
+        self.stream.next(timeout, |raw, meta, path| {
             conv.convert(raw, out).map_err(|e| DeviceError::Data {
                 device: path.display().to_string(),
                 what: "frame conversion",
@@ -295,22 +296,22 @@ impl ColourSource for V4l2Colour {
     }
 
     fn describe(&self) -> String {
-        self.raw.describe()
+        self.stream.describe()
     }
 }
 
 /// A V4L2 depth camera (Kinect v1 via `gspca_kinect depth_mode=1`, or Z16).
 pub struct V4l2Depth {
-    raw: RawStream,
+    stream: RawStream,
     conv: DepthConverter,
 }
 
 impl V4l2Depth {
     /// Opens and negotiates the device.
     pub fn open(opts: &DepthCaptureOptions) -> Result<Self, DeviceError> {
-        opts.validate().map_err(|reason| DeviceError::Unsupported {
+        opts.validate().map_err(|e| DeviceError::Refused {
             device: opts.device.display().to_string(),
-            reason,
+            source: Box::new(e),
         })?;
         let raw = RawStream::open(
             &opts.device,
@@ -329,17 +330,17 @@ impl V4l2Depth {
                 }
             })?;
         tracing::info!(camera = %raw.describe(), "depth camera open");
-        Ok(V4l2Depth { raw, conv })
+        Ok(V4l2Depth { stream: raw, conv })
     }
 
     /// Frame size in pixels.
     pub fn size(&self) -> (u32, u32) {
-        (self.raw.width, self.raw.height)
+        (self.stream.width, self.stream.height)
     }
 
     /// The negotiated format.
     pub fn format(&self) -> PixelFormat {
-        self.raw.format
+        self.stream.format
     }
 
     /// Waits up to `timeout` for a frame and writes millimetres (0 = no
@@ -350,7 +351,7 @@ impl V4l2Depth {
         timeout: Duration,
     ) -> Result<Option<FrameMeta>, DeviceError> {
         let conv = &self.conv;
-        self.raw.next(timeout, |raw, meta, path| {
+        self.stream.next(timeout, |raw, meta, path| {
             conv.convert(raw, out).map_err(|e| DeviceError::Data {
                 device: path.display().to_string(),
                 what: "depth conversion",
@@ -362,7 +363,7 @@ impl V4l2Depth {
 
     /// A one-line description for logs.
     pub fn describe(&self) -> String {
-        self.raw.describe()
+        self.stream.describe()
     }
 }
 
