@@ -11,7 +11,8 @@
 //! component big enough is measured against a standing person
 //! ([`Blob::person`]): its top 1.25-2.3 m above the floor, its bottom near
 //! the floor, a head (the top 25 cm no wider than 0.42 m), a torso (at
-//! 45-65 % of its height at least 0.22 m wide), at most 1.2 m deep and
+//! 45-65 % of its height at least 0.22 m wide, its trunk there, the run of
+//! pixels through the middle, at most 1.2 m wide), at most 1.2 m deep and
 //! not cut by the image's top or sides. Walls, tables, chairs, boxes and
 //! shelves fail one of these; a passer-by behind the shopper is a person
 //! but outside the engagement zone.
@@ -565,7 +566,8 @@ impl Segmenter {
         let person = (1.25..=2.3).contains(&tall)
             && b.bottom_h <= 0.35
             && (0.08..=0.42).contains(&hw)
-            && (0.22..=1.2).contains(&tw)
+            && tw >= 0.22
+            && self.trunk_width(&b, t0, t1) <= 1.2
             && b.z_max - b.z_min <= 1.2
             && bb[1] > 0
             && bb[0] > 0
@@ -574,6 +576,36 @@ impl Segmenter {
         m.head_w = hw;
         m.torso_w = tw;
         m.person = person;
+    }
+
+    /// The widest run of `b`'s pixels, between heights `t0` and `t1` above
+    /// the floor, that holds the column of its box's centre: the trunk
+    /// without arms held away from it (arms spread a little below the
+    /// horizontal cross that band, and a band's full extent would then be
+    /// the arm span).
+    fn trunk_width(&self, b: &Blob, t0: f32, t1: f32) -> f32 {
+        let cx = (b.bbox[0] as usize + b.bbox[2] as usize) / 2;
+        let (x0, x1) = (b.bbox[0] as usize, b.bbox[2] as usize);
+        let mut widest = 0.0f32;
+        for y in b.bbox[1] as usize..=b.bbox[3] as usize {
+            let row = y * self.w;
+            if self.labels[row + cx] != b.label {
+                continue;
+            }
+            let hp = self.height_of(self.point(row + cx));
+            if hp <= t0 || hp >= t1 {
+                continue;
+            }
+            let (mut l, mut r) = (cx, cx);
+            while l > x0 && self.labels[row + l - 1] == b.label {
+                l -= 1;
+            }
+            while r < x1 && self.labels[row + r + 1] == b.label {
+                r += 1;
+            }
+            widest = widest.max(self.point(row + r)[0] - self.point(row + l)[0]);
+        }
+        widest
     }
 
     fn find(&mut self, mut i: usize) -> u32 {
