@@ -43,6 +43,13 @@ fn main() -> anyhow::Result<()> {
                     "step_fraction" => params.step_fraction = v.parse()?,
                     "coarse_stride" => params.coarse_stride = v.parse()?,
                     "smoothing" => params.smoothing = v.parse()?,
+                    "coarse_iterations" => params.coarse_iterations = v.parse()?,
+                    "coarse_step" => params.coarse_step = v.parse()?,
+                    "search_radius" => params.search_radius = v.parse()?,
+                    "search_levels" => params.search_levels = v.parse()?,
+                    "deep_pyramid" => params.deep_pyramid = v.parse()?,
+                    "coarse_from" => params.coarse_from = v.parse()?,
+                    "coarse_smoothing" => params.coarse_smoothing = v.parse()?,
                     _ => bail!("unknown parameter {k}"),
                 }
             }

@@ -212,3 +212,141 @@ fn sintel_alley_1_epe_is_reported() {
     // Zero flow scores 2.98 px here (the mean ground-truth magnitude).
     assert!(all < 0.8 && noc < 0.7, "EPE all {all} noc {noc}");
 }
+
+/// Mean end-point error against a constant motion `t`, over the pixels of A
+/// at least `margin` inside the image whose destination is too.
+fn translation_epe(f: &FlowField, t: [f32; 2], margin: f32) -> f32 {
+    let (w, h) = (f.width as f32, f.height as f32);
+    let (mut s, mut n) = (0.0f64, 0usize);
+    for y in 0..f.height {
+        for x in 0..f.width {
+            let (xf, yf) = (x as f32, y as f32);
+            let inside = |px: f32, py: f32| {
+                px >= margin && py >= margin && px < w - margin && py < h - margin
+            };
+            if !inside(xf, yf) || !inside(xf + t[0], yf + t[1]) {
+                continue;
+            }
+            let [u, v] = f.at(x, y);
+            s += ((u - t[0]).hypot(v - t[1])) as f64;
+            n += 1;
+        }
+    }
+    (s / n as f64) as f32
+}
+
+#[test]
+fn recovers_large_translations() {
+    // Tens of pixels: several patch sizes at the finest level, a few
+    // pixels at the coarsest.
+    let (w, h) = (320u32, 240u32);
+    let shifts = [
+        [37.3f32, -22.6f32],
+        [-44.8, 9.4],
+        [12.2, 31.7],
+        [-28.5, -26.1],
+    ];
+    for params in [FlowParams::default(), FlowParams::fast()] {
+        let mut dis = DisFlow::new(w, h, &params);
+        for t in shifts {
+            let (ia, ib) = pair(w, h, [[1.0, 0.0, t[0]], [0.0, 1.0, t[1]]]);
+            let f = dis.compute(&view(w, h, &ia), &view(w, h, &ib)).unwrap();
+            let e = translation_epe(f, t, 12.0);
+            assert!(e < 0.3, "EPE {e} for a shift of {t:?} with {params:?}");
+        }
+    }
+}
+
+/// The settings of `p` without the coarse-level search (the plain
+/// coarse-to-fine Gauss-Newton search at every level).
+fn without_coarse_search(p: FlowParams) -> FlowParams {
+    FlowParams {
+        deep_pyramid: false,
+        search_radius: 0,
+        coarse_iterations: 0,
+        coarse_step: 0.0,
+        coarse_smoothing: 0,
+        ..p
+    }
+}
+
+#[test]
+fn the_coarse_search_does_not_worsen_a_pair_without_motion() {
+    // The same texture twice, the second with independent noise (a
+    // camera's), so that every offset costs something.
+    let (w, h) = (256u32, 192u32);
+    let (ia, _) = pair(w, h, [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]);
+    let mut seed = 12345u32;
+    let ib: Vec<u8> = ia
+        .iter()
+        .map(|&p| {
+            seed = seed.wrapping_mul(1664525).wrapping_add(1013904223);
+            let n = (seed >> 24) as f32 / 255.0 * 8.0 - 4.0;
+            (p as f32 + n).round().clamp(0.0, 255.0) as u8
+        })
+        .collect();
+    let searching = FlowParams {
+        search_radius: 2,
+        ..FlowParams::default()
+    };
+    for params in [FlowParams::default(), FlowParams::fast(), searching] {
+        // Mean and largest flow magnitude (the true flow is zero).
+        let magnitude = |p: &FlowParams, a: &[u8], b: &[u8]| {
+            let mut dis = DisFlow::new(w, h, p);
+            let f = dis.compute(&view(w, h, a), &view(w, h, b)).unwrap();
+            let m = f.u.iter().zip(&f.v).map(|(u, v)| u.hypot(*v) as f64);
+            let (s, mx) = m.fold((0.0f64, 0.0f64), |(s, mx), x| (s + x, mx.max(x)));
+            ((s / f.u.len() as f64) as f32, mx as f32)
+        };
+        // Identical images: exactly zero either way.
+        assert_eq!(magnitude(&params, &ia, &ia), (0.0, 0.0), "{params:?}");
+        // With noise the patches follow it a little either way; the search
+        // must not add to that, nor jump anywhere.
+        let (plain, plain_max) = magnitude(&without_coarse_search(params), &ia, &ib);
+        let (searched, searched_max) = magnitude(&params, &ia, &ib);
+        assert!(
+            searched <= plain + 0.01 && searched_max <= plain_max + 0.25,
+            "zero motion: mean {searched} px (largest {searched_max}) with the coarse search, \
+             {plain} ({plain_max}) without ({params:?})"
+        );
+    }
+}
+
+#[test]
+fn recovers_large_translations_of_a_sintel_crop() {
+    let Some(root) = crate::util::shared_data("flow/sintel") else {
+        return;
+    };
+    let img = read_png_gray(&root.join("final/alley_1/frame_0002.png"));
+    let (fw, fh) = img.dimensions();
+    let (w, h) = (320u32, 240u32);
+    let px = |x: i64, y: i64| {
+        let x = x.clamp(0, fw as i64 - 1) as u32;
+        let y = y.clamp(0, fh as i64 - 1) as u32;
+        img.get_pixel(x, y).0[0]
+    };
+    // Whole-pixel shifts of a window of the frame: B(x + t) = A(x)
+    // exactly, with real texture coming in at the edges.
+    for (x0, y0) in [(100i64, 100i64), (600, 150)] {
+        for t in [[45i64, -20i64], [-58, 12], [30, 40], [-25, -45]] {
+            let mut ia = Vec::with_capacity((w * h) as usize);
+            let mut ib = Vec::with_capacity((w * h) as usize);
+            for y in 0..h as i64 {
+                for x in 0..w as i64 {
+                    ia.push(px(x0 + x, y0 + y));
+                    ib.push(px(x0 + x - t[0], y0 + y - t[1]));
+                }
+            }
+            for params in [FlowParams::default(), FlowParams::fast()] {
+                let mut dis = DisFlow::new(w, h, &params);
+                let f = dis.compute(&view(w, h, &ia), &view(w, h, &ib)).unwrap();
+                let tf = [t[0] as f32, t[1] as f32];
+                let e = translation_epe(f, tf, 0.0);
+                assert!(
+                    e < 1.0,
+                    "EPE {e} for a shift of {t:?} at ({x0}, {y0}) with {params:?}"
+                );
+            }
+        }
+    }
+}

@@ -6,6 +6,22 @@
 
 use super::Level;
 
+/// What one pyramid level runs (see `FlowParams`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LevelSettings {
+    /// Gauss-Newton iterations per patch over the two sweeps.
+    pub iterations: u32,
+    /// Stop a patch when its step is below this (pixels).
+    pub min_step: f32,
+    /// Fraction of the Gauss-Newton step taken.
+    pub step: f32,
+    /// Radius of the exhaustive integer search around each patch's start
+    /// before the first sweep's Gauss-Newton steps (0: none).
+    pub radius: u32,
+    /// Box filter radius over the densified flow (0: none).
+    pub smoothing: u32,
+}
+
 /// Patch side, pixels.
 pub const PS: usize = 8;
 /// Replicated border around every padded `I1` level, pixels.
@@ -156,7 +172,8 @@ fn lanes(acc: &[f32; PS]) -> f32 {
 /// falling or the step is below `min_step`, and keeps its start if it
 /// wandered further than a patch size.
 #[inline(always)]
-pub fn search_level(lv: &mut Level, iterations: u32, min_step: f32, step: f32) {
+pub fn search_level(lv: &mut Level, s: &LevelSettings) {
+    let (iterations, min_step, step) = (s.iterations, s.min_step, s.step);
     let n = (PS * PS) as f32;
     let (nx, ny) = (lv.npx, lv.npy);
     let first = iterations.div_ceil(2);
@@ -198,6 +215,27 @@ pub fn search_level(lv: &mut Level, iterations: u32, min_step: f32, step: f32) {
                         start_cost = ssd(&cs);
                         start = cand;
                         sums = cs;
+                    }
+                }
+                if pass == 0 && s.radius > 0 {
+                    // Exhaustive search of the integer offsets around the
+                    // start (ties keep the start, so a pair without motion
+                    // stays at zero).
+                    let r = s.radius as i32;
+                    let base = start;
+                    for dy in -r..=r {
+                        for dx in -r..=r {
+                            if dx == 0 && dy == 0 {
+                                continue;
+                            }
+                            let cand = [base[0] + dx as f32, base[1] + dy as f32];
+                            let cs = gn_eval(lv, &t, &gx, &gy, px, py, cand[0], cand[1]);
+                            if start_cost.is_nan() || ssd(&cs) < start_cost {
+                                start_cost = ssd(&cs);
+                                start = cand;
+                                sums = cs;
+                            }
+                        }
                     }
                 }
                 if pass == 0 {

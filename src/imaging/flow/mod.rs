@@ -7,7 +7,13 @@
 //! ones); densification by photometric-error-weighted averaging; and an
 //! optional variational refinement (brightness and gradient constancy, each
 //! normalised by its local gradient, total-variation smoothness, Charbonnier
-//! penalties, red-black SOR). The choices follow the paper's reference
+//! penalties, red-black SOR). Large motions: the pyramid starts at the
+//! coarsest level whose smaller side still holds a patch (the reference
+//! rule can stop a level finer), and the levels above the one just over
+//! the finest take more and longer Gauss-Newton steps and box-filter their
+//! densified flow, so that they converge instead of only starting to (the
+//! residual a level leaves doubles on the next); the finest levels search
+//! as before. The choices follow the paper's reference
 //! implementation where this crate measured them better (the figures are in
 //! `hardware-notes/benchmarks-x86_64.md`). Written here rather than taken
 //! from a crate: no Rust crate provides DIS, and the allocation rule below
@@ -119,6 +125,48 @@ pub struct FlowParams {
     /// then recovered between patch centres), and on Sintel alley_1 it
     /// lowers the default's EPE from 0.333 to 0.308 px for about 1 ms.
     pub smoothing: u32,
+    /// The first level, counted up from the finest, that the coarse
+    /// settings below apply to (`coarse_stride` applies to every level
+    /// above the finest); 0 and 1 both mean
+    /// every level above the finest. Default 2: the level just above the
+    /// finest (a quarter of its pixels, so still a fifth of the time)
+    /// searches as the finest does.
+    pub coarse_from: u32,
+    /// Gauss-Newton iterations per patch on the coarse levels (0:
+    /// `iterations`). Default 4. The finest level's two damped steps
+    /// recover about a third of a patch's residual, enough when the
+    /// coarser level left it below a pixel; but the residual a level
+    /// leaves doubles on the next one, so on large motions the coarse
+    /// levels must converge, not only start to.
+    pub coarse_iterations: u32,
+    /// Fraction of the Gauss-Newton step on the coarse levels (0:
+    /// `step_fraction`). Default 0.5.
+    pub coarse_step: f32,
+    /// Radius of the box filter over the densified flow of the coarse
+    /// levels (0: none). Default 2: the next level's patches start from a
+    /// field with ramps rather than the steps of non-overlapping patches.
+    pub coarse_smoothing: u32,
+    /// Radius (pixels of that level) of an exhaustive integer search of
+    /// every patch's start on the coarsest `search_levels` levels, before
+    /// its Gauss-Newton steps (0: none). Ties keep the start, so a pair
+    /// without motion stays at zero. Default 0: with the deep pyramid and
+    /// the converged coarse levels it changed nothing on the Sintel-derived
+    /// large-motion pairs (within 0.03 px, either way), and on a smooth
+    /// quasi-periodic texture moved further than the radius reaches it
+    /// picked an aliased match that the Gauss-Newton search from zero
+    /// avoids.
+    pub search_radius: u32,
+    /// Levels, counted down from the coarsest, that run the exhaustive
+    /// search. Default 2.
+    pub search_levels: u32,
+    /// Start the pyramid at the coarsest level whose smaller side still
+    /// holds one patch, rather than by the DIS reference rule (the larger
+    /// side about four patches). Default true: a 320x240 image then starts
+    /// at 20x15 rather than 40x30, where a 60-pixel motion is under 4
+    /// pixels rather than 7.5 (on 320x240 crops of Sintel alley_1 moved by
+    /// 30 to 60 pixels, one of twelve failed without it, none with it).
+    /// For Sintel's 1024x436 both rules give the same level.
+    pub deep_pyramid: bool,
     /// Variational refinement, per level (default off: at the default
     /// levels one pass gained 0.002 px EPE for four times the time).
     pub variational: VariationalParams,
@@ -136,6 +184,13 @@ impl Default for FlowParams {
             min_step: 0.01,
             step_fraction: 0.2,
             smoothing: 4,
+            coarse_from: 2,
+            coarse_iterations: 4,
+            coarse_step: 0.5,
+            coarse_smoothing: 2,
+            search_radius: 0,
+            search_levels: 2,
+            deep_pyramid: true,
             variational: VariationalParams::default(),
             max_simd: None,
         }
@@ -175,12 +230,46 @@ impl FlowParams {
         }
     }
 
+    /// Whether level `l` runs the coarse settings.
+    fn is_coarse(&self, l: u32) -> bool {
+        l >= self.finest_level + self.coarse_from.max(1)
+    }
+
     /// The patch grid stride at pyramid level `l`.
     pub fn stride_at(&self, l: u32) -> u32 {
         if l == self.finest_level || self.coarse_stride == 0 {
             self.patch_stride
         } else {
             self.coarse_stride
+        }
+    }
+
+    /// What level `l` runs, with `top` the coarsest level.
+    pub(crate) fn settings_at(&self, l: u32, top: u32) -> kernels::LevelSettings {
+        let fine = !self.is_coarse(l);
+        let or = |v: u32, d: u32| if v == 0 { d } else { v };
+        kernels::LevelSettings {
+            iterations: if fine {
+                self.iterations
+            } else {
+                or(self.coarse_iterations, self.iterations)
+            },
+            min_step: self.min_step,
+            step: if fine || self.coarse_step == 0.0 {
+                self.step_fraction
+            } else {
+                self.coarse_step
+            },
+            radius: if l + self.search_levels > top && l > self.finest_level {
+                self.search_radius
+            } else {
+                0
+            },
+            smoothing: if l == self.finest_level {
+                self.smoothing
+            } else {
+                self.coarse_smoothing
+            },
         }
     }
 
@@ -214,6 +303,30 @@ impl FlowParams {
             return Err(format!(
                 "flow.smoothing = {}: must be 0..={MAX_SMOOTHING}",
                 self.smoothing
+            ));
+        }
+        if self.coarse_smoothing > MAX_SMOOTHING {
+            return Err(format!(
+                "flow.coarse_smoothing = {}: must be 0..={MAX_SMOOTHING}",
+                self.coarse_smoothing
+            ));
+        }
+        if !(self.coarse_step >= 0.0 && self.coarse_step <= 1.0) {
+            return Err(format!(
+                "flow.coarse_step = {}: must be in [0, 1]",
+                self.coarse_step
+            ));
+        }
+        if self.search_radius > 8 {
+            return Err(format!(
+                "flow.search_radius = {}: must be 0..=8",
+                self.search_radius
+            ));
+        }
+        if self.coarse_iterations > 200 {
+            return Err(format!(
+                "flow.coarse_iterations = {}: at most 200",
+                self.coarse_iterations
             ));
         }
         if self.iterations > 200 {
@@ -443,20 +556,28 @@ pub struct DisFlow {
     up: UpTables,
 }
 
-/// Coarsest level index for a size, by the DIS reference rule: the level
-/// where the larger side is about four patches (rounded), but never so
-/// coarse that the smaller side is below one patch.
-fn coarsest_level(w: u32, h: u32) -> u32 {
+/// Coarsest level index for a size. The DIS reference rule (`deep`
+/// false): the level where the larger side is about four patches
+/// (rounded), but never so coarse that the smaller side is below one
+/// patch. `deep`: the coarsest level whose smaller side still holds a
+/// patch, one level coarser than the reference rule for 4:3 images (the
+/// same level for Sintel's 1024x436).
+fn coarsest_level(w: u32, h: u32, deep: bool) -> u32 {
     let ps = PS as f32;
     let by_large = (w.max(h) as f32 / (4.0 * ps)).log2().round();
     let by_small = (w.min(h) as f32 / ps).log2().floor();
-    by_large.min(by_small).max(0.0) as u32
+    let l = if deep {
+        by_small
+    } else {
+        by_large.min(by_small)
+    };
+    l.max(0.0) as u32
 }
 
 impl DisFlow {
     /// Flow for inputs up to `max_w x max_h`.
     pub fn new(max_w: u32, max_h: u32, params: &FlowParams) -> DisFlow {
-        let top = coarsest_level(max_w, max_h).max(params.finest_level);
+        let top = coarsest_level(max_w, max_h, params.deep_pyramid).max(params.finest_level);
         let refine = params.variational.outer > 0;
         let levels = (0..=top)
             .map(|l| {
@@ -593,7 +714,7 @@ impl DisFlow {
         }
         let (w, h) = (a.width as usize, a.height as usize);
         let fin = self.params.finest_level as usize;
-        let top = (coarsest_level(a.width, a.height) as usize)
+        let top = (coarsest_level(a.width, a.height, self.params.deep_pyramid) as usize)
             .max(fin)
             .min(self.levels.len() - 1);
         // Pyramid.
@@ -646,7 +767,8 @@ impl DisFlow {
                 lv.v[..n].fill(0.0);
                 continue;
             }
-            run_level(self.level, lv, &self.params, l == fin);
+            let st = self.params.settings_at(l as u32, top as u32);
+            run_level(self.level, lv, &self.params, &st);
         }
         // To input resolution.
         self.out.width = a.width;
@@ -666,19 +788,19 @@ impl DisFlow {
     }
 }
 
-fn run_level(level: SimdLevel, lv: &mut Level, p: &FlowParams, finest: bool) {
+fn run_level(level: SimdLevel, lv: &mut Level, p: &FlowParams, s: &kernels::LevelSettings) {
     match level {
         #[cfg(target_arch = "x86_64")]
         SimdLevel::Avx2 if is_x86_feature_detected!("avx2") => {
             // SAFETY: AVX2 is present (checked).
-            unsafe { avx2::run_level(lv, p, finest) }
+            unsafe { avx2::run_level(lv, p, s) }
         }
         #[cfg(target_arch = "x86_64")]
         SimdLevel::Sse41 | SimdLevel::Avx2 if is_x86_feature_detected!("sse4.1") => {
             // SAFETY: SSE4.1 is present (checked).
-            unsafe { sse41::run_level(lv, p, finest) }
+            unsafe { sse41::run_level(lv, p, s) }
         }
-        _ => scalar::run_level(lv, p, finest),
+        _ => scalar::run_level(lv, p, s),
     }
 }
 
