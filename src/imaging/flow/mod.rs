@@ -123,7 +123,8 @@ pub struct FlowParams {
     /// non-overlapping patches the densified field is constant over each
     /// 8x8 patch; the box turns those steps into ramps (a linear field is
     /// then recovered between patch centres), and on Sintel alley_1 it
-    /// lowers the default's EPE from 0.333 to 0.308 px for about 1 ms.
+    /// lowered the default's EPE from 0.333 to 0.308 px for about 1 ms
+    /// (measured before the coarse-level settings below).
     pub smoothing: u32,
     /// The first level, counted up from the finest, that the coarse
     /// settings below apply to (`coarse_stride` applies to every level
@@ -214,10 +215,12 @@ impl FlowParams {
     }
 
     /// Half resolution with overlapping patches and five refinement passes
-    /// per level (OpenCV medium's refinement schedule): four times the
-    /// default's time and 0.02 px less accurate on Sintel alley_1 (0.328
-    /// against 0.308 px), but its smoothness comes from the refinement's
-    /// total-variation term rather than a box over 8x8 blocks.
+    /// per level (OpenCV medium's refinement schedule): three times the
+    /// default's time and 0.03 px less accurate on Sintel alley_1 (0.327
+    /// against 0.300 px), but its smoothness comes from the refinement's
+    /// total-variation term rather than a box over 8x8 blocks, and on the
+    /// rotating and zooming pair of `benches/flow_large_motion.py` it is
+    /// the more accurate (1.12 against 1.43 px).
     pub fn refined() -> FlowParams {
         FlowParams {
             finest_level: 1,
