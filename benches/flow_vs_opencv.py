@@ -11,6 +11,9 @@ Times are medians: wall clock and the thread's CPU time (the second is
 what a machine shared with other jobs inflates least). EPE is the mean
 end-point error over all pixels (ignoring Sintel's invalid
 mask) and over non-occluded ones (occlusion mask == 0).
+
+This is one small-motion pair; `benches/flow_large_motion.py` runs it in
+both passes beside pairs with large motions and exact ground truth.
 """
 import argparse
 import os
