@@ -101,7 +101,12 @@ fn simd_levels_agree_with_scalar() {
     let (w, h) = (96u32, 80u32);
     let a = [[1.0, 0.0, 1.7], [0.0, 1.0, -0.9]];
     let (ia, ib) = pair(w, h, a);
-    for params in [FlowParams::default(), FlowParams::refined()] {
+    // The last with the optional exhaustive start search.
+    let searching = FlowParams {
+        search_radius: 2,
+        ..FlowParams::default()
+    };
+    for params in [FlowParams::default(), FlowParams::refined(), searching] {
         let mut dis = DisFlow::new(w, h, &params);
         dis.set_level(SimdLevel::Scalar);
         let want = dis
