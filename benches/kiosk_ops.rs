@@ -6,9 +6,9 @@ use std::time::{Duration, Instant};
 
 use criterion::{Criterion, black_box, criterion_group, criterion_main};
 use fitmirror::hw::SelectorAction;
-use fitmirror::kiosk::gesture::{GestureDetector, GestureParams};
+use fitmirror::hw::selector::gesture::{GestureDetector, GestureParams};
+use fitmirror::hw::selector::queue::ActionQueue;
 use fitmirror::kiosk::notify::Notifier;
-use fitmirror::kiosk::queue::ActionQueue;
 use fitmirror::skeleton::{Joint, Skeleton};
 
 fn queue(c: &mut Criterion) {

@@ -5,9 +5,9 @@ use std::hint::black_box;
 use std::time::Duration;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use fitmirror::hw::convert::{self, DisparityBits, DisparityTable};
 use fitmirror::hw::udp;
 use fitmirror::hw::{Body, SkeletonFrame};
+use fitmirror::imaging::camera_formats::{self as convert, DisparityBits, DisparityTable};
 use fitmirror::skeleton::Skeleton;
 
 const W: u32 = 640;

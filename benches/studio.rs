@@ -15,8 +15,8 @@ use fitmirror::studio::body::{BodyLook, BodyParams};
 use fitmirror::studio::capture::{self, FaultParams, FrameRenderer, Key};
 use fitmirror::studio::garments::GarmentKind;
 use fitmirror::studio::motion::{MotionSpec, Performance, Procedural};
-use fitmirror::studio::render::RenderParams;
-use fitmirror::studio::sys::thread_cpu_s;
+use fitmirror::studio::raster::RasterParams;
+use fitmirror::util::clock::thread_cpu_s;
 
 /// CPU time of the calling thread, in nanoseconds.
 struct CpuTime;
@@ -96,7 +96,7 @@ fn bench<M: Measurement>(c: &mut Criterion<M>, group: &str) {
         .map(|(i, v)| v * light[i / 3])
         .collect();
     let look = BodyLook::suit(Key::Blue.rgb());
-    let mut fr = FrameRenderer::new(k, RenderParams::default());
+    let mut fr = FrameRenderer::new(k, RasterParams::default());
     let (cloth, snaps) = prep.cloth.as_ref().unwrap();
     let mut g = c.benchmark_group(group);
     g.measurement_time(Duration::from_secs(2)).sample_size(20);

@@ -5,9 +5,10 @@
 use std::time::Duration;
 
 use criterion::{Criterion, black_box, criterion_group, criterion_main};
-use fitmirror::config::raw::EngagementSection;
+use fitmirror::hw::kinect::depth_camera;
+use fitmirror::skeleton::zone::EngagementZone;
 use fitmirror::studio::body::BodyParams;
-use fitmirror::studio::depth::{DepthNoise, DepthRenderer, depth_camera};
+use fitmirror::studio::depth::{DepthNoise, DepthRenderer};
 use fitmirror::studio::motion::{MotionSpec, Performance};
 use fitmirror::tracker::detect::initial_pose;
 use fitmirror::tracker::fit::Problem;
@@ -17,7 +18,7 @@ fn bench(c: &mut Criterion) {
     let k = depth_camera(320, 240);
     let body = BodyParams::shopper(8);
     let mut r = DepthRenderer::new(k);
-    let mut tr = Tracker::new(k, TrackerParams::default(), &EngagementSection::default()).unwrap();
+    let mut tr = Tracker::new(k, TrackerParams::default(), &EngagementZone::default()).unwrap();
     let specs = [
         MotionSpec::parse("arms-raise:speed=2").unwrap(),
         MotionSpec::parse("wave").unwrap(),

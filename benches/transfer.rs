@@ -157,7 +157,7 @@ fn dp(c: &mut C) {
     let d: Vec<f32> = (0..cap * frames).map(|_| rng.range(0.0, 300.0)).collect();
     let tr: Vec<f32> = (0..cap * cap * frames)
         .map(|_| {
-            if rng.unit() < 0.05 {
+            if rng.uniform() < 0.05 {
                 0.0
             } else {
                 rng.range(100.0, 5000.0)

@@ -7,17 +7,18 @@
 //! The method is Zhou et al., "Image-based Clothes Animation for Virtual
 //! Fitting" (SIGGRAPH Asia 2012 technical briefs).
 //!
-//! Layers, bottom up: [`skeleton`] (joints, tracks, filters) -> [`transfer`]
-//! (features, search, DP) and [`imaging`] (kernels) -> [`garment`] (database
-//! files) -> [`studio`] (synthetic captures) and [`hw`] (devices) ->
-//! [`kiosk`] (the daemon) -> [`cli`].
+//! Layers, bottom up: [`util`] (files, error chains, output, the clock) |
+//! [`skeleton`] (joints, tracks, filters, geometry) | [`simd`] |
+//! [`imaging`] (kernels), [`transfer`] (features, search, DP) | [`garment`]
+//! (database files) | [`hw`] (device boundaries) | [`tracker`] (depth
+//! tracking) | [`studio`] (synthetic captures) | [`config`] (typed
+//! parameters) | [`kiosk`] (the daemon) | [`eval`] (scores, demo, bench) |
+//! [`cli`] (the subcommands). Each names only the layers before it
+//! (`tests/layers.rs` checks it).
 
-pub mod alloc_count;
 pub mod cli;
 pub mod config;
-pub mod error_chain;
 pub mod eval;
-pub mod files;
 pub mod garment;
 pub mod hw;
 pub mod imaging;
@@ -27,3 +28,4 @@ pub mod skeleton;
 pub mod studio;
 pub mod tracker;
 pub mod transfer;
+pub mod util;

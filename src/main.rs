@@ -4,9 +4,10 @@
 use std::process::ExitCode;
 
 #[global_allocator]
-static GLOBAL: fitmirror::alloc_count::CountingAlloc = fitmirror::alloc_count::CountingAlloc;
+static GLOBAL: fitmirror::util::alloc_count::CountingAlloc =
+    fitmirror::util::alloc_count::CountingAlloc;
 
 fn main() -> ExitCode {
-    fitmirror::alloc_count::mark_installed();
+    fitmirror::util::alloc_count::mark_installed();
     fitmirror::cli::main()
 }

@@ -253,7 +253,7 @@ fn studio_frame_rendering_allocates_nothing_after_warm_up() {
     use fitmirror::studio::capture::{self, FrameRenderer, Key};
     use fitmirror::studio::garments::GarmentKind;
     use fitmirror::studio::motion::{MotionSpec, Performance, Procedural};
-    use fitmirror::studio::render::RenderParams;
+    use fitmirror::studio::raster::RasterParams;
     let body = BodyParams::model();
     let perf = Performance::new(
         &[MotionSpec::procedural(Procedural::TurnFast)],
@@ -267,7 +267,7 @@ fn studio_frame_rendering_allocates_nothing_after_warm_up() {
     let bg = capture::backdrop(&k, Key::Blue, 1);
     let look = BodyLook::suit(Key::Blue.rgb());
     let (cloth, snaps) = prep.cloth.as_ref().unwrap();
-    let mut fr = FrameRenderer::new(k, RenderParams::default());
+    let mut fr = FrameRenderer::new(k, RasterParams::default());
     let render = |fr: &mut FrameRenderer, i: usize| {
         fr.frame(
             &prep.joints[i],
@@ -391,8 +391,8 @@ fn garment_frame_access_allocates_nothing() {
 #[test]
 fn camera_conversions_allocate_nothing() {
     use fitmirror::hw::capture::{ColourConverter, DepthConverter, PixelFormat};
-    use fitmirror::hw::convert::{self, DisparityBits, DisparityTable};
     use fitmirror::imaging::RgbaImage;
+    use fitmirror::imaging::camera_formats::{self as convert, DisparityBits, DisparityTable};
     let (w, h) = (64u32, 48u32);
     let px = (w * h) as usize;
     let raw: Vec<u8> = (0..px * 3).map(|i| (i * 13) as u8).collect();

@@ -4,50 +4,21 @@
 
 use std::process::ExitCode;
 
+pub use crate::util::UsageError;
+
+pub mod bench;
+pub mod db;
+pub mod demo;
+pub mod doctor;
+pub mod eval;
+pub mod record;
+pub mod render;
+pub mod replay;
+pub mod run;
+pub mod status;
+pub mod synth;
+
 use clap::{CommandFactory as _, FromArgMatches as _, Parser, Subcommand};
-
-/// `println!` for command output: a closed stdout (the reader of a pipe
-/// gone, `fitmirror db inspect X | head -1`) ends the process quietly with
-/// exit 0, as `SIGPIPE` would for a C tool, instead of std's panic.
-#[macro_export]
-macro_rules! outln {
-    () => {
-        $crate::cli::write_stdout(format_args!("\n"))
-    };
-    ($($arg:tt)*) => {
-        $crate::cli::write_stdout(format_args!("{}\n", format_args!($($arg)*)))
-    };
-}
-
-/// `print!` for command output; see [`outln!`](crate::outln).
-#[macro_export]
-macro_rules! out {
-    ($($arg:tt)*) => {
-        $crate::cli::write_stdout(format_args!($($arg)*))
-    };
-}
-
-/// Writes command output to stdout. `EPIPE` exits 0 at once (nothing more
-/// can be told to a reader that left); another write error (a full disk
-/// behind a redirection) exits 2 with a message.
-pub fn write_stdout(args: std::fmt::Arguments<'_>) {
-    use std::io::Write as _;
-    let r = std::io::stdout().lock().write_fmt(args);
-    match r {
-        Ok(()) => {}
-        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => std::process::exit(0),
-        Err(e) => {
-            let _ = writeln!(std::io::stderr(), "fitmirror: error: stdout: {e}");
-            std::process::exit(2)
-        }
-    }
-}
-
-/// An error that means "the configuration or the request is wrong" (exit 1)
-/// rather than "something failed while running" (exit 2).
-#[derive(Debug, thiserror::Error)]
-#[error("{0}")]
-pub struct UsageError(pub String);
 
 /// Image-based virtual fitting mirror for store kiosks.
 #[derive(Debug, Parser)]
@@ -66,33 +37,33 @@ pub enum Command {
     /// `FILE:LINE:COL: message` for each problem and exits 1 if there is one.
     CheckConfig(CheckConfigArgs),
     /// Garment databases: build from a capture folder, inspect, verify.
-    Db(crate::garment::cli::DbArgs),
+    Db(db::DbArgs),
     /// Synthetic studio: garment captures, shopper recordings, contact sheets.
-    Synth(crate::studio::cli::SynthArgs),
+    Synth(synth::SynthArgs),
     /// List cameras, framebuffers, GPIO chips, input devices and a Kinect,
     /// and whether this user may open them.
-    Doctor(crate::hw::doctor::DoctorArgs),
+    Doctor(doctor::DoctorArgs),
     /// Record colour frames and skeletons into a capture folder.
-    Record(crate::hw::record::RecordArgs),
+    Record(record::RecordArgs),
     /// The mirror on the built-in demo: studio data (generated on the first
     /// run), the kiosk pipeline, frames, a contact sheet and a preview out.
-    Demo(crate::kiosk::demo::DemoArgs),
+    Demo(demo::DemoArgs),
     /// A skeleton recording (and optionally its video) through the pipeline
     /// into PNG frames, with an optional per-frame JSON trace.
-    Replay(crate::kiosk::replay::ReplayArgs),
+    Replay(replay::ReplayArgs),
     /// One composed screen frame, offline: a camera picture and a skeleton
     /// track through the pipeline until the picture settles, as a PNG.
-    Render(crate::kiosk::render::RenderArgs),
+    Render(render::RenderArgs),
     /// Run the kiosk daemon (under systemd: Type=notify, watchdog, SIGHUP reload).
-    Run(crate::kiosk::daemon::RunArgs),
+    Run(run::RunArgs),
     /// What the running daemon is doing (state, garment, fps, devices,
     /// recent errors), from its status file; exits 2 when the file is
     /// missing or stale (daemon stopped or wedged).
-    Status(crate::kiosk::status::StatusArgs),
+    Status(status::StatusArgs),
     /// Score the mirror against studio ground truth, with ablations.
-    Eval(crate::eval::cli::EvalArgs),
+    Eval(eval::EvalArgs),
     /// Whole-pipeline throughput and stage latencies on synthetic databases.
-    Bench(crate::eval::bench::BenchArgs),
+    Bench(bench::BenchArgs),
 }
 
 /// The command tree of [`Cli`] as the binary parses it: every option whose
@@ -169,7 +140,7 @@ pub struct CheckConfigArgs {
 fn run_check_config(a: &CheckConfigArgs) -> anyhow::Result<()> {
     let mut bad = 0;
     for f in &a.files {
-        let text = match crate::files::read_regular_text(f, crate::config::MAX_CONFIG_BYTES) {
+        let text = match crate::util::files::read_regular_text(f, crate::config::MAX_CONFIG_BYTES) {
             Ok(t) => t,
             Err(e) => {
                 eprintln!("{}:0:0: cannot read: {e}", f.display());
@@ -218,7 +189,7 @@ fn check_garment_set(text: &str, f: &std::path::Path) -> Result<(), crate::confi
         eprintln!(
             "{}: warning: garment skipped: {}",
             f.display(),
-            crate::error_chain::ErrorChain(e)
+            crate::util::error_chain::ErrorChain(e)
         );
     }
     if cfg.raw.garments.files.is_empty() {
@@ -233,7 +204,7 @@ fn check_garment_set(text: &str, f: &std::path::Path) -> Result<(), crate::confi
             eprintln!(
                 "{}: warning: garment catalogue ignored, folder order used: {}",
                 f.display(),
-                crate::error_chain::ErrorChain(&e)
+                crate::util::error_chain::ErrorChain(&e)
             );
         }
     }
@@ -316,70 +287,22 @@ fn run_track(a: &TrackArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// The devices and files a configuration names, for `doctor --config`.
-fn config_device_paths(cfg: &crate::config::Config) -> Vec<std::path::PathBuf> {
-    use crate::config::raw::{CameraKind, DisplayKind, SkeletonKind};
-    let r = &cfg.raw;
-    let mut v = Vec::new();
-    match r.camera.source {
-        CameraKind::V4l2 => v.push(r.camera.device.clone()),
-        CameraKind::Replay => v.push(r.camera.replay_dir.clone()),
-        CameraKind::Neutral => {}
-    }
-    if r.skeleton.source == SkeletonKind::Replay {
-        v.push(r.skeleton.replay_track.clone());
-    }
-    if r.skeleton.source == SkeletonKind::Tracker {
-        v.push(if r.skeleton.depth_dir.as_os_str().is_empty() {
-            r.skeleton.depth_device.clone()
-        } else {
-            r.skeleton.depth_dir.clone()
-        });
-    }
-    if r.display.kind == DisplayKind::Fbdev {
-        v.push(r.display.device.clone());
-    }
-    for b in &r.selector.gpio.buttons {
-        if b.chip.starts_with('/') {
-            v.push(b.chip.clone().into());
-        }
-    }
-    for d in &r.selector.keys.devices {
-        if d.device.starts_with('/') {
-            v.push(d.device.clone().into());
-        }
-    }
-    v.push(r.garments.dir.clone());
-    v.extend(r.garments.files.iter().cloned());
-    v
-}
-
 /// Runs a parsed command line.
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Track(a) => run_track(&a),
         Command::CheckConfig(a) => run_check_config(&a),
-        Command::Db(a) => crate::garment::cli::run(&a),
-        Command::Synth(a) => crate::studio::cli::run(&a),
-        Command::Doctor(a) => {
-            let paths = match &a.config {
-                Some(p) => config_device_paths(
-                    &crate::config::Config::load(p)
-                        .map_err(|e| UsageError(e.to_string()))?
-                        .0,
-                ),
-                None => Vec::new(),
-            };
-            crate::hw::doctor::run(&a, &paths)
-        }
-        Command::Record(a) => crate::hw::record::run(&a),
-        Command::Demo(a) => crate::kiosk::demo::run(&a),
-        Command::Replay(a) => crate::kiosk::replay::run(&a),
-        Command::Render(a) => crate::kiosk::render::run(&a),
-        Command::Run(a) => crate::kiosk::daemon::run(&a),
-        Command::Status(a) => crate::kiosk::status::run(&a),
-        Command::Eval(a) => crate::eval::cli::run(&a),
-        Command::Bench(a) => crate::eval::bench::run(&a),
+        Command::Db(a) => db::run(&a),
+        Command::Synth(a) => synth::run(&a),
+        Command::Doctor(a) => doctor::run(&a),
+        Command::Record(a) => record::run(&a),
+        Command::Demo(a) => demo::run(&a),
+        Command::Replay(a) => replay::run(&a),
+        Command::Render(a) => render::run(&a),
+        Command::Run(a) => run::run(&a),
+        Command::Status(a) => status::run(&a),
+        Command::Eval(a) => eval::run(&a),
+        Command::Bench(a) => bench::run(&a),
     }
 }
 
@@ -422,7 +345,7 @@ mod tests {
         else {
             panic!("not synth");
         };
-        let crate::studio::cli::SynthCommand::Depth(d) = s.command else {
+        let synth::SynthCommand::Depth(d) = s.command else {
             panic!("not depth");
         };
         assert!(d.kinect && d.furnished && d.passer_by && d.mirrored);
@@ -440,7 +363,7 @@ mod tests {
         else {
             panic!("not synth");
         };
-        let crate::studio::cli::SynthCommand::Depth(d) = s.command else {
+        let synth::SynthCommand::Depth(d) = s.command else {
             panic!("not depth");
         };
         assert_eq!(d.offset, "-0.19,0.26");
@@ -451,7 +374,7 @@ mod tests {
         else {
             panic!("not synth");
         };
-        let crate::studio::cli::SynthCommand::Shopper(sh) = s.command else {
+        let synth::SynthCommand::Shopper(sh) = s.command else {
             panic!("not shopper");
         };
         assert_eq!((sh.height, sh.build), (Some(-1.7), Some(-1.0)));

@@ -5,14 +5,14 @@
 //!    keys and wrong types come out of this step with the span serde reports.
 //! 2. [`Config`]: the validated, resolved values (paths made absolute
 //!    relative to the file's folder, durations, the garment table). Range
-//!    checks name the dotted key; [`locate`] turns that key into a line and
+//!    checks name the dotted key; [`toml_span`](crate::util::toml_span) turns that key into a line and
 //!    column, so every error reads `FILE:LINE:COL: message`.
 //!
 //! Loading never touches hardware: device paths that do not exist are
 //! warnings (devices may appear later), files the config needs (garments,
 //! replay tracks) are errors.
 
-pub mod locate;
+use crate::util::toml_span as locate;
 pub mod raw;
 
 use std::path::{Path, PathBuf};
@@ -76,13 +76,14 @@ impl std::fmt::Display for Warning {
 impl Config {
     /// Reads and validates a configuration file.
     pub fn load(path: &Path) -> Result<(Config, Vec<Warning>), ConfigError> {
-        let text =
-            crate::files::read_regular_text(path, MAX_CONFIG_BYTES).map_err(|e| ConfigError {
+        let text = crate::util::files::read_regular_text(path, MAX_CONFIG_BYTES).map_err(|e| {
+            ConfigError {
                 path: path.to_path_buf(),
                 line: 0,
                 col: 0,
                 msg: format!("cannot read: {e}"),
-            })?;
+            }
+        })?;
         Config::from_str(&text, path)
     }
 

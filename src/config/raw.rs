@@ -11,10 +11,11 @@ use crate::garment::Preload;
 use crate::hw::evdev_keys::KeyOptions;
 use crate::hw::gpio::GpioOptions;
 use crate::hw::kinect_usb::KinectMotorOptions;
-use crate::imaging::render::RenderParams;
+use crate::hw::selector::gesture::GestureParams;
+use crate::imaging::garment_render::RenderParams;
 use crate::imaging::transition::TransitionParams;
-use crate::kiosk::gesture::GestureParams;
 use crate::skeleton::filter::HoltParams;
+pub use crate::skeleton::zone::EngagementZone as EngagementSection;
 use crate::skeleton::{Extrinsics, Intrinsics};
 use crate::transfer::TransferParams;
 
@@ -118,38 +119,6 @@ impl Default for GarmentsSection {
             files: Vec::new(),
             start: 0,
             preload: Preload::Features,
-        }
-    }
-}
-
-/// `[engagement]`: who counts as the shopper.
-#[derive(Debug, Clone, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct EngagementSection {
-    /// Distance range from the sensor (HipCenter z).
-    pub min_distance_m: f32,
-    pub max_distance_m: f32,
-    /// Lateral window: |HipCenter x| at most this.
-    pub half_width_m: f32,
-    /// Margin a tracked shopper may drift beyond the zone before being dropped,
-    /// and by which a newcomer must be closer to take over.
-    pub hysteresis_m: f32,
-    /// A shopper missing for this long counts as lost.
-    pub lost_after_ms: u32,
-    /// A newcomer must stay in the zone this long before the mirror engages
-    /// (people walking past are ignored).
-    pub engage_after_ms: u32,
-}
-
-impl Default for EngagementSection {
-    fn default() -> Self {
-        EngagementSection {
-            min_distance_m: 0.8,
-            max_distance_m: 3.5,
-            half_width_m: 0.8,
-            hysteresis_m: 0.15,
-            lost_after_ms: 400,
-            engage_after_ms: 300,
         }
     }
 }
@@ -408,8 +377,8 @@ pub const MAX_SCREEN_TEXT_CHARS: usize = 200;
 /// Most lines in a configured screen text.
 pub const MAX_SCREEN_TEXT_LINES: usize = 4;
 /// Most garments offered (`garments.files`, or the `.garment` files of
-/// `garments.dir`).
-pub const MAX_GARMENTS: usize = 256;
+/// `garments.dir`): as many as one catalogue lists.
+pub const MAX_GARMENTS: usize = crate::garment::catalogue::MAX_ENTRIES;
 /// Longest configured path, bytes (Linux `PATH_MAX` less the NUL).
 pub const MAX_PATH_BYTES: usize = 4095;
 /// Most GPIO buttons and most key input devices.

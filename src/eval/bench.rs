@@ -62,42 +62,6 @@ use crate::kiosk::stats::Stage;
 use crate::skeleton::{Extrinsics, Intrinsics, Joint};
 use crate::transfer::synthetic::{Gesture, Rng, SyntheticDb, track};
 
-/// Arguments of `fitmirror bench`.
-#[derive(Debug, clap::Args)]
-pub struct BenchArgs {
-    /// Print JSON instead of a table.
-    #[arg(long)]
-    pub json: bool,
-    /// Folder for the synthetic databases (cached between runs).
-    #[arg(long, default_value = "bench-out")]
-    pub out: PathBuf,
-    /// Database sizes in frames.
-    #[arg(long, value_delimiter = ',', default_value = "5000,20000,100000")]
-    pub sizes: Vec<usize>,
-    /// Garment crop size WxH of the daemon-style databases.
-    #[arg(long, allow_hyphen_values = true, default_value = "144x172")]
-    pub crop: String,
-    /// Garment crop size WxH of the old-style databases.
-    #[arg(long, allow_hyphen_values = true, default_value = "64x80")]
-    pub old_crop: String,
-    /// Which measurements: "both" (old and daemon, interleaved), "daemon", "old".
-    #[arg(long, default_value = "both")]
-    pub styles: String,
-    /// Rounds of every (size, style) run, interleaved; medians are reported.
-    #[arg(long, default_value_t = 3)]
-    pub rounds: usize,
-    /// Frames measured per database (after the warm-up).
-    #[arg(long, default_value_t = 900)]
-    pub frames: usize,
-    /// Warm-up frames (engagement, look-ahead, page cache) before measuring.
-    #[arg(long, default_value_t = 150)]
-    pub warmup: usize,
-    /// Extra keys of the configuration's `[transfer]` table, TOML, for
-    /// experiments (e.g. "continuation_max_ratio = 1000.0").
-    #[arg(long, default_value = "")]
-    pub transfer: String,
-}
-
 /// What one run measures (see the module doc).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "lowercase")]
@@ -202,15 +166,15 @@ impl Machine {
     }
 }
 
-const OUT_W: u32 = 640;
-const OUT_H: u32 = 480;
+pub const OUT_W: u32 = 640;
+pub const OUT_H: u32 = 480;
 /// Distinct crop shades of the old-style databases; every frame gets one
 /// (the pixels themselves do not matter to the cost, only their size).
 const SHADES: u32 = 16;
 /// Distinct crops of a daemon-style database (see the module doc).
 pub const DISTINCT_CROPS: usize = 256;
 
-fn parse_crop(s: &str) -> Option<[u32; 2]> {
+pub fn parse_crop(s: &str) -> Option<[u32; 2]> {
     let (w, h) = s.split_once('x')?;
     let (w, h) = (w.parse().ok()?, h.parse().ok()?);
     ((8..=320).contains(&w) && (8..=400).contains(&h)).then_some([w, h])
@@ -417,13 +381,13 @@ pub fn bench_one(
     let mut advice0 = 0;
     for (i, s) in skels.iter().enumerate() {
         if i == warmup {
-            p.stats.reset(i as f64 * dt);
-            allocs0 = crate::alloc_count::allocations();
+            p.reset_stats(i as f64 * dt);
+            allocs0 = crate::util::alloc_count::allocations();
             advice0 = p.advice_calls();
             ru0 = thread_user_sys_s();
             t0 = Instant::now();
         }
-        let c0 = crate::studio::sys::thread_cpu_s();
+        let c0 = crate::util::clock::thread_cpu_s();
         let mut s = *s;
         s.t_ms = i as f64 * dt;
         sf.t_ms = s.t_ms;
@@ -439,13 +403,12 @@ pub fn bench_one(
                 if let Err(e) = p.screen().convert(&conv, &mut fb) {
                     return Err(EvalError::Pipeline(anyhow::anyhow!("display: {e}")));
                 }
-                p.stats
-                    .record(Stage::Display, t_show.elapsed().as_secs_f64() * 1000.0);
+                p.record_display(t_show.elapsed().as_secs_f64() * 1000.0);
                 rep
             }
         };
         if i >= warmup {
-            let c = (crate::studio::sys::thread_cpu_s() - c0) * 1000.0;
+            let c = (crate::util::clock::thread_cpu_s() - c0) * 1000.0;
             cpu.push(c);
             let jumped = rep.decision.is_some_and(|d| d.new_run && last.is_some());
             if !jumped && !rep.transition {
@@ -465,15 +428,15 @@ pub fn bench_one(
     let secs = t0.elapsed().as_secs_f64();
     let ru1 = thread_user_sys_s();
     std::hint::black_box(&fb);
-    let allocs = match (allocs0, crate::alloc_count::allocations()) {
+    let allocs = match (allocs0, crate::util::alloc_count::allocations()) {
         (Some(a), Some(b)) => Some((b - a) as f64 / frames as f64),
         _ => None,
     };
     let stages: Vec<StageLatency> = Stage::ALL
         .iter()
-        .filter(|s| p.stats.stage(**s).count() > 0)
+        .filter(|s| p.stats().stage(**s).count() > 0)
         .map(|&s| {
-            let h = p.stats.stage(s);
+            let h = p.stats().stage(s);
             StageLatency {
                 stage: s.name(),
                 p50_ms: h.quantile_ms(0.5),
@@ -510,11 +473,11 @@ pub fn bench_one(
         sys_ms_per_frame: per(ru0.1, ru1.1),
         allocations_per_frame: allocs,
         advice_calls_per_frame: (p.advice_calls() - advice0) as f64 / frames as f64,
-        rss_bytes: crate::alloc_count::rss_bytes(),
-        jumps: p.stats.jumps,
+        rss_bytes: crate::util::alloc_count::rss_bytes(),
+        jumps: p.stats().jumps,
         jumps_fallback,
         fallback_frames,
-        transitions: p.stats.transitions,
+        transitions: p.stats().transitions,
         stages,
     })
 }
@@ -529,7 +492,7 @@ fn median(mut v: Vec<f64>) -> f64 {
 }
 
 /// The median of every figure over the rounds of one (size, style).
-fn median_result(runs: &[&SizeResult]) -> SizeResult {
+pub fn median_result(runs: &[&SizeResult]) -> SizeResult {
     let m = |f: &dyn Fn(&SizeResult) -> f64| median(runs.iter().map(|r| f(r)).collect());
     let mut out = runs[0].clone();
     out.open_ms = m(&|r| r.open_ms);
@@ -613,114 +576,6 @@ pub fn table(r: &BenchReport) -> String {
         s.push('\n');
     }
     s
-}
-
-/// Entry point of `fitmirror bench`.
-pub fn run(a: &BenchArgs) -> anyhow::Result<()> {
-    let crop_of = |flag: &str, v: &str| {
-        parse_crop(v).ok_or_else(|| {
-            crate::cli::UsageError(format!("--{flag} {v}: expected WxH within 8x8..=320x400"))
-        })
-    };
-    let crop = crop_of("crop", &a.crop)?;
-    let old_crop = crop_of("old-crop", &a.old_crop)?;
-    let styles: &[Style] = match a.styles.as_str() {
-        "both" => &[Style::Old, Style::Daemon],
-        "daemon" => &[Style::Daemon],
-        "old" => &[Style::Old],
-        other => {
-            return Err(crate::cli::UsageError(format!(
-                "--styles {other}: expected both, daemon or old"
-            ))
-            .into());
-        }
-    };
-    if a.sizes.is_empty() || a.sizes.iter().any(|&n| !(100..=1_000_000).contains(&n)) {
-        return Err(crate::cli::UsageError("--sizes: each must be 100..=1000000".into()).into());
-    }
-    if a.frames == 0 || a.rounds == 0 {
-        return Err(
-            crate::cli::UsageError("--frames and --rounds must be at least 1".into()).into(),
-        );
-    }
-    // One thread for everything the pipeline might hand to rayon.
-    let _ = rayon::ThreadPoolBuilder::new()
-        .num_threads(1)
-        .build_global();
-    std::fs::create_dir_all(&a.out).map_err(|source| EvalError::Io {
-        path: a.out.clone(),
-        op: "create folder",
-        source,
-    })?;
-    let out = a.out.canonicalize()?;
-    let mut paths = Vec::new();
-    for &n in &a.sizes {
-        for &style in styles {
-            let t = Instant::now();
-            let c = if style == Style::Old { old_crop } else { crop };
-            let path = synthetic_db(&out, n, c, style)?;
-            eprintln!(
-                "bench: {} database of {n} frames ready ({:.1} s)",
-                style.name(),
-                t.elapsed().as_secs_f64()
-            );
-            paths.push((n, style, path));
-        }
-    }
-    let mut runs = Vec::new();
-    for round in 0..a.rounds {
-        for (n, style, path) in &paths {
-            let r = bench_one(path, a.warmup, a.frames, *style, &a.transfer)?;
-            eprintln!(
-                "bench: round {} {n} frames {}: frame p50 {:.3} ms, p99 {:.3} ms",
-                round + 1,
-                style.name(),
-                r.frame_p50_ms,
-                r.frame_p99_ms
-            );
-            runs.push(r);
-        }
-    }
-    let results = paths
-        .iter()
-        .map(|(n, style, _)| {
-            let mine: Vec<&SizeResult> = runs
-                .iter()
-                .filter(|r| r.db_frames == *n && r.style == *style)
-                .collect();
-            median_result(&mine)
-        })
-        .collect();
-    let report = BenchReport {
-        machine: Machine::here(),
-        frames_measured: a.frames,
-        warmup: a.warmup,
-        threads: 1,
-        rounds: a.rounds,
-        output: [OUT_W, OUT_H],
-        results,
-        runs,
-    };
-    if a.json {
-        crate::outln!("{}", serde_json::to_string_pretty(&report)?);
-    } else {
-        crate::out!("{}", table(&report));
-        crate::outln!(
-            "\n{} ({} CPUs), one thread, {}x{} output (XRGB8888 mirrored for the daemon style), {} frames after {} warm-up, medians of {} interleaved rounds; crops {}x{} (daemon), {}x{} (old).",
-            report.machine.cpu_model,
-            report.machine.nproc,
-            OUT_W,
-            OUT_H,
-            a.frames,
-            a.warmup,
-            a.rounds,
-            crop[0],
-            crop[1],
-            old_crop[0],
-            old_crop[1]
-        );
-    }
-    Ok(())
 }
 
 #[cfg(test)]

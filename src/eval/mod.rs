@@ -10,12 +10,14 @@
 
 pub mod ablation;
 pub mod bench;
-pub mod cli;
 pub mod data;
+pub mod demo;
 pub mod metrics;
 pub mod plot;
 pub mod real;
 pub mod report;
+pub mod tracker;
+pub mod tracker_mirror;
 
 use std::path::PathBuf;
 
@@ -61,4 +63,46 @@ pub enum EvalError {
     Inconsistent { path: PathBuf, what: String },
     #[error("synthetic database")]
     Synthetic(#[source] crate::garment::DbError),
+}
+
+/// Runs the evaluation of `sc` into `out` with `settings`; returns the
+/// report (also written to `out`).
+pub fn evaluate(
+    sc: &data::Scenario,
+    name: &str,
+    out: &std::path::Path,
+    settings: &[ablation::Setting],
+) -> Result<report::EvalReport, EvalError> {
+    let t0 = std::time::Instant::now();
+    let data = out.join("data");
+    std::fs::create_dir_all(&data).map_err(|source| EvalError::Io {
+        path: data.clone(),
+        op: "create folder",
+        source,
+    })?;
+    // The pipeline's configuration names the database by absolute path.
+    let data = data.canonicalize().map_err(|source| EvalError::Io {
+        path: data.clone(),
+        op: "resolve path",
+        source,
+    })?;
+    let prep = data::prepare(sc, &data)?;
+    let runs = ablation::run_all(sc, &prep, settings)?;
+    let shoppers: Vec<String> = prep.shoppers.iter().map(|s| s.name.clone()).collect();
+    let report = report::EvalReport {
+        per_shopper: report::per_shopper(&runs, &shoppers, sc.fps as f64),
+        scenario: name.to_string(),
+        width: sc.width,
+        height: sc.height,
+        fps: sc.fps,
+        capture_frames: prep.capture_frames,
+        shoppers,
+        frames_per_shopper: prep.shoppers.iter().map(|s| s.frames.len()).collect(),
+        region: report::REGION,
+        ablations: runs.iter().map(|r| r.row.clone()).collect(),
+        generate_s: prep.generate_s,
+        total_s: t0.elapsed().as_secs_f64(),
+    };
+    report::write_all(out, &report, &runs)?;
+    Ok(report)
 }

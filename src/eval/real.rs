@@ -36,7 +36,7 @@ use crate::hw::SkeletonSource;
 use crate::hw::replay::{NeutralColour, ReplayOptions, ReplaySkeleton, TrackReplayOptions};
 use crate::hw::{ColourSource, SkeletonFrame};
 use crate::imaging::RgbaImage;
-use crate::imaging::render::GarmentLayer;
+use crate::imaging::garment_render::GarmentLayer;
 use crate::imaging::text::{TextPainter, TextStyle};
 use crate::kiosk::pipeline::{FrameReport, Pipeline, open_garments};
 use crate::skeleton::{JOINT_COUNT, Joint, JointState, Skeleton};
@@ -758,7 +758,7 @@ pub fn run(a: &RealArgs) -> anyhow::Result<()> {
         a.tracks.clone()
     };
     anyhow::ensure!(!tracks.is_empty(), "no track to evaluate");
-    let cfg = crate::kiosk::demo::demo_garments(a.config.as_deref())?;
+    let cfg = crate::eval::demo::demo_garments(a.config.as_deref())?;
     let report = evaluate(&cfg, &tracks, &a.out, a.sheet_frames)?;
     let overall = table(&report.overall);
     if let Some(p) = &a.publish {

@@ -24,7 +24,7 @@ use xxhash_rust::xxh3::Xxh3;
 
 use super::DbError;
 use super::format::DISPLAY_NAME_LEN;
-use crate::config::locate::{line_col, span_of};
+use crate::util::toml_span::{line_col, span_of};
 
 /// The manifest's name in a catalogue folder.
 pub const MANIFEST: &str = "catalogue.toml";
@@ -33,8 +33,9 @@ pub const MANIFEST: &str = "catalogue.toml";
 pub const INSTALLED: &str = ".catalogue.toml";
 /// Largest manifest read (bytes).
 pub const MAX_MANIFEST_BYTES: u64 = 1 << 20;
-/// Most garments one catalogue lists (the daemon's own limit).
-pub const MAX_ENTRIES: usize = crate::config::raw::MAX_GARMENTS;
+/// Most garments one catalogue lists, and most garments the daemon offers
+/// (the configuration's `MAX_GARMENTS`).
+pub const MAX_ENTRIES: usize = 256;
 /// How a digest is written before its hex digits.
 pub const DIGEST_PREFIX: &str = "xxh3-128:";
 
@@ -147,12 +148,13 @@ impl Catalogue {
     /// Reads and checks the manifest at `path` (a regular file of at most
     /// [`MAX_MANIFEST_BYTES`]); also returns its text.
     pub fn read(path: &Path) -> Result<(Catalogue, String), CatalogueError> {
-        let text = crate::files::read_regular_text(path, MAX_MANIFEST_BYTES).map_err(|source| {
-            CatalogueError::Read {
-                path: path.to_path_buf(),
-                source,
-            }
-        })?;
+        let text =
+            crate::util::files::read_regular_text(path, MAX_MANIFEST_BYTES).map_err(|source| {
+                CatalogueError::Read {
+                    path: path.to_path_buf(),
+                    source,
+                }
+            })?;
         Ok((Catalogue::parse(&text, path)?, text))
     }
 

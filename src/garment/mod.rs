@@ -10,10 +10,8 @@
 
 pub mod build;
 pub mod catalogue;
-pub mod cli;
 pub mod error;
 pub mod format;
-pub mod frame;
 pub mod key;
 pub mod reader;
 pub mod sheet;
@@ -21,9 +19,9 @@ pub mod sync;
 mod sys;
 pub mod writer;
 
+pub use crate::imaging::garment_frame::GarmentFrame;
 pub use error::DbError;
 pub use format::Matte;
-pub use frame::GarmentFrame;
 pub use reader::{GarmentDb, OpenOptions, Preload, ReadAhead, SourceId, evict_from_page_cache};
 pub use sys::advice_calls;
 pub use writer::{FrameMeta, GarmentMeta, GarmentWriter, WriteOptions, WriteSummary};

@@ -10,13 +10,15 @@
 //! ([`DepthConverter`]).
 //!
 //! Invariants: converters allocate at construction only (MJPEG: see
-//! [`super::convert`] for the decoder's own allocations); a raw buffer of
+//! [`crate::imaging::camera_formats`] for the decoder's own allocations); a raw buffer of
 //! the wrong size is an error, never a panic or a partial frame.
 
 use std::path::{Path, PathBuf};
 
-use super::convert::{self, ConvertError, DecodeError, DisparityBits, DisparityTable};
 use crate::imaging::RgbaImage;
+use crate::imaging::camera_formats::{
+    self as convert, DecodeError, DisparityBits, DisparityTable, FormatError,
+};
 
 /// Pixel formats the capture code reads.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Deserialize, serde::Serialize)]
@@ -262,7 +264,7 @@ pub struct ColourConverter {
 #[derive(Debug, thiserror::Error)]
 pub enum FrameError {
     #[error(transparent)]
-    Convert(#[from] ConvertError),
+    Convert(#[from] FormatError),
     #[error(transparent)]
     Decode(#[from] DecodeError),
     #[error("{0:?} is not a {1} format")]

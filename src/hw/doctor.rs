@@ -585,28 +585,6 @@ impl DoctorReport {
     }
 }
 
-/// Arguments of `fitmirror doctor`.
-#[derive(Debug, clap::Args)]
-pub struct DoctorArgs {
-    /// Print the report as JSON.
-    #[arg(long)]
-    pub json: bool,
-    /// Also report the devices and files this configuration names.
-    #[arg(long, value_name = "FILE")]
-    pub config: Option<PathBuf>,
-}
-
-/// Runs `fitmirror doctor` (the integrator passes the configuration's device paths).
-pub fn run(args: &DoctorArgs, extra_paths: &[PathBuf]) -> anyhow::Result<()> {
-    let r = report(extra_paths);
-    if args.json {
-        crate::outln!("{}", serde_json::to_string_pretty(&r)?);
-    } else {
-        crate::out!("{}", r.to_text());
-    }
-    Ok(())
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -35,8 +35,8 @@ use serde::Deserialize;
 
 use super::SelectorAction;
 use super::reopen::Reopener;
-use super::selector::{ActionName, Debouncer, STOP_POLL, sleep_unless_stopped};
-use crate::kiosk::queue::ActionQueue;
+use super::selector::{ActionName, Debouncer, InputEvent, STOP_POLL, serve_reopening};
+use crate::hw::selector::queue::ActionQueue;
 
 /// First delay before looking for a missing or vanished device again.
 pub const KEY_REOPEN_INITIAL: Duration = Duration::from_millis(200);
@@ -309,51 +309,46 @@ fn run_device(
     queue: &ActionQueue,
     stop: &AtomicBool,
 ) {
-    let mut backoff = Reopener::new(KEY_REOPEN_INITIAL, KEY_REOPEN_MAX);
-    let mut failing = false;
-    while !stop.load(Ordering::Relaxed) {
-        match open(spec, grab, bindings) {
-            Ok((path, mut dev)) => {
+    // `open` and `serve` both take the bindings: one cell lends them to
+    // whichever runs (never both at once).
+    let bindings = std::cell::RefCell::new(bindings);
+    serve_reopening(
+        stop,
+        Reopener::new(KEY_REOPEN_INITIAL, KEY_REOPEN_MAX),
+        || open(spec, grab, &bindings.borrow()),
+        |(path, dev)| serve(path, dev, &mut bindings.borrow_mut(), queue, stop),
+        |event| match event {
+            InputEvent::Opened {
+                device: (path, dev),
+                back,
+            } => {
                 let name = dev.name().unwrap_or("").to_string();
-                if failing {
+                if back {
                     tracing::info!(device = %path.display(), %name, "key input back");
                 } else {
                     tracing::info!(device = %path.display(), %name, grab, "key input ready");
                 }
-                backoff.succeeded();
-                match serve(&path, &mut dev, bindings, queue, stop) {
-                    Ok(()) => return,
-                    Err(e) => {
-                        tracing::warn!(
-                            device = label,
-                            error = &e as &dyn std::error::Error,
-                            "key input lost; looking for it again"
-                        );
-                        failing = true;
-                    }
-                }
             }
-            Err(e) => {
-                if failing {
-                    tracing::debug!(
-                        device = label,
-                        error = &e as &dyn std::error::Error,
-                        "key input still unavailable"
-                    );
-                } else {
-                    tracing::warn!(
-                        device = label,
-                        error = &e as &dyn std::error::Error,
-                        "key input unavailable; retrying with back-off"
-                    );
-                }
-                failing = true;
-            }
-        }
-        if !sleep_unless_stopped(stop, backoff.failed_wait(std::time::Instant::now())) {
-            return;
-        }
-    }
+            InputEvent::Lost(e) => tracing::warn!(
+                device = label,
+                error = e as &dyn std::error::Error,
+                "key input lost; looking for it again"
+            ),
+            InputEvent::Unavailable { error, still: true } => tracing::debug!(
+                device = label,
+                error = error as &dyn std::error::Error,
+                "key input still unavailable"
+            ),
+            InputEvent::Unavailable {
+                error,
+                still: false,
+            } => tracing::warn!(
+                device = label,
+                error = error as &dyn std::error::Error,
+                "key input unavailable; retrying with back-off"
+            ),
+        },
+    );
 }
 
 #[cfg(test)]

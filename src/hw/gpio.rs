@@ -29,8 +29,8 @@ use serde::Deserialize;
 
 use super::SelectorAction;
 use super::reopen::Reopener;
-use super::selector::{ActionName, Debouncer, STOP_POLL, sleep_unless_stopped};
-use crate::kiosk::queue::ActionQueue;
+use super::selector::{ActionName, Debouncer, InputEvent, STOP_POLL, serve_reopening};
+use crate::hw::selector::queue::ActionQueue;
 
 /// First delay before reopening a missing or vanished chip.
 pub const GPIO_REOPEN_INITIAL: Duration = Duration::from_millis(250);
@@ -359,56 +359,48 @@ fn run_chip(
     queue: &ActionQueue,
     stop: &AtomicBool,
 ) {
-    let mut backoff = Reopener::new(GPIO_REOPEN_INITIAL, GPIO_REOPEN_MAX);
     let mut debouncers: Vec<Debouncer> = buttons
         .iter()
         .map(|b| Debouncer::new(Duration::from_millis(u64::from(b.debounce_ms))))
         .collect();
     let mut kernel_debounce = true;
-    let mut failing = false;
-    while !stop.load(Ordering::Relaxed) {
-        match open(spec, buttons, &mut kernel_debounce) {
-            Ok((path, req)) => {
+    serve_reopening(
+        stop,
+        Reopener::new(GPIO_REOPEN_INITIAL, GPIO_REOPEN_MAX),
+        || open(spec, buttons, &mut kernel_debounce),
+        |(path, req)| serve(path, req, buttons, &mut debouncers, queue, stop),
+        |event| match event {
+            InputEvent::Opened {
+                device: (path, _),
+                back,
+            } => {
                 let lines: Vec<u32> = buttons.iter().map(|b| b.line).collect();
-                if failing {
+                if back {
                     tracing::info!(chip = %path.display(), ?lines, "GPIO buttons back");
                 } else {
                     tracing::info!(chip = %path.display(), ?lines, "GPIO buttons ready");
                 }
-                backoff.succeeded();
-                match serve(&path, &req, buttons, &mut debouncers, queue, stop) {
-                    Ok(()) => return,
-                    Err(e) => {
-                        tracing::warn!(
-                            chip = name,
-                            error = &e as &dyn std::error::Error,
-                            "GPIO chip lost; reopening"
-                        );
-                        failing = true;
-                    }
-                }
             }
-            Err(e) => {
-                if failing {
-                    tracing::debug!(
-                        chip = name,
-                        error = &e as &dyn std::error::Error,
-                        "GPIO chip still unavailable"
-                    );
-                } else {
-                    tracing::warn!(
-                        chip = name,
-                        error = &e as &dyn std::error::Error,
-                        "GPIO chip unavailable; retrying with back-off"
-                    );
-                }
-                failing = true;
-            }
-        }
-        if !sleep_unless_stopped(stop, backoff.failed_wait(std::time::Instant::now())) {
-            return;
-        }
-    }
+            InputEvent::Lost(e) => tracing::warn!(
+                chip = name,
+                error = e as &dyn std::error::Error,
+                "GPIO chip lost; reopening"
+            ),
+            InputEvent::Unavailable { error, still: true } => tracing::debug!(
+                chip = name,
+                error = error as &dyn std::error::Error,
+                "GPIO chip still unavailable"
+            ),
+            InputEvent::Unavailable {
+                error,
+                still: false,
+            } => tracing::warn!(
+                chip = name,
+                error = error as &dyn std::error::Error,
+                "GPIO chip unavailable; retrying with back-off"
+            ),
+        },
+    );
 }
 
 #[cfg(test)]

@@ -12,8 +12,8 @@ use std::time::Duration;
 
 pub mod activation;
 pub mod capture;
-pub mod convert;
 pub mod doctor;
+pub mod kinect;
 pub mod kinect_usb;
 pub mod record;
 pub mod reopen;
@@ -70,7 +70,7 @@ pub enum DeviceError {
 
 /// Metadata of one captured colour frame.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct FrameMeta {
+pub struct ColourMeta {
     /// Capture time, milliseconds on the monotonic clock of the source.
     pub t_ms: f64,
     /// Sequence number from the source (gaps mean dropped frames).
@@ -88,7 +88,7 @@ pub trait ColourSource: Send {
         &mut self,
         out: &mut RgbaImage,
         timeout: Duration,
-    ) -> Result<Option<FrameMeta>, DeviceError>;
+    ) -> Result<Option<ColourMeta>, DeviceError>;
     /// A one-line description for logs (`/dev/video0 YUYV 640x480@30`).
     fn describe(&self) -> String;
 }

@@ -26,9 +26,9 @@ use std::io::Read as _;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
-use super::convert::{self, Compressed};
-use super::{Body, ColourSource, DeviceError, FrameMeta, SkeletonFrame, SkeletonSource};
+use super::{Body, ColourMeta, ColourSource, DeviceError, SkeletonFrame, SkeletonSource};
 use crate::imaging::RgbaImage;
+use crate::imaging::camera_formats::{self as convert, Compressed};
 use crate::skeleton::resample::{DEFAULT_MAX_GAP_MS, PIPELINE_RATE_HZ, resample};
 use crate::skeleton::track::PRECOG_FRAME_MS;
 use crate::skeleton::{Track, TrackError};
@@ -317,7 +317,7 @@ impl ColourSource for ReplayColour {
         &mut self,
         out: &mut RgbaImage,
         timeout: Duration,
-    ) -> Result<Option<FrameMeta>, DeviceError> {
+    ) -> Result<Option<ColourMeta>, DeviceError> {
         if self.finished {
             std::thread::sleep(timeout);
             return Ok(None);
@@ -360,7 +360,7 @@ impl ColourSource for ReplayColour {
                 source: Box::new(e),
             })?,
         }
-        let meta = FrameMeta {
+        let meta = ColourMeta {
             t_ms: self.delivered as f64 * 1000.0 / self.opts.fps,
             seq: self.delivered,
         };
@@ -638,7 +638,7 @@ impl ColourSource for NeutralColour {
         &mut self,
         out: &mut RgbaImage,
         timeout: Duration,
-    ) -> Result<Option<FrameMeta>, DeviceError> {
+    ) -> Result<Option<ColourMeta>, DeviceError> {
         if self.opts.paced {
             let start = *self.start.get_or_insert_with(Instant::now);
             let due = start + self.opts.period().mul_f64(self.delivered as f64);
@@ -656,7 +656,7 @@ impl ColourSource for NeutralColour {
             });
         }
         out.fill(self.rgba);
-        let meta = FrameMeta {
+        let meta = ColourMeta {
             t_ms: self.delivered as f64 * 1000.0 / self.opts.fps,
             seq: self.delivered,
         };

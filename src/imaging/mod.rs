@@ -28,12 +28,14 @@
 
 pub mod blend;
 pub mod buffer;
+pub mod camera_formats;
 pub mod convert;
 pub mod flow;
+pub mod garment_frame;
+pub mod garment_render;
 pub mod mls;
 pub mod pixfmt;
 pub mod placement;
-pub mod render;
 pub mod simd;
 pub mod synth;
 pub mod text;
@@ -41,5 +43,5 @@ pub mod transition;
 pub mod warp;
 
 pub use buffer::{RgbaImage, RgbaView, RgbaViewMut};
-pub use render::{GarmentLayer, GarmentRenderer, RenderInfo, RenderParams};
+pub use garment_render::{GarmentLayer, GarmentRenderer, RenderInfo, RenderParams};
 pub use simd::SimdLevel;

@@ -5,7 +5,7 @@
 use super::RgbaImage;
 use super::buffer::premultiply_in_place;
 use super::warp::OccupancyMap;
-use crate::garment::GarmentFrame;
+use crate::imaging::garment_frame::GarmentFrame;
 use crate::skeleton::{JOINT_COUNT, Joint, JointState, Skeleton};
 
 /// An owned synthetic garment frame.

@@ -33,7 +33,7 @@
 use serde::Deserialize;
 
 use super::flow::{DisFlow, FlowParams};
-use super::render::{GarmentLayer, union_box};
+use super::garment_render::{GarmentLayer, union_box};
 use super::simd::SimdLevel;
 use super::warp::{self, COORD_FRAC_BITS, scalar as wscalar};
 use super::{RgbaImage, RgbaView};

@@ -26,7 +26,7 @@
 //! Steady state: the loop reuses its buffers; the per-frame path allocates
 //! nothing (the stats line reports allocations since start).
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::thread::JoinHandle;
@@ -34,7 +34,6 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context as _;
 
-use crate::cli::UsageError;
 use crate::config::Config;
 use crate::config::raw::{CameraKind, SkeletonKind};
 use crate::hw::capture::{CaptureOptions, PixelFormat};
@@ -45,13 +44,14 @@ use crate::hw::reopen::Reopener;
 use crate::hw::replay::{
     NeutralColour, ReplayColour, ReplayOptions, ReplaySkeleton, TrackReplayOptions, frames_dir,
 };
+use crate::hw::selector::gesture::GestureDetector;
+use crate::hw::selector::queue::ActionQueue;
 use crate::hw::udp::{AllowedNet, FeedCounters, UdpOptions, UdpSkeletonSource};
 use crate::hw::{
-    ColourSource, DeviceError, FrameMeta, SelectorAction, SkeletonFrame, SkeletonSource,
+    ColourMeta, ColourSource, DeviceError, SelectorAction, SkeletonFrame, SkeletonSource,
 };
 use crate::imaging::RgbaImage;
 use crate::imaging::simd::SimdLevel;
-use crate::kiosk::gesture::GestureDetector;
 use crate::kiosk::logging;
 use crate::kiosk::mailbox::{Mailbox, Take};
 use crate::kiosk::metrics::{DeviceReport, DeviceSide};
@@ -60,12 +60,12 @@ use crate::kiosk::output::Output;
 use crate::kiosk::pipeline::{
     Pipeline, no_usable_garment, open_garments_reporting, open_garments_reusing, simd_cap,
 };
-use crate::kiosk::queue::ActionQueue;
 use crate::kiosk::signals::Signals;
 use crate::kiosk::state::State;
 use crate::kiosk::stats::Stage;
 use crate::kiosk::telemetry::Telemetry;
 use crate::kiosk::watch::GarmentWatch;
+use crate::util::UsageError;
 
 /// Default configuration path of the installed daemon.
 pub const DEFAULT_CONFIG: &str = "/etc/fitmirror/fitmirror.toml";
@@ -79,14 +79,6 @@ const SOURCE_POLL: Duration = Duration::from_millis(100);
 const STATUS_PERIOD: Duration = Duration::from_secs(1);
 /// Capacity of the selector action queue.
 const ACTION_QUEUE: usize = 16;
-
-/// Arguments of `fitmirror run`.
-#[derive(Debug, clap::Args)]
-pub struct RunArgs {
-    /// Configuration file.
-    #[arg(long, default_value = DEFAULT_CONFIG)]
-    pub config: PathBuf,
-}
 
 /// Health of a device source, shared between its thread and the loop.
 /// Until its thread has made the first open attempt a source is pending:
@@ -313,7 +305,7 @@ fn spawn_source<T: Send + 'static, S: ?Sized + Send + 'static>(
 }
 
 struct Sources {
-    colour: Arc<Mailbox<(RgbaImage, FrameMeta)>>,
+    colour: Arc<Mailbox<(RgbaImage, ColourMeta)>>,
     colour_health: Arc<SourceHealth>,
     skeletons: Arc<Mailbox<SkeletonFrame>>,
     skeleton_health: Arc<SourceHealth>,
@@ -328,7 +320,7 @@ impl Sources {
     fn start(cfg: &Config) -> anyhow::Result<Sources> {
         let (w, h) = (cfg.raw.camera.width, cfg.raw.camera.height);
         let stop = Arc::new(AtomicBool::new(false));
-        let colour = Arc::new(Mailbox::new((RgbaImage::new(w, h), FrameMeta::default())));
+        let colour = Arc::new(Mailbox::new((RgbaImage::new(w, h), ColourMeta::default())));
         let skeletons = Arc::new(Mailbox::new(SkeletonFrame::default()));
         let colour_health = Arc::new(SourceHealth::default());
         let skeleton_health = Arc::new(SourceHealth::default());
@@ -336,7 +328,7 @@ impl Sources {
         let t1 = spawn_source(
             "camera",
             move || open_colour(&c),
-            |s: &mut (dyn ColourSource + 'static), buf: &mut (RgbaImage, FrameMeta)| {
+            |s: &mut (dyn ColourSource + 'static), buf: &mut (RgbaImage, ColourMeta)| {
                 let (img, meta) = buf;
                 match s.next_frame(img, SOURCE_POLL)? {
                     Some(m) => {
@@ -346,7 +338,7 @@ impl Sources {
                     None => Ok(false),
                 }
             },
-            (RgbaImage::new(w, h), FrameMeta::default()),
+            (RgbaImage::new(w, h), ColourMeta::default()),
             colour.clone(),
             colour_health.clone(),
             stop.clone(),
@@ -418,8 +410,10 @@ fn light_of(state: State) -> KioskLight {
 }
 
 /// Runs the daemon until SIGTERM/SIGINT.
-pub fn run(a: &RunArgs) -> anyhow::Result<()> {
-    let (cfg, warnings) = Config::load(&a.config).map_err(|e| UsageError(e.to_string()))?;
+/// Runs the daemon on the configuration file `config` until it is told to
+/// stop.
+pub fn run(config: &Path) -> anyhow::Result<()> {
+    let (cfg, warnings) = Config::load(config).map_err(|e| UsageError(e.to_string()))?;
     let log = logging::init(&cfg.raw.logging.level).context("logging")?;
     for w in warnings {
         tracing::warn!("{w}");
@@ -442,7 +436,7 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
     let _ = notifier.extend_timeout(Duration::from_secs(60));
     let t0 = Instant::now();
     let level = SimdLevel::capped(simd_cap(&cfg.raw.kiosk.simd));
-    tracing::info!(simd = level.name(), config = %a.config.display(), "fitmirror {} starting", env!("CARGO_PKG_VERSION"));
+    tracing::info!(simd = level.name(), config = %config.display(), "fitmirror {} starting", env!("CARGO_PKG_VERSION"));
     // A start that would show no garment is a configuration problem
     // (exit 1: systemd does not restart into the same failure).
     let (garments, skipped) = open_garments_reporting(&cfg, true);
@@ -473,7 +467,7 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
         .then(|| KinectMotor::open(cfg.raw.kinect.clone()));
 
     // The loop's own camera buffer, swapped with the source thread's.
-    let mut colour = (RgbaImage::new(w, h), FrameMeta::default());
+    let mut colour = (RgbaImage::new(w, h), ColourMeta::default());
     let mut skel = SkeletonFrame::default();
     let empty = SkeletonFrame::default();
     let mut last_colour = Instant::now();
@@ -494,7 +488,7 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
         if signals.take_reload() {
             let dir = cfg.raw.garments.dir.clone();
             let hooks = (&mut notifier, &mut telemetry);
-            reload(&a.config, &mut cfg, &mut pipeline, hooks, &log, t0);
+            reload(config, &mut cfg, &mut pipeline, hooks, &log, t0);
             gestures = GestureDetector::new(cfg.raw.selector.gestures.clone());
             if cfg.raw.garments.dir != dir || watch.is_none() {
                 watch = watch_garments(&cfg);
@@ -563,7 +557,7 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
             }
         }
         let show_ms = t_show.elapsed().as_secs_f64() * 1000.0;
-        pipeline.stats.record(Stage::Display, show_ms);
+        pipeline.record_display(show_ms);
         telemetry.on_frame(&rep, &pipeline, show_ms, now);
         telemetry.tick(&pipeline, &sources.report(display_errors), now);
         let _ = notifier.watchdog_tick(Instant::now());
@@ -575,7 +569,7 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
                 .unwrap_or("none");
             let _ = notifier.status_fmt(format_args!(
                 "{state} | {:.1} fps | garment {g} | camera {} | skeleton {}",
-                pipeline.stats.fps(now),
+                pipeline.stats().fps(now),
                 if sources.colour_health.is_ok() {
                     "ok"
                 } else {
@@ -591,7 +585,7 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
         if last_stats.elapsed() >= Duration::from_secs(cfg.raw.kiosk.stats_interval_s as u64) {
             last_stats = Instant::now();
             log_stats(&pipeline, &sources, now);
-            pipeline.stats.reset(now);
+            pipeline.reset_stats(now);
         }
     }
     tracing::info!("stopping");
@@ -653,7 +647,7 @@ fn snapshot(p: &mut Pipeline, dir: &Path) {
 }
 
 fn log_stats(p: &Pipeline, s: &Sources, now: f64) {
-    let st = &p.stats;
+    let st = p.stats();
     let q = |stage: Stage| {
         let h = st.stage(stage);
         (h.quantile_ms(0.5), h.quantile_ms(0.99))
@@ -678,8 +672,8 @@ fn log_stats(p: &Pipeline, s: &Sources, now: f64) {
         dropped_skeleton = s.skeletons.dropped(),
         shopper_pct = st.shopper_percent(),
         garment = p.active_garment().map(|g| g.db.name()).unwrap_or("none"),
-        allocations = crate::alloc_count::allocations().unwrap_or(0),
-        rss_bytes = crate::alloc_count::rss_bytes().unwrap_or(0),
+        allocations = crate::util::alloc_count::allocations().unwrap_or(0),
+        rss_bytes = crate::util::alloc_count::rss_bytes().unwrap_or(0),
         db_resident_bytes = resident,
         skeleton_feed = %feed,
         "stats: {:.1} fps, frame {f50:.2}/{f99:.2} ms, transfer {t50:.2}/{t99:.2}, render {r50:.2}/{r99:.2}, composite {c50:.2}/{c99:.2}, display {d50:.2}/{d99:.2} (p50/p99), dropped {}+{}, shopper {:.0}%, jumps {}, transitions {}, allocations {}, rss {} MB, garments resident {} MB{}{}",
@@ -689,8 +683,8 @@ fn log_stats(p: &Pipeline, s: &Sources, now: f64) {
         st.shopper_percent(),
         st.jumps,
         st.transitions,
-        crate::alloc_count::allocations().unwrap_or(0),
-        crate::alloc_count::rss_bytes().unwrap_or(0) >> 20,
+        crate::util::alloc_count::allocations().unwrap_or(0),
+        crate::util::alloc_count::rss_bytes().unwrap_or(0) >> 20,
         resident >> 20,
         if s.is_udp { ", skeleton feed: " } else { "" },
         if s.is_udp { feed.as_str() } else { "" },

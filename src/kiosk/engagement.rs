@@ -10,9 +10,9 @@
 //!
 //! Allocates nothing: candidates are tracked in a fixed array.
 
-use crate::config::raw::EngagementSection;
 use crate::hw::{Body, MAX_BODIES, SkeletonFrame};
 use crate::skeleton::Joint;
+use crate::skeleton::zone::EngagementZone;
 
 /// What the engagement rules decided for one skeleton frame.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -39,14 +39,14 @@ struct Dweller {
 /// The engagement state across frames.
 #[derive(Clone, Debug)]
 pub struct Engagement {
-    zone: EngagementSection,
+    zone: EngagementZone,
     shopper: Option<u32>,
     shopper_seen_ms: f64,
     dwellers: [Dweller; MAX_BODIES],
 }
 
 impl Engagement {
-    pub fn new(zone: &EngagementSection) -> Self {
+    pub fn new(zone: &EngagementZone) -> Self {
         Engagement {
             zone: zone.clone(),
             shopper: None,
@@ -56,7 +56,7 @@ impl Engagement {
     }
 
     /// Replaces the zone (live reload); keeps the engaged shopper.
-    pub fn set_zone(&mut self, zone: &EngagementSection) {
+    pub fn set_zone(&mut self, zone: &EngagementZone) {
         self.zone = zone.clone();
     }
 
@@ -194,7 +194,7 @@ mod tests {
 
     #[test]
     fn passer_by_is_ignored_and_dweller_engages() {
-        let mut e = Engagement::new(&EngagementSection::default());
+        let mut e = Engagement::new(&EngagementZone::default());
         // Walks across the window in 200 ms: never engaged.
         for i in 0..7 {
             let c = e.update(
@@ -203,7 +203,7 @@ mod tests {
             );
             assert!(!matches!(c, Choice::Shopper { .. }), "frame {i}: {c:?}");
         }
-        let mut e = Engagement::new(&EngagementSection::default());
+        let mut e = Engagement::new(&EngagementZone::default());
         let mut engaged_at = None;
         for i in 0..20 {
             if let Choice::Shopper { is_new: true, .. } =
@@ -217,9 +217,9 @@ mod tests {
 
     #[test]
     fn hysteresis_keeps_the_shopper_and_loss_is_reported() {
-        let z = EngagementSection {
+        let z = EngagementZone {
             engage_after_ms: 0,
-            ..EngagementSection::default()
+            ..EngagementZone::default()
         };
         let mut e = Engagement::new(&z);
         assert!(matches!(

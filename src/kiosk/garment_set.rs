@@ -13,10 +13,10 @@
 use std::path::PathBuf;
 
 use crate::config::{Config, ConfigError};
-use crate::error_chain::ErrorChain;
 use crate::garment::catalogue::{Catalogue, CatalogueError, INSTALLED};
 use crate::garment::{DbError, GarmentDb, OpenOptions, SourceId};
 use crate::kiosk::pipeline::LoadedGarment;
+use crate::util::error_chain::ErrorChain;
 
 /// The configured garment files in display order, with the catalogue's
 /// display name of each it lists (module doc).

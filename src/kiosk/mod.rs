@@ -4,10 +4,8 @@
 
 pub mod daemon;
 pub mod delay;
-pub mod demo;
 pub mod engagement;
 pub mod garment_set;
-pub mod gesture;
 pub mod logging;
 pub mod mailbox;
 pub mod metrics;
@@ -15,13 +13,11 @@ pub mod notify;
 pub mod offline;
 pub mod output;
 pub mod pipeline;
-pub mod queue;
 pub mod recent;
-pub mod render;
-pub mod replay;
 pub mod session;
 pub mod signals;
 pub mod state;
+mod state_text;
 pub mod stats;
 pub mod status;
 mod sys;

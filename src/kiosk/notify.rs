@@ -312,7 +312,7 @@ impl Notifier {
         if self.target.is_none() {
             return Ok(());
         }
-        let now = super::sys::monotonic_usec();
+        let now = crate::util::clock::monotonic_usec();
         self.buf.clear();
         let _ = write!(self.buf, "RELOADING=1\nMONOTONIC_USEC={now}");
         self.send("RELOADING=1")

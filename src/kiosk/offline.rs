@@ -191,7 +191,7 @@ pub fn run(
         }
         if !outputs.is_empty() {
             let show_ms = t_show.elapsed().as_secs_f64() * 1000.0;
-            pipeline.stats.record(Stage::Display, show_ms);
+            pipeline.record_display(show_ms);
         }
         if !pipeline.shown_layer().is_empty() {
             summary.frames_with_garment += 1;
@@ -206,6 +206,6 @@ pub fn run(
     }
     summary.frames = frame;
     summary.wall_s = t0.elapsed().as_secs_f64();
-    summary.stats = pipeline.stats.clone();
+    summary.stats = pipeline.stats().clone();
     Ok(summary)
 }

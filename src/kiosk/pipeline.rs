@@ -39,14 +39,15 @@ use crate::hw::SkeletonFrame;
 use crate::imaging::RgbaImage;
 use crate::imaging::blend;
 use crate::imaging::convert::{ConvertError, Converter, Layer, MAX_LAYERS};
+use crate::imaging::garment_render::{GarmentLayer, GarmentRenderer, RenderInfo, RenderParams};
 use crate::imaging::placement::{BodySize, ModelPose, Placer, project_joints};
-use crate::imaging::render::{GarmentLayer, GarmentRenderer, RenderInfo, RenderParams};
 use crate::imaging::simd::SimdLevel;
-use crate::imaging::text::{Anchor, KioskScreen, TextPainter, TextStyle};
+use crate::imaging::text::TextPainter;
 use crate::imaging::transition::{Transition, TransitionKind, TransitionParams};
 use crate::kiosk::delay::DelayLine;
 use crate::kiosk::engagement::{Choice, Engagement};
 use crate::kiosk::state::{Observation, State, StateMachine};
+use crate::kiosk::state_text::{draw_state_text, garment_name};
 use crate::kiosk::stats::{Stage, Stats};
 use crate::skeleton::filter::HoltFilter;
 use crate::skeleton::resample::LiveClock;
@@ -158,7 +159,7 @@ pub struct Pipeline {
     /// Read-ahead hints for the active garment's candidates (one system
     /// call per newly reached block of frames, none in the steady state).
     read_ahead: ReadAhead,
-    pub stats: Stats,
+    stats: Stats,
 }
 
 impl Pipeline {
@@ -299,7 +300,7 @@ impl Pipeline {
         // database): only those pull it (see `mls::ControlMask`).
         let n = g.db.len();
         let step = (n / 64).max(1);
-        let coverage = crate::imaging::render::median_coverage(
+        let coverage = crate::imaging::garment_render::median_coverage(
             (0..n)
                 .step_by(step)
                 .filter_map(|i| g.db.frame(i as u32).ok()),
@@ -359,6 +360,22 @@ impl Pipeline {
             }
         }
         f
+    }
+
+    /// The frame statistics since the last [`Pipeline::reset_stats`].
+    pub fn stats(&self) -> &Stats {
+        &self.stats
+    }
+
+    /// Starts a new statistics interval at `now_ms` (the caller's clock).
+    pub fn reset_stats(&mut self, now_ms: f64) {
+        self.stats.reset(now_ms);
+    }
+
+    /// Records how long the caller took to show this frame (the display
+    /// stage, which runs outside the pipeline).
+    pub fn record_display(&mut self, ms: f64) {
+        self.stats.record(Stage::Display, ms);
     }
 
     /// The garment layer shown with the last composed frame (before fades).
@@ -839,84 +856,5 @@ impl<'a> ScreenFrame<'a> {
     /// there are layers). Allocates nothing.
     pub fn convert(&self, conv: &Converter, dst: &mut [u8]) -> Result<(), ConvertError> {
         conv.convert_layers(&self.base.view(), self.layers(), dst)
-    }
-}
-
-/// The display name of garment `i` ("" when there is none).
-fn garment_name(garments: &[LoadedGarment], i: usize) -> &str {
-    garments
-        .get(i)
-        .map(|g| g.display_name.as_str())
-        .unwrap_or("")
-}
-
-/// Draws the text of `state` onto `img` (camera size); returns the screen
-/// box of the text while fitting or lost (the steady state's one block),
-/// an empty box otherwise.
-fn draw_state_text(
-    painter: &TextPainter,
-    img: &mut RgbaImage,
-    state: State,
-    name: &str,
-    no_garments: bool,
-    cfg: &Config,
-) -> [u32; 4] {
-    let (w, h) = (img.width, img.height);
-    let area = [0, 0, w, h];
-    let small = TextStyle {
-        scale: (h / 240).max(1),
-        ..TextStyle::default()
-    };
-    let big = TextStyle {
-        scale: (h / 160).max(2),
-        ..TextStyle::default()
-    };
-    match state {
-        State::Fault => {
-            // No garment is open, or a sensor is gone.
-            if no_garments {
-                painter.draw_screen(
-                    img,
-                    KioskScreen::Error("No garment database could be opened."),
-                    area,
-                );
-            } else {
-                painter.draw_screen(img, KioskScreen::CallStaff, area);
-            }
-            [0; 4]
-        }
-        State::Attract => {
-            let margin = h / 12;
-            painter.draw_in(
-                img,
-                &cfg.raw.kiosk.attract_text,
-                [0, margin, w, h],
-                Anchor::TopCenter,
-                &big,
-            );
-            if !name.is_empty() {
-                painter.draw_in(
-                    img,
-                    name,
-                    [0, 0, w, h - margin],
-                    Anchor::BottomCenter,
-                    &small,
-                );
-            }
-            [0; 4]
-        }
-        State::Fitting | State::Lost => {
-            if name.is_empty() {
-                [0; 4]
-            } else {
-                painter.draw_in(
-                    img,
-                    name,
-                    [0, 0, w, h - h / 24],
-                    Anchor::BottomCenter,
-                    &small,
-                )
-            }
-        }
     }
 }

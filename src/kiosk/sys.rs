@@ -1,7 +1,6 @@
-//! The `unsafe` of the daemon's operations side: reading the monotonic
-//! clock the way systemd expects it (`MONOTONIC_USEC=` in `sd_notify(3)`),
-//! creating the inotify watch of the garment folder (`inotify(7)`), and
-//! asking whether a process exists (`kill(2)` with signal 0).
+//! The `unsafe` of the daemon's operations side: creating the inotify watch
+//! of the garment folder (`inotify(7)`), and asking whether a process exists
+//! (`kill(2)` with signal 0).
 
 use std::os::fd::{FromRawFd as _, OwnedFd};
 use std::path::Path;
@@ -29,22 +28,6 @@ pub fn inotify_watch(dir: &Path, mask: u32) -> std::io::Result<OwnedFd> {
     Ok(fd)
 }
 
-/// `CLOCK_MONOTONIC` now, in microseconds (`clock_gettime(2)`).
-pub fn monotonic_usec() -> u64 {
-    let mut ts = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: `ts` is a valid, exclusively borrowed timespec; CLOCK_MONOTONIC
-    // is always available on Linux, so the call cannot fail (it would only
-    // leave `ts` zeroed).
-    let rc = unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
-    if rc != 0 {
-        return 0;
-    }
-    ts.tv_sec as u64 * 1_000_000 + ts.tv_nsec as u64 / 1_000
-}
-
 /// True when no process `pid` exists: `kill(pid, 0)` fails with ESRCH (a
 /// process of another user answers EPERM, and exists).
 pub fn is_process_gone(pid: u32) -> bool {
@@ -57,15 +40,4 @@ pub fn is_process_gone(pid: u32) -> bool {
     // SAFETY: signal 0 sends nothing; kill(2) only checks the process.
     let rc = unsafe { libc::kill(pid, 0) };
     rc != 0 && std::io::Error::last_os_error().raw_os_error() == Some(libc::ESRCH)
-}
-
-#[cfg(test)]
-mod tests {
-    #[test]
-    fn monotonic_clock_advances() {
-        let a = super::monotonic_usec();
-        std::thread::sleep(std::time::Duration::from_millis(2));
-        let b = super::monotonic_usec();
-        assert!(a > 0 && b >= a + 1_000, "{a} {b}");
-    }
 }

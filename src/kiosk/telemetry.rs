@@ -21,13 +21,13 @@ use std::path::Path;
 use std::sync::Arc;
 
 use crate::config::Config;
-use crate::files::AtomicFile;
 use crate::kiosk::metrics::{self, Counters, DeviceSide, METRICS_FILE, ProcessFacts};
 use crate::kiosk::pipeline::{FrameReport, Pipeline};
 use crate::kiosk::recent::{RecentErrors, unix_ms_now};
 use crate::kiosk::session::{SessionEnd, SessionTracker, log_summary};
 use crate::kiosk::stats::Stage;
 use crate::kiosk::status::{StatusFile, StatusView};
+use crate::util::files::AtomicFile;
 
 /// Status file period, milliseconds.
 const STATUS_PERIOD_MS: f64 = 1000.0;
@@ -127,7 +127,7 @@ impl Telemetry {
         if rep.changed.is_some() {
             self.state_since_ms = now_ms;
         }
-        self.counters.on_frame(rep, &p.stats, display_ms);
+        self.counters.on_frame(rep, p.stats(), display_ms);
         let state = rep.state.unwrap_or(self.counters.state);
         if let Some(s) = self.sessions.observe(state, p.active_index(), now_ms) {
             self.session_ended(&s, p);
@@ -188,7 +188,7 @@ impl Telemetry {
             return;
         };
         let g = p.active_garment();
-        let frame = p.stats.stage(Stage::Frame);
+        let frame = p.stats().stage(Stage::Frame);
         let v = StatusView {
             started_unix_ms: self.started_unix_ms,
             uptime_s: now_ms / 1000.0,
@@ -198,7 +198,7 @@ impl Telemetry {
             garment: g.map(|g| g.db.name()).unwrap_or(""),
             garment_display_name: g.map(|g| g.db.display_name()).unwrap_or(""),
             garments: p.garments().len(),
-            fps: p.stats.fps(now_ms),
+            fps: p.stats().fps(now_ms),
             frame_p50_ms: frame.quantile_ms(0.5),
             frame_p99_ms: frame.quantile_ms(0.99),
             sessions: self.counters.sessions,
@@ -217,8 +217,8 @@ impl Telemetry {
         let facts = ProcessFacts {
             version: env!("CARGO_PKG_VERSION"),
             start_unix_s: self.started_unix_ms as f64 / 1000.0,
-            allocations: crate::alloc_count::allocations(),
-            rss_bytes: crate::alloc_count::rss_bytes(),
+            allocations: crate::util::alloc_count::allocations(),
+            rss_bytes: crate::util::alloc_count::rss_bytes(),
             garments: p.garments().len(),
         };
         metrics::render(&mut self.text, &self.counters, dev, &facts, now_ms);

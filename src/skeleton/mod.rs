@@ -9,9 +9,11 @@
 
 pub mod filter;
 pub mod formats;
+pub mod math;
 pub mod projection;
 pub mod resample;
 pub mod track;
+pub mod zone;
 
 pub use projection::{Extrinsics, Intrinsics};
 pub use track::{Track, TrackError};

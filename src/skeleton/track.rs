@@ -107,12 +107,13 @@ impl Track {
     /// its sidecar mapping file ([`super::formats::mapped_csv`]). Only a
     /// regular file of at most [`MAX_TRACK_BYTES`] is read.
     pub fn read(path: &Path) -> Result<Track, TrackError> {
-        let text = crate::files::read_regular_text(path, MAX_TRACK_BYTES).map_err(|source| {
-            TrackError::Io {
-                path: path.to_path_buf(),
-                source,
-            }
-        })?;
+        let text =
+            crate::util::files::read_regular_text(path, MAX_TRACK_BYTES).map_err(|source| {
+                TrackError::Io {
+                    path: path.to_path_buf(),
+                    source,
+                }
+            })?;
         Track::parse_at(&text, path)
     }
 

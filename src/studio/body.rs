@@ -11,8 +11,8 @@
 use serde::Deserialize;
 
 use super::StudioError;
-use super::math::*;
 use super::mesh::{Material, MeshBuilder};
+use crate::skeleton::math::*;
 use crate::skeleton::{JOINT_COUNT, Joint, Vec3};
 
 /// Height of the floor in Kinect space: the sensor stands 0.9 m above it.
@@ -104,7 +104,7 @@ impl BodyParams {
     /// skin, hair and clothing colours varied; the same `n` always gives the
     /// same body.
     pub fn shopper(n: u32) -> BodyParams {
-        let mut r = super::rng::Rng::new(u64::from(n), 0x5B0D, 0);
+        let mut r = crate::util::rng::Rng::new(u64::from(n), 0x5B0D, 0);
         let m = BodyParams::model();
         BodyParams {
             height_m: m.height_m * r.range(0.9, 1.1),

@@ -41,12 +41,12 @@ use super::garments::{GarmentKind, build_garment};
 use super::mesh::MeshBuilder;
 use super::motion::{MotionSpec, Performance};
 use super::noise::NoiseParams;
-use super::render::{RenderParams, Renderer};
+use super::raster::{RasterParams, Renderer};
 use super::retarget::Travel;
-use super::rng::Rng;
-use super::sys::thread_cpu_s;
 use crate::imaging::RgbaImage;
 use crate::skeleton::{Intrinsics, JOINT_COUNT, Track, Vec3};
+use crate::util::clock::thread_cpu_s;
+use crate::util::rng::Rng;
 
 mod scene;
 mod sheet;
@@ -164,7 +164,7 @@ pub struct CaptureSpec {
     pub height: u32,
     pub fps: u32,
     pub body: BodyParams,
-    pub render: RenderParams,
+    pub render: RasterParams,
     pub faults: FaultParams,
     /// BVH root travel (default: in place, the model stands on its mark).
     pub travel: Travel,
@@ -184,7 +184,7 @@ impl CaptureSpec {
             height: 480,
             fps: 30,
             body: BodyParams::model(),
-            render: RenderParams::default(),
+            render: RasterParams::default(),
             faults: FaultParams::default(),
             travel: Travel::InPlace,
         }
@@ -204,7 +204,7 @@ pub struct ShopperSpec {
     pub width: u32,
     pub height: u32,
     pub fps: u32,
-    pub render: RenderParams,
+    pub render: RasterParams,
     /// Camera noise of the shopper's colour frames, 8-bit levels.
     pub camera_noise_sigma: f32,
     /// BVH root travel (default: kept, fitted into the engagement zone).
@@ -224,7 +224,7 @@ impl ShopperSpec {
             width: 640,
             height: 480,
             fps: 30,
-            render: RenderParams::default(),
+            render: RasterParams::default(),
             camera_noise_sigma: 2.0,
             travel: Travel::Zone,
         }
@@ -347,7 +347,7 @@ pub struct FrameRenderer {
 
 impl FrameRenderer {
     /// Scratch for camera `k`.
-    pub fn new(k: Intrinsics, p: RenderParams) -> FrameRenderer {
+    pub fn new(k: Intrinsics, p: RasterParams) -> FrameRenderer {
         let n = k.width as usize * k.height as usize;
         FrameRenderer {
             renderer: Renderer::new(k, p),

@@ -20,7 +20,7 @@
 use serde::Deserialize;
 
 use super::body::{Rig, SHANK_R, THIGH_R, body_frames, torso_section};
-use super::math::*;
+use crate::skeleton::math::*;
 use crate::skeleton::{JOINT_COUNT, Joint, Vec3};
 
 /// Parameters of one piece of cloth.

@@ -26,7 +26,7 @@
 //!
 //! * Depth is quantised in whole steps of the sensor's 11-bit disparity,
 //!   `z = 1 / (d * -0.0030711016 + 3.3309495161)` m (the OpenKinect fit also
-//!   used by [`crate::hw::convert`]), so the step grows with z squared
+//!   used by [`crate::imaging::camera_formats`]), so the step grows with z squared
 //!   (about 19 mm at 2.5 m). Gaussian noise of `disparity_sigma` steps is
 //!   added before rounding: the depth noise therefore also grows with z².
 //! * The projector sits [`PROJECTOR_BASELINE_M`] to one side of the IR
@@ -65,33 +65,13 @@ use super::body::{BodyLook, BodyParams, FLOOR_Y, build_body};
 use super::mesh::MeshBuilder;
 use super::motion::{MotionSpec, Performance};
 use super::retarget::Travel;
-use super::rng::Rng;
-use crate::hw::convert::{DISPARITY_FIT_OFFSET, DISPARITY_FIT_SLOPE};
+pub use crate::hw::kinect::{MAX_RANGE_M, MIN_RANGE_M, PROJECTOR_BASELINE_M, depth_camera};
+use crate::imaging::camera_formats::{DISPARITY_FIT_OFFSET, DISPARITY_FIT_SLOPE};
 use crate::skeleton::{Intrinsics, JOINT_COUNT, Skeleton, Track, Vec3};
+use crate::util::rng::Rng;
 
 /// The back wall of the studio's shop corner, metres from the sensor.
 pub const WALL_Z: f32 = 4.2;
-/// Projector to IR camera distance, metres (libfreenect `dcmos_emitter_dist`).
-pub const PROJECTOR_BASELINE_M: f32 = 0.075;
-/// Farthest reading of the 10-bit depth mode (disparity 1023), metres.
-pub const MAX_RANGE_M: f32 = 5.3;
-/// Nearest reading, metres.
-pub const MIN_RANGE_M: f32 = 0.4;
-
-/// The Kinect v1 depth camera at `width x height`: focal length 575.8157 px
-/// at 640x480 (the default depth focal length OpenNI reports for the
-/// sensor's VGA mode), principal point at the centre.
-pub fn depth_camera(width: u32, height: u32) -> Intrinsics {
-    let s = width as f32 / 640.0;
-    Intrinsics {
-        width,
-        height,
-        fx: 575.8157 * s,
-        fy: 575.8157 * s,
-        cx: (width as f32 - 1.0) * 0.5,
-        cy: (height as f32 - 1.0) * 0.5,
-    }
-}
 
 /// The sensor faults of a depth recording.
 #[derive(Clone, Debug, PartialEq, serde::Deserialize, serde::Serialize)]

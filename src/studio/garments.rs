@@ -11,8 +11,8 @@
 
 use super::body::{FOREARM_R, Rig, UPPER_ARM_R, body_frames};
 use super::cloth::{Cloth, ClothParams};
-use super::math::*;
-use super::mesh::{Layer, Material, MeshBuilder, Pattern};
+use super::mesh::{Material, MeshBuilder, Pattern, SurfaceKind};
+use crate::skeleton::math::*;
 use crate::skeleton::{JOINT_COUNT, Joint, Vec3};
 
 /// The garments the studio can dress a body in.
@@ -57,7 +57,7 @@ impl GarmentKind {
                 a: [238, 228, 206],
                 b: [186, 28, 40],
                 pattern: Pattern::Checks { period: 0.06 },
-                layer: Layer::Garment,
+                layer: SurfaceKind::Garment,
             },
             GarmentKind::Jacket => Material {
                 a: [198, 152, 98],
@@ -67,13 +67,13 @@ impl GarmentKind {
                     duty: 0.28,
                     along_v: true,
                 },
-                layer: Layer::Garment,
+                layer: SurfaceKind::Garment,
             },
             GarmentKind::Tshirt => Material {
                 a: [236, 200, 52],
                 b: [196, 38, 50],
                 pattern: Pattern::Dots { period: 0.07 },
-                layer: Layer::Garment,
+                layer: SurfaceKind::Garment,
             },
         }
     }

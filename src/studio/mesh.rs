@@ -2,14 +2,14 @@
 //! coordinates, one material per triangle, and the builders of the studio's
 //! primitives (grids, elliptical sweeps, tapered capsules, ellipsoids).
 //!
-//! Surface coordinates (`uv`) are in metres along the surface, so a printed
+//! SurfaceKind coordinates (`uv`) are in metres along the surface, so a printed
 //! pattern keeps its size from garment to garment and body to body. Normals
 //! are accumulated from the faces of each primitive (seams of closed grids
 //! are welded), so cloth and rigid parts shade the same way. A builder is
 //! cleared and refilled every frame; its vectors keep their capacity.
 
 use super::body::{Rig, torso_section};
-use super::math::*;
+use crate::skeleton::math::*;
 use crate::skeleton::{JOINT_COUNT, Vec3};
 
 /// What a material's colour varies with over the surface.
@@ -33,7 +33,7 @@ pub enum Pattern {
 /// Which output layer a surface belongs to (the garment's alpha is the
 /// coverage of garment surfaces).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Layer {
+pub enum SurfaceKind {
     Body,
     Garment,
 }
@@ -44,7 +44,7 @@ pub struct Material {
     pub a: [u8; 3],
     pub b: [u8; 3],
     pub pattern: Pattern,
-    pub layer: Layer,
+    pub layer: SurfaceKind,
 }
 
 impl Material {
@@ -54,7 +54,7 @@ impl Material {
             a: rgb,
             b: rgb,
             pattern: Pattern::Solid,
-            layer: Layer::Body,
+            layer: SurfaceKind::Body,
         }
     }
 
@@ -474,7 +474,7 @@ mod tests {
             a: [0, 0, 0],
             b: [255, 255, 255],
             pattern: Pattern::Checks { period: 0.1 },
-            layer: Layer::Garment,
+            layer: SurfaceKind::Garment,
         };
         assert_eq!(m.eval([0.01, 0.01]), [255.0; 3]);
         assert_eq!(m.eval([0.06, 0.06]), [0.0; 3]);

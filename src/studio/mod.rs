@@ -8,10 +8,11 @@
 //! [`sensor`] (the skeleton a Kinect SDK reports for a body: its
 //! proportions, side swaps and inferred joints), [`noise`] (Kinect-like
 //! skeleton noise), [`body`] and [`mesh`] (articulated
-//! surfaces), [`cloth`] (position-based cloth), [`garments`], [`render`]
+//! surfaces), [`cloth`] (position-based cloth), [`garments`], [`raster`]
 //! (z-buffered, supersampled rasteriser), [`capture`] (output folders, the
 //! library entry points [`capture::render_capture`] and
-//! [`capture::render_shopper`]) and [`cli`] (`fitmirror synth ...`).
+//! [`capture::render_shopper`]); `fitmirror synth ...` drives them
+//! ([`crate::cli::synth`]).
 //!
 //! Everything is deterministic for a seed: the same spec gives the same
 //! bytes, whatever the thread count. The studio never reads or writes
@@ -20,19 +21,15 @@
 pub mod body;
 pub mod bvh;
 pub mod capture;
-pub mod cli;
 pub mod cloth;
 pub mod depth;
 pub mod garments;
-pub mod math;
 pub mod mesh;
 pub mod motion;
 pub mod noise;
-pub mod render;
+pub mod raster;
 pub mod retarget;
-pub mod rng;
 pub mod sensor;
-pub mod sys;
 
 use std::path::PathBuf;
 

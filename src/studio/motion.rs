@@ -14,10 +14,10 @@ use std::path::PathBuf;
 
 use super::StudioError;
 use super::body::{FLOOR_Y, Rig, SUBJECT_Z};
-use super::math::*;
 use super::retarget::{JointMap, RetargetOptions, Retargeted, Travel};
-use super::rng::Rng;
+use crate::skeleton::math::*;
 use crate::skeleton::{JOINT_COUNT, Joint, Vec3};
+use crate::util::rng::Rng;
 
 /// A pose as joint angles (radians) and a root position.
 #[derive(Clone, Copy, Debug, PartialEq)]

@@ -17,9 +17,9 @@
 
 use serde::Deserialize;
 
-use super::math::*;
-use super::rng::Rng;
+use crate::skeleton::math::*;
 use crate::skeleton::{JOINT_COUNT, Joint, JointState, Skeleton};
+use crate::util::rng::Rng;
 
 /// Parameters of the noise model.
 #[derive(Clone, Debug, PartialEq, Deserialize)]

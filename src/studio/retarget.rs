@@ -47,7 +47,7 @@ use serde::Deserialize;
 use super::StudioError;
 use super::body::{FLOOR_Y, Rig, SUBJECT_Z};
 use super::bvh::Bvh;
-use super::math::*;
+use crate::skeleton::math::*;
 use crate::skeleton::{JOINT_COUNT, Joint, Vec3};
 
 /// BVH joint names per Kinect joint (SDK order), first match wins.
@@ -303,7 +303,7 @@ impl TravelZone {
     /// at the front to [`NEAREST_JOINT_M`] + [`REACH_M`] (or the zone's own
     /// front, if farther).
     pub fn studio() -> TravelZone {
-        let e = crate::config::raw::EngagementSection::default();
+        let e = crate::skeleton::zone::EngagementZone::default();
         let half = (e.half_width_m - 0.2).max(0.0);
         let near = e.min_distance_m.max(NEAREST_JOINT_M + REACH_M);
         let far = (e.max_distance_m - 0.3).max(near);

@@ -42,7 +42,7 @@
 
 use super::body::{FOREARM_R, SHANK_R, THIGH_R, UPPER_ARM_R};
 use super::body::{Frame, Rig, body_frames, torso_section};
-use super::math::*;
+use crate::skeleton::math::*;
 use crate::skeleton::{JOINT_COUNT, Joint, JointState, Skeleton, Vec3};
 
 /// Height assumed for the recordings' subjects when their metres are

@@ -19,8 +19,8 @@ use std::collections::BinaryHeap;
 
 use super::model::*;
 use super::segment::{Blob, Segmenter};
+use crate::skeleton::math::*;
 use crate::skeleton::{Joint, Vec3};
-use crate::studio::math::*;
 
 /// Extremities found per frame at most.
 pub const MAX_EXTREMITIES: usize = 5;
@@ -217,7 +217,7 @@ fn label(ex: &mut Extremities) {
 /// feet, or the centre), turned by `yaw`, limbs pointing at the
 /// extremities found (their sides swapped when `yaw` turns the shopper's
 /// back to the sensor); limbs without one hang in the neutral pose.
-pub fn initial_pose(ex: &Extremities, shape: &Shape, yaw: f32, floor_y: Option<f32>) -> Pose {
+pub fn initial_pose(ex: &Extremities, shape: &Shape, yaw: f32, floor_y: Option<f32>) -> PoseVector {
     let k = shape.height / 1.70;
     let above_root = shape.spine1 + shape.spine2 + shape.neck + 0.13 * k;
     let y = match (ex.head, floor_y) {
@@ -264,7 +264,7 @@ pub fn initial_pose(ex: &Extremities, shape: &Shape, yaw: f32, floor_y: Option<f
 /// Points arm `s` (0 left, 1 right) of `p` straight at `target` from its
 /// shoulder (upper arm and forearm along the same direction, the angles
 /// with the most room to the joint limits).
-pub fn aim_arm(p: &mut Pose, shape: &Shape, s: usize, target: Vec3) {
+pub fn aim_arm(p: &mut PoseVector, shape: &Shape, s: usize, target: Vec3) {
     let j = joints(p, shape);
     let (_, chest) = frames(p);
     let sh = if s == 0 {

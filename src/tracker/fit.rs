@@ -155,7 +155,7 @@ pub struct Problem<'a> {
     pub points: &'a [Vec3],
     pub seg: &'a Segmenter,
     /// The predicted pose (temporal prior); `None`: no prior.
-    pub prior: Option<&'a Pose>,
+    pub prior: Option<&'a PoseVector>,
     /// Also fit the shape, held towards this one.
     pub shape_prior: Option<&'a Shape>,
 }
@@ -177,7 +177,7 @@ struct Model {
 }
 
 impl Model {
-    fn new(p: &Pose, s: &Shape) -> Model {
+    fn new(p: &PoseVector, s: &Shape) -> Model {
         let j = joints(p, s);
         let mut caps = [Capsule::default(); NC];
         capsules(p, &j, s, &mut caps);
@@ -223,7 +223,7 @@ impl Fitter {
 
     /// The energy per point of `pose` on `shape` for the problem (no
     /// fitting); fills [`Fitter::stats`] for that pose.
-    pub fn evaluate(&mut self, pr: &Problem<'_>, pose: &Pose, shape: &Shape) -> f32 {
+    pub fn evaluate(&mut self, pr: &Problem<'_>, pose: &PoseVector, shape: &Shape) -> f32 {
         let n = pr.points.len().min(self.assign.len());
         let pr = &Problem {
             points: &pr.points[..n],
@@ -237,7 +237,7 @@ impl Fitter {
     }
 
     /// Energy of `pose`/`shape`; assigns every point to its nearest capsule.
-    fn energy(&mut self, pr: &Problem<'_>, pose: &Pose, shape: &Shape, m: &Model) -> f64 {
+    fn energy(&mut self, pr: &Problem<'_>, pose: &PoseVector, shape: &Shape, m: &Model) -> f64 {
         let k = 1.5;
         let sd = self.p.sigma_data_m;
         let mut e = 0.0f64;
@@ -263,7 +263,7 @@ impl Fitter {
         for cap in &m.caps {
             for t in 0..SIL_SAMPLES {
                 let q =
-                    crate::studio::math::lerp(cap.a, cap.b, t as f32 / (SIL_SAMPLES - 1) as f32);
+                    crate::skeleton::math::lerp(cap.a, cap.b, t as f32 / (SIL_SAMPLES - 1) as f32);
                 let r = self.sil_residual(pr.seg, kk, q);
                 e += f64::from(0.5 * ws * r * r);
             }
@@ -309,7 +309,7 @@ impl Fitter {
     pub fn fit(
         &mut self,
         pr: &Problem<'_>,
-        pose: &mut Pose,
+        pose: &mut PoseVector,
         shape: &mut Shape,
         iterations: u32,
     ) -> f32 {
@@ -387,13 +387,13 @@ impl Fitter {
                 for t in 0..SIL_SAMPLES {
                     let f = t as f32 / (SIL_SAMPLES - 1) as f32;
                     let cap = m.caps[c];
-                    let q = crate::studio::math::lerp(cap.a, cap.b, f);
+                    let q = crate::skeleton::math::lerp(cap.a, cap.b, f);
                     let r = self.sil_residual(pr.seg, &kk, q);
                     let mut nz = 0;
                     for v in 0..nt {
                         if masks[v] & (1 << c) != 0 {
                             let pc = pert[v][c];
-                            let q1 = crate::studio::math::lerp(pc.a, pc.b, f);
+                            let q1 = crate::skeleton::math::lerp(pc.a, pc.b, f);
                             let r1 = self.sil_residual(pr.seg, &kk, q1);
                             row[nz] = (r1 - r) / hstep;
                             idx[nz] = v;
@@ -509,7 +509,7 @@ impl Fitter {
     /// well (the shank folded up behind the thigh). Returns the limbs
     /// changed (bit 0 left arm, 1 right arm, 2 left leg, 3 right leg);
     /// updates [`Fitter::stats`] when one was.
-    pub fn unfold_arms(&mut self, pr: &Problem<'_>, pose: &mut Pose, shape: &Shape) -> u8 {
+    pub fn unfold_arms(&mut self, pr: &Problem<'_>, pose: &mut PoseVector, shape: &Shape) -> u8 {
         let n = pr.points.len().min(self.assign.len());
         let pr = &Problem {
             points: &pr.points[..n],
@@ -542,7 +542,7 @@ impl Fitter {
             };
             // The prediction of a folded limb is folded too: both poses
             // are scored without its prior terms.
-            let free = |p: &Pose| {
+            let free = |p: &PoseVector| {
                 pr.prior.map(|q| {
                     let mut q = *q;
                     for v in freed {
@@ -600,7 +600,7 @@ impl Fitter {
         for (c, cap) in m.caps.iter().enumerate() {
             for t in 0..SIL_SAMPLES {
                 let q =
-                    crate::studio::math::lerp(cap.a, cap.b, t as f32 / (SIL_SAMPLES - 1) as f32);
+                    crate::skeleton::math::lerp(cap.a, cap.b, t as f32 / (SIL_SAMPLES - 1) as f32);
                 let far = k
                     .project(q)
                     .is_none_or(|uv| pr.seg.silhouette_distance(uv) > 3.0);
@@ -685,10 +685,11 @@ mod tests {
 #[cfg(test)]
 mod fit_tests {
     use super::*;
-    use crate::config::raw::EngagementSection;
+    use crate::hw::kinect::depth_camera;
     use crate::skeleton::JOINT_COUNT;
+    use crate::skeleton::zone::EngagementZone;
     use crate::studio::body::BodyParams;
-    use crate::studio::depth::{DepthNoise, DepthRenderer, depth_camera};
+    use crate::studio::depth::{DepthNoise, DepthRenderer};
     use crate::studio::motion::Pose as StudioPose;
     use crate::tracker::segment::{Blob, SegmentParams, Segmenter};
 
@@ -714,7 +715,7 @@ mod fit_tests {
         r.frame(Some(&j), &body, &DepthNoise::default(), 1, 1);
         seg.load(&r.mm);
         seg.segment();
-        let mut b = seg.choose(&EngagementSection::default(), None).unwrap();
+        let mut b = seg.choose(&EngagementZone::default(), None).unwrap();
         seg.merge_near(&mut b, 1.2);
         let mut pts = Vec::with_capacity(500);
         seg.sample(&b, &mut pts);
@@ -760,7 +761,7 @@ mod fit_tests {
         let est = joints(&pose, &shape);
         let mut worst = 0.0f32;
         for i in 0..20 {
-            let e = crate::studio::math::dist(est[i], j[i]);
+            let e = crate::skeleton::math::dist(est[i], j[i]);
             worst = worst.max(e);
         }
         assert!(worst < 0.10, "worst joint {worst} m");
@@ -791,7 +792,7 @@ mod turn_tests {
     }
 
     /// The studio pose's angles as a tracker pose (same conventions).
-    fn start_from(j: &[Vec3; JOINT_COUNT], sp: &StudioPose) -> Pose {
+    fn start_from(j: &[Vec3; JOINT_COUNT], sp: &StudioPose) -> PoseVector {
         let mut p = neutral(j[Joint::HipCenter.index()]);
         p[YAW] = sp.yaw;
         for s in 0..2 {
@@ -828,7 +829,7 @@ mod turn_tests {
         assert!((got - 165.0).abs() < 12.0, "yaw {got} degrees, truth 165");
         let est = joints(&pose, &shape);
         for k in [Joint::ShoulderLeft, Joint::ShoulderRight] {
-            let e = crate::studio::math::dist(est[k.index()], j[k.index()]);
+            let e = crate::skeleton::math::dist(est[k.index()], j[k.index()]);
             assert!(e < 0.08, "{k:?} {e} m off");
         }
     }
@@ -861,9 +862,9 @@ mod turn_tests {
         let mut f = Fitter::new(FitParams::default());
         f.fit(&pr, &mut pose, &mut shape, 8);
         let hand = Joint::HandLeft.index();
-        let before = crate::studio::math::dist(joints(&pose, &shape)[hand], j[hand]);
+        let before = crate::skeleton::math::dist(joints(&pose, &shape)[hand], j[hand]);
         let changed = f.unfold_arms(&pr, &mut pose, &shape);
-        let after = crate::studio::math::dist(joints(&pose, &shape)[hand], j[hand]);
+        let after = crate::skeleton::math::dist(joints(&pose, &shape)[hand], j[hand]);
         assert_eq!(
             changed & 1,
             1,

@@ -48,20 +48,18 @@
 //! size is an error, never a panic. The tracker never writes files.
 
 pub mod detect;
-pub mod eval;
 pub mod fit;
-pub mod mirror;
 pub mod model;
 pub mod recording;
 pub mod segment;
 
 pub use detect::{Extremities, Geodesic};
 pub use fit::{FitParams, FitStats, Fitter};
-pub use model::{Pose, Shape};
+pub use model::{PoseVector, Shape};
 pub use recording::{DepthRecording, TrackerSource};
 pub use segment::{SegmentParams, Segmenter};
 
-use crate::config::raw::EngagementSection;
+use crate::skeleton::zone::EngagementZone;
 use crate::skeleton::{Intrinsics, JOINT_COUNT, Joint, JointState, Skeleton, Vec3};
 
 /// What went wrong in the tracker.
@@ -241,14 +239,14 @@ pub struct TrackerCounters {
 /// The tracker of one depth camera.
 pub struct Tracker {
     p: TrackerParams,
-    zone: EngagementSection,
+    zone: EngagementZone,
     seg: Segmenter,
     fitter: Fitter,
     geo: Geodesic,
     points: Vec<Vec3>,
     state: TrackerState,
-    pose: Pose,
-    prev_pose: Pose,
+    pose: PoseVector,
+    prev_pose: PoseVector,
     shape: Shape,
     calibrated: bool,
     calib_done: u32,
@@ -283,7 +281,7 @@ impl Tracker {
     pub fn new(
         k: Intrinsics,
         p: TrackerParams,
-        zone: &EngagementSection,
+        zone: &EngagementZone,
     ) -> Result<Tracker, TrackerError> {
         p.validate().map_err(TrackerError::Invalid)?;
         let mut sp = p.segment;
@@ -344,7 +342,7 @@ impl Tracker {
     }
 
     /// The last fitted pose (meaningful while tracking).
-    pub fn pose(&self) -> &Pose {
+    pub fn pose(&self) -> &PoseVector {
         &self.pose
     }
 
@@ -465,7 +463,7 @@ impl Tracker {
         self.last_seen_ms = t_ms;
         let moved = self
             .last_centroid
-            .is_none_or(|c| crate::studio::math::dist(c, blob.centroid) > 0.3);
+            .is_none_or(|c| crate::skeleton::math::dist(c, blob.centroid) > 0.3);
         self.last_centroid = Some(blob.centroid);
         self.last_label = Some(blob.label);
         self.seg.sample(&blob, &mut self.points);
@@ -696,8 +694,8 @@ impl Tracker {
     fn redetect_arms(
         &mut self,
         blob: &segment::Blob,
-        pred: &Pose,
-        pose: &mut Pose,
+        pred: &PoseVector,
+        pose: &mut PoseVector,
         lost: [bool; 2],
     ) -> [bool; 2] {
         let ex = self.geo.extremities(&self.seg, blob);
@@ -722,7 +720,7 @@ impl Tracker {
             let reach = self.shape.upper_arm + self.shape.forearm + self.shape.hand + 0.1;
             let head = j[Joint::Head.index()];
             let hip = j[Joint::HipCenter.index()];
-            let d = crate::studio::math::dist;
+            let d = crate::skeleton::math::dist;
             let target = ex.raw[..ex.count]
                 .iter()
                 .copied()
@@ -831,8 +829,8 @@ mod tests {
     use std::f32::consts::{PI, TAU};
 
     fn tracker() -> Tracker {
-        let k = crate::studio::depth::depth_camera(160, 120);
-        Tracker::new(k, TrackerParams::default(), &EngagementSection::default()).unwrap()
+        let k = crate::hw::kinect::depth_camera(160, 120);
+        Tracker::new(k, TrackerParams::default(), &EngagementZone::default()).unwrap()
     }
 
     #[test]

@@ -8,8 +8,8 @@
 //! its parent frame (abduction away from the body's side, flexion forward);
 //! the knee is a hinge. Pure functions, no allocation.
 
+use crate::skeleton::math::*;
 use crate::skeleton::{JOINT_COUNT, Joint, Vec3};
-use crate::studio::math::*;
 
 /// Number of pose parameters.
 pub const NP: usize = 22;
@@ -30,7 +30,7 @@ pub const FOREARM: usize = 12;
 pub const LEG: usize = 16;
 
 /// A pose vector.
-pub type Pose = [f32; NP];
+pub type PoseVector = [f32; NP];
 
 /// Joint limits (lower, upper) of each angle; the root and the yaw are
 /// unlimited.
@@ -166,7 +166,7 @@ impl Shape {
 }
 
 /// The standing pose facing the sensor with HipCenter at `root`.
-pub fn neutral(root: Vec3) -> Pose {
+pub fn neutral(root: Vec3) -> PoseVector {
     let mut p = [0.0; NP];
     p[ROOT..ROOT + 3].copy_from_slice(&root);
     for s in 0..2 {
@@ -225,7 +225,7 @@ fn half(a: f32, b: f32, c: f32) -> Mat3 {
 }
 
 /// The frames of the body: pelvis and chest (columns: left, up, forward).
-pub fn frames(p: &Pose) -> (Mat3, Mat3) {
+pub fn frames(p: &PoseVector) -> (Mat3, Mat3) {
     let b0 = from_cols([-1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, -1.0]);
     let pel = mul_mm(&rot_axis([0.0, 1.0, 0.0], p[YAW]), &b0);
     let h = half(p[TWIST], p[BOW], p[SIDE]);
@@ -235,7 +235,7 @@ pub fn frames(p: &Pose) -> (Mat3, Mat3) {
 }
 
 /// Forward kinematics: the 20 joints of pose `p` on shape `s`.
-pub fn joints(p: &Pose, s: &Shape) -> [Vec3; JOINT_COUNT] {
+pub fn joints(p: &PoseVector, s: &Shape) -> [Vec3; JOINT_COUNT] {
     let mut j = [[0.0; 3]; JOINT_COUNT];
     let b0 = from_cols([-1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, -1.0]);
     let pel = mul_mm(&rot_axis([0.0, 1.0, 0.0], p[YAW]), &b0);
@@ -359,7 +359,7 @@ pub const JOINT_CAPSULE: [usize; JOINT_COUNT] = [
 /// The capsules of joints `j` (from pose `p`) on shape `s`: torso left and
 /// right halves (0, 1), head (2), upper arms (3 L, 4 R), forearms with the
 /// hand (5, 6), thighs (7, 8), shanks (9, 10), feet (11, 12).
-pub fn capsules(p: &Pose, j: &[Vec3; JOINT_COUNT], s: &Shape, out: &mut [Capsule; NC]) {
+pub fn capsules(p: &PoseVector, j: &[Vec3; JOINT_COUNT], s: &Shape, out: &mut [Capsule; NC]) {
     let (pel, chest) = frames(p);
     let k = s.height / 1.70 * s.girth;
     let g = |x: Joint| j[x.index()];

@@ -21,8 +21,8 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use super::{Tracker, TrackerError, TrackerParams, TrackerState};
-use crate::config::raw::EngagementSection;
 use crate::hw::{Body, DeviceError, SkeletonFrame, SkeletonSource};
+use crate::skeleton::zone::EngagementZone;
 use crate::skeleton::{Intrinsics, JOINT_COUNT, Skeleton};
 
 /// What can go wrong with a depth recording.
@@ -206,7 +206,7 @@ impl TrackerSource {
     pub fn open(
         dir: &Path,
         params: TrackerParams,
-        zone: &EngagementSection,
+        zone: &EngagementZone,
         looping: bool,
     ) -> Result<TrackerSource, RecordingError> {
         let rec = DepthRecording::open(dir)?;
@@ -480,7 +480,7 @@ impl TraceRow {
 /// camera). Frames of 640 pixels or wider are subsampled 2x (every other
 /// pixel of every other row) so that the tracker works at 320x240; the
 /// intrinsics are the Kinect v1 depth camera's
-/// ([`crate::studio::depth::depth_camera`]).
+/// ([`crate::hw::kinect::depth_camera`]).
 pub struct LiveTrackerSource {
     cam: crate::hw::v4l2::V4l2Depth,
     tracker: Tracker,
@@ -501,7 +501,7 @@ impl LiveTrackerSource {
     pub fn open(
         device: &Path,
         params: TrackerParams,
-        zone: &EngagementSection,
+        zone: &EngagementZone,
         trace: Option<&Path>,
     ) -> Result<LiveTrackerSource, DeviceError> {
         let cam = crate::hw::v4l2::V4l2Depth::open(&crate::hw::capture::DepthCaptureOptions {
@@ -511,7 +511,7 @@ impl LiveTrackerSource {
         let (w, h) = cam.size();
         let step = if w >= 640 { 2 } else { 1 };
         let (tw, th) = (w / step as u32, h / step as u32);
-        let k = crate::studio::depth::depth_camera(tw, th);
+        let k = crate::hw::kinect::depth_camera(tw, th);
         let tracker = Tracker::new(k, params, zone).map_err(|e| DeviceError::Unsupported {
             device: device.display().to_string(),
             reason: e.to_string(),

@@ -378,7 +378,7 @@ impl Segmenter {
                 self.floor_pts[next(n)],
                 self.floor_pts[next(n)],
             );
-            use crate::studio::math::*;
+            use crate::skeleton::math::*;
             let nn = cross(sub(b, a), sub(c, a));
             let l = len(nn);
             if l < 1e-6 {
@@ -606,7 +606,7 @@ impl Segmenter {
     /// blob ([`Blob::person`]).
     pub fn choose(
         &self,
-        zone: &crate::config::raw::EngagementSection,
+        zone: &crate::skeleton::zone::EngagementZone,
         previous: Option<Vec3>,
     ) -> Option<Blob> {
         let min_px = self.min_pixels();
@@ -620,7 +620,7 @@ impl Segmenter {
             let cont = big
                 .clone()
                 .filter(|b| in_zone(b.centroid, zone.hysteresis_m))
-                .map(|b| (b, crate::studio::math::dist(b.centroid, prev)))
+                .map(|b| (b, crate::skeleton::math::dist(b.centroid, prev)))
                 .filter(|(_, d)| *d < 0.5)
                 .min_by(|a, b| a.1.total_cmp(&b.1));
             if let Some((b, _)) = cont {
@@ -660,7 +660,7 @@ impl Segmenter {
                 && b.bbox[2] >= bb[0]
                 && b.bbox[1] <= bb[3]
                 && b.bbox[3] >= bb[1];
-            let near = crate::studio::math::dist(b.centroid, main.centroid) < reach_m
+            let near = crate::skeleton::math::dist(b.centroid, main.centroid) < reach_m
                 && (b.centroid[2] - main.centroid[2]).abs() < 0.6;
             if !(touches && near) {
                 continue;
@@ -797,9 +797,10 @@ impl Segmenter {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::config::raw::EngagementSection;
+    use crate::hw::kinect::depth_camera;
+    use crate::skeleton::zone::EngagementZone;
     use crate::studio::body::BodyParams;
-    use crate::studio::depth::{DepthNoise, DepthRenderer, depth_camera};
+    use crate::studio::depth::{DepthNoise, DepthRenderer};
     use crate::studio::motion::Pose;
 
     #[test]
@@ -822,7 +823,7 @@ mod tests {
         s.load(&r.mm);
         s.segment();
         let b = s
-            .choose(&EngagementSection::default(), None)
+            .choose(&EngagementZone::default(), None)
             .expect("a shopper blob");
         // The blob centre lies on the body, a little in front of HipCenter.
         let hc = j[0];

@@ -16,34 +16,10 @@ use std::ops::Range;
 
 use super::{DbView, POSE_DIM, pose_vector};
 use crate::skeleton::{JOINT_COUNT, Joint, Skeleton, Vec3};
+pub use crate::util::rng::Rng;
 
 /// Frame rate of the generated clips (Kinect v1 skeleton rate).
 pub const FPS: f32 = 30.0;
-
-/// A small deterministic generator (SplitMix64).
-#[derive(Clone, Debug)]
-pub struct Rng(pub u64);
-
-impl Rng {
-    /// The next 64 random bits.
-    pub fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-
-    /// Uniform in [0, 1).
-    pub fn unit(&mut self) -> f32 {
-        (self.next_u64() >> 40) as f32 / (1u64 << 24) as f32
-    }
-
-    /// Uniform in [lo, hi).
-    pub fn range(&mut self, lo: f32, hi: f32) -> f32 {
-        lo + (hi - lo) * self.unit()
-    }
-}
 
 /// One movement: amplitudes in radians, a main period in seconds.
 #[derive(Clone, Copy, Debug, PartialEq)]

@@ -456,13 +456,13 @@ mod tests {
         let n = db.len() as u32;
         let mut out: Vec<u32> = Vec::new();
         for &f in prev {
-            let step = match (rng.unit() * 10.0) as u32 {
+            let step = match (rng.uniform() * 10.0) as u32 {
                 0 => 0,
                 1 => 2,
                 _ => 1,
             };
-            let g = if rng.unit() < 0.1 {
-                (rng.unit() * n as f32) as u32 % n
+            let g = if rng.uniform() < 0.1 {
+                (rng.uniform() * n as f32) as u32 % n
             } else {
                 (f + step).min(n - 1)
             };
@@ -471,7 +471,7 @@ mod tests {
             }
         }
         while out.len() < size {
-            let start = (rng.unit() * n as f32) as u32 % n;
+            let start = (rng.uniform() * n as f32) as u32 % n;
             for g in start..(start + 4).min(n) {
                 if out.len() < size && !out.contains(&g) {
                     out.push(g);

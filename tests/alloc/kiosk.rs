@@ -56,7 +56,7 @@ fn file_display_present_allocates_nothing() {
 #[test]
 fn queue_push_pop_allocate_nothing() {
     use fitmirror::hw::SelectorAction;
-    use fitmirror::kiosk::queue::ActionQueue;
+    use fitmirror::hw::selector::queue::ActionQueue;
     let q = ActionQueue::new(4);
     let (_, allocs) = count_allocs(|| {
         for i in 0..1000u32 {
@@ -76,7 +76,7 @@ fn queue_push_pop_allocate_nothing() {
 
 #[test]
 fn gesture_update_allocates_nothing() {
-    use fitmirror::kiosk::gesture::{GestureDetector, GestureParams};
+    use fitmirror::hw::selector::gesture::{GestureDetector, GestureParams};
     use fitmirror::skeleton::{Joint, Skeleton};
     let mut d = GestureDetector::new(GestureParams {
         enabled: true,

@@ -2,9 +2,10 @@
 //! nothing (segmentation, fit, joint states), and neither does a frame
 //! that loses the shopper and re-detects them.
 
-use fitmirror::config::raw::EngagementSection;
+use fitmirror::hw::kinect::depth_camera;
+use fitmirror::skeleton::zone::EngagementZone;
 use fitmirror::studio::body::BodyParams;
-use fitmirror::studio::depth::{DepthNoise, DepthRenderer, depth_camera};
+use fitmirror::studio::depth::{DepthNoise, DepthRenderer};
 use fitmirror::studio::motion::{MotionSpec, Performance};
 use fitmirror::tracker::{Tracker, TrackerParams, TrackerState};
 
@@ -15,7 +16,7 @@ fn tracker_frames_allocate_nothing() {
     let k = depth_camera(320, 240);
     let body = BodyParams::shopper(6);
     let mut r = DepthRenderer::new(k);
-    let mut tr = Tracker::new(k, TrackerParams::default(), &EngagementSection::default()).unwrap();
+    let mut tr = Tracker::new(k, TrackerParams::default(), &EngagementZone::default()).unwrap();
     let perf = Performance::new(
         &[
             MotionSpec::parse("arms-raise:speed=2").unwrap(),

@@ -2,8 +2,8 @@
 //! studio and the real pipeline (a 128x96 scenario: a few seconds).
 
 use fitmirror::eval::ablation::{FrameScore, Setting, SettingRun, aggregate};
-use fitmirror::eval::cli::evaluate;
 use fitmirror::eval::data::Scenario;
+use fitmirror::eval::evaluate;
 use fitmirror::eval::report::{EvalReport, REGION, markdown_table, per_shopper, shopper_table};
 
 const KEYS: [&str; 5] = ["iou", "psnr", "placement_px", "flicker", "jump_rate"];

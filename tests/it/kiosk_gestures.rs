@@ -2,7 +2,7 @@
 //! recognised with the right direction; ordinary fitting movements not) and
 //! on the 48 real PRECOG recordings (no false gestures).
 
-use fitmirror::kiosk::gesture::{Gesture, GestureDetector, GestureParams};
+use fitmirror::hw::selector::gesture::{Gesture, GestureDetector, GestureParams};
 use fitmirror::skeleton::{Joint, Skeleton, Track};
 
 use crate::util::shared_data;

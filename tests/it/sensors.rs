@@ -808,7 +808,7 @@ mod record_faults {
 
     use fitmirror::hw::record::{RecordError, RecordOptions, Recorder};
     use fitmirror::hw::replay::{NeutralColour, ReplayOptions, ReplaySkeleton, TrackReplayOptions};
-    use fitmirror::hw::{ColourSource, DeviceError, FrameMeta};
+    use fitmirror::hw::{ColourMeta, ColourSource, DeviceError};
     use fitmirror::imaging::RgbaImage;
     use fitmirror::skeleton::{Skeleton, Track};
 
@@ -826,7 +826,7 @@ mod record_faults {
             &mut self,
             out: &mut RgbaImage,
             timeout: Duration,
-        ) -> Result<Option<FrameMeta>, DeviceError> {
+        ) -> Result<Option<ColourMeta>, DeviceError> {
             if self.left == 0 {
                 return Err(DeviceError::Gone {
                     device: "/dev/video0".into(),

@@ -1,8 +1,8 @@
 //! The depth tracker on rendered depth: calibration, accuracy, loss and
 //! recovery, the recording layout as a skeleton source, the config key.
 
-use fitmirror::config::raw::EngagementSection;
 use fitmirror::hw::{SkeletonFrame, SkeletonSource};
+use fitmirror::skeleton::zone::EngagementZone;
 use fitmirror::skeleton::{JOINT_COUNT, Joint, Vec3};
 use fitmirror::studio::body::BodyParams;
 use fitmirror::studio::depth::{DepthNoise, DepthRenderer, DepthSpec, depth_camera, render_depth};
@@ -36,7 +36,7 @@ fn tracker_calibrates_tracks_and_recovers_without_recalibrating() {
     let k = depth_camera(320, 240);
     let body = BodyParams::shopper(5);
     let mut r = DepthRenderer::new(k);
-    let mut tr = Tracker::new(k, TrackerParams::default(), &EngagementSection::default()).unwrap();
+    let mut tr = Tracker::new(k, TrackerParams::default(), &EngagementZone::default()).unwrap();
     let noise = DepthNoise::default();
     let mut t = 0.0;
     let mut frame = 0u64;
@@ -135,7 +135,7 @@ fn depth_recording_plays_as_a_skeleton_source() {
     let mut src = TrackerSource::open(
         dir.path(),
         TrackerParams::default(),
-        &EngagementSection::default(),
+        &EngagementZone::default(),
         false,
     )
     .unwrap();
@@ -177,7 +177,7 @@ fn tracker_source_needs_a_depth_recording() {
 #[test]
 fn garment_iou_through_the_mirror_with_tracker_skeletons() {
     let dir = crate::util::tempdir();
-    let r = fitmirror::tracker::mirror::evaluate(true, dir.path(), &[]).unwrap();
+    let r = fitmirror::eval::tracker_mirror::evaluate(true, dir.path(), &[]).unwrap();
     assert_eq!(r.shoppers.len(), 1);
     let s = &r.shoppers[0];
     assert!(s.truth.frames_scored > 0, "truth run scored nothing");
@@ -205,7 +205,7 @@ fn garment_iou_through_the_mirror_with_tracker_skeletons() {
     for g in &s.segments {
         assert!((0.0..=1.0).contains(&g.truth_iou) && (0.0..=1.0).contains(&g.tracker_iou));
     }
-    let md = fitmirror::tracker::mirror::markdown(&r);
+    let md = fitmirror::eval::tracker_mirror::markdown(&r);
     assert!(md.contains("shopper-cal"), "{md}");
 }
 
@@ -232,7 +232,7 @@ fn furnished_room_locks_on_the_shopper_only_and_without_a_gesture() {
     let mut tr = Tracker::new(
         rec.intrinsics,
         TrackerParams::default(),
-        &EngagementSection::default(),
+        &EngagementZone::default(),
     )
     .unwrap();
     let mut buf = Vec::new();

@@ -7,7 +7,7 @@ use std::convert::Infallible;
 use std::time::Duration;
 
 use super::capture::{CaptureOptions, DepthCaptureOptions, PixelFormat, VideoDeviceInfo};
-use super::{ColourSource, DeviceError, FrameMeta};
+use super::{ColourMeta, ColourSource, DeviceError};
 use crate::imaging::RgbaImage;
 
 /// This build has no V4L2 capture.
@@ -49,7 +49,7 @@ impl ColourSource for V4l2Colour {
         &mut self,
         _out: &mut RgbaImage,
         _timeout: Duration,
-    ) -> Result<Option<FrameMeta>, DeviceError> {
+    ) -> Result<Option<ColourMeta>, DeviceError> {
         match self.never {}
     }
 
@@ -84,7 +84,7 @@ impl V4l2Depth {
         &mut self,
         _out: &mut [u16],
         _timeout: Duration,
-    ) -> Result<Option<FrameMeta>, DeviceError> {
+    ) -> Result<Option<ColourMeta>, DeviceError> {
         match self.never {}
     }
 

@@ -12,7 +12,7 @@
 //!
 //! Invariants: after the first frame, a frame costs one `poll`, one
 //! `VIDIOC_QBUF`/`VIDIOC_DQBUF` pair and the conversion; nothing allocates
-//! except the MJPEG decoder (see [`crate::hw::convert`]). `ENODEV` (unplugged,
+//! except the MJPEG decoder (see [`crate::imaging::camera_formats`]). `ENODEV` (unplugged,
 //! driver unbound) becomes [`DeviceError::Gone`](crate::hw::DeviceError::Gone); the caller reopens with
 //! [`crate::hw::reopen::Reopener`].
 //!
@@ -36,7 +36,7 @@ use super::capture::{
     CaptureOptions, ColourConverter, DepthCaptureOptions, DepthConverter, PixelFormat,
     VideoDeviceInfo, VideoFormatInfo, choose_format, fourcc_str, resolve_device,
 };
-use super::{ColourSource, DeviceError, FrameMeta};
+use super::{ColourMeta, ColourSource, DeviceError};
 use crate::imaging::RgbaImage;
 
 /// This build has V4L2 capture.
@@ -195,7 +195,7 @@ impl RawStream {
     fn next<R>(
         &mut self,
         timeout: Duration,
-        f: impl FnOnce(&[u8], FrameMeta, &Path) -> Result<R, DeviceError>,
+        f: impl FnOnce(&[u8], ColourMeta, &Path) -> Result<R, DeviceError>,
     ) -> Result<Option<R>, DeviceError> {
         if self.stream.is_none() {
             self.make_stream()?;
@@ -226,7 +226,7 @@ impl RawStream {
         };
         self.started = true;
         let used = (meta.bytesused as usize).min(buf.len());
-        let fm = FrameMeta {
+        let fm = ColourMeta {
             t_ms: meta.timestamp.sec as f64 * 1000.0 + meta.timestamp.usec as f64 / 1000.0,
             seq: meta.sequence as u64,
         };
@@ -282,7 +282,7 @@ impl ColourSource for V4l2Colour {
         &mut self,
         out: &mut RgbaImage,
         timeout: Duration,
-    ) -> Result<Option<FrameMeta>, DeviceError> {
+    ) -> Result<Option<ColourMeta>, DeviceError> {
         let conv = &mut self.conv;
         self.raw.next(timeout, |raw, meta, path| {
             conv.convert(raw, out).map_err(|e| DeviceError::Data {
@@ -348,7 +348,7 @@ impl V4l2Depth {
         &mut self,
         out: &mut [u16],
         timeout: Duration,
-    ) -> Result<Option<FrameMeta>, DeviceError> {
+    ) -> Result<Option<ColourMeta>, DeviceError> {
         let conv = &self.conv;
         self.raw.next(timeout, |raw, meta, path| {
             conv.convert(raw, out).map_err(|e| DeviceError::Data {

@@ -47,7 +47,7 @@ use serde::Deserialize;
 
 use super::super::track::{MAX_COORD_M, check_some_usable, parse_f64, perr, sanitize_read};
 use super::super::{JOINT_COUNT, Joint, JointState, Skeleton, Track, TrackError};
-use crate::config::locate::{line_col, span_of};
+use crate::util::toml_span::{line_col, span_of};
 
 /// Largest mapping file read, bytes.
 pub const MAX_MAPPING_BYTES: u64 = 1 << 20;
@@ -68,12 +68,13 @@ pub fn load_sidecar(track: &Path) -> Result<Option<Mapping>, TrackError> {
     if side == track || !side.exists() {
         return Ok(None);
     }
-    let text = crate::files::read_regular_text(&side, MAX_MAPPING_BYTES).map_err(|source| {
-        TrackError::Io {
-            path: side.clone(),
-            source,
-        }
-    })?;
+    let text =
+        crate::util::files::read_regular_text(&side, MAX_MAPPING_BYTES).map_err(|source| {
+            TrackError::Io {
+                path: side.clone(),
+                source,
+            }
+        })?;
     Mapping::parse(&text, &side).map(Some)
 }
 

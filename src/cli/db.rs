@@ -9,14 +9,14 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Context as _;
 
-use super::build::{BuildInputs, BuildParams, build};
-use super::catalogue::MANIFEST;
-use super::key::KeyColour;
-use super::sheet::{SheetLayout, contact_sheet};
-use super::sync::{Change, SyncError, SyncOptions, make_manifest, sync};
-use super::{GarmentDb, OpenOptions};
-use crate::cli::UsageError;
+use crate::garment::build::{BuildInputs, BuildParams, build};
+use crate::garment::catalogue::MANIFEST;
+use crate::garment::key::KeyColour;
+use crate::garment::sheet::{SheetLayout, contact_sheet};
+use crate::garment::sync::{Change, SyncError, SyncOptions, make_manifest, sync};
+use crate::garment::{GarmentDb, OpenOptions};
 use crate::skeleton::Intrinsics;
+use crate::util::UsageError;
 
 /// Arguments of `fitmirror db`.
 #[derive(Debug, clap::Args)]
@@ -247,7 +247,7 @@ fn run_build(a: &BuildArgs) -> anyhow::Result<()> {
         .clone()
         .or(ct.capture.garment.clone())
         .unwrap_or_else(|| slug(&a.out.file_stem().unwrap_or_default().to_string_lossy()));
-    if !super::format::is_valid_name(&name) {
+    if !crate::garment::format::is_valid_name(&name) {
         return Err(UsageError(format!(
             "garment name `{name}`: use 1-63 of a-z, 0-9, `.`, `_`, `-`, starting with a letter or digit"
         ))
@@ -268,7 +268,7 @@ fn run_build(a: &BuildArgs) -> anyhow::Result<()> {
         let (w, h) = match (cam.width, cam.height) {
             (Some(w), Some(h)) => (w, h),
             (None, None) => {
-                let first = super::build::list_frames(&frames_dir)?;
+                let first = crate::garment::build::list_frames(&frames_dir)?;
                 image::image_dimensions(&first[0])
                     .with_context(|| format!("{}: read image size", first[0].display()))?
             }
@@ -330,7 +330,7 @@ fn run_build(a: &BuildArgs) -> anyhow::Result<()> {
 
 /// An error and its sources, `a: b: c`, as `{:#}` prints an anyhow chain.
 fn chain(e: &dyn std::error::Error) -> String {
-    crate::error_chain::ErrorChain(e).to_string()
+    crate::util::error_chain::ErrorChain(e).to_string()
 }
 
 fn run_inspect(a: &InspectArgs) -> anyhow::Result<()> {
@@ -406,7 +406,7 @@ fn run_inspect(a: &InspectArgs) -> anyhow::Result<()> {
 }
 
 fn run_verify(a: &VerifyArgs) -> anyhow::Result<()> {
-    let mut first: Option<super::DbError> = None;
+    let mut first: Option<crate::garment::DbError> = None;
     let mut bad = 0;
     for f in &a.files {
         let r = GarmentDb::open(f, &OpenOptions::default()).and_then(|db| {

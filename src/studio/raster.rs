@@ -19,15 +19,15 @@
 
 use serde::Deserialize;
 
-use super::math::*;
-use super::mesh::{Layer, MeshBuilder};
+use super::mesh::{MeshBuilder, SurfaceKind};
 use crate::imaging::RgbaImage;
+use crate::skeleton::math::*;
 use crate::skeleton::{Intrinsics, Vec3};
 
 /// Lighting and sampling parameters.
 #[derive(Clone, Debug, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
-pub struct RenderParams {
+pub struct RasterParams {
     /// Samples per pixel along each axis (1..=4).
     pub supersample: u32,
     /// Ambient light level (0..=1).
@@ -38,9 +38,9 @@ pub struct RenderParams {
     pub light_dir: [f32; 3],
 }
 
-impl Default for RenderParams {
+impl Default for RasterParams {
     fn default() -> Self {
-        RenderParams {
+        RasterParams {
             supersample: 3,
             ambient: 0.36,
             diffuse: 0.74,
@@ -50,7 +50,7 @@ impl Default for RenderParams {
     }
 }
 
-impl RenderParams {
+impl RasterParams {
     /// Checks the ranges; the message names the bad field.
     pub fn validate(&self) -> Result<(), String> {
         if !(1..=4).contains(&self.supersample) {
@@ -79,7 +79,7 @@ const GARMENT: u32 = 2 << 24;
 #[derive(Clone, Debug)]
 pub struct Renderer {
     k: Intrinsics,
-    p: RenderParams,
+    p: RasterParams,
     light: Vec3,
     ss: usize,
     sw: usize,
@@ -94,7 +94,7 @@ pub struct Renderer {
 
 impl Renderer {
     /// A renderer for camera `k`.
-    pub fn new(k: Intrinsics, p: RenderParams) -> Renderer {
+    pub fn new(k: Intrinsics, p: RasterParams) -> Renderer {
         let ss = p.supersample.clamp(1, 4) as usize;
         let sw = k.width as usize * ss;
         let sh = k.height as usize * ss;
@@ -182,7 +182,7 @@ impl Renderer {
             dirty[3] = dirty[3].max(y1 as usize + 1);
             let m = mesh.materials[mi as usize];
             let flags = COVERED
-                | if m.layer == Layer::Garment {
+                | if m.layer == SurfaceKind::Garment {
                     GARMENT
                 } else {
                     0
@@ -304,7 +304,7 @@ mod tests {
     #[test]
     fn a_near_square_hides_a_far_one_and_edges_are_fractional() {
         let k = Intrinsics::default().scaled_to(64, 48);
-        let mut r = Renderer::new(k, RenderParams::default());
+        let mut r = Renderer::new(k, RasterParams::default());
         let mut mb = MeshBuilder::default();
         let quad = |mb: &mut MeshBuilder, z: f32, half: f32, m: Material| {
             mb.grid(
@@ -325,7 +325,7 @@ mod tests {
             a: [0, 255, 0],
             b: [0, 255, 0],
             pattern: Pattern::Solid,
-            layer: Layer::Garment,
+            layer: SurfaceKind::Garment,
         };
         quad(&mut mb, 2.0, 0.31, green);
         quad(&mut mb, 3.0, 1.0, red);

@@ -7,7 +7,7 @@
 //! (same body, seed, motions and frame times).
 //!
 //! Conventions: the studio's colour camera ([`crate::studio::capture::camera`])
-//! and its depth camera ([`crate::studio::depth::depth_camera`]) both sit at
+//! and its depth camera ([`crate::hw::kinect::depth_camera`]) both sit at
 //! the studio's origin looking down +z, and the depth recording is rendered
 //! without a shopper offset, so its joints and the colour recording's are
 //! the same points in one camera space: the tracker's skeletons are fed to
@@ -29,16 +29,16 @@ use std::path::{Path, PathBuf};
 
 use serde::Serialize;
 
-use super::eval::TrackerEvalError;
-use super::{DepthRecording, Tracker, TrackerParams};
-use crate::config::raw::EngagementSection;
+use super::tracker::TrackerEvalError;
 use crate::eval::ablation::{FrameScore, Setting, run_shopper};
 use crate::eval::data::{Scenario, prepare};
 use crate::eval::metrics::mean;
+use crate::skeleton::zone::EngagementZone;
 use crate::skeleton::{Skeleton, Track};
 use crate::studio::StudioError;
 use crate::studio::depth::{DepthSpec, render_depth};
 use crate::studio::motion::{MotionSource, MotionSpec, Performance, Procedural};
+use crate::tracker::{DepthRecording, Tracker, TrackerParams};
 
 /// IoU of one shopper with one skeleton source.
 #[derive(Clone, Debug, Serialize)]
@@ -172,7 +172,7 @@ pub fn tracker_track(dir: &Path, frames: usize, fps: u32) -> Result<Track, Track
     let mut tr = Tracker::new(
         rec.intrinsics,
         TrackerParams::default(),
-        &EngagementSection::default(),
+        &EngagementZone::default(),
     )
     .map_err(TrackerEvalError::Tracker)?;
     let dt_depth = 1000.0 / rec.fps;

@@ -31,7 +31,7 @@ use super::placement::Placement;
 use super::simd::SimdLevel;
 use super::warp::{Resampler, preferred_level};
 use super::{RgbaImage, RgbaView};
-use crate::garment::GarmentFrame;
+use crate::imaging::garment_frame::GarmentFrame;
 use crate::skeleton::{JOINT_COUNT, JointState};
 
 /// Renderer settings.

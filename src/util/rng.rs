@@ -1,4 +1,6 @@
-//! The studio's seeded random numbers: SplitMix64.
+//! The crate's seeded random numbers: SplitMix64 (the studio's captures,
+//! the synthetic garment databases and motions of the transfer tests and
+//! the bench).
 //!
 //! Hand-written on purpose: captures must be byte-identical for a seed across
 //! releases and platforms (golden checksums in the tests), and a generator
@@ -8,10 +10,10 @@
 
 /// SplitMix64 (Steele, Lea, Flood 2014): a 64-bit state advanced by a Weyl
 /// constant and finalised by a bijective mixer.
+/// `Rng(state)` starts the stream at a raw state; [`Rng::new`] derives one
+/// from (seed, purpose, index).
 #[derive(Clone, Debug)]
-pub struct Rng {
-    state: u64,
-}
+pub struct Rng(pub u64);
 
 const GOLDEN: u64 = 0x9E37_79B9_7F4A_7C15;
 
@@ -26,16 +28,17 @@ impl Rng {
     /// A generator for one purpose (a small constant) and index (a frame, a
     /// segment) of one seed.
     pub fn new(seed: u64, purpose: u64, index: u64) -> Rng {
-        Rng {
-            state: mix(seed ^ mix(purpose.wrapping_mul(GOLDEN) ^ mix(index.wrapping_add(1)))),
-        }
+        Rng(mix(seed
+            ^ mix(
+                purpose.wrapping_mul(GOLDEN) ^ mix(index.wrapping_add(1))
+            )))
     }
 
     /// The next 64 random bits.
     #[inline]
     pub fn next_u64(&mut self) -> u64 {
-        self.state = self.state.wrapping_add(GOLDEN);
-        mix(self.state)
+        self.0 = self.0.wrapping_add(GOLDEN);
+        mix(self.0)
     }
 
     /// Uniform in [0, 1).

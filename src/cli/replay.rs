@@ -5,7 +5,6 @@
 
 use std::path::PathBuf;
 
-use crate::cli::UsageError;
 use crate::config::Config;
 use crate::config::raw::DisplayKind;
 use crate::hw::ColourSource;
@@ -16,6 +15,7 @@ use crate::imaging::simd::SimdLevel;
 use crate::kiosk::offline::{self, Trace};
 use crate::kiosk::output::Output;
 use crate::kiosk::pipeline::{Pipeline, open_garments};
+use crate::util::UsageError;
 
 /// Arguments of `fitmirror replay`.
 #[derive(Debug, clap::Args)]

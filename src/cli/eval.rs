@@ -1,12 +1,11 @@
 //! `fitmirror eval`: arguments and entry point.
 
-use std::path::{Path, PathBuf};
-use std::time::Instant;
+use std::path::PathBuf;
 
-use super::EvalError;
-use super::ablation::{Setting, run_all};
-use super::data::{Scenario, prepare};
-use super::report::{EvalReport, REGION, markdown_table, per_shopper, shopper_table, write_all};
+use crate::eval::ablation::Setting;
+use crate::eval::data::Scenario;
+use crate::eval::report::{REGION, markdown_table, shopper_table};
+use crate::eval::{EvalError, evaluate};
 
 /// Arguments of `fitmirror eval`.
 #[derive(Debug, clap::Args)]
@@ -36,59 +35,17 @@ pub struct EvalArgs {
 #[derive(Debug, clap::Subcommand)]
 pub enum EvalWhat {
     /// The depth skeleton tracker against the studio's ground truth.
-    Tracker(crate::tracker::eval::TrackerEvalArgs),
+    Tracker(crate::eval::tracker::TrackerEvalArgs),
     /// The mirror on real skeleton recordings (../shared/data/kinect or the
     /// tracks given), scored without ground truth, with contact sheets.
-    Real(super::real::RealArgs),
-}
-
-/// Runs the evaluation of `sc` into `out` with `settings`; returns the
-/// report (also written to `out`).
-pub fn evaluate(
-    sc: &Scenario,
-    name: &str,
-    out: &Path,
-    settings: &[Setting],
-) -> Result<EvalReport, EvalError> {
-    let t0 = Instant::now();
-    let data = out.join("data");
-    std::fs::create_dir_all(&data).map_err(|source| EvalError::Io {
-        path: data.clone(),
-        op: "create folder",
-        source,
-    })?;
-    // The pipeline's configuration names the database by absolute path.
-    let data = data.canonicalize().map_err(|source| EvalError::Io {
-        path: data.clone(),
-        op: "resolve path",
-        source,
-    })?;
-    let prep = prepare(sc, &data)?;
-    let runs = run_all(sc, &prep, settings)?;
-    let shoppers: Vec<String> = prep.shoppers.iter().map(|s| s.name.clone()).collect();
-    let report = EvalReport {
-        per_shopper: per_shopper(&runs, &shoppers, sc.fps as f64),
-        scenario: name.to_string(),
-        width: sc.width,
-        height: sc.height,
-        fps: sc.fps,
-        capture_frames: prep.capture_frames,
-        shoppers,
-        frames_per_shopper: prep.shoppers.iter().map(|s| s.frames.len()).collect(),
-        region: REGION,
-        ablations: runs.iter().map(|r| r.row.clone()).collect(),
-        generate_s: prep.generate_s,
-        total_s: t0.elapsed().as_secs_f64(),
-    };
-    write_all(out, &report, &runs)?;
-    Ok(report)
+    Real(crate::eval::real::RealArgs),
 }
 
 /// Entry point of `fitmirror eval`.
 pub fn run(a: &EvalArgs) -> anyhow::Result<()> {
     match &a.what {
-        Some(EvalWhat::Tracker(t)) => return crate::tracker::eval::run(t),
-        Some(EvalWhat::Real(r)) => return super::real::run(r),
+        Some(EvalWhat::Tracker(t)) => return crate::eval::tracker::run(t),
+        Some(EvalWhat::Real(r)) => return crate::eval::real::run(r),
         None => {}
     }
     let (sc, name) = if a.quick {
@@ -103,7 +60,7 @@ pub fn run(a: &EvalArgs) -> anyhow::Result<()> {
             op: "create folder",
             source,
         })?;
-        for f in super::report::PUBLISHED {
+        for f in crate::eval::report::PUBLISHED {
             let (from, to) = (a.out.join(f), dir.join(f));
             std::fs::copy(&from, &to).map_err(|source| EvalError::Io {
                 path: to.clone(),

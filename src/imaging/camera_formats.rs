@@ -8,7 +8,7 @@
 //! Invariants: the uncompressed kernels ([`yuyv_to_rgba`], [`bayer_grbg_to_rgba`],
 //! [`rgb24_to_rgba`], [`bgr24_to_rgba`], [`unpack_y10b`], [`z16_to_mm`],
 //! [`disparity_to_mm`]) allocate nothing and never panic: a buffer of the
-//! wrong size is a [`ConvertError`]. The compressed path ([`decode_into_rgba`],
+//! wrong size is a [`FormatError`]. The compressed path ([`decode_into_rgba`],
 //! used for MJPEG and for PNG/JPEG recordings) decodes into a caller-owned
 //! scratch buffer that is reused from frame to frame; the decoders of the
 //! `image` crate still allocate their own internal state per frame, which is
@@ -52,7 +52,7 @@
 
 /// What is wrong with the buffers handed to a conversion.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
-pub enum ConvertError {
+pub enum FormatError {
     /// The source holds fewer bytes than the format needs for this size.
     #[error("source buffer holds {got} bytes, the frame needs {needed}")]
     SourceTooSmall { needed: usize, got: usize },
@@ -90,7 +90,7 @@ pub enum DecodeError {
         want_h: u32,
     },
     #[error(transparent)]
-    Convert(#[from] ConvertError),
+    Convert(#[from] FormatError),
 }
 
 /// Compressed container of one frame.
@@ -121,10 +121,10 @@ impl Compressed {
     }
 }
 
-fn check_dst(out: &[u8], width: u32, height: u32) -> Result<usize, ConvertError> {
+fn check_dst(out: &[u8], width: u32, height: u32) -> Result<usize, FormatError> {
     let needed = width as usize * height as usize * 4;
     if out.len() != needed {
-        return Err(ConvertError::DestinationSize {
+        return Err(FormatError::DestinationSize {
             needed,
             got: out.len(),
         });
@@ -132,9 +132,9 @@ fn check_dst(out: &[u8], width: u32, height: u32) -> Result<usize, ConvertError>
     Ok(needed)
 }
 
-fn check_src(src: &[u8], stride: usize, row: usize, height: u32) -> Result<(), ConvertError> {
+fn check_src(src: &[u8], stride: usize, row: usize, height: u32) -> Result<(), FormatError> {
     if stride < row {
-        return Err(ConvertError::StrideTooSmall { stride, row });
+        return Err(FormatError::StrideTooSmall { stride, row });
     }
     // The last row need not carry the stride's padding.
     let needed = if height == 0 {
@@ -143,7 +143,7 @@ fn check_src(src: &[u8], stride: usize, row: usize, height: u32) -> Result<(), C
         stride * (height as usize - 1) + row
     };
     if src.len() < needed {
-        return Err(ConvertError::SourceTooSmall {
+        return Err(FormatError::SourceTooSmall {
             needed,
             got: src.len(),
         });
@@ -312,9 +312,9 @@ pub fn yuyv_to_rgba(
     width: u32,
     height: u32,
     out: &mut [u8],
-) -> Result<(), ConvertError> {
+) -> Result<(), FormatError> {
     if !width.is_multiple_of(2) {
-        return Err(ConvertError::BadSize {
+        return Err(FormatError::BadSize {
             format: "YUYV",
             width,
             height,
@@ -339,7 +339,7 @@ fn packed_to_rgba<const R: usize, const B: usize>(
     width: u32,
     height: u32,
     out: &mut [u8],
-) -> Result<(), ConvertError> {
+) -> Result<(), FormatError> {
     check_dst(out, width, height)?;
     let row = width as usize * 3;
     check_src(src, stride, row, height)?;
@@ -359,7 +359,7 @@ pub fn rgb24_to_rgba(
     width: u32,
     height: u32,
     out: &mut [u8],
-) -> Result<(), ConvertError> {
+) -> Result<(), FormatError> {
     packed_to_rgba::<0, 2>(src, stride, width, height, out)
 }
 
@@ -370,7 +370,7 @@ pub fn bgr24_to_rgba(
     width: u32,
     height: u32,
     out: &mut [u8],
-) -> Result<(), ConvertError> {
+) -> Result<(), FormatError> {
     packed_to_rgba::<2, 0>(src, stride, width, height, out)
 }
 
@@ -426,9 +426,9 @@ pub fn bayer_grbg_to_rgba(
     width: u32,
     height: u32,
     out: &mut [u8],
-) -> Result<(), ConvertError> {
+) -> Result<(), FormatError> {
     if width < 2 || height < 2 {
-        return Err(ConvertError::BadSize {
+        return Err(FormatError::BadSize {
             format: "GRBG",
             width,
             height,
@@ -481,9 +481,9 @@ pub fn unpack_y10b(
     width: u32,
     height: u32,
     out: &mut [u16],
-) -> Result<(), ConvertError> {
+) -> Result<(), FormatError> {
     if !width.is_multiple_of(4) {
-        return Err(ConvertError::BadSize {
+        return Err(FormatError::BadSize {
             format: "Y10B",
             width,
             height,
@@ -491,7 +491,7 @@ pub fn unpack_y10b(
     }
     let needed = width as usize * height as usize;
     if out.len() != needed {
-        return Err(ConvertError::DestinationSize {
+        return Err(FormatError::DestinationSize {
             needed,
             got: out.len(),
         });
@@ -519,9 +519,9 @@ pub fn unpack_y10b(
 
 /// Packs 10-bit samples into `Y10B` (the inverse of [`unpack_y10b`]; for
 /// tests and synthetic depth streams). `out` must hold `len * 10 / 8` bytes.
-pub fn pack_y10b(samples: &[u16], out: &mut [u8]) -> Result<(), ConvertError> {
+pub fn pack_y10b(samples: &[u16], out: &mut [u8]) -> Result<(), FormatError> {
     if !samples.len().is_multiple_of(4) {
-        return Err(ConvertError::BadSize {
+        return Err(FormatError::BadSize {
             format: "Y10B",
             width: samples.len() as u32,
             height: 1,
@@ -529,7 +529,7 @@ pub fn pack_y10b(samples: &[u16], out: &mut [u8]) -> Result<(), ConvertError> {
     }
     let needed = samples.len() * 10 / 8;
     if out.len() != needed {
-        return Err(ConvertError::DestinationSize {
+        return Err(FormatError::DestinationSize {
             needed,
             got: out.len(),
         });
@@ -637,7 +637,7 @@ pub fn y10b_depth_to_mm(
     height: u32,
     table: &DisparityTable,
     out: &mut [u16],
-) -> Result<(), ConvertError> {
+) -> Result<(), FormatError> {
     unpack_y10b(src, stride, width, height, out)?;
     table.apply(out);
     Ok(())
@@ -651,10 +651,10 @@ pub fn z16_to_mm(
     width: u32,
     height: u32,
     out: &mut [u16],
-) -> Result<(), ConvertError> {
+) -> Result<(), FormatError> {
     let needed = width as usize * height as usize;
     if out.len() != needed {
-        return Err(ConvertError::DestinationSize {
+        return Err(FormatError::DestinationSize {
             needed,
             got: out.len(),
         });
@@ -689,7 +689,7 @@ mod tests {
         assert_eq!(out[16..20], [255, 0, 0, 255]);
         assert_eq!(
             yuyv_to_rgba(&src, 12, 5, 1, &mut out[..20]),
-            Err(ConvertError::BadSize {
+            Err(FormatError::BadSize {
                 format: "YUYV",
                 width: 5,
                 height: 1
@@ -707,15 +707,15 @@ mod tests {
         assert_eq!(out[8..], [255, 255, 255, 255, 255, 255, 255, 255]);
         assert_eq!(
             yuyv_to_rgba(&src[..9], 6, 2, 2, &mut out),
-            Err(ConvertError::SourceTooSmall { needed: 10, got: 9 })
+            Err(FormatError::SourceTooSmall { needed: 10, got: 9 })
         );
         assert!(matches!(
             yuyv_to_rgba(&src, 6, 2, 2, &mut out[..15]),
-            Err(ConvertError::DestinationSize { .. })
+            Err(FormatError::DestinationSize { .. })
         ));
         assert!(matches!(
             yuyv_to_rgba(&src, 3, 2, 2, &mut out),
-            Err(ConvertError::StrideTooSmall { .. })
+            Err(FormatError::StrideTooSmall { .. })
         ));
     }
 

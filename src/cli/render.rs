@@ -20,7 +20,6 @@ use std::time::Duration;
 
 use anyhow::Context as _;
 
-use crate::cli::UsageError;
 use crate::config::Config;
 use crate::config::raw::SkeletonKind;
 use crate::hw::replay::{ReplaySkeleton, TrackReplayOptions};
@@ -32,6 +31,7 @@ use crate::imaging::simd::SimdLevel;
 use crate::kiosk::output::convert_params;
 use crate::kiosk::pipeline::{Pipeline, open_garments, simd_cap};
 use crate::kiosk::state::State;
+use crate::util::UsageError;
 
 /// The composed frame must stay unchanged for this many frames in a row
 /// (in `fitting`) to count as settled: longer than a look-ahead window's

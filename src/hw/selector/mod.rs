@@ -1,8 +1,9 @@
-//! Pieces shared by the garment-selector inputs ([`super::gpio`],
-//! [`super::evdev_keys`]): action names as the configuration spells them,
-//! the software debounce rule, and a stoppable sleep for their reopen
-//! back-off (the schedule itself is [`super::reopen::Reopener`], shared
-//! with every other device).
+//! Pieces shared by the garment-selector inputs ([`crate::hw::gpio`],
+//! [`crate::hw::evdev_keys`]): action names as the configuration spells
+//! them, the software debounce rule, a stoppable sleep for their reopen
+//! back-off (the schedule itself is [`crate::hw::reopen::Reopener`], shared
+//! with every other device), and the bounded [`queue`] the inputs push
+//! their actions into for the daemon's loop.
 //!
 //! Invariants: [`Debouncer::accept`] is pure arithmetic (no allocation, no
 //! clock reads), so it is tested without devices and can run inside event
@@ -16,6 +17,9 @@ use std::time::Duration;
 use serde::Deserialize;
 
 use super::SelectorAction;
+
+pub mod gesture;
+pub mod queue;
 
 /// A [`SelectorAction`] as the configuration writes it: `"next"`,
 /// `"previous"`, `"snapshot"` or `"select:N"`, where N counts from 1 in the
@@ -123,6 +127,58 @@ pub fn sleep_unless_stopped(stop: &AtomicBool, total: Duration) -> bool {
         left -= step;
     }
     !stop.load(Ordering::Relaxed)
+}
+
+/// What a selector input's thread reports from [`serve_reopening`]: each
+/// call names the moment, the input logs it in its own words.
+pub enum InputEvent<'a, D, E> {
+    /// The device opened: `back` after a failure, else the first time.
+    Opened { device: &'a D, back: bool },
+    /// Serving it failed; it is looked for again.
+    Lost(&'a E),
+    /// Opening it failed: `still` when it was failing already.
+    Unavailable { error: &'a E, still: bool },
+}
+
+/// The reopen loop every selector input runs on its own thread: open the
+/// device, serve it until `stop` is set (return) or it fails, and after a
+/// failure wait `backoff`'s delay (stoppable) before opening it again.
+pub fn serve_reopening<D, E>(
+    stop: &AtomicBool,
+    mut backoff: super::reopen::Reopener,
+    mut open: impl FnMut() -> Result<D, E>,
+    mut serve: impl FnMut(&mut D) -> Result<(), E>,
+    mut report: impl FnMut(InputEvent<'_, D, E>),
+) {
+    let mut failing = false;
+    while !stop.load(Ordering::Relaxed) {
+        match open() {
+            Ok(mut device) => {
+                report(InputEvent::Opened {
+                    device: &device,
+                    back: failing,
+                });
+                backoff.succeeded();
+                match serve(&mut device) {
+                    Ok(()) => return,
+                    Err(e) => {
+                        report(InputEvent::Lost(&e));
+                        failing = true;
+                    }
+                }
+            }
+            Err(e) => {
+                report(InputEvent::Unavailable {
+                    error: &e,
+                    still: failing,
+                });
+                failing = true;
+            }
+        }
+        if !sleep_unless_stopped(stop, backoff.failed_wait(std::time::Instant::now())) {
+            return;
+        }
+    }
 }
 
 #[cfg(test)]

@@ -25,12 +25,12 @@ use std::path::{Path, PathBuf};
 
 use serde::Serialize;
 
-use super::{DepthRecording, Tracker, TrackerParams, TrackerState};
-use crate::config::raw::EngagementSection;
+use crate::skeleton::zone::EngagementZone;
 use crate::skeleton::{JOINT_COUNT, Joint, Track};
 use crate::studio::depth::{DepthNoise, DepthSpec, Room, render_depth};
 use crate::studio::motion::{MotionSpec, Performance};
 use crate::studio::{StudioError, body::BodyParams};
+use crate::tracker::{DepthRecording, Tracker, TrackerParams, TrackerState};
 
 /// Arguments of `fitmirror eval tracker`.
 #[derive(Debug, Clone, clap::Args)]
@@ -75,7 +75,7 @@ pub enum TrackerEvalError {
     #[error("rendering the depth recordings")]
     Studio(#[source] StudioError),
     #[error("reading a recording")]
-    Recording(#[source] super::recording::RecordingError),
+    Recording(#[source] crate::tracker::recording::RecordingError),
     #[error("{path}: reading the ground truth")]
     Track {
         path: PathBuf,
@@ -83,7 +83,7 @@ pub enum TrackerEvalError {
         source: crate::skeleton::TrackError,
     },
     #[error("tracking")]
-    Tracker(#[source] super::TrackerError),
+    Tracker(#[source] crate::tracker::TrackerError),
     #[error("the garment evaluation through the mirror")]
     Eval(#[source] crate::eval::EvalError),
     #[error("{path}: writing the report")]
@@ -379,7 +379,7 @@ pub fn prepare(c: &Case, out: &Path, w: u32, h: u32) -> Result<PathBuf, TrackerE
 }
 
 fn thread_ms() -> f64 {
-    crate::studio::sys::thread_cpu_s() * 1000.0
+    crate::util::clock::thread_cpu_s() * 1000.0
 }
 
 /// Runs the evaluation.
@@ -387,7 +387,7 @@ pub fn evaluate(a: &TrackerEvalArgs) -> Result<TrackerReport, TrackerEvalError> 
     let (w, h) = if a.quick {
         (160, 120)
     } else {
-        crate::studio::cli::parse_size(&a.size)
+        crate::util::parse_size(&a.size)
             .map_err(|e| TrackerEvalError::Studio(StudioError::Invalid(e)))?
     };
     let mut err_sum = [0.0f64; JOINT_COUNT];
@@ -438,7 +438,7 @@ pub fn evaluate(a: &TrackerEvalArgs) -> Result<TrackerReport, TrackerEvalError> 
             mirrored: rec.mirrored.unwrap_or(false),
             ..TrackerParams::default()
         };
-        let mut tr = Tracker::new(rec.intrinsics, params, &EngagementSection::default())
+        let mut tr = Tracker::new(rec.intrinsics, params, &EngagementZone::default())
             .map_err(TrackerEvalError::Tracker)?;
         let mut buf = Vec::new();
         let mut entered_at: Option<f64> = None;
@@ -856,7 +856,7 @@ pub fn run(a: &TrackerEvalArgs) -> anyhow::Result<()> {
         source,
     })?;
     let known: Vec<String> = if a.through_mirror {
-        super::mirror::scenario(a.quick)
+        super::tracker_mirror::scenario(a.quick)
             .shoppers
             .into_iter()
             .map(|(n, _)| n)
@@ -868,15 +868,15 @@ pub fn run(a: &TrackerEvalArgs) -> anyhow::Result<()> {
             .collect()
     };
     if let Some(bad) = a.only.iter().find(|n| !known.contains(n)) {
-        return Err(crate::cli::UsageError(format!(
+        return Err(crate::util::UsageError(format!(
             "--only {bad}: no such recording (there are {})",
             known.join(", ")
         ))
         .into());
     }
     if a.through_mirror {
-        let r = super::mirror::evaluate(a.quick, &a.out.join("mirror"), &a.only)?;
-        return report(a, "mirror.json", &r, || super::mirror::markdown(&r));
+        let r = super::tracker_mirror::evaluate(a.quick, &a.out.join("mirror"), &a.only)?;
+        return report(a, "mirror.json", &r, || super::tracker_mirror::markdown(&r));
     }
     let r = evaluate(a)?;
     report(a, "tracker.json", &r, || markdown(&r))

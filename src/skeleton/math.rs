@@ -1,4 +1,5 @@
-//! Small 3-vector and 3x3-matrix helpers for the studio's geometry.
+//! Small 3-vector and 3x3-matrix helpers for skeleton geometry (the studio's
+//! bodies, the tracker's fits).
 //!
 //! Plain arrays (`[f32; 3]`, the skeleton's [`Vec3`]) so that joints pass in
 //! and out without conversion. Pure functions, no allocation, no panics.

@@ -18,20 +18,3 @@ impl fmt::Display for ErrorChain<'_> {
         Ok(())
     }
 }
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn prints_every_source() {
-        let e = crate::garment::DbError::Io {
-            path: "/g/a.garment".into(),
-            op: "open",
-            source: std::io::Error::from_raw_os_error(libc::EACCES),
-        };
-        let s = ErrorChain(&e).to_string();
-        assert!(s.starts_with("/g/a.garment: open: "), "{s}");
-        assert!(s.contains("Permission denied"), "{s}");
-    }
-}

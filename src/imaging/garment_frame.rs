@@ -1,8 +1,8 @@
 //! The view of one garment frame that rendering consumes, borrowed from the
 //! database (zero-copy from the mapping) or from memory.
 
-use crate::imaging::RgbaView;
-use crate::imaging::warp::CropOccupancy;
+use super::RgbaView;
+use super::warp::CropOccupancy;
 use crate::skeleton::{JOINT_COUNT, Skeleton};
 
 /// One database frame: the garment's premultiplied crop, where the crop sits

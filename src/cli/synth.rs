@@ -5,13 +5,13 @@
 
 use std::path::PathBuf;
 
-use super::StudioError;
-use super::body::BodyParams;
-use super::capture::{self, CaptureSpec, CaptureSummary, Key, ShopperSpec};
-use super::garments::GarmentKind;
-use super::motion::MotionSpec;
-use super::retarget::Travel;
-use crate::cli::UsageError;
+use crate::studio::StudioError;
+use crate::studio::body::BodyParams;
+use crate::studio::capture::{self, CaptureSpec, CaptureSummary, Key, ShopperSpec};
+use crate::studio::garments::GarmentKind;
+use crate::studio::motion::MotionSpec;
+use crate::studio::retarget::Travel;
+use crate::util::{UsageError, parse_size};
 
 /// Arguments of `fitmirror synth`.
 #[derive(Debug, clap::Args)]
@@ -211,17 +211,6 @@ fn studio_err(e: StudioError) -> anyhow::Error {
     }
 }
 
-/// Parses `WxH`.
-pub fn parse_size(s: &str) -> Result<(u32, u32), String> {
-    let (w, h) = s
-        .split_once(['x', 'X'])
-        .ok_or_else(|| format!("--size `{s}`: expected WxH"))?;
-    match (w.parse::<u32>(), h.parse::<u32>()) {
-        (Ok(w), Ok(h)) => Ok((w, h)),
-        _ => Err(format!("--size `{s}`: expected WxH with whole numbers")),
-    }
-}
-
 fn parse_rgb(s: &str, what: &str) -> Result<[u8; 3], String> {
     let t = s.trim_start_matches('#');
     let v = (t.len() == 6)
@@ -353,7 +342,7 @@ pub fn run(a: &SynthArgs) -> anyhow::Result<()> {
         }
         SynthCommand::Depth(d) => {
             let (width, height) = parse_size(&d.common.size).map_err(usage)?;
-            let mut spec = super::depth::DepthSpec::new(motions(&d.common)?);
+            let mut spec = crate::studio::depth::DepthSpec::new(motions(&d.common)?);
             spec.body = BodyParams::shopper(d.body);
             spec.frames = d.common.frames;
             spec.seed = d.common.seed;
@@ -362,13 +351,13 @@ pub fn run(a: &SynthArgs) -> anyhow::Result<()> {
             spec.empty_frames = d.empty_frames;
             spec.travel = travel(&d.common, spec.travel)?;
             if d.no_noise {
-                spec.noise = super::depth::DepthNoise::none();
+                spec.noise = crate::studio::depth::DepthNoise::none();
             }
             if d.kinect {
-                spec.noise = super::depth::DepthNoise::kinect();
+                spec.noise = crate::studio::depth::DepthNoise::kinect();
             }
             if d.furnished {
-                spec.room = super::depth::Room::Furnished;
+                spec.room = crate::studio::depth::Room::Furnished;
             }
             spec.passer_by = d.passer_by;
             spec.mirrored = d.mirrored;
@@ -388,7 +377,7 @@ pub fn run(a: &SynthArgs) -> anyhow::Result<()> {
             };
             spec.offset_m = [x, z];
             let b = bar(d.common.quiet);
-            let s = super::depth::render_depth(&spec, &d.common.out, &|done, n| {
+            let s = crate::studio::depth::render_depth(&spec, &d.common.out, &|done, n| {
                 b.set_length(n as u64);
                 b.set_position(done as u64);
             })
@@ -417,7 +406,7 @@ pub fn run(a: &SynthArgs) -> anyhow::Result<()> {
 }
 
 fn proportions(p: &ProportionsArgs) -> anyhow::Result<()> {
-    use super::sensor::{self, MEASURES};
+    use crate::studio::sensor::{self, MEASURES};
     let mut files = Vec::new();
     for t in &p.tracks {
         if t.is_dir() {
