@@ -13,6 +13,9 @@
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
+#[path = "util.rs"]
+mod util;
+
 /// Macros exported at the crate root (`#[macro_export]`) and the module
 /// that defines them.
 fn root_macros(src: &Path) -> BTreeMap<String, String> {
@@ -71,19 +74,8 @@ fn layers(src: &Path) -> Vec<Vec<String>> {
 }
 
 fn rust_files(dir: &Path) -> Vec<PathBuf> {
-    let mut out = Vec::new();
-    let mut stack = vec![dir.to_path_buf()];
-    while let Some(d) = stack.pop() {
-        for e in std::fs::read_dir(&d).unwrap() {
-            let p = e.unwrap().path();
-            if p.is_dir() {
-                stack.push(p);
-            } else if p.extension().is_some_and(|x| x == "rs") {
-                out.push(p);
-            }
-        }
-    }
-    out.sort();
+    let mut out = util::files_below(dir);
+    out.retain(|p| p.extension().is_some_and(|x| x == "rs"));
     out
 }
 

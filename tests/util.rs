@@ -33,3 +33,21 @@ pub fn shared_data(rel: &str) -> Option<PathBuf> {
 pub fn fitmirror_bin() -> PathBuf {
     PathBuf::from(env!("CARGO_BIN_EXE_fitmirror"))
 }
+
+/// Every file below `dir` (not the folders), sorted.
+pub fn files_below(dir: &Path) -> Vec<PathBuf> {
+    let mut out = Vec::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                stack.push(p);
+            } else {
+                out.push(p);
+            }
+        }
+    }
+    out.sort();
+    out
+}

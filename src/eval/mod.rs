@@ -1,6 +1,7 @@
 //! Evaluation: how close the mirror's output comes to ground truth rendered
-//! by the studio, and what each component buys (`fitmirror eval`), and the
-//! whole-pipeline benchmark (`fitmirror bench`).
+//! by the studio, and what each component buys (`fitmirror eval`), the
+//! depth tracker's evaluation ([`tracker`], [`tracker_mirror`]), the demo's
+//! material ([`demo`]) and the whole-pipeline benchmark (`fitmirror bench`).
 //!
 //! [`data`] renders and caches the studio material, [`ablation`] runs the
 //! real kiosk pipeline once per setting and scores every shown frame with

@@ -27,7 +27,6 @@ use std::path::{Path, PathBuf};
 use std::str::FromStr;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::thread::JoinHandle;
 use std::time::{Duration, UNIX_EPOCH};
 
 use evdev::{EventSummary, KeyCode};
@@ -35,7 +34,9 @@ use serde::Deserialize;
 
 use super::SelectorAction;
 use super::reopen::Reopener;
-use super::selector::{ActionName, Debouncer, InputEvent, STOP_POLL, serve_reopening};
+use super::selector::{
+    ActionName, Debouncer, InputEvent, InputThreads, STOP_POLL, serve_reopening,
+};
 use crate::hw::selector::queue::ActionQueue;
 
 /// First delay before looking for a missing or vanished device again.
@@ -181,8 +182,7 @@ fn key_event(bindings: &mut [Binding], code: u16, value: i32, t_ns: u64) -> Opti
 
 /// The running key-input threads; dropping it stops and joins them.
 pub struct KeySelector {
-    stop: Arc<AtomicBool>,
-    threads: Vec<JoinHandle<()>>,
+    threads: InputThreads,
 }
 
 impl KeySelector {
@@ -190,10 +190,8 @@ impl KeySelector {
     /// error here (they are looked for again); invalid options are.
     pub fn spawn(opts: &KeyOptions, queue: Arc<ActionQueue>) -> Result<KeySelector, KeyError> {
         opts.validate().map_err(KeyError::Config)?;
-        let stop = Arc::new(AtomicBool::new(false));
         let mut sel = KeySelector {
-            stop: Arc::clone(&stop),
-            threads: Vec::new(),
+            threads: InputThreads::default(),
         };
         for d in &opts.devices {
             let period = Duration::from_millis(u64::from(d.debounce_ms));
@@ -207,20 +205,15 @@ impl KeySelector {
                 });
             }
             let spec = DeviceSpec::parse(&d.device);
-            let (q, s, grab, label) = (
-                Arc::clone(&queue),
-                Arc::clone(&stop),
-                d.grab,
-                d.device.clone(),
-            );
-            let h = std::thread::Builder::new()
-                .name("keys".into())
-                .spawn(move || run_device(&label, &spec, grab, &mut bindings, &q, &s))
+            let (q, grab, label) = (Arc::clone(&queue), d.grab, d.device.clone());
+            sel.threads
+                .spawn("keys".into(), move |s| {
+                    run_device(&label, &spec, grab, &mut bindings, &q, s)
+                })
                 .map_err(|source| KeyError::Spawn {
                     device: d.device.clone(),
                     source,
                 })?;
-            sel.threads.push(h);
         }
         Ok(sel)
     }
@@ -228,15 +221,6 @@ impl KeySelector {
     /// Threads running (one per device).
     pub fn thread_count(&self) -> usize {
         self.threads.len()
-    }
-}
-
-impl Drop for KeySelector {
-    fn drop(&mut self) {
-        self.stop.store(true, Ordering::Relaxed);
-        for t in self.threads.drain(..) {
-            let _ = t.join();
-        }
     }
 }
 

@@ -21,7 +21,6 @@
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::thread::JoinHandle;
 use std::time::Duration;
 
 use gpiocdev::line::{Bias, EdgeDetection, EdgeKind};
@@ -29,7 +28,9 @@ use serde::Deserialize;
 
 use super::SelectorAction;
 use super::reopen::Reopener;
-use super::selector::{ActionName, Debouncer, InputEvent, STOP_POLL, serve_reopening};
+use super::selector::{
+    ActionName, Debouncer, InputEvent, InputThreads, STOP_POLL, serve_reopening,
+};
 use crate::hw::selector::queue::ActionQueue;
 
 /// First delay before reopening a missing or vanished chip.
@@ -215,8 +216,7 @@ pub enum GpioError {
 
 /// The running GPIO button threads; dropping it stops and joins them.
 pub struct GpioSelector {
-    stop: Arc<AtomicBool>,
-    threads: Vec<JoinHandle<()>>,
+    threads: InputThreads,
 }
 
 impl GpioSelector {
@@ -224,10 +224,8 @@ impl GpioSelector {
     /// error here (they are retried); invalid options are.
     pub fn spawn(opts: &GpioOptions, queue: Arc<ActionQueue>) -> Result<GpioSelector, GpioError> {
         opts.validate().map_err(GpioError::Config)?;
-        let stop = Arc::new(AtomicBool::new(false));
         let mut sel = GpioSelector {
-            stop: Arc::clone(&stop),
-            threads: Vec::new(),
+            threads: InputThreads::default(),
         };
         let mut chips: Vec<&str> = opts.buttons.iter().map(|b| b.chip.as_str()).collect();
         chips.sort_unstable();
@@ -240,16 +238,16 @@ impl GpioSelector {
                 .cloned()
                 .collect();
             let spec = ChipSpec::parse(chip);
-            let (q, s) = (Arc::clone(&queue), Arc::clone(&stop));
+            let q = Arc::clone(&queue);
             let name = chip.to_string();
-            let h = std::thread::Builder::new()
-                .name(format!("gpio {chip}"))
-                .spawn(move || run_chip(&name, &spec, &buttons, &q, &s))
+            sel.threads
+                .spawn(format!("gpio {chip}"), move |s| {
+                    run_chip(&name, &spec, &buttons, &q, s)
+                })
                 .map_err(|source| GpioError::Spawn {
                     chip: chip.to_string(),
                     source,
                 })?;
-            sel.threads.push(h);
         }
         Ok(sel)
     }
@@ -257,15 +255,6 @@ impl GpioSelector {
     /// Threads running (one per chip).
     pub fn thread_count(&self) -> usize {
         self.threads.len()
-    }
-}
-
-impl Drop for GpioSelector {
-    fn drop(&mut self) {
-        self.stop.store(true, Ordering::Relaxed);
-        for t in self.threads.drain(..) {
-            let _ = t.join();
-        }
     }
 }
 

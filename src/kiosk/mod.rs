@@ -1,6 +1,8 @@
 //! The kiosk daemon: the pipeline, the frame loop and its states, and the
-//! operations side (selector inputs and their queue, gestures, systemd
-//! notification, signals, logs).
+//! operations side (systemd notification, signals, logs, status). The
+//! selector inputs, their gestures and their queue are in
+//! [`crate::hw::selector`]; nothing here renders synthetic material (the
+//! demo's is [`crate::eval::demo`]).
 
 pub mod daemon;
 pub mod delay;

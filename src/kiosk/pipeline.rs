@@ -26,9 +26,14 @@
 //! builds a new transfer engine (allocation allowed then: it is not the
 //! steady state).
 //!
-//! Time: the pipeline never reads a clock. Callers pass `now_ms` (the
-//! daemon's monotonic clock, replay's recorded timestamps), so replay and
-//! tests are deterministic.
+//! Time: what the pipeline does never depends on a clock. Callers pass
+//! `now_ms` (the daemon's monotonic clock, replay's recorded timestamps),
+//! so replay and tests are deterministic; the monotonic clock is read only
+//! to time the stages for [`Pipeline::stats`].
+//!
+//! A step's [`FrameReport::screen`] says what the screen shows
+//! ([`Screen::Fused`] or [`Screen::Composed`]); [`Pipeline::overlay`] adds
+//! the state's text to it, [`Pipeline::screen`] hands it to a converter.
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -92,6 +97,8 @@ pub struct FrameReport {
     /// A transition is being interpolated this frame.
     pub transition: bool,
     pub shopper: bool,
+    /// What the screen shows this frame.
+    pub screen: Screen,
     /// Index (0-based count of `step` calls) of the colour frame shown this
     /// frame: `M` behind the newest while the delay line is full.
     pub shown_frame: u64,
@@ -102,6 +109,20 @@ pub struct FrameReport {
     pub shopper_2d: Option<([[f32; 2]; JOINT_COUNT], [JointState; JOINT_COUNT])>,
     /// The garment was hidden because the shopper's torso was not tracked.
     pub hidden: bool,
+}
+
+/// What the screen shows after a [`Pipeline::step`], and so what
+/// [`Pipeline::screen`] hands the converter.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Screen {
+    /// The steady state: the delayed camera frame with the garment layer
+    /// over it (when `garment`) and the text layer (after
+    /// [`Pipeline::overlay`]), composited by the converter.
+    Fused { garment: bool },
+    /// The frame the pipeline composed (fades, garment switches, attract
+    /// and fault screens), the text drawn on it by [`Pipeline::overlay`].
+    #[default]
+    Composed,
 }
 
 /// The pipeline.
@@ -138,11 +159,10 @@ pub struct Pipeline {
     outgoing: GarmentLayer,
     switch_started_ms: Option<f64>,
     composed: RgbaImage,
-    /// This frame is the delayed camera frame with `shown` (when
-    /// `fused_garment`) and `text` (when `text_on`) on it, composited by the
-    /// converter; `composed` holds it only once `materialized`.
-    fused: bool,
-    fused_garment: bool,
+    /// What the screen shows this frame. When fused, `composed` holds the
+    /// frame only once `materialized`.
+    screen: Screen,
+    /// The state's text is on this frame (`overlay` ran since `step`).
     text_on: bool,
     materialized: bool,
     /// The name block of garment `text_for` on a transparent layer (a
@@ -210,8 +230,7 @@ impl Pipeline {
             outgoing: GarmentLayer::new(w, h),
             switch_started_ms: None,
             composed: RgbaImage::new(w, h),
-            fused: false,
-            fused_garment: false,
+            screen: Screen::Composed,
             text_on: false,
             materialized: false,
             text: GarmentLayer::new(w, h),
@@ -316,9 +335,11 @@ impl Pipeline {
     /// first call after a `step` or `overlay`: the frame loop itself shows
     /// [`Pipeline::screen`] and never needs it.
     pub fn composed(&mut self) -> &RgbaImage {
-        if self.fused && !self.materialized {
+        if let Screen::Fused { garment } = self.screen
+            && !self.materialized
+        {
             self.composed.data.copy_from_slice(&self.delay.shown().data);
-            if self.fused_garment {
+            if garment {
                 blend_layer(self.level, &mut self.composed, &self.shown, 1.0);
             }
             if self.text_on {
@@ -342,9 +363,9 @@ impl Pipeline {
             layers: [none; MAX_LAYERS],
             n: 0,
         };
-        if self.fused {
+        if let Screen::Fused { garment } = self.screen {
             f.base = self.delay.shown();
-            if self.fused_garment {
+            if garment {
                 f.layers[f.n] = Layer {
                     image: self.shown.image.view(),
                     bbox: self.shown.bbox,
@@ -711,13 +732,18 @@ impl Pipeline {
         }
         let drawn = !self.shown.is_empty() && opacity > 0.0;
         // The steady state: the converter composites (see the module doc).
-        self.fused = matches!(state, State::Fitting | State::Lost)
+        self.screen = if matches!(state, State::Fitting | State::Lost)
             && switch_k.is_none()
-            && (!drawn || opacity >= 1.0);
-        self.fused_garment = self.fused && drawn;
+            && (!drawn || opacity >= 1.0)
+        {
+            Screen::Fused { garment: drawn }
+        } else {
+            Screen::Composed
+        };
+        rep.screen = self.screen;
         self.text_on = false;
         self.materialized = false;
-        if !self.fused {
+        if self.screen == Screen::Composed {
             self.composed.data.copy_from_slice(&self.delay.shown().data);
             if let Some(k) = switch_k {
                 // A garment switch dips through the bare shopper: the old
@@ -800,7 +826,7 @@ impl Pipeline {
     pub fn overlay(&mut self) {
         self.text_on = true;
         self.materialized = false;
-        if !self.fused {
+        if self.screen == Screen::Composed {
             self.draw_text_on_composed();
             return;
         }

@@ -11,7 +11,9 @@
 
 use std::fmt;
 use std::str::FromStr;
+use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
+use std::thread::JoinHandle;
 use std::time::Duration;
 
 use serde::Deserialize;
@@ -127,6 +129,49 @@ pub fn sleep_unless_stopped(stop: &AtomicBool, total: Duration) -> bool {
         left -= step;
     }
     !stop.load(Ordering::Relaxed)
+}
+
+/// The threads of one selector input, one per device, each serving it
+/// until stopped; dropping it stops and joins them.
+#[derive(Debug, Default)]
+pub struct InputThreads {
+    stop: Arc<AtomicBool>,
+    threads: Vec<JoinHandle<()>>,
+}
+
+impl InputThreads {
+    /// Starts thread `name` running `serve` with the stop flag.
+    pub fn spawn(
+        &mut self,
+        name: String,
+        serve: impl FnOnce(&AtomicBool) + Send + 'static,
+    ) -> std::io::Result<()> {
+        let stop = Arc::clone(&self.stop);
+        let h = std::thread::Builder::new()
+            .name(name)
+            .spawn(move || serve(&stop))?;
+        self.threads.push(h);
+        Ok(())
+    }
+
+    /// Threads running.
+    pub fn len(&self) -> usize {
+        self.threads.len()
+    }
+
+    /// True when no thread runs.
+    pub fn is_empty(&self) -> bool {
+        self.threads.is_empty()
+    }
+}
+
+impl Drop for InputThreads {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        for t in self.threads.drain(..) {
+            let _ = t.join();
+        }
+    }
 }
 
 /// What a selector input's thread reports from [`serve_reopening`]: each
