@@ -5,8 +5,10 @@
 //! in a flared dress and in a T-shirt, `db build` keys them into garment
 //! databases, and the studio records a different shopper (other body, other
 //! motions) in front of a room. Later runs reuse that cache. Then the
-//! recording goes through exactly the daemon's [`Pipeline`] and [`Output`]s
-//! (png and file displays), with one scripted "next garment" press, and the
+//! recording goes through exactly the daemon's pipeline
+//! ([`crate::kiosk::pipeline::Pipeline`]) and outputs
+//! ([`crate::kiosk::output::Output`]: png and file displays), with one
+//! scripted "next garment" press, and the
 //! demo writes the frames, a contact sheet, an animated preview and prints a
 //! summary. It also writes `replay.toml` into its output folder: its
 //! configuration with every path absolute, so the `fitmirror replay`
