@@ -5,9 +5,10 @@
 use std::time::Duration;
 
 use criterion::{Criterion, black_box, criterion_group, criterion_main};
-use fitmirror::skeleton::EngagementZone;
+use fitmirror::hw::kinect::depth_camera;
+use fitmirror::skeleton::zone::EngagementZone;
 use fitmirror::studio::body::BodyParams;
-use fitmirror::studio::depth::{DepthNoise, DepthRenderer, depth_camera};
+use fitmirror::studio::depth::{DepthNoise, DepthRenderer};
 use fitmirror::studio::motion::{MotionSpec, Performance};
 use fitmirror::tracker::detect::initial_pose;
 use fitmirror::tracker::fit::Problem;

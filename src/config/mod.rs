@@ -7,14 +7,14 @@
 //!    table (paths made absolute relative to the file's folder, durations,
 //!    the SIMD cap, addresses, the garment table). [`RawConfig`] is only the
 //!    file's shape; nothing after loading reads it. Range
-//!    checks name the dotted key; [`locate`] turns that key into a line and
+//!    checks name the dotted key; [`toml_span`](crate::util::toml_span) turns that key into a line and
 //!    column, so every error reads `FILE:LINE:COL: message`.
 //!
 //! Loading never touches hardware: device paths that do not exist are
 //! warnings (devices may appear later), files the config needs (garments,
 //! replay tracks) are errors.
 
-pub mod locate;
+use crate::util::toml_span as locate;
 pub mod raw;
 mod sections;
 
@@ -27,7 +27,7 @@ pub use sections::{
 };
 
 use crate::hw::kinect_usb::KinectMotorOptions;
-use crate::imaging::render::RenderParams;
+use crate::imaging::garment_render::RenderParams;
 use crate::imaging::transition::TransitionParams;
 use crate::skeleton::EngagementZone;
 use crate::skeleton::filter::HoltParams;
@@ -122,15 +122,16 @@ impl std::fmt::Display for Warning {
 impl Config {
     /// Reads and validates a configuration file.
     pub fn load(path: &Path) -> Result<(Config, Vec<Warning>), ConfigError> {
-        let text =
-            crate::files::read_regular_text(path, MAX_CONFIG_BYTES).map_err(|e| ConfigError {
+        let text = crate::util::files::read_regular_text(path, MAX_CONFIG_BYTES).map_err(|e| {
+            ConfigError {
                 path: path.to_path_buf(),
                 line: 0,
                 col: 0,
                 key: None,
                 msg: "cannot read".into(),
                 source: Some(std::sync::Arc::new(e)),
-            })?;
+            }
+        })?;
         Config::from_str(&text, path)
     }
 
@@ -275,7 +276,7 @@ mod tests {
         let e = Config::load(Path::new("/nonexistent/fitmirror.toml")).unwrap_err();
         assert_eq!((e.line, e.col, e.key.as_deref()), (0, 0, None));
         assert!(std::error::Error::source(&e).is_some(), "{e:?}");
-        let shown = crate::error_chain::ErrorChain(&e).to_string();
+        let shown = crate::util::error_chain::ErrorChain(&e).to_string();
         assert!(
             shown.starts_with("/nonexistent/fitmirror.toml:0:0: cannot read: "),
             "{shown}"

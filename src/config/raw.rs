@@ -12,13 +12,13 @@ use crate::garment::Preload;
 use crate::hw::evdev_keys::KeyOptions;
 use crate::hw::gpio::GpioOptions;
 use crate::hw::kinect_usb::KinectMotorOptions;
-use crate::imaging::render::RenderParams;
+use crate::hw::selector::gesture::GestureParams;
+use crate::imaging::garment_render::RenderParams;
 use crate::imaging::transition::TransitionParams;
-use crate::kiosk::gesture::GestureParams;
-use crate::param::ParamError;
 use crate::skeleton::filter::HoltParams;
 use crate::skeleton::{EngagementZone, Extrinsics, Intrinsics};
 use crate::transfer::TransferParams;
+use crate::util::param::ParamError;
 
 /// The whole file.
 #[derive(Debug, Clone, Default, Deserialize)]
@@ -403,8 +403,8 @@ pub const MAX_SCREEN_TEXT_CHARS: usize = 200;
 /// Most lines in a configured screen text.
 pub const MAX_SCREEN_TEXT_LINES: usize = 4;
 /// Most garments offered (`garments.files`, or the `.garment` files of
-/// `garments.dir`).
-pub const MAX_GARMENTS: usize = 256;
+/// `garments.dir`): as many as one catalogue lists.
+pub const MAX_GARMENTS: usize = crate::garment::catalogue::MAX_ENTRIES;
 /// Longest configured path, bytes (Linux `PATH_MAX` less the NUL).
 pub const MAX_PATH_BYTES: usize = 4095;
 /// Most GPIO buttons and most key input devices.

@@ -18,8 +18,8 @@ use crate::garment::Preload;
 use crate::hw::capture::PixelFormat;
 use crate::hw::evdev_keys::KeyOptions;
 use crate::hw::gpio::GpioOptions;
+use crate::hw::selector::gesture::GestureParams;
 use crate::hw::udp::AllowedNet;
-use crate::kiosk::gesture::GestureParams;
 use crate::simd::SimdLevel;
 use crate::skeleton::{Extrinsics, Intrinsics};
 

@@ -51,13 +51,15 @@ impl Default for BuildParams {
 
 impl BuildParams {
     /// Checks ranges; the message names the bad field.
-    pub fn validate(&self) -> Result<(), crate::param::ParamError> {
-        self.key.validate().map_err(|e| crate::param::ParamError {
-            msg: format!("key.{}", e.msg),
-            ..e.within("key")
-        })?;
+    pub fn validate(&self) -> Result<(), crate::util::param::ParamError> {
+        self.key
+            .validate()
+            .map_err(|e| crate::util::param::ParamError {
+                msg: format!("key.{}", e.msg),
+                ..e.within("key")
+            })?;
         if self.pca_dims > crate::transfer::POSE_DIM as u32 {
-            return Err(crate::param::ParamError::new(
+            return Err(crate::util::param::ParamError::new(
                 "pca_dims",
                 format!(
                     "pca_dims = {} must be at most {}",
@@ -67,7 +69,7 @@ impl BuildParams {
             ));
         }
         if self.jobs > 256 {
-            return Err(crate::param::ParamError::new(
+            return Err(crate::util::param::ParamError::new(
                 "jobs",
                 format!("jobs = {} must be at most 256", self.jobs),
             ));
@@ -160,7 +162,7 @@ pub enum BuildError {
     #[error("every frame was bad ({skipped} skipped); nothing to write")]
     AllSkipped { skipped: usize },
     #[error("invalid build parameters: {0}")]
-    Params(crate::param::ParamError),
+    Params(crate::util::param::ParamError),
     #[error("build threads")]
     Jobs(#[source] rayon::ThreadPoolBuildError),
     #[error("writing the database")]

@@ -10,13 +10,15 @@
 //! ([`DepthConverter`]).
 //!
 //! Invariants: converters allocate at construction only (MJPEG: see
-//! [`super::convert`] for the decoder's own allocations); a raw buffer of
+//! [`crate::imaging::camera_formats`] for the decoder's own allocations); a raw buffer of
 //! the wrong size is an error, never a panic or a partial frame.
 
 use std::path::{Path, PathBuf};
 
-use super::convert::{self, ConvertError, DecodeError, DisparityBits, DisparityTable};
 use crate::imaging::RgbaImage;
+use crate::imaging::camera_formats::{
+    self as convert, DecodeError, DisparityBits, DisparityTable, FormatError,
+};
 
 /// Pixel formats the capture code reads.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Deserialize, serde::Serialize)]
@@ -150,21 +152,21 @@ fn check_size(
     height: u32,
     fps: u32,
     buffers: u32,
-) -> Result<(), crate::param::ParamError> {
+) -> Result<(), crate::util::param::ParamError> {
     if !(2..=8192).contains(&width) || !(2..=8192).contains(&height) {
-        return Err(crate::param::ParamError::new(
+        return Err(crate::util::param::ParamError::new(
             "width",
             format!("width/height = {width}x{height}: must be 2..=8192"),
         ));
     }
     if !(1..=240).contains(&fps) {
-        return Err(crate::param::ParamError::new(
+        return Err(crate::util::param::ParamError::new(
             "fps",
             format!("fps = {fps}: must be 1..=240"),
         ));
     }
     if !(2..=32).contains(&buffers) {
-        return Err(crate::param::ParamError::new(
+        return Err(crate::util::param::ParamError::new(
             "buffers",
             format!("buffers = {buffers}: must be 2..=32"),
         ));
@@ -174,16 +176,16 @@ fn check_size(
 
 impl CaptureOptions {
     /// Checks the values; the message names the bad field.
-    pub fn validate(&self) -> Result<(), crate::param::ParamError> {
+    pub fn validate(&self) -> Result<(), crate::util::param::ParamError> {
         check_size(self.width, self.height, self.fps, self.buffers)?;
         if self.formats.is_empty() {
-            return Err(crate::param::ParamError::new(
+            return Err(crate::util::param::ParamError::new(
                 "formats",
                 "formats: must name at least one format",
             ));
         }
         if let Some(f) = self.formats.iter().find(|f| f.is_depth()) {
-            return Err(crate::param::ParamError::new(
+            return Err(crate::util::param::ParamError::new(
                 "formats",
                 format!("formats: {f:?} is a depth format"),
             ));
@@ -220,16 +222,16 @@ impl Default for DepthCaptureOptions {
 
 impl DepthCaptureOptions {
     /// Checks the values; the message names the bad field.
-    pub fn validate(&self) -> Result<(), crate::param::ParamError> {
+    pub fn validate(&self) -> Result<(), crate::util::param::ParamError> {
         check_size(self.width, self.height, self.fps, self.buffers)?;
         if self.formats.is_empty() {
-            return Err(crate::param::ParamError::new(
+            return Err(crate::util::param::ParamError::new(
                 "formats",
                 "formats: must name at least one format",
             ));
         }
         if let Some(f) = self.formats.iter().find(|f| !f.is_depth()) {
-            return Err(crate::param::ParamError::new(
+            return Err(crate::util::param::ParamError::new(
                 "formats",
                 format!("formats: {f:?} is not a depth format"),
             ));
@@ -288,7 +290,7 @@ pub struct ColourConverter {
 #[derive(Debug, thiserror::Error)]
 pub enum FrameError {
     #[error(transparent)]
-    Convert(#[from] ConvertError),
+    Convert(#[from] FormatError),
     #[error(transparent)]
     Decode(#[from] DecodeError),
     #[error("{0:?} is not a {1} format")]

@@ -356,9 +356,9 @@ impl Default for PngOptions {
 
 impl PngOptions {
     /// Checks the values; the message names the bad field.
-    pub fn validate(&self) -> Result<(), crate::param::ParamError> {
+    pub fn validate(&self) -> Result<(), crate::util::param::ParamError> {
         if self.every == 0 {
-            return Err(crate::param::ParamError::new(
+            return Err(crate::util::param::ParamError::new(
                 "every",
                 "every must be at least 1",
             ));
@@ -367,7 +367,7 @@ impl PngOptions {
             || self.prefix.starts_with('.')
             || self.prefix.contains(['/', '\\', '\0'])
         {
-            return Err(crate::param::ParamError::new(
+            return Err(crate::util::param::ParamError::new(
                 "prefix",
                 "prefix must be a plain, non-empty file name part",
             ));

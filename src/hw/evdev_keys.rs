@@ -21,14 +21,13 @@
 
 mod sys;
 
-use crate::param::ParamError;
+use crate::util::param::ParamError;
 use std::collections::BTreeMap;
 use std::os::fd::AsFd;
 use std::path::{Path, PathBuf};
 use std::str::FromStr;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::thread::JoinHandle;
 use std::time::{Duration, UNIX_EPOCH};
 
 use evdev::{EventSummary, KeyCode};
@@ -36,8 +35,10 @@ use serde::Deserialize;
 
 use super::SelectorAction;
 use super::reopen::Reopener;
-use super::selector::{ActionName, Debouncer, STOP_POLL, sleep_unless_stopped};
-use crate::kiosk::queue::ActionQueue;
+use super::selector::{
+    ActionName, Debouncer, InputEvent, InputThreads, STOP_POLL, serve_reopening,
+};
+use crate::hw::selector::queue::ActionQueue;
 
 /// First delay before looking for a missing or vanished device again.
 pub const KEY_REOPEN_INITIAL: Duration = Duration::from_millis(200);
@@ -194,8 +195,7 @@ fn key_event(bindings: &mut [Binding], code: u16, value: i32, t_ns: u64) -> Opti
 
 /// The running key-input threads; dropping it stops and joins them.
 pub struct KeySelector {
-    stop: Arc<AtomicBool>,
-    threads: Vec<JoinHandle<()>>,
+    threads: InputThreads,
 }
 
 impl KeySelector {
@@ -203,10 +203,8 @@ impl KeySelector {
     /// error here (they are looked for again); invalid options are.
     pub fn spawn(opts: &KeyOptions, queue: Arc<ActionQueue>) -> Result<KeySelector, KeyError> {
         opts.validate().map_err(KeyError::Config)?;
-        let stop = Arc::new(AtomicBool::new(false));
         let mut sel = KeySelector {
-            stop: Arc::clone(&stop),
-            threads: Vec::new(),
+            threads: InputThreads::default(),
         };
         for (i, d) in opts.devices.iter().enumerate() {
             let period = Duration::from_millis(u64::from(d.debounce_ms));
@@ -222,20 +220,15 @@ impl KeySelector {
                 });
             }
             let spec = DeviceSpec::parse(&d.device);
-            let (q, s, grab, label) = (
-                Arc::clone(&queue),
-                Arc::clone(&stop),
-                d.grab,
-                d.device.clone(),
-            );
-            let h = std::thread::Builder::new()
-                .name("keys".into())
-                .spawn(move || run_device(&label, &spec, grab, &mut bindings, &q, &s))
+            let (q, grab, label) = (Arc::clone(&queue), d.grab, d.device.clone());
+            sel.threads
+                .spawn("keys".into(), move |s| {
+                    run_device(&label, &spec, grab, &mut bindings, &q, s)
+                })
                 .map_err(|source| KeyError::Spawn {
                     device: d.device.clone(),
                     source,
                 })?;
-            sel.threads.push(h);
         }
         Ok(sel)
     }
@@ -243,15 +236,6 @@ impl KeySelector {
     /// Threads running (one per device).
     pub fn thread_count(&self) -> usize {
         self.threads.len()
-    }
-}
-
-impl Drop for KeySelector {
-    fn drop(&mut self) {
-        self.stop.store(true, Ordering::Relaxed);
-        for t in self.threads.drain(..) {
-            let _ = t.join();
-        }
     }
 }
 
@@ -324,51 +308,46 @@ fn run_device(
     queue: &ActionQueue,
     stop: &AtomicBool,
 ) {
-    let mut backoff = Reopener::new(KEY_REOPEN_INITIAL, KEY_REOPEN_MAX);
-    let mut failing = false;
-    while !stop.load(Ordering::Relaxed) {
-        match open(spec, grab, bindings) {
-            Ok((path, mut dev)) => {
+    // `open` and `serve` both take the bindings: one cell lends them to
+    // whichever runs (never both at once).
+    let bindings = std::cell::RefCell::new(bindings);
+    serve_reopening(
+        stop,
+        Reopener::new(KEY_REOPEN_INITIAL, KEY_REOPEN_MAX),
+        || open(spec, grab, &bindings.borrow()),
+        |(path, dev)| serve(path, dev, &mut bindings.borrow_mut(), queue, stop),
+        |event| match event {
+            InputEvent::Opened {
+                device: (path, dev),
+                back,
+            } => {
                 let name = dev.name().unwrap_or("").to_string();
-                if failing {
+                if back {
                     tracing::info!(device = %path.display(), %name, "key input back");
                 } else {
                     tracing::info!(device = %path.display(), %name, grab, "key input ready");
                 }
-                backoff.succeeded();
-                match serve(&path, &mut dev, bindings, queue, stop) {
-                    Ok(()) => return,
-                    Err(e) => {
-                        tracing::warn!(
-                            device = label,
-                            error = &e as &dyn std::error::Error,
-                            "key input lost; looking for it again"
-                        );
-                        failing = true;
-                    }
-                }
             }
-            Err(e) => {
-                if failing {
-                    tracing::debug!(
-                        device = label,
-                        error = &e as &dyn std::error::Error,
-                        "key input still unavailable"
-                    );
-                } else {
-                    tracing::warn!(
-                        device = label,
-                        error = &e as &dyn std::error::Error,
-                        "key input unavailable; retrying with back-off"
-                    );
-                }
-                failing = true;
-            }
-        }
-        if !sleep_unless_stopped(stop, backoff.failed_wait(std::time::Instant::now())) {
-            return;
-        }
-    }
+            InputEvent::Lost(e) => tracing::warn!(
+                device = label,
+                error = e as &dyn std::error::Error,
+                "key input lost; looking for it again"
+            ),
+            InputEvent::Unavailable { error, still: true } => tracing::debug!(
+                device = label,
+                error = error as &dyn std::error::Error,
+                "key input still unavailable"
+            ),
+            InputEvent::Unavailable {
+                error,
+                still: false,
+            } => tracing::warn!(
+                device = label,
+                error = error as &dyn std::error::Error,
+                "key input unavailable; retrying with back-off"
+            ),
+        },
+    );
 }
 
 #[cfg(test)]

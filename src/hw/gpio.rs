@@ -18,11 +18,10 @@
 //! and retried, never panicked on. Lines are requested as inputs only: this
 //! module never drives a GPIO.
 
-use crate::param::ParamError;
+use crate::util::param::ParamError;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::thread::JoinHandle;
 use std::time::Duration;
 
 use gpiocdev::line::{Bias, EdgeDetection, EdgeKind};
@@ -30,8 +29,10 @@ use serde::Deserialize;
 
 use super::SelectorAction;
 use super::reopen::Reopener;
-use super::selector::{ActionName, Debouncer, STOP_POLL, sleep_unless_stopped};
-use crate::kiosk::queue::ActionQueue;
+use super::selector::{
+    ActionName, Debouncer, InputEvent, InputThreads, STOP_POLL, serve_reopening,
+};
+use crate::hw::selector::queue::ActionQueue;
 
 /// First delay before reopening a missing or vanished chip.
 pub const GPIO_REOPEN_INITIAL: Duration = Duration::from_millis(250);
@@ -223,8 +224,7 @@ pub enum GpioError {
 
 /// The running GPIO button threads; dropping it stops and joins them.
 pub struct GpioSelector {
-    stop: Arc<AtomicBool>,
-    threads: Vec<JoinHandle<()>>,
+    threads: InputThreads,
 }
 
 impl GpioSelector {
@@ -232,10 +232,8 @@ impl GpioSelector {
     /// error here (they are retried); invalid options are.
     pub fn spawn(opts: &GpioOptions, queue: Arc<ActionQueue>) -> Result<GpioSelector, GpioError> {
         opts.validate().map_err(GpioError::Config)?;
-        let stop = Arc::new(AtomicBool::new(false));
         let mut sel = GpioSelector {
-            stop: Arc::clone(&stop),
-            threads: Vec::new(),
+            threads: InputThreads::default(),
         };
         let mut chips: Vec<&str> = opts.buttons.iter().map(|b| b.chip.as_str()).collect();
         chips.sort_unstable();
@@ -248,16 +246,16 @@ impl GpioSelector {
                 .cloned()
                 .collect();
             let spec = ChipSpec::parse(chip);
-            let (q, s) = (Arc::clone(&queue), Arc::clone(&stop));
+            let q = Arc::clone(&queue);
             let name = chip.to_string();
-            let h = std::thread::Builder::new()
-                .name(format!("gpio {chip}"))
-                .spawn(move || run_chip(&name, &spec, &buttons, &q, &s))
+            sel.threads
+                .spawn(format!("gpio {chip}"), move |s| {
+                    run_chip(&name, &spec, &buttons, &q, s)
+                })
                 .map_err(|source| GpioError::Spawn {
                     chip: chip.to_string(),
                     source,
                 })?;
-            sel.threads.push(h);
         }
         Ok(sel)
     }
@@ -265,15 +263,6 @@ impl GpioSelector {
     /// Threads running (one per chip).
     pub fn thread_count(&self) -> usize {
         self.threads.len()
-    }
-}
-
-impl Drop for GpioSelector {
-    fn drop(&mut self) {
-        self.stop.store(true, Ordering::Relaxed);
-        for t in self.threads.drain(..) {
-            let _ = t.join();
-        }
     }
 }
 
@@ -367,56 +356,48 @@ fn run_chip(
     queue: &ActionQueue,
     stop: &AtomicBool,
 ) {
-    let mut backoff = Reopener::new(GPIO_REOPEN_INITIAL, GPIO_REOPEN_MAX);
     let mut debouncers: Vec<Debouncer> = buttons
         .iter()
         .map(|b| Debouncer::new(Duration::from_millis(u64::from(b.debounce_ms))))
         .collect();
     let mut kernel_debounce = true;
-    let mut failing = false;
-    while !stop.load(Ordering::Relaxed) {
-        match open(spec, buttons, &mut kernel_debounce) {
-            Ok((path, req)) => {
+    serve_reopening(
+        stop,
+        Reopener::new(GPIO_REOPEN_INITIAL, GPIO_REOPEN_MAX),
+        || open(spec, buttons, &mut kernel_debounce),
+        |(path, req)| serve(path, req, buttons, &mut debouncers, queue, stop),
+        |event| match event {
+            InputEvent::Opened {
+                device: (path, _),
+                back,
+            } => {
                 let lines: Vec<u32> = buttons.iter().map(|b| b.line).collect();
-                if failing {
+                if back {
                     tracing::info!(chip = %path.display(), ?lines, "GPIO buttons back");
                 } else {
                     tracing::info!(chip = %path.display(), ?lines, "GPIO buttons ready");
                 }
-                backoff.succeeded();
-                match serve(&path, &req, buttons, &mut debouncers, queue, stop) {
-                    Ok(()) => return,
-                    Err(e) => {
-                        tracing::warn!(
-                            chip = name,
-                            error = &e as &dyn std::error::Error,
-                            "GPIO chip lost; reopening"
-                        );
-                        failing = true;
-                    }
-                }
             }
-            Err(e) => {
-                if failing {
-                    tracing::debug!(
-                        chip = name,
-                        error = &e as &dyn std::error::Error,
-                        "GPIO chip still unavailable"
-                    );
-                } else {
-                    tracing::warn!(
-                        chip = name,
-                        error = &e as &dyn std::error::Error,
-                        "GPIO chip unavailable; retrying with back-off"
-                    );
-                }
-                failing = true;
-            }
-        }
-        if !sleep_unless_stopped(stop, backoff.failed_wait(std::time::Instant::now())) {
-            return;
-        }
-    }
+            InputEvent::Lost(e) => tracing::warn!(
+                chip = name,
+                error = e as &dyn std::error::Error,
+                "GPIO chip lost; reopening"
+            ),
+            InputEvent::Unavailable { error, still: true } => tracing::debug!(
+                chip = name,
+                error = error as &dyn std::error::Error,
+                "GPIO chip still unavailable"
+            ),
+            InputEvent::Unavailable {
+                error,
+                still: false,
+            } => tracing::warn!(
+                chip = name,
+                error = error as &dyn std::error::Error,
+                "GPIO chip unavailable; retrying with back-off"
+            ),
+        },
+    );
 }
 
 #[cfg(test)]

@@ -25,7 +25,7 @@
 //! LED is only written when the requested mode changes; no call panics on a
 //! USB error. Must never: make a missing Kinect an error for the daemon.
 
-use crate::param::ParamError;
+use crate::util::param::ParamError;
 use std::time::{Duration, Instant};
 
 use super::reopen::Reopener;

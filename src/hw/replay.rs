@@ -26,9 +26,9 @@ use std::io::Read as _;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
-use super::convert::{self, Compressed};
-use super::{Body, ColourSource, DeviceError, FrameMeta, SkeletonFrame, SkeletonSource};
+use super::{Body, ColourMeta, ColourSource, DeviceError, SkeletonFrame, SkeletonSource};
 use crate::imaging::RgbaImage;
+use crate::imaging::camera_formats::{self as convert, Compressed};
 use crate::skeleton::resample::{DEFAULT_MAX_GAP_MS, PIPELINE_RATE_HZ, resample};
 use crate::skeleton::track::PRECOG_FRAME_MS;
 use crate::skeleton::{Track, TrackError};
@@ -78,7 +78,7 @@ pub enum ReplayError {
     #[error("invalid replay options: {0}")]
     Options(String),
     #[error("invalid replay options: {0}")]
-    Param(crate::param::ParamError),
+    Param(crate::util::param::ParamError),
 }
 
 /// How a colour replay plays.
@@ -109,9 +109,9 @@ impl Default for ReplayOptions {
 
 impl ReplayOptions {
     /// Checks the values; the message names the bad field.
-    pub fn validate(&self) -> Result<(), crate::param::ParamError> {
+    pub fn validate(&self) -> Result<(), crate::util::param::ParamError> {
         if !(self.fps.is_finite() && self.fps > 0.0 && self.fps <= MAX_REPLAY_FPS) {
-            return Err(crate::param::ParamError::new(
+            return Err(crate::util::param::ParamError::new(
                 "fps",
                 format!(
                     "fps = {}: must be above 0 and at most {MAX_REPLAY_FPS}",
@@ -322,7 +322,7 @@ impl ColourSource for ReplayColour {
         &mut self,
         out: &mut RgbaImage,
         timeout: Duration,
-    ) -> Result<Option<FrameMeta>, DeviceError> {
+    ) -> Result<Option<ColourMeta>, DeviceError> {
         if self.finished {
             std::thread::sleep(timeout);
             return Ok(None);
@@ -365,7 +365,7 @@ impl ColourSource for ReplayColour {
                 source: Box::new(e),
             })?,
         }
-        let meta = FrameMeta {
+        let meta = ColourMeta {
             t_ms: self.delivered as f64 * 1000.0 / self.opts.fps,
             seq: self.delivered,
         };
@@ -422,21 +422,21 @@ impl Default for TrackReplayOptions {
 
 impl TrackReplayOptions {
     /// Checks the values; the message names the bad field.
-    pub fn validate(&self) -> Result<(), crate::param::ParamError> {
+    pub fn validate(&self) -> Result<(), crate::util::param::ParamError> {
         if !(self.speed.is_finite() && self.speed > 0.0 && self.speed <= 100.0) {
-            return Err(crate::param::ParamError::new(
+            return Err(crate::util::param::ParamError::new(
                 "speed",
                 format!("speed = {}: must be above 0 and at most 100", self.speed),
             ));
         }
         if !(self.rate_hz.is_finite() && (0.0..=240.0).contains(&self.rate_hz)) {
-            return Err(crate::param::ParamError::new(
+            return Err(crate::util::param::ParamError::new(
                 "rate_hz",
                 format!("rate_hz = {}: must be 0 (as recorded) to 240", self.rate_hz),
             ));
         }
         if !(self.max_gap_ms.is_finite() && self.max_gap_ms > 0.0) {
-            return Err(crate::param::ParamError::new(
+            return Err(crate::util::param::ParamError::new(
                 "max_gap_ms",
                 format!("max_gap_ms = {}: must be above 0", self.max_gap_ms),
             ));
@@ -646,7 +646,7 @@ impl ColourSource for NeutralColour {
         &mut self,
         out: &mut RgbaImage,
         timeout: Duration,
-    ) -> Result<Option<FrameMeta>, DeviceError> {
+    ) -> Result<Option<ColourMeta>, DeviceError> {
         if self.opts.paced {
             let start = *self.start.get_or_insert_with(Instant::now);
             let due = start + self.opts.period().mul_f64(self.delivered as f64);
@@ -664,7 +664,7 @@ impl ColourSource for NeutralColour {
             });
         }
         out.fill(self.rgba);
-        let meta = FrameMeta {
+        let meta = ColourMeta {
             t_ms: self.delivered as f64 * 1000.0 / self.opts.fps,
             seq: self.delivered,
         };

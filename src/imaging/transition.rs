@@ -39,11 +39,11 @@
 //! and the row scratch for the output size; `begin` and `step` allocate
 //! nothing.
 
-use crate::param::ParamError;
+use crate::util::param::ParamError;
 use serde::Deserialize;
 
 use super::flow::{DisFlow, FlowField, FlowParams, GrayView};
-use super::render::{GarmentLayer, union_box};
+use super::garment_render::{GarmentLayer, union_box};
 use super::simd::SimdLevel;
 use super::warp::{self, COORD_FRAC_BITS, scalar as wscalar};
 use super::{RgbaImage, RgbaView};

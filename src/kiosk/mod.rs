@@ -1,13 +1,13 @@
 //! The kiosk daemon: the pipeline, the frame loop and its states, and the
-//! operations side (selector inputs and their queue, gestures, systemd
-//! notification, signals, logs).
+//! operations side (systemd notification, signals, logs, status). The
+//! selector inputs, their gestures and their queue are in
+//! [`crate::hw::selector`]; nothing here renders synthetic material (the
+//! demo's is [`crate::eval::demo`]).
 
 pub mod daemon;
 pub mod delay;
-pub mod demo;
 pub mod engagement;
 pub mod garment_set;
-pub mod gesture;
 pub mod logging;
 pub mod mailbox;
 pub mod metrics;
@@ -15,13 +15,11 @@ pub mod notify;
 pub mod offline;
 pub mod output;
 pub mod pipeline;
-pub mod queue;
 pub mod recent;
-pub mod render;
-pub mod replay;
 pub mod session;
 pub mod signals;
 pub mod state;
+mod state_text;
 pub mod stats;
 pub mod status;
 mod sys;

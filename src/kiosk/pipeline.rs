@@ -26,9 +26,14 @@
 //! builds a new transfer engine (allocation allowed then: it is not the
 //! steady state).
 //!
-//! Time: the pipeline never reads a clock. Callers pass `now_ms` (the
-//! daemon's monotonic clock, replay's recorded timestamps), so replay and
-//! tests are deterministic.
+//! Time: what the pipeline does never depends on a clock. Callers pass
+//! `now_ms` (the daemon's monotonic clock, replay's recorded timestamps),
+//! so replay and tests are deterministic; the monotonic clock is read only
+//! to time the stages for [`Pipeline::stats`].
+//!
+//! A step's [`FrameReport::screen`] says what the screen shows
+//! ([`Screen::Fused`] or [`Screen::Composed`]); [`Pipeline::overlay`] adds
+//! the state's text to it, [`Pipeline::screen`] hands it to a converter.
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -39,14 +44,15 @@ use crate::hw::SkeletonFrame;
 use crate::imaging::RgbaImage;
 use crate::imaging::blend;
 use crate::imaging::convert::{ConvertError, Converter, Layer, MAX_LAYERS};
+use crate::imaging::garment_render::{GarmentLayer, GarmentRenderer, RenderInfo, RenderParams};
 use crate::imaging::placement::{BodySize, ModelPose, Placer, project_joints};
-use crate::imaging::render::{GarmentLayer, GarmentRenderer, RenderInfo, RenderParams};
 use crate::imaging::simd::SimdLevel;
-use crate::imaging::text::{Anchor, KioskScreen, TextPainter, TextStyle};
+use crate::imaging::text::TextPainter;
 use crate::imaging::transition::{Transition, TransitionKind, TransitionParams};
 use crate::kiosk::delay::DelayLine;
 use crate::kiosk::engagement::{Choice, Engagement};
 use crate::kiosk::state::{Observation, State, StateMachine};
+use crate::kiosk::state_text::{draw_state_text, garment_name};
 use crate::kiosk::stats::{Stage, Stats};
 use crate::skeleton::filter::HoltFilter;
 use crate::skeleton::resample::LiveClock;
@@ -91,6 +97,8 @@ pub struct FrameReport {
     /// A transition is being interpolated this frame.
     pub transition: bool,
     pub shopper: bool,
+    /// What the screen shows this frame.
+    pub screen: Screen,
     /// Index (0-based count of `step` calls) of the colour frame shown this
     /// frame: `M` behind the newest while the delay line is full.
     pub shown_frame: u64,
@@ -101,6 +109,20 @@ pub struct FrameReport {
     pub shopper_2d: Option<([[f32; 2]; JOINT_COUNT], [JointState; JOINT_COUNT])>,
     /// The garment was hidden because the shopper's torso was not tracked.
     pub hidden: bool,
+}
+
+/// What the screen shows after a [`Pipeline::step`], and so what
+/// [`Pipeline::screen`] hands the converter.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Screen {
+    /// The steady state: the delayed camera frame with the garment layer
+    /// over it (when `garment`) and the text layer (after
+    /// [`Pipeline::overlay`]), composited by the converter.
+    Fused { garment: bool },
+    /// The frame the pipeline composed (fades, garment switches, attract
+    /// and fault screens), the text drawn on it by [`Pipeline::overlay`].
+    #[default]
+    Composed,
 }
 
 /// The pipeline.
@@ -137,11 +159,10 @@ pub struct Pipeline {
     outgoing: GarmentLayer,
     switch_started_ms: Option<f64>,
     composed: RgbaImage,
-    /// This frame is the delayed camera frame with `shown` (when
-    /// `fused_garment`) and `text` (when `text_on`) on it, composited by the
-    /// converter; `composed` holds it only once `materialized`.
-    fused: bool,
-    fused_garment: bool,
+    /// What the screen shows this frame. When fused, `composed` holds the
+    /// frame only once `materialized`.
+    screen: Screen,
+    /// The state's text is on this frame (`overlay` ran since `step`).
     text_on: bool,
     materialized: bool,
     /// The name block of garment `text_for` on a transparent layer (a
@@ -158,7 +179,7 @@ pub struct Pipeline {
     /// Read-ahead hints for the active garment's candidates (one system
     /// call per newly reached block of frames, none in the steady state).
     read_ahead: ReadAhead,
-    pub stats: Stats,
+    stats: Stats,
 }
 
 /// Why a pipeline could not be built, or a garment switch failed.
@@ -225,8 +246,7 @@ impl Pipeline {
             outgoing: GarmentLayer::new(w, h),
             switch_started_ms: None,
             composed: RgbaImage::new(w, h),
-            fused: false,
-            fused_garment: false,
+            screen: Screen::Composed,
             text_on: false,
             materialized: false,
             text: GarmentLayer::new(w, h),
@@ -305,7 +325,7 @@ impl Pipeline {
         // database): only those pull it (see `mls::ControlMask`).
         let n = g.db.len();
         let step = (n / 64).max(1);
-        let coverage = crate::imaging::render::median_coverage(
+        let coverage = crate::imaging::garment_render::median_coverage(
             (0..n)
                 .step_by(step)
                 .filter_map(|i| g.db.frame(i as u32).ok()),
@@ -321,9 +341,11 @@ impl Pipeline {
     /// first call after a `step` or `overlay`: the frame loop itself shows
     /// [`Pipeline::screen`] and never needs it.
     pub fn composed(&mut self) -> &RgbaImage {
-        if self.fused && !self.materialized {
+        if let Screen::Fused { garment } = self.screen
+            && !self.materialized
+        {
             self.composed.data.copy_from_slice(&self.delay.shown().data);
-            if self.fused_garment {
+            if garment {
                 blend_layer(self.level, &mut self.composed, &self.shown, 1.0);
             }
             if self.text_on {
@@ -347,9 +369,9 @@ impl Pipeline {
             layers: [none; MAX_LAYERS],
             n: 0,
         };
-        if self.fused {
+        if let Screen::Fused { garment } = self.screen {
             f.base = self.delay.shown();
-            if self.fused_garment {
+            if garment {
                 f.layers[f.n] = Layer {
                     image: self.shown.image.view(),
                     bbox: self.shown.bbox,
@@ -365,6 +387,22 @@ impl Pipeline {
             }
         }
         f
+    }
+
+    /// The frame statistics since the last [`Pipeline::reset_stats`].
+    pub fn stats(&self) -> &Stats {
+        &self.stats
+    }
+
+    /// Starts a new statistics interval at `now_ms` (the caller's clock).
+    pub fn reset_stats(&mut self, now_ms: f64) {
+        self.stats.reset(now_ms);
+    }
+
+    /// Records how long the caller took to show this frame (the display
+    /// stage, which runs outside the pipeline).
+    pub fn record_display(&mut self, ms: f64) {
+        self.stats.record(Stage::Display, ms);
     }
 
     /// The garment layer shown with the last composed frame (before fades).
@@ -697,13 +735,18 @@ impl Pipeline {
         }
         let drawn = !self.shown.is_empty() && opacity > 0.0;
         // The steady state: the converter composites (see the module doc).
-        self.fused = matches!(state, State::Fitting | State::Lost)
+        self.screen = if matches!(state, State::Fitting | State::Lost)
             && switch_k.is_none()
-            && (!drawn || opacity >= 1.0);
-        self.fused_garment = self.fused && drawn;
+            && (!drawn || opacity >= 1.0)
+        {
+            Screen::Fused { garment: drawn }
+        } else {
+            Screen::Composed
+        };
+        rep.screen = self.screen;
         self.text_on = false;
         self.materialized = false;
-        if !self.fused {
+        if self.screen == Screen::Composed {
             self.composed.data.copy_from_slice(&self.delay.shown().data);
             if let Some(k) = switch_k {
                 // A garment switch dips through the bare shopper: the old
@@ -786,7 +829,7 @@ impl Pipeline {
     pub fn overlay(&mut self) {
         self.text_on = true;
         self.materialized = false;
-        if !self.fused {
+        if self.screen == Screen::Composed {
             self.draw_text_on_composed();
             return;
         }
@@ -842,84 +885,5 @@ impl<'a> ScreenFrame<'a> {
     /// there are layers). Allocates nothing.
     pub fn convert(&self, conv: &Converter, dst: &mut [u8]) -> Result<(), ConvertError> {
         conv.convert_layers(&self.base.view(), self.layers(), dst)
-    }
-}
-
-/// The display name of garment `i` ("" when there is none).
-fn garment_name(garments: &[LoadedGarment], i: usize) -> &str {
-    garments
-        .get(i)
-        .map(|g| g.display_name.as_str())
-        .unwrap_or("")
-}
-
-/// Draws the text of `state` onto `img` (camera size); returns the screen
-/// box of the text while fitting or lost (the steady state's one block),
-/// an empty box otherwise.
-fn draw_state_text(
-    painter: &TextPainter,
-    img: &mut RgbaImage,
-    state: State,
-    name: &str,
-    no_garments: bool,
-    cfg: &Config,
-) -> [u32; 4] {
-    let (w, h) = (img.width, img.height);
-    let area = [0, 0, w, h];
-    let small = TextStyle {
-        scale: (h / 240).max(1),
-        ..TextStyle::default()
-    };
-    let big = TextStyle {
-        scale: (h / 160).max(2),
-        ..TextStyle::default()
-    };
-    match state {
-        State::Fault => {
-            // No garment is open, or a sensor is gone.
-            if no_garments {
-                painter.draw_screen(
-                    img,
-                    KioskScreen::Error("No garment database could be opened."),
-                    area,
-                );
-            } else {
-                painter.draw_screen(img, KioskScreen::CallStaff, area);
-            }
-            [0; 4]
-        }
-        State::Attract => {
-            let margin = h / 12;
-            painter.draw_in(
-                img,
-                &cfg.kiosk.attract_text,
-                [0, margin, w, h],
-                Anchor::TopCenter,
-                &big,
-            );
-            if !name.is_empty() {
-                painter.draw_in(
-                    img,
-                    name,
-                    [0, 0, w, h - margin],
-                    Anchor::BottomCenter,
-                    &small,
-                );
-            }
-            [0; 4]
-        }
-        State::Fitting | State::Lost => {
-            if name.is_empty() {
-                [0; 4]
-            } else {
-                painter.draw_in(
-                    img,
-                    name,
-                    [0, 0, w, h - h / 24],
-                    Anchor::BottomCenter,
-                    &small,
-                )
-            }
-        }
     }
 }

@@ -11,7 +11,7 @@
 //!
 //! Allocates nothing: the state is a fixed array inside the struct.
 
-use crate::param::ParamError;
+use crate::util::param::ParamError;
 use serde::{Deserialize, Serialize};
 
 use super::{JOINT_COUNT, JointState, Skeleton, Vec3};

@@ -9,6 +9,7 @@
 
 pub mod filter;
 pub mod formats;
+pub mod math;
 pub mod projection;
 pub mod resample;
 pub mod track;

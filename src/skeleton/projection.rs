@@ -4,7 +4,7 @@
 //! +u to the right and +v down, as a camera beside the depth sensor sees it
 //! (not mirrored: the mirror flip happens once, at display time).
 
-use crate::param::ParamError;
+use crate::util::param::ParamError;
 use serde::{Deserialize, Serialize};
 
 use super::Vec3;

@@ -11,8 +11,8 @@
 use serde::Deserialize;
 
 use super::StudioError;
-use super::math::*;
 use super::mesh::{Material, MeshBuilder};
+use crate::skeleton::math::*;
 use crate::skeleton::{JOINT_COUNT, Joint, Vec3};
 
 /// Height of the floor in Kinect space: the sensor stands 0.9 m above it.
@@ -78,15 +78,15 @@ const BOTTOMS: [[u8; 3]; 4] = [[50, 55, 75], [40, 40, 42], [110, 95, 75], [70, 8
 
 impl BodyParams {
     /// Checks the ranges; the message names the bad field.
-    pub fn validate(&self) -> Result<(), crate::param::ParamError> {
+    pub fn validate(&self) -> Result<(), crate::util::param::ParamError> {
         if !(1.45..=2.05).contains(&self.height_m) {
-            return Err(crate::param::ParamError::new(
+            return Err(crate::util::param::ParamError::new(
                 "height_m",
                 format!("height_m = {} is outside 1.45..=2.05", self.height_m),
             ));
         }
         if !(0.8..=1.25).contains(&self.width) {
-            return Err(crate::param::ParamError::new(
+            return Err(crate::util::param::ParamError::new(
                 "width",
                 format!("width = {} is outside 0.8..=1.25", self.width),
             ));
@@ -107,7 +107,7 @@ impl BodyParams {
     /// skin, hair and clothing colours varied; the same `n` always gives the
     /// same body.
     pub fn shopper(n: u32) -> BodyParams {
-        let mut r = super::rng::Rng::new(u64::from(n), 0x5B0D, 0);
+        let mut r = crate::util::rng::Rng::new(u64::from(n), 0x5B0D, 0);
         let m = BodyParams::model();
         BodyParams {
             height_m: m.height_m * r.range(0.9, 1.1),

@@ -41,12 +41,12 @@ use super::garments::{GarmentKind, build_garment};
 use super::mesh::MeshBuilder;
 use super::motion::{MotionSpec, Performance};
 use super::noise::NoiseParams;
-use super::render::{RenderParams, Renderer};
+use super::raster::{RasterParams, Renderer};
 use super::retarget::Travel;
-use super::rng::Rng;
-use super::sys::thread_cpu_s;
 use crate::imaging::RgbaImage;
 use crate::skeleton::{Intrinsics, JOINT_COUNT, Track, Vec3};
+use crate::util::clock::thread_cpu_s;
+use crate::util::rng::Rng;
 
 mod scene;
 mod sheet;
@@ -125,27 +125,27 @@ impl FaultParams {
     }
 
     /// Checks the ranges; the message names the bad field.
-    pub fn validate(&self) -> Result<(), crate::param::ParamError> {
+    pub fn validate(&self) -> Result<(), crate::util::param::ParamError> {
         if !(0.0..=0.9).contains(&self.light_falloff) {
-            return Err(crate::param::ParamError::new(
+            return Err(crate::util::param::ParamError::new(
                 "light_falloff",
                 format!("light_falloff = {} is outside 0..=0.9", self.light_falloff),
             ));
         }
         if !(0.0..=40.0).contains(&self.noise_sigma) {
-            return Err(crate::param::ParamError::new(
+            return Err(crate::util::param::ParamError::new(
                 "noise_sigma",
                 format!("noise_sigma = {} is outside 0..=40", self.noise_sigma),
             ));
         }
         if !(0.0..=1.0).contains(&self.spill) {
-            return Err(crate::param::ParamError::new(
+            return Err(crate::util::param::ParamError::new(
                 "spill",
                 format!("spill = {} is outside 0..=1", self.spill),
             ));
         }
         if self.spill_radius_px > 32 {
-            return Err(crate::param::ParamError::new(
+            return Err(crate::util::param::ParamError::new(
                 "spill_radius_px",
                 format!("spill_radius_px = {} is above 32", self.spill_radius_px),
             ));
@@ -167,7 +167,7 @@ pub struct CaptureSpec {
     pub height: u32,
     pub fps: u32,
     pub body: BodyParams,
-    pub render: RenderParams,
+    pub render: RasterParams,
     pub faults: FaultParams,
     /// BVH root travel (default: in place, the model stands on its mark).
     pub travel: Travel,
@@ -187,7 +187,7 @@ impl CaptureSpec {
             height: 480,
             fps: 30,
             body: BodyParams::model(),
-            render: RenderParams::default(),
+            render: RasterParams::default(),
             faults: FaultParams::default(),
             travel: Travel::InPlace,
         }
@@ -207,7 +207,7 @@ pub struct ShopperSpec {
     pub width: u32,
     pub height: u32,
     pub fps: u32,
-    pub render: RenderParams,
+    pub render: RasterParams,
     /// Camera noise of the shopper's colour frames, 8-bit levels.
     pub camera_noise_sigma: f32,
     /// BVH root travel (default: kept, fitted into the engagement zone).
@@ -227,7 +227,7 @@ impl ShopperSpec {
             width: 640,
             height: 480,
             fps: 30,
-            render: RenderParams::default(),
+            render: RasterParams::default(),
             camera_noise_sigma: 2.0,
             travel: Travel::Zone,
         }
@@ -350,7 +350,7 @@ pub struct FrameRenderer {
 
 impl FrameRenderer {
     /// Scratch for camera `k`.
-    pub fn new(k: Intrinsics, p: RenderParams) -> FrameRenderer {
+    pub fn new(k: Intrinsics, p: RasterParams) -> FrameRenderer {
         let n = k.width as usize * k.height as usize;
         FrameRenderer {
             renderer: Renderer::new(k, p),

@@ -20,7 +20,7 @@
 use serde::Deserialize;
 
 use super::body::{Rig, SHANK_R, THIGH_R, body_frames, torso_section};
-use super::math::*;
+use crate::skeleton::math::*;
 use crate::skeleton::{JOINT_COUNT, Joint, Vec3};
 
 /// Parameters of one piece of cloth.
@@ -82,45 +82,45 @@ impl Default for ClothParams {
 
 impl ClothParams {
     /// Checks the ranges; the message names the bad field.
-    pub fn validate(&self) -> Result<(), crate::param::ParamError> {
+    pub fn validate(&self) -> Result<(), crate::util::param::ParamError> {
         if !(3..=64).contains(&self.rows) {
-            return Err(crate::param::ParamError::new(
+            return Err(crate::util::param::ParamError::new(
                 "rows",
                 format!("rows = {} is outside 3..=64", self.rows),
             ));
         }
         if !(8..=256).contains(&self.cols) {
-            return Err(crate::param::ParamError::new(
+            return Err(crate::util::param::ParamError::new(
                 "cols",
                 format!("cols = {} is outside 8..=256", self.cols),
             ));
         }
         if !(0.02..=1.5).contains(&self.length_m) {
-            return Err(crate::param::ParamError::new(
+            return Err(crate::util::param::ParamError::new(
                 "length_m",
                 format!("length_m = {} is outside 0.02..=1.5", self.length_m),
             ));
         }
         if !(0.0..=90.0).contains(&self.flare_deg) {
-            return Err(crate::param::ParamError::new(
+            return Err(crate::util::param::ParamError::new(
                 "flare_deg",
                 format!("flare_deg = {} is outside 0..=90", self.flare_deg),
             ));
         }
         if !(0.0..=1.0).contains(&self.attach_s) {
-            return Err(crate::param::ParamError::new(
+            return Err(crate::util::param::ParamError::new(
                 "attach_s",
                 format!("attach_s = {} is outside 0..=1", self.attach_s),
             ));
         }
         if !(30.0..=2000.0).contains(&self.rate_hz) {
-            return Err(crate::param::ParamError::new(
+            return Err(crate::util::param::ParamError::new(
                 "rate_hz",
                 format!("rate_hz = {} is outside 30..=2000", self.rate_hz),
             ));
         }
         if !(1..=50).contains(&self.iterations) {
-            return Err(crate::param::ParamError::new(
+            return Err(crate::util::param::ParamError::new(
                 "iterations",
                 format!("iterations = {} is outside 1..=50", self.iterations),
             ));
@@ -130,20 +130,20 @@ impl ClothParams {
             ("bend_stiffness", self.bend_stiffness),
         ] {
             if !(0.0..=1.0).contains(&v) {
-                return Err(crate::param::ParamError::new(
+                return Err(crate::util::param::ParamError::new(
                     name,
                     format!("{name} = {v} is outside 0..=1"),
                 ));
             }
         }
         if !(0.0..=20.0).contains(&self.damping) {
-            return Err(crate::param::ParamError::new(
+            return Err(crate::util::param::ParamError::new(
                 "damping",
                 format!("damping = {} is outside 0..=20", self.damping),
             ));
         }
         if !(0.0..=5.0).contains(&self.settle_s) {
-            return Err(crate::param::ParamError::new(
+            return Err(crate::util::param::ParamError::new(
                 "settle_s",
                 format!("settle_s = {} is outside 0..=5", self.settle_s),
             ));

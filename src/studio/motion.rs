@@ -14,10 +14,10 @@ use std::path::PathBuf;
 
 use super::StudioError;
 use super::body::{FLOOR_Y, Rig, SUBJECT_Z};
-use super::math::*;
 use super::retarget::{JointMap, RetargetOptions, Retargeted, Travel};
-use super::rng::Rng;
+use crate::skeleton::math::*;
 use crate::skeleton::{JOINT_COUNT, Joint, Vec3};
+use crate::util::rng::Rng;
 
 /// A pose as joint angles (radians) and a root position.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -395,15 +395,15 @@ impl MotionSpec {
     }
 
     /// Checks the factors; the message names the bad field.
-    pub fn validate(&self) -> Result<(), crate::param::ParamError> {
+    pub fn validate(&self) -> Result<(), crate::util::param::ParamError> {
         if !(0.2..=4.0).contains(&self.speed) {
-            return Err(crate::param::ParamError::new(
+            return Err(crate::util::param::ParamError::new(
                 "speed",
                 format!("speed = {} is outside 0.2..=4", self.speed),
             ));
         }
         if !(0.2..=2.0).contains(&self.amplitude) {
-            return Err(crate::param::ParamError::new(
+            return Err(crate::util::param::ParamError::new(
                 "amplitude",
                 format!("amplitude = {} is outside 0.2..=2", self.amplitude),
             ));

@@ -17,9 +17,9 @@
 
 use serde::Deserialize;
 
-use super::math::*;
-use super::rng::Rng;
+use crate::skeleton::math::*;
 use crate::skeleton::{JOINT_COUNT, Joint, JointState, Skeleton};
+use crate::util::rng::Rng;
 
 /// Parameters of the noise model.
 #[derive(Clone, Debug, PartialEq, Deserialize)]
@@ -61,15 +61,15 @@ impl Default for NoiseParams {
 
 impl NoiseParams {
     /// Checks the ranges; the message names the bad field.
-    pub fn validate(&self) -> Result<(), crate::param::ParamError> {
+    pub fn validate(&self) -> Result<(), crate::util::param::ParamError> {
         if !(0.0..=0.1).contains(&self.jitter_m) {
-            return Err(crate::param::ParamError::new(
+            return Err(crate::util::param::ParamError::new(
                 "jitter_m",
                 format!("jitter_m = {} is outside 0..=0.1", self.jitter_m),
             ));
         }
         if !(0.0..=10.0).contains(&self.extremity_factor) {
-            return Err(crate::param::ParamError::new(
+            return Err(crate::util::param::ParamError::new(
                 "extremity_factor",
                 format!(
                     "extremity_factor = {} is outside 0..=10",
@@ -78,7 +78,7 @@ impl NoiseParams {
             ));
         }
         if !(0.0..1.0).contains(&self.correlation) {
-            return Err(crate::param::ParamError::new(
+            return Err(crate::util::param::ParamError::new(
                 "correlation",
                 format!("correlation = {} is outside 0..1", self.correlation),
             ));
@@ -88,14 +88,14 @@ impl NoiseParams {
             ("lost_rate", self.lost_rate),
         ] {
             if !(0.0..=0.5).contains(&v) {
-                return Err(crate::param::ParamError::new(
+                return Err(crate::util::param::ParamError::new(
                     n,
                     format!("{n} = {v} is outside 0..=0.5"),
                 ));
             }
         }
         if self.episode_frames[0] == 0 || self.episode_frames[0] > self.episode_frames[1] {
-            return Err(crate::param::ParamError::new(
+            return Err(crate::util::param::ParamError::new(
                 "episode_frames",
                 format!(
                     "episode_frames = {:?} is not 1 <= min <= max",
@@ -104,7 +104,7 @@ impl NoiseParams {
             ));
         }
         if !(0.0..=0.5).contains(&self.inferred_offset_m) {
-            return Err(crate::param::ParamError::new(
+            return Err(crate::util::param::ParamError::new(
                 "inferred_offset_m",
                 format!(
                     "inferred_offset_m = {} is outside 0..=0.5",
@@ -113,7 +113,7 @@ impl NoiseParams {
             ));
         }
         if !(1.0..=10.0).contains(&self.inferred_jitter_factor) {
-            return Err(crate::param::ParamError::new(
+            return Err(crate::util::param::ParamError::new(
                 "inferred_jitter_factor",
                 format!(
                     "inferred_jitter_factor = {} is outside 1..=10",

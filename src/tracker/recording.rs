@@ -22,7 +22,7 @@ use std::time::{Duration, Instant};
 
 use super::{Tracker, TrackerError, TrackerParams, TrackerState};
 use crate::hw::{Body, DeviceError, SkeletonFrame, SkeletonSource};
-use crate::skeleton::EngagementZone;
+use crate::skeleton::zone::EngagementZone;
 use crate::skeleton::{Intrinsics, JOINT_COUNT, Skeleton};
 
 /// What can go wrong with a depth recording.
@@ -480,7 +480,7 @@ impl TraceRow {
 /// camera). Frames of 640 pixels or wider are subsampled 2x (every other
 /// pixel of every other row) so that the tracker works at 320x240; the
 /// intrinsics are the Kinect v1 depth camera's
-/// ([`crate::studio::depth::depth_camera`]).
+/// ([`crate::hw::kinect::depth_camera`]).
 pub struct LiveTrackerSource {
     cam: crate::hw::v4l2::V4l2Depth,
     tracker: Tracker,
@@ -511,7 +511,7 @@ impl LiveTrackerSource {
         let (w, h) = cam.size();
         let step = if w >= 640 { 2 } else { 1 };
         let (tw, th) = (w / step as u32, h / step as u32);
-        let k = crate::studio::depth::depth_camera(tw, th);
+        let k = crate::hw::kinect::depth_camera(tw, th);
         let tracker = Tracker::new(k, params, zone).map_err(|e| DeviceError::Refused {
             device: device.display().to_string(),
             source: Box::new(e),

@@ -28,8 +28,8 @@
 //! allocates afterwards. Bad depth (zeros, out of range) is "no reading",
 //! never a panic.
 
-use crate::param::ParamError;
 use crate::skeleton::{Intrinsics, Vec3};
+use crate::util::param::ParamError;
 
 /// Most blobs considered per frame.
 pub const MAX_BLOBS: usize = 128;
@@ -392,7 +392,7 @@ impl Segmenter {
                 self.floor_pts[next(n)],
                 self.floor_pts[next(n)],
             );
-            use crate::studio::math::*;
+            use crate::skeleton::math::*;
             let nn = cross(sub(b, a), sub(c, a));
             let l = len(nn);
             if l < 1e-6 {
@@ -651,7 +651,7 @@ impl Segmenter {
     /// blob ([`Blob::person`]).
     pub fn choose(
         &self,
-        zone: &crate::skeleton::EngagementZone,
+        zone: &crate::skeleton::zone::EngagementZone,
         previous: Option<Vec3>,
     ) -> Option<Blob> {
         let min_px = self.min_pixels();
@@ -665,7 +665,7 @@ impl Segmenter {
             let cont = big
                 .clone()
                 .filter(|b| in_zone(b.centroid, zone.hysteresis_m))
-                .map(|b| (b, crate::studio::math::dist(b.centroid, prev)))
+                .map(|b| (b, crate::skeleton::math::dist(b.centroid, prev)))
                 .filter(|(_, d)| *d < 0.5)
                 .min_by(|a, b| a.1.total_cmp(&b.1));
             if let Some((b, _)) = cont {
@@ -705,7 +705,7 @@ impl Segmenter {
                 && b.bbox[2] >= bb[0]
                 && b.bbox[1] <= bb[3]
                 && b.bbox[3] >= bb[1];
-            let near = crate::studio::math::dist(b.centroid, main.centroid) < reach_m
+            let near = crate::skeleton::math::dist(b.centroid, main.centroid) < reach_m
                 && (b.centroid[2] - main.centroid[2]).abs() < 0.6;
             if !(touches && near) {
                 continue;
@@ -842,9 +842,10 @@ impl Segmenter {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::skeleton::EngagementZone;
+    use crate::hw::kinect::depth_camera;
+    use crate::skeleton::zone::EngagementZone;
     use crate::studio::body::BodyParams;
-    use crate::studio::depth::{DepthNoise, DepthRenderer, depth_camera};
+    use crate::studio::depth::{DepthNoise, DepthRenderer};
     use crate::studio::motion::Pose;
 
     #[test]

@@ -4,7 +4,7 @@
 //! exact search, hands and feet down-weighted); [`TransferParams::validate`]
 //! names the first bad field.
 
-use crate::param::ParamError;
+use crate::util::param::ParamError;
 use serde::{Deserialize, Deserializer, Serialize};
 
 use crate::skeleton::{JOINT_COUNT, Joint};

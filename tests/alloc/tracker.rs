@@ -2,9 +2,10 @@
 //! nothing (segmentation, fit, joint states), and neither does a frame
 //! that loses the shopper and re-detects them.
 
-use fitmirror::skeleton::EngagementZone;
+use fitmirror::hw::kinect::depth_camera;
+use fitmirror::skeleton::zone::EngagementZone;
 use fitmirror::studio::body::BodyParams;
-use fitmirror::studio::depth::{DepthNoise, DepthRenderer, depth_camera};
+use fitmirror::studio::depth::{DepthNoise, DepthRenderer};
 use fitmirror::studio::motion::{MotionSpec, Performance};
 use fitmirror::tracker::{Tracker, TrackerParams, TrackerState};
 

@@ -2,7 +2,7 @@
 //! recovery, the recording layout as a skeleton source, the config key.
 
 use fitmirror::hw::{SkeletonFrame, SkeletonSource};
-use fitmirror::skeleton::EngagementZone;
+use fitmirror::skeleton::zone::EngagementZone;
 use fitmirror::skeleton::{JOINT_COUNT, Joint, Vec3};
 use fitmirror::studio::body::BodyParams;
 use fitmirror::studio::depth::{DepthNoise, DepthRenderer, DepthSpec, depth_camera, render_depth};
@@ -177,7 +177,7 @@ fn tracker_source_needs_a_depth_recording() {
 #[test]
 fn garment_iou_through_the_mirror_with_tracker_skeletons() {
     let dir = crate::util::tempdir();
-    let r = fitmirror::tracker::mirror::evaluate(true, dir.path(), &[]).unwrap();
+    let r = fitmirror::eval::tracker_mirror::evaluate(true, dir.path(), &[]).unwrap();
     assert_eq!(r.shoppers.len(), 1);
     let s = &r.shoppers[0];
     assert!(s.truth.frames_scored > 0, "truth run scored nothing");
@@ -205,7 +205,7 @@ fn garment_iou_through_the_mirror_with_tracker_skeletons() {
     for g in &s.segments {
         assert!((0.0..=1.0).contains(&g.truth_iou) && (0.0..=1.0).contains(&g.tracker_iou));
     }
-    let md = fitmirror::tracker::mirror::markdown(&r);
+    let md = fitmirror::eval::tracker_mirror::markdown(&r);
     assert!(md.contains("shopper-cal"), "{md}");
 }
 

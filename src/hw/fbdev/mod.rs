@@ -66,9 +66,9 @@ impl Default for FbOptions {
 
 impl FbOptions {
     /// Checks the values; the message names the bad field.
-    pub fn validate(&self) -> Result<(), crate::param::ParamError> {
+    pub fn validate(&self) -> Result<(), crate::util::param::ParamError> {
         if !(1..=2).contains(&self.buffers) {
-            return Err(crate::param::ParamError::new(
+            return Err(crate::util::param::ParamError::new(
                 "buffers",
                 "buffers must be 1 or 2",
             ));

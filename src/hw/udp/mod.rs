@@ -332,9 +332,9 @@ impl Default for UdpOptions {
 
 impl UdpOptions {
     /// Checks the values; the message names the bad field.
-    pub fn validate(&self) -> Result<(), crate::param::ParamError> {
+    pub fn validate(&self) -> Result<(), crate::util::param::ParamError> {
         if self.bind.ip().is_multicast() {
-            return Err(crate::param::ParamError::new(
+            return Err(crate::util::param::ParamError::new(
                 "bind",
                 format!(
                     "bind = {}: multicast addresses are not supported",
@@ -343,13 +343,13 @@ impl UdpOptions {
             ));
         }
         if self.allow.is_empty() {
-            return Err(crate::param::ParamError::new(
+            return Err(crate::util::param::ParamError::new(
                 "allow",
                 "allow: empty, no sender could be heard",
             ));
         }
         if self.allow.len() > MAX_ALLOWED_NETS {
-            return Err(crate::param::ParamError::new(
+            return Err(crate::util::param::ParamError::new(
                 "allow",
                 format!(
                     "allow: {} networks, at most {MAX_ALLOWED_NETS}",

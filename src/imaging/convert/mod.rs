@@ -122,9 +122,9 @@ impl Default for ConvertParams {
 
 impl ConvertParams {
     /// Checks ranges; the message names the bad field.
-    pub fn validate(&self) -> Result<(), crate::param::ParamError> {
+    pub fn validate(&self) -> Result<(), crate::util::param::ParamError> {
         if ![0, 90, 180, 270].contains(&self.rotation_deg) {
-            return Err(crate::param::ParamError::new(
+            return Err(crate::util::param::ParamError::new(
                 "display.rotation_deg",
                 format!(
                     "display.rotation_deg = {}: must be 0, 90, 180 or 270",

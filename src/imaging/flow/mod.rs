@@ -41,7 +41,7 @@ pub mod scalar;
 #[cfg(target_arch = "x86_64")]
 pub mod sse41;
 
-use crate::param::ParamError;
+use crate::util::param::ParamError;
 use serde::Deserialize;
 
 use super::RgbaView;
@@ -316,27 +316,33 @@ impl FlowParams {
             ));
         }
         if self.coarse_smoothing > MAX_SMOOTHING {
-            return Err(format!(
-                "flow.coarse_smoothing = {}: must be 0..={MAX_SMOOTHING}",
-                self.coarse_smoothing
+            return Err(ParamError::new(
+                "coarse_smoothing",
+                format!(
+                    "flow.coarse_smoothing = {}: must be 0..={MAX_SMOOTHING}",
+                    self.coarse_smoothing
+                ),
             ));
         }
         if !(self.coarse_step >= 0.0 && self.coarse_step <= 1.0) {
-            return Err(format!(
-                "flow.coarse_step = {}: must be in [0, 1]",
-                self.coarse_step
+            return Err(ParamError::new(
+                "coarse_step",
+                format!("flow.coarse_step = {}: must be in [0, 1]", self.coarse_step),
             ));
         }
         if self.search_radius > 8 {
-            return Err(format!(
-                "flow.search_radius = {}: must be 0..=8",
-                self.search_radius
+            return Err(ParamError::new(
+                "search_radius",
+                format!("flow.search_radius = {}: must be 0..=8", self.search_radius),
             ));
         }
         if self.coarse_iterations > 200 {
-            return Err(format!(
-                "flow.coarse_iterations = {}: at most 200",
-                self.coarse_iterations
+            return Err(ParamError::new(
+                "coarse_iterations",
+                format!(
+                    "flow.coarse_iterations = {}: at most 200",
+                    self.coarse_iterations
+                ),
             ));
         }
         if self.iterations > 200 {

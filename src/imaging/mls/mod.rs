@@ -34,7 +34,7 @@
 //! nothing at any level (the vector kernels keep their per-node scratch on
 //! the stack).
 
-use crate::param::ParamError;
+use crate::util::param::ParamError;
 use serde::Deserialize;
 
 use super::placement::Placement;

@@ -24,7 +24,7 @@
 //! never panic: the layer comes back empty and [`RenderInfo::placed`] is
 //! false.
 
-use crate::param::ParamError;
+use crate::util::param::ParamError;
 use serde::Deserialize;
 
 use super::mls::{ControlMask, ControlPoints, GridMap, LIMB_BONES, MlsParams, deform};
@@ -32,7 +32,7 @@ use super::placement::Placement;
 use super::simd::SimdLevel;
 use super::warp::{Resampler, preferred_level};
 use super::{RgbaImage, RgbaView};
-use crate::garment::GarmentFrame;
+use crate::imaging::garment_frame::GarmentFrame;
 use crate::skeleton::{JOINT_COUNT, JointState};
 
 /// Renderer settings.

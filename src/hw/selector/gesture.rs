@@ -47,7 +47,7 @@
 //! per hand) and never panics on any skeleton (untracked, inferred or
 //! non-finite joints only abort strokes).
 
-use crate::param::ParamError;
+use crate::util::param::ParamError;
 use serde::Deserialize;
 
 use crate::hw::SelectorAction;
