@@ -31,6 +31,7 @@ mod fb;
 mod gpio;
 mod keys;
 mod kinect;
+mod outages;
 mod report;
 mod scenarios;
 mod sys;
@@ -119,8 +120,8 @@ fn run(only: &[u8]) -> u8 {
     let all: [(u8, ScenarioFn); 5] = [
         (1, scenarios::capture_to_screen),
         (2, scenarios::buttons),
-        (3, scenarios::kinect_motor),
-        (4, scenarios::camera_loss),
+        (3, outages::kinect_motor),
+        (4, outages::camera_loss),
         (6, depth::depth_to_skeleton),
     ];
     for (id, f) in all {

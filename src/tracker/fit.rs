@@ -740,24 +740,6 @@ mod fit_tests {
     }
 
     #[test]
-    fn arms_spread_below_the_horizontal_are_a_person() {
-        // Both arms straight out, 30 and 40 degrees below the horizontal:
-        // they cross the band where the person test measures the torso, so
-        // the band's whole extent is the arm span (about 1.4 m).
-        for a in [1.05f32, 0.87] {
-            let (seg, b, _, _, _) = rendered_scene(|sp| {
-                for s in 0..2 {
-                    sp.upper_arm[s][0] = a;
-                    sp.forearm[s][0] = a;
-                }
-            });
-            assert!(b.person, "arms at {a} rad: not a person");
-            assert!(b.torso_w > 1.2, "the band spans the arms: {}", b.torso_w);
-            let _ = seg;
-        }
-    }
-
-    #[test]
     fn fit_converges_on_rendered_pose() {
         let (seg, b, pts, j, body) = rendered_scene(|sp| {
             sp.upper_arm[0][0] = 0.9;

@@ -31,6 +31,8 @@
 use crate::skeleton::{Intrinsics, Vec3};
 use crate::util::param::ParamError;
 
+mod person;
+
 /// Most blobs considered per frame.
 pub const MAX_BLOBS: usize = 128;
 /// Longest run of missing readings filled from its two ends, pixels.
@@ -545,82 +547,6 @@ impl Segmenter {
         ((self.p.min_blob_share * (self.w * self.h) as f32) as u32).max(MIN_COMPONENT_PIXELS)
     }
 
-    /// Measures the head and torso widths of blob `k` and decides whether
-    /// it is shaped like a standing person (module docs).
-    fn measure_person(&mut self, k: usize) {
-        let b = self.blobs[k];
-        if self.floor.is_none() {
-            return;
-        }
-        let tall = b.top_h;
-        let (mut head, mut torso) = (
-            [f32::INFINITY, f32::NEG_INFINITY],
-            [f32::INFINITY, f32::NEG_INFINITY],
-        );
-        let (t0, t1) = (0.45 * tall, 0.65 * tall);
-        for y in b.bbox[1] as usize..=b.bbox[3] as usize {
-            for x in b.bbox[0] as usize..=b.bbox[2] as usize {
-                let i = y * self.w + x;
-                if self.labels[i] != b.label {
-                    continue;
-                }
-                let p = self.point(i);
-                let hp = self.height_of(p);
-                if hp > tall - 0.25 {
-                    head = [head[0].min(p[0]), head[1].max(p[0])];
-                } else if hp > t0 && hp < t1 {
-                    torso = [torso[0].min(p[0]), torso[1].max(p[0])];
-                }
-            }
-        }
-        let wdt = |r: [f32; 2]| if r[1] >= r[0] { r[1] - r[0] } else { 0.0 };
-        let (hw, tw) = (wdt(head), wdt(torso));
-        let bb = b.bbox;
-        let person = (1.25..=2.3).contains(&tall)
-            && b.bottom_h <= 0.35
-            && (0.08..=0.42).contains(&hw)
-            && tw >= 0.22
-            && self.trunk_width(&b, t0, t1) <= 1.2
-            && b.z_max - b.z_min <= 1.2
-            && bb[1] > 0
-            && bb[0] > 0
-            && (bb[2] as usize) < self.w - 1;
-        let m = &mut self.blobs[k];
-        m.head_w = hw;
-        m.torso_w = tw;
-        m.person = person;
-    }
-
-    /// The widest run of `b`'s pixels, between heights `t0` and `t1` above
-    /// the floor, that holds the column of its box's centre: the trunk
-    /// without arms held away from it (arms spread a little below the
-    /// horizontal cross that band, and a band's full extent would then be
-    /// the arm span).
-    fn trunk_width(&self, b: &Blob, t0: f32, t1: f32) -> f32 {
-        let cx = (b.bbox[0] as usize + b.bbox[2] as usize) / 2;
-        let (x0, x1) = (b.bbox[0] as usize, b.bbox[2] as usize);
-        let mut widest = 0.0f32;
-        for y in b.bbox[1] as usize..=b.bbox[3] as usize {
-            let row = y * self.w;
-            if self.labels[row + cx] != b.label {
-                continue;
-            }
-            let hp = self.height_of(self.point(row + cx));
-            if hp <= t0 || hp >= t1 {
-                continue;
-            }
-            let (mut l, mut r) = (cx, cx);
-            while l > x0 && self.labels[row + l - 1] == b.label {
-                l -= 1;
-            }
-            while r < x1 && self.labels[row + r + 1] == b.label {
-                r += 1;
-            }
-            widest = widest.max(self.point(row + r)[0] - self.point(row + l)[0]);
-        }
-        widest
-    }
-
     fn find(&mut self, mut i: usize) -> u32 {
         while self.parent[i] as usize != i {
             let p = self.parent[i] as usize;
@@ -896,5 +822,35 @@ mod tests {
             }
         }
         assert!(on as f32 > 0.9 * body_px as f32, "{on} of {body_px}");
+    }
+
+    #[test]
+    fn arms_spread_below_the_horizontal_are_a_person() {
+        // Both arms straight out, 30 and 40 degrees below the horizontal:
+        // they cross the band where the person test measures the torso, so
+        // the band's whole extent is the arm span (about 1.4 m).
+        let k = depth_camera(320, 240);
+        let mut r = DepthRenderer::new(k);
+        let body = BodyParams::shopper(3);
+        let rig = body.rig();
+        for a in [1.05f32, 0.87] {
+            let mut s = Segmenter::new(k, SegmentParams::default());
+            r.frame(None, &body, &DepthNoise::default(), 1, 0);
+            s.load(&r.mm);
+            s.learn(None, 1.0);
+            s.fit_floor();
+            let mut p = Pose::neutral(&rig);
+            for side in 0..2 {
+                p.upper_arm[side][0] = a;
+                p.forearm[side][0] = a;
+            }
+            r.frame(Some(&p.joints(&rig)), &body, &DepthNoise::default(), 1, 1);
+            s.load(&r.mm);
+            s.segment();
+            let b = s
+                .choose(&EngagementZone::default(), None)
+                .unwrap_or_else(|| panic!("arms at {a} rad: not a person"));
+            assert!(b.torso_w > 1.2, "the band spans the arms: {}", b.torso_w);
+        }
     }
 }
