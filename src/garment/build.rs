@@ -312,19 +312,17 @@ fn load_rgb_into(path: &Path, buf: &mut Vec<u8>) -> Result<(u32, u32, usize), im
 }
 
 /// One ingest worker's reusable buffers: the decoded frame, the keyer's
-/// working buffers and the keyed full frame (so that a frame allocates
-/// only its crop).
+/// working buffers, which hold the keyed full frame (so that a frame
+/// allocates only its crop).
 struct Scratch {
     rgb: Vec<u8>,
     key: key::KeyScratch,
-    keyed: crate::imaging::RgbaImage,
 }
 
 thread_local! {
     static SCRATCH: std::cell::RefCell<Scratch> = std::cell::RefCell::new(Scratch {
         rgb: Vec::new(),
         key: key::KeyScratch::default(),
-        keyed: crate::imaging::RgbaImage::new(0, 0),
     });
 }
 
@@ -380,7 +378,6 @@ fn prepare_with(
     let Scratch {
         rgb: data,
         key: key_scratch,
-        keyed,
     } = scratch;
     let (w, h, channels) = load_rgb_into(path, data).map_err(FrameError::Read)?;
     if (w, h) != (k.width, k.height) {
@@ -422,9 +419,9 @@ fn prepare_with(
             (origin, crop, None)
         }
         None => {
-            let (kc, _) = key::key_frame_into(&src, &params.key, key_scratch, keyed)
-                .map_err(FrameError::Key)?;
-            let (origin, crop) = key::crop_to_garment(keyed, params.key.margin_px);
+            let (kc, _, origin, crop) =
+                key::key_and_crop(&src, &params.key, key_scratch, params.key.margin_px)
+                    .map_err(FrameError::Key)?;
             (origin, crop, Some(kc))
         }
     };

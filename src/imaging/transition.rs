@@ -377,9 +377,12 @@ impl Transition {
         let s8 = (s * 256.0).round() as u32;
         let rem = 1.0 - t_prev;
         let work = union_box(self.prev.bbox, incoming_k.bbox);
-        self.next.clear();
-        let (x0, x1) = (work[0], work[2]);
-        let n = (x1 - x0) as usize;
+        // Only what lies outside the new box is cleared up front; inside it,
+        // each row is written whole (samples or zeros), into `next` and,
+        // while it is in cache, into `out`.
+        clear_outside(&mut self.next.image, self.next.bbox, work);
+        clear_outside(&mut out.image, out.bbox, work);
+        let (w0, w1) = (work[0], work[2]);
         let fb = self.flow_box;
         let fbw = (fb[2] - fb[0]) as usize;
         let ka = (s * rem * 65536.0 + 0.5) as i64;
@@ -388,7 +391,8 @@ impl Transition {
         let inc_view = incoming_k.image.view();
         let stride = self.next.image.stride();
         let is_flow = self.kind == TransitionKind::Flow;
-        if is_flow {
+        let last = s8 >= 256;
+        if is_flow && !last {
             let (prev, inc) = (&self.prev, incoming_k);
             for y in work[1]..work[3] {
                 let a = alpha_span(&prev.image, prev.bbox, y);
@@ -398,12 +402,25 @@ impl Transition {
         }
         let reach = self.reach;
         for y in work[1]..work[3] {
+            let o = y as usize * stride;
+            let (ws, we) = (o + w0 as usize * 4, o + w1 as usize * 4);
+            let next_row = &mut self.next.image.data[ws..we];
+            if last {
+                // `s = 1`: the incoming layer sampled at pixel centres,
+                // weighted 1 (the mix gives it exactly): a copy.
+                next_row.copy_from_slice(&inc_view.data[ws..we]);
+                out.image.data[ws..we].copy_from_slice(next_row);
+                continue;
+            }
             if !is_flow {
                 // Zero motion: sampling at pixel centres is the identity.
-                let o = y as usize * stride + x0 as usize * 4;
-                let pa = &prev_view.data[o..o + 4 * n];
-                let pb = &inc_view.data[o..o + 4 * n];
-                mix_row(pa, pb, s8, &mut self.next.image.data[o..o + 4 * n]);
+                mix_row(
+                    &prev_view.data[ws..we],
+                    &inc_view.data[ws..we],
+                    s8,
+                    next_row,
+                );
+                out.image.data[ws..we].copy_from_slice(next_row);
                 continue;
             }
             // The columns whose samples can reach a non-transparent pixel
@@ -416,38 +433,40 @@ impl Transition {
             for sp in &self.spans[r0 as usize..r1 as usize] {
                 span = [span[0].min(sp[0]), span[1].max(sp[1])];
             }
-            if span[0] >= span[1] {
-                continue;
-            }
             let (x0, x1) = (
-                span[0].saturating_sub(reach).max(x0),
-                (span[1] + reach).min(x1),
+                span[0].saturating_sub(reach).max(w0),
+                (span[1] + reach).min(w1),
             );
-            if x0 >= x1 {
+            if span[0] >= span[1] || x0 >= x1 {
+                next_row.fill(0);
+                out.image.data[ws..we].fill(0);
                 continue;
             }
             let n = (x1 - x0) as usize;
             let yf = (y as i32) << COORD_FRAC_BITS;
+            let flow_row = y >= fb[1] && y < fb[3];
+            let (lo, hi) = if flow_row {
+                (x0.max(fb[0]), x1.min(fb[2]))
+            } else {
+                (x1, x1)
+            };
+            let row = (y.max(fb[1]) - fb[1]) as usize * fbw;
             for (j, x) in (x0..x1).enumerate() {
                 let xf = (x as i32) << COORD_FRAC_BITS;
-                self.coords_a[2 * j] = xf;
-                self.coords_a[2 * j + 1] = yf;
-                self.coords_b[2 * j] = xf;
-                self.coords_b[2 * j + 1] = yf;
-            }
-            if y >= fb[1] && y < fb[3] {
-                // Flow in 1/256 px times a 16-bit factor, >> 8: 16.16.
-                let (lo, hi) = (x0.max(fb[0]), x1.min(fb[2]));
-                let row = (y - fb[1]) as usize * fbw;
-                for x in lo..hi {
-                    let j = (x - x0) as usize;
+                let (mut ax, mut ay, mut bx, mut by) = (xf, yf, xf, yf);
+                if x >= lo && x < hi {
+                    // Flow in 1/256 px times a 16-bit factor, >> 8: 16.16.
                     let q = row + (x - fb[0]) as usize;
                     let (u, v) = (self.fu[q] as i64, self.fv[q] as i64);
-                    self.coords_a[2 * j] -= ((u * ka) >> 8) as i32;
-                    self.coords_a[2 * j + 1] -= ((v * ka) >> 8) as i32;
-                    self.coords_b[2 * j] += ((u * kb) >> 8) as i32;
-                    self.coords_b[2 * j + 1] += ((v * kb) >> 8) as i32;
+                    ax -= ((u * ka) >> 8) as i32;
+                    ay -= ((v * ka) >> 8) as i32;
+                    bx += ((u * kb) >> 8) as i32;
+                    by += ((v * kb) >> 8) as i32;
                 }
+                self.coords_a[2 * j] = ax;
+                self.coords_a[2 * j + 1] = ay;
+                self.coords_b[2 * j] = bx;
+                self.coords_b[2 * j + 1] = by;
             }
             warp::sample_row(
                 self.level,
@@ -461,19 +480,20 @@ impl Transition {
                 &self.coords_b[..2 * n],
                 &mut self.row_b[..4 * n],
             );
-            let o = y as usize * stride + x0 as usize * 4;
+            let (a, b) = (((x0 - w0) * 4) as usize, ((x1 - w0) * 4) as usize);
+            next_row[..a].fill(0);
+            next_row[b..].fill(0);
             mix_row(
                 &self.row_a[..4 * n],
                 &self.row_b[..4 * n],
                 s8,
-                &mut self.next.image.data[o..o + 4 * n],
+                &mut next_row[a..b],
             );
+            out.image.data[ws..we].copy_from_slice(next_row);
         }
         self.next.bbox = work;
         std::mem::swap(&mut self.prev, &mut self.next);
         self.done = k;
-        out.clear();
-        copy_box(&self.prev.image, &mut out.image, work);
         out.bbox = work;
         self.is_active()
     }
@@ -666,10 +686,38 @@ fn fixed(v: f32, one: f32) -> i32 {
 }
 
 /// `out = ((256 - s) a + s b + 128) >> 8`: `s = 256` gives `b` exactly.
+/// The sum is at most `256 * 255 + 128`, so it is computed in 16 bits
+/// (eight lanes a 128-bit vector where the compiler vectorises).
 fn mix_row(a: &[u8], b: &[u8], s: u32, out: &mut [u8]) {
+    let s = s.min(256) as u16;
     let r = 256 - s;
     for ((o, &pa), &pb) in out.iter_mut().zip(a).zip(b) {
-        *o = ((r * pa as u32 + s * pb as u32 + 128) >> 8) as u8;
+        *o = ((r.wrapping_mul(pa as u16))
+            .wrapping_add(s.wrapping_mul(pb as u16))
+            .wrapping_add(128)
+            >> 8) as u8;
+    }
+}
+
+/// Clears the part of box `old` of `img` outside box `keep`.
+fn clear_outside(img: &mut RgbaImage, old: [u32; 4], keep: [u32; 4]) {
+    let x1 = old[2].min(img.width);
+    let y1 = old[3].min(img.height);
+    if old[0] >= x1 || old[1] >= y1 {
+        return;
+    }
+    let stride = img.stride();
+    for y in old[1]..y1 {
+        let s = y as usize * stride;
+        let row = &mut img.data[s + old[0] as usize * 4..s + x1 as usize * 4];
+        if y < keep[1] || y >= keep[3] || keep[0] >= keep[2] {
+            row.fill(0);
+            continue;
+        }
+        let a = keep[0].clamp(old[0], x1) - old[0];
+        let b = keep[2].clamp(old[0], x1) - old[0];
+        row[..a as usize * 4].fill(0);
+        row[b as usize * 4..].fill(0);
     }
 }
 

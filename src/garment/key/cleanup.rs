@@ -2,7 +2,7 @@
 //! on the matte's rim, the square filters and thin-strand removal, and the
 //! clean-up of speckles, holes and small pieces.
 
-use super::{KeyParams, KeyScratch, Source, nearest, others, refill};
+use super::{KeyParams, KeyScratch, Source, grown, integral_plane, nearest, others, refill};
 use crate::imaging::RgbaImage;
 use crate::simd::SimdLevel;
 
@@ -40,7 +40,8 @@ pub(super) fn suppress_spill(
     let (w, h) = (reg.x1 - reg.x0, reg.y1 - reg.y0);
     let at = |x: usize, y: usize| ((reg.y0 + y) * stride + reg.x0 + x) * 4;
     let iw = w + 1;
-    let opaque = refill(&mut s.opaque, iw * (h + 1), 0u32);
+    // Every entry past the first row and column is written below.
+    let opaque = integral_plane(&mut s.opaque, iw, h + 1, 0u32);
     for y in 0..h {
         let mut row = 0u32;
         for x in 0..w {
@@ -71,7 +72,11 @@ pub(super) fn suppress_spill(
     }
     // Per row, the running count of deep pixels (`w + 1` entries a row):
     // window rows without one are skipped.
-    let counts = refill(&mut s.deep_counts, (w + 1) * h, 0u32);
+    // Every entry past each row's first is written below.
+    let counts = grown(&mut s.deep_counts, (w + 1) * h, 0u32);
+    for r in counts.chunks_exact_mut(w + 1) {
+        r[0] = 0;
+    }
     for y in 0..h {
         let mut c = 0u32;
         let row = &mut counts[y * (w + 1) + 1..(y + 1) * (w + 1)];

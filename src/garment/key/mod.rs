@@ -457,6 +457,10 @@ pub struct KeyScratch {
     runs: Vec<Run>,
     parent: Vec<u32>,
     comps: Vec<Comp>,
+    /// The keyed full frame of [`key_and_crop`], and the region outside
+    /// which it is zero (`None`: not known, e.g. before the first frame).
+    frame: RgbaImage,
+    frame_dirty: Option<Region>,
 }
 
 impl KeyScratch {
@@ -475,6 +479,29 @@ fn refill<T: Clone>(v: &mut Vec<T>, n: usize, x: T) -> &mut [T] {
     v
 }
 
+/// `v` grown to at least `n` entries, its first `n` returned with
+/// whatever they held (no clearing: for planes whose every entry the
+/// caller writes before reading it; no allocation once its capacity
+/// suffices).
+fn grown<T: Copy>(v: &mut Vec<T>, n: usize, x: T) -> &mut [T] {
+    if v.len() < n {
+        v.resize(n, x);
+    }
+    &mut v[..n]
+}
+
+/// The integral image of `iw` columns and `rows` rows in `v`, with its
+/// first row and first column zero and the rest left for the caller to
+/// write.
+fn integral_plane<T: Copy>(v: &mut Vec<T>, iw: usize, rows: usize, zero: T) -> &mut [T] {
+    let plane = grown(v, iw * rows, zero);
+    plane[..iw.min(iw * rows)].fill(zero);
+    for r in plane.chunks_exact_mut(iw.max(1)) {
+        r[0] = zero;
+    }
+    plane
+}
+
 /// As [`key_frame`], into `out` (resized to the source's size, every pixel
 /// written) with the working buffers of `scratch`; returns the key used
 /// and the backdrop colour.
@@ -484,6 +511,43 @@ pub fn key_frame_into(
     scratch: &mut KeyScratch,
     out: &mut RgbaImage,
 ) -> Result<(KeyColour, [u8; 3]), KeyError> {
+    key_into(src, p, scratch, out, None).map(|(kc, bg, _)| (kc, bg))
+}
+
+/// Keys `src` as [`key_frame_into`] into a full frame kept in `scratch`
+/// and returns the key, the backdrop colour and the keyed garment cropped
+/// as [`crop_to_garment`] with `margin` (origin, crop). Since only the
+/// keyer writes that frame, each call clears only the region the previous
+/// one wrote and the crop scans only the new region: the output is the
+/// same as `key_frame_into` followed by `crop_to_garment`.
+pub fn key_and_crop(
+    src: &Source<'_>,
+    p: &KeyParams,
+    scratch: &mut KeyScratch,
+    margin: u32,
+) -> Result<(KeyColour, [u8; 3], [i32; 2], RgbaImage), KeyError> {
+    let mut frame = std::mem::replace(&mut scratch.frame, RgbaImage::new(0, 0));
+    let dirty = scratch.frame_dirty.take();
+    let keyed = key_into(src, p, scratch, &mut frame, dirty);
+    let out = keyed.map(|(kc, bg, reg)| {
+        scratch.frame_dirty = Some(reg);
+        let (origin, crop) = crop_within(&frame, margin, reg);
+        (kc, bg, origin, crop)
+    });
+    scratch.frame = frame;
+    out
+}
+
+/// [`key_frame_into`], with `dirty` the region outside which `out` is
+/// already zero when it has the source's size (`None`: clear it all);
+/// also returns the region outside which the output is zero.
+fn key_into(
+    src: &Source<'_>,
+    p: &KeyParams,
+    scratch: &mut KeyScratch,
+    out: &mut RgbaImage,
+    dirty: Option<Region>,
+) -> Result<(KeyColour, [u8; 3], Region), KeyError> {
     let (kc, bg) = estimate_backdrop_with(src, p, scratch)?;
     let (w, h) = (src.width as usize, src.height as usize);
     let n = w * h;
@@ -499,6 +563,13 @@ pub fn key_frame_into(
     let (o1, o2) = others(kc);
     if out.width != src.width || out.height != src.height {
         *out = RgbaImage::new(src.width, src.height);
+    } else if let Some(d) = dirty {
+        for y in d.y0..d.y1.min(h) {
+            let x1 = d.x1.min(w);
+            if d.x0 < x1 {
+                out.data[(y * w + d.x0) * 4..(y * w + x1) * 4].fill(0);
+            }
+        }
     } else {
         out.data.fill(0);
     }
@@ -554,7 +625,13 @@ pub fn key_frame_into(
         KeyColour::Green
     };
     if bx0 == usize::MAX {
-        return Ok((key, bg));
+        let none = Region {
+            x0: 0,
+            y0: 0,
+            x1: 0,
+            y1: 0,
+        };
+        return Ok((key, bg, none));
     }
     let pad = (p.edge_radius_px.max(p.spill_px + 3) + 1) as usize;
     let reg = Region {
@@ -568,7 +645,8 @@ pub fn key_frame_into(
     // over the region (local coordinates).
     let (rw, rh) = (reg.x1 - reg.x0, reg.y1 - reg.y0);
     let iw = rw + 1;
-    let integ = refill(&mut scratch.integ, iw * (rh + 1), [0u32; 4]);
+    // Every entry past the first row and column is written below.
+    let integ = integral_plane(&mut scratch.integ, iw, rh + 1, [0u32; 4]);
     for y in 0..rh {
         let mut row = [0u32; 4];
         for x in 0..rw {
@@ -667,7 +745,7 @@ pub fn key_frame_into(
         &mut scratch.cols,
     );
     clean_up(out, src, p, reg, scratch);
-    Ok((key, bg))
+    Ok((key, bg, reg))
 }
 
 /// Applies a mask (8-bit grey, 255 = garment) instead of keying:
@@ -696,15 +774,31 @@ pub fn apply_mask(src: &Source<'_>, mask: &[u8]) -> Result<RgbaImage, KeyError> 
 /// image, as (origin, cropped copy). An all-transparent image gives an empty
 /// crop at (0, 0).
 pub fn crop_to_garment(img: &RgbaImage, margin: u32) -> ([i32; 2], RgbaImage) {
+    let all = Region {
+        x0: 0,
+        y0: 0,
+        x1: img.width as usize,
+        y1: img.height as usize,
+    };
+    crop_within(img, margin, all)
+}
+
+/// [`crop_to_garment`] of an image whose alpha is zero outside `reg`
+/// (only `reg` is scanned).
+fn crop_within(img: &RgbaImage, margin: u32, reg: Region) -> ([i32; 2], RgbaImage) {
     let (w, h) = (img.width as usize, img.height as usize);
+    let (rx0, rx1) = (reg.x0.min(w), reg.x1.min(w));
     let (mut x0, mut y0, mut x1, mut y1) = (usize::MAX, usize::MAX, 0usize, 0usize);
-    for y in 0..h {
-        let row = &img.data[y * w * 4..(y + 1) * w * 4];
+    for y in reg.y0..reg.y1.min(h) {
+        if rx0 >= rx1 {
+            break;
+        }
+        let row = &img.data[(y * w + rx0) * 4..(y * w + rx1) * 4];
         let first = row.chunks_exact(4).position(|p| p[3] != 0);
         if let Some(f) = first {
             let last = row.chunks_exact(4).rposition(|p| p[3] != 0).unwrap_or(f);
-            x0 = x0.min(f);
-            x1 = x1.max(last + 1);
+            x0 = x0.min(rx0 + f);
+            x1 = x1.max(rx0 + last + 1);
             y0 = y0.min(y);
             y1 = y + 1;
         }

@@ -300,3 +300,46 @@ fn every_simd_level_keys_the_same_frame() {
         assert!(got == want, "{level:?} keys differently from scalar");
     }
 }
+
+#[test]
+fn key_and_crop_equals_keying_then_cropping_frame_after_frame() {
+    // Garments moving across the frame (a large one, a small one far
+    // away, an empty backdrop, a large one again) keyed with one scratch:
+    // each crop must be what a freshly cleared frame gives.
+    let (w, h) = (120u32, 90u32);
+    let bg = [20, 40, 200];
+    let mut s = KeyScratch::default();
+    for (x0, y0, n) in [
+        (10, 10, 60),
+        (90, 60, 20),
+        (0, 0, 0),
+        (30, 5, 80),
+        (5, 50, 30),
+    ] {
+        let mut v = frame(w, h, bg);
+        if n > 0 {
+            square(&mut v, w, x0, y0, n, [200, 60, 50]);
+            square(&mut v, w, x0 + n / 4, y0 + n / 4, n / 2, [120, 150, 60]);
+        }
+        let src = Source {
+            width: w,
+            height: h,
+            channels: 3,
+            data: &v,
+        };
+        let p = KeyParams::default();
+        let k = key_frame(&src, &p);
+        let got = key_and_crop(&src, &p, &mut s, 3);
+        match (k, got) {
+            (Ok(k), Ok((kc, back, origin, crop))) => {
+                let (o, c) = crop_to_garment(&k.image, 3);
+                assert_eq!((kc, back), (k.key, k.backdrop));
+                assert_eq!(origin, o);
+                assert!(crop == c, "crop of the square at ({x0}, {y0}) differs");
+                assert_eq!(n > 0, c.width > 0);
+            }
+            (Err(a), Err(b)) => assert_eq!(a.to_string(), b.to_string()),
+            (a, b) => panic!("key_frame {:?} but key_and_crop {:?}", a.is_ok(), b.is_ok()),
+        }
+    }
+}
