@@ -298,7 +298,7 @@ pub enum ScaleKind {
 }
 
 /// `[display]`: where frames go.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct DisplaySection {
     pub kind: DisplayKind,
@@ -830,18 +830,7 @@ impl RawConfig {
             transfer,
             render,
             transition,
-            display: sections::Display {
-                kind: d.kind,
-                device: d.device,
-                path: d.path,
-                every_n: d.every_n,
-                width: d.width,
-                height: d.height,
-                rotation: d.rotation,
-                mirror: d.mirror,
-                scale: d.scale,
-                vsync: d.vsync,
-            },
+            display: d,
             selector: sections::Selector {
                 gpio: selector.gpio,
                 keys: selector.keys,

@@ -158,27 +158,9 @@ pub struct Skeleton {
     pub tracker_trace: PathBuf,
 }
 
-/// `[display]`: where frames go.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Display {
-    pub kind: DisplayKind,
-    /// fbdev device.
-    pub device: PathBuf,
-    /// file: the mapped file; png: the folder.
-    pub path: PathBuf,
-    /// png: write every Nth frame.
-    pub every_n: u32,
-    /// file and png: screen size (0 = the camera size).
-    pub width: u32,
-    pub height: u32,
-    /// Clockwise rotation: 0, 90, 180 or 270.
-    pub rotation: u32,
-    /// Show the shopper mirrored, as a mirror does.
-    pub mirror: bool,
-    pub scale: ScaleKind,
-    /// Wait for vertical sync when the device supports it.
-    pub vsync: bool,
-}
+/// `[display]`: where frames go. The file's table is already typed and
+/// checked as it is read, so the section is that table.
+pub use super::raw::DisplaySection as Display;
 
 /// `[selector]`: what changes the garment.
 #[derive(Debug, Clone, PartialEq)]

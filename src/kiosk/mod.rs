@@ -2,7 +2,7 @@
 //! operations side (systemd notification, signals, logs, status). The
 //! selector inputs, their gestures and their queue are in
 //! [`crate::hw::selector`]; nothing here renders synthetic material (the
-//! demo's is [`crate::eval::demo`]).
+//! demo's is built by the evaluation layer above).
 
 pub mod daemon;
 pub mod delay;

@@ -11,8 +11,7 @@
 //! surfaces), [`cloth`] (position-based cloth), [`garments`], [`raster`]
 //! (z-buffered, supersampled rasteriser), [`capture`] (output folders, the
 //! library entry points [`capture::render_capture`] and
-//! [`capture::render_shopper`]); `fitmirror synth ...` drives them
-//! ([`crate::cli::synth`]).
+//! [`capture::render_shopper`]); `fitmirror synth ...` drives them.
 //!
 //! Everything is deterministic for a seed: the same spec gives the same
 //! bytes, whatever the thread count. The studio never reads or writes
